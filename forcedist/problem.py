@@ -1,0 +1,399 @@
+"""Contacts and the contact force distribution problem.
+
+A :class:`ContactProblem` holds k point contacts with friction and the known external wrench
+(F_O, M_O) acting on the body, the moment taken about the origin O of the frame the contact
+positions are given in (the paper's body frame, Eqs. 1-4).
+
+Static equilibrium of the body (the sign convention used everywhere in stanceplan)::
+
+    sum_i F_Ci + F_O = 0
+    sum_i r_Ci x F_Ci + M_O = 0
+
+where F_Ci is the force the environment exerts on the robot at contact C_i. Written with the
+equilibrium matrix ``A`` (6 x 3k) this is ``A f + w = 0`` with ``f = (F_C1, ..., F_Ck)`` stacked
+and ``w = (F_O, M_O)``.
+
+A force is inside the friction cone of contact i (unit normal n_i, coefficient mu_i) when::
+
+    F^T (I - (1 + mu_i^2) n_i n_i^T) F <= 0   and   n_i . F >= 0
+
+i.e. the angle between F and n_i is at most phi_i = atan(mu_i) (Eq. 12). A contact with
+``mu = 0`` is a unilateral contact along its normal: a cable or tether pulling along ``normal``,
+or a frictionless support.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from forcedist.errors import (
+    DegenerateContactsError,
+    ForceLimitError,
+    FrictionError,
+    NonFiniteError,
+    PriorityError,
+    ProblemFormatError,
+    ShapeError,
+    ZeroNormalError,
+)
+
+__all__ = ["Contact", "ContactProblem", "cross_matrix"]
+
+
+def cross_matrix(v: np.ndarray) -> np.ndarray:
+    """Skew-symmetric matrix [v]x with [v]x u = v x u."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _vector3(value: Any, name: str) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ShapeError(f"{name} must be 3 numbers, got {value!r}") from e
+    if array.shape != (3,):
+        raise ShapeError(f"{name} must have shape (3,), got shape {array.shape}: {value!r}")
+    if not np.all(np.isfinite(array)):
+        raise NonFiniteError(f"{name} must be finite, got {array.tolist()}")
+    return array
+
+
+def _scalar(value: Any, name: str) -> float:
+    if isinstance(value, bool):
+        raise ShapeError(f"{name} must be a number, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as e:
+        raise ShapeError(f"{name} must be a number, got {value!r}") from e
+    if not math.isfinite(number):
+        raise NonFiniteError(f"{name} must be finite, got {number}")
+    return number
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A point contact with Coulomb friction.
+
+    Attributes:
+        position: contact point r_i in the problem frame (any length unit).
+        normal: unit surface normal n_i, pointing from the surface into the robot (the direction
+            a pushing foot force has). Given any length > 0, it is normalised.
+        mu: friction coefficient mu_i >= 0; the real cone half-angle is phi_i = atan(mu_i).
+            ``mu = 0`` makes a unilateral contact along ``normal`` (e.g. a cable).
+        priority: contact point priority P_i > 0 (Eq. 15); larger is higher priority, i.e. the
+            cone opens more slowly and the contact keeps a larger margin against slip.
+        max_force: optional largest normal force n_i . F_i (same unit as the load), e.g. from the
+            leg's torque limits. ``None`` means unlimited.
+        name: optional label (a leg name), carried through to results.
+    """
+
+    position: np.ndarray
+    normal: np.ndarray
+    mu: float
+    priority: float = 1.0
+    max_force: float | None = None
+    name: str | None = None
+
+    def __post_init__(self) -> None:
+        label = f"contact {self.name!r}" if self.name else "contact"
+        position = _vector3(self.position, f"{label} position")
+        normal = _vector3(self.normal, f"{label} normal")
+        length = float(np.linalg.norm(normal))
+        if length <= 1e-12:
+            raise ZeroNormalError(f"{label} normal has zero length: {normal.tolist()}")
+        mu = _scalar(self.mu, f"{label} mu")
+        if mu < 0.0:
+            raise FrictionError(f"{label} mu must be >= 0, got {mu}")
+        priority = _scalar(self.priority, f"{label} priority")
+        if priority <= 0.0:
+            raise PriorityError(f"{label} priority must be > 0, got {priority}")
+        max_force = self.max_force
+        if max_force is not None:
+            max_force = _scalar(max_force, f"{label} max_force")
+            if max_force <= 0.0:
+                raise ForceLimitError(f"{label} max_force must be > 0, got {max_force}")
+        position.setflags(write=False)
+        unit = normal / length
+        unit.setflags(write=False)
+        object.__setattr__(self, "position", position)
+        object.__setattr__(self, "normal", unit)
+        object.__setattr__(self, "mu", mu)
+        object.__setattr__(self, "priority", priority)
+        object.__setattr__(self, "max_force", max_force)
+
+    @property
+    def cone_angle(self) -> float:
+        """Real friction cone half-angle phi_i = atan(mu_i), radians (Eq. 12)."""
+        return math.atan(self.mu)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The contact as the JSON object of the ``stanceplan solve`` contract."""
+        out: dict[str, Any] = {
+            "position": self.position.tolist(),
+            "normal": self.normal.tolist(),
+            "mu": self.mu,
+            "priority": self.priority,
+        }
+        if self.max_force is not None:
+            out["max_force"] = self.max_force
+        if self.name is not None:
+            out["name"] = self.name
+        return out
+
+
+@dataclass(frozen=True)
+class ContactProblem:
+    """k point contacts and the external wrench (F_O, M_O) about the frame origin O.
+
+    Attributes:
+        contacts: the contacts C_1..C_k (k >= 2).
+        force: external force F_O on the body (gravity, payload), problem frame.
+        moment: external moment M_O about the origin O of the problem frame.
+    """
+
+    contacts: tuple[Contact, ...]
+    force: np.ndarray
+    moment: np.ndarray
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        contacts = tuple(self.contacts)
+        if len(contacts) < 2:
+            raise ShapeError(f"a problem needs at least 2 contacts, got {len(contacts)}")
+        for i, contact in enumerate(contacts):
+            if not isinstance(contact, Contact):
+                raise ShapeError(f"contact {i} must be a Contact, got {type(contact).__name__}")
+        force = _vector3(self.force, "wrench force")
+        moment = _vector3(self.moment, "wrench moment")
+        force.setflags(write=False)
+        moment.setflags(write=False)
+        object.__setattr__(self, "contacts", contacts)
+        object.__setattr__(self, "force", force)
+        object.__setattr__(self, "moment", moment)
+
+    # -- construction ---------------------------------------------------------------------------
+
+    @classmethod
+    def from_arrays(
+        cls,
+        positions: Any,
+        normals: Any,
+        mu: Any,
+        force: Any,
+        moment: Any,
+        priorities: Any = None,
+        max_forces: Any = None,
+        names: Sequence[str] | None = None,
+    ) -> ContactProblem:
+        """Build a problem from arrays: positions and normals (k, 3), mu and priorities (k,)."""
+        try:
+            positions = np.asarray(positions, dtype=float)
+            normals = np.asarray(normals, dtype=float)
+            mu = np.atleast_1d(np.asarray(mu, dtype=float))
+        except (TypeError, ValueError) as e:
+            raise ShapeError(f"positions, normals and mu must be numeric arrays: {e}") from e
+        if positions.ndim != 2 or positions.shape[1] != 3:
+            raise ShapeError(f"positions must have shape (k, 3), got {positions.shape}")
+        k = positions.shape[0]
+        if normals.shape != (k, 3):
+            raise ShapeError(f"normals must have shape ({k}, 3) like positions, got {normals.shape}")
+        if mu.shape != (k,):
+            raise ShapeError(f"mu must have {k} values (one per contact), got shape {mu.shape}")
+        if priorities is None:
+            priorities = np.ones(k)
+        priorities = np.atleast_1d(np.asarray(priorities, dtype=float))
+        if priorities.shape != (k,):
+            raise ShapeError(f"priorities must have {k} values, got shape {priorities.shape}")
+        if max_forces is None:
+            max_forces = [None] * k
+        if len(max_forces) != k:
+            raise ShapeError(f"max_forces must have {k} values, got {len(max_forces)}")
+        if names is not None and len(names) != k:
+            raise ShapeError(f"names must have {k} values, got {len(names)}")
+        contacts = tuple(
+            Contact(
+                positions[i],
+                normals[i],
+                mu[i],
+                priorities[i],
+                max_forces[i],
+                None if names is None else names[i],
+            )
+            for i in range(k)
+        )
+        return cls(contacts, force, moment)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ContactProblem:
+        """Build a problem from the JSON object of the ``stanceplan solve`` contract.
+
+        ``{"contacts": [{"position", "normal", "mu", "priority" (optional, default 1),
+        "max_force" (optional)}, ...], "wrench": {"force", "moment"}}``
+        """
+        if not isinstance(data, Mapping):
+            raise ProblemFormatError(f"a problem must be a JSON object, got {type(data).__name__}")
+        for key in ("contacts", "wrench"):
+            if key not in data:
+                raise ProblemFormatError(f"missing key {key!r} (a problem needs 'contacts', 'wrench')")
+        raw_contacts = data["contacts"]
+        if not isinstance(raw_contacts, list):
+            raise ProblemFormatError(f"'contacts' must be a list, got {type(raw_contacts).__name__}")
+        contacts = []
+        allowed = {"position", "normal", "mu", "priority", "max_force", "name"}
+        for i, raw in enumerate(raw_contacts):
+            if not isinstance(raw, Mapping):
+                raise ProblemFormatError(f"contacts[{i}] must be an object, got {raw!r}")
+            for key in ("position", "normal", "mu"):
+                if key not in raw:
+                    raise ProblemFormatError(f"contacts[{i}] is missing key {key!r}")
+            unknown = sorted(set(raw) - allowed)
+            if unknown:
+                raise ProblemFormatError(
+                    f"contacts[{i}] has unknown key(s) {unknown}; allowed: {sorted(allowed)}"
+                )
+            try:
+                contacts.append(
+                    Contact(
+                        position=raw["position"],
+                        normal=raw["normal"],
+                        mu=raw["mu"],
+                        priority=raw.get("priority", 1.0),
+                        max_force=raw.get("max_force"),
+                        name=raw.get("name", f"C{i + 1}"),
+                    )
+                )
+            except (ShapeError, NonFiniteError, ZeroNormalError) as e:
+                raise type(e)(f"contacts[{i}]: {e}") from e
+            except (FrictionError, PriorityError, ForceLimitError) as e:
+                raise type(e)(f"contacts[{i}]: {e}") from e
+        wrench = data["wrench"]
+        if not isinstance(wrench, Mapping) or "force" not in wrench or "moment" not in wrench:
+            raise ProblemFormatError("'wrench' must be an object with keys 'force' and 'moment'")
+        return cls(tuple(contacts), wrench["force"], wrench["moment"])
+
+    def to_dict(self) -> dict[str, Any]:
+        """The problem as the JSON object of the ``stanceplan solve`` contract."""
+        return {
+            "contacts": [c.to_dict() for c in self.contacts],
+            "wrench": {"force": self.force.tolist(), "moment": self.moment.tolist()},
+        }
+
+    # -- arrays ---------------------------------------------------------------------------------
+
+    def __len__(self) -> int:
+        return len(self.contacts)
+
+    @property
+    def num_contacts(self) -> int:
+        """Number k of contacts."""
+        return len(self.contacts)
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Contact positions r_i, shape (k, 3)."""
+        return np.array([c.position for c in self.contacts])
+
+    @property
+    def normals(self) -> np.ndarray:
+        """Unit normals n_i, shape (k, 3)."""
+        return np.array([c.normal for c in self.contacts])
+
+    @property
+    def mu(self) -> np.ndarray:
+        """Friction coefficients mu_i, shape (k,)."""
+        return np.array([c.mu for c in self.contacts])
+
+    @property
+    def priorities(self) -> np.ndarray:
+        """Priorities P_i, shape (k,)."""
+        return np.array([c.priority for c in self.contacts])
+
+    @property
+    def max_forces(self) -> np.ndarray:
+        """Normal force limits, shape (k,), ``inf`` where unlimited."""
+        return np.array([np.inf if c.max_force is None else c.max_force for c in self.contacts])
+
+    @property
+    def wrench(self) -> np.ndarray:
+        """w = (F_O, M_O), shape (6,)."""
+        return np.concatenate([self.force, self.moment])
+
+    @property
+    def load_scale(self) -> float:
+        """A force scale of the load: ||F_O|| + ||M_O|| / L with L the contact spread (> 0)."""
+        positions = self.positions
+        spread = float(np.max(np.linalg.norm(positions - positions.mean(axis=0), axis=1)))
+        spread = max(spread, 1e-12)
+        return float(np.linalg.norm(self.force) + np.linalg.norm(self.moment) / spread)
+
+    def equilibrium_matrix(self) -> np.ndarray:
+        """A (6 x 3k) with rows [I ... I; [r_1]x ... [r_k]x]: equilibrium is A f + w = 0."""
+        k = self.num_contacts
+        A = np.zeros((6, 3 * k))
+        for i, c in enumerate(self.contacts):
+            A[:3, 3 * i : 3 * i + 3] = np.eye(3)
+            A[3:, 3 * i : 3 * i + 3] = cross_matrix(c.position)
+        return A
+
+    def residual(self, forces: Any) -> np.ndarray:
+        """Equilibrium residual (sum F_i + F_O, sum r_i x F_i + M_O), shape (6,)."""
+        forces = np.asarray(forces, dtype=float).reshape(self.num_contacts, 3)
+        total_force = forces.sum(axis=0) + self.force
+        total_moment = np.cross(self.positions, forces).sum(axis=0) + self.moment
+        return np.concatenate([total_force, total_moment])
+
+    def require_contact_plane(self) -> None:
+        """Raise :class:`DegenerateContactsError` unless the first three points span a plane.
+
+        The paper's three-contact analysis resolves forces along the triangle edges and the
+        contact plane normal (Section 3.2), which needs three non-collinear points.
+        """
+        if self.num_contacts != 3:
+            raise ShapeError(
+                f"the three-contact analysis needs exactly 3 contacts, got {self.num_contacts}"
+            )
+        r1, r2, r3 = self.positions
+        edges = [r2 - r1, r3 - r2, r1 - r3]
+        lengths = [float(np.linalg.norm(e)) for e in edges]
+        longest = max(lengths)
+        for (i, j), length in zip(((1, 2), (2, 3), (3, 1)), lengths, strict=True):
+            if length <= 1e-12 * max(longest, 1.0):
+                raise DegenerateContactsError(
+                    f"contact points C{i} and C{j} coincide at {self.contacts[i - 1].position.tolist()}"
+                )
+        area2 = float(np.linalg.norm(np.cross(edges[0], -edges[2])))
+        if area2 <= 1e-12 * longest**2:
+            raise DegenerateContactsError(
+                "contact points are collinear (no contact plane): "
+                f"{[c.position.tolist() for c in self.contacts]}"
+            )
+
+    # -- invariance helpers ---------------------------------------------------------------------
+
+    def transformed(self, rotation: Any, translation: Any) -> ContactProblem:
+        """The same physical problem after the rigid motion x -> R x + t of everything.
+
+        Positions map to R r + t, normals to R n, the force to F'_O = R F_O, and the moment about
+        the new origin to M'_O = R M_O + t x (R F_O), so that a solution F_Ci maps to R F_Ci.
+        """
+        R = np.asarray(rotation, dtype=float)
+        t = np.asarray(translation, dtype=float)
+        contacts = tuple(
+            Contact(R @ c.position + t, R @ c.normal, c.mu, c.priority, c.max_force, c.name)
+            for c in self.contacts
+        )
+        force = R @ self.force
+        moment = R @ self.moment + np.cross(t, force)
+        return ContactProblem(contacts, force, moment)
+
+    def permuted(self, order: Sequence[int]) -> ContactProblem:
+        """The same problem with the contacts taken in ``order``."""
+        return ContactProblem(tuple(self.contacts[i] for i in order), self.force, self.moment)
+
+    def scaled_load(self, k: float) -> ContactProblem:
+        """The same contacts with the load (F_O, M_O) multiplied by k."""
+        return ContactProblem(self.contacts, k * self.force, k * self.moment)

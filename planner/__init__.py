@@ -1,0 +1,3 @@
+"""planner package of stanceplan."""
+
+__all__: list[str] = []

@@ -1,0 +1,3 @@
+"""robots package of stanceplan."""
+
+__all__: list[str] = []

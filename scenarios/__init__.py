@@ -1,0 +1,3 @@
+"""scenarios package of stanceplan."""
+
+__all__: list[str] = []
