@@ -2,7 +2,8 @@
 
 Each package contributes its subcommands through a ``register(subparsers)`` function in its own
 ``cli`` module (``forcedist.cli``: ``example``, ``solve``; ``robots.cli``: ``robots``;
-``scenarios.cli``: ``scenarios``; ``planner``: ``plan``, ``score``, ``explain``, ``view``).
+``scenarios.cli``: ``scenarios``); the planner's own commands (``plan``, ``score``, ``explain``,
+``view``) are registered below by the ``_register_*`` functions of this module.
 Every subcommand sets ``func(args) -> int``, the exit status. Bad input exits with status 2 and
 one line on stderr, never a traceback.
 """
@@ -18,7 +19,7 @@ from forcedist.errors import StanceplanError
 
 __all__ = ["main"]
 
-_SUBCOMMAND_MODULES = ("forcedist.cli", "robots.cli", "scenarios.cli", "planner.commands")
+_SUBCOMMAND_MODULES = ("forcedist.cli", "robots.cli", "scenarios.cli")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -41,7 +42,16 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         module.register(subparsers)
+    for register in _PLANNER_COMMANDS:
+        register(subparsers)
     return parser
+
+
+# -- planner commands ---------------------------------------------------------------------------
+# Each planner command adds a ``_register_<name>(subparsers)`` function here and appends it to
+# _PLANNER_COMMANDS (stance evaluation: score, explain; search: plan, view).
+
+_PLANNER_COMMANDS: list = []
 
 
 def main(argv: list[str] | None = None) -> int:
