@@ -4,12 +4,21 @@ numpy only. Three-contact solution space and force space graph, existence check,
 slip with contact point priority, exact and fast, for 3 or more contacts.
 """
 
+from forcedist.component_frame import ComponentFrame, component_frame
 from forcedist.errors import ForcedistError, StanceplanError
+from forcedist.incremental import solve_incremental
 from forcedist.problem import Contact, ContactProblem
+from forcedist.result import ForceDistribution
+from forcedist.solution_space import SolutionSpace
 
 __all__ = [
+    "ComponentFrame",
     "Contact",
     "ContactProblem",
+    "ForceDistribution",
     "ForcedistError",
+    "SolutionSpace",
     "StanceplanError",
+    "component_frame",
+    "solve_incremental",
 ]

@@ -1,0 +1,292 @@
+"""``stanceplan example`` and ``stanceplan solve``: the forcedist command line.
+
+- ``stanceplan example [--out DIR]`` reproduces the paper's example (Eqs. 1-25): a table of every
+  printed value beside ours, and the figures (Figs. 2, 6, 7, 8, 9, 10) written to DIR as PNG and
+  SVG. If :mod:`forcedist.exact` provides ``solve_exact(problem, opening=...)``, its result and
+  its margin improvement over the incremental one are shown too.
+- ``stanceplan solve PROBLEM.json [--method M] [--opening angle|friction] [--step S]`` prints
+  the JSON result (:meth:`ForceDistribution.to_dict`) on stdout.
+
+Methods are dispatched through :data:`METHODS`, a registry ``name -> callable(problem, args) ->
+ForceDistribution``; other solvers add themselves there (and may change
+:data:`DEFAULT_METHOD`). Bad input raises a :class:`~forcedist.errors.StanceplanError`, which
+``planner.cli.main`` turns into one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from forcedist.errors import ParameterError, ProblemFormatError
+from forcedist.incremental import solve_incremental
+from forcedist.opening import OPENINGS
+from forcedist.problem import ContactProblem
+from forcedist.result import ForceDistribution
+
+__all__ = ["DEFAULT_METHOD", "METHODS", "load_problem", "register"]
+
+_log = logging.getLogger(__name__)
+
+Method = Callable[[ContactProblem, argparse.Namespace], ForceDistribution]
+
+
+def _incremental(problem: ContactProblem, args: argparse.Namespace) -> ForceDistribution:
+    return solve_incremental(
+        problem,
+        opening=args.opening,
+        step=args.step if args.step is not None else 0.01,
+        sweep_step=getattr(args, "sweep_step", None),
+        force_bound=getattr(args, "force_bound", None),
+    )
+
+
+#: Method registry of ``stanceplan solve``: name -> callable(problem, args).
+METHODS: dict[str, Method] = {"incremental": _incremental}
+DEFAULT_METHOD = "incremental"
+
+
+def register(subparsers) -> None:
+    """Add the ``example`` and ``solve`` subcommands."""
+    example = subparsers.add_parser(
+        "example",
+        help="reproduce the paper's example (table of Eqs. 5-25 and figures)",
+        description="Reproduce Hong & Cipra's example: every printed value of Eqs. (5)-(11) "
+        "and (16)-(25) beside ours, and the force space graph figures.",
+    )
+    example.add_argument(
+        "--out",
+        type=Path,
+        default=Path("stanceplan-example"),
+        help="directory for the figures (default ./stanceplan-example/)",
+    )
+    example.set_defaults(func=run_example)
+
+    solve = subparsers.add_parser(
+        "solve",
+        help="solve a contact force distribution problem given as JSON",
+        description="Read a problem {contacts: [...], wrench: {force, moment}} and print the "
+        "force distribution as JSON on stdout.",
+    )
+    solve.add_argument("problem", help="problem JSON file ('-' reads stdin)")
+    solve.add_argument(
+        "--method", choices=sorted(METHODS), default=DEFAULT_METHOD, help="force solver"
+    )
+    solve.add_argument(
+        "--opening",
+        choices=list(OPENINGS),
+        default="angle",
+        help="open the cones in angle (Eq. 15) or in friction coefficient (default angle)",
+    )
+    solve.add_argument(
+        "--step", type=float, default=None, help="opening step of the incremental method (0.01)"
+    )
+    solve.add_argument(
+        "--sweep-step", type=float, default=None, help="F_C1a sweep step (default width/40)"
+    )
+    solve.add_argument(
+        "--force-bound",
+        type=float,
+        default=None,
+        help="bound on the free force components where a conic is unbounded "
+        "(default 1000 x the load scale)",
+    )
+    solve.set_defaults(func=run_solve)
+
+
+# -- solve --------------------------------------------------------------------------------------
+
+
+def load_problem(path: str) -> ContactProblem:
+    """Read a problem JSON file ('-' for stdin); every failure is a ForcedistError."""
+    try:
+        text = sys.stdin.read() if path == "-" else Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise ProblemFormatError(f"cannot read {path}: {e.strerror or e}") from e
+    except UnicodeDecodeError as e:
+        raise ProblemFormatError(f"{path} is not UTF-8 text: {e.reason}") from e
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ProblemFormatError(
+            f"{path}: invalid JSON: {e.msg} at line {e.lineno} column {e.colno}"
+        ) from e
+    return ContactProblem.from_dict(data)
+
+
+def run_solve(args: argparse.Namespace) -> int:
+    """``stanceplan solve``: print the JSON result on stdout."""
+    if args.step is not None and not (args.step > 0.0 and math.isfinite(args.step)):
+        raise ParameterError(f"--step must be finite and > 0, got {args.step}")
+    problem = load_problem(args.problem)
+    method = METHODS.get(args.method)
+    if method is None:
+        raise ParameterError(f"unknown method {args.method!r}; choose from {sorted(METHODS)}")
+    result = method(problem, args)
+    print(json.dumps(result.to_dict(), indent=2, default=_json_default))
+    return 0
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+# -- example ------------------------------------------------------------------------------------
+
+
+def run_example(args: argparse.Namespace) -> int:
+    """``stanceplan example``: the table of paper values and the figures."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from forcedist.paper_example import (
+        FIG8_SWEEP_VALUE,
+        PAPER_OPENING,
+        PAPER_STEP,
+        compare_with_paper,
+        paper_problem,
+        paper_solution,
+    )
+
+    console = Console(width=max(100, Console().width), highlight=False)
+    problem = paper_problem()
+    solution = paper_solution(problem)
+    rows = compare_with_paper(problem, solution)
+    table = Table(
+        title="Hong & Cipra (2006) example: paper vs stanceplan "
+        f"(incremental, opening={PAPER_OPENING}, step={PAPER_STEP})"
+    )
+    for column, justify in (
+        ("equation", "left"),
+        ("quantity", "left"),
+        ("paper", "right"),
+        ("ours", "right"),
+        ("difference", "right"),
+        ("tolerance", "right"),
+        ("", "center"),
+    ):
+        table.add_column(column, justify=justify)
+    failures = 0
+    for row in rows:
+        failures += not row.ok
+        table.add_row(
+            row.equation,
+            row.name,
+            f"{row.paper:.3f}",
+            f"{row.ours:.4f}",
+            f"{row.difference:+.4f}",
+            f"{row.tolerance:g}",
+            "[green]ok[/green]" if row.ok else "[red]OFF[/red]",
+        )
+    console.print(table)
+    _print_solution(console, "incremental", problem, solution)
+    _example_exact_section(console, problem, solution)
+    written = _example_figures(args.out, problem, solution, FIG8_SWEEP_VALUE)
+    console.print(
+        f"figures written to {args.out}/: " + ", ".join(sorted({p.stem for p in written}))
+    )
+    if failures:
+        console.print(f"[red]{failures} value(s) outside their tolerance[/red]")
+        return 1
+    console.print(f"all {len(rows)} paper values reproduced within their tolerances")
+    return 0
+
+
+def _print_solution(console, label: str, problem: ContactProblem, solution) -> None:
+    if not solution.feasible:
+        console.print(f"{label}: no solution")
+        return
+    residual = float(np.abs(problem.residual(solution.forces)).max())
+    mu_star = np.round(solution.mu_star, 4).tolist()
+    console.print(
+        f"{label}: s* = {solution.opening_scale:.4f}, mu* = {mu_star}, "
+        f"margins = {np.round(solution.margins, 4).tolist()}, equilibrium residual = {residual:.1e}"
+    )
+
+
+def _example_exact_section(console, problem: ContactProblem, incremental) -> None:
+    """The agreed hook: show forcedist.exact.solve_exact's result when it exists."""
+    try:
+        from forcedist.exact import solve_exact  # type: ignore[attr-defined]
+    except ImportError:
+        return
+    from forcedist.paper_example import PAPER_OPENING
+
+    exact = solve_exact(problem, opening=PAPER_OPENING)
+    _print_solution(console, "exact", problem, exact)
+    if exact.feasible and incremental.feasible:
+        gain = np.asarray(exact.margins) - np.asarray(incremental.margins)
+        console.print(
+            "exact margin improvement over incremental: "
+            f"{np.round(gain, 4).tolist()} (min margin {float(np.min(incremental.margins)):.4f} "
+            f"-> {float(np.min(exact.margins)):.4f})"
+        )
+
+
+def _example_figures(out: Path, problem: ContactProblem, solution, fig8_value: float) -> list[Path]:
+    from forcedist.figures import force_space_graph, save_figure, solution_volume
+    from forcedist.solution_space import SolutionSpace
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ParameterError(f"cannot create the output directory {out}: {e.strerror or e}") from e
+    real = SolutionSpace(problem)
+    written: list[Path] = []
+    figures = {
+        "fig2_force_space_graph": force_space_graph(
+            real, title="Fig. 2: force space graph (real cones, Eqs. 9-11)"
+        ),
+        "fig6_solution_volume": solution_volume(
+            real, solution, title="Fig. 6: solution volume (real cones)"
+        ),
+    }
+    if solution.feasible:
+        star = SolutionSpace(problem, solution.mu_star)
+        sweep_value = solution.extras["sweep_value"]
+        figures.update(
+            {
+                "fig3_valid_solution": force_space_graph(
+                    real, solution, title="Fig. 3(a): a valid solution on the force space graph"
+                ),
+                "fig7_sweep_interval": force_space_graph(
+                    star,
+                    show_interval=True,
+                    reference=real,
+                    title="Fig. 7: the interval of F_C1a (Eq. 20) from E*_C1 and E*_C2",
+                ),
+                "fig8_parallelogram": force_space_graph(
+                    star,
+                    sweep_value=fig8_value,
+                    show_interval=True,
+                    title=f"Fig. 8: the (F_C2b, F_C3g) range at F_C1a = {fig8_value}",
+                ),
+                "fig9_first_intersection": force_space_graph(
+                    star,
+                    sweep_value=sweep_value,
+                    title=f"Fig. 9: first intersection at F_C1a = {sweep_value:.3f}",
+                ),
+                "fig10_optimal_solution": force_space_graph(
+                    star,
+                    solution,
+                    reference=real,
+                    title="Fig. 10: the optimal solution (margin against slip)",
+                ),
+            }
+        )
+    for name, fig in figures.items():
+        written.extend(save_figure(fig, out / name))
+    _log.info("wrote %d files to %s", len(written), out)
+    return written

@@ -1,0 +1,451 @@
+"""Fast exact margin against slip: a vectorised Newton method on the optimality conditions.
+
+Three contacts use the paper's parametrisation of the solution space (Section 3.2,
+:mod:`forcedist.component_frame`): ``F_Ci = a_i + B_i p`` with p = (F_C1a, F_C2b, F_C3g), each
+B_i having two nonzero columns, so contact i's cone is a conic in two of the three parameters
+(Eqs. 9-11). The same engine, :func:`minimax_newton`, runs on any affine parametrisation of the
+equilibrium forces (k >= 4 contacts use an orthonormal null-space basis, :mod:`forcedist.batch`).
+
+Formulation
+-----------
+With theta_i(p) the angle between F_i(p) and n_i (Eq. 13) and the opening of cone i at scale s::
+
+    tau_i(s) = phi_i s / P_i           (angle opening, Eq. 15)
+    tau_i(s) = atan(mu_i s / P_i)      (friction opening)
+
+the exact problem (see :mod:`forcedist.general`) is ``min s`` subject to
+``theta_i(p) <= tau_i(s)`` for unsaturated cones and ``theta_i(p) <= phi_i`` for saturated ones
+(s >= P_i). Its Lagrangian is ``L = s + sum_i lambda_i (theta_i(p) - tau_i(s))``; the optimality
+(KKT) conditions on an active set are the square system::
+
+    sum_i lambda_i grad_p theta_i = 0                    (m equations)
+    sum_{i unsaturated} lambda_i tau_i'(s) = 1           (1 equation)
+    theta_i(p) = tau_i(s)  (i active, unsaturated),  theta_i(p) = phi_i  (i saturated)
+    lambda_i = 0           (i inactive)
+
+in the m + 1 + k unknowns (p, s, lambda). Each theta_i is pseudo-convex on the half-space
+n_i . F_i > 0 (tan theta = |F_t| / F_n is a ratio of a convex and a positive affine function),
+so a KKT point with lambda >= 0 that satisfies all constraints is a global optimum. The method:
+
+1. s* = 0 test: the cones are rays; ``sum lambda_i A_i n_i = -w`` is solved exactly by least
+   squares and accepted when its residual is round-off and lambda >= 0.
+2. A cheap start: iteratively reweighted least squares for ``min sum_i (c_i rho_i / N_i)^{2q}``
+   (rho_i, N_i the tangential and normal force), q = 1, 2, 4, each step one m x m solve.
+3. Damped Newton on the KKT system above, all stances at once (stacked np.linalg.solve), with a
+   backtracking line search on the residual norm; active set: all contacts, then contacts with
+   negative multipliers become inactive, cones with s > P_i saturated, and Newton is rerun.
+4. Certification: residuals, signs, every cone at s*; the dual wrench y (A_i^T y = -lambda_i
+   grad_F theta_i, least squares) is part of the certificate. Stances that fail go to the
+   general conic path (:func:`forcedist.general.solve_general`); the caller counts them.
+
+Hessian of theta (F = N n + rho t, |t| = 1, e = n x t, r^2 = |F|^2)::
+
+    grad theta   = (N t - rho n) / r^2
+    hess theta   = N / (rho r^2) e e^T
+                   + [(rho^2 - N^2)(t n^T + n t^T) - 2 N rho (t t^T - n n^T)] / r^4
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "MinimaxResult",
+    "component_parametrisation",
+    "minimax_newton",
+    "normal_only_solution",
+]
+
+log = logging.getLogger(__name__)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def component_parametrisation(positions, force, moment) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's parametrisation F_Ci = a_i + B_i p of stacked 3-contact problems.
+
+    Args:
+        positions: r_i, shape (N, 3, 3) (stance, contact, xyz).
+        force, moment: the external wrench (F_O, M_O) about the origin, shape (N, 3) each.
+
+    Returns:
+        ``(a, B)`` with a of shape (N, 3, 3) and B of shape (N, 3, 3, 3): ``B[n, i]`` is B_i (column
+        j multiplies p_j, p = (F_C1a, F_C2b, F_C3g)). Identical to
+        :class:`forcedist.component_frame.ComponentFrame` (Eqs. 5-8) for each stance.
+    """
+    r = np.asarray(positions, dtype=float)
+    F = np.asarray(force, dtype=float)
+    M = np.asarray(moment, dtype=float)
+    r1, r2, r3 = r[:, 0], r[:, 1], r[:, 2]
+    e_a = _unit(r2 - r1)
+    e_b = _unit(r3 - r2)
+    e_g = _unit(r1 - r3)
+    e_d = _unit(np.cross(r2 - r1, r3 - r1))
+    M1 = M - np.cross(r1, F)
+    M2 = M - np.cross(r2, F)
+    M3 = M - np.cross(r3, F)
+
+    def dot(u, v):
+        return np.sum(u * v, axis=-1)
+
+    F3d = -dot(e_a, M1) / dot(e_a, np.cross(r3 - r1, e_d))
+    F1d = -dot(e_b, M2) / dot(e_b, np.cross(r1 - r2, e_d))
+    F2d = -dot(e_g, M3) / dot(e_g, np.cross(r2 - r3, e_d))
+    S_b = -dot(e_d, M1) / dot(e_d, np.cross(r2 - r1, e_b))
+    S_g = -dot(e_d, M2) / dot(e_d, np.cross(r3 - r2, e_g))
+    S_a = -dot(e_d, M3) / dot(e_d, np.cross(r1 - r3, e_a))
+    a = np.stack(
+        [
+            S_g[:, None] * e_g + F1d[:, None] * e_d,
+            S_a[:, None] * e_a + F2d[:, None] * e_d,
+            S_b[:, None] * e_b + F3d[:, None] * e_d,
+        ],
+        axis=1,
+    )
+    zero = np.zeros_like(e_a)
+    B = np.stack(
+        [
+            np.stack([e_a, zero, -e_g], axis=-1),
+            np.stack([-e_a, e_b, zero], axis=-1),
+            np.stack([zero, -e_b, e_g], axis=-1),
+        ],
+        axis=1,
+    )
+    return a, B
+
+
+def normal_only_solution(positions, normals, wrench, tol: float = 1e-11):
+    """The exact s* = 0 test: forces F_i = lambda_i n_i, lambda_i >= 0, in equilibrium.
+
+    Solves ``sum_i lambda_i n_i = -F_O``, ``sum_i lambda_i r_i x n_i = -M_O`` by least squares
+    (minimum norm; when the 6 x k matrix has rank k - 1, the one-parameter family is searched
+    for a nonnegative member, the middle of the admissible interval). Accepted when the residual
+    is below ``tol`` relative to the load and lambda >= 0.
+
+    Returns:
+        ``(ok (N,), lam (N, k))``.
+    """
+    r = np.asarray(positions, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    w = np.asarray(wrench, dtype=float)
+    G = np.concatenate([n, np.cross(r, n)], axis=-1).transpose(0, 2, 1)  # (N, 6, k)
+    scale = np.linalg.norm(w, axis=-1) + 1e-300
+    U, S, Vt = np.linalg.svd(G, full_matrices=False)  # (N,6,k), (N,k), (N,k,k)
+    cutoff = 1e-10 * S[:, :1]
+    inv = np.where(S > cutoff, 1.0 / np.where(S > cutoff, S, 1.0), 0.0)
+    coeff = np.einsum("nji,nj->ni", U, -w) * inv
+    lam = np.einsum("ni,nil->nl", coeff, Vt)
+    rank = np.sum(S > cutoff, axis=-1)
+    k = G.shape[-1]
+    # one-dimensional family lam + t z (rank k - 1): pick the middle of {t : lam + t z >= 0}
+    z = Vt[:, -1, :]
+    family = rank == k - 1
+    if np.any(family):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bounds = -lam / z
+        lower = np.max(np.where(z > 0, bounds, -np.inf), axis=-1)
+        upper = np.min(np.where(z < 0, bounds, np.inf), axis=-1)
+        zero_z = np.abs(z) <= 1e-14
+        ok_zero = np.all(~zero_z | (lam >= -1e-14 * scale[:, None]), axis=-1)
+        good = family & (lower <= upper) & ok_zero
+        t = np.where(
+            np.isfinite(lower) & np.isfinite(upper),
+            0.5 * (lower + upper),
+            np.where(np.isfinite(lower), lower, np.where(np.isfinite(upper), upper, 0.0)),
+        )
+        t = np.where(good, t, 0.0)
+        lam = lam + t[:, None] * z
+    residual = np.linalg.norm(np.einsum("njk,nk->nj", G, lam) + w, axis=-1)
+    ok = (residual <= tol * scale) & np.all(lam >= -1e-13 * scale[:, None], axis=-1)
+    ok |= scale <= 1e-290  # zero load: all forces zero
+    lam = np.maximum(lam, 0.0)
+    return ok, lam
+
+
+# -- the engine ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MinimaxResult:
+    """Output of :func:`minimax_newton` (arrays over N stances, k contacts, m parameters).
+
+    Attributes:
+        certified: the KKT conditions hold to tolerance (a global optimum, see module docstring).
+        p: parameters (N, m); forces: a + B p (N, k, 3).
+        s: opening scale s* (N,) (U(f): the largest opening demand of the returned forces).
+        lam: cone multipliers (N, k) (lambda_i of the Lagrangian above; 0 for inactive cones).
+        saturated: (N, k) cones at their real angle with s* > P_i.
+        iterations: Newton iterations used (N,).
+    """
+
+    certified: np.ndarray
+    p: np.ndarray
+    forces: np.ndarray
+    s: np.ndarray
+    lam: np.ndarray
+    saturated: np.ndarray
+    active: np.ndarray
+    iterations: np.ndarray
+    kkt_residual: np.ndarray
+
+
+def _angles(a, B, n, p, second: bool = True):
+    """theta (N,k), its p-gradient (N,k,m) and p-Hessian (N,k,m,m), and the forces."""
+    F = a + np.einsum("nkdm,nm->nkd", B, p)
+    N = np.sum(F * n, axis=-1)
+    t = F - N[..., None] * n
+    rho = np.sqrt(np.sum(t * t, axis=-1))
+    rho_safe = np.maximum(rho, 1e-300)
+    th = np.arctan2(rho, N)
+    that = t / rho_safe[..., None]
+    r2 = rho * rho + N * N
+    r2s = np.maximum(r2, 1e-300)
+    gF = (N[..., None] * that - rho[..., None] * n) / r2s[..., None]
+    gp = np.einsum("nkdm,nkd->nkm", B, gF)
+    if not second:
+        return F, th, gp, None, gF
+    e = np.cross(n, that)
+    tn = that[..., :, None] * n[..., None, :]
+    HF = (N / (rho_safe * r2s))[..., None, None] * (e[..., :, None] * e[..., None, :])
+    HF = HF + (
+        ((rho * rho - N * N) / (r2s * r2s))[..., None, None] * (tn + np.swapaxes(tn, -1, -2))
+        - (2.0 * N * rho / (r2s * r2s))[..., None, None]
+        * (that[..., :, None] * that[..., None, :] - n[..., :, None] * n[..., None, :])
+    )
+    Hp = np.einsum("nkdm,nkde,nkel->nkml", B, HF, B)
+    return F, th, gp, Hp, gF
+
+
+def _targets(s, phi, P, mu, opening, sat):
+    """tau_i(s), tau_i'(s), tau_i''(s) (N,k); saturated cones: phi_i, 0, 0."""
+    s = s[:, None]
+    if opening == "angle":
+        tau = phi * s / P
+        d1 = phi / P + 0.0 * s
+        d2 = 0.0 * tau
+    else:
+        kk = mu / P
+        x = kk * s
+        tau = np.arctan(x)
+        d1 = kk / (1.0 + x * x)
+        d2 = -2.0 * kk**3 * s / (1.0 + x * x) ** 2
+    tau = np.where(sat, phi, tau)
+    d1 = np.where(sat, 0.0, d1)
+    d2 = np.where(sat, 0.0, d2)
+    return tau, d1, d2
+
+
+def _residual(th, gp, lam, s, tau, d1, active):
+    Rp = np.einsum("nk,nkm->nm", lam, gp)
+    Rs = np.sum(lam * d1, axis=-1) - 1.0
+    Rc = np.where(active, th - tau, lam)
+    return np.concatenate([Rp, Rs[:, None], Rc], axis=-1)
+
+
+def _initial_point(a, B, n, c, iterations=(1, 1, 2, 4)):
+    """IRLS for min sum_i (c_i rho_i / N_i)^(2q): a start for Newton (p of shape (N, m))."""
+    Nst, k, _, m = B.shape
+    T = np.eye(3) - n[..., :, None] * n[..., None, :]  # (N,k,3,3)
+    TB = np.einsum("nkde,nkem->nkdm", T, B)
+    Ta = np.einsum("nkde,nke->nkd", T, a)
+    BtTB = np.einsum("nkdm,nkdl->nkml", TB, TB)
+    BtTa = np.einsum("nkdm,nkd->nkm", TB, Ta)
+    Nbar = np.maximum(np.linalg.norm(np.sum(a, axis=1), axis=-1) / k, 1e-12)  # ~ load per foot
+    normal = np.broadcast_to(Nbar[:, None], (Nst, k))
+    p = np.zeros((Nst, m))
+    q_prev_sigma = None
+    for q in iterations:
+        Nn = np.maximum(normal, 0.05 * Nbar[:, None])
+        w = (c / Nn) ** 2
+        if q > 1 and q_prev_sigma is not None:
+            rel = q_prev_sigma / np.max(q_prev_sigma, axis=-1, keepdims=True)
+            w = w * rel ** (2 * (q - 1))
+        w = w / np.max(w, axis=-1, keepdims=True)
+        M = np.einsum("nk,nkml->nml", w, BtTB) + 1e-12 * np.eye(m)
+        rhs = -np.einsum("nk,nkm->nm", w, BtTa)
+        p = np.linalg.solve(M, rhs[..., None])[..., 0]
+        F = a + np.einsum("nkdm,nm->nkd", B, p)
+        normal = np.sum(F * n, axis=-1)
+        rho = np.linalg.norm(F - normal[..., None] * n, axis=-1)
+        q_prev_sigma = c * rho / np.maximum(normal, 0.05 * Nbar[:, None])
+    return p
+
+
+def _solve_stacked(J, R):
+    """Solve J x = -R for stacked systems; singular ones get NaN."""
+    try:
+        return np.linalg.solve(J, -R[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        out = np.full(R.shape, np.nan)
+        for i in range(J.shape[0]):
+            try:
+                out[i] = np.linalg.solve(J[i], -R[i])
+            except np.linalg.LinAlgError:
+                pass
+        return out
+
+
+def minimax_newton(
+    a,
+    B,
+    normals,
+    mu,
+    priorities,
+    opening: str = "angle",
+    max_iter: int = 30,
+    rounds: int = 4,
+    tol: float = 1e-12,
+) -> MinimaxResult:
+    """Exact s* on the parametrised equilibrium forces F_i = a_i + B_i p (all mu_i > 0).
+
+    Args:
+        a: (N, k, 3); B: (N, k, 3, m); normals: unit normals (N, k, 3); mu, priorities: (N, k).
+            Forces should be pre-scaled to O(1) (the tolerances are absolute in radians and in
+            the scaled force unit).
+        opening: ``"angle"`` or ``"friction"``.
+        max_iter: Newton iterations per active-set round; rounds: active-set rounds.
+        tol: KKT residual tolerance (radians / scaled force units).
+
+    Returns:
+        :class:`MinimaxResult`; ``certified`` False where the caller must fall back.
+    """
+    a = np.asarray(a, dtype=float)
+    B = np.asarray(B, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    mu = np.asarray(mu, dtype=float)
+    P = np.asarray(priorities, dtype=float)
+    Nst, k, _, m = B.shape
+    phi = np.arctan(mu)
+    c = P / (phi if opening == "angle" else mu)
+    p = _initial_point(a, B, n, c)
+    F, th, gp, Hp, _ = _angles(a, B, n, p)
+    s = np.max(c * np.tan(np.minimum(th, 1.5)) if opening == "friction" else c * th, axis=-1)
+    active = np.ones((Nst, k), dtype=bool)
+    sat = np.zeros((Nst, k), dtype=bool)
+    tau, d1, d2 = _targets(s, phi, P, mu, opening, sat)
+    # multipliers: least squares on stationarity with sum lam tau' = 1
+    G = gp
+    Mk = np.einsum("nkm,nlm->nkl", G, G) + 1e-9 * np.eye(k) * np.max(np.abs(G), axis=(1, 2))[:, None, None] ** 2
+    v = np.linalg.solve(Mk, d1[..., None])[..., 0]
+    lam = v / np.sum(v * d1, axis=-1, keepdims=True)
+    lam = np.clip(lam, 0.0, None)
+    lam = lam / np.maximum(np.sum(lam * d1, axis=-1, keepdims=True), 1e-300)
+    nvar = m + 1 + k
+    iterations = np.zeros(Nst, dtype=int)
+    done = np.zeros(Nst, dtype=bool)
+    eye_k = np.eye(k, dtype=bool)
+    for _round in range(rounds):
+        todo = ~done
+        for _ in range(max_iter):
+            idx = np.nonzero(todo)[0]
+            if idx.size == 0:
+                break
+            a_, B_, n_ = a[idx], B[idx], n[idx]
+            p_, s_, lam_ = p[idx], s[idx], lam[idx]
+            act_, sat_ = active[idx], sat[idx]
+            phi_, P_, mu_ = phi[idx], P[idx], mu[idx]
+            F_, th_, gp_, Hp_, _ = _angles(a_, B_, n_, p_)
+            tau_, d1_, d2_ = _targets(s_, phi_, P_, mu_, opening, sat_)
+            R = _residual(th_, gp_, lam_, s_, tau_, d1_, act_)
+            merit = np.sum(R * R, axis=-1)
+            conv = np.max(np.abs(R), axis=-1) <= tol
+            if np.any(conv):
+                todo[idx[conv]] = False
+                keep = ~conv
+                idx = idx[keep]
+                if idx.size == 0:
+                    break
+                a_, B_, n_, p_, s_, lam_ = a_[keep], B_[keep], n_[keep], p_[keep], s_[keep], lam_[keep]
+                act_, sat_, phi_, P_, mu_ = act_[keep], sat_[keep], phi_[keep], P_[keep], mu_[keep]
+                th_, gp_, Hp_ = th_[keep], gp_[keep], Hp_[keep]
+                tau_, d1_, d2_, R, merit = tau_[keep], d1_[keep], d2_[keep], R[keep], merit[keep]
+            M = idx.size
+            J = np.zeros((M, nvar, nvar))
+            J[:, :m, :m] = np.einsum("nk,nkml->nml", lam_, Hp_)
+            J[:, :m, m + 1 :] = np.swapaxes(gp_, 1, 2)
+            J[:, m, m] = np.sum(lam_ * d2_, axis=-1)
+            J[:, m, m + 1 :] = d1_
+            J[:, m + 1 :, :m] = np.where(act_[..., None], gp_, 0.0)
+            J[:, m + 1 :, m] = np.where(act_, -d1_, 0.0)
+            J[:, m + 1 :, m + 1 :] = np.where(eye_k & ~act_[:, :, None], 1.0, 0.0)
+            step = _solve_stacked(J, R)
+            bad = ~np.all(np.isfinite(step), axis=-1)
+            step[bad] = 0.0
+            alpha = np.ones(M)
+            accepted = np.zeros(M, dtype=bool)
+            new_p, new_s, new_l = p_.copy(), s_.copy(), lam_.copy()
+            for _ls in range(30):
+                trial_p = p_ + alpha[:, None] * step[:, :m]
+                trial_s = s_ + alpha * step[:, m]
+                trial_l = lam_ + alpha[:, None] * step[:, m + 1 :]
+                _, th_t, gp_t, _, _ = _angles(a_, B_, n_, trial_p, second=False)
+                tau_t, d1_t, _ = _targets(trial_s, phi_, P_, mu_, opening, sat_)
+                R_t = _residual(th_t, gp_t, trial_l, trial_s, tau_t, d1_t, act_)
+                merit_t = np.sum(R_t * R_t, axis=-1)
+                ok = ~accepted & (merit_t < merit * (1.0 - 1e-4 * alpha)) & ~bad
+                ok |= ~accepted & (merit_t <= 1e-30) & ~bad
+                new_p[ok], new_s[ok], new_l[ok] = trial_p[ok], trial_s[ok], trial_l[ok]
+                accepted |= ok
+                if np.all(accepted | bad):
+                    break
+                alpha = np.where(accepted, alpha, 0.5 * alpha)
+            stuck = ~accepted
+            p[idx], s[idx], lam[idx] = new_p, new_s, new_l
+            iterations[idx] += 1
+            if np.any(stuck):
+                todo[idx[stuck]] = False  # no progress: leave for the active-set check / fallback
+        # active-set update
+        F, th, gp, Hp, gF = _angles(a, B, n, p, second=False)
+        tau, d1, d2 = _targets(s, phi, P, mu, opening, sat)
+        R = _residual(th, gp, lam, s, tau, d1, active)
+        kkt = np.max(np.abs(R), axis=-1)
+        changed = np.zeros(Nst, dtype=bool)
+        neg = active & (lam < -1e-12)
+        # drop the most negative multiplier
+        if np.any(neg):
+            worst = np.argmin(np.where(neg, lam, np.inf), axis=-1)
+            rows = np.nonzero(np.any(neg, axis=-1))[0]
+            active[rows, worst[rows]] = False
+            lam[rows, worst[rows]] = 0.0
+            changed[rows] = True
+        # cones asked to open beyond their real angle saturate
+        over = active & ~sat & (s[:, None] > P * (1.0 + 1e-12))
+        if np.any(over):
+            rows = np.nonzero(np.any(over, axis=-1))[0]
+            sat[over] = True
+            changed[rows] = True
+        # inactive cones violated: reactivate
+        viol = ~active & (th > tau + 1e-12)
+        if np.any(viol):
+            active[viol] = True
+            changed[np.any(viol, axis=-1)] = True
+        done = ~changed & (kkt <= 1e-9)
+        if np.all(done):
+            break
+    F, th, gp, Hp, gF = _angles(a, B, n, p, second=False)
+    tau, d1, d2 = _targets(s, phi, P, mu, opening, sat)
+    R = _residual(th, gp, lam, s, tau, d1, active)
+    kkt = np.max(np.abs(R), axis=-1)
+    normal = np.sum(F * n, axis=-1)
+    # opening demand of the returned forces
+    with np.errstate(divide="ignore", invalid="ignore"):
+        demand = c * (th if opening == "angle" else np.tan(np.minimum(th, 1.5707963)))
+    inside_real = np.all(th <= phi + 1e-12, axis=-1)
+    s_out = np.max(np.where(sat, 0.0, demand), axis=-1)
+    s_out = np.maximum(s_out, np.max(np.where(sat, P, 0.0), axis=-1) * 0.0)
+    certified = (
+        (kkt <= 1e-9)
+        & np.all(lam >= -1e-12, axis=-1)
+        & inside_real
+        & np.all(normal > 0.0, axis=-1)
+        & np.all(~sat | (s_out[:, None] >= P * (1 - 1e-9)), axis=-1)
+        & np.all(demand <= np.maximum(s_out[:, None], np.where(sat, P, 0.0)) * (1 + 1e-12) + 1e-15, axis=-1)
+        & np.isfinite(s_out)
+        & np.any(active & ~sat, axis=-1)
+    )
+    return MinimaxResult(certified, p, F, s_out, lam, sat, active, iterations, kkt)

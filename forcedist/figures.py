@@ -1,0 +1,347 @@
+"""Figures of the solution space: the force space graph (Figs. 2, 3, 7-10) and the solution volume
+(Fig. 6).
+
+Built on :class:`matplotlib.figure.Figure` with the Agg canvas (no pyplot, no global state). The
+artists carry ``gid`` values so that tests and tools can find them:
+
+- ``"conic-E_C1"``, ``"conic-E_C2"``, ``"conic-E_C3"``: the physical region of each conic
+  (filled polygon), ``"conic-E_Ci-boundary"`` its outline;
+- ``"solution-P1"``, ``"solution-P2"``, ``"solution-P3"``: the points of a solution;
+- ``"sweep-interval"``: the interval of Eq. (20) on the F_C1a axes (Fig. 7);
+- ``"sweep-line-E_C1"``, ``"sweep-line-E_C2"``: the sweep value F_C1a = t in the E_C1 and E_C2
+  panels, ``"parallelogram"``: its (F_C2b, F_C3g) rectangle in the E_C3 panel (Figs. 8, 9);
+- ``"solution-volume"`` (3-D scatter of points inside all three conics) and
+  ``"solution-point"`` in :func:`solution_volume`.
+
+Panels: E_C1 in (F_C3g, F_C1a), E_C2 in (F_C1a, F_C2b), E_C3 in (F_C2b, F_C3g) (x, y).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon, Rectangle
+
+from forcedist.component_frame import CONIC_VARIABLES
+from forcedist.conics import Conic, Interval
+from forcedist.result import ForceDistribution
+from forcedist.solution_space import SolutionSpace
+
+__all__ = ["force_space_graph", "save_figure", "solution_volume"]
+
+_COLORS = ("tab:blue", "tab:orange", "tab:green")
+_LABELS = {"F_C1a": r"$F_{C1\alpha}$", "F_C2b": r"$F_{C2\beta}$", "F_C3g": r"$F_{C3\gamma}$"}
+
+
+def _parameters(solution) -> np.ndarray | None:
+    """p = (F_C1a, F_C2b, F_C3g) of a solution given as p or as a ForceDistribution."""
+    if solution is None:
+        return None
+    if isinstance(solution, ForceDistribution):
+        if not solution.feasible or "parameters" not in solution.extras:
+            return None
+        return np.asarray(solution.extras["parameters"], dtype=float)
+    p = np.asarray(solution, dtype=float)
+    if p.shape != (3,):
+        raise ValueError(f"a solution is p of shape (3,) or a ForceDistribution, got {p.shape}")
+    return p
+
+
+def _view(interval: Interval, center: float, half_width: float) -> tuple[float, float]:
+    """A finite view range: the interval if bounded and not empty, else around ``center``."""
+    if not interval.empty and not interval.clipped and interval.bounded:
+        pad = 0.08 * max(interval.width, 1e-9 * half_width)
+        return interval.lower - pad, interval.upper + pad
+    return center - half_width, center + half_width
+
+
+def conic_outline(conic: Conic, xlim, ylim, samples: int = 241) -> np.ndarray | None:
+    """A closed polygon (m, 2) of the conic's physical region inside the box xlim x ylim
+    (sections along y, cosine-spaced towards the ends of the projection), or None if empty."""
+    projection = conic.projection(1).intersect(Interval(ylim[0], ylim[1]))
+    if projection.empty:
+        return None
+    theta = np.linspace(0.0, math.pi, samples)
+    y = projection.lower + 0.5 * (1.0 - np.cos(theta)) * (projection.upper - projection.lower)
+    start, end = conic.section(1, y, tol=1e-9, lower=xlim[0], upper=xlim[1])
+    ok = start <= end
+    if not ok.any():
+        return None
+    y, start, end = y[ok], start[ok], end[ok]
+    xs = np.concatenate([start, end[::-1]])
+    ys = np.concatenate([y, y[::-1]])
+    return np.column_stack([xs, ys])
+
+
+def _draw_conic(ax, conic: Conic, index: int, xlim, ylim, label: str) -> None:
+    outline = conic_outline(conic, xlim, ylim)
+    color = _COLORS[index]
+    gid = f"conic-{conic.name}"
+    if outline is None:
+        # an empty region still gets a (legend) artist so that the panel names its conic
+        ax.plot([], [], color=color, label=f"{label} (empty)", gid=gid)
+        return
+    ax.add_patch(Polygon(outline, closed=True, alpha=0.25, color=color, label=label, gid=gid))
+    closed = np.vstack([outline, outline[:1]])
+    ax.plot(closed[:, 0], closed[:, 1], color=color, lw=1.5, gid=f"{gid}-boundary")
+
+
+def force_space_graph(
+    space: SolutionSpace,
+    solution=None,
+    sweep_value: float | None = None,
+    show_interval: bool = False,
+    title: str | None = None,
+    reference: SolutionSpace | None = None,
+) -> Figure:
+    """The force space graph of ``space`` in three panels (Figs. 2, 3, 7-10).
+
+    Args:
+        space: the solution space (its mu* conics are drawn, labelled E*_Ci when mu* differs
+            from the real mu).
+        solution: p = (F_C1a, F_C2b, F_C3g) or a :class:`ForceDistribution` from the
+            incremental solver; its points P1, P2, P3 are marked (Figs. 3, 10).
+        sweep_value: a value t of F_C1a: the line F_C1a = t in the E_C1 and E_C2 panels and the
+            (F_C2b, F_C3g) rectangle in the E_C3 panel (Figs. 8, 9).
+        show_interval: mark the sweep interval of Eq. (20) on both F_C1a axes (Fig. 7).
+        title: the figure title.
+        reference: another space (e.g. the real cones) drawn as dashed outlines for context.
+
+    Returns:
+        a :class:`matplotlib.figure.Figure` (Agg canvas) with three axes.
+    """
+    fig = Figure(figsize=(13.5, 4.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 3)
+    p = _parameters(solution)
+    star = not np.allclose(space.mu_star, space.problem.mu)
+    points = space.graph_points(p) if p is not None else None
+    # view ranges per parameter, from the projections of the two conics that involve it
+    half = max(space.scale, 1e-12)
+    views = []
+    for j in range(3):
+        intervals = []
+        for i, (jx, jy) in enumerate(CONIC_VARIABLES):
+            if jx == j:
+                intervals.append(space.conics[i].projection(0, space.force_bound))
+            if jy == j:
+                intervals.append(space.conics[i].projection(1, space.force_bound))
+        hull = Interval(
+            min(iv.lower for iv in intervals if not iv.empty)
+            if any(not iv.empty for iv in intervals)
+            else math.inf,
+            max(iv.upper for iv in intervals if not iv.empty)
+            if any(not iv.empty for iv in intervals)
+            else -math.inf,
+            any(iv.clipped for iv in intervals),
+        )
+        center = float(p[j]) if p is not None else 0.0
+        views.append(_view(hull, center, half))
+    for i, ax in enumerate(axes):
+        jx, jy = CONIC_VARIABLES[i]
+        conic = space.conics[i]
+        xlim, ylim = views[jx], views[jy]
+        name = f"E*_C{i + 1}" if star else f"E_C{i + 1}"
+        tex = f"E^*_{{C{i + 1}}}" if star else f"E_{{C{i + 1}}}"
+        label = f"${tex}$  ($\\mu{'^*' if star else ''}$ = {conic.mu:.3f})"
+        if reference is not None:
+            outline = conic_outline(reference.conics[i], xlim, ylim)
+            if outline is not None:
+                closed = np.vstack([outline, outline[:1]])
+                ax.plot(
+                    closed[:, 0],
+                    closed[:, 1],
+                    ls="--",
+                    lw=1.0,
+                    color="0.5",
+                    label=f"$E_{{C{i + 1}}}$ (real cone)",
+                    gid=f"reference-E_C{i + 1}",
+                )
+        _draw_conic(ax, conic, i, xlim, ylim, label)
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
+        ax.set_xlabel(_LABELS[conic.variables[0]])
+        ax.set_ylabel(_LABELS[conic.variables[1]])
+        ax.set_title(f"{name}({conic.variables[0]}, {conic.variables[1]})")
+        ax.grid(True, alpha=0.3)
+        if points is not None:
+            P = points[i]
+            ax.plot(
+                [P[0]],
+                [P[1]],
+                marker="o",
+                color="crimson",
+                ms=7,
+                ls="none",
+                label=f"$P_{i + 1}$ = ({P[0]:.3f}, {P[1]:.3f})",
+                gid=f"solution-P{i + 1}",
+            )
+    e1_ax, e2_ax, e3_ax = axes
+    if show_interval:
+        interval = space.sweep_interval()
+        if not interval.empty:
+            for ax, vertical in ((e1_ax, True), (e2_ax, False)):
+                if vertical:  # F_C1a is the y axis of E_C1
+                    x0 = ax.get_xlim()[0]
+                    ax.plot(
+                        [x0, x0],
+                        [interval.lower, interval.upper],
+                        lw=5,
+                        color="purple",
+                        label=f"Eq. (20): [{interval.lower:.3f}, {interval.upper:.3f}]",
+                        gid="sweep-interval",
+                        solid_capstyle="butt",
+                    )
+                else:
+                    y0 = ax.get_ylim()[0]
+                    ax.plot(
+                        [interval.lower, interval.upper],
+                        [y0, y0],
+                        lw=5,
+                        color="purple",
+                        label=f"Eq. (20): [{interval.lower:.3f}, {interval.upper:.3f}]",
+                        gid="sweep-interval",
+                        solid_capstyle="butt",
+                    )
+    if sweep_value is not None:
+        t = float(sweep_value)
+        e1_ax.axhline(
+            t,
+            color="k",
+            lw=1.0,
+            ls=":",
+            label=f"$F_{{C1\\alpha}}$ = {t:.3f}",
+            gid="sweep-line-E_C1",
+        )
+        e2_ax.axvline(
+            t,
+            color="k",
+            lw=1.0,
+            ls=":",
+            label=f"$F_{{C1\\alpha}}$ = {t:.3f}",
+            gid="sweep-line-E_C2",
+        )
+        rect = space.rectangle(t)
+        if not rect.empty:
+            b, g = rect.F_C2b, rect.F_C3g
+            hit = space.intersect_rectangle(t)
+            e3_ax.add_patch(
+                Rectangle(
+                    (b.lower, g.lower),
+                    b.width,
+                    g.width,
+                    fill=False,
+                    lw=1.8,
+                    edgecolor="crimson" if hit.nonempty else "k",
+                    label=f"($F_{{C2\\beta}}$, $F_{{C3\\gamma}}$) range, "
+                    f"{'intersects' if hit.nonempty else 'no solution'}",
+                    gid="parallelogram",
+                )
+            )
+            if hit.nonempty:
+                e3_ax.plot(
+                    [hit.first[0]],
+                    [hit.first[1]],
+                    marker="x",
+                    color="k",
+                    ms=8,
+                    ls="none",
+                    label="first intersection",
+                    gid="first-intersection",
+                )
+    for ax in axes:
+        ax.legend(loc="best", fontsize=7)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def solution_volume(
+    space: SolutionSpace, solution=None, resolution: int = 36, title: str | None = None
+) -> Figure:
+    """The solution volume (Fig. 6): points p inside all three conics, in 3-D.
+
+    The box is the hull of the conics' projections on each parameter axis (cut by the force
+    bound); it is sampled on a ``resolution``^3 grid and the points of the solution space are
+    scattered. Each conic is also drawn on the box wall perpendicular to the parameter it does
+    not involve (the projection of its cylinder).
+    """
+    fig = Figure(figsize=(7.5, 6.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(projection="3d")
+    p = _parameters(solution)
+    ranges = []
+    for j in range(3):
+        intervals = []
+        for i, (jx, jy) in enumerate(CONIC_VARIABLES):
+            if jx == j:
+                intervals.append(space.conics[i].projection(0, space.force_bound))
+            if jy == j:
+                intervals.append(space.conics[i].projection(1, space.force_bound))
+        common = intervals[0].intersect(intervals[1])
+        if not common.empty and not common.clipped:  # show the whole conics around it
+            hull = Interval(min(iv.lower for iv in intervals), max(iv.upper for iv in intervals))
+            common = hull if hull.bounded and not any(iv.clipped for iv in intervals) else common
+        if common.empty or common.clipped:
+            center = float(p[j]) if p is not None else 0.0
+            common = Interval(center - space.scale, center + space.scale)
+        ranges.append((common.lower, common.upper))
+    grids = [np.linspace(lo, hi, resolution) for lo, hi in ranges]
+    mesh = np.stack(np.meshgrid(*grids, indexing="ij"), axis=-1).reshape(-1, 3)
+    inside = mesh[space.contains(mesh, tol=0.0)]
+    ax.scatter(
+        inside[:, 0],
+        inside[:, 1],
+        inside[:, 2],
+        s=4,
+        alpha=0.35,
+        color="tab:purple",
+        label=f"solution volume ({inside.shape[0]} grid points)",
+        gid="solution-volume",
+    )
+    for i, (jx, jy) in enumerate(CONIC_VARIABLES):
+        conic = space.conics[i]
+        outline = conic_outline(conic, ranges[jx], ranges[jy], samples=121)
+        if outline is None:
+            continue
+        other = 3 - jx - jy
+        wall = np.full(outline.shape[0], ranges[other][0])
+        coords = [None, None, None]
+        coords[jx], coords[jy], coords[other] = outline[:, 0], outline[:, 1], wall
+        ax.plot(
+            *coords,
+            color=_COLORS[i],
+            lw=1.2,
+            label=f"$E_{{C{i + 1}}}$ on the wall",
+            gid=f"conic-{conic.name}",
+        )
+    if p is not None:
+        ax.scatter(
+            [p[0]], [p[1]], [p[2]], s=40, color="crimson", label="solution", gid="solution-point"
+        )
+    ax.set_xlim(*ranges[0])
+    ax.set_ylim(*ranges[1])
+    ax.set_zlim(*ranges[2])
+    ax.set_xlabel(_LABELS["F_C1a"])
+    ax.set_ylabel(_LABELS["F_C2b"])
+    ax.set_zlabel(_LABELS["F_C3g"])
+    ax.legend(loc="upper left", fontsize=7)
+    if title:
+        ax.set_title(title)
+    return fig
+
+
+def save_figure(fig: Figure, path) -> tuple[Path, Path]:
+    """Write ``fig`` as PNG and SVG at ``path`` (suffix replaced); returns both paths."""
+    base = Path(path)
+    if base.suffix.lower() in (".png", ".svg"):
+        base = base.with_suffix("")
+    base.parent.mkdir(parents=True, exist_ok=True)
+    png, svg = base.with_suffix(".png"), base.with_suffix(".svg")
+    fig.savefig(png, dpi=110)
+    fig.savefig(svg)
+    return png, svg

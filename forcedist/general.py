@@ -1,0 +1,577 @@
+"""Exact margin against slip for any k >= 2 contacts: conic bisection with certificates.
+
+The problem (Section 4.1 with the cones opened exactly instead of on a grid)
+-------------------------------------------------------------------------
+With opening scale s >= 0 every cone i is opened to the intermediate half-angle (Eq. 15 with
+saturation, :mod:`forcedist.opening`)::
+
+    angle    opening:  phi*_i(s) = phi_i min(1, s / P_i)
+    friction opening:  mu*_i(s)  = mu_i  min(1, s / P_i),   phi*_i = atan(mu*_i)
+
+and s* is the smallest s for which forces F_i exist with ``sum F_i + F_O = 0``,
+``sum r_i x F_i + M_O = 0`` and ``theta_i(F_i) <= phi*_i(s)`` (theta_i the angle between F_i and
+n_i, Eq. 13). Equivalently, with the *opening demand* of a force::
+
+    sigma_i(F) = P_i theta_i / phi_i            (angle)
+    sigma_i(F) = P_i tan(theta_i) / mu_i        (friction)
+
+s* = min over equilibrium forces inside the real cones (theta_i <= phi_i) of max_i sigma_i(F_i):
+``theta_i <= phi_i min(1, s/P_i)``  <=>  ``theta_i <= phi_i`` and ``sigma_i <= s``. A cone with
+sigma_i = P_i <= s* is saturated (margin 0, Eq. 24). A contact with mu_i = 0 (a cable, tether or
+frictionless support) only admits F_i = lambda_i n_i, lambda_i >= 0, and takes no part in the
+opening. A normal-force limit adds ``n_i . F_i <= max_force_i``.
+
+For fixed s the feasible set is the intersection of an affine space with second-order cones, so
+feasibility is monotone in s and s* is found by bisection over SOCP feasibility problems solved by
+Clarabel (``min sum_i n_i . F_i`` over the feasible set, i.e. the least squeeze).
+
+Certificates (both are exact, closed-form checks, see :func:`upper_bound` and :func:`lower_bound`)
+-------------------------------------------------------------------------------------------
+* An equilibrium solution f proves ``s* <= U(f) = max_i sigma_i(F_i)`` (if theta_i <= phi_i).
+* A dual wrench y (6,) and cap multipliers z_i >= 0 prove ``s* >= L(y, z)``: by the conic
+  Farkas lemma, if ``v_i = A_i^T y + z_i n_i`` lies in the dual cone K_i(s)^* of every
+  (intermediate) cone and ``y . w > sum_i z_i max_force_i`` then no solution exists at s
+  (any solution would give ``0 <= sum v_i . F_i = -y . w + sum z_i n_i . F_i < 0``). Here
+  ``A_i^T y = (y_F + r_i x ... )`` is the wrench y seen by contact i: ``A_i^T y = y_F - r_i x y_M``
+  (``A_i = [I; [r_i]x]``), and ``K_i(s)^*`` is the cone of half-angle pi/2 - phi*_i(s) about n_i
+  (the half-space n_i . v >= 0 for a ray). L(y, z) is the largest s for which all these hold.
+  With s* < infinity the pair (f at s_hi, y at s_lo) brackets s* to the bisection tolerance; when
+  the real cones admit no solution, y is a *separating wrench*: L(y, z) = +inf.
+
+Unbounded squeeze (the paper's remark under Eq. 20)
+-------------------------------------------------
+Opposing contacts admit internal forces of any size, and the infimum of s may only be approached
+as they grow. Without force limits the problem is solved with an artificial normal-force cap
+M = 1e3 x (load scale); if a cap is active, again with 1e6 x (load scale). If the caps are inactive
+the optimum is attained (a KKT point of the capped problem with inactive caps is one of the
+original problem and, the problem being quasi-convex, a global optimum): ``bounded = True``.
+Otherwise the optimum lies at infinity: ``bounded = False``, ``opening_scale`` is the infimum
+estimated from the two capped optima by the 1/M law s(M) = s_inf + c / M (exact for the two-wall
+chimney), and the returned forces are the finite solution at the smaller cap; ``extras["squeeze"]``
+states the cap and how far its opening scale lies above the infimum.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from forcedist.errors import ForcedistError, ParameterError
+from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
+from forcedist.problem import ContactProblem
+from forcedist.result import ForceDistribution
+
+__all__ = [
+    "SolverFailure",
+    "cone_angles",
+    "dual_wrench_per_contact",
+    "lower_bound",
+    "opening_demands",
+    "solve_general",
+    "tangent_bases",
+    "upper_bound",
+]
+
+log = logging.getLogger(__name__)
+
+#: Artificial normal-force caps (multiples of the load scale) used to detect unbounded squeeze.
+SQUEEZE_CAPS: tuple[float, float] = (1e3, 1e6)
+
+
+class SolverFailure(ForcedistError, RuntimeError):
+    """The conic solver failed on a subproblem (wraps the third-party status)."""
+
+
+# -- closed-form geometry and certificates --------------------------------------------------------
+
+
+def tangent_bases(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit tangent vectors (e1, e2) per unit normal, shape (..., 3) each, e1 x e2 = n."""
+    normals = np.asarray(normals, dtype=float)
+    helper = np.zeros_like(normals)
+    axis = np.argmin(np.abs(normals), axis=-1)
+    np.put_along_axis(helper, axis[..., None], 1.0, axis=-1)
+    e1 = np.cross(normals, helper)
+    e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
+    e2 = np.cross(normals, e1)
+    return e1, e2
+
+
+def cone_angles(normals, forces) -> np.ndarray:
+    """theta_i = angle between F_i and n_i (Eq. 13), radians, shape (..., k); 0 for F_i = 0."""
+    normals = np.asarray(normals, dtype=float)
+    forces = np.asarray(forces, dtype=float)
+    normal = np.sum(forces * normals, axis=-1)
+    tangential = np.linalg.norm(forces - normal[..., None] * normals, axis=-1)
+    return np.arctan2(tangential, normal)
+
+
+def opening_demands(theta, mu, priorities, opening: str = "angle") -> np.ndarray:
+    """sigma_i: the smallest opening scale whose cone i contains a force at angle theta_i.
+
+    ``P_i theta_i / phi_i`` (angle) or ``P_i tan(theta_i) / mu_i`` (friction); +inf when
+    theta_i > phi_i (outside the real cone) and, for mu_i = 0, 0 when theta_i = 0 else +inf.
+    Angles within 1e-12 rad of the real cone count as inside (round-off).
+    """
+    theta = np.asarray(theta, dtype=float)
+    mu = np.asarray(mu, dtype=float)
+    priorities = np.asarray(priorities, dtype=float)
+    phi = np.arctan(mu)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if opening == "angle":
+            sigma = priorities * theta / phi
+        else:
+            sigma = priorities * np.tan(np.minimum(theta, np.pi / 2)) / mu
+    tol = 1e-12
+    sigma = np.where(theta <= phi + tol, np.minimum(sigma, np.where(phi > 0, priorities, 0.0)), np.inf)
+    sigma = np.where((phi == 0) & (theta <= tol), 0.0, sigma)
+    return np.where(theta <= tol, 0.0, sigma)
+
+
+def upper_bound(problem: ContactProblem, forces, opening: str = "angle") -> float:
+    """U(f) = max_i sigma_i(F_i): s* <= U(f) for forces f in equilibrium (+inf if f leaves a
+    real cone). The equilibrium itself is not checked here (see ``problem.residual``)."""
+    theta = cone_angles(problem.normals, np.asarray(forces, dtype=float).reshape(-1, 3))
+    sigma = opening_demands(theta, problem.mu, problem.priorities, opening)
+    return float(np.max(sigma)) if sigma.size else 0.0
+
+
+def dual_wrench_per_contact(positions, y) -> np.ndarray:
+    """A_i^T y = y_F + y_M x r_i for every contact (A_i = [I; [r_i]x]), shape (..., k, 3)."""
+    positions = np.asarray(positions, dtype=float)
+    y = np.asarray(y, dtype=float)
+    yF = y[..., None, :3]
+    yM = y[..., None, 3:]
+    return yF + np.cross(yM, positions)
+
+
+def lower_bound(
+    problem: ContactProblem, y, cap_multipliers=None, opening: str = "angle"
+) -> float:
+    """L(y, z): the largest s such that (y, z) proves infeasibility at every s' < s.
+
+    Conditions (Farkas, see the module docstring): ``v_i = A_i^T y + z_i n_i`` in the dual cone
+    K_i(s')^* (half-angle pi/2 - phi*_i(s') about n_i; the half-space n_i . v >= 0 for mu_i = 0)
+    and ``y . w - sum z_i max_force_i > 0``. Returns -inf when y certifies nothing, +inf when it
+    certifies infeasibility of the real cones (a separating wrench).
+    """
+    y = np.asarray(y, dtype=float)
+    k = problem.num_contacts
+    z = np.zeros(k) if cap_multipliers is None else np.asarray(cap_multipliers, dtype=float)
+    if np.any(z < 0):
+        return -math.inf
+    caps = problem.max_forces
+    if np.any((z > 0) & ~np.isfinite(caps)):
+        return -math.inf
+    margin = float(y @ problem.wrench - np.sum(np.where(z > 0, z * np.where(np.isfinite(caps), caps, 0), 0)))
+    if not margin > 0.0:
+        return -math.inf
+    normals = problem.normals
+    v = dual_wrench_per_contact(problem.positions, y) + z[:, None] * normals
+    vn = np.sum(v * normals, axis=-1)
+    vt = np.linalg.norm(v - vn[:, None] * normals, axis=-1)
+    beta = np.arctan2(vt, vn)  # angle of v from n
+    scale = np.linalg.norm(v, axis=-1)
+    tol = 1e-14
+    limits = np.empty(k)
+    mu = problem.mu
+    priorities = problem.priorities
+    phi = np.arctan(mu)
+    for i in range(k):
+        if scale[i] <= tol * max(1.0, float(np.linalg.norm(y))):
+            limits[i] = math.inf  # v_i = 0 lies in every dual cone
+            continue
+        room = math.pi / 2 - beta[i]  # dual cone needs phi*_i <= room
+        if room < -1e-15:
+            limits[i] = -math.inf
+        elif phi[i] == 0.0:
+            limits[i] = math.inf
+        elif room >= phi[i]:
+            limits[i] = math.inf  # inside the dual of the real cone: no opening helps
+        elif opening == "angle":
+            limits[i] = priorities[i] * max(room, 0.0) / phi[i]
+        else:
+            limits[i] = priorities[i] * math.tan(max(room, 0.0)) / mu[i]
+    return float(np.min(limits))
+
+
+# -- the conic subproblems --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Scaled:
+    """The problem in well-conditioned units: positions (r - c) / L, forces / lam.
+
+    A wrench w maps to w' = T w / lam with T = [[I, 0], [-[c]x / L, I / L]], a dual wrench y' back
+    to y = T^T y' / lam, cap multipliers z' to z = z' / lam.
+    """
+
+    positions: np.ndarray
+    normals: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    mu: np.ndarray
+    priorities: np.ndarray
+    caps: np.ndarray  # scaled, inf = none
+    wrench: np.ndarray
+    centre: np.ndarray
+    length: float
+    load: float
+
+    @classmethod
+    def of(cls, problem: ContactProblem) -> _Scaled:
+        positions = problem.positions
+        centre = positions.mean(axis=0)
+        length = float(np.max(np.linalg.norm(positions - centre, axis=1)))
+        length = length if length > 0 else 1.0
+        load = problem.load_scale
+        load = load if load > 0 else 1.0
+        F = problem.force
+        M = problem.moment - np.cross(centre, F)
+        wrench = np.concatenate([F / load, M / (load * length)])
+        e1, e2 = tangent_bases(problem.normals)
+        return cls(
+            (positions - centre) / length,
+            problem.normals,
+            e1,
+            e2,
+            problem.mu,
+            problem.priorities,
+            problem.max_forces / load,
+            wrench,
+            centre,
+            length,
+            load,
+        )
+
+    def dual_to_original(self, y_scaled: np.ndarray) -> np.ndarray:
+        c = self.centre
+        L = self.length
+        yF, yM = y_scaled[:3], y_scaled[3:]
+        # T^T y' = (yF - [c]x^T yM / L, yM / L) ; [c]x^T yM = -c x yM
+        return np.concatenate([yF + np.cross(c, yM) / L, yM / L]) / self.load
+
+
+@dataclass(frozen=True)
+class _Solve:
+    status: str  # "feasible", "infeasible", "failed"
+    forces: np.ndarray | None  # scaled units (k, 3)
+    y: np.ndarray | None  # scaled dual wrench (6,) (infeasibility certificate or equality dual)
+    z: np.ndarray | None  # scaled cap multipliers (k,)
+
+
+def _clarabel():
+    try:
+        import clarabel
+        import scipy.sparse as sparse
+    except ImportError as e:  # pragma: no cover - declared dependencies
+        raise SolverFailure(f"the general path needs clarabel and scipy: {e}") from e
+    return clarabel, sparse
+
+
+def _settings(clarabel, tight: bool = True):
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.max_iter = 200
+    if tight:
+        for name in ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_infeas_abs", "tol_infeas_rel"):
+            setattr(settings, name, 1e-11)
+        settings.tol_ktratio = 1e-9
+    return settings
+
+
+def _solve_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
+    """Feasibility at intermediate friction coefficients ``tan_open`` (k,) (0 = a ray), with
+    normal-force caps (scaled, inf = none): ``min sum n_i . F_i`` over the feasible set."""
+    clarabel, sparse = _clarabel()
+    k = data.positions.shape[0]
+    n = 3 * k
+    rows: list[np.ndarray] = []
+    rhs: list[np.ndarray] = []
+    cones = []
+    # equilibrium: sum F_i = -F', sum r_i x F_i = -M'
+    A_eq = np.zeros((6, n))
+    for i in range(k):
+        A_eq[:3, 3 * i : 3 * i + 3] = np.eye(3)
+        r = data.positions[i]
+        A_eq[3:, 3 * i : 3 * i + 3] = [[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]]
+    rows.append(A_eq)
+    rhs.append(-data.wrench)
+    n_zero = 6
+    rays = [i for i in range(k) if tan_open[i] == 0.0]
+    for i in rays:  # tangential components vanish
+        block = np.zeros((2, n))
+        block[0, 3 * i : 3 * i + 3] = data.e1[i]
+        block[1, 3 * i : 3 * i + 3] = data.e2[i]
+        rows.append(block)
+        rhs.append(np.zeros(2))
+        n_zero += 2
+    cones.append(clarabel.ZeroConeT(n_zero))
+    n_nonneg = 0
+    for i in rays:  # n . F >= 0  ->  slack = n . F = -(-n) . F
+        block = np.zeros((1, n))
+        block[0, 3 * i : 3 * i + 3] = -data.normals[i]
+        rows.append(block)
+        rhs.append(np.zeros(1))
+        n_nonneg += 1
+    capped = [i for i in range(k) if np.isfinite(caps[i])]
+    for i in capped:  # cap - n . F >= 0
+        block = np.zeros((1, n))
+        block[0, 3 * i : 3 * i + 3] = data.normals[i]
+        rows.append(block)
+        rhs.append(np.array([caps[i]]))
+        n_nonneg += 1
+    if n_nonneg:
+        cones.append(clarabel.NonnegativeConeT(n_nonneg))
+    socs = [i for i in range(k) if tan_open[i] > 0.0]
+    for i in socs:  # (c n.F, e1.F, e2.F) in SOC
+        block = np.zeros((3, n))
+        block[0, 3 * i : 3 * i + 3] = -tan_open[i] * data.normals[i]
+        block[1, 3 * i : 3 * i + 3] = -data.e1[i]
+        block[2, 3 * i : 3 * i + 3] = -data.e2[i]
+        rows.append(block)
+        rhs.append(np.zeros(3))
+        cones.append(clarabel.SecondOrderConeT(3))
+    A = sparse.csc_matrix(np.vstack(rows))
+    b = np.concatenate(rhs)
+    q = data.normals.reshape(-1).copy()
+    P = sparse.csc_matrix((n, n))
+    try:
+        solver = clarabel.DefaultSolver(P, q, A, b, cones, _settings(clarabel))
+        solution = solver.solve()
+    except Exception as e:  # clarabel raises plain exceptions on bad data
+        raise SolverFailure(f"clarabel failed: {e}") from e
+    status = str(solution.status)
+    z_all = np.asarray(solution.z)
+    z_caps = np.zeros(k)
+    offset = n_zero + len(rays)
+    for j, i in enumerate(capped):
+        z_caps[i] = z_all[offset + j]
+    y = z_all[:6].copy()
+    if status in ("Solved", "AlmostSolved"):
+        return _Solve("feasible", np.asarray(solution.x).reshape(k, 3), y, z_caps)
+    if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
+        # certificate z: A^T z = 0, b^T z < 0, z in K*; with b = -w on the equilibrium rows the
+        # dual wrench is y = z_eq and y . w' - sum z_cap cap' = -b^T z > 0.
+        return _Solve("infeasible", None, y, np.maximum(z_caps, 0.0))
+    log.debug("clarabel status %s at tan_open=%s", status, tan_open)
+    return _Solve("failed", None, None, None)
+
+
+def _project_equilibrium(data: _Scaled, forces: np.ndarray) -> np.ndarray:
+    """The nearest forces (least squares) in exact equilibrium with the scaled wrench."""
+    k = forces.shape[0]
+    A = np.zeros((6, 3 * k))
+    for i in range(k):
+        A[:3, 3 * i : 3 * i + 3] = np.eye(3)
+        r = data.positions[i]
+        A[3:, 3 * i : 3 * i + 3] = [[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]]
+    f = forces.reshape(-1)
+    residual = A @ f + data.wrench
+    correction = np.linalg.lstsq(A, residual, rcond=None)[0]
+    return (f - correction).reshape(k, 3)
+
+
+# -- the driver ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Bisection:
+    feasible: bool
+    upper: float  # U(f) of the best solution (inf if infeasible)
+    lower: float  # certified lower bound (L(y)), may be -inf when nothing certified
+    lower_tested: float  # largest s the solver called infeasible
+    forces: np.ndarray | None  # scaled
+    y: np.ndarray | None  # scaled dual wrench of the best lower bound
+    z: np.ndarray | None
+    solves: int
+
+
+def _bisect(problem: ContactProblem, data: _Scaled, caps: np.ndarray, opening: str, tol: float) -> _Bisection:
+    mu = data.mu
+    priorities = data.priorities
+    friction = mu > 0
+    s_max = float(np.max(priorities[friction])) if np.any(friction) else 0.0
+    scaled_problem = _scaled_problem(problem, data, caps)
+    solves = 0
+
+    def tan_open(s: float) -> np.ndarray:
+        return intermediate_mu(mu, priorities, s, opening)
+
+    def feasible_upper(forces: np.ndarray) -> tuple[np.ndarray, float]:
+        f = _project_equilibrium(data, forces)
+        return f, upper_bound(scaled_problem, f, opening)
+
+    # s = 0: every cone a ray (an LP)
+    result = _solve_at(data, np.zeros_like(mu), caps)
+    solves += 1
+    if result.status == "feasible":
+        f, _ = feasible_upper(result.forces)
+        return _Bisection(True, 0.0, 0.0, 0.0, f, None, None, solves)
+    best_y, best_z, lower = None, None, -math.inf
+    lower_tested = 0.0
+    if result.status == "infeasible":
+        lower = max(lower, lower_bound(scaled_problem, result.y, result.z, opening))
+        best_y, best_z = result.y, result.z
+    if s_max == 0.0:  # only rays: the LP decided
+        return _Bisection(False, math.inf, lower, 0.0, None, best_y, best_z, solves)
+    result = _solve_at(data, tan_open(s_max), caps)
+    solves += 1
+    if result.status != "feasible":
+        if result.status == "infeasible":
+            lb = lower_bound(scaled_problem, result.y, result.z, opening)
+            if lb > lower:
+                lower, best_y, best_z = lb, result.y, result.z
+        return _Bisection(False, math.inf, lower, s_max, None, best_y, best_z, solves)
+    f_best, upper = feasible_upper(result.forces)
+    upper = min(upper, s_max) if math.isfinite(upper) else s_max
+    lo = 0.0
+    hi = upper
+    best_u = upper
+    while hi - lo > tol and solves < 120:
+        s = 0.5 * (lo + hi)
+        result = _solve_at(data, tan_open(s), caps)
+        solves += 1
+        if result.status == "feasible":
+            f, u = feasible_upper(result.forces)
+            if u < best_u:
+                f_best, best_u = f, u
+            hi = min(s, u)  # trust the verdict; U(f) may exceed s by the solver tolerance
+        elif result.status == "infeasible":
+            lo = s
+            lower_tested = s
+            lb = lower_bound(scaled_problem, result.y, result.z, opening)
+            if lb > lower:
+                lower, best_y, best_z = lb, result.y, result.z
+            if lo < lb < hi:
+                lo = lb
+        else:
+            break
+    upper = upper_bound(scaled_problem, f_best, opening)
+    return _Bisection(True, upper, lower, lower_tested, f_best, best_y, best_z, solves)
+
+
+def _scaled_problem(problem: ContactProblem, data: _Scaled, caps: np.ndarray) -> ContactProblem:
+    contacts = []
+    from forcedist.problem import Contact
+
+    for i, c in enumerate(problem.contacts):
+        cap = caps[i]
+        contacts.append(
+            Contact(data.positions[i], c.normal, c.mu, c.priority, None if not np.isfinite(cap) else cap, c.name)
+        )
+    return ContactProblem(tuple(contacts), data.wrench[:3], data.wrench[3:])
+
+
+def solve_general(
+    problem: ContactProblem,
+    opening: str = "angle",
+    tol: float = 1e-11,
+    detect_squeeze: bool = True,
+) -> ForceDistribution:
+    """Exact s* for any k >= 2 contacts by bisection over SOCP feasibility (Clarabel).
+
+    Args:
+        problem: the contacts (mu = 0 for cables; ``max_force`` honoured) and the load.
+        opening: ``"angle"`` (Eq. 15) or ``"friction"``.
+        tol: bisection stops when the bracket [lower, upper] of s* is narrower than
+            ``tol * max(1, max P_i)``.
+        detect_squeeze: use artificial force caps to detect an optimum at infinity (see module).
+
+    Returns:
+        :class:`ForceDistribution` with ``method="exact"``, ``opening_scale = U(f)`` of the
+        returned forces, and ``extras["certificate"]``: ``{"kind": "bracket", "upper", "lower",
+        "dual_wrench", "cap_multipliers"}`` (feasible) or ``{"kind": "separating_wrench",
+        "dual_wrench", "cap_multipliers"}`` (infeasible), in the problem's units and frame.
+    """
+    opening = check_opening(opening)
+    if tol <= 0:
+        raise ParameterError(f"tol must be > 0, got {tol}")
+    data = _Scaled.of(problem)
+    tol_s = tol * max(1.0, float(np.max(problem.priorities)))
+    user_caps = data.caps
+    has_user_caps = bool(np.any(np.isfinite(user_caps)))
+    squeeze: dict[str, Any] | None = None
+    bounded = True
+    if has_user_caps or not detect_squeeze:
+        run = _bisect(problem, data, user_caps, opening, tol_s)
+        solves = run.solves
+    else:
+        run = _bisect(problem, data, user_caps, opening, tol_s)
+        solves = run.solves
+        if run.feasible and not _caps_free(data, run.forces, SQUEEZE_CAPS[0]):
+            # the least-squeeze solution is large: compare with capped problems
+            capped1 = _bisect(problem, data, np.full_like(user_caps, SQUEEZE_CAPS[0]), opening, tol_s)
+            capped2 = _bisect(problem, data, np.full_like(user_caps, SQUEEZE_CAPS[1]), opening, tol_s)
+            solves += capped1.solves + capped2.solves
+            s1, s2 = capped1.upper, capped2.upper
+            if capped2.feasible and _caps_free(data, capped2.forces, SQUEEZE_CAPS[1], slack=0.5):
+                run = capped2  # attained, just with large forces
+            elif capped1.feasible and capped2.feasible:
+                ratio = SQUEEZE_CAPS[1] / SQUEEZE_CAPS[0]
+                s_inf = max(s2 - (s1 - s2) / (ratio - 1.0), 0.0, run.lower if math.isfinite(run.lower) else 0.0)
+                s_inf = min(s_inf, s2)
+                bounded = False
+                squeeze = {
+                    "force_cap": SQUEEZE_CAPS[0] * data.load,
+                    "opening_scale_at_cap": s1,
+                    "gap_to_infimum": s1 - s_inf,
+                    "opening_scale_at_cap_1e6": s2,
+                }
+                run = _Bisection(True, s_inf, run.lower, run.lower_tested, capped1.forces, run.y, run.z, solves)
+    return _result(problem, data, run, opening, bounded, squeeze, solves)
+
+
+def _caps_free(data: _Scaled, forces: np.ndarray | None, cap: float, slack: float = 0.1) -> bool:
+    if forces is None:
+        return True
+    normal = np.sum(forces * data.normals, axis=1)
+    return bool(np.all(normal < slack * cap))
+
+
+def _result(
+    problem: ContactProblem,
+    data: _Scaled,
+    run: _Bisection,
+    opening: str,
+    bounded: bool,
+    squeeze: dict[str, Any] | None,
+    solves: int,
+) -> ForceDistribution:
+    mu = problem.mu
+    extras: dict[str, Any] = {"solver": "general", "conic_solves": solves}
+    if run.y is not None:
+        y = data.dual_to_original(run.y)
+        z = (run.z if run.z is not None else np.zeros(len(mu))) / data.load
+    else:
+        y, z = None, None
+    if not run.feasible:
+        lb = lower_bound(problem, y, z, opening) if y is not None else -math.inf
+        extras["certificate"] = {
+            "kind": "separating_wrench",
+            "dual_wrench": None if y is None else y.tolist(),
+            "cap_multipliers": None if z is None else z.tolist(),
+            "verified": bool(lb == math.inf),
+        }
+        return ForceDistribution(False, "exact", opening, None, mu.copy(), None, None, True, extras)
+    forces = run.forces * data.load
+    s_star = float(run.upper)
+    if bounded:
+        s_star = upper_bound(problem, forces, opening)
+    mu_star = intermediate_mu(mu, problem.priorities, s_star, opening)
+    margins = margins_from_mu_star(mu, mu_star)
+    lb = lower_bound(problem, y, z, opening) if y is not None else (0.0 if s_star == 0 else -math.inf)
+    extras["certificate"] = {
+        "kind": "bracket",
+        "upper": upper_bound(problem, forces, opening),
+        "lower": lb if math.isfinite(lb) else (0.0 if s_star == 0.0 else None),
+        "dual_wrench": None if y is None else y.tolist(),
+        "cap_multipliers": None if z is None else z.tolist(),
+    }
+    if squeeze is not None:
+        extras["squeeze"] = squeeze
+    return ForceDistribution(True, "exact", opening, s_star, mu_star, forces, margins, bounded, extras)

@@ -1,0 +1,34 @@
+"""Errors raised by :mod:`planner`.
+
+Every planner error derives from :class:`PlannerError`, itself a
+:class:`forcedist.errors.StanceplanError`, so the command line turns it into one line on stderr and
+exit status 2. A stance that cannot be stood on (unreachable, colliding, no force solution, torque
+limit) is a *result* (:class:`planner.stance.StanceEvaluation` with ``ok = False``), never an error.
+"""
+
+from __future__ import annotations
+
+from forcedist.errors import StanceplanError
+
+__all__ = [
+    "FootholdMapError",
+    "PlannerError",
+    "StanceFormatError",
+    "UnknownLegError",
+]
+
+
+class PlannerError(StanceplanError):
+    """Base class of the errors raised by :mod:`planner`."""
+
+
+class UnknownLegError(PlannerError, ValueError):
+    """A leg name is not one of the robot's legs (the message lists them)."""
+
+
+class StanceFormatError(PlannerError, ValueError):
+    """A stance given as JSON / a mapping / a command-line value is malformed."""
+
+
+class FootholdMapError(PlannerError, ValueError):
+    """A foothold map cannot be built from the given inputs (no candidates, bad base, ...)."""

@@ -1,0 +1,743 @@
+"""Foothold maps: every combination of candidate footholds scored by its optimal margin.
+
+For a base pose and a swing leg, each *support* leg gets a set of candidate footholds; every
+combination of one candidate per support leg is a stance, and all of them are solved in one call
+of the forcedist batch solver. The map gives, per candidate foothold, the best margin of any
+standable stance that uses it, and the best stances overall.
+
+Candidates of a leg (documented limits, so that the number of combinations stays ~1e4-1e5):
+the terrain is sampled on a grid of ``spacing`` (:func:`scenarios.sample_footholds`) inside the
+ball of radius ``radius`` around the leg's *nominal foothold* (the closest terrain point to the
+contact point of the reference joints at this base pose); the samples the leg reaches within its
+joint limits are kept (:func:`scenarios.reachable_footholds`, IK once per candidate); if more than
+``max_candidates`` remain, the ``max_candidates`` closest to the nominal foothold are kept. With
+the defaults (radius 0.12 m, at most 30 candidates) a quadruped's 3-leg map has at most 27,000
+stances.
+
+Statics per combination without a Pinocchio call: per candidate, :func:`robots.leg_statics` gives
+the leg subtree's mass m_l and centre of mass c_l, its foot Jacobian J_l (3 x n_l, world axes) and
+its gravity torque g_l. With the trunk (everything not below a leg joint: mass m_0, CoM fixed in
+the base frame, :func:`robots.torques.trunk_statics`) and the swinging legs (fixed joints):
+
+    c = (m_0 c_0 + sum_l m_l c_l) / m,        F_O = m g + F_payload,
+    M_O = (c - o) x m g + M_payload           (about the base origin o, world axes)
+    tau_l = g_l - J_l^T F_l                  (ground force F_l on foot l, per leg joint; J_l of
+                                               the contact point, J_lin + r [n]x J_ang)
+
+exactly what :func:`robots.body_wrench` and :func:`robots.joint_torques` compute for the assembled
+configuration (leg subtrees are disjoint, so g and J^T F split by leg). Contact positions are
+``r_i = p_i - o`` (the frame of :mod:`planner.stance`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import robots
+import scenarios
+from forcedist.opening import check_opening
+from planner.errors import FootholdMapError, UnknownLegError
+from planner.stance import Stance, StanceEvaluation, StanceEvaluator
+from robots.robot import GRAVITY
+from robots.torques import trunk_statics
+from scenarios.scenario import Foothold
+
+__all__ = [
+    "BestStance",
+    "FootholdCandidates",
+    "FootholdMap",
+    "SwingMap",
+    "build_foothold_map",
+    "leg_candidates",
+    "solve_stances_batch",
+]
+
+logger = logging.getLogger(__name__)
+
+Progress = Callable[[str, int, int], None]
+
+DEFAULT_RADIUS = 0.12
+DEFAULT_MAX_CANDIDATES = 30
+
+
+# -- results --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FootholdCandidates:
+    """The candidate footholds of one leg at one base pose, with their IK and leg statics.
+
+    Attributes:
+        leg: leg name.
+        nominal_in_world: (3,) the leg's nominal foothold (closest terrain point to the
+            reference contact point).
+        positions: (R, 3) contact points (world); normals: (R, 3) outward unit normals;
+        mu: (R,) friction coefficients; surfaces: (R,) surface names.
+        q_leg: (R, n) joint angles reaching each candidate (leg joint order).
+        jacobians_in_world: (R, 3, n) Jacobians of the contact point fixed on the foot sphere,
+            ``J_lin + r [n]x J_ang`` (world axes, leg joint columns).
+        gravity_torques: (R, n) gravity torques g_l of the leg joints.
+        masses: (R,) leg subtree mass (the same for every candidate);
+        coms_in_world: (R, 3) leg subtree centres of mass.
+    """
+
+    leg: str
+    nominal_in_world: np.ndarray
+    positions: np.ndarray
+    normals: np.ndarray
+    mu: np.ndarray
+    surfaces: tuple[str, ...]
+    q_leg: np.ndarray
+    jacobians_in_world: np.ndarray
+    gravity_torques: np.ndarray
+    masses: np.ndarray
+    coms_in_world: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.positions.shape[0])
+
+
+@dataclass(frozen=True)
+class SwingMap:
+    """All stances of one swing leg: one row per combination of support candidates.
+
+    Attributes:
+        swing_leg: the lifted leg.
+        support_legs: the contact legs (contact order, the robot's leg order).
+        combos: (N, k) index of each support leg's candidate in
+            ``FootholdMap.candidates[leg]``.
+        force_in_world: (N, 3) F_O; moment_about_base_in_world: (N, 3) M_O (about the base
+            origin, world axes).
+        com_in_world: (N, 3) whole-body centre of mass.
+        feasible: (N,) a force solution exists.
+        opening_scale: (N,) s* (nan when infeasible).
+        forces_in_world: (N, k, 3) contact forces (nan when infeasible).
+        margins: (N, k) margins against slip, Eq. (24) (nan when infeasible).
+        min_margin: (N,) min_i N_i (-inf when infeasible).
+        torque_ok: (N,) every joint torque within its effort limit (False when infeasible).
+        standable: (N,) feasible and torque_ok.
+        q_swing: joints of the swinging leg (lifted, see ``swing_height``).
+    """
+
+    swing_leg: str
+    support_legs: tuple[str, ...]
+    combos: np.ndarray
+    force_in_world: np.ndarray
+    moment_about_base_in_world: np.ndarray
+    com_in_world: np.ndarray
+    feasible: np.ndarray
+    opening_scale: np.ndarray
+    forces_in_world: np.ndarray
+    margins: np.ndarray
+    min_margin: np.ndarray
+    torque_ok: np.ndarray
+    q_swing: np.ndarray | None = None
+
+    @property
+    def standable(self) -> np.ndarray:
+        return self.feasible & self.torque_ok
+
+    def __len__(self) -> int:
+        return int(self.combos.shape[0])
+
+
+@dataclass(frozen=True)
+class BestStance:
+    """One of the best stances of a map, with the numbers the batch computed for it.
+
+    ``evaluation`` is the full :meth:`StanceEvaluator.evaluate` of the same stance (IK, collision,
+    Pinocchio wrench, exact forces, torques) when the map verified it, else ``None``.
+    """
+
+    swing_leg: str
+    legs: tuple[str, ...]
+    candidate_indices: tuple[int, ...]
+    positions: np.ndarray
+    normals: np.ndarray
+    mu: np.ndarray
+    priorities: np.ndarray
+    force_in_world: np.ndarray
+    moment_about_base_in_world: np.ndarray
+    forces_in_world: np.ndarray
+    margins: np.ndarray
+    min_margin: float
+    opening_scale: float
+    q: np.ndarray
+    evaluation: StanceEvaluation | None = None
+
+    def moment_about_world_origin(self) -> np.ndarray:
+        """``M_W = M_O + o x F_O`` with o the base origin."""
+        return self.moment_about_base_in_world + np.cross(self.q[:3], self.force_in_world)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"contacts": [{"leg", "position", "normal", "mu", "priority"}], "wrench": {"force",
+        "moment"}, "forces", "margins", "opening_scale"}`` (world frame, moment about the world
+        origin): exactly the keys of the ``stanceplan score --json`` contract."""
+        return {
+            "contacts": [
+                {
+                    "leg": leg,
+                    "position": self.positions[i].tolist(),
+                    "normal": self.normals[i].tolist(),
+                    "mu": float(self.mu[i]),
+                    "priority": float(self.priorities[i]),
+                }
+                for i, leg in enumerate(self.legs)
+            ],
+            "wrench": {
+                "force": self.force_in_world.tolist(),
+                "moment": self.moment_about_world_origin().tolist(),
+            },
+            "forces": self.forces_in_world.tolist(),
+            "margins": self.margins.tolist(),
+            "opening_scale": float(self.opening_scale),
+        }
+
+
+@dataclass(frozen=True)
+class FootholdMap:
+    """Per-candidate best margins and the best stances for one base pose.
+
+    Attributes:
+        robot_name: the robot.
+        base_pose: the base pose of every stance.
+        swing_leg: the swing leg when one was asked for, ``None`` when each leg swung in turn.
+        candidates: leg -> :class:`FootholdCandidates`.
+        maps: one :class:`SwingMap` per swing leg.
+        best_margin: leg -> (R,) best min margin of any standable stance using the candidate
+            (-inf when none).
+        best: the best stances overall, best first.
+        evaluated: number of stances solved; seconds: wall time of the whole map.
+        margin_threshold: the scenario's threshold (for display).
+    """
+
+    robot_name: str
+    base_pose: Any
+    swing_leg: str | None
+    candidates: Mapping[str, FootholdCandidates]
+    maps: tuple[SwingMap, ...]
+    best_margin: Mapping[str, np.ndarray]
+    best: tuple[BestStance, ...]
+    evaluated: int
+    seconds: float
+    margin_threshold: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON of ``stanceplan score --json`` (world frame, moment about the world origin):
+
+        ``{"base", "swing_leg", "evaluated", "seconds", "candidates": [{"leg", "position",
+        "normal", "mu", "best_margin"}], "best": [...]}``; ``best_margin`` is ``null`` when no
+        stance using the candidate stands.
+        """
+        candidates = []
+        for leg, cand in self.candidates.items():
+            margins = self.best_margin[leg]
+            for i in range(len(cand)):
+                value = float(margins[i])
+                candidates.append(
+                    {
+                        "leg": leg,
+                        "position": cand.positions[i].tolist(),
+                        "normal": cand.normals[i].tolist(),
+                        "mu": float(cand.mu[i]),
+                        "best_margin": value if math.isfinite(value) else None,
+                    }
+                )
+        pose = self.base_pose
+        return {
+            "base": {
+                "position": np.asarray(pose.position, dtype=float).tolist(),
+                "quaternion": np.asarray(pose.quaternion, dtype=float).tolist(),
+            },
+            "swing_leg": self.swing_leg,
+            "evaluated": int(self.evaluated),
+            "seconds": float(self.seconds),
+            "candidates": candidates,
+            "best": [b.to_dict() for b in self.best],
+        }
+
+
+# -- batch forces -------------------------------------------------------------------------------
+
+
+def solve_stances_batch(
+    positions: np.ndarray,
+    normals: np.ndarray,
+    mu: np.ndarray,
+    priorities: np.ndarray,
+    force: np.ndarray,
+    moment: np.ndarray,
+    opening: str = "angle",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Optimal distributions of N three-contact problems with one forcedist batch call.
+
+    Args: positions (N, 3, 3) relative to each problem's origin, normals (N, 3, 3), mu (N, 3),
+    priorities (N, 3) or (3,), force (N, 3), moment (N, 3) about the origin.
+
+    Returns (feasible (N,), opening_scale (N,), forces (N, 3, 3), margins (N, 3)); nan where
+    infeasible.
+    """
+    from forcedist import batch
+
+    result = batch.solve_batch(
+        positions, normals, mu, force, moment, priorities=priorities, opening=opening
+    )
+    feasible = np.asarray(result.feasible, dtype=bool)
+    scale = np.where(feasible, np.asarray(result.opening_scale, dtype=float), np.nan)
+    forces = np.where(feasible[:, None, None], np.asarray(result.forces, dtype=float), np.nan)
+    margins = np.where(feasible[:, None], np.asarray(result.margins, dtype=float), np.nan)
+    return feasible, scale, forces, margins
+
+
+# -- candidates ---------------------------------------------------------------------------------
+
+
+class _RobotStatics:
+    """Per-robot constants: total mass, gravity vector, the trunk's mass and CoM (base frame)."""
+
+    def __init__(self, robot: Any) -> None:
+        identity = robots.BasePose(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))
+        trunk = trunk_statics(robot, identity)
+        self.mass = float(robot.mass)
+        self.gravity = np.asarray(GRAVITY, dtype=float)
+        self.rest_mass = float(trunk.mass)
+        self.rest_com_in_base = np.asarray(trunk.com_in_world, dtype=float)
+
+
+def _nominal_foothold(evaluator: StanceEvaluator, leg: str, base_pose: Any) -> np.ndarray:
+    robot = evaluator.robot
+    q = evaluator.q_reference.copy()
+    q[:7] = base_pose.q7
+    feet = robots.foot_positions_in_world(robot, q)
+    foot = feet[list(robot.leg_names).index(leg)]
+    closest = evaluator.terrain.closest_points(foot[None, :])
+    return np.asarray(closest.position[0], dtype=float)
+
+
+def leg_candidates(
+    evaluator: StanceEvaluator,
+    leg: str,
+    base_pose: Any,
+    spacing: float,
+    radius: float = DEFAULT_RADIUS,
+    max_candidates: int = DEFAULT_MAX_CANDIDATES,
+    footholds: Any = None,
+) -> FootholdCandidates:
+    """The reachable candidate footholds of ``leg`` (see the module docstring for the limits).
+
+    ``footholds`` (a :class:`scenarios.FootholdSet`) replaces the sampling: exactly these
+    candidates are tried (the reachable ones kept, no radius or count limit), e.g. to compare
+    maps of different base poses on the same footholds.
+    """
+    robot = evaluator.robot
+    terrain = evaluator.terrain
+    if terrain is None:
+        raise FootholdMapError("a foothold map needs a terrain to sample footholds on")
+    if not (spacing > 0.0 and radius > 0.0 and max_candidates >= 1):
+        raise FootholdMapError(
+            f"spacing and radius must be > 0 and max_candidates >= 1, got spacing={spacing}, "
+            f"radius={radius}, max_candidates={max_candidates}"
+        )
+    nominal = _nominal_foothold(evaluator, leg, base_pose)
+    if footholds is None:
+        region = np.array([nominal - radius, nominal + radius])
+        sampled = scenarios.sample_footholds(terrain, spacing, region=region)
+    else:
+        sampled = footholds
+        max_candidates = len(footholds) + 1
+    positions = np.asarray(sampled.position, dtype=float).reshape(-1, 3)
+    distance = np.linalg.norm(positions - nominal, axis=1)
+    inside = np.flatnonzero(distance <= (radius if footholds is None else np.inf))
+    n_joints = len(robot.leg(leg).q_indices)
+    if inside.size:
+        reach = scenarios.reachable_footholds(
+            robot,
+            leg,
+            base_pose,
+            sampled.subset(inside),
+            q_leg_init=evaluator.q_reference[robot.leg(leg).q_indices],
+        )
+        keep = inside[np.asarray(reach.indices, dtype=int)]
+        q_leg = np.asarray(reach.q_leg, dtype=float).reshape(-1, n_joints)
+    else:
+        keep = np.zeros(0, dtype=int)
+        q_leg = np.zeros((0, n_joints))
+    if keep.size > max_candidates:
+        order = np.argsort(distance[keep], kind="stable")[:max_candidates]
+        order.sort()
+        keep, q_leg = keep[order], q_leg[order]
+    names = tuple(sampled.surface_names)
+    surfaces = tuple(names[int(i)] for i in np.asarray(sampled.surface_index)[keep])
+    R = keep.size
+    normals = np.asarray(sampled.normal, dtype=float).reshape(-1, 3)[keep]
+    jac = np.zeros((R, 3, n_joints))
+    grav = np.zeros((R, n_joints))
+    mass = np.zeros(R)
+    com = np.zeros((R, 3))
+    for r in range(R):
+        statics = robots.leg_statics(robot, leg, base_pose, q_leg[r])
+        jac[r] = statics.contact_jacobian(normals[r])
+        grav[r] = statics.gravity_torque
+        mass[r] = statics.mass
+        com[r] = statics.com_in_world
+    return FootholdCandidates(
+        leg=leg,
+        nominal_in_world=nominal,
+        positions=positions[keep],
+        normals=normals,
+        mu=np.asarray(sampled.mu, dtype=float).reshape(-1)[keep],
+        surfaces=surfaces,
+        q_leg=q_leg,
+        jacobians_in_world=jac,
+        gravity_torques=grav,
+        masses=mass,
+        coms_in_world=com,
+    )
+
+
+# -- the map --------------------------------------------------------------------------------------
+
+
+def _swing_map(
+    evaluator: StanceEvaluator,
+    statics: _RobotStatics,
+    base_pose: Any,
+    swing_leg: str,
+    candidates: Mapping[str, FootholdCandidates],
+    q_swing: np.ndarray,
+) -> SwingMap:
+    robot = evaluator.robot
+    support = tuple(leg for leg in evaluator.leg_names if leg != swing_leg)
+    k = len(support)
+    sizes = [len(candidates[leg]) for leg in support]
+    n = int(np.prod(sizes)) if sizes else 0
+    if n == 0:
+        combos = np.zeros((0, k), dtype=int)
+    else:
+        grids = np.meshgrid(*[np.arange(s) for s in sizes], indexing="ij")
+        combos = np.stack([g.reshape(-1) for g in grids], axis=1)
+    o = np.asarray(base_pose.position, dtype=float)
+    R = np.asarray(base_pose.rotation, dtype=float)
+    m = statics.mass
+    g = statics.gravity
+
+    # whole-body CoM: rest + swing leg (fixed) + support legs (per candidate)
+    swing_statics = robots.leg_statics(robot, swing_leg, base_pose, q_swing)
+    fixed_moment = statics.rest_mass * (o + R @ statics.rest_com_in_base) + float(
+        swing_statics.mass
+    ) * np.asarray(swing_statics.com_in_world, dtype=float)
+    weighted = np.broadcast_to(fixed_moment, (n, 3)).copy()
+    positions = np.zeros((n, k, 3))
+    normals = np.zeros((n, k, 3))
+    mu = np.zeros((n, k))
+    for j, leg in enumerate(support):
+        cand = candidates[leg]
+        idx = combos[:, j]
+        weighted += cand.masses[idx, None] * cand.coms_in_world[idx]
+        positions[:, j] = cand.positions[idx] - o
+        normals[:, j] = cand.normals[idx]
+        mu[:, j] = cand.mu[idx]
+    com = weighted / m
+    force = np.broadcast_to(m * g, (n, 3)).copy()
+    moment = np.cross(com - o, m * g)
+    payload = evaluator.payload
+    if payload is not None:
+        force += np.asarray(payload.force_in_world, dtype=float)
+        moment += np.asarray(payload.moment_about_base_in_world, dtype=float)
+    priorities = np.array([evaluator.priorities[leg] for leg in support], dtype=float)
+
+    if n and k == 3:
+        feasible, scale, forces, margins = solve_stances_batch(
+            positions,
+            normals,
+            mu,
+            np.broadcast_to(priorities, (n, 3)),
+            force,
+            moment,
+            evaluator.opening,
+        )
+    elif n:
+        feasible, scale, forces, margins = _solve_one_by_one(
+            evaluator, positions, normals, mu, priorities, force, moment, support
+        )
+    else:
+        feasible = np.zeros(0, dtype=bool)
+        scale = np.zeros(0)
+        forces = np.zeros((0, k, 3))
+        margins = np.zeros((0, k))
+
+    # torques: tau_l = g_l - J_l^T F_l for support legs, g for the swing leg
+    torque_ok = feasible.copy()
+    swing_limits = np.asarray(robot.leg(swing_leg).effort_limits, dtype=float)
+    if np.any(np.abs(np.asarray(swing_statics.gravity_torque)) > swing_limits):
+        torque_ok[:] = False
+    safe_forces = np.where(np.isfinite(forces), forces, 0.0)
+    for j, leg in enumerate(support):
+        cand = candidates[leg]
+        idx = combos[:, j]
+        tau = cand.gravity_torques[idx] - np.einsum(
+            "nij,ni->nj", cand.jacobians_in_world[idx], safe_forces[:, j]
+        )
+        limits = np.asarray(robot.leg(leg).effort_limits, dtype=float)
+        torque_ok &= np.all(np.abs(tau) <= limits, axis=1)
+    min_margin = np.full(n, -np.inf)
+    if n:
+        min_margin[feasible] = np.min(margins[feasible], axis=1)
+    return SwingMap(
+        swing_leg=swing_leg,
+        support_legs=support,
+        combos=combos,
+        force_in_world=force,
+        moment_about_base_in_world=moment,
+        com_in_world=com,
+        feasible=feasible,
+        opening_scale=scale,
+        forces_in_world=forces,
+        margins=margins,
+        min_margin=min_margin,
+        torque_ok=torque_ok,
+        q_swing=np.asarray(q_swing, dtype=float),
+    )
+
+
+def _solve_one_by_one(
+    evaluator: StanceEvaluator,
+    positions: np.ndarray,
+    normals: np.ndarray,
+    mu: np.ndarray,
+    priorities: np.ndarray,
+    force: np.ndarray,
+    moment: np.ndarray,
+    legs: tuple[str, ...],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Exact solves of problems that are not three-contact (robots with more than 4 legs)."""
+    n, k = mu.shape
+    feasible = np.zeros(n, dtype=bool)
+    scale = np.full(n, np.nan)
+    forces = np.full((n, k, 3), np.nan)
+    margins = np.full((n, k), np.nan)
+    for i in range(n):
+        result, _ = evaluator._solve(
+            positions[i], normals[i], mu[i], priorities, force[i], moment[i], legs
+        )
+        if result is not None and result.feasible:
+            feasible[i] = True
+            scale[i] = result.opening_scale
+            forces[i] = result.forces
+            margins[i] = result.margins
+    return feasible, scale, forces, margins
+
+
+def build_foothold_map(
+    evaluator: StanceEvaluator,
+    base_pose: Any,
+    swing_legs: Sequence[str] | None = None,
+    spacing: float = 0.03,
+    radius: float = DEFAULT_RADIUS,
+    max_candidates: int = DEFAULT_MAX_CANDIDATES,
+    n_best: int = 5,
+    verify_best: bool = True,
+    progress: Progress | None = None,
+    swing_height: float = 0.04,
+    candidate_footholds: Mapping[str, Any] | None = None,
+) -> FootholdMap:
+    """The foothold map of ``base_pose`` (see the module docstring).
+
+    Args:
+        evaluator: robot, terrain, priorities, payload, opening and reference joints (the
+            swinging leg keeps its reference joints).
+        base_pose: the base pose of every stance.
+        swing_legs: the legs to lift in turn (default: every leg).
+        spacing, radius, max_candidates: the candidate limits (module docstring).
+        n_best: how many best stances to keep.
+        verify_best: re-evaluate the best stances fully (:meth:`StanceEvaluator.evaluate`: IK,
+            collision, Pinocchio wrench, exact forces, torques) and keep only those that pass
+            (collision is not part of the batch).
+        progress: ``progress(description, completed, total)`` called as the work advances.
+        swing_height: the swinging leg's foot is lifted this far (m) above its reference
+            position (:meth:`StanceEvaluator.lifted_joints`), so that it clears the terrain.
+        candidate_footholds: optional leg -> :class:`scenarios.FootholdSet` to use instead of
+            sampling (see :func:`leg_candidates`).
+    """
+    check_opening(evaluator.opening)
+    start = time.perf_counter()
+    legs = tuple(evaluator.leg_names)
+    if swing_legs is None:
+        swing = legs
+        single = None
+    else:
+        swing = tuple(swing_legs)
+        for leg in swing:
+            if leg not in legs:
+                raise UnknownLegError(f"unknown swing leg {leg!r}; legs: {list(legs)}")
+        single = swing[0] if len(swing) == 1 else None
+    needed = tuple(leg for leg in legs if any(leg != s for s in swing))
+    total = len(needed) + len(swing) + (1 if verify_best else 0)
+    done = 0
+
+    def report(what: str) -> None:
+        if progress is not None:
+            progress(what, done, total)
+
+    report("candidates")
+    candidates: dict[str, FootholdCandidates] = {}
+    for leg in needed:
+        candidates[leg] = leg_candidates(
+            evaluator,
+            leg,
+            base_pose,
+            spacing,
+            radius=radius,
+            max_candidates=max_candidates,
+            footholds=None if candidate_footholds is None else candidate_footholds.get(leg),
+        )
+        done += 1
+        report(f"candidates of {leg}: {len(candidates[leg])}")
+    statics = _RobotStatics(evaluator.robot)
+    maps = []
+    for leg in swing:
+        q_swing = evaluator.lifted_joints(leg, base_pose, swing_height)
+        maps.append(_swing_map(evaluator, statics, base_pose, leg, candidates, q_swing))
+        done += 1
+        report(f"swing {leg}: {len(maps[-1])} stances")
+
+    best_margin = {leg: np.full(len(c), -np.inf) for leg, c in candidates.items()}
+    for smap in maps:
+        value = np.where(smap.standable, smap.min_margin, -np.inf)
+        for j, leg in enumerate(smap.support_legs):
+            np.maximum.at(best_margin[leg], smap.combos[:, j], value)
+
+    best = _best_stances(evaluator, base_pose, candidates, maps, n_best, verify_best)
+    done = total
+    report("done")
+    seconds = time.perf_counter() - start
+    evaluated = int(sum(len(m) for m in maps))
+    logger.info("foothold map: %d stances in %.2f s", evaluated, seconds)
+    return FootholdMap(
+        robot_name=evaluator.robot.name,
+        base_pose=base_pose,
+        swing_leg=single,
+        candidates=candidates,
+        maps=tuple(maps),
+        best_margin=best_margin,
+        best=tuple(best),
+        evaluated=evaluated,
+        seconds=seconds,
+        margin_threshold=evaluator.margin_threshold,
+    )
+
+
+def best_stance(
+    evaluator: StanceEvaluator,
+    base_pose: Any,
+    candidates: Mapping[str, FootholdCandidates],
+    smap: SwingMap,
+    row: int,
+) -> BestStance:
+    """The :class:`BestStance` of row ``row`` of ``smap`` (its configuration assembled)."""
+    robot = evaluator.robot
+    q = evaluator.q_reference.copy()
+    q[:7] = base_pose.q7
+    idx = tuple(int(i) for i in smap.combos[row])
+    if smap.q_swing is not None:
+        q[robot.leg(smap.swing_leg).q_indices] = smap.q_swing
+    for j, leg in enumerate(smap.support_legs):
+        q[robot.leg(leg).q_indices] = candidates[leg].q_leg[idx[j]]
+    return BestStance(
+        swing_leg=smap.swing_leg,
+        legs=smap.support_legs,
+        candidate_indices=idx,
+        positions=np.array(
+            [candidates[leg].positions[idx[j]] for j, leg in enumerate(smap.support_legs)]
+        ),
+        normals=np.array(
+            [candidates[leg].normals[idx[j]] for j, leg in enumerate(smap.support_legs)]
+        ),
+        mu=np.array([candidates[leg].mu[idx[j]] for j, leg in enumerate(smap.support_legs)]),
+        priorities=np.array([evaluator.priorities[leg] for leg in smap.support_legs]),
+        force_in_world=smap.force_in_world[row].copy(),
+        moment_about_base_in_world=smap.moment_about_base_in_world[row].copy(),
+        forces_in_world=smap.forces_in_world[row].copy(),
+        margins=smap.margins[row].copy(),
+        min_margin=float(smap.min_margin[row]),
+        opening_scale=float(smap.opening_scale[row]),
+        q=q,
+    )
+
+
+def stance_of(
+    evaluator: StanceEvaluator,
+    best: BestStance,
+    base_pose: Any,
+    candidates: Mapping[str, FootholdCandidates],
+) -> Stance:
+    """The :class:`Stance` of a best stance: its footholds, the map's joint angles as IK seeds
+    and the swinging leg's (lifted) joints."""
+    robot = evaluator.robot
+    contacts = {}
+    q_free = {}
+    for j, leg in enumerate(best.legs):
+        cand = candidates[leg]
+        i = best.candidate_indices[j]
+        contacts[leg] = Foothold(
+            cand.positions[i], cand.normals[i], float(cand.mu[i]), cand.surfaces[i]
+        )
+        q_free[leg] = cand.q_leg[i]
+    for leg in robot.leg_names:
+        if leg not in contacts:
+            q_free[leg] = best.q[robot.leg(leg).q_indices]
+    return Stance(base_pose, contacts, q_free)
+
+
+def _best_stances(
+    evaluator: StanceEvaluator,
+    base_pose: Any,
+    candidates: Mapping[str, FootholdCandidates],
+    maps: Sequence[SwingMap],
+    n_best: int,
+    verify: bool,
+) -> list[BestStance]:
+    ranked: list[tuple[float, float, int, int]] = []
+    for m_index, smap in enumerate(maps):
+        value = np.where(smap.standable, smap.min_margin, -np.inf)
+        mean = np.full(len(smap), -np.inf)
+        if len(smap):
+            mean[smap.standable] = np.mean(smap.margins[smap.standable], axis=1)
+        limit = min(len(smap), max(4 * n_best, n_best + 20))
+        if limit == 0:
+            continue
+        top = np.argsort(-value, kind="stable")[:limit]
+        ranked.extend(
+            (float(value[r]), float(mean[r]), m_index, int(r)) for r in top if np.isfinite(value[r])
+        )
+    ranked.sort(key=lambda item: (-item[0], -item[1], item[2], item[3]))
+    best: list[BestStance] = []
+    for _, _, m_index, row in ranked:
+        if len(best) >= n_best:
+            break
+        entry = best_stance(evaluator, base_pose, candidates, maps[m_index], row)
+        if verify:
+            evaluation = evaluator.evaluate(stance_of(evaluator, entry, base_pose, candidates))
+            if not (
+                evaluation.reachable and not evaluation.collision_pairs and evaluation.feasible
+            ):
+                logger.info(
+                    "best stance %s rejected: %s", entry.candidate_indices, evaluation.reason
+                )
+                continue
+            entry = _with_evaluation(entry, evaluation)
+        best.append(entry)
+    return best
+
+
+def _with_evaluation(entry: BestStance, evaluation: StanceEvaluation) -> BestStance:
+    from dataclasses import replace
+
+    return replace(entry, evaluation=evaluation)

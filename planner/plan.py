@@ -1,0 +1,446 @@
+"""A quasistatic plan and its ``plan.json`` file.
+
+A :class:`Plan` is a sequence of :class:`PlanState` s from a scenario's start to its goal. Every
+state is a static equilibrium of the robot at configuration ``q`` with its contacts: the contact
+forces ``forces`` (the force of the environment on the robot at each contact, world frame, contact
+order) balance the external wrench (F_O, M_O) of the body about the base origin O::
+
+    sum_i F_i + F_O = 0,        sum_i (p_i - o) x F_i + M_O = 0
+
+with p_i the contact points and o the base origin, all in world coordinates (the forcedist sign
+convention, paper Eqs. 1-4). ``margins`` are the margins against slip N_i = 1 - phi*_i / phi_i of
+Eq. (24) at the optimal opening scale ``opening_scale`` (s*, Eq. 15).
+
+``plan.json`` contract (keys may be added, never renamed)::
+
+    {"scenario", "robot", "seed", "margin_threshold", "foot_radius": {leg: r},
+     "goal": {"position", "tolerance"}, "payload": null | {"force", "moment"},
+     "states": [{"base": {"position", "quaternion" (x, y, z, w)}, "q" (Pinocchio order, nq),
+                 "contacts": [{"leg", "frame", "position" (contact point, world), "normal", "mu",
+                               "priority"}],
+                 "wrench": {"force", "moment"} (external wrench about the base origin, world),
+                 "forces" (contact order), "margins", "opening_scale", "swing_leg",
+                 + "phase", "stance"}],
+     "summary": {...}}
+
+Added keys: top level ``"format"`` (``"stanceplan-plan/1"``), ``"opening"`` (how the cones open,
+``"angle"`` or ``"friction"``) and ``"goal_metric"``; per state ``"phase"`` (``"start"``,
+``"support"``, ``"lift"``, ``"swing"``, ``"place"``) and ``"stance"`` (index of the stance, i.e. of
+the support phase, the state belongs to).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner.errors import PlannerError
+
+__all__ = [
+    "PHASES",
+    "PLAN_FORMAT",
+    "Plan",
+    "PlanContact",
+    "PlanFormatError",
+    "PlanState",
+    "read_plan",
+    "write_plan",
+]
+
+PLAN_FORMAT = "stanceplan-plan/1"
+PHASES: tuple[str, ...] = ("start", "support", "lift", "swing", "place")
+
+
+class PlanFormatError(PlannerError, ValueError):
+    """A ``plan.json`` (or the mapping given to :meth:`Plan.from_dict`) is malformed."""
+
+
+def _array(value: Any, shape: tuple[int | None, ...], name: str) -> np.ndarray:
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise PlanFormatError(f"{name} must be numbers, got {value!r}") from e
+    if array.ndim != len(shape) or any(
+        want is not None and got != want for got, want in zip(array.shape, shape, strict=False)
+    ):
+        shown = tuple("k" if s is None else s for s in shape)
+        raise PlanFormatError(f"{name} must have shape {shown}, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise PlanFormatError(f"{name} must be finite, got {array.tolist()}")
+    array.setflags(write=False)
+    return array
+
+
+def _key(data: Mapping[str, Any], key: str, where: str) -> Any:
+    if not isinstance(data, Mapping):
+        raise PlanFormatError(f"{where} must be an object, got {type(data).__name__}")
+    if key not in data:
+        raise PlanFormatError(f"{where} is missing key {key!r}")
+    return data[key]
+
+
+def _float(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise PlanFormatError(f"{name} must be a number, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class PlanContact:
+    """One contact of a state.
+
+    Attributes:
+        leg: short leg name (``"LF"``).
+        frame: the leg's foot frame (URDF name).
+        position: contact point p_i in the world, one foot radius below the foot frame centre
+            along the normal: ``p = foot_frame - radius * normal`` (m).
+        normal: unit outward surface normal n_i (into the robot), world frame.
+        mu: friction coefficient mu_i (cone half-angle atan(mu_i), Eq. 12).
+        priority: contact point priority P_i > 0 (Eq. 15).
+    """
+
+    leg: str
+    frame: str
+    position: np.ndarray
+    normal: np.ndarray
+    mu: float
+    priority: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position", _array(self.position, (3,), f"{self.leg} position"))
+        normal = _array(self.normal, (3,), f"{self.leg} normal")
+        length = float(np.linalg.norm(normal))
+        if length <= 1e-12:
+            raise PlanFormatError(f"contact {self.leg!r} normal has zero length")
+        unit = normal / length
+        unit.setflags(write=False)
+        object.__setattr__(self, "normal", unit)
+        object.__setattr__(self, "mu", float(self.mu))
+        object.__setattr__(self, "priority", float(self.priority))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "leg": self.leg,
+            "frame": self.frame,
+            "position": self.position.tolist(),
+            "normal": self.normal.tolist(),
+            "mu": self.mu,
+            "priority": self.priority,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], where: str = "contact") -> PlanContact:
+        leg = _key(data, "leg", where)
+        if not isinstance(leg, str):
+            raise PlanFormatError(f"{where}.leg must be a string, got {leg!r}")
+        return cls(
+            leg=leg,
+            frame=str(_key(data, "frame", where)),
+            position=_key(data, "position", where),
+            normal=_key(data, "normal", where),
+            mu=_float(_key(data, "mu", where), f"{where}.mu"),
+            priority=_float(_key(data, "priority", where), f"{where}.priority"),
+        )
+
+
+@dataclass(frozen=True)
+class PlanState:
+    """One quasistatic state of a plan.
+
+    Attributes:
+        base_position: base frame origin o in the world (m); equals ``q[:3]``.
+        base_quaternion: base orientation (x, y, z, w); equals ``q[3:7]``.
+        q: full configuration (nq,), Pinocchio order (free flyer first).
+        contacts: the contacts, in the order of ``forces`` and ``margins``.
+        wrench_force: F_O, the external force on the robot (gravity m g at the CoM + payload),
+            world frame (N).
+        wrench_moment: M_O, the external moment about the base origin o, world frame (N m).
+        forces: F_i (k, 3), force of the environment on the robot at contact i, world frame;
+            ``sum F_i + F_O = 0`` and ``sum (p_i - o) x F_i + M_O = 0``.
+        margins: margins against slip N_i of Eq. (24), shape (k,).
+        opening_scale: optimal opening scale s* (Eq. 15), ``None`` when unbounded/unknown.
+        swing_leg: the leg that is (or is about to be) lifted in this phase, ``None`` if none.
+        phase: ``"start"``, ``"support"``, ``"lift"``, ``"swing"`` or ``"place"``.
+        stance: index of the stance (support phase) the state belongs to.
+    """
+
+    base_position: np.ndarray
+    base_quaternion: np.ndarray
+    q: np.ndarray
+    contacts: tuple[PlanContact, ...]
+    wrench_force: np.ndarray
+    wrench_moment: np.ndarray
+    forces: np.ndarray
+    margins: np.ndarray
+    opening_scale: float | None
+    swing_leg: str | None
+    phase: str = "support"
+    stance: int = 0
+
+    def __post_init__(self) -> None:
+        contacts = tuple(self.contacts)
+        k = len(contacts)
+        object.__setattr__(self, "contacts", contacts)
+        object.__setattr__(self, "base_position", _array(self.base_position, (3,), "base position"))
+        quat = _array(self.base_quaternion, (4,), "base quaternion")
+        norm = float(np.linalg.norm(quat))
+        if abs(norm - 1.0) > 1e-6:
+            raise PlanFormatError(f"base quaternion must have unit norm, got norm {norm}")
+        object.__setattr__(self, "base_quaternion", quat)
+        object.__setattr__(self, "q", _array(self.q, (None,), "q"))
+        object.__setattr__(self, "wrench_force", _array(self.wrench_force, (3,), "wrench force"))
+        object.__setattr__(self, "wrench_moment", _array(self.wrench_moment, (3,), "wrench moment"))
+        object.__setattr__(self, "forces", _array(self.forces, (k, 3), "forces"))
+        object.__setattr__(self, "margins", _array(self.margins, (k,), "margins"))
+        if self.opening_scale is not None:
+            object.__setattr__(self, "opening_scale", float(self.opening_scale))
+        if self.phase not in PHASES:
+            raise PlanFormatError(f"phase must be one of {list(PHASES)}, got {self.phase!r}")
+
+    @property
+    def legs(self) -> tuple[str, ...]:
+        """Contact legs, contact order."""
+        return tuple(c.leg for c in self.contacts)
+
+    @property
+    def min_margin(self) -> float:
+        """Smallest margin of the state (``-inf`` with no contacts)."""
+        return float(np.min(self.margins)) if len(self.margins) else -math.inf
+
+    def contact(self, leg: str) -> PlanContact | None:
+        """The contact of ``leg``, ``None`` when it is swinging."""
+        for c in self.contacts:
+            if c.leg == leg:
+                return c
+        return None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "base": {
+                "position": self.base_position.tolist(),
+                "quaternion": self.base_quaternion.tolist(),
+            },
+            "q": self.q.tolist(),
+            "contacts": [c.to_dict() for c in self.contacts],
+            "wrench": {"force": self.wrench_force.tolist(), "moment": self.wrench_moment.tolist()},
+            "forces": self.forces.tolist(),
+            "margins": self.margins.tolist(),
+            "opening_scale": self.opening_scale,
+            "swing_leg": self.swing_leg,
+            "phase": self.phase,
+            "stance": self.stance,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], where: str = "state") -> PlanState:
+        base = _key(data, "base", where)
+        wrench = _key(data, "wrench", where)
+        raw_contacts = _key(data, "contacts", where)
+        if not isinstance(raw_contacts, list):
+            raise PlanFormatError(f"{where}.contacts must be a list")
+        contacts = tuple(
+            PlanContact.from_dict(c, f"{where}.contacts[{i}]") for i, c in enumerate(raw_contacts)
+        )
+        opening_scale = _key(data, "opening_scale", where)
+        swing = _key(data, "swing_leg", where)
+        if swing is not None and not isinstance(swing, str):
+            raise PlanFormatError(f"{where}.swing_leg must be a leg name or null, got {swing!r}")
+        forces = _key(data, "forces", where)
+        if len(contacts) == 0 and forces == []:
+            forces = np.zeros((0, 3))
+        return cls(
+            base_position=_key(base, "position", f"{where}.base"),
+            base_quaternion=_key(base, "quaternion", f"{where}.base"),
+            q=_key(data, "q", where),
+            contacts=contacts,
+            wrench_force=_key(wrench, "force", f"{where}.wrench"),
+            wrench_moment=_key(wrench, "moment", f"{where}.wrench"),
+            forces=forces,
+            margins=_key(data, "margins", where),
+            opening_scale=None
+            if opening_scale is None
+            else _float(opening_scale, f"{where}.opening_scale"),
+            swing_leg=swing,
+            phase=str(data.get("phase", "support")),
+            stance=int(data.get("stance", 0)),
+        )
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A quasistatic plan: the states from the start stance toward the goal.
+
+    Attributes:
+        scenario: scenario name (or TOML path) the plan was made for.
+        robot: robot name (``robots.load_robot`` name).
+        seed: the random seed of the search (OMPL's RNG).
+        margin_threshold: the smallest margin every state must keep.
+        foot_radius: foot radius r per leg (m); contact = foot frame centre - r n.
+        goal_position: goal of the base (world, m).
+        goal_tolerance: largest allowed distance of the last base to the goal (m), measured with
+            ``goal_metric`` (``"xyz"``: Euclidean, ``"xy"``: horizontal).
+        payload: ``None`` or (force, moment about the base origin) in the world frame.
+        states: the states.
+        summary: free-form summary (success, stances, states, min_margin, seconds, ...).
+        opening: how the friction cones open, ``"angle"`` (Eq. 15) or ``"friction"``.
+        goal_metric: ``"xyz"`` or ``"xy"``.
+    """
+
+    scenario: str
+    robot: str
+    seed: int
+    margin_threshold: float
+    foot_radius: Mapping[str, float]
+    goal_position: np.ndarray
+    goal_tolerance: float
+    payload: tuple[np.ndarray, np.ndarray] | None
+    states: tuple[PlanState, ...]
+    summary: Mapping[str, Any] = field(default_factory=dict)
+    opening: str = "angle"
+    goal_metric: str = "xyz"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "states", tuple(self.states))
+        object.__setattr__(self, "goal_position", _array(self.goal_position, (3,), "goal position"))
+        object.__setattr__(self, "foot_radius", {k: float(v) for k, v in self.foot_radius.items()})
+        if self.payload is not None:
+            force, moment = self.payload
+            object.__setattr__(
+                self,
+                "payload",
+                (_array(force, (3,), "payload force"), _array(moment, (3,), "payload moment")),
+            )
+        if self.goal_metric not in ("xyz", "xy"):
+            raise PlanFormatError(f"goal_metric must be 'xyz' or 'xy', got {self.goal_metric!r}")
+
+    @property
+    def min_margin(self) -> float:
+        """Smallest margin over all states (``-inf`` for an empty plan)."""
+        return min((s.min_margin for s in self.states), default=-math.inf)
+
+    @property
+    def num_stances(self) -> int:
+        """Number of distinct stances (support phases) in the plan."""
+        return len({s.stance for s in self.states})
+
+    def distance_to_goal(self, position: Sequence[float] | None = None) -> float:
+        """Distance of ``position`` (default: the last base) to the goal with ``goal_metric``."""
+        if position is None:
+            if not self.states:
+                return math.inf
+            position = self.states[-1].base_position
+        delta = np.asarray(position, dtype=float) - self.goal_position
+        if self.goal_metric == "xy":
+            delta = delta[:2]
+        return float(np.linalg.norm(delta))
+
+    def with_summary(self, **items: Any) -> Plan:
+        """A copy with ``items`` merged into the summary."""
+        summary = dict(self.summary)
+        summary.update(items)
+        return replace(self, summary=summary)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``plan.json`` object (module docstring)."""
+        return {
+            "format": PLAN_FORMAT,
+            "scenario": self.scenario,
+            "robot": self.robot,
+            "seed": int(self.seed),
+            "margin_threshold": float(self.margin_threshold),
+            "opening": self.opening,
+            "foot_radius": dict(self.foot_radius),
+            "goal": {
+                "position": self.goal_position.tolist(),
+                "tolerance": float(self.goal_tolerance),
+            },
+            "goal_metric": self.goal_metric,
+            "payload": None
+            if self.payload is None
+            else {"force": self.payload[0].tolist(), "moment": self.payload[1].tolist()},
+            "states": [s.to_dict() for s in self.states],
+            "summary": _jsonable(dict(self.summary)),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Plan:
+        """Read the ``plan.json`` object; :class:`PlanFormatError` names a bad or missing key."""
+        if not isinstance(data, Mapping):
+            raise PlanFormatError(f"a plan must be a JSON object, got {type(data).__name__}")
+        goal = _key(data, "goal", "plan")
+        raw_payload = _key(data, "payload", "plan")
+        payload = None
+        if raw_payload is not None:
+            payload = (
+                _key(raw_payload, "force", "plan.payload"),
+                _key(raw_payload, "moment", "plan.payload"),
+            )
+        raw_states = _key(data, "states", "plan")
+        if not isinstance(raw_states, list):
+            raise PlanFormatError("plan.states must be a list")
+        foot_radius = _key(data, "foot_radius", "plan")
+        if not isinstance(foot_radius, Mapping):
+            raise PlanFormatError("plan.foot_radius must be an object {leg: radius}")
+        summary = data.get("summary", {})
+        return cls(
+            scenario=str(_key(data, "scenario", "plan")),
+            robot=str(_key(data, "robot", "plan")),
+            seed=int(_key(data, "seed", "plan")),
+            margin_threshold=_float(_key(data, "margin_threshold", "plan"), "margin_threshold"),
+            foot_radius={str(k): _float(v, f"foot_radius.{k}") for k, v in foot_radius.items()},
+            goal_position=_key(goal, "position", "plan.goal"),
+            goal_tolerance=_float(_key(goal, "tolerance", "plan.goal"), "goal.tolerance"),
+            payload=payload,
+            states=tuple(PlanState.from_dict(s, f"states[{i}]") for i, s in enumerate(raw_states)),
+            summary=dict(summary) if isinstance(summary, Mapping) else {},
+            opening=str(data.get("opening", "angle")),
+            goal_metric=str(data.get("goal_metric", "xyz")),
+        )
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_plan(plan: Plan, path: str | Path) -> Path:
+    """Write ``plan`` as JSON to ``path`` (parent directories are created); return the path."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(plan.to_dict(), indent=1) + "\n", encoding="utf-8")
+    except OSError as e:
+        raise PlannerError(f"cannot write plan to {path}: {e}") from e
+    return path
+
+
+def read_plan(path: str | Path) -> Plan:
+    """Read a ``plan.json`` file; :class:`PlanFormatError` when it is not a valid plan."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise PlanFormatError(f"cannot read plan file {path}: {e}") from e
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise PlanFormatError(f"{path} is not JSON: {e}") from e
+    try:
+        return Plan.from_dict(data)
+    except PlanFormatError as e:
+        raise PlanFormatError(f"{path}: {e}") from e

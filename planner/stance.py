@@ -1,0 +1,590 @@
+"""Stance evaluation: can the robot stand here, and how far from slipping is it?
+
+A *stance* is a robot, a base pose and the legs in contact with their footholds (the other legs
+swing). :class:`StanceEvaluator` evaluates one in five steps, stopping the verdict at the first
+failure (the later quantities are still filled in when they can be computed):
+
+1. **Reach.** Inverse kinematics of every contact leg within its joint limits
+   (:func:`robots.solve_stance_ik`): the foot frame is placed one foot radius above the contact
+   point along the normal, ``foot = contact + r n``.
+2. **Collision** (optional). Self collision and leg/base against the terrain meshes
+   (:class:`robots.CollisionChecker`); a contact foot is allowed to touch its terrain.
+3. **Load.** The external wrench on the robot for the actual configuration q
+   (:func:`robots.body_wrench`): gravity ``F_O = m g`` at the whole-body centre of mass c and the
+   optional payload, the moment about the base origin o, ``M_O = (c - o) x m g + M_payload``,
+   world axes.
+4. **Forces.** The exact optimal contact force distribution with the scenario's leg priorities
+   (:func:`forcedist.exact.solve_exact`, cones opened by ``"angle"`` (Eq. 15) by default). The
+   forcedist problem frame is the *base origin with world axes*: contact positions
+   ``r_i = p_i - o`` and the wrench (F_O, M_O) above, so that equilibrium reads
+   ``sum F_i + F_O = 0`` and ``sum r_i x F_i + M_O = 0`` (Eqs. 1-4). The margins against slip are
+   Eq. (24), ``N_i = 1 - phi*_i / phi_i``; the stance's margin is ``min_i N_i``.
+5. **Torques.** ``tau = g(q) - sum_i J_i^T F_i`` on the leg joints (:func:`robots.joint_torques`),
+   within the effort limits; ``J_i`` is the Jacobian of the contact point ``p_i`` fixed on the
+   foot sphere (``J_lin + r [n_i]x J_ang``), where forcedist applies ``F_i``.
+
+The forces are those of the ground on the robot (a supporting foot pushes up, ``n . F > 0``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from forcedist.exact import solve_exact
+
+import robots
+from forcedist.errors import DegenerateContactsError, ShapeError
+from forcedist.opening import check_opening
+from forcedist.problem import ContactProblem
+from forcedist.result import ForceDistribution
+from planner.errors import StanceFormatError, UnknownLegError
+
+__all__ = ["Stance", "StanceEvaluation", "StanceEvaluator"]
+
+logger = logging.getLogger(__name__)
+
+
+def _frozen_array(value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    array = np.array(value, dtype=float)
+    if shape is not None and array.shape != shape:
+        raise StanceFormatError(f"expected an array of shape {shape}, got {array.shape}")
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class Stance:
+    """A base pose and the legs in contact with their footholds.
+
+    Attributes:
+        base_pose: pose of the base frame in the world (``q[:7]`` of the free flyer).
+        contacts: leg name -> :class:`scenarios.Foothold` (contact point in the world, outward
+            surface normal, friction coefficient). Legs not listed swing.
+        q_free: leg name -> joint angles (rad, the leg's joint order) of swinging legs; a swinging
+            leg not listed keeps the evaluator's reference joints (standing by default). An entry
+            for a contact leg is used as its IK seed.
+    """
+
+    base_pose: robots.BasePose
+    contacts: Mapping[str, Any]
+    q_free: Mapping[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "contacts", dict(self.contacts))
+        object.__setattr__(
+            self, "q_free", {leg: _frozen_array(q) for leg, q in dict(self.q_free).items()}
+        )
+
+    @property
+    def contact_legs(self) -> tuple[str, ...]:
+        """The contact legs, in the order given."""
+        return tuple(self.contacts)
+
+
+@dataclass(frozen=True)
+class StanceEvaluation:
+    """The verdict on a stance and everything computed for it.
+
+    Arrays follow the contact order ``legs`` (the robot's leg order restricted to the contacts).
+
+    Attributes:
+        ok: IK reached every foothold, no collision (when checked), a force solution exists,
+            ``min_margin >= margin_threshold`` and every joint torque is within its limit.
+        reason: the first failure, e.g. ``"leg LF unreachable (residual 0.031 m)"``,
+            ``"collision between FL_LOWER_LEG and terrain:wall"``, ``"no force solution"``,
+            ``"margin 0.12 below threshold 0.2"``, ``"torque limit at joint FR_KFE ..."``;
+            ``None`` when ``ok``.
+        q: full configuration (Pinocchio order, nq): the IK result with the base pose.
+        legs: contact legs (contact order).
+        contact_points_in_world: (k, 3) contact points p_i.
+        normals: (k, 3) outward unit surface normals n_i (world).
+        mu: (k,) friction coefficients; priorities: (k,) leg priorities P_i (Eq. 15).
+        wrench_force_in_world: F_O (3,), N: gravity (+ payload) on the robot.
+        wrench_moment_about_base_in_world: M_O (3,), N m, about the base origin, world axes.
+        forces_in_world: (k, 3) contact forces (ground on robot), ``None`` when infeasible.
+        margins: (k,) margins against slip (Eq. 24), ``None`` when infeasible.
+        min_margin: ``min(margins)``; ``-inf`` when infeasible or not evaluated.
+        opening_scale: s* of the optimal opening (Eq. 15), ``None`` when infeasible.
+        bounded: ``False`` when the optimum lies at infinite internal squeeze (Eq. 20 remark).
+        torques: joint torques (:class:`robots.JointTorques`), ``None`` without forces.
+        base_pose: the stance's base pose.
+        reachable: every contact leg reached its foothold within joint limits.
+        collision_pairs: colliding geometry pairs (empty when not checked or free).
+        feasible: a force solution exists (forcedist ``feasible``).
+        com_in_world: whole-body centre of mass (3,).
+        distribution: the forcedist result (``None`` when not solved).
+        max_normal_force: the normal force cap used (N), ``None`` when uncapped.
+    """
+
+    ok: bool
+    reason: str | None
+    q: np.ndarray
+    legs: tuple[str, ...]
+    contact_points_in_world: np.ndarray
+    normals: np.ndarray
+    mu: np.ndarray
+    priorities: np.ndarray
+    wrench_force_in_world: np.ndarray
+    wrench_moment_about_base_in_world: np.ndarray
+    forces_in_world: np.ndarray | None
+    margins: np.ndarray | None
+    min_margin: float
+    opening_scale: float | None
+    bounded: bool
+    torques: Any | None
+    base_pose: robots.BasePose | None = None
+    reachable: bool = True
+    collision_pairs: tuple[tuple[str, str], ...] = ()
+    feasible: bool = False
+    com_in_world: np.ndarray | None = None
+    distribution: ForceDistribution | None = None
+    max_normal_force: float | None = None
+
+    @property
+    def base_position_in_world(self) -> np.ndarray:
+        """Base origin o in the world (3,)."""
+        return np.asarray(self.q[:3], dtype=float)
+
+    @property
+    def wrench_moment_about_world_origin(self) -> np.ndarray:
+        """The external moment about the world origin: ``M_W = M_O + o x F_O``."""
+        return self.wrench_moment_about_base_in_world + np.cross(
+            self.base_position_in_world, self.wrench_force_in_world
+        )
+
+    def problem(self) -> ContactProblem:
+        """The forcedist problem of this stance: base origin, world axes (see module doc)."""
+        return _contact_problem(
+            self.contact_points_in_world - self.base_position_in_world,
+            self.normals,
+            self.mu,
+            self.priorities,
+            self.wrench_force_in_world,
+            self.wrench_moment_about_base_in_world,
+            self.legs,
+            self.max_normal_force,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON object: ``{"contacts": [{"leg", "position", "normal", "mu", "priority"}],
+        "wrench": {"force", "moment"}, "forces", "margins", "opening_scale", ...}``.
+
+        Positions and the wrench in the world frame, the moment about the *world origin*.
+        """
+        return {
+            "contacts": [
+                {
+                    "leg": leg,
+                    "position": self.contact_points_in_world[i].tolist(),
+                    "normal": self.normals[i].tolist(),
+                    "mu": float(self.mu[i]),
+                    "priority": float(self.priorities[i]),
+                }
+                for i, leg in enumerate(self.legs)
+            ],
+            "wrench": {
+                "force": self.wrench_force_in_world.tolist(),
+                "moment": self.wrench_moment_about_world_origin.tolist(),
+            },
+            "forces": None if self.forces_in_world is None else self.forces_in_world.tolist(),
+            "margins": None if self.margins is None else self.margins.tolist(),
+            "opening_scale": None if self.opening_scale is None else float(self.opening_scale),
+            "ok": bool(self.ok),
+            "reason": self.reason,
+            "min_margin": None if not math.isfinite(self.min_margin) else float(self.min_margin),
+            "base": {
+                "position": self.q[:3].tolist(),
+                "quaternion": self.q[3:7].tolist(),
+            },
+        }
+
+
+def _contact_problem(
+    positions: np.ndarray,
+    normals: np.ndarray,
+    mu: np.ndarray,
+    priorities: np.ndarray,
+    force: np.ndarray,
+    moment: np.ndarray,
+    names: Sequence[str],
+    max_force: float | None = None,
+) -> ContactProblem:
+    return ContactProblem.from_arrays(
+        positions,
+        normals,
+        mu,
+        force,
+        moment,
+        priorities=priorities,
+        max_forces=None if max_force is None else [max_force] * len(names),
+        names=list(names),
+    )
+
+
+def _foothold_arrays(foothold: Any, leg: str) -> tuple[np.ndarray, np.ndarray, float]:
+    """(position, unit normal, mu) of a :class:`scenarios.Foothold` or a similar object/mapping."""
+    try:
+        if isinstance(foothold, Mapping):
+            position, normal, mu = foothold["position"], foothold["normal"], foothold["mu"]
+        else:
+            position, normal, mu = foothold.position, foothold.normal, foothold.mu
+        position = np.asarray(position, dtype=float).reshape(3)
+        normal = np.asarray(normal, dtype=float).reshape(3)
+        mu = float(mu)
+    except (AttributeError, KeyError, TypeError, ValueError) as e:
+        raise StanceFormatError(
+            f"foothold of leg {leg} must have a position (3,), a normal (3,) and mu, "
+            f"got {foothold!r}"
+        ) from e
+    length = float(np.linalg.norm(normal))
+    if not (np.all(np.isfinite(position)) and math.isfinite(length) and length > 1e-12):
+        raise StanceFormatError(
+            f"foothold of leg {leg}: position and normal must be finite, normal non-zero"
+        )
+    if not (math.isfinite(mu) and mu >= 0.0):
+        raise StanceFormatError(f"foothold of leg {leg}: mu must be >= 0, got {mu}")
+    return position, normal / length, mu
+
+
+class StanceEvaluator:
+    """Evaluates stances of one robot on one terrain (see the module docstring for the steps).
+
+    Args:
+        robot: a :class:`robots.Robot`.
+        terrain: a :class:`scenarios.Terrain` (its meshes are the collision obstacles), or
+            ``None`` for no terrain obstacles.
+        priorities: leg name -> priority P > 0 (Eq. 15; larger keeps a larger margin). Legs not
+            listed get 1.
+        payload: optional :class:`robots.Payload` added to gravity.
+        margin_threshold: smallest acceptable ``min_margin`` for ``ok``.
+        opening: ``"angle"`` (Eq. 15, default) or ``"friction"``.
+        check_collisions: run the collision check (step 2).
+        q_reference: configuration whose leg joints swinging legs keep and IK starts from
+            (default ``robot.q_standing``).
+        reuse_ik_seeds: choose each leg's IK solution closest to that leg's last successful
+            solution instead of the reference joints (off by default: results then do not depend
+            on the order of evaluation).
+        max_normal_force: optional cap on each contact's normal force ``n_i . F_i`` (N), the
+            ``max_force`` of :class:`forcedist.Contact`; bounds opposing contacts' squeeze.
+    """
+
+    def __init__(
+        self,
+        robot: Any,
+        terrain: Any = None,
+        priorities: Mapping[str, float] | None = None,
+        payload: Any = None,
+        margin_threshold: float = 0.0,
+        opening: str = "angle",
+        check_collisions: bool = True,
+        q_reference: np.ndarray | None = None,
+        reuse_ik_seeds: bool = False,
+        max_normal_force: float | None = None,
+    ) -> None:
+        self.robot = robot
+        self.terrain = terrain
+        self.leg_names: tuple[str, ...] = tuple(robot.leg_names)
+        priorities = dict(priorities or {})
+        for leg in priorities:
+            self._check_leg(leg)
+        self.priorities = {leg: float(priorities.get(leg, 1.0)) for leg in self.leg_names}
+        for leg, value in self.priorities.items():
+            if not (math.isfinite(value) and value > 0.0):
+                raise StanceFormatError(f"priority of leg {leg} must be > 0, got {value}")
+        self.payload = payload
+        self.margin_threshold = float(margin_threshold)
+        self.opening = check_opening(opening)
+        self.check_collisions = bool(check_collisions)
+        q_ref = robot.q_standing if q_reference is None else q_reference
+        self.q_reference = np.array(q_ref, dtype=float)
+        if self.q_reference.shape != (robot.model.nq,):
+            raise StanceFormatError(
+                f"q_reference must have nq = {robot.model.nq} values, got {self.q_reference.shape}"
+            )
+        self.reuse_ik_seeds = bool(reuse_ik_seeds)
+        if max_normal_force is not None and not (
+            math.isfinite(float(max_normal_force)) and float(max_normal_force) > 0.0
+        ):
+            raise StanceFormatError(f"max_normal_force must be > 0 N, got {max_normal_force}")
+        self.max_normal_force = None if max_normal_force is None else float(max_normal_force)
+        self._seeds: dict[str, np.ndarray] = {}
+        self._collision_checker: Any = None
+
+    @classmethod
+    def from_scenario(cls, scenario: Any, **overrides: Any) -> StanceEvaluator:
+        """The evaluator of a :class:`scenarios.Scenario`: its robot, terrain, leg priorities,
+        payload and margin threshold (keyword ``overrides`` replace any of them)."""
+        settings = scenario.settings
+        kwargs: dict[str, Any] = {
+            "robot": scenario.robot,
+            "terrain": scenario.terrain,
+            "priorities": dict(settings.priorities),
+            "payload": scenario.payload,
+            "margin_threshold": float(settings.margin_threshold),
+            "q_reference": np.asarray(scenario.start.q, dtype=float),
+            "opening": getattr(settings, "opening", "angle"),
+            "max_normal_force": getattr(settings, "max_normal_force", None),
+        }
+        kwargs.update(overrides)
+        return cls(**kwargs)
+
+    # -- helpers --------------------------------------------------------------------------------
+
+    def _check_leg(self, leg: str) -> None:
+        if leg not in self.leg_names:
+            raise UnknownLegError(
+                f"unknown leg {leg!r} of robot {self.robot.name}; legs: {list(self.leg_names)}"
+            )
+
+    @property
+    def collision_checker(self) -> Any:
+        """The :class:`robots.CollisionChecker` with the terrain meshes (built on first use)."""
+        if self._collision_checker is None:
+            obstacles = [] if self.terrain is None else list(self.terrain.meshes())
+            self._collision_checker = robots.CollisionChecker(self.robot, obstacles)
+        return self._collision_checker
+
+    def ordered_legs(self, stance: Stance) -> tuple[str, ...]:
+        """The contact legs of ``stance`` in the robot's leg order (the contact order)."""
+        for leg in stance.contacts:
+            self._check_leg(leg)
+        for leg in stance.q_free:
+            self._check_leg(leg)
+        return tuple(leg for leg in self.leg_names if leg in stance.contacts)
+
+    def initial_configuration(self, stance: Stance) -> np.ndarray:
+        """q to start from: reference joints, the stance's base pose, ``q_free`` joints and
+        (with ``reuse_ik_seeds``) the last IK solutions of the contact legs as seeds."""
+        q = self.q_reference.copy()
+        q[:7] = stance.base_pose.q7
+        for leg_name in self.leg_names:
+            leg = self.robot.leg(leg_name)
+            if leg_name in stance.q_free:
+                values = np.asarray(stance.q_free[leg_name], dtype=float)
+                if values.shape != (len(leg.q_indices),):
+                    raise StanceFormatError(
+                        f"q_free of leg {leg_name} needs {len(leg.q_indices)} joint values, "
+                        f"got shape {values.shape}"
+                    )
+                q[leg.q_indices] = values
+            elif self.reuse_ik_seeds and leg_name in stance.contacts and leg_name in self._seeds:
+                q[leg.q_indices] = self._seeds[leg_name]
+        return q
+
+    def lifted_joints(self, leg: str, base_pose: Any, height: float = 0.04) -> np.ndarray:
+        """Joints of a swinging ``leg`` with its foot ``height`` m above the reference foot.
+
+        The reference joints (``q_reference``) at ``base_pose`` put the foot centre at p; the
+        leg is solved (IK within limits) for the foot centre ``p + h n``, n the outward normal
+        of the closest terrain point (world z without terrain), h = ``height``, halved up to
+        three times when unreachable; the reference joints are returned when no lift is
+        reachable.
+        """
+        self._check_leg(leg)
+        spec = self.robot.leg(leg)
+        q = self.q_reference.copy()
+        q[:7] = base_pose.q7
+        reference = q[spec.q_indices].copy()
+        foot = robots.foot_positions_in_world(self.robot, q)[self.leg_names.index(leg)]
+        normal = np.array([0.0, 0.0, 1.0])
+        if self.terrain is not None:
+            normal = np.asarray(self.terrain.closest_points(foot[None, :]).normal[0], dtype=float)
+        h = float(height)
+        for _ in range(4):
+            target = foot + h * normal  # foot centre; contact point one radius below
+            ik = robots.solve_leg_ik(
+                self.robot,
+                leg,
+                base_pose,
+                target - spec.foot_radius * normal,
+                normal,
+                q_leg_init=reference,
+            )
+            if ik.success:
+                return np.asarray(ik.q_leg, dtype=float)
+            h /= 2.0
+        return reference
+
+    # -- evaluation -----------------------------------------------------------------------------
+
+    def evaluate(self, stance: Stance, q_init: np.ndarray | None = None) -> StanceEvaluation:
+        """Evaluate one stance (IK, collision, wrench, exact forces, torques): see module doc.
+
+        ``q_init`` (nq,) overrides the start configuration (the base pose still comes from the
+        stance).
+        """
+        legs = self.ordered_legs(stance)
+        points, normals, mu = self._contact_arrays(stance, legs)
+        priorities = np.array([self.priorities[leg] for leg in legs], dtype=float)
+        if q_init is None:
+            q0 = self.initial_configuration(stance)
+        else:
+            q0 = np.array(q_init, dtype=float)
+            if q0.shape != (self.robot.model.nq,):
+                raise StanceFormatError(
+                    f"q_init must have nq = {self.robot.model.nq} values, got {q0.shape}"
+                )
+            q0[:7] = stance.base_pose.q7
+
+        # 1. reach
+        footholds = {leg: (points[i], normals[i]) for i, leg in enumerate(legs)}
+        ik = robots.solve_stance_ik(self.robot, stance.base_pose, footholds, q_init=q0)
+        q = np.array(ik.q, dtype=float)
+        q[:7] = stance.base_pose.q7
+        common = {
+            "q": q,
+            "legs": legs,
+            "contact_points_in_world": points,
+            "normals": normals,
+            "mu": mu,
+            "priorities": priorities,
+            "base_pose": stance.base_pose,
+            "max_normal_force": self.max_normal_force,
+        }
+        if not ik.success:
+            failed = ik.failed_leg or next(
+                (leg for leg in legs if not ik.legs[leg].success), legs[0] if legs else "?"
+            )
+            leg_ik = ik.legs.get(failed) if failed in ik.legs else None
+            detail = "" if leg_ik is None else f" (residual {float(leg_ik.residual):.3f} m)"
+            nan3 = np.full(3, np.nan)
+            return StanceEvaluation(
+                ok=False,
+                reason=f"leg {failed} unreachable{detail}",
+                wrench_force_in_world=nan3,
+                wrench_moment_about_base_in_world=nan3.copy(),
+                forces_in_world=None,
+                margins=None,
+                min_margin=-math.inf,
+                opening_scale=None,
+                bounded=True,
+                torques=None,
+                reachable=False,
+                **common,
+            )
+        if self.reuse_ik_seeds:
+            for leg in legs:
+                self._seeds[leg] = q[self.robot.leg(leg).q_indices].copy()
+
+        # 2. collision
+        reason: str | None = None
+        pairs: tuple[tuple[str, str], ...] = ()
+        if self.check_collisions:
+            report = self.collision_checker.check(q, contact_legs=legs)
+            if report.in_collision:
+                pairs = tuple(tuple(p) for p in report.pairs)
+                first = pairs[0] if pairs else ("?", "?")
+                reason = f"collision between {first[0]} and {first[1]}"
+
+        # 3. load
+        wrench = robots.body_wrench(self.robot, q, self.payload)
+        force = np.asarray(wrench.force_in_world, dtype=float)
+        moment = np.asarray(wrench.moment_about_base_in_world, dtype=float)
+
+        # 4. forces
+        distribution, why = self._solve(
+            points - q[:3], normals, mu, priorities, force, moment, legs
+        )
+        feasible = distribution is not None and bool(distribution.feasible)
+        torques = None
+        forces = margins = None
+        min_margin = -math.inf
+        opening_scale = None
+        bounded = True
+        if not feasible:
+            reason = reason or why or "no force solution"
+        else:
+            forces = np.asarray(distribution.forces, dtype=float)
+            margins = np.asarray(distribution.margins, dtype=float)
+            min_margin = float(np.min(margins))
+            opening_scale = distribution.opening_scale
+            bounded = bool(distribution.bounded)
+            if reason is None and min_margin < self.margin_threshold:
+                reason = f"margin {min_margin:.3g} below threshold {self.margin_threshold:.3g}"
+            # 5. torques
+            torques = robots.joint_torques(
+                self.robot,
+                q,
+                {leg: forces[i] for i, leg in enumerate(legs)},
+                normals_in_world={leg: normals[i] for i, leg in enumerate(legs)},
+            )
+            if reason is None and not torques.within_limits:
+                reason = _torque_reason(torques)
+        return StanceEvaluation(
+            ok=reason is None,
+            reason=reason,
+            wrench_force_in_world=force,
+            wrench_moment_about_base_in_world=moment,
+            forces_in_world=forces,
+            margins=margins,
+            min_margin=min_margin,
+            opening_scale=opening_scale,
+            bounded=bounded,
+            torques=torques,
+            reachable=True,
+            collision_pairs=pairs,
+            feasible=feasible,
+            com_in_world=np.asarray(wrench.com_in_world, dtype=float),
+            distribution=distribution,
+            **common,
+        )
+
+    def evaluate_many(self, stances: Sequence[Stance]) -> list[StanceEvaluation]:
+        """Evaluate many stances; the same verdicts as :meth:`evaluate` one by one.
+
+        (Kept for the contract; the force step of three-contact stances is shared by
+        :func:`planner.foothold_map` through the batch solver.)
+        """
+        return [self.evaluate(stance) for stance in stances]
+
+    def _contact_arrays(
+        self, stance: Stance, legs: tuple[str, ...]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        k = len(legs)
+        points = np.zeros((k, 3))
+        normals = np.zeros((k, 3))
+        mu = np.zeros(k)
+        for i, leg in enumerate(legs):
+            points[i], normals[i], mu[i] = _foothold_arrays(stance.contacts[leg], leg)
+        return points, normals, mu
+
+    def _solve(
+        self,
+        positions: np.ndarray,
+        normals: np.ndarray,
+        mu: np.ndarray,
+        priorities: np.ndarray,
+        force: np.ndarray,
+        moment: np.ndarray,
+        legs: tuple[str, ...],
+    ) -> tuple[ForceDistribution | None, str | None]:
+        """Exact optimal distribution in the base-origin/world-axes frame, or (None, reason)."""
+        if len(legs) < 2:
+            return None, f"no force solution ({len(legs)} contact(s); at least 2 needed)"
+        try:
+            problem = _contact_problem(
+                positions, normals, mu, priorities, force, moment, legs, self.max_normal_force
+            )
+            return solve_exact(problem, opening=self.opening), None
+        except DegenerateContactsError as e:
+            return None, f"no force solution (degenerate contacts: {e})"
+        except ShapeError as e:
+            return None, f"no force solution ({e})"
+
+
+def _torque_reason(torques: Any) -> str:
+    names = list(torques.names)
+    worst = torques.worst_joint
+    try:
+        j = names.index(worst)
+        return (
+            f"torque limit at joint {worst} (|{float(torques.tau[j]):.1f}| > "
+            f"{float(torques.effort_limits[j]):.1f} N m)"
+        )
+    except ValueError:
+        return f"torque limit at joint {worst}"

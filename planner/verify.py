@@ -1,0 +1,440 @@
+"""Re-verify a plan from its ``plan.json`` alone (plus the robot model from Pinocchio).
+
+Nothing computed by the planner is trusted: every check recomputes its quantity from ``q`` with
+Pinocchio and compares it with the numbers written in the plan.
+
+Per state (contacts i = 1..k, base origin o, world frame, gravity g = (0, 0, -9.81)):
+
+1. **Configuration**: ``q`` has the model's nq, ``q[:7]`` is the state's base pose, the leg joints
+   are within the model's position limits.
+2. **Kinematics**: forward kinematics of ``q`` puts each contact foot on its contact point:
+   ``|p_foot(q) - r n_i - p_i| <= tol`` (the contact point is one foot radius r below the foot
+   frame centre along the normal).
+3. **Wrench**: the written wrench is gravity on Pinocchio's whole-body CoM c(q) plus the payload:
+   ``F_O = m g + F_payload``, ``M_O = (c - o) x m g + M_payload``.
+4. **Equilibrium** (paper Eqs. 1-4): ``sum F_i + F_O = 0`` and ``sum (p_i - o) x F_i + M_O = 0``.
+5. **Cones with the claimed margins** (Eqs. 12, 24): the angle between F_i and n_i is at most
+   ``phi*_i = (1 - N_i) atan(mu_i)``, ``n_i . F_i > 0``, and ``N_i >= threshold``; with an
+   opening scale s*, the margins are those of the opening (Eq. 15):
+   ``N_i = 1 - atan(mu*_i(s*)) / atan(mu_i)``.
+6. **Torques**: ``tau = g(q) - sum_i J_i(q)^T F_i`` (J_i: LOCAL_WORLD_ALIGNED linear Jacobian of the
+   foot frame) within the model's effort limits on every actuated joint.
+7. Optionally **collisions** (with a ``collision_check`` callable) and **optimality** (with a
+   ``resolve`` callable re-solving the force distribution: its optimal min margin must equal the
+   written one).
+
+Along the sequence: consecutive states change at most one contact (a foot in contact in both
+states stays on the same point), the base moves at most ``max_base_step`` (2 cm) between
+consecutive states, a state with a missing leg names it as ``swing_leg``, and (when required) the
+last base is within the goal tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from forcedist.opening import intermediate_mu, margins_from_mu_star
+from planner.errors import PlannerError
+from planner.plan import Plan, PlanState, read_plan
+
+__all__ = [
+    "PlanVerification",
+    "PlanVerificationError",
+    "StateReport",
+    "Tolerances",
+    "verify_plan",
+]
+
+
+class PlanVerificationError(PlannerError):
+    """A plan failed re-verification (the message lists the first failures)."""
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Tolerances of :func:`verify_plan` (SI units; the force ones relative to the weight m g).
+
+    Attributes:
+        fk: foot position error (m).
+        base_pose: |q[:7] - base pose| (m / quaternion units).
+        joint_limit: joint limit slack (rad).
+        wrench: wrench error / (m g) (moment error in m, i.e. divided by m g).
+        equilibrium: equilibrium residual / (m g).
+        cone_angle: slack on the cone half-angle (rad).
+        margin: slack on margins (threshold, opening consistency).
+        torque: relative slack on effort limits.
+        max_base_step: largest base motion between consecutive states (m).
+        contact_fixed: largest motion of a contact kept between consecutive states (m).
+        optimality: largest |resolved min margin - written min margin|.
+    """
+
+    fk: float = 1e-3
+    base_pose: float = 1e-9
+    joint_limit: float = 1e-6
+    wrench: float = 1e-6
+    equilibrium: float = 1e-5
+    cone_angle: float = 1e-5
+    margin: float = 1e-6
+    torque: float = 1e-6
+    max_base_step: float = 0.02
+    contact_fixed: float = 1e-9
+    optimality: float = 2e-3
+
+
+@dataclass(frozen=True)
+class StateReport:
+    """The checks of one state.
+
+    Attributes:
+        index: state index.
+        failures: what failed, one line each (empty: the state passed).
+        fk_error: largest foot position error (m).
+        wrench_error: largest wrench error / (m g).
+        equilibrium_residual: |residual| / (m g).
+        cone_violation: largest angle(F_i, n_i) - phi*_i (rad; <= 0 inside).
+        min_margin: smallest written margin.
+        torque_ratio: largest |tau_j| / limit_j.
+    """
+
+    index: int
+    failures: tuple[str, ...]
+    fk_error: float
+    wrench_error: float
+    equilibrium_residual: float
+    cone_violation: float
+    min_margin: float
+    torque_ratio: float
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+
+@dataclass(frozen=True)
+class PlanVerification:
+    """The result of :func:`verify_plan`.
+
+    Attributes:
+        states: one report per state.
+        sequence_failures: failures of the sequence checks.
+        max_base_step: largest base motion between consecutive states (m).
+        distance_to_goal: last base to goal with the plan's goal metric (m).
+        reached_goal: ``distance_to_goal <= tolerance``.
+        goal_required: whether reaching the goal was required.
+    """
+
+    states: tuple[StateReport, ...]
+    sequence_failures: tuple[str, ...]
+    max_base_step: float
+    distance_to_goal: float
+    reached_goal: bool
+    goal_required: bool
+    worst: dict = field(default_factory=dict)
+
+    @property
+    def failures(self) -> tuple[str, ...]:
+        """Every failure: ``"state 12: ..."`` lines, then the sequence failures."""
+        out = [f"state {r.index}: {f}" for r in self.states for f in r.failures]
+        return (*out, *self.sequence_failures)
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+    def raise_if_failed(self) -> None:
+        """Raise :class:`PlanVerificationError` listing the first failures."""
+        failures = self.failures
+        if failures:
+            shown = "; ".join(failures[:5])
+            more = f" (+{len(failures) - 5} more)" if len(failures) > 5 else ""
+            raise PlanVerificationError(f"plan failed verification: {shown}{more}")
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if na <= 0.0 or nb <= 0.0:
+        return math.pi
+    return math.atan2(float(np.linalg.norm(np.cross(a, b))), float(np.dot(a, b)))
+
+
+def _quaternion_distance(a: np.ndarray, b: np.ndarray) -> float:
+    return float(min(np.linalg.norm(a - b), np.linalg.norm(a + b)))
+
+
+class _Model:
+    """Pinocchio model of the plan's robot and the derived constants."""
+
+    def __init__(self, model: pin.Model) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.mass = float(pin.computeTotalMass(model))
+        self.gravity = np.array(model.gravity.linear, dtype=float)
+        self.weight = self.mass * float(np.linalg.norm(self.gravity))
+        self.q_names: dict[int, str] = {}
+        self.v_names: dict[int, str] = {}
+        for j in range(1, model.njoints):
+            joint = model.joints[j]
+            for a in range(joint.nq):
+                self.q_names[joint.idx_q + a] = model.names[j]
+            for a in range(joint.nv):
+                self.v_names[joint.idx_v + a] = model.names[j]
+
+    def frame_id(self, name: str) -> int:
+        if not self.model.existFrame(name):
+            raise PlanVerificationError(f"robot model has no frame {name!r}")
+        return int(self.model.getFrameId(name))
+
+
+def _check_state(
+    m: _Model,
+    plan: Plan,
+    index: int,
+    state: PlanState,
+    tol: Tolerances,
+    collision_check: Callable[[np.ndarray, tuple[str, ...]], Sequence] | None,
+    resolve: Callable[[PlanState], float] | None,
+) -> StateReport:
+    model, data = m.model, m.data
+    failures: list[str] = []
+    q = np.asarray(state.q, dtype=float)
+    nan = float("nan")
+    if q.shape != (model.nq,):
+        return StateReport(
+            index, (f"q has {q.size} values, the model has nq = {model.nq}",), nan, nan, nan, nan,
+            state.min_margin, nan,
+        )  # fmt: skip
+    # 1. configuration
+    if np.linalg.norm(q[:3] - state.base_position) > tol.base_pose:
+        failures.append("q[:3] differs from the base position")
+    if _quaternion_distance(q[3:7], state.base_quaternion) > tol.base_pose:
+        failures.append("q[3:7] differs from the base quaternion")
+    lower, upper = model.lowerPositionLimit[7:], model.upperPositionLimit[7:]
+    joints = q[7:]
+    bad = np.flatnonzero((joints < lower - tol.joint_limit) | (joints > upper + tol.joint_limit))
+    for j in bad:
+        name = m.q_names.get(7 + int(j), f"q[{7 + int(j)}]")
+        failures.append(f"joint {name} = {joints[j]:.4f} outside [{lower[j]:.4f}, {upper[j]:.4f}]")
+
+    pin.framesForwardKinematics(model, data, q)
+    origin = state.base_position
+    # 2. kinematics
+    fk_error = 0.0
+    for c in state.contacts:
+        radius = plan.foot_radius.get(c.leg)
+        if radius is None:
+            failures.append(f"no foot radius for leg {c.leg}")
+            continue
+        foot = np.array(data.oMf[m.frame_id(c.frame)].translation)
+        err = float(np.linalg.norm(foot - radius * c.normal - c.position))
+        fk_error = max(fk_error, err)
+        if err > tol.fk:
+            failures.append(f"foot {c.leg} is {err * 1000:.2f} mm from its contact point")
+    # 3. wrench: gravity on the CoM (+ payload)
+    com = np.array(pin.centerOfMass(model, data, q))
+    force = m.mass * m.gravity
+    moment = np.cross(com - origin, force)
+    if plan.payload is not None:
+        force = force + plan.payload[0]
+        moment = moment + plan.payload[1]
+    wrench_error = max(
+        float(np.linalg.norm(force - state.wrench_force)) / m.weight,
+        float(np.linalg.norm(moment - state.wrench_moment)) / m.weight,
+    )
+    if wrench_error > tol.wrench:
+        failures.append(f"wrench differs from gravity on the CoM by {wrench_error:.2e} m g")
+    # 4. equilibrium (written wrench and forces)
+    k = len(state.contacts)
+    equilibrium = nan
+    cone_violation = -math.inf
+    if k == 0:
+        failures.append("no contacts")
+    else:
+        positions = np.array([c.position for c in state.contacts])
+        forces = state.forces
+        res_f = forces.sum(axis=0) + state.wrench_force
+        res_m = np.cross(positions - origin, forces).sum(axis=0) + state.wrench_moment
+        equilibrium = float(np.linalg.norm(np.concatenate([res_f, res_m]))) / m.weight
+        if equilibrium > tol.equilibrium:
+            failures.append(f"forces do not balance the wrench (residual {equilibrium:.2e} m g)")
+        # 5. cones with the claimed margins
+        mu = np.array([c.mu for c in state.contacts])
+        priorities = np.array([c.priority for c in state.contacts])
+        for i, c in enumerate(state.contacts):
+            n_dot_f = float(np.dot(c.normal, forces[i]))
+            if n_dot_f <= 0.0:
+                failures.append(f"contact {c.leg} force does not push (n . F = {n_dot_f:.3g} N)")
+                continue
+            phi_star = (1.0 - state.margins[i]) * math.atan(c.mu)
+            violation = _angle(forces[i], c.normal) - phi_star
+            cone_violation = max(cone_violation, violation)
+            if violation > tol.cone_angle:
+                failures.append(
+                    f"contact {c.leg} force is {math.degrees(violation):.4f} deg outside its "
+                    f"cone of margin {state.margins[i]:.4f}"
+                )
+        if state.min_margin < plan.margin_threshold - tol.margin:
+            failures.append(
+                f"margin {state.min_margin:.4f} below threshold {plan.margin_threshold:.4f}"
+            )
+        if state.opening_scale is not None:
+            mu_star = intermediate_mu(mu, priorities, state.opening_scale, plan.opening)
+            expected = margins_from_mu_star(mu, mu_star)
+            gap = float(np.max(np.abs(expected - state.margins)))
+            if gap > tol.margin:
+                failures.append(
+                    f"margins differ from those of opening scale {state.opening_scale:.6g} "
+                    f"by {gap:.2e}"
+                )
+    # 6. torques
+    torque_ratio = nan
+    if k:
+        tau = np.array(pin.computeGeneralizedGravity(model, data, q))
+        pin.computeJointJacobians(model, data, q)
+        for i, c in enumerate(state.contacts):
+            J = pin.getFrameJacobian(
+                model, data, m.frame_id(c.frame), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )[:3]
+            tau = tau - J.T @ state.forces[i]
+        tau_joints = tau[6:]
+        limits = np.array(model.effortLimit[6:], dtype=float)
+        finite = np.isfinite(limits) & (limits > 0)
+        ratios = np.where(finite, np.abs(tau_joints) / np.where(finite, limits, 1.0), 0.0)
+        torque_ratio = float(np.max(ratios)) if ratios.size else 0.0
+        if torque_ratio > 1.0 + tol.torque:
+            j = int(np.argmax(ratios))
+            failures.append(
+                f"torque {tau_joints[j]:.2f} N m beyond the limit {limits[j]:.2f} at joint "
+                f"{m.v_names.get(6 + j, f'v[{6 + j}]')}"
+            )
+    # 7. optional collisions and optimality
+    if collision_check is not None:
+        pairs = tuple(collision_check(q, state.legs))
+        if pairs:
+            failures.append(f"collision between {pairs[0][0]} and {pairs[0][1]}")
+    if resolve is not None and k:
+        best = float(resolve(state))
+        if abs(best - state.min_margin) > tol.optimality:
+            failures.append(
+                f"written min margin {state.min_margin:.4f} is not the optimum {best:.4f}"
+            )
+    return StateReport(
+        index=index,
+        failures=tuple(failures),
+        fk_error=fk_error,
+        wrench_error=wrench_error,
+        equilibrium_residual=equilibrium,
+        cone_violation=cone_violation,
+        min_margin=state.min_margin,
+        torque_ratio=torque_ratio,
+    )
+
+
+def _check_sequence(plan: Plan, tol: Tolerances, legs: Sequence[str]) -> tuple[list[str], float]:
+    failures: list[str] = []
+    max_step = 0.0
+    for i, state in enumerate(plan.states):
+        missing = [leg for leg in legs if state.contact(leg) is None]
+        if len(missing) == 1 and state.swing_leg != missing[0]:
+            failures.append(
+                f"state {i}: leg {missing[0]} is off the ground but swing_leg is {state.swing_leg}"
+            )
+        if i == 0:
+            continue
+        prev = plan.states[i - 1]
+        step = float(np.linalg.norm(state.base_position - prev.base_position))
+        max_step = max(max_step, step)
+        if step > tol.max_base_step + 1e-12:
+            failures.append(
+                f"states {i - 1}->{i}: base moves {step * 100:.2f} cm "
+                f"(at most {tol.max_base_step * 100:.1f} cm allowed)"
+            )
+        before, after = set(prev.legs), set(state.legs)
+        changed = before ^ after
+        if len(changed) > 1:
+            failures.append(
+                f"states {i - 1}->{i}: {len(changed)} contacts change ({sorted(changed)}); "
+                "at most one may"
+            )
+        for leg in before & after:
+            moved = float(np.linalg.norm(state.contact(leg).position - prev.contact(leg).position))
+            if moved > tol.contact_fixed:
+                failures.append(f"states {i - 1}->{i}: contact {leg} slides by {moved:.3g} m")
+    return failures, max_step
+
+
+def verify_plan(
+    plan: Plan | str | Path,
+    *,
+    model: pin.Model | None = None,
+    tolerances: Tolerances | None = None,
+    require_goal: bool = True,
+    collision_check: Callable[[np.ndarray, tuple[str, ...]], Sequence] | None = None,
+    resolve: Callable[[PlanState], float] | None = None,
+) -> PlanVerification:
+    """Re-verify every state of ``plan`` (a :class:`Plan` or a ``plan.json`` path).
+
+    Args:
+        plan: the plan, or the path of its ``plan.json``.
+        model: the robot's Pinocchio model; default ``robots.load_robot(plan.robot).model``.
+        tolerances: check tolerances (:class:`Tolerances`).
+        require_goal: fail unless the last base is within the goal tolerance.
+        collision_check: ``f(q, contact_legs) -> colliding pairs`` (e.g.
+            ``robots.CollisionChecker(...).check(q, legs).pairs``); ``None`` skips the check.
+        resolve: ``f(state) -> optimal min margin`` of the state's force problem solved anew;
+            ``None`` skips the optimality check.
+
+    Returns:
+        :class:`PlanVerification` (``ok``, ``failures``; ``raise_if_failed()``).
+    """
+    if not isinstance(plan, Plan):
+        plan = read_plan(plan)
+    tol = tolerances or Tolerances()
+    if model is None:
+        from robots import load_robot
+
+        robot = load_robot(plan.robot)
+        model = robot.model
+        legs = tuple(robot.leg_names)
+    else:
+        legs = tuple(plan.foot_radius)
+    m = _Model(model)
+    reports = tuple(
+        _check_state(m, plan, i, s, tol, collision_check, resolve)
+        for i, s in enumerate(plan.states)
+    )
+    sequence, max_step = _check_sequence(plan, tol, legs)
+    if not plan.states:
+        sequence.append("the plan has no states")
+    distance = plan.distance_to_goal()
+    reached = distance <= plan.goal_tolerance
+    if require_goal and not reached:
+        sequence.append(
+            f"last base is {distance:.3f} m from the goal (tolerance {plan.goal_tolerance:.3f} m)"
+        )
+    worst = {
+        "fk_error": max((r.fk_error for r in reports), default=0.0),
+        "wrench_error": max((r.wrench_error for r in reports), default=0.0),
+        "equilibrium_residual": max(
+            (r.equilibrium_residual for r in reports if np.isfinite(r.equilibrium_residual)),
+            default=0.0,
+        ),
+        "cone_violation": max((r.cone_violation for r in reports), default=-math.inf),
+        "torque_ratio": max(
+            (r.torque_ratio for r in reports if np.isfinite(r.torque_ratio)), default=0.0
+        ),
+    }
+    return PlanVerification(
+        states=reports,
+        sequence_failures=tuple(sequence),
+        max_base_step=max_step,
+        distance_to_goal=distance,
+        reached_goal=reached,
+        goal_required=require_goal,
+        worst=worst,
+    )

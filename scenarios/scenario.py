@@ -1,0 +1,1266 @@
+"""Scenarios: a robot, the terrain it stands on, where it starts and where it must go.
+
+A scenario is read from a TOML file (``tomllib``; format in the README, "Scenario files").
+:func:`load_scenario` takes the name of a shipped scenario (package data ``scenarios/data``) or
+the path of the user's own file; every problem is reported with the file and the key
+(:class:`scenarios.errors.ScenarioFileError`).
+
+The start stance is built while loading, so a scenario that loads is a scenario that stands:
+
+- explicit: base pose ``(position, rpy)`` and a contact point per leg; each must lie on a surface
+  (distance <= 1e-3 m); its normal and mu are the surface's there; stance IK gives ``q``.
+- ``footholds = "auto"``: the standing configuration is placed with its base at the start
+  ``(x, y)`` and orientation, high above the terrain, and dropped along the base's -z axis until
+  the feet reach the terrain (the mean of the per-foot drops, so feet below and above balance),
+  each foot's contact point is the first terrain hit along -z_base from above its foot centre,
+  and stance IK places the feet there.
+
+Conventions: world frame z up, metres, newtons; angles in the file in degrees (``*_deg`` keys),
+in the API in radians; quaternions ``(x, y, z, w)``; a contact point is the foot sphere's point on
+the surface, ``contact = foot_centre - r n``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from forcedist.errors import StanceplanError
+from scenarios import primitives
+from scenarios.errors import (
+    EmptyTerrainError,
+    EmptyTerrainFileError,
+    FootNotOnSurfaceError,
+    InvalidValueError,
+    MeshFileNotFoundError,
+    MissingKeyError,
+    NegativeFrictionError,
+    ScenarioError,
+    ScenarioFileError,
+    StartStanceError,
+    TerrainError,
+    TomlSyntaxError,
+    UnknownKeyError,
+    UnknownScenarioError,
+    WrongTypeError,
+)
+from scenarios.terrain import Surface, Terrain
+
+__all__ = [
+    "SHIPPED_SCENARIOS",
+    "Foothold",
+    "Goal",
+    "PlannerSettings",
+    "RobotSpec",
+    "Scenario",
+    "SettleError",
+    "StartStance",
+    "list_scenarios",
+    "load_scenario",
+    "parse_scenario",
+    "scenario_path",
+    "settle_on_terrain",
+    "solve_margin",
+    "stance_problem",
+    "start_force_distribution",
+    "start_min_margin",
+    "start_stance_problem",
+    "torque_normal_force_limits",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Shipped scenarios, in the order ``stanceplan scenarios`` lists them; ``flat`` is the default.
+SHIPPED_SCENARIOS: tuple[str, ...] = (
+    "flat",
+    "incline",
+    "stepping-stones",
+    "stairs",
+    "chimney",
+    "rough",
+    "mixed-friction",
+)
+
+#: A start foothold must be this close to a surface (m).
+ON_SURFACE_TOLERANCE = 1e-3
+
+
+# -- results --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Foothold:
+    """A contact point on the terrain (world frame).
+
+    Attributes:
+        position: contact point (3,), m (the foot sphere's point on the surface).
+        normal: outward unit surface normal there (3,) (from the surface into the robot).
+        mu: friction coefficient of the surface.
+        surface: surface name.
+    """
+
+    position: np.ndarray
+    normal: np.ndarray
+    mu: float
+    surface: str
+
+    def __post_init__(self) -> None:
+        position = np.array(self.position, dtype=float).reshape(3)
+        normal = np.array(self.normal, dtype=float).reshape(3)
+        normal = normal / np.linalg.norm(normal)
+        position.setflags(write=False)
+        normal.setflags(write=False)
+        object.__setattr__(self, "position", position)
+        object.__setattr__(self, "normal", normal)
+        object.__setattr__(self, "mu", float(self.mu))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "position": self.position.tolist(),
+            "normal": self.normal.tolist(),
+            "mu": self.mu,
+            "surface": self.surface,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class StartStance:
+    """The start stance: all legs in contact.
+
+    Attributes:
+        base_pose: ``robots.BasePose`` of the base in the world.
+        q: full configuration (nq,), Pinocchio order, ``q[:7] == base_pose.q7``.
+        footholds: leg name -> :class:`Foothold`, in the robot's leg order.
+        mode: ``"explicit"`` or ``"auto"`` (how the file gave it).
+    """
+
+    base_pose: Any
+    q: np.ndarray
+    footholds: dict[str, Foothold]
+    mode: str = "explicit"
+
+
+@dataclass(frozen=True)
+class Goal:
+    """Goal region of the base: ``|base_position - position| <= tolerance`` (m, world frame)."""
+
+    position: np.ndarray
+    tolerance: float
+
+    def reached(self, base_position: Any) -> bool:
+        """Whether a base position (3,) is within the tolerance ball."""
+        delta = np.asarray(base_position, dtype=float).reshape(3) - self.position
+        return bool(np.linalg.norm(delta) <= self.tolerance)
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Planner settings of a scenario (the ``[planner]`` table).
+
+    Attributes:
+        margin_threshold: smallest acceptable exact optimal margin (min over contacts, Eq. 24)
+            of every state, in [0, 1).
+        priorities: leg -> contact point priority P_i > 0 (Eq. 15), every leg present (default 1).
+        time_limit: planning time limit, s.
+        seed: random seed of the search.
+        foothold_spacing: spacing of the candidate foothold grid on the terrain, m.
+        step_length: largest horizontal distance a foot moves in one step, m.
+        base_step: largest base translation between consecutive plan states, m.
+        max_normal_force: optional cap on each contact's normal force, N (``None``: only the one
+            implied by the torque limits); bounds the internal squeeze between opposing contacts.
+        opening: cone opening of the margin, ``"angle"`` (Eq. 15) or ``"friction"``.
+    """
+
+    margin_threshold: float = 0.05
+    priorities: dict[str, float] = field(default_factory=dict)
+    time_limit: float = 60.0
+    seed: int = 0
+    foothold_spacing: float = 0.03
+    step_length: float = 0.15
+    base_step: float = 0.02
+    max_normal_force: float | None = None
+    opening: str = "angle"
+
+    def priority_array(self, legs: Any) -> np.ndarray:
+        """Priorities of ``legs`` (names) in that order."""
+        return np.array([self.priorities.get(leg, 1.0) for leg in legs], dtype=float)
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """How the file names its robot: a catalog ``name``, or a ``urdf`` with its foot frames."""
+
+    name: str
+    urdf: Path | None = None
+    foot_frames: dict[str, str] | None = None
+    srdf: Path | None = None
+    package_dirs: tuple[Path, ...] = ()
+    foot_radius: float = 0.02
+
+    def load(self) -> Any:
+        """The ``robots.Robot`` (catalog robots are cached by :mod:`robots`)."""
+        import robots
+
+        if self.urdf is None:
+            return robots.load_robot(self.name)
+        return _load_urdf_cached(self)
+
+
+_URDF_CACHE: dict[RobotSpec, Any] = {}
+
+
+def _load_urdf_cached(spec: RobotSpec) -> Any:
+    import robots
+
+    key = RobotSpec(
+        spec.name,
+        spec.urdf,
+        None,
+        spec.srdf,
+        spec.package_dirs,
+        spec.foot_radius,
+    )
+    frames = tuple(sorted((spec.foot_frames or {}).items()))
+    cached = _URDF_CACHE.get((key, frames))  # type: ignore[arg-type]
+    if cached is None:
+        cached = robots.load_urdf(
+            spec.urdf,
+            foot_frames=dict(spec.foot_frames or {}),
+            srdf_path=spec.srdf,
+            package_dirs=[str(p) for p in spec.package_dirs] or None,
+            foot_radius=spec.foot_radius,
+            name=spec.name,
+        )
+        _URDF_CACHE[(key, frames)] = cached  # type: ignore[index]
+    return cached
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A loaded, validated scenario.
+
+    Attributes:
+        name: scenario name (file ``name`` key, else the file stem).
+        path: the TOML file (``None`` when parsed from a mapping).
+        description: free text.
+        robot_name: the robot's name (catalog name or the URDF robot's label).
+        robot_spec: how to load it (:class:`RobotSpec`).
+        robot: the ``robots.Robot``.
+        terrain: the :class:`Terrain`.
+        start: the :class:`StartStance` (validated: on surfaces, IK solved).
+        goal: the :class:`Goal`.
+        settings: the :class:`PlannerSettings`.
+        payload: optional ``robots.Payload`` (external wrench on the base, world frame, moment
+            about the base origin), added to gravity by ``robots.body_wrench``.
+    """
+
+    name: str
+    path: Path | None
+    description: str
+    robot_name: str
+    robot_spec: RobotSpec
+    robot: Any
+    terrain: Terrain
+    start: StartStance
+    goal: Goal
+    settings: PlannerSettings
+    payload: Any = None
+
+    @property
+    def leg_names(self) -> tuple[str, ...]:
+        return tuple(self.robot.leg_names)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready summary (used by ``stanceplan scenarios show --json``)."""
+        s = self.settings
+        return {
+            "name": self.name,
+            "path": None if self.path is None else str(self.path),
+            "description": self.description,
+            "robot": self.robot_name,
+            "mass": float(self.robot.mass),
+            "surfaces": [
+                {
+                    "name": surf.name,
+                    "mu": surf.mu,
+                    "faces": len(surf.mesh.faces),
+                    "area": surf.area,
+                }
+                for surf in self.terrain.surfaces
+            ],
+            "bounds": self.terrain.bounds.tolist(),
+            "start": {
+                "mode": self.start.mode,
+                "base": {
+                    "position": np.asarray(self.start.base_pose.position).tolist(),
+                    "quaternion": np.asarray(self.start.base_pose.quaternion).tolist(),
+                },
+                "q": np.asarray(self.start.q).tolist(),
+                "footholds": {leg: f.to_dict() for leg, f in self.start.footholds.items()},
+            },
+            "goal": {"position": self.goal.position.tolist(), "tolerance": self.goal.tolerance},
+            "planner": {
+                "margin_threshold": s.margin_threshold,
+                "priorities": dict(s.priorities),
+                "time_limit": s.time_limit,
+                "seed": s.seed,
+                "foothold_spacing": s.foothold_spacing,
+                "step_length": s.step_length,
+                "base_step": s.base_step,
+                "max_normal_force": s.max_normal_force,
+                "opening": s.opening,
+            },
+            "payload": None
+            if self.payload is None
+            else {
+                "force": np.asarray(self.payload.force_in_world).tolist(),
+                "moment": np.asarray(self.payload.moment_about_base_in_world).tolist(),
+            },
+        }
+
+
+# -- finding files ----------------------------------------------------------------------------
+
+
+def _data_dir() -> Path:
+    return Path(str(resources.files("scenarios") / "data"))
+
+
+def list_scenarios() -> tuple[str, ...]:
+    """Names of the shipped scenarios (``flat`` first, then any extra data files sorted)."""
+    data = _data_dir()
+    present = {p.stem for p in data.glob("*.toml")}
+    ordered = [n for n in SHIPPED_SCENARIOS if n in present]
+    return tuple(ordered + sorted(present - set(ordered)))
+
+
+def scenario_path(name_or_path: str | Path) -> Path:
+    """The TOML file of a shipped scenario name, or an existing path given by the user.
+
+    A string naming an existing file is a path; otherwise it must be a shipped name.
+    """
+    candidate = Path(name_or_path)
+    if candidate.is_file():
+        return candidate
+    if (
+        isinstance(name_or_path, str)
+        and "/" not in name_or_path
+        and not name_or_path.endswith(".toml")
+    ):
+        shipped = _data_dir() / f"{name_or_path}.toml"
+        if shipped.is_file():
+            return shipped
+    raise UnknownScenarioError(
+        f"unknown scenario {str(name_or_path)!r}: not a file, and not a shipped scenario "
+        f"({', '.join(list_scenarios())})"
+    )
+
+
+def load_scenario(name_or_path: str | Path, robot: str | None = None) -> Scenario:
+    """Load and validate a shipped scenario (by name) or the user's TOML file (by path).
+
+    Args:
+        name_or_path: a shipped name (:func:`list_scenarios`) or a path to a ``.toml`` file.
+        robot: optional catalog robot name replacing the file's robot (the start stance is then
+            rebuilt for it: explicit footholds must be reachable by it).
+
+    Raises:
+        UnknownScenarioError: neither a file nor a shipped name.
+        ScenarioFileError: (subclasses) the file is invalid; the message names file and key.
+    """
+    path = scenario_path(name_or_path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioFileError(path, "", f"cannot read the file: {e}") from e
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise TomlSyntaxError(path, "", f"invalid TOML: {e}") from e
+    return parse_scenario(data, path=path, robot=robot)
+
+
+# -- validation helpers -----------------------------------------------------------------------
+
+
+class _Reader:
+    """Typed access to the TOML tables; every error names the file and the key."""
+
+    def __init__(self, path: Path | None, base_dir: Path) -> None:
+        self.path = path
+        self.base_dir = base_dir
+
+    def fail(self, cls: type[ScenarioFileError], key: str, detail: str) -> ScenarioFileError:
+        return cls(self.path, key, detail)
+
+    def table(
+        self,
+        value: Any,
+        key: str,
+        allowed: tuple[str, ...],
+        required: tuple[str, ...] = (),
+    ) -> dict[str, Any]:
+        if not isinstance(value, Mapping):
+            raise self.fail(
+                WrongTypeError, key, f"must be a table, got {_type_name(value)} {value!r}"
+            )
+        unknown = sorted(set(value) - set(allowed))
+        if unknown:
+            where = f"{key}." if key else ""
+            raise self.fail(
+                UnknownKeyError,
+                f"{where}{unknown[0]}",
+                f"unknown key {unknown[0]!r}{_in_table(key)}; allowed keys: {', '.join(allowed)}",
+            )
+        for name in required:
+            if name not in value:
+                where = f"{key}." if key else ""
+                raise self.fail(
+                    MissingKeyError, f"{where}{name}", f"missing required key{_in_table(key)}"
+                )
+        return dict(value)
+
+    def number(
+        self,
+        value: Any,
+        key: str,
+        minimum: float | None = None,
+        maximum: float | None = None,
+        strict_minimum: bool = False,
+    ) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(
+                WrongTypeError, key, f"must be a number, got {_type_name(value)} {value!r}"
+            )
+        number = float(value)
+        if not math.isfinite(number):
+            raise self.fail(InvalidValueError, key, f"must be finite, got {number}")
+        if minimum is not None and (number < minimum or (strict_minimum and number == minimum)):
+            bound = ">" if strict_minimum else ">="
+            raise self.fail(InvalidValueError, key, f"must be {bound} {minimum}, got {number}")
+        if maximum is not None and number > maximum:
+            raise self.fail(InvalidValueError, key, f"must be <= {maximum}, got {number}")
+        return number
+
+    def integer(self, value: Any, key: str, minimum: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(
+                WrongTypeError, key, f"must be an integer, got {_type_name(value)} {value!r}"
+            )
+        if minimum is not None and value < minimum:
+            raise self.fail(InvalidValueError, key, f"must be >= {minimum}, got {value}")
+        return int(value)
+
+    def string(self, value: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
+        if not isinstance(value, str):
+            raise self.fail(
+                WrongTypeError, key, f"must be a string, got {_type_name(value)} {value!r}"
+            )
+        if choices is not None and value not in choices:
+            raise self.fail(
+                InvalidValueError, key, f"must be one of {', '.join(choices)}; got {value!r}"
+            )
+        return value
+
+    def boolean(self, value: Any, key: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(
+                WrongTypeError, key, f"must be true or false, got {_type_name(value)} {value!r}"
+            )
+        return value
+
+    def vector(self, value: Any, key: str, sizes: tuple[int, ...] = (3,)) -> np.ndarray:
+        wanted = " or ".join(str(n) for n in sizes)
+        if not isinstance(value, list):
+            raise self.fail(
+                WrongTypeError,
+                key,
+                f"must be a list of {wanted} numbers, got {_type_name(value)} {value!r}",
+            )
+        if len(value) not in sizes:
+            raise self.fail(
+                InvalidValueError, key, f"must have {wanted} numbers, got {len(value)}: {value!r}"
+            )
+        return np.array([self.number(v, f"{key}[{i}]") for i, v in enumerate(value)])
+
+    def matrix(self, value: Any, key: str, columns: int | None = None) -> np.ndarray:
+        if not isinstance(value, list) or not value:
+            raise self.fail(
+                WrongTypeError, key, f"must be a non-empty list of lists of numbers, got {value!r}"
+            )
+        rows = []
+        for i, row in enumerate(value):
+            if not isinstance(row, list) or not row:
+                raise self.fail(
+                    WrongTypeError, f"{key}[{i}]", f"must be a list of numbers, got {row!r}"
+                )
+            if columns is not None and len(row) != columns:
+                raise self.fail(
+                    InvalidValueError, f"{key}[{i}]", f"must have {columns} numbers, got {len(row)}"
+                )
+            rows.append([self.number(v, f"{key}[{i}][{j}]") for j, v in enumerate(row)])
+        widths = {len(r) for r in rows}
+        if len(widths) != 1:
+            raise self.fail(InvalidValueError, key, "rows must all have the same length")
+        return np.array(rows, dtype=float)
+
+    def file(self, value: Any, key: str, what: str) -> Path:
+        text = self.string(value, key)
+        path = Path(text)
+        if not path.is_absolute():
+            path = self.base_dir / path
+        if not path.is_file():
+            raise self.fail(
+                MeshFileNotFoundError,
+                key,
+                f"{what} {text!r} not found (looked for {path}; paths are relative to the "
+                "scenario file)",
+            )
+        return path
+
+
+def _type_name(value: Any) -> str:
+    return {
+        bool: "boolean",
+        int: "integer",
+        float: "number",
+        str: "string",
+        list: "list",
+        dict: "table",
+    }.get(type(value), type(value).__name__)
+
+
+def _in_table(key: str) -> str:
+    return f" in [{key}]" if key else " at the top level"
+
+
+# -- surfaces ---------------------------------------------------------------------------------
+
+_COMMON_SURFACE_KEYS = ("name", "type", "mu")
+_SURFACE_KEYS: dict[str, tuple[str, ...]] = {
+    "plane": ("size", "center", "rpy_deg", "holes"),
+    "box": ("size", "center", "rpy_deg", "bottom"),
+    "incline": ("angle_deg", "length", "width", "start", "yaw_deg", "sides"),
+    "stairs": ("steps", "rise", "run", "width", "start", "yaw_deg", "top_length"),
+    "stepping_stones": ("centers", "size", "height", "bottom_z", "yaw_deg"),
+    "heightfield": ("heights", "image", "size", "origin", "height_scale"),
+    "mesh": ("path", "scale", "position", "rpy_deg", "flip_normals"),
+}
+_SURFACE_REQUIRED: dict[str, tuple[str, ...]] = {
+    "plane": ("size",),
+    "box": ("size", "center"),
+    "incline": ("angle_deg", "length", "width"),
+    "stairs": ("steps", "rise", "run", "width"),
+    "stepping_stones": ("centers", "size", "height"),
+    "heightfield": ("size",),
+    "mesh": ("path",),
+}
+
+
+def _rpy(r: _Reader, table: dict, key: str, name: str = "rpy_deg") -> np.ndarray:
+    if name not in table:
+        return np.zeros(3)
+    return np.radians(r.vector(table[name], f"{key}.{name}"))
+
+
+def _yaw(r: _Reader, table: dict, key: str) -> float:
+    return math.radians(r.number(table["yaw_deg"], f"{key}.yaw_deg")) if "yaw_deg" in table else 0.0
+
+
+def _surface(r: _Reader, raw: Any, index: int) -> Surface:
+    key = f"surfaces[{index}]"
+    if not isinstance(raw, Mapping):
+        raise r.fail(WrongTypeError, key, f"must be a table, got {_type_name(raw)} {raw!r}")
+    if "type" not in raw:
+        raise r.fail(
+            MissingKeyError,
+            f"{key}.type",
+            f"missing required key in [{key}]; types: {', '.join(_SURFACE_KEYS)}",
+        )
+    kind = r.string(raw["type"], f"{key}.type", tuple(_SURFACE_KEYS))
+    table = r.table(
+        raw,
+        key,
+        _COMMON_SURFACE_KEYS + _SURFACE_KEYS[kind],
+        ("mu", *_SURFACE_REQUIRED[kind]),
+    )
+    name = r.string(table["name"], f"{key}.name") if "name" in table else f"{kind}{index}"
+    if not name:
+        raise r.fail(InvalidValueError, f"{key}.name", "must not be empty")
+    mu_value = table["mu"]
+    mu = r.number(mu_value, f"{key}.mu")
+    if mu < 0.0:
+        raise r.fail(
+            NegativeFrictionError,
+            f"{key}.mu",
+            f"friction coefficient of surface {name!r} must be >= 0, got {mu}",
+        )
+    try:
+        if kind == "plane":
+            holes = []
+            if "holes" in table:
+                holes = list(r.matrix(table["holes"], f"{key}.holes", columns=4))
+            center = (
+                r.vector(table["center"], f"{key}.center") if "center" in table else np.zeros(3)
+            )
+            return primitives.plane(
+                name,
+                mu,
+                size=r.vector(table["size"], f"{key}.size", (2,)),
+                center=center,
+                rpy=_rpy(r, table, key),
+                holes=holes,
+            )
+        if kind == "box":
+            bottom = r.boolean(table["bottom"], f"{key}.bottom") if "bottom" in table else False
+            return primitives.box(
+                name,
+                mu,
+                size=r.vector(table["size"], f"{key}.size"),
+                center=r.vector(table["center"], f"{key}.center"),
+                rpy=_rpy(r, table, key),
+                bottom=bottom,
+            )
+        if kind == "incline":
+            angle = r.number(table["angle_deg"], f"{key}.angle_deg", 0.0, 89.0, strict_minimum=True)
+            start = r.vector(table["start"], f"{key}.start") if "start" in table else np.zeros(3)
+            sides = r.boolean(table["sides"], f"{key}.sides") if "sides" in table else True
+            return primitives.incline(
+                name,
+                mu,
+                angle=math.radians(angle),
+                length=r.number(table["length"], f"{key}.length", 0.0, strict_minimum=True),
+                width=r.number(table["width"], f"{key}.width", 0.0, strict_minimum=True),
+                start=start,
+                yaw=_yaw(r, table, key),
+                sides=sides,
+            )
+        if kind == "stairs":
+            start = r.vector(table["start"], f"{key}.start") if "start" in table else np.zeros(3)
+            top = (
+                r.number(table["top_length"], f"{key}.top_length", 0.0, strict_minimum=True)
+                if "top_length" in table
+                else None
+            )
+            return primitives.stairs(
+                name,
+                mu,
+                steps=r.integer(table["steps"], f"{key}.steps", 1),
+                rise=r.number(table["rise"], f"{key}.rise", 0.0, strict_minimum=True),
+                run=r.number(table["run"], f"{key}.run", 0.0, strict_minimum=True),
+                width=r.number(table["width"], f"{key}.width", 0.0, strict_minimum=True),
+                start=start,
+                yaw=_yaw(r, table, key),
+                top_length=top,
+            )
+        if kind == "stepping_stones":
+            centers = r.matrix(table["centers"], f"{key}.centers", columns=2)
+            height_value = table["height"]
+            if isinstance(height_value, list):
+                height: Any = r.vector(height_value, f"{key}.height", (len(centers),))
+            else:
+                height = r.number(height_value, f"{key}.height")
+            bottom_z = (
+                r.number(table["bottom_z"], f"{key}.bottom_z") if "bottom_z" in table else 0.0
+            )
+            return primitives.stepping_stones(
+                name,
+                mu,
+                centers=centers,
+                size=r.vector(table["size"], f"{key}.size", (2,)),
+                height=height,
+                bottom_z=bottom_z,
+                yaw=_yaw(r, table, key),
+            )
+        if kind == "heightfield":
+            has_heights, has_image = "heights" in table, "image" in table
+            if has_heights == has_image:
+                raise r.fail(
+                    MissingKeyError if not has_heights else InvalidValueError,
+                    f"{key}.heights",
+                    "a heightfield needs exactly one of 'heights' (a 2-D list) or 'image' "
+                    "(a grey-scale image path)",
+                )
+            if has_image:
+                heights: Any = r.file(table["image"], f"{key}.image", "heightfield image")
+            else:
+                heights = r.matrix(table["heights"], f"{key}.heights")
+            origin = (
+                r.vector(table["origin"], f"{key}.origin") if "origin" in table else np.zeros(3)
+            )
+            scale = (
+                r.number(table["height_scale"], f"{key}.height_scale")
+                if "height_scale" in table
+                else 1.0
+            )
+            return primitives.heightfield(
+                name,
+                mu,
+                heights=heights,
+                size=r.vector(table["size"], f"{key}.size", (2,)),
+                origin=origin,
+                height_scale=scale,
+            )
+        # mesh
+        path = r.file(table["path"], f"{key}.path", "mesh file")
+        scale_value = table.get("scale", 1.0)
+        scale: Any = (
+            r.vector(scale_value, f"{key}.scale")
+            if isinstance(scale_value, list)
+            else r.number(scale_value, f"{key}.scale")
+        )
+        position = (
+            r.vector(table["position"], f"{key}.position") if "position" in table else np.zeros(3)
+        )
+        flip = (
+            r.boolean(table["flip_normals"], f"{key}.flip_normals")
+            if "flip_normals" in table
+            else False
+        )
+        return primitives.mesh_file(
+            name,
+            mu,
+            path=path,
+            scale=scale,
+            position=position,
+            rpy=_rpy(r, table, key),
+            flip_normals=flip,
+        )
+    except ScenarioFileError:
+        raise
+    except TerrainError as e:
+        raise r.fail(InvalidValueError, key, f"surface {name!r}: {e}") from e
+
+
+def _terrain(r: _Reader, raw: Any) -> Terrain:
+    if not isinstance(raw, list):
+        raise r.fail(
+            WrongTypeError,
+            "surfaces",
+            f"must be an array of tables ([[surfaces]]), got {_type_name(raw)}",
+        )
+    if not raw:
+        raise r.fail(
+            EmptyTerrainFileError,
+            "surfaces",
+            "the terrain is empty: give at least one [[surfaces]]",
+        )
+    surfaces = [_surface(r, item, i) for i, item in enumerate(raw)]
+    names = [s.name for s in surfaces]
+    for i, name in enumerate(names):
+        if name in names[:i]:
+            raise r.fail(
+                InvalidValueError, f"surfaces[{i}].name", f"surface name {name!r} is used twice"
+            )
+    try:
+        return Terrain(tuple(surfaces))
+    except EmptyTerrainError as e:
+        raise r.fail(EmptyTerrainFileError, "surfaces", str(e)) from e
+    except TerrainError as e:
+        raise r.fail(InvalidValueError, "surfaces", str(e)) from e
+
+
+# -- robot ------------------------------------------------------------------------------------
+
+
+def _robot_spec(r: _Reader, raw: Any) -> RobotSpec:
+    table = r.table(
+        raw, "robot", ("name", "urdf", "foot_frames", "srdf", "package_dirs", "foot_radius")
+    )
+    if "urdf" not in table:
+        if "name" not in table:
+            raise r.fail(
+                MissingKeyError,
+                "robot.name",
+                "missing required key in [robot]: a catalog robot name, or 'urdf' with "
+                "'foot_frames'",
+            )
+        for extra in ("foot_frames", "srdf", "package_dirs", "foot_radius"):
+            if extra in table:
+                raise r.fail(
+                    InvalidValueError, f"robot.{extra}", "only allowed with 'urdf' (a user robot)"
+                )
+        return RobotSpec(name=r.string(table["name"], "robot.name"))
+    urdf = r.file(table["urdf"], "robot.urdf", "URDF file")
+    if "foot_frames" not in table:
+        raise r.fail(MissingKeyError, "robot.foot_frames", "a URDF robot needs its foot frames")
+    frames_raw = table["foot_frames"]
+    if not isinstance(frames_raw, Mapping) or not frames_raw:
+        raise r.fail(
+            WrongTypeError,
+            "robot.foot_frames",
+            'must be a table leg name -> URDF frame name, e.g. { LF = "lf_foot", ... }',
+        )
+    frames = {leg: r.string(v, f"robot.foot_frames.{leg}") for leg, v in frames_raw.items()}
+    srdf = r.file(table["srdf"], "robot.srdf", "SRDF file") if "srdf" in table else None
+    dirs: list[Path] = []
+    if "package_dirs" in table:
+        value = table["package_dirs"]
+        if not isinstance(value, list):
+            raise r.fail(WrongTypeError, "robot.package_dirs", "must be a list of folder paths")
+        for i, item in enumerate(value):
+            p = Path(r.string(item, f"robot.package_dirs[{i}]"))
+            dirs.append(p if p.is_absolute() else r.base_dir / p)
+    radius = (
+        r.number(table["foot_radius"], "robot.foot_radius", 0.0) if "foot_radius" in table else 0.02
+    )
+    name = r.string(table["name"], "robot.name") if "name" in table else urdf.stem
+    return RobotSpec(name, urdf, frames, srdf, tuple(dirs), radius)
+
+
+# -- start, goal, planner, payload -------------------------------------------------------------
+
+
+def _start(r: _Reader, raw: Any, robot: Any, terrain: Terrain) -> StartStance:
+    import robots
+
+    table = r.table(raw, "start", ("position", "rpy_deg", "footholds"), ("position", "footholds"))
+    rpy = _rpy(r, table, "start")
+    footholds_raw = table["footholds"]
+    legs = tuple(robot.leg_names)
+    if isinstance(footholds_raw, str):
+        if footholds_raw != "auto":
+            raise r.fail(
+                InvalidValueError,
+                "start.footholds",
+                f'must be "auto" or a table leg -> contact point; got {footholds_raw!r}',
+            )
+        xy = r.vector(table["position"], "start.position", (2,))
+        return _auto_start(r, robot, terrain, xy, rpy)
+    if not isinstance(footholds_raw, Mapping):
+        raise r.fail(
+            WrongTypeError,
+            "start.footholds",
+            f'must be "auto" or a table leg -> [x, y, z]; got {_type_name(footholds_raw)}',
+        )
+    position = r.vector(table["position"], "start.position", (3,))
+    unknown = sorted(set(footholds_raw) - set(legs))
+    if unknown:
+        raise r.fail(
+            UnknownKeyError,
+            f"start.footholds.{unknown[0]}",
+            f"robot {robot.name} has no leg {unknown[0]!r}; legs: {', '.join(legs)}",
+        )
+    missing = [leg for leg in legs if leg not in footholds_raw]
+    if missing:
+        raise r.fail(
+            MissingKeyError,
+            f"start.footholds.{missing[0]}",
+            f"every leg needs a start foothold; missing: {', '.join(missing)}",
+        )
+    base_pose = robots.BasePose.from_xyz_rpy(position, rpy)
+    points = np.array(
+        [r.vector(footholds_raw[leg], f"start.footholds.{leg}") for leg in legs], dtype=float
+    )
+    closest = terrain.closest_points(points)
+    footholds: dict[str, Foothold] = {}
+    for i, leg in enumerate(legs):
+        if closest.distance[i] > ON_SURFACE_TOLERANCE:
+            nearest = terrain.surfaces[int(closest.surface_index[i])].name
+            raise r.fail(
+                FootNotOnSurfaceError,
+                f"start.footholds.{leg}",
+                f"start foothold {points[i].tolist()} of leg {leg} is not on any surface: "
+                f"{closest.distance[i]:.4g} m from the nearest, {nearest!r} (tolerance "
+                f"{ON_SURFACE_TOLERANCE} m)",
+            )
+        surface = terrain.surfaces[int(closest.surface_index[i])]
+        footholds[leg] = Foothold(points[i], closest.normal[i], surface.mu, surface.name)
+    q = _stance_ik(r, robot, base_pose, footholds, "start.footholds")
+    return StartStance(base_pose, q, footholds, "explicit")
+
+
+def _stance_ik(
+    r: _Reader, robot: Any, base_pose: Any, footholds: dict[str, Foothold], key: str
+) -> np.ndarray:
+    import robots
+
+    result = robots.solve_stance_ik(
+        robot, base_pose, {leg: (f.position, f.normal) for leg, f in footholds.items()}
+    )
+    if not result.success:
+        leg = result.failed_leg
+        detail = result.legs.get(leg)
+        why = ""
+        if detail is not None:
+            why = f" (residual {detail.residual:.3g} m"
+            why += f", {detail.reason})" if getattr(detail, "reason", None) else ")"
+        raise r.fail(
+            StartStanceError,
+            f"{key}.{leg}",
+            f"leg {leg} of {robot.name} cannot reach its start foothold "
+            f"{footholds[leg].position.tolist()} from the base at "
+            f"{np.asarray(base_pose.position).round(4).tolist()}{why}",
+        )
+    return np.array(result.q, dtype=float)
+
+
+def _auto_start(
+    r: _Reader, robot: Any, terrain: Terrain, xy: np.ndarray, rpy: np.ndarray
+) -> StartStance:
+    try:
+        return settle_on_terrain(robot, terrain, xy, rpy)
+    except SettleError as e:
+        key = f"start.footholds.{e.leg}" if e.reached_terrain else "start.position"
+        raise r.fail(StartStanceError, key, f"auto start: {e}") from e
+
+
+def settle_on_terrain(
+    robot: Any, terrain: Terrain, xy: Any, rpy: Any = (0.0, 0.0, 0.0)
+) -> StartStance:
+    """The standing configuration settled onto the terrain below ``xy`` (the "auto" start).
+
+    1. Base at ``(x, y, z_high)`` with orientation ``rpy`` (rad) and ``robot.q_standing``'s legs.
+    2. Each foot centre c_i is projected vertically: the first terrain hit of the ray from high
+       above c_i going down (-e_z) gives the point p_i and outward normal n_i.
+    3. The base drops along -e_z by ``d = mean_i (n_i . (c_i - p_i) - r_i) / n_i,z``: foot i's
+       sphere touches the plane of its hit after a drop of ``(s_i - r_i) / n_i,z`` (s_i the
+       signed distance of its centre to that plane, decreasing at rate n_i,z), and the mean lets
+       feet above and below the terrain balance. Steps 2-3 repeat (at most 3 times) until the drop
+       is below 1e-9 m, for terrain that is not planar under the feet.
+    4. The contact points are the hits p_i of the last projection, and stance IK
+       (``robots.solve_stance_ik``) places the feet on them.
+
+    Raises :class:`SettleError` when a foot has no terrain below it, the terrain below faces
+    downwards, or a leg cannot reach its projected foothold.
+    """
+    import robots
+
+    legs = tuple(robot.leg_names)
+    xy = np.asarray(xy, dtype=float).reshape(2)
+    radii = np.array([robot.leg(leg).foot_radius for leg in legs])
+    top = float(terrain.bounds[1, 2]) + 2.0 * robot.standing_height + 1.0
+    base_pose = robots.BasePose.from_xyz_rpy([xy[0], xy[1], top], rpy)
+    down = np.array([0.0, 0.0, -1.0])
+    rays = np.repeat(down[None, :], len(legs), axis=0)
+    lift = float(terrain.bounds[1, 2]) + 1.0
+
+    def project(pose):
+        centres = robots.foot_positions_in_world(robot, robot.q_with(pose))
+        origins = centres.copy()
+        origins[:, 2] = np.maximum(centres[:, 2], lift) + 1.0
+        hits = terrain.ray_cast(origins, rays)
+        if not np.all(hits.hit):
+            i = int(np.argmin(hits.hit))
+            raise SettleError(
+                legs[i],
+                f"no terrain below the foot of leg {legs[i]} at {centres[i, :2].round(3).tolist()}",
+                False,
+            )
+        rate = hits.normal[:, 2]
+        if np.any(rate <= 1e-6):
+            i = int(np.argmin(rate))
+            raise SettleError(legs[i], f"the terrain under leg {legs[i]} faces downwards", False)
+        return centres, hits, rate
+
+    for _ in range(3):
+        centres, hits, rate = project(base_pose)
+        signed = np.einsum("ij,ij->i", hits.normal, centres - hits.position)
+        drop = float(np.mean((signed - radii) / rate))
+        base_pose = robots.BasePose(
+            np.asarray(base_pose.position) + drop * down, base_pose.quaternion
+        )
+        if abs(drop) < 1e-9:
+            break
+    _, hits, _ = project(base_pose)
+    footholds: dict[str, Foothold] = {}
+    for i, leg in enumerate(legs):
+        surface = terrain.surfaces[int(hits.surface_index[i])]
+        footholds[leg] = Foothold(hits.position[i], hits.normal[i], surface.mu, surface.name)
+    result = robots.solve_stance_ik(
+        robot, base_pose, {leg: (f.position, f.normal) for leg, f in footholds.items()}
+    )
+    if not result.success:
+        leg = result.failed_leg
+        detail = result.legs.get(leg)
+        residual = f" (residual {detail.residual:.3g} m)" if detail is not None else ""
+        raise SettleError(
+            leg,
+            f"leg {leg} cannot reach the terrain below it at "
+            f"{footholds[leg].position.round(4).tolist()}{residual}",
+            True,
+        )
+    return StartStance(base_pose, np.array(result.q, dtype=float), footholds, "auto")
+
+
+class SettleError(ScenarioError):
+    """:func:`settle_on_terrain` failed: ``leg`` has no terrain below or cannot reach it."""
+
+    def __init__(self, leg: str, message: str, reached_terrain: bool) -> None:
+        super().__init__(message)
+        self.leg = leg
+        self.reached_terrain = reached_terrain
+
+
+def _goal(r: _Reader, raw: Any) -> Goal:
+    table = r.table(raw, "goal", ("position", "tolerance"), ("position", "tolerance"))
+    position = r.vector(table["position"], "goal.position")
+    position.setflags(write=False)
+    tolerance = r.number(table["tolerance"], "goal.tolerance", 0.0, strict_minimum=True)
+    return Goal(position, tolerance)
+
+
+_PLANNER_KEYS = (
+    "margin_threshold",
+    "priorities",
+    "time_limit",
+    "seed",
+    "foothold_spacing",
+    "step_length",
+    "base_step",
+    "max_normal_force",
+    "opening",
+)
+
+
+def _settings(r: _Reader, raw: Any, legs: tuple[str, ...]) -> PlannerSettings:
+    table = r.table(raw, "planner", _PLANNER_KEYS)
+    defaults = PlannerSettings()
+    priorities = dict.fromkeys(legs, 1.0)
+    if "priorities" in table:
+        value = table["priorities"]
+        if not isinstance(value, Mapping):
+            raise r.fail(
+                WrongTypeError,
+                "planner.priorities",
+                f"must be a table leg -> priority, got {_type_name(value)}",
+            )
+        for leg, p in value.items():
+            if leg not in legs:
+                raise r.fail(
+                    UnknownKeyError,
+                    f"planner.priorities.{leg}",
+                    f"no leg {leg!r}; legs: {', '.join(legs)}",
+                )
+            priorities[leg] = r.number(p, f"planner.priorities.{leg}", 0.0, strict_minimum=True)
+
+    def num(name: str, default: float, minimum: float = 0.0, strict: bool = True, maximum=None):
+        if name not in table:
+            return default
+        return r.number(table[name], f"planner.{name}", minimum, maximum, strict_minimum=strict)
+
+    max_force = (
+        r.number(table["max_normal_force"], "planner.max_normal_force", 0.0, strict_minimum=True)
+        if "max_normal_force" in table
+        else None
+    )
+    margin = num("margin_threshold", defaults.margin_threshold, 0.0, False)
+    if margin >= 1.0:
+        raise r.fail(
+            InvalidValueError, "planner.margin_threshold", f"must be in [0, 1), got {margin}"
+        )
+    return PlannerSettings(
+        margin_threshold=margin,
+        priorities=priorities,
+        time_limit=num("time_limit", defaults.time_limit),
+        seed=r.integer(table["seed"], "planner.seed", 0) if "seed" in table else defaults.seed,
+        foothold_spacing=num("foothold_spacing", defaults.foothold_spacing),
+        step_length=num("step_length", defaults.step_length),
+        base_step=num("base_step", defaults.base_step),
+        max_normal_force=max_force,
+        opening=r.string(table["opening"], "planner.opening", ("angle", "friction"))
+        if "opening" in table
+        else defaults.opening,
+    )
+
+
+def _payload(r: _Reader, raw: Any) -> Any:
+    import robots
+
+    table = r.table(raw, "payload", ("force", "moment"), ("force",))
+    force = r.vector(table["force"], "payload.force")
+    moment = r.vector(table["moment"], "payload.moment") if "moment" in table else np.zeros(3)
+    return robots.Payload(force, moment)
+
+
+_TOP_KEYS = ("name", "description", "robot", "surfaces", "start", "goal", "planner", "payload")
+
+
+def parse_scenario(
+    data: Mapping[str, Any],
+    path: str | Path | None = None,
+    robot: str | None = None,
+    base_dir: str | Path | None = None,
+) -> Scenario:
+    """Validate a scenario given as the mapping ``tomllib`` returns and build it.
+
+    Args:
+        data: the parsed TOML document.
+        path: the file it came from (for messages, the default name and relative paths).
+        robot: optional catalog robot name replacing ``[robot]``.
+        base_dir: folder relative paths resolve in (default: the file's folder, else cwd).
+    """
+    path = None if path is None else Path(path)
+    if base_dir is None:
+        base_dir = path.parent if path is not None else Path.cwd()
+    r = _Reader(path, Path(base_dir))
+    table = r.table(data, "", _TOP_KEYS, ("robot", "surfaces", "start", "goal"))
+    name = (
+        r.string(table["name"], "name") if "name" in table else (path.stem if path else "scenario")
+    )
+    description = r.string(table["description"], "description") if "description" in table else ""
+    spec = _robot_spec(r, table["robot"])
+    if robot is not None:
+        spec = RobotSpec(name=robot)
+    terrain = _terrain(r, table["surfaces"])
+    try:
+        robot_obj = spec.load()
+    except ScenarioError:
+        raise
+    except StanceplanError as e:  # robots errors: unknown name, bad URDF, missing foot frame
+        key = "robot.urdf" if spec.urdf is not None else "robot.name"
+        raise r.fail(InvalidValueError, key, str(e)) from e
+    legs = tuple(robot_obj.leg_names)
+    settings = _settings(r, table.get("planner", {}), legs)
+    goal = _goal(r, table["goal"])
+    payload = _payload(r, table["payload"]) if "payload" in table else None
+    start = _start(r, table["start"], robot_obj, terrain)
+    logger.info("loaded scenario %s (%s, %d surfaces)", name, spec.name, len(terrain))
+    return Scenario(
+        name=name,
+        path=path,
+        description=description,
+        robot_name=spec.name,
+        robot_spec=spec,
+        robot=robot_obj,
+        terrain=terrain,
+        start=start,
+        goal=goal,
+        settings=settings,
+        payload=payload,
+    )
+
+
+# -- the start stance as a force distribution problem ------------------------------------------
+
+
+def torque_normal_force_limits(
+    robot: Any, base_pose: Any, q: Any, footholds: Mapping[str, Foothold]
+) -> dict[str, float]:
+    """Largest normal force per contact leg that keeps its joint torques within the limits.
+
+    For a force ``f = N n`` along the surface normal at the contact point (its moment about the
+    foot centre is zero, so the foot-centre Jacobian J applies) the quasistatic leg torques are
+    ``tau = g - N J^T n`` (robots.joint_torques' convention). With ``a = J^T n`` and effort limits
+    L, ``|tau_j| <= L_j`` for all N in [0, N_max] with
+    ``N_max = min_j ((g_j + L_j) / a_j if a_j > 0 else (L_j - g_j) / -a_j)`` over joints with
+    ``|a_j| > 1e-12``. A tangential (friction) component changes the torques too: this is a cap
+    on the squeeze, and the planner re-checks the full torques of its forces.
+    """
+    import robots
+
+    q = np.asarray(q, dtype=float)
+    limits: dict[str, float] = {}
+    for leg_name, foothold in footholds.items():
+        leg = robot.leg(leg_name)
+        statics = robots.leg_statics(robot, leg, base_pose, q[leg.q_indices])
+        a = np.asarray(statics.jacobian_in_world).T @ foothold.normal
+        g = np.asarray(statics.gravity_torque, dtype=float)
+        effort = np.asarray(leg.effort_limits, dtype=float)
+        bounds = []
+        for aj, gj, lj in zip(a, g, effort, strict=True):
+            if aj > 1e-12:
+                bounds.append((gj + lj) / aj)
+            elif aj < -1e-12:
+                bounds.append((lj - gj) / -aj)
+        value = min(bounds) if bounds else math.inf
+        if value <= 0.0:
+            logger.warning("leg %s exceeds a torque limit under gravity alone", leg_name)
+            value = 1e-9
+        limits[leg_name] = float(value)
+    return limits
+
+
+def stance_problem(
+    robot: Any,
+    base_pose: Any,
+    q: Any,
+    footholds: Mapping[str, Foothold],
+    settings: PlannerSettings | None = None,
+    payload: Any = None,
+    torque_limits: bool = True,
+) -> Any:
+    """The :class:`forcedist.ContactProblem` of a stance (legs in ``footholds`` in contact).
+
+    Frame: world-aligned axes with origin at the base frame origin o, i.e. contact positions
+    ``r_i = p_i - o`` and the wrench ``(F_O, M_O) = robots.body_wrench(robot, q, payload)``
+    (gravity m g at the whole-body CoM plus the payload, moment about o, world coordinates), so
+    that equilibrium is ``sum F_i + F_O = 0``, ``sum r_i x F_i + M_O = 0``. Normals and mu are
+    the surfaces'; priorities come from ``settings``; each contact's ``max_force`` is the smaller
+    of ``settings.max_normal_force`` and (if ``torque_limits``) the torque-limit bound of
+    :func:`torque_normal_force_limits`.
+    """
+    import robots
+    from forcedist import Contact, ContactProblem
+
+    settings = settings or PlannerSettings()
+    origin = np.asarray(base_pose.position, dtype=float)
+    wrench = robots.body_wrench(robot, q, payload)
+    caps = torque_normal_force_limits(robot, base_pose, q, footholds) if torque_limits else {}
+    contacts = []
+    for leg in robot.leg_names:
+        if leg not in footholds:
+            continue
+        foothold = footholds[leg]
+        cap = min(caps.get(leg, math.inf), settings.max_normal_force or math.inf)
+        contacts.append(
+            Contact(
+                position=foothold.position - origin,
+                normal=foothold.normal,
+                mu=foothold.mu,
+                priority=settings.priorities.get(leg, 1.0),
+                max_force=None if math.isinf(cap) else cap,
+                name=leg,
+            )
+        )
+    return ContactProblem(
+        tuple(contacts),
+        np.asarray(wrench.force_in_world, dtype=float),
+        np.asarray(wrench.moment_about_base_in_world, dtype=float),
+    )
+
+
+def start_stance_problem(scenario: Scenario, torque_limits: bool = True) -> Any:
+    """:func:`stance_problem` of the scenario's start stance, all legs in contact."""
+    start = scenario.start
+    return stance_problem(
+        scenario.robot,
+        start.base_pose,
+        start.q,
+        start.footholds,
+        scenario.settings,
+        scenario.payload,
+        torque_limits,
+    )
+
+
+def solve_margin(problem: Any, opening: str = "angle") -> Any:
+    """The exact optimal force distribution (forcedist's exact solver, Eqs. 15 and 24)."""
+    try:
+        from forcedist.exact import solve_exact
+    except ImportError:  # the dedicated exact module is optional; the general one is exact too
+        from forcedist.general import solve_general
+
+        return solve_general(problem, opening=opening)
+    return solve_exact(problem, opening=opening)
+
+
+def start_force_distribution(scenario: Scenario) -> Any:
+    """Exact optimal force distribution of the start stance (a ``forcedist.ForceDistribution``)."""
+    return solve_margin(start_stance_problem(scenario), scenario.settings.opening)
+
+
+def start_min_margin(scenario: Scenario) -> float | None:
+    """Exact optimal margin of the start stance, min over contacts (Eq. 24); ``None`` if none."""
+    result = start_force_distribution(scenario)
+    if not result.feasible or result.margins is None:
+        return None
+    return float(np.min(result.margins))

@@ -1,0 +1,72 @@
+"""plan.html in headless Chromium: the robot and terrain meshes exist, the picture is not blank.
+
+Fails (does not skip) when Chromium or Playwright is missing: CI installs both.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _plan_helpers import standing_plan
+
+from planner.scene import write_plan_html
+from robots import load_robot
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
+GROUND = ("ground", np.array([[-1, -1, 0], [2, -1, 0], [2, 1, 0], [-1, 1, 0]], float),
+          np.array([[0, 1, 2], [0, 2, 3]]))  # fmt: skip
+
+MESHES_JS = """() => {
+  const found = {robot: 0, terrain: 0, cones: 0, forces: 0};
+  viewer.scene.traverse(o => {
+    if (!o.isMesh) return;
+    for (let p = o.parent; p; p = p.parent) {
+      if (p.name in found && p.parent && p.parent.name === 'meshcat') { found[p.name] += 1; break; }
+    }
+  });
+  return found;
+}"""
+
+
+def load_page(html_path: Path, width: int = 640, height: int = 480):
+    """Open ``html_path`` from disk in headless Chromium: (mesh counts, screenshot RGB array)."""
+    from PIL import Image
+    from playwright.sync_api import sync_playwright
+
+    assert Path(CHROMIUM).exists(), f"Chromium is required at {CHROMIUM} (apt-get install chromium)"
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        try:
+            page = browser.new_page(viewport={"width": width, "height": height})
+            errors: list[str] = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(html_path.resolve().as_uri())
+            page.wait_for_function("window.stanceplanReady === true", timeout=30000)
+            page.wait_for_timeout(1000)
+            counts = page.evaluate(MESHES_JS)
+            png = page.screenshot()
+        finally:
+            browser.close()
+    assert not errors, errors
+    return counts, np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float)
+
+
+@pytest.mark.browser
+def test_plan_html_renders_robot_and_terrain(tmp_path):
+    plan = standing_plan(n_states=4)
+    html = write_plan_html(
+        plan, tmp_path / "plan.html", model=load_robot("solo12").model,
+        terrain_meshes=[GROUND], terrain_mu=[0.8],
+    )  # fmt: skip
+    counts, image = load_page(html.path)
+    assert counts["terrain"] == 1
+    assert counts["robot"] >= 1 + 4 * 3 * 2  # base box + link capsules and joints
+    assert counts["cones"] == 4 and counts["forces"] > 0
+    # not blank: the picture has structure (variance well above a flat page's)
+    assert image.std(axis=(0, 1)).max() > 10.0
+    assert len(np.unique(image.reshape(-1, 3)[::7], axis=0)) > 50

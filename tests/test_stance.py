@@ -1,0 +1,245 @@
+"""Stance evaluation: IK, collision, Pinocchio wrench, exact forces, torques (planner.stance).
+
+Oracles: equilibrium residuals, cone membership at the claimed margins, Pinocchio's centre of mass
+and generalized gravity computed here independently, and the flat-ground fact that a three-leg
+stance stands iff the centre of mass projects inside its support triangle.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from forcedist.exact import solve_exact
+
+import robots
+from planner.errors import UnknownLegError
+from planner.stance import Stance, StanceEvaluator
+from scenarios import load_scenario
+
+
+@pytest.fixture(scope="module")
+def flat():
+    return load_scenario("flat")
+
+
+@pytest.fixture(scope="module")
+def incline():
+    return load_scenario("incline")
+
+
+def _start_stance(scenario, drop=()):
+    contacts = {leg: f for leg, f in scenario.start.footholds.items() if leg not in drop}
+    return Stance(scenario.start.base_pose, contacts)
+
+
+def _independent_checks(robot, ev, tol_force=1e-6):
+    """Check an evaluation against Pinocchio and the equilibrium/cone conditions."""
+    model = robot.model
+    data = model.createData()
+    q = ev.q
+    # wrench = gravity at Pinocchio's CoM, moment about the base origin
+    com = pin.centerOfMass(model, data, q)
+    mass = pin.computeTotalMass(model)
+    g = np.array([0.0, 0.0, -9.81])
+    np.testing.assert_allclose(ev.wrench_force_in_world, mass * g, atol=1e-9)
+    np.testing.assert_allclose(
+        ev.wrench_moment_about_base_in_world, np.cross(com - q[:3], mass * g), atol=1e-9
+    )
+    # the feet are on their contact points: foot frame = contact + r n
+    pin.framesForwardKinematics(model, data, q)
+    for i, leg_name in enumerate(ev.legs):
+        leg = robot.leg(leg_name)
+        foot = data.oMf[leg.foot_frame_id].translation
+        expected = ev.contact_points_in_world[i] + leg.foot_radius * ev.normals[i]
+        np.testing.assert_allclose(foot, expected, atol=1e-6)
+    if ev.forces_in_world is None:
+        return
+    F = ev.forces_in_world
+    r = ev.contact_points_in_world - q[:3]
+    scale = float(np.linalg.norm(ev.wrench_force_in_world))
+    np.testing.assert_allclose(
+        F.sum(axis=0) + ev.wrench_force_in_world, 0.0, atol=tol_force * scale
+    )
+    np.testing.assert_allclose(
+        np.cross(r, F).sum(axis=0) + ev.wrench_moment_about_base_in_world,
+        0.0,
+        atol=tol_force * scale,
+    )
+    # forces inside their cones opened to the claimed margins (Eq. 24: phi* = (1 - N) phi)
+    for i in range(len(ev.legs)):
+        n = ev.normals[i]
+        normal = float(F[i] @ n)
+        assert normal > 0.0
+        angle = math.atan2(float(np.linalg.norm(F[i] - normal * n)), normal)
+        assert angle <= (1.0 - ev.margins[i]) * math.atan(ev.mu[i]) + 1e-6
+    # torques tau = g(q) - sum J_i^T F_i, computed here with Pinocchio
+    tau = pin.computeGeneralizedGravity(model, data, q).copy()
+    pin.computeJointJacobians(model, data, q)
+    for i, leg_name in enumerate(ev.legs):
+        leg = robot.leg(leg_name)
+        J = pin.getFrameJacobian(model, data, leg.foot_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        # the force acts at the contact point c = p - r n fixed on the foot: J_c = J + r [n]x J_w
+        Jc = J[:3] + leg.foot_radius * np.cross(ev.normals[i], J[3:].T).T
+        tau -= Jc.T @ F[i]
+    for name, value in zip(ev.torques.names, ev.torques.tau, strict=True):
+        idx_v = model.joints[model.getJointId(name)].idx_v
+        assert value == pytest.approx(tau[idx_v], abs=1e-6 * max(1.0, abs(tau[idx_v])))
+
+
+def test_start_stance_of_flat_stands(flat):
+    evaluator = StanceEvaluator.from_scenario(flat)
+    ev = evaluator.evaluate(_start_stance(flat))
+    assert ev.ok, ev.reason
+    assert ev.reason is None
+    assert ev.legs == flat.robot.leg_names
+    assert ev.feasible and ev.reachable and ev.torques.within_limits
+    # flat ground, vertical gravity, CoM inside the support polygon: vertical forces, cones closed
+    assert ev.min_margin == pytest.approx(1.0, abs=1e-6)
+    _independent_checks(flat.robot, ev)
+
+
+def test_three_leg_stances_on_incline(incline):
+    evaluator = StanceEvaluator.from_scenario(incline)
+    for swing in incline.robot.leg_names:
+        ev = evaluator.evaluate(_start_stance(incline, drop=(swing,)))
+        assert len(ev.legs) == 3 and swing not in ev.legs
+        _independent_checks(incline.robot, ev)
+        if ev.feasible:
+            # same answer as forcedist on the evaluation's own problem (base origin, world axes)
+            direct = solve_exact(ev.problem(), opening="angle")
+            assert direct.feasible
+            np.testing.assert_allclose(direct.margins, ev.margins, atol=1e-6)
+            assert ev.opening_scale == pytest.approx(direct.opening_scale, abs=1e-6)
+
+
+def test_flat_three_leg_feasible_iff_com_inside_triangle(flat):
+    """On flat ground a three-leg stance stands iff the CoM projects inside the triangle."""
+    robot = flat.robot
+    evaluator = StanceEvaluator.from_scenario(flat, check_collisions=False)
+    start = flat.start.base_pose
+    feet = {leg: f for leg, f in flat.start.footholds.items()}
+    swing = robot.leg_names[0]
+    support = [leg for leg in robot.leg_names if leg != swing]
+    tri = np.array([feet[leg].position[:2] for leg in support])
+    seen = set()
+    for dx in np.linspace(-0.08, 0.08, 5):
+        for dy in np.linspace(-0.08, 0.08, 5):
+            pose = robots.BasePose(start.position + np.array([dx, dy, 0.0]), start.quaternion)
+            ev = evaluator.evaluate(Stance(pose, {leg: feet[leg] for leg in support}))
+            if not ev.reachable:
+                continue
+            c = ev.com_in_world[:2]
+            inside = _inside(tri, c)
+            distance = _edge_distance(tri, c)
+            if distance < 2e-3:
+                continue  # too close to an edge to call
+            assert ev.feasible == inside, (dx, dy, ev.reason)
+            if inside:
+                assert ev.min_margin == pytest.approx(1.0, abs=1e-6)
+            else:
+                assert ev.reason.startswith("no force solution")
+            seen.add(inside)
+    assert seen == {True, False}
+
+
+def _inside(tri, c):
+    signs = []
+    for i in range(3):
+        a, b = tri[i], tri[(i + 1) % 3]
+        signs.append(np.cross(b - a, c - a))
+    return all(s > 0 for s in signs) or all(s < 0 for s in signs)
+
+
+def _edge_distance(tri, c):
+    best = np.inf
+    for i in range(3):
+        a, b = tri[i], tri[(i + 1) % 3]
+        t = np.clip((c - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+        best = min(best, float(np.linalg.norm(a + t * (b - a) - c)))
+    return best
+
+
+def test_unreachable_leg_is_the_first_reason(flat):
+    evaluator = StanceEvaluator.from_scenario(flat)
+    stance = _start_stance(flat)
+    leg = flat.robot.leg_names[1]
+    far = stance.contacts[leg]
+    contacts = dict(stance.contacts)
+    contacts[leg] = type(far)(
+        position=np.asarray(far.position) + np.array([1.0, 0.0, 0.0]),
+        normal=far.normal,
+        mu=far.mu,
+        surface=far.surface,
+    )
+    ev = evaluator.evaluate(Stance(stance.base_pose, contacts))
+    assert not ev.ok and not ev.reachable
+    assert ev.reason.startswith(f"leg {leg} unreachable (residual ")
+    assert ev.forces_in_world is None and ev.min_margin == -math.inf
+
+
+def test_torque_limit_reason_under_a_heavy_payload(flat):
+    robot = flat.robot
+    payload = robots.Payload(np.array([0.0, 0.0, -60.0 * robot.mass * 9.81]), np.zeros(3))
+    evaluator = StanceEvaluator.from_scenario(flat, payload=payload)
+    ev = evaluator.evaluate(_start_stance(flat))
+    assert ev.feasible
+    assert not ev.ok
+    assert ev.reason.startswith("torque limit at joint ")
+    assert not ev.torques.within_limits
+    assert ev.torques.worst_joint in ev.reason
+
+
+def test_margin_threshold_reason(incline):
+    evaluator = StanceEvaluator.from_scenario(incline, margin_threshold=0.999999)
+    ev = evaluator.evaluate(_start_stance(incline))
+    assert ev.feasible and ev.min_margin < 0.999999
+    assert ev.reason.startswith("margin ") and "below threshold" in ev.reason
+
+
+def test_collision_is_reported(flat):
+    """A base lowered onto the ground collides (the feet stay on their footholds)."""
+    evaluator = StanceEvaluator.from_scenario(flat)
+    stance = _start_stance(flat)
+    for height in np.linspace(0.02, 0.12, 6):
+        pose = robots.BasePose(
+            np.array([*stance.base_pose.position[:2], height]), stance.base_pose.quaternion
+        )
+        ev = evaluator.evaluate(Stance(pose, stance.contacts))
+        if ev.reachable:
+            break
+    else:
+        pytest.skip("no low base pose is reachable for this robot")
+    assert ev.collision_pairs, "a base this low must touch the ground"
+    assert ev.reason.startswith("collision between ")
+    unchecked = StanceEvaluator.from_scenario(flat, check_collisions=False).evaluate(
+        Stance(pose, stance.contacts)
+    )
+    assert not unchecked.collision_pairs
+
+
+def test_unknown_leg_and_json(flat):
+    evaluator = StanceEvaluator.from_scenario(flat)
+    stance = _start_stance(flat)
+    bad = dict(stance.contacts)
+    bad["XX"] = next(iter(bad.values()))
+    with pytest.raises(UnknownLegError, match="XX"):
+        evaluator.evaluate(Stance(stance.base_pose, bad))
+    data = evaluator.evaluate(stance).to_dict()
+    assert set(data["contacts"][0]) == {"leg", "position", "normal", "mu", "priority"}
+    o = np.asarray(stance.base_pose.position)
+    # the moment is about the world origin: M_W = M_O + o x F
+    ev = evaluator.evaluate(stance)
+    np.testing.assert_allclose(
+        data["wrench"]["moment"],
+        ev.wrench_moment_about_base_in_world + np.cross(o, ev.wrench_force_in_world),
+    )
+
+
+def test_priorities_come_from_the_scenario(incline):
+    evaluator = StanceEvaluator.from_scenario(incline)
+    ev = evaluator.evaluate(_start_stance(incline))
+    expected = [incline.settings.priorities.get(leg, 1.0) for leg in ev.legs]
+    np.testing.assert_allclose(ev.priorities, expected)

@@ -1,0 +1,122 @@
+"""verify_plan: passes an exact synthetic plan, catches each kind of wrong plan."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from _plan_helpers import standing_plan
+
+from planner.plan import Plan, write_plan
+from planner.verify import PlanVerificationError, Tolerances, verify_plan
+
+
+@pytest.fixture(scope="module")
+def data() -> dict:
+    return standing_plan(n_states=4).to_dict()
+
+
+def _edited(data: dict, edit) -> Plan:
+    copy = json.loads(json.dumps(data))
+    edit(copy)
+    return Plan.from_dict(copy)
+
+
+def test_exact_plan_passes_from_file(data, tmp_path):
+    path = write_plan(Plan.from_dict(data), tmp_path / "plan.json")
+    report = verify_plan(path)
+    assert report.ok, report.failures
+    assert report.reached_goal
+    assert report.max_base_step == pytest.approx(0.01)
+    assert report.worst["equilibrium_residual"] < 1e-12
+    assert report.worst["fk_error"] < 1e-9
+    report.raise_if_failed()
+
+
+def _tilt_force(d):
+    # shear between two feet: equilibrium keeps, but the forces leave the zero-angle cones
+    d["states"][1]["forces"][0][0] += 0.5
+    d["states"][1]["forces"][1][0] -= 0.5
+    d["states"][1]["forces"][0][1] += 0.0
+
+
+def _two_contacts_change(d):
+    s = d["states"][2]
+    s["contacts"] = s["contacts"][:2]
+    s["forces"] = s["forces"][:2]
+    s["margins"] = s["margins"][:2]
+
+
+def _jump(d):
+    for s in d["states"][2:]:
+        s["base"]["position"][0] += 0.05
+        s["q"][0] += 0.05
+
+
+def _slide(d):
+    d["states"][2]["contacts"][0]["position"][1] += 0.004
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (_tilt_force, "outside its cone of margin"),
+        (lambda d: d["states"][1]["forces"][0].__setitem__(2, 7.0), "do not balance"),
+        (lambda d: d["states"][0]["q"].__setitem__(8, 0.9), "mm from its contact point"),
+        (lambda d: d["states"][0]["wrench"]["moment"].__setitem__(0, 0.05), "wrench differs"),
+        (lambda d: d.__setitem__("margin_threshold", 1.5), "below threshold"),
+        (lambda d: d["states"][3].__setitem__("opening_scale", 0.5), "opening scale"),
+        (_two_contacts_change, "2 contacts change"),
+        (_jump, "base moves 6.00 cm"),
+        (_slide, "slides"),
+        (lambda d: d["states"][1]["q"].__setitem__(7, 11.0), "outside"),
+        (lambda d: d["goal"].__setitem__("position", [5.0, 0.0, 0.2]), "from the goal"),
+    ],
+)
+def test_wrong_plans_fail(data, edit, message):
+    report = verify_plan(_edited(data, edit))
+    assert not report.ok
+    assert any(message in f for f in report.failures), report.failures
+    with pytest.raises(PlanVerificationError, match="failed verification"):
+        report.raise_if_failed()
+
+
+def test_goal_not_required_for_partial_plans(data):
+    plan = _edited(data, lambda d: d["goal"].__setitem__("position", [5.0, 0.0, 0.2]))
+    report = verify_plan(plan, require_goal=False)
+    assert report.ok and not report.reached_goal
+
+
+def test_payload_changes_the_expected_wrench(data):
+    plan = _edited(
+        data, lambda d: d.__setitem__("payload", {"force": [0, 0, -2.0], "moment": [0] * 3})
+    )
+    report = verify_plan(plan)
+    assert any("wrench differs" in f for f in report.failures)
+
+
+def test_torque_limit_is_checked(data):
+    # a 1000 N m limit (solo12 URDF) is far; a tight tolerance model shows the check acts
+    from robots import load_robot
+
+    model = load_robot("solo12").model.copy()
+    model.effortLimit[6:] = 1e-3
+    report = verify_plan(Plan.from_dict(data), model=model)
+    assert any("beyond the limit" in f for f in report.failures)
+
+
+def test_collision_and_optimality_hooks(data):
+    plan = Plan.from_dict(data)
+    hit = verify_plan(plan, collision_check=lambda q, legs: [("FL_LOWER_LEG", "terrain:ground")])
+    assert any("collision between FL_LOWER_LEG" in f for f in hit.failures)
+    better = verify_plan(plan, resolve=lambda s: 0.5)
+    assert any("not the optimum" in f for f in better.failures)
+    same = verify_plan(plan, resolve=lambda s: 1.0)
+    assert same.ok
+
+
+def test_base_step_tolerance_is_a_parameter(data):
+    report = verify_plan(Plan.from_dict(data), tolerances=Tolerances(max_base_step=0.005))
+    assert any("at most 0.5 cm" in f for f in report.failures)
+    assert np.isfinite(report.distance_to_goal)
