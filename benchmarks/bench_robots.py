@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from robots import (  # noqa: E402
+from robots import (
     body_wrench,
     contact_points_in_world,
     joint_torques,

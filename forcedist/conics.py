@@ -347,12 +347,13 @@ class Conic:
             a2, b1, w2, w1, w0 = A, D, B, E, F
         s = self.scale
         candidates: list[float] = []
-        if abs(a2) > 1e-14 * max(abs(A), abs(B), abs(C), 1e-300):
+        quad = max(abs(A) + abs(B) + abs(C), 1e-300)
+        if abs(a2) > 1e-12 * quad:
             # disc(w) = (C w + b1)^2 - 4 a2 (w2 w^2 + w1 w + w0)
             q2 = C * C - 4.0 * a2 * w2
             q1 = 2.0 * C * b1 - 4.0 * a2 * w1
             q0 = b1 * b1 - 4.0 * a2 * w0
-            if abs(q2) <= 1e-14 * max(C * C, abs(4.0 * a2 * w2), 1e-300):
+            if abs(q2) <= 1e-12 * quad * quad:
                 if q1 != 0.0:
                     candidates.append(-q0 / q1)
             else:

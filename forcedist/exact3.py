@@ -449,3 +449,169 @@ def minimax_newton(
         & np.any(active & ~sat, axis=-1)
     )
     return MinimaxResult(certified, p, F, s_out, lam, sat, active, iterations, kkt)
+
+
+# -- interior point: the globally convergent first stage -------------------------------------------
+
+
+def _angles_psd(a, B, n, p):
+    """theta (N,k), p-gradient (N,k,m) and the PSD part of its p-Hessian (N,k,m,m).
+
+    The PSD part keeps ``N / (rho r^2) e e^T`` (the curvature of the cone around its axis) and
+    drops the traceless (t, n) block of the exact Hessian (eigenvalues +-1/r^2); rho is smoothed
+    as sqrt(rho^2 + eps^2) so that forces along the normal stay differentiable.
+    """
+    F = a + np.einsum("nkdm,nm->nkd", B, p)
+    N = np.sum(F * n, axis=-1)
+    t = F - N[..., None] * n
+    scale = np.sqrt(np.sum(F * F, axis=-1)) + 1e-300
+    eps = 1e-9 * scale
+    rho = np.sqrt(np.sum(t * t, axis=-1) + eps * eps)
+    th = np.arctan2(rho, N)
+    that = t / rho[..., None]
+    r2 = rho * rho + N * N
+    gF = (N[..., None] * that - rho[..., None] * n) / r2[..., None]
+    gp = np.einsum("nkdm,nkd->nkm", B, gF)
+    e = np.cross(n, that)
+    Be = np.einsum("nkdm,nkd->nkm", B, e)
+    coef = np.maximum(N, 0.0) / (rho * r2)
+    Hp = coef[..., None, None] * (Be[..., :, None] * Be[..., None, :])
+    return F, th, gp, Hp
+
+
+def interior_point(
+    a,
+    B,
+    normals,
+    mu,
+    priorities,
+    opening: str = "angle",
+    max_iter: int = 60,
+    tol: float = 1e-11,
+    p0=None,
+):
+    """Primal-dual interior point for ``min s`` s.t. ``theta_i(p) <= tau_i(s)``, ``theta_i <= phi_i``.
+
+    Each contact has two constraints (opening and real cone, so saturation needs no active-set
+    guess); slacks w > 0 and multipliers lambda > 0 follow the perturbed KKT conditions
+    ``w lambda = mu_b`` with mu_b -> 0. The Newton system is condensed to (m+1) x (m+1) per
+    stance and uses the positive semi-definite part of the Hessian of theta (see
+    :func:`_angles_psd`), which keeps every step a descent step.
+
+    Returns ``(p, s, lam_open, lam_real, converged, iterations)``: arrays over stances.
+    """
+    a = np.asarray(a, dtype=float)
+    B = np.asarray(B, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    mu = np.asarray(mu, dtype=float)
+    P = np.asarray(priorities, dtype=float)
+    Nst, k, _, m = B.shape
+    phi = np.arctan(mu)
+    c = P / (phi if opening == "angle" else mu)
+    p = _initial_point(a, B, n, c) if p0 is None else np.array(p0, dtype=float)
+    F, th, gp, Hp = _angles_psd(a, B, n, p)
+    s = np.max(c * (th if opening == "angle" else np.tan(np.minimum(th, 1.4))), axis=-1)
+    s = np.maximum(s, 1e-3 * np.max(P, axis=-1))
+
+    def h(s_):
+        s2 = s_[:, None]
+        if opening == "angle":
+            return phi * s2 / P, phi / P + 0 * s2, 0 * s2
+        kk = mu / P
+        x = kk * s2
+        return np.arctan(x), kk / (1 + x * x), -2 * kk**3 * s2 / (1 + x * x) ** 2
+
+    hv, h1, h2 = h(s)
+    cons = np.concatenate([th - hv, th - phi[None, :] * 0 - phi], axis=-1)  # (N, 2k)
+    w = np.maximum(-cons, 1e-2)
+    lam = np.concatenate([np.broadcast_to(1.0 / (k * h1), (Nst, k)), np.full((Nst, k), 1e-2)], axis=-1)
+    lam = np.array(lam)
+    nv = m + 1
+    converged = np.zeros(Nst, dtype=bool)
+    iterations = np.zeros(Nst, dtype=int)
+    active = np.arange(Nst)
+    for _it in range(max_iter):
+        if active.size == 0:
+            break
+        a_, B_, n_ = a[active], B[active], n[active]
+        p_, s_, w_, l_ = p[active], s[active], w[active], lam[active]
+        phi_ = phi[active]
+        M = active.size
+
+        def evaluate(pp, ss, ww, ll, idx_phi=phi_, aa=a_, BB=B_, nn=n_, sel=active):
+            F_, th_, gp_, Hp_ = _angles_psd(aa, BB, nn, pp)
+            if opening == "angle":
+                hv_ = idx_phi * ss[:, None] / P[sel]
+                h1_ = idx_phi / P[sel] + 0 * hv_
+                h2_ = 0 * hv_
+            else:
+                kk = mu[sel] / P[sel]
+                x = kk * ss[:, None]
+                hv_ = np.arctan(x)
+                h1_ = kk / (1 + x * x)
+                h2_ = -2 * kk**3 * ss[:, None] / (1 + x * x) ** 2
+            cons_ = np.concatenate([th_ - hv_, th_ - idx_phi], axis=-1)
+            # gradients of constraints in (p, s): (M, 2k, m+1)
+            Jc = np.zeros((pp.shape[0], 2 * k, nv))
+            Jc[:, :k, :m] = gp_
+            Jc[:, k:, :m] = gp_
+            Jc[:, :k, m] = -h1_
+            rd = np.einsum("nj,njv->nv", ll, Jc)
+            rd[:, m] += 1.0
+            rp = cons_ + ww
+            return cons_, Jc, rd, rp, Hp_, h2_
+
+        cons_, Jc, rd, rp, Hp_, h2_ = evaluate(p_, s_, w_, l_)
+        gap = np.sum(w_ * l_, axis=-1) / (2 * k)
+        err = np.maximum(np.max(np.abs(rd), axis=-1), np.max(np.abs(rp), axis=-1))
+        conv = (err <= tol) & (gap <= tol)
+        if np.any(conv):
+            converged[active[conv]] = True
+        sigma_c = 0.1
+        target = sigma_c * gap
+        rc = w_ * l_ - target[:, None]
+        lo = l_[:, :k] + l_[:, k:]
+        W = np.zeros((M, nv, nv))
+        W[:, :m, :m] = np.einsum("nk,nkml->nml", lo, Hp_)
+        W[:, m, m] = np.sum(l_[:, :k] * (-h2_), axis=-1)
+        D = l_ / w_
+        Kmat = W + np.einsum("njv,nj,nju->nvu", Jc, D, Jc)
+        Kmat += 1e-14 * np.eye(nv)
+        rhs = -rd - np.einsum("njv,nj->nv", Jc, (-rc + l_ * rp) / w_)
+        dx = _solve_stacked(Kmat, -rhs)
+        bad = ~np.all(np.isfinite(dx), axis=-1)
+        dx[bad] = 0.0
+        dw = -rp - np.einsum("njv,nv->nj", Jc, dx)
+        dl = (-rc - l_ * dw) / w_
+        # fraction to the boundary
+        with np.errstate(divide="ignore", invalid="ignore"):
+            aw = np.min(np.where(dw < 0, -0.995 * w_ / dw, np.inf), axis=-1)
+            al = np.min(np.where(dl < 0, -0.995 * l_ / dl, np.inf), axis=-1)
+        alpha = np.minimum(1.0, np.minimum(aw, al))
+        # backtracking on the primal-dual residual
+        merit0 = np.sum(rd * rd, -1) + np.sum(rp * rp, -1) + np.sum(rc * rc, -1)
+        acc = np.zeros(M, dtype=bool)
+        new = [p_.copy(), s_.copy(), w_.copy(), l_.copy()]
+        for _ls in range(12):
+            tp = p_ + alpha[:, None] * dx[:, :m]
+            ts = s_ + alpha * dx[:, m]
+            tw = w_ + alpha[:, None] * dw
+            tl = l_ + alpha[:, None] * dl
+            _, _, trd, trp, _, _ = evaluate(tp, ts, tw, tl)
+            trc = tw * tl - target[:, None]
+            merit = np.sum(trd * trd, -1) + np.sum(trp * trp, -1) + np.sum(trc * trc, -1)
+            ok = ~acc & (merit <= (1 - 1e-4 * alpha) * merit0)
+            for arr, val in zip(new, (tp, ts, tw, tl), strict=True):
+                arr[ok] = val[ok]
+            acc |= ok
+            if np.all(acc):
+                break
+            alpha = np.where(acc, alpha, 0.5 * alpha)
+        # take the last (small) step anyway where nothing was accepted: keeps the iteration moving
+        for arr, val in zip(new, (tp, ts, tw, tl), strict=True):
+            arr[~acc] = val[~acc]
+        keep = ~conv
+        p[active], s[active], w[active], lam[active] = new
+        iterations[active] += 1
+        active = active[keep]
+    return p, s, lam[:, :k], lam[:, k:], converged, iterations

@@ -86,6 +86,7 @@ class FootholdCandidates:
         gravity_torques: (R, n) gravity torques g_l of the leg joints.
         masses: (R,) leg subtree mass (the same for every candidate);
         coms_in_world: (R, 3) leg subtree centres of mass.
+        footholds: the candidates as a :class:`scenarios.FootholdSet`.
     """
 
     leg: str
@@ -99,6 +100,7 @@ class FootholdCandidates:
     gravity_torques: np.ndarray
     masses: np.ndarray
     coms_in_world: np.ndarray
+    footholds: Any = None
 
     def __len__(self) -> int:
         return int(self.positions.shape[0])
@@ -399,6 +401,7 @@ def leg_candidates(
         gravity_torques=grav,
         masses=mass,
         coms_in_world=com,
+        footholds=sampled.subset(keep),
     )
 
 

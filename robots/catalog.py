@@ -26,8 +26,8 @@ Standing configurations are the SRDF reference configuration ``standing`` except
 SRDF), which stands on the hand-chosen leg joints (hip, thigh, calf) = (0, 0.67, -1.3) rad, inside
 its limits.  On anymal_b (anymal_c) the URDF foot frame ``XX_FOOT`` lies 0.02325 m (0.0225 m)
 below the centre of the foot collision sphere (along the foot frame z), so a frame
-``XX_FOOT_sphere_center`` is added at the centre and used as the foot frame.  The radii are checked against the collision geometry in
-``tests/test_catalog.py``.
+``XX_FOOT_sphere_center`` is added at the centre and used as the foot frame.  The radii and
+sphere centres are checked against the collision geometry in ``tests/test_catalog.py``.
 """
 
 from __future__ import annotations

@@ -9,11 +9,12 @@ The start stance is built while loading, so a scenario that loads is a scenario 
 
 - explicit: base pose ``(position, rpy)`` and a contact point per leg; each must lie on a surface
   (distance <= 1e-3 m); its normal and mu are the surface's there; stance IK gives ``q``.
-- ``footholds = "auto"``: the standing configuration is placed with its base at the start
-  ``(x, y)`` and orientation, high above the terrain, and dropped along the base's -z axis until
-  the feet reach the terrain (the mean of the per-foot drops, so feet below and above balance),
-  each foot's contact point is the first terrain hit along -z_base from above its foot centre,
-  and stance IK places the feet there.
+- ``footholds = "auto"``: the standing configuration is placed with its base above the start
+  ``(x, y)`` with the start orientation, dropped vertically until the feet reach the terrain (the
+  mean of the per-foot drops, so feet above and below balance), each contact point is the first
+  terrain hit straight below its foot centre, and stance IK places the feet there
+  (:func:`settle_on_terrain`). "auto" is meant for ground-like terrain under the feet; give walls
+  and ceilings as explicit footholds.
 
 Conventions: world frame z up, metres, newtons; angles in the file in degrees (``*_deg`` keys),
 in the API in radians; quaternions ``(x, y, z, w)``; a contact point is the foot sphere's point on
@@ -115,7 +116,7 @@ class Foothold:
     def __post_init__(self) -> None:
         position = np.array(self.position, dtype=float).reshape(3)
         normal = np.array(self.normal, dtype=float).reshape(3)
-        normal = normal / np.linalg.norm(normal)
+        normal = normal / np.linalg.norm(normal) + 0.0  # + 0.0 turns -0.0 into 0.0
         position.setflags(write=False)
         normal.setflags(write=False)
         object.__setattr__(self, "position", position)

@@ -48,7 +48,7 @@ def test_robot_structure(name):
     assert robot.leg_names == ("LF", "RF", "LH", "RH")
     seen = set()
     for leg in robot.legs:
-        # joints in chain order: each joint's parent is the previous one, the first hangs on the base
+        # chain order: each joint's parent is the previous one, the first hangs on the base
         assert model.parents[leg.joint_ids[0]] == 1
         for a, b in zip(leg.joint_ids, leg.joint_ids[1:], strict=False):
             assert model.parents[b] == a

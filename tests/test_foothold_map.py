@@ -9,7 +9,6 @@ toward a lifted leg lowering the margin.
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
@@ -207,38 +206,80 @@ def test_best_margin_per_candidate_is_the_maximum(context):
     assert fmap.best[0].min_margin == pytest.approx(value.max())
 
 
-@pytest.mark.parametrize("name", ["incline", "flat"])
-def test_leaning_toward_a_lifted_leg_lowers_its_margins(name):
-    """Shifting the base toward the lifted leg's foot lowers the margin of the stance lifting it.
+def _toward(scenario, leg):
+    """Horizontal unit vector from the start base toward the start foothold of ``leg``."""
+    d = np.asarray(scenario.start.footholds[leg].position) - scenario.start.base_pose.position
+    d[2] = 0.0
+    return d / np.linalg.norm(d)
 
-    The footholds stay fixed; only the body (and so the centre of mass) moves. On the incline the
-    margin decreases strictly until the stance fails; on flat ground it is 1 while the CoM is
-    inside the support triangle and then the stance fails.
-    """
+
+@pytest.mark.parametrize("name", ["incline", "flat"])
+def test_leaning_toward_a_lifted_leg_ends_its_stance(name):
+    """Fixed footholds, the body shifted toward the lifted leg: once the CoM's gravity line leaves
+    the support triangle the stance has no force solution, and it never comes back (the triangle
+    is convex). Margins are positive before. Every leg, flat and incline."""
     scenario = load_scenario(name)
     evaluator = StanceEvaluator.from_scenario(scenario, check_collisions=False)
     start = scenario.start.base_pose
     for swing in scenario.robot.leg_names:
         contacts = {leg: f for leg, f in scenario.start.footholds.items() if leg != swing}
-        lifted = np.asarray(scenario.start.footholds[swing].position)
-        toward = lifted - np.asarray(start.position)
-        toward[2] = 0.0
-        toward /= np.linalg.norm(toward)
+        toward = _toward(scenario, swing)
         margins = []
-        for shift in np.arange(0.0, 0.16, 0.01):
-            pose = robots.BasePose(np.asarray(start.position) + shift * toward, start.quaternion)
+        for shift in np.arange(-0.04, 0.16, 0.01):
+            pose = robots.BasePose(start.position + shift * toward, start.quaternion)
             ev = evaluator.evaluate(Stance(pose, contacts))
-            if not ev.reachable:
-                break
+            assert ev.reachable, (swing, shift, ev.reason)
             margins.append(ev.min_margin)
-            if not ev.feasible:
-                break
-        assert len(margins) >= 3, (swing, margins)
-        assert margins[-1] < margins[0], (swing, margins)
-        finite = [m for m in margins if math.isfinite(m)]
-        assert all(b <= a + 1e-9 for a, b in itertools.pairwise(finite)), (
-            swing,
-            margins,
-        )
-        if name == "incline":
-            assert all(b < a for a, b in itertools.pairwise(finite)), (swing, margins)
+        feasible = np.isfinite(margins)
+        assert feasible[0] and not feasible[-1], (swing, margins)
+        first_fail = int(np.argmin(feasible))
+        assert not np.any(feasible[first_fail:]), (swing, margins)
+        assert min(margins[:first_fail]) > 0.0
+
+
+def test_incline_margin_is_the_slope_angle_with_equal_priorities():
+    """Equal priorities, one plane, one mu: every foot at the slope angle is optimal, so the
+    margin is 1 - 22 deg / atan(0.65) wherever the CoM lies inside the triangle (Eq. 24)."""
+    scenario = load_scenario("incline")
+    evaluator = StanceEvaluator.from_scenario(scenario, check_collisions=False, priorities={})
+    start = scenario.start.base_pose
+    slope = math.radians(22.0)
+    expected = 1.0 - slope / math.atan(0.65)
+    seen = 0
+    for swing in scenario.robot.leg_names:
+        contacts = {leg: f for leg, f in scenario.start.footholds.items() if leg != swing}
+        for shift in (-0.04, -0.02):
+            pose = robots.BasePose(
+                start.position + shift * _toward(scenario, swing), start.quaternion
+            )
+            ev = evaluator.evaluate(Stance(pose, contacts))
+            assert ev.feasible
+            np.testing.assert_allclose(ev.margins, expected, atol=1e-6)
+            seen += 1
+    assert seen == 8
+
+
+def test_leaning_toward_the_lifted_leg_lowers_the_map():
+    """The foothold map of the stances lifting LF, on the same candidate footholds, with the body
+    leaned 4 cm toward LF: fewer stances stand and the candidates' best margins drop."""
+    scenario = load_scenario("incline")
+    evaluator = StanceEvaluator.from_scenario(scenario, check_collisions=False)
+    start = scenario.start.base_pose
+    swing = "LF"
+    shifted = robots.BasePose(start.position + 0.04 * _toward(scenario, swing), start.quaternion)
+    base_map = build_foothold_map(evaluator, start, [swing], spacing=0.03, verify_best=False)
+    footholds = {leg: c.footholds for leg, c in base_map.candidates.items()}
+    leaned = build_foothold_map(
+        evaluator, shifted, [swing], verify_best=False, candidate_footholds=footholds
+    )
+    for leg, cand in base_map.candidates.items():
+        assert len(leaned.candidates[leg]) == len(cand)  # all still reachable
+    before = base_map.maps[0].standable
+    after = leaned.maps[0].standable
+    assert after.sum() < 0.8 * before.sum(), (after.sum(), before.sum())
+
+    def score(fmap):
+        values = np.concatenate(list(fmap.best_margin.values()))
+        return np.where(np.isfinite(values), values, 0.0)
+
+    assert score(leaned).mean() < score(base_map).mean()

@@ -7,6 +7,7 @@ import pytest
 
 from forcedist import Contact, ContactProblem
 from robots import (
+    BasePose,
     Payload,
     body_wrench,
     contact_points_in_world,
@@ -37,8 +38,6 @@ def _tripod(robot, shift_xy, payload=None):
     standing_contacts = contact_points_in_world(robot, robot.q_standing)
     pose = robot.standing_base_pose
     base = pose.position + np.array([shift_xy[0], shift_xy[1], 0.0])
-    from robots import BasePose
-
     pose = BasePose(base, pose.quaternion)
     footholds = {leg.name: (standing_contacts[i], UP) for i, leg in enumerate(robot.legs)}
     stance = solve_stance_ik(robot, pose, footholds)
@@ -97,8 +96,9 @@ def test_payload_moment_tips_the_tripod():
     shift = 0.6 * (centroid - body_wrench(robot, robot.q_standing).com_in_world)[:2]
     _, problem, _, _ = _tripod(robot, shift)
     assert _solve(problem).feasible
-    base = robot.q_standing[:3] + [shift[0], shift[1], 0.0]
+    base = robot.q_standing[:3] + np.array([shift[0], shift[1], 0.0])
     heavy = Payload.point_mass(15.0, standing[3] + [0, 0, 0.3], base)  # load over RH
     _, loaded, wrench, tri = _tripod(robot, shift, heavy)
+    assert _inside_triangle(wrench.com_in_world, *tri) > 0  # the robot's own CoM stays inside
     result = _solve(loaded)
     assert not result.feasible
