@@ -136,6 +136,13 @@ def quadratic_interval(c2, c1, c0, l1=0.0, l0=1.0, lower=-np.inf, upper=np.inf):
     c2, c1, c0, l1, l0, lower, upper = np.broadcast_arrays(
         *(np.asarray(v, dtype=float) for v in (c2, c1, c0, l1, l0, lower, upper))
     )
+    # scale each quadratic and each linear form to unit size (no under- or overflow)
+    m = np.maximum(np.maximum(np.abs(c2), np.abs(c1)), np.abs(c0))
+    m = np.where(m > 0.0, m, 1.0)
+    c2, c1, c0 = c2 / m, c1 / m, c0 / m
+    ml = np.maximum(np.abs(l1), np.abs(l0))
+    ml = np.where(ml > 0.0, ml, 1.0)
+    l1, l0 = l1 / ml, l0 / ml
     r1, r2, disc = _roots(c2, c1, c0)
     inf = np.inf
     real = disc >= 0.0

@@ -300,6 +300,8 @@ def minimax_newton(
     max_iter: int = 30,
     rounds: int = 4,
     tol: float = 1e-12,
+    start=None,
+    saturate: bool = True,
 ) -> MinimaxResult:
     """Exact s* on the parametrised equilibrium forces F_i = a_i + B_i p (all mu_i > 0).
 
@@ -322,19 +324,26 @@ def minimax_newton(
     Nst, k, _, m = B.shape
     phi = np.arctan(mu)
     c = P / (phi if opening == "angle" else mu)
-    p = _initial_point(a, B, n, c)
-    F, th, gp, Hp, _ = _angles(a, B, n, p)
-    s = np.max(c * np.tan(np.minimum(th, 1.5)) if opening == "friction" else c * th, axis=-1)
-    active = np.ones((Nst, k), dtype=bool)
-    sat = np.zeros((Nst, k), dtype=bool)
-    tau, d1, d2 = _targets(s, phi, P, mu, opening, sat)
-    # multipliers: least squares on stationarity with sum lam tau' = 1
-    G = gp
-    Mk = np.einsum("nkm,nlm->nkl", G, G) + 1e-9 * np.eye(k) * np.max(np.abs(G), axis=(1, 2))[:, None, None] ** 2
-    v = np.linalg.solve(Mk, d1[..., None])[..., 0]
-    lam = v / np.sum(v * d1, axis=-1, keepdims=True)
-    lam = np.clip(lam, 0.0, None)
-    lam = lam / np.maximum(np.sum(lam * d1, axis=-1, keepdims=True), 1e-300)
+    if start is not None:
+        p, s, lam, active, sat = (np.array(x) for x in start)
+        active = active.astype(bool)
+        sat = sat.astype(bool)
+        lam = np.where(active, lam, 0.0)
+    else:
+        p = _initial_point(a, B, n, c)
+        F, th, gp, Hp, _ = _angles(a, B, n, p)
+        s = np.max(c * np.tan(np.minimum(th, 1.5)) if opening == "friction" else c * th, axis=-1)
+        active = np.ones((Nst, k), dtype=bool)
+        sat = np.zeros((Nst, k), dtype=bool)
+        tau, d1, d2 = _targets(s, phi, P, mu, opening, sat)
+        # multipliers: least squares on stationarity with sum lam tau' = 1
+        G = gp
+        Mk = np.einsum("nkm,nlm->nkl", G, G)
+        Mk = Mk + 1e-9 * np.eye(k) * np.max(np.abs(G), axis=(1, 2))[:, None, None] ** 2
+        v = np.linalg.solve(Mk, d1[..., None])[..., 0]
+        lam = v / np.sum(v * d1, axis=-1, keepdims=True)
+        lam = np.clip(lam, 0.0, None)
+        lam = lam / np.maximum(np.sum(lam * d1, axis=-1, keepdims=True), 1e-300)
     nvar = m + 1 + k
     iterations = np.zeros(Nst, dtype=int)
     done = np.zeros(Nst, dtype=bool)
@@ -414,7 +423,7 @@ def minimax_newton(
             lam[rows, worst[rows]] = 0.0
             changed[rows] = True
         # cones asked to open beyond their real angle saturate
-        over = active & ~sat & (s[:, None] > P * (1.0 + 1e-12))
+        over = active & ~sat & (s[:, None] > P * (1.0 + 1e-12)) & saturate
         if np.any(over):
             rows = np.nonzero(np.any(over, axis=-1))[0]
             sat[over] = True
@@ -435,7 +444,7 @@ def minimax_newton(
     # opening demand of the returned forces
     with np.errstate(divide="ignore", invalid="ignore"):
         demand = c * (th if opening == "angle" else np.tan(np.minimum(th, 1.5707963)))
-    inside_real = np.all(th <= phi + 1e-12, axis=-1)
+    inside_real = np.all(th <= phi + 1e-12, axis=-1) | (not saturate)
     s_out = np.max(np.where(sat, 0.0, demand), axis=-1)
     s_out = np.maximum(s_out, np.max(np.where(sat, P, 0.0), axis=-1) * 0.0)
     certified = (
@@ -444,7 +453,8 @@ def minimax_newton(
         & inside_real
         & np.all(normal > 0.0, axis=-1)
         & np.all(~sat | (s_out[:, None] >= P * (1 - 1e-9)), axis=-1)
-        & np.all(demand <= np.maximum(s_out[:, None], np.where(sat, P, 0.0)) * (1 + 1e-12) + 1e-15, axis=-1)
+        & np.all(demand <= s_out[:, None] * (1 + 1e-12) + 1e-15, axis=-1)
+        & np.all(th < np.pi / 2, axis=-1)
         & np.isfinite(s_out)
         & np.any(active & ~sat, axis=-1)
     )
@@ -489,6 +499,7 @@ def interior_point(
     max_iter: int = 60,
     tol: float = 1e-11,
     p0=None,
+    real_cones: bool = True,
 ):
     """Primal-dual interior point for ``min s`` s.t. ``theta_i(p) <= tau_i(s)``, ``theta_i <= phi_i``.
 
@@ -508,6 +519,7 @@ def interior_point(
     Nst, k, _, m = B.shape
     phi = np.arctan(mu)
     c = P / (phi if opening == "angle" else mu)
+    limit = phi if real_cones else np.full_like(phi, 10.0)  # 10 rad: never active
     p = _initial_point(a, B, n, c) if p0 is None else np.array(p0, dtype=float)
     F, th, gp, Hp = _angles_psd(a, B, n, p)
     s = np.max(c * (th if opening == "angle" else np.tan(np.minimum(th, 1.4))), axis=-1)
@@ -522,7 +534,7 @@ def interior_point(
         return np.arctan(x), kk / (1 + x * x), -2 * kk**3 * s2 / (1 + x * x) ** 2
 
     hv, h1, h2 = h(s)
-    cons = np.concatenate([th - hv, th - phi[None, :] * 0 - phi], axis=-1)  # (N, 2k)
+    cons = np.concatenate([th - hv, th - limit], axis=-1)  # (N, 2k)
     w = np.maximum(-cons, 1e-2)
     lam = np.concatenate([np.broadcast_to(1.0 / (k * h1), (Nst, k)), np.full((Nst, k), 1e-2)], axis=-1)
     lam = np.array(lam)
@@ -536,9 +548,10 @@ def interior_point(
         a_, B_, n_ = a[active], B[active], n[active]
         p_, s_, w_, l_ = p[active], s[active], w[active], lam[active]
         phi_ = phi[active]
+        lim_ = limit[active]
         M = active.size
 
-        def evaluate(pp, ss, ww, ll, idx_phi=phi_, aa=a_, BB=B_, nn=n_, sel=active):
+        def evaluate(pp, ss, ww, ll, idx_phi=phi_, aa=a_, BB=B_, nn=n_, sel=active, lim=lim_):
             F_, th_, gp_, Hp_ = _angles_psd(aa, BB, nn, pp)
             if opening == "angle":
                 hv_ = idx_phi * ss[:, None] / P[sel]
@@ -550,7 +563,7 @@ def interior_point(
                 hv_ = np.arctan(x)
                 h1_ = kk / (1 + x * x)
                 h2_ = -2 * kk**3 * ss[:, None] / (1 + x * x) ** 2
-            cons_ = np.concatenate([th_ - hv_, th_ - idx_phi], axis=-1)
+            cons_ = np.concatenate([th_ - hv_, th_ - lim], axis=-1)
             # gradients of constraints in (p, s): (M, 2k, m+1)
             Jc = np.zeros((pp.shape[0], 2 * k, nv))
             Jc[:, :k, :m] = gp_
@@ -610,7 +623,9 @@ def interior_point(
         # take the last (small) step anyway where nothing was accepted: keeps the iteration moving
         for arr, val in zip(new, (tp, ts, tw, tl), strict=True):
             arr[~acc] = val[~acc]
-        keep = ~conv
+        diverged = ~np.isfinite(new[1]) | (new[1] > 10.0 * np.max(P[active], axis=-1))
+        diverged |= ~np.all(np.isfinite(new[0]), axis=-1) | (np.max(np.abs(new[0]), axis=-1) > 1e8)
+        keep = ~conv & ~diverged
         p[active], s[active], w[active], lam[active] = new
         iterations[active] += 1
         active = active[keep]

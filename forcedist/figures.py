@@ -28,6 +28,7 @@ from matplotlib.patches import Polygon, Rectangle
 
 from forcedist.component_frame import CONIC_VARIABLES
 from forcedist.conics import Conic, Interval
+from forcedist.errors import ShapeError
 from forcedist.result import ForceDistribution
 from forcedist.solution_space import SolutionSpace
 
@@ -47,7 +48,7 @@ def _parameters(solution) -> np.ndarray | None:
         return np.asarray(solution.extras["parameters"], dtype=float)
     p = np.asarray(solution, dtype=float)
     if p.shape != (3,):
-        raise ValueError(f"a solution is p of shape (3,) or a ForceDistribution, got {p.shape}")
+        raise ShapeError(f"a solution is p of shape (3,) or a ForceDistribution, got {p.shape}")
     return p
 
 

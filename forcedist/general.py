@@ -150,7 +150,7 @@ def dual_wrench_per_contact(positions, y) -> np.ndarray:
 
 
 def lower_bound(
-    problem: ContactProblem, y, cap_multipliers=None, opening: str = "angle"
+    problem: ContactProblem, y, cap_multipliers=None, opening: str = "angle", strict: bool = True
 ) -> float:
     """L(y, z): the largest s such that (y, z) proves infeasibility at every s' < s.
 
@@ -158,6 +158,10 @@ def lower_bound(
     K_i(s')^* (half-angle pi/2 - phi*_i(s') about n_i; the half-space n_i . v >= 0 for mu_i = 0)
     and ``y . w - sum z_i max_force_i > 0``. Returns -inf when y certifies nothing, +inf when it
     certifies infeasibility of the real cones (a separating wrench).
+
+    ``strict=False`` accepts ``y . w = 0`` (to round-off): the KKT multiplier at an optimum has
+    y . w = 0 and L(y) = s*; it then proves s* >= L(y) unless some solution leaves every contact
+    with v_i != 0 unloaded (F_i = 0), see :func:`forcedist.exact.verify_certificate`.
     """
     y = np.asarray(y, dtype=float)
     k = problem.num_contacts
@@ -168,7 +172,9 @@ def lower_bound(
     if np.any((z > 0) & ~np.isfinite(caps)):
         return -math.inf
     margin = float(y @ problem.wrench - np.sum(np.where(z > 0, z * np.where(np.isfinite(caps), caps, 0), 0)))
-    if not margin > 0.0:
+    if strict and not margin > 0.0:
+        return -math.inf
+    if not strict and margin < -1e-9 * float(np.linalg.norm(y) * np.linalg.norm(problem.wrench)):
         return -math.inf
     normals = problem.normals
     v = dual_wrench_per_contact(problem.positions, y) + z[:, None] * normals
@@ -340,12 +346,16 @@ def _solve_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
     b = np.concatenate(rhs)
     q = data.normals.reshape(-1).copy()
     P = sparse.csc_matrix((n, n))
-    try:
-        solver = clarabel.DefaultSolver(P, q, A, b, cones, _settings(clarabel))
-        solution = solver.solve()
-    except Exception as e:  # clarabel raises plain exceptions on bad data
-        raise SolverFailure(f"clarabel failed: {e}") from e
-    status = str(solution.status)
+    status = "NotRun"
+    for tight in (True, False):  # default tolerances if the tight ones stall
+        try:
+            solver = clarabel.DefaultSolver(P, q, A, b, cones, _settings(clarabel, tight))
+            solution = solver.solve()
+        except Exception as e:  # clarabel raises plain exceptions on bad data
+            raise SolverFailure(f"clarabel failed: {e}") from e
+        status = str(solution.status)
+        if status in ("Solved", "AlmostSolved", "PrimalInfeasible", "AlmostPrimalInfeasible"):
+            break
     z_all = np.asarray(solution.z)
     z_caps = np.zeros(k)
     offset = n_zero + len(rays)
@@ -359,7 +369,9 @@ def _solve_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
         # dual wrench is y = z_eq and y . w' - sum z_cap cap' = -b^T z > 0.
         return _Solve("infeasible", None, y, np.maximum(z_caps, 0.0))
     log.debug("clarabel status %s at tan_open=%s", status, tan_open)
-    return _Solve("failed", None, None, None)
+    x = np.asarray(solution.x)
+    forces = x.reshape(k, 3) if x.size == n and np.all(np.isfinite(x)) else None
+    return _Solve("failed", forces, y, np.maximum(z_caps, 0.0))
 
 
 def _project_equilibrium(data: _Scaled, forces: np.ndarray) -> np.ndarray:
@@ -449,8 +461,22 @@ def _bisect(problem: ContactProblem, data: _Scaled, caps: np.ndarray, opening: s
                 lower, best_y, best_z = lb, result.y, result.z
             if lo < lb < hi:
                 lo = lb
-        else:
-            break
+        else:  # no verdict: use whatever rigorous bound the iterate gives, else stop
+            moved = False
+            if result.forces is not None:
+                f, u = feasible_upper(result.forces)
+                if u < hi:
+                    hi, moved = u, True
+                    if u < best_u:
+                        f_best, best_u = f, u
+            if result.y is not None:
+                lb = lower_bound(scaled_problem, result.y, result.z, opening)
+                if lb > lower:
+                    lower, best_y, best_z = lb, result.y, result.z
+                if lo < lb < hi:
+                    lo, moved = lb, True
+            if not moved:
+                break
     upper = upper_bound(scaled_problem, f_best, opening)
     return _Bisection(True, upper, lower, lower_tested, f_best, best_y, best_z, solves)
 

@@ -60,7 +60,8 @@ def solve_incremental(
         sweep_step: step of the F_C1a sweep of the existence check; default the interval of
             Eq. (20) divided by ``DEFAULT_SWEEP_DIVISIONS`` (40, the paper's sweep).
         force_bound: bound on |F_C1a|, |F_C2b|, |F_C3g| where the conics are unbounded; default
-            ``DEFAULT_FORCE_BOUND_FACTOR`` (1e3) times ``problem.load_scale``.
+            ``DEFAULT_FORCE_BOUND_FACTOR`` (1e3) times the rigid-motion invariant force scale
+            of the load (:func:`forcedist.solution_space.force_scale`).
 
     Returns:
         A :class:`ForceDistribution` with ``method = "incremental"``. ``extras`` holds

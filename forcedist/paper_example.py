@@ -28,6 +28,7 @@ from forcedist.result import ForceDistribution
 from forcedist.solution_space import SolutionSpace
 
 __all__ = [
+    "PAPER_MU_STAR",
     "PAPER_OPENING",
     "PAPER_STEP",
     "PAPER_VALUES",
@@ -40,6 +41,9 @@ __all__ = [
 
 PAPER_OPENING = "friction"
 PAPER_STEP = 0.1
+
+#: mu* of Eq. (16), used for Eqs. (17)-(20).
+PAPER_MU_STAR = np.array([0.120, 0.192, 0.090])
 
 #: The paper's sweep values of Fig. 8 (no solution) and Fig. 9 (first intersection).
 FIG8_SWEEP_VALUE = 0.907
@@ -188,10 +192,6 @@ def our_values(
                 ours[("Eq. (23)", f"F_C{i + 1} {axis}")] = float(solution.forces[i, j])
             ours[("Eq. (25)", f"N_C{i + 1}")] = float(solution.margins[i])
     return ours
-
-
-#: mu* of Eq. (16), used for Eqs. (17)-(20).
-PAPER_MU_STAR = np.array([0.120, 0.192, 0.090])
 
 
 def compare_with_paper(

@@ -38,9 +38,10 @@ __all__ = [
     "Rectangle",
     "RectangleIntersection",
     "SolutionSpace",
+    "force_scale",
 ]
 
-#: Default force bound = this factor times the problem's load scale (``ContactProblem.load_scale``):
+#: Default force bound = this factor times the load's force scale (:func:`force_scale`):
 #: every free parameter is limited to |F_C1a|, |F_C2b|, |F_C3g| <= bound where a projection or a
 #: section is unbounded (hyperbolic or parabolic conics, the remark under Eq. 20).
 DEFAULT_FORCE_BOUND_FACTOR = 1.0e3
@@ -55,6 +56,10 @@ DEFAULT_SWEEP_DIVISIONS = 40
 
 _CHUNK = 2048
 _NUDGE = 1e-6
+#: Relative round-off allowance of the existence check: E <= _TOL * scale^2 counts as inside,
+#: so that a tangency (a rectangle of one point at an end of the sweep interval) is decided the
+#: same way in every frame.
+_TOL = 1e-12
 _MAX_SWEEP_VALUES = 5_000_000
 
 
@@ -121,6 +126,20 @@ class ExistenceCheck(NamedTuple):
     values_tested: int
 
 
+def force_scale(problem: ContactProblem) -> float:
+    """A force scale of the load invariant under rigid motions: ||F_O|| + ||M_c|| / L.
+
+    M_c = M_O - c x F_O is the external moment about the centroid c of the contact points and L
+    the largest distance of a contact point from c (unlike ``problem.load_scale``, which takes
+    the moment about the frame origin). Scales with the load by k.
+    """
+    positions = problem.positions
+    c = positions.mean(axis=0)
+    spread = max(float(np.max(np.linalg.norm(positions - c, axis=1))), 1e-12)
+    moment = problem.moment - np.cross(c, problem.force)
+    return float(np.linalg.norm(problem.force) + np.linalg.norm(moment) / spread)
+
+
 class SolutionSpace:
     """The solution space of a 3-contact problem for cone openings mu* (Sections 3.2, 4.2).
 
@@ -128,7 +147,7 @@ class SolutionSpace:
         problem: a :class:`ContactProblem` with 3 non-collinear contacts.
         mu_star: cone openings (3,), default the real friction coefficients.
         force_bound: the bound |p_j| <= force_bound applied where projections or sections are
-            unbounded; default ``DEFAULT_FORCE_BOUND_FACTOR * problem.load_scale``.
+            unbounded; default ``DEFAULT_FORCE_BOUND_FACTOR * force_scale(problem)``.
         frame: a precomputed :class:`ComponentFrame` of ``problem`` (saves work in loops).
 
     Attributes:
@@ -151,7 +170,7 @@ class SolutionSpace:
             raise ParameterError(f"mu_star must be finite and >= 0, got {mu_star.tolist()}")
         self.mu_star = mu_star.copy()
         self.mu_star.setflags(write=False)
-        scale = problem.load_scale
+        scale = force_scale(problem)
         if not scale > 0.0:
             scale = float(np.max(np.linalg.norm(self.frame.offsets, axis=1))) or 1.0
         self.scale = scale
@@ -213,8 +232,8 @@ class SolutionSpace:
         F_C2b in [b0, b1] (from E*_C2) and F_C3g in [g0, g1] (from E*_C1)."""
         e1, e2, _ = self.conics
         t = np.asarray(t, dtype=float)
-        b0, b1 = e2.section(0, t, self.force_bound)
-        g0, g1 = e1.section(1, t, self.force_bound)
+        b0, b1 = e2.section(0, t, self.force_bound, _TOL)
+        g0, g1 = e1.section(1, t, self.force_bound, _TOL)
         return b0, b1, g0, g1
 
     def rectangle(self, t: float) -> Rectangle:
@@ -257,15 +276,15 @@ class SolutionSpace:
 
         # corners (x = F_C2b, y = F_C3g)
         for x, y in ((b0, g0), (b0, g1), (b1, g0), (b1, g1)):
-            add(valid & e3.contains(x, y, tol=0.0), x, y)
+            add(valid & e3.contains(x, y, tol=_TOL), x, y)
         # horizontal edges y = g, x in [b0, b1]; vertical edges x = b, y in [g0, g1]
         for g in (g0, g1):
-            s, e = e3.section(1, g, None, 0.0, b0, b1)
+            s, e = e3.section(1, g, None, _TOL, b0, b1)
             ok = valid & (s <= e)
             add(ok, np.where(ok, s, 0.0), g)
             add(ok, np.where(ok, e, 0.0), g)
         for b in (b0, b1):
-            s, e = e3.section(0, b, None, 0.0, g0, g1)
+            s, e = e3.section(0, b, None, _TOL, g0, g1)
             ok = valid & (s <= e)
             add(ok, b, np.where(ok, s, 0.0))
             add(ok, b, np.where(ok, e, 0.0))

@@ -44,7 +44,7 @@ import robots
 import scenarios
 from forcedist.opening import check_opening
 from planner.errors import FootholdMapError, UnknownLegError
-from planner.stance import Stance, StanceEvaluation, StanceEvaluator
+from planner.stance import Stance, StanceEvaluation, StanceEvaluator, solve_stances_batch
 from robots.robot import GRAVITY
 from robots.torques import trunk_statics
 from scenarios.scenario import Foothold
@@ -266,38 +266,6 @@ class FootholdMap:
         }
 
 
-# -- batch forces -------------------------------------------------------------------------------
-
-
-def solve_stances_batch(
-    positions: np.ndarray,
-    normals: np.ndarray,
-    mu: np.ndarray,
-    priorities: np.ndarray,
-    force: np.ndarray,
-    moment: np.ndarray,
-    opening: str = "angle",
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Optimal distributions of N three-contact problems with one forcedist batch call.
-
-    Args: positions (N, 3, 3) relative to each problem's origin, normals (N, 3, 3), mu (N, 3),
-    priorities (N, 3) or (3,), force (N, 3), moment (N, 3) about the origin.
-
-    Returns (feasible (N,), opening_scale (N,), forces (N, 3, 3), margins (N, 3)); nan where
-    infeasible.
-    """
-    from forcedist import batch
-
-    result = batch.solve_batch(
-        positions, normals, mu, force, moment, priorities=priorities, opening=opening
-    )
-    feasible = np.asarray(result.feasible, dtype=bool)
-    scale = np.where(feasible, np.asarray(result.opening_scale, dtype=float), np.nan)
-    forces = np.where(feasible[:, None, None], np.asarray(result.forces, dtype=float), np.nan)
-    margins = np.where(feasible[:, None], np.asarray(result.margins, dtype=float), np.nan)
-    return feasible, scale, forces, margins
-
-
 # -- candidates ---------------------------------------------------------------------------------
 
 
@@ -456,20 +424,19 @@ def _swing_map(
         moment += np.asarray(payload.moment_about_base_in_world, dtype=float)
     priorities = np.array([evaluator.priorities[leg] for leg in support], dtype=float)
 
-    if n and k == 3:
-        feasible, scale, forces, margins = solve_stances_batch(
+    if n:
+        solved = solve_stances_batch(
             positions,
             normals,
             mu,
-            np.broadcast_to(priorities, (n, 3)),
+            priorities,
             force,
             moment,
             evaluator.opening,
+            evaluator.max_normal_force,
         )
-    elif n:
-        feasible, scale, forces, margins = _solve_one_by_one(
-            evaluator, positions, normals, mu, priorities, force, moment, support
-        )
+        feasible, scale = solved.feasible, solved.opening_scale
+        forces, margins = solved.forces, solved.margins
     else:
         feasible = np.zeros(0, dtype=bool)
         scale = np.zeros(0)
@@ -508,34 +475,6 @@ def _swing_map(
         torque_ok=torque_ok,
         q_swing=np.asarray(q_swing, dtype=float),
     )
-
-
-def _solve_one_by_one(
-    evaluator: StanceEvaluator,
-    positions: np.ndarray,
-    normals: np.ndarray,
-    mu: np.ndarray,
-    priorities: np.ndarray,
-    force: np.ndarray,
-    moment: np.ndarray,
-    legs: tuple[str, ...],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Exact solves of problems that are not three-contact (robots with more than 4 legs)."""
-    n, k = mu.shape
-    feasible = np.zeros(n, dtype=bool)
-    scale = np.full(n, np.nan)
-    forces = np.full((n, k, 3), np.nan)
-    margins = np.full((n, k), np.nan)
-    for i in range(n):
-        result, _ = evaluator._solve(
-            positions[i], normals[i], mu[i], priorities, force[i], moment[i], legs
-        )
-        if result is not None and result.feasible:
-            feasible[i] = True
-            scale[i] = result.opening_scale
-            forces[i] = result.forces
-            margins[i] = result.margins
-    return feasible, scale, forces, margins
 
 
 def build_foothold_map(

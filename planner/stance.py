@@ -32,7 +32,7 @@ import logging
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from forcedist.exact import solve_exact
@@ -44,9 +44,11 @@ from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
 from planner.errors import StanceFormatError, UnknownLegError
 
-__all__ = ["Stance", "StanceEvaluation", "StanceEvaluator"]
+__all__ = ["BatchForces", "Stance", "StanceEvaluation", "StanceEvaluator", "solve_stances_batch"]
 
 logger = logging.getLogger(__name__)
+
+_LWA = None  # pin.LOCAL_WORLD_ALIGNED, set on first use (pinocchio imported lazily)
 
 
 def _frozen_array(value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
@@ -251,6 +253,79 @@ def _foothold_arrays(foothold: Any, leg: str) -> tuple[np.ndarray, np.ndarray, f
     return position, normal / length, mu
 
 
+@dataclass(frozen=True)
+class _Prepared:
+    """A stance after reach, collision and load (steps 1-3), waiting for its forces."""
+
+    stance: Stance
+    legs: tuple[str, ...]
+    points: np.ndarray
+    normals: np.ndarray
+    mu: np.ndarray
+    priorities: np.ndarray
+    q: np.ndarray
+    reason: str | None
+    pairs: tuple[tuple[str, str], ...]
+    force: np.ndarray
+    moment: np.ndarray
+    com: np.ndarray
+
+
+class BatchForces(NamedTuple):
+    """Forces of N stances from :func:`solve_stances_batch` (NaN rows where infeasible)."""
+
+    feasible: np.ndarray
+    opening_scale: np.ndarray
+    forces: np.ndarray
+    margins: np.ndarray
+    mu_star: np.ndarray
+    bounded: np.ndarray
+
+
+def solve_stances_batch(
+    positions: np.ndarray,
+    normals: np.ndarray,
+    mu: np.ndarray,
+    priorities: np.ndarray,
+    force: np.ndarray,
+    moment: np.ndarray,
+    opening: str = "angle",
+    max_force: float | None = None,
+) -> BatchForces:
+    """Exact optimal distributions of N stances of k contacts in one forcedist batch call
+    (:func:`forcedist.batch.solve_batch`).
+
+    Args: positions (N, k, 3) relative to each problem's origin, normals (N, k, 3), mu (N, k),
+    priorities (N, k) or (k,), force (N, 3), moment (N, 3) about the origin (Eqs. 1-4),
+    max_force: optional normal-force cap of every contact (N).
+    """
+    from forcedist import batch
+
+    positions = np.asarray(positions, dtype=float)
+    n, k = positions.shape[:2]
+    priorities = np.broadcast_to(np.asarray(priorities, dtype=float), (n, k))
+    caps = None if max_force is None else np.full((n, k), float(max_force))
+    result = batch.solve_batch(
+        positions,
+        normals,
+        mu,
+        force,
+        moment,
+        priorities=priorities,
+        max_force=caps,
+        opening=opening,
+    )
+    feasible = np.asarray(result.feasible, dtype=bool)
+    return BatchForces(
+        feasible=feasible,
+        opening_scale=np.where(feasible, np.asarray(result.opening_scale, dtype=float), np.nan),
+        forces=np.where(feasible[:, None, None], np.asarray(result.forces, dtype=float), np.nan),
+        margins=np.where(feasible[:, None], np.asarray(result.margins, dtype=float), np.nan),
+        mu_star=np.asarray(result.mu_star, dtype=float),
+        bounded=np.asarray(result.bounded, dtype=bool),
+    )
+
+
 class StanceEvaluator:
     """Evaluates stances of one robot on one terrain (see the module docstring for the steps).
 
@@ -314,6 +389,11 @@ class StanceEvaluator:
         self.max_normal_force = None if max_normal_force is None else float(max_normal_force)
         self._seeds: dict[str, np.ndarray] = {}
         self._collision_checker: Any = None
+        self._joint_names = tuple(name for leg in robot.legs for name in leg.joint_names)
+        self._leg_v_indices = np.concatenate([np.asarray(leg.v_indices) for leg in robot.legs])
+        self._effort_limits = np.concatenate(
+            [np.asarray(leg.effort_limits, dtype=float) for leg in robot.legs]
+        )
 
     @classmethod
     def from_scenario(cls, scenario: Any, **overrides: Any) -> StanceEvaluator:
@@ -410,6 +490,48 @@ class StanceEvaluator:
             h /= 2.0
         return reference
 
+    def joint_torques(
+        self, q: np.ndarray, legs: Sequence[str], forces: np.ndarray, normals: np.ndarray
+    ) -> Any:
+        """Quasistatic leg joint torques ``tau = g(q) - sum_i J_ci^T F_i`` (N m).
+
+        The same quantity as :func:`robots.joint_torques` with ``normals_in_world`` (the force
+        F_i acts at the contact point fixed on the foot sphere, ``J_ci = J_lin + r [n_i]x J_ang``,
+        LOCAL_WORLD_ALIGNED), computed with four Pinocchio calls and numpy only, since this runs
+        once per evaluated stance. Returns a :class:`robots.JointTorques` (``base_residual`` the
+        six base rows of ``g - sum J^T F``: zero at equilibrium).
+        """
+        import pinocchio as pin
+
+        global _LWA
+        if _LWA is None:
+            _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        robot = self.robot
+        model, data = robot.model, robot.data
+        residual = np.array(pin.computeGeneralizedGravity(model, data, q))
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        for i, name in enumerate(legs):
+            leg = robot.leg(name)
+            J = pin.getFrameJacobian(model, data, leg.foot_frame_id, _LWA)
+            Jc = J[:3] + leg.foot_radius * np.cross(normals[i], J[3:].T).T
+            residual -= Jc.T @ forces[i]
+        tau = residual[self._leg_v_indices]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            margin = np.where(
+                self._effort_limits > 0, 1.0 - np.abs(tau) / self._effort_limits, -np.inf
+            )
+        worst = int(np.argmin(margin))
+        return robots.JointTorques(
+            names=self._joint_names,
+            tau=tau,
+            effort_limits=self._effort_limits,
+            margin=margin,
+            within_limits=bool(np.all(margin >= 0.0)),
+            worst_joint=self._joint_names[worst],
+            base_residual=residual[:6],
+        )
+
     # -- evaluation -----------------------------------------------------------------------------
 
     def evaluate(self, stance: Stance, q_init: np.ndarray | None = None) -> StanceEvaluation:
@@ -418,9 +540,145 @@ class StanceEvaluator:
         ``q_init`` (nq,) overrides the start configuration (the base pose still comes from the
         stance).
         """
+        prepared = self._prepare(stance, q_init)
+        if isinstance(prepared, StanceEvaluation):
+            return prepared
+        c = prepared
+        distribution, why = self._solve(
+            c.points - c.q[:3], c.normals, c.mu, c.priorities, c.force, c.moment, c.legs
+        )
+        return self._finish(c, distribution, why)
+
+    def evaluate_many(
+        self, stances: Sequence[Stance], q_inits: Sequence[np.ndarray | None] | None = None
+    ) -> list[StanceEvaluation]:
+        """Evaluate many stances: the verdicts of :meth:`evaluate`, with the IK of each leg
+        solved for all stances at once (:meth:`_prepare_many`) and the forces of all stances
+        with the same number of contacts from one call of the forcedist batch solver
+        (:func:`solve_stances_batch`); degenerate contact sets go one by one."""
+        if q_inits is None:
+            q_inits = [None] * len(stances)
+        if len(q_inits) != len(stances):
+            raise StanceFormatError(
+                f"q_inits must have one entry per stance ({len(stances)}), got {len(q_inits)}"
+            )
+        prepared = self._prepare_many(stances, q_inits)
+        results: list[Any] = list(prepared)
+        groups: dict[int, list[int]] = {}
+        for i, c in enumerate(prepared):
+            if isinstance(c, _Prepared) and len(c.legs) >= 2 and not _degenerate(c.points):
+                groups.setdefault(len(c.legs), []).append(i)
+        for rows in groups.values():
+            group = [prepared[i] for i in rows]
+            solved = solve_stances_batch(
+                np.array([c.points - c.q[:3] for c in group]),
+                np.array([c.normals for c in group]),
+                np.array([c.mu for c in group]),
+                np.array([c.priorities for c in group]),
+                np.array([c.force for c in group]),
+                np.array([c.moment for c in group]),
+                self.opening,
+                self.max_normal_force,
+            )
+            for j, i in enumerate(rows):
+                c = group[j]
+                ok = bool(solved.feasible[j])
+                distribution = ForceDistribution(
+                    feasible=ok,
+                    method="exact-batch",
+                    opening=self.opening,
+                    opening_scale=float(solved.opening_scale[j]) if ok else None,
+                    mu_star=solved.mu_star[j],
+                    forces=solved.forces[j] if ok else None,
+                    margins=solved.margins[j] if ok else None,
+                    bounded=bool(solved.bounded[j]),
+                )
+                results[i] = self._finish(c, distribution, None)
+        for i, c in enumerate(prepared):
+            if isinstance(c, _Prepared) and not isinstance(results[i], StanceEvaluation):
+                distribution, why = self._solve(
+                    c.points - c.q[:3], c.normals, c.mu, c.priorities, c.force, c.moment, c.legs
+                )
+                results[i] = self._finish(c, distribution, why)
+        return results
+
+    def _prepare_many(
+        self, stances: Sequence[Stance], q_inits: Sequence[np.ndarray | None]
+    ) -> list[Any]:
+        """:meth:`_prepare` for many stances, the IK of each leg solved for all of them at once.
+
+        Stances with a ``q_init``, IK seeds (``q_free`` of a contact leg, reused seeds) go one by
+        one; the others: each contact point and normal is expressed in its stance's base frame
+        (``p_b = R^T (p - o)``, ``n_b = R^T n``) and every leg's targets are solved in one
+        :func:`robots.solve_leg_ik_batch` call from the identity base pose, the solution closest
+        to the reference joints (exactly what :func:`robots.solve_stance_ik` chooses).
+        """
+        robot = self.robot
+        out: list[Any] = [None] * len(stances)
+        batch: list[int] = []
+        for i, (stance, q_init) in enumerate(zip(stances, q_inits, strict=True)):
+            seeded = q_init is not None or any(leg in stance.q_free for leg in stance.contacts)
+            if seeded or (self.reuse_ik_seeds and self._seeds):
+                out[i] = self._prepare(stance, q_init)
+            else:
+                batch.append(i)
+        if not batch:
+            return out
+        identity = robots.BasePose(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))
+        arrays = {}
+        frames = {}
+        for i in batch:
+            legs = self.ordered_legs(stances[i])
+            points, normals, mu = self._contact_arrays(stances[i], legs)
+            arrays[i] = (legs, points, normals, mu)
+            pose = stances[i].base_pose
+            frames[i] = (np.asarray(pose.rotation, dtype=float), np.asarray(pose.position, float))
+        solved: dict[tuple[int, str], tuple[bool, np.ndarray, float]] = {}
+        for leg_name in self.leg_names:
+            rows = [i for i in batch if leg_name in stances[i].contacts]
+            if not rows:
+                continue
+            p_base = np.zeros((len(rows), 3))
+            n_base = np.zeros((len(rows), 3))
+            for j, i in enumerate(rows):
+                legs, points, normals, _ = arrays[i]
+                k = legs.index(leg_name)
+                R, o = frames[i]
+                p_base[j] = R.T @ (points[k] - o)
+                n_base[j] = R.T @ normals[k]
+            leg = robot.leg(leg_name)
+            ik = robots.solve_leg_ik_batch(
+                robot,
+                leg_name,
+                identity,
+                p_base,
+                n_base,
+                q_leg_init=self.q_reference[leg.q_indices],
+            )
+            for j, i in enumerate(rows):
+                solved[(i, leg_name)] = (
+                    bool(ik.success[j]),
+                    np.asarray(ik.q_leg[j], dtype=float),
+                    float(ik.residual[j]),
+                )
+        for i in batch:
+            stance = stances[i]
+            legs, points, normals, mu = arrays[i]
+            q = self.initial_configuration(stance)
+            failed = None
+            for leg_name in legs:
+                ok, q_leg, residual = solved[(i, leg_name)]
+                q[robot.leg(leg_name).q_indices] = q_leg
+                if not ok and failed is None:
+                    failed = (leg_name, residual)
+            out[i] = self._after_ik(stance, legs, points, normals, mu, q, failed)
+        return out
+
+    def _prepare(self, stance: Stance, q_init: np.ndarray | None) -> Any:
+        """Steps 1-3 (reach, collision, load): a :class:`_Prepared`, or the final evaluation
+        when a leg is unreachable."""
         legs = self.ordered_legs(stance)
         points, normals, mu = self._contact_arrays(stance, legs)
-        priorities = np.array([self.priorities[leg] for leg in legs], dtype=float)
         if q_init is None:
             q0 = self.initial_configuration(stance)
         else:
@@ -435,27 +693,39 @@ class StanceEvaluator:
         footholds = {leg: (points[i], normals[i]) for i, leg in enumerate(legs)}
         ik = robots.solve_stance_ik(self.robot, stance.base_pose, footholds, q_init=q0)
         q = np.array(ik.q, dtype=float)
-        q[:7] = stance.base_pose.q7
-        common = {
-            "q": q,
-            "legs": legs,
-            "contact_points_in_world": points,
-            "normals": normals,
-            "mu": mu,
-            "priorities": priorities,
-            "base_pose": stance.base_pose,
-            "max_normal_force": self.max_normal_force,
-        }
+        failed = None
         if not ik.success:
-            failed = ik.failed_leg or next(
-                (leg for leg in legs if not ik.legs[leg].success), legs[0] if legs else "?"
-            )
-            leg_ik = ik.legs.get(failed) if failed in ik.legs else None
-            detail = "" if leg_ik is None else f" (residual {float(leg_ik.residual):.3f} m)"
+            name = ik.failed_leg or next(leg for leg in legs if not ik.legs[leg].success)
+            failed = (name, float(ik.legs[name].residual))
+        return self._after_ik(stance, legs, points, normals, mu, q, failed)
+
+    def _after_ik(
+        self,
+        stance: Stance,
+        legs: tuple[str, ...],
+        points: np.ndarray,
+        normals: np.ndarray,
+        mu: np.ndarray,
+        q: np.ndarray,
+        failed: tuple[str, float] | None,
+    ) -> Any:
+        """Steps 2-3 (collision, load) after the IK, or the final evaluation of an unreachable
+        stance (``failed`` = (first unreachable leg, its residual))."""
+        q[:7] = stance.base_pose.q7
+        priorities = np.array([self.priorities[leg] for leg in legs], dtype=float)
+        if failed is not None:
+            detail = f" (residual {failed[1]:.3f} m)"
+            failed_leg = failed[0]
             nan3 = np.full(3, np.nan)
             return StanceEvaluation(
                 ok=False,
-                reason=f"leg {failed} unreachable{detail}",
+                reason=f"leg {failed_leg} unreachable{detail}",
+                q=q,
+                legs=legs,
+                contact_points_in_world=points,
+                normals=normals,
+                mu=mu,
+                priorities=priorities,
                 wrench_force_in_world=nan3,
                 wrench_moment_about_base_in_world=nan3.copy(),
                 forces_in_world=None,
@@ -464,8 +734,9 @@ class StanceEvaluator:
                 opening_scale=None,
                 bounded=True,
                 torques=None,
+                base_pose=stance.base_pose,
                 reachable=False,
-                **common,
+                max_normal_force=self.max_normal_force,
             )
         if self.reuse_ik_seeds:
             for leg in legs:
@@ -483,13 +754,26 @@ class StanceEvaluator:
 
         # 3. load
         wrench = robots.body_wrench(self.robot, q, self.payload)
-        force = np.asarray(wrench.force_in_world, dtype=float)
-        moment = np.asarray(wrench.moment_about_base_in_world, dtype=float)
-
-        # 4. forces
-        distribution, why = self._solve(
-            points - q[:3], normals, mu, priorities, force, moment, legs
+        return _Prepared(
+            stance=stance,
+            legs=legs,
+            points=points,
+            normals=normals,
+            mu=mu,
+            priorities=priorities,
+            q=q,
+            reason=reason,
+            pairs=pairs,
+            force=np.asarray(wrench.force_in_world, dtype=float),
+            moment=np.asarray(wrench.moment_about_base_in_world, dtype=float),
+            com=np.asarray(wrench.com_in_world, dtype=float),
         )
+
+    def _finish(
+        self, c: _Prepared, distribution: ForceDistribution | None, why: str | None
+    ) -> StanceEvaluation:
+        """Steps 4-5 (forces, threshold, torques) from a force distribution."""
+        reason = c.reason
         feasible = distribution is not None and bool(distribution.feasible)
         torques = None
         forces = margins = None
@@ -507,40 +791,34 @@ class StanceEvaluator:
             if reason is None and min_margin < self.margin_threshold:
                 reason = f"margin {min_margin:.3g} below threshold {self.margin_threshold:.3g}"
             # 5. torques
-            torques = robots.joint_torques(
-                self.robot,
-                q,
-                {leg: forces[i] for i, leg in enumerate(legs)},
-                normals_in_world={leg: normals[i] for i, leg in enumerate(legs)},
-            )
+            torques = self.joint_torques(c.q, c.legs, forces, c.normals)
             if reason is None and not torques.within_limits:
                 reason = _torque_reason(torques)
         return StanceEvaluation(
             ok=reason is None,
             reason=reason,
-            wrench_force_in_world=force,
-            wrench_moment_about_base_in_world=moment,
+            q=c.q,
+            legs=c.legs,
+            contact_points_in_world=c.points,
+            normals=c.normals,
+            mu=c.mu,
+            priorities=c.priorities,
+            wrench_force_in_world=c.force,
+            wrench_moment_about_base_in_world=c.moment,
             forces_in_world=forces,
             margins=margins,
             min_margin=min_margin,
             opening_scale=opening_scale,
             bounded=bounded,
             torques=torques,
+            base_pose=c.stance.base_pose,
             reachable=True,
-            collision_pairs=pairs,
+            collision_pairs=c.pairs,
             feasible=feasible,
-            com_in_world=np.asarray(wrench.com_in_world, dtype=float),
+            com_in_world=c.com,
             distribution=distribution,
-            **common,
+            max_normal_force=self.max_normal_force,
         )
-
-    def evaluate_many(self, stances: Sequence[Stance]) -> list[StanceEvaluation]:
-        """Evaluate many stances; the same verdicts as :meth:`evaluate` one by one.
-
-        (Kept for the contract; the force step of three-contact stances is shared by
-        :func:`planner.foothold_map` through the batch solver.)
-        """
-        return [self.evaluate(stance) for stance in stances]
 
     def _contact_arrays(
         self, stance: Stance, legs: tuple[str, ...]
@@ -575,6 +853,16 @@ class StanceEvaluator:
             return None, f"no force solution (degenerate contacts: {e})"
         except ShapeError as e:
             return None, f"no force solution ({e})"
+
+
+def _degenerate(points: np.ndarray) -> bool:
+    """Coincident or collinear contact points (forcedist would raise): solved one by one."""
+    centred = points - points.mean(axis=0)
+    spread = float(np.max(np.linalg.norm(centred, axis=1))) if len(points) else 0.0
+    if spread <= 1e-9:
+        return True
+    singular = np.linalg.svd(centred / spread, compute_uv=False)
+    return len(singular) < 2 or singular[1] <= 1e-9
 
 
 def _torque_reason(torques: Any) -> str:

@@ -175,6 +175,59 @@ def _facet_samples(
     return origin + P[:, :1] * u + P[:, 1:] * v
 
 
+def _lone_samples(
+    triangles: np.ndarray, normals: np.ndarray, spacing: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_facet_samples` for many single-triangle facets at once, (T, 3, 3) and (T, 3)."""
+    n = normals
+    flat = np.abs(n[:, 2]) >= 0.5
+    u = np.where(
+        flat[:, None], np.array([1.0, 0.0, 0.0]) - n[:, :1] * n, np.cross([0.0, 0.0, 1.0], n)
+    )
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = np.cross(n, u)
+    origin = np.einsum("ij,ij->i", n, triangles[:, 0, :])[:, None] * n
+    rel = triangles - origin[:, None, :]
+    a = np.einsum("tkj,tj->tk", rel, u)  # (T, 3) vertex coordinates in the plane grid
+    b = np.einsum("tkj,tj->tk", rel, v)
+    i0 = np.ceil(a.min(axis=1) / spacing - 0.5 - 1e-9).astype(np.int64)
+    i1 = np.floor(a.max(axis=1) / spacing - 0.5 + 1e-9).astype(np.int64)
+    j0 = np.ceil(b.min(axis=1) / spacing - 0.5 - 1e-9).astype(np.int64)
+    j1 = np.floor(b.max(axis=1) / spacing - 0.5 + 1e-9).astype(np.int64)
+    ni = np.maximum(i1 - i0 + 1, 0)
+    nj = np.maximum(j1 - j0 + 1, 0)
+    if len(ni) == 0 or ni.max() == 0 or nj.max() == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    if int(ni.max()) * int(nj.max()) > 10_000:  # large triangles: one at a time
+        out = [_facet_samples(triangles[t : t + 1], n[t], spacing, None) for t in range(len(n))]
+        pts = np.vstack(out)
+        nrm = np.vstack([np.repeat(n[t][None, :], len(o), axis=0) for t, o in enumerate(out)])
+        return pts, nrm
+    ki = np.arange(int(ni.max()))[None, :, None]
+    kj = np.arange(int(nj.max()))[None, None, :]
+    valid = (ki < ni[:, None, None]) & (kj < nj[:, None, None])
+    pa = (i0[:, None, None] + ki + 0.5) * spacing
+    pb = (j0[:, None, None] + kj + 0.5) * spacing
+    e1a, e1b = (a[:, 1] - a[:, 0])[:, None, None], (b[:, 1] - b[:, 0])[:, None, None]
+    e2a, e2b = (a[:, 2] - a[:, 0])[:, None, None], (b[:, 2] - b[:, 0])[:, None, None]
+    det = e1a * e2b - e1b * e2a
+    ok = np.abs(det) > 1e-18
+    det = np.where(ok, det, 1.0)
+    wa = pa - a[:, 0][:, None, None]
+    wb = pb - b[:, 0][:, None, None]
+    l1 = (wa * e2b - wb * e2a) / det
+    l2 = (e1a * wb - e1b * wa) / det
+    eps = _INSIDE_EPS / max(spacing, 1e-12)
+    inside = valid & ok & (l1 >= -eps) & (l2 >= -eps) & (l1 + l2 <= 1.0 + eps)
+    points = (
+        origin[:, None, None, :]
+        + pa[..., None] * u[:, None, None, :]
+        + pb[..., None] * v[:, None, None, :]
+    )
+    point_normals = np.broadcast_to(n[:, None, None, :], points.shape)
+    return points[inside], point_normals[inside]
+
+
 def sample_footholds(
     terrain: Terrain,
     spacing: float,
@@ -223,7 +276,19 @@ def sample_footholds(
         in_facet = np.zeros(len(mesh.faces), dtype=bool)
         for f in groups:
             in_facet[f] = True
-        groups += [np.array([i]) for i in np.nonzero(~in_facet)[0]]
+        lone = np.nonzero(~in_facet)[0]
+        if region is not None and len(lone):
+            lo = triangles[lone].min(axis=1)
+            hi = triangles[lone].max(axis=1)
+            hit = np.all((hi >= region[0] - 1e-9) & (lo <= region[1] + 1e-9), axis=1)
+            lone = lone[hit]
+        for start in range(0, len(lone), 4096):
+            chunk = lone[start : start + 4096]
+            points, point_normals = _lone_samples(triangles[chunk], face_normals[chunk], spacing)
+            if len(points):
+                positions.append(points)
+                normals.append(point_normals)
+                indices.append(np.full(len(points), s, dtype=np.int64))
         for faces in groups:
             if region is not None:
                 fb_lo = triangles[faces].reshape(-1, 3).min(axis=0)

@@ -66,8 +66,14 @@ def test_plane_through_apex_is_degenerate():
 
 @pytest.mark.parametrize(
     ("normal", "mu"),
-    [([0, 0, 1], 0.5), ([1, 0, 1], 1.0), ([1, 0, 0.3], 0.5), ([1, 0.2, 0.6], 0.7),
-     ([0, 0, -1], 0.5), ([1, 1, 0.05], 0.05)],
+    [
+        ([0, 0, 1], 0.5),
+        ([1, 0, 1], 1.0),
+        ([1, 0, 0.3], 0.5),
+        ([1, 0.2, 0.6], 0.7),
+        ([0, 0, -1], 0.5),
+        ([1, 1, 0.05], 0.05),
+    ],
 )
 def test_membership_matches_the_cone_and_projection_matches_sampling(normal, mu):
     conic = _cone(normal, mu)
@@ -134,7 +140,11 @@ def test_section_is_the_exact_slice():
 
 @settings(max_examples=150, derandomize=True, deadline=None)
 @given(
-    st.floats(-3, 3), st.floats(-3, 3), st.floats(-3, 3), st.floats(-2, 2), st.floats(-2, 2),
+    st.floats(-3, 3),
+    st.floats(-3, 3),
+    st.floats(-3, 3),
+    st.floats(-2, 2),
+    st.floats(-2, 2),
     st.sampled_from([0.0, 1.0]),
 )
 def test_quadratic_interval_against_sampling(c2, c1, c0, l1, l0, zero_c2):

@@ -144,8 +144,9 @@ def test_transformed_maps_solutions_to_rotated_solutions():
     )
     # the moment residual about the new origin is the rotated one about the old origin
     np.testing.assert_allclose(
-        moved.residual(forces @ R.T)[3:], R @ problem.residual(forces)[3:] +
-        np.cross(t, R @ problem.residual(forces)[:3]), atol=1e-12,
+        moved.residual(forces @ R.T)[3:],
+        R @ problem.residual(forces)[3:] + np.cross(t, R @ problem.residual(forces)[:3]),
+        atol=1e-12,
     )
 
 

@@ -1,0 +1,400 @@
+"""Exact margin against slip for many stances at once: arrays in, arrays out.
+
+:func:`solve_batch` takes N stances of k contacts each as stacked arrays and returns a
+:class:`BatchForceDistribution` of arrays. The pipeline, vectorised over the stances:
+
+1. Units: positions are centred and scaled by the contact spread, forces by the load scale
+   (the answer does not depend on them; it improves conditioning).
+2. s* = 0 exactly when the cones, closed to rays, already carry the load
+   (:func:`forcedist.exact3.normal_only_solution`).
+3. The equilibrium forces are parametrised affinely, F_i = a_i + B_i p: for k = 3 by the paper's
+   component frame (p = (F_C1a, F_C2b, F_C3g), Section 3.2), for k >= 4 by the least-norm
+   solution and an orthonormal basis of the null space of the 6 x 3k equilibrium matrix.
+4. A primal-dual interior point method (:func:`forcedist.exact3.interior_point`) approaches the
+   optimum; Newton's method on the KKT system (:func:`forcedist.exact3.minimax_newton`),
+   started from it with its active set, makes it exact and certifies it.
+5. Stances not certified as optimal are tested for infeasibility the same way on the phase-one
+   problem ``min max_i theta_i / phi_i`` (value > 1 certifies that the real cones admit no
+   solution).
+6. The rest (and every stance with a cable, mu = 0, or a normal-force limit) is solved by the
+   general conic path, one stance at a time (:func:`forcedist.general.solve_general`); their
+   number is ``fallbacks`` and is logged.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from forcedist.errors import ShapeError
+from forcedist.exact3 import (
+    component_parametrisation,
+    interior_point,
+    minimax_newton,
+    normal_only_solution,
+)
+from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
+from forcedist.problem import ContactProblem
+
+__all__ = ["BatchForceDistribution", "nullspace_parametrisation", "solve_batch", "solve_problems"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class BatchForceDistribution:
+    """Results of :func:`solve_batch` for N stances of k contacts (problem frame of each stance).
+
+    Attributes:
+        feasible: (N,) bool, a solution exists inside the real cones.
+        opening_scale: (N,) s* (NaN where infeasible); for ``bounded = False`` the infimum.
+        forces: (N, k, 3) contact forces (NaN where infeasible), in exact equilibrium.
+        margins: (N, k) margins against slip, Eq. (24) (NaN where infeasible).
+        mu_star: (N, k) intermediate friction coefficients at s* (real mu where infeasible).
+        bounded: (N,) False where the optimum lies at infinite squeeze.
+        certified: (N,) True where the fast path certified the answer (KKT conditions at the
+            optimum, or a phase-one value > 1 for infeasibility); False where the general conic
+            path decided (its own bracket certificate is in ``solve_general``'s extras).
+        method: (N,) str array, ``"zero"`` (s* = 0 test), ``"newton"`` (fast path),
+            ``"general"`` (conic fallback).
+        dual_wrench: (N, 6) KKT multiplier y of the equilibrium equations (fast path; NaN
+            elsewhere): A_i^T y = -lambda_i grad theta_i(F_i).
+        cone_multipliers: (N, k) lambda_i of the fast path's Lagrangian (NaN elsewhere).
+        fallbacks: number of stances that went to the general path.
+        opening: ``"angle"`` or ``"friction"``.
+    """
+
+    feasible: np.ndarray
+    opening_scale: np.ndarray
+    forces: np.ndarray
+    margins: np.ndarray
+    mu_star: np.ndarray
+    bounded: np.ndarray
+    certified: np.ndarray
+    method: np.ndarray
+    dual_wrench: np.ndarray
+    cone_multipliers: np.ndarray
+    fallbacks: int
+    opening: str
+
+    def __len__(self) -> int:
+        return int(self.feasible.shape[0])
+
+
+def nullspace_parametrisation(positions, force, moment) -> tuple[np.ndarray, np.ndarray]:
+    """F = a + B p for stacked k-contact problems: least-norm solution + null-space basis.
+
+    Args:
+        positions (N, k, 3); force, moment (N, 3).
+
+    Returns:
+        a (N, k, 3) and B (N, k, 3, 3k - 6) with orthonormal columns (stacked over contacts).
+    """
+    r = np.asarray(positions, dtype=float)
+    Nst, k, _ = r.shape
+    A = np.zeros((Nst, 6, 3 * k))
+    for i in range(k):
+        A[:, :3, 3 * i : 3 * i + 3] = np.eye(3)
+        x, y, z = r[:, i, 0], r[:, i, 1], r[:, i, 2]
+        zero = np.zeros_like(x)
+        A[:, 3:, 3 * i : 3 * i + 3] = np.stack(
+            [np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)],
+            axis=1,
+        )
+    w = np.concatenate([np.asarray(force, float), np.asarray(moment, float)], axis=-1)
+    U, S, Vt = np.linalg.svd(A, full_matrices=True)
+    f0 = -np.einsum("nij,nj->ni", np.swapaxes(Vt[:, :6, :], 1, 2), np.einsum("nji,nj->ni", U, w) / S)
+    Z = np.swapaxes(Vt[:, 6:, :], 1, 2)  # (N, 3k, 3k-6)
+    return f0.reshape(Nst, k, 3), Z.reshape(Nst, k, 3, 3 * k - 6)
+
+
+def _check_arrays(positions, normals, mu, force, moment, priorities, max_force):
+    try:
+        positions = np.asarray(positions, dtype=float)
+        normals = np.asarray(normals, dtype=float)
+        mu = np.asarray(mu, dtype=float)
+        force = np.asarray(force, dtype=float)
+        moment = np.asarray(moment, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ShapeError(f"batch inputs must be numeric arrays: {e}") from e
+    if positions.ndim != 3 or positions.shape[2] != 3:
+        raise ShapeError(f"positions must have shape (N, k, 3), got {positions.shape}")
+    Nst, k, _ = positions.shape
+    if normals.shape != (Nst, k, 3):
+        raise ShapeError(f"normals must have shape {(Nst, k, 3)}, got {normals.shape}")
+    if mu.shape != (Nst, k):
+        raise ShapeError(f"mu must have shape {(Nst, k)}, got {mu.shape}")
+    if force.shape != (Nst, 3) or moment.shape != (Nst, 3):
+        raise ShapeError(f"force and moment must have shape {(Nst, 3)}, got {force.shape}, {moment.shape}")
+    P = np.ones((Nst, k)) if priorities is None else np.asarray(priorities, dtype=float)
+    if P.shape != (Nst, k):
+        raise ShapeError(f"priorities must have shape {(Nst, k)}, got {P.shape}")
+    caps = np.full((Nst, k), np.inf) if max_force is None else np.asarray(max_force, dtype=float)
+    caps = np.where(np.isnan(caps), np.inf, caps)
+    if caps.shape != (Nst, k):
+        raise ShapeError(f"max_force must have shape {(Nst, k)}, got {caps.shape}")
+    return positions, normals, mu, force, moment, P, caps
+
+
+def solve_batch(
+    positions,
+    normals,
+    mu,
+    force,
+    moment,
+    priorities=None,
+    max_force=None,
+    opening: str = "angle",
+    validate: bool = True,
+) -> BatchForceDistribution:
+    """Exact s*, forces and margins of N stances of k >= 2 contacts (see the module docstring).
+
+    Args:
+        positions: (N, k, 3) contact points; normals: (N, k, 3) (any length > 0);
+        mu: (N, k) friction coefficients (0: cable / frictionless); force, moment: (N, 3) the
+            external wrench about the origin of each stance's frame.
+        priorities: (N, k) P_i > 0 (default 1); max_force: (N, k) normal-force limits
+            (inf or NaN: none).
+        opening: ``"angle"`` (Eq. 15) or ``"friction"``.
+        validate: check every stance like :class:`~forcedist.problem.ContactProblem` does
+            (bad stances raise the same named errors).
+    """
+    opening = check_opening(opening)
+    positions, normals, mu, force, moment, P, caps = _check_arrays(
+        positions, normals, mu, force, moment, priorities, max_force
+    )
+    Nst, k, _ = positions.shape
+    if validate:
+        _validate(positions, normals, mu, force, moment, P, caps)
+    normals = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
+    # units
+    centre = positions.mean(axis=1)
+    rel = positions - centre[:, None, :]
+    length = np.max(np.linalg.norm(rel, axis=-1), axis=-1)
+    length = np.where(length > 0, length, 1.0)
+    pos_s = rel / length[:, None, None]
+    M_c = moment - np.cross(centre, force)
+    load = np.linalg.norm(force, axis=-1) + np.linalg.norm(M_c, axis=-1) / length
+    zero_load = load <= 0
+    load = np.where(zero_load, 1.0, load)
+    F_s = force / load[:, None]
+    M_s = M_c / (load * length)[:, None]
+    w_s = np.concatenate([F_s, M_s], axis=-1)
+
+    feasible = np.zeros(Nst, dtype=bool)
+    s_out = np.full(Nst, np.nan)
+    forces = np.full((Nst, k, 3), np.nan)
+    bounded = np.ones(Nst, dtype=bool)
+    certified = np.zeros(Nst, dtype=bool)
+    method = np.full(Nst, "general", dtype=object)
+    dual = np.full((Nst, 6), np.nan)
+    lam_out = np.full((Nst, k), np.nan)
+
+    # 2. s* = 0
+    ok0, lam0 = normal_only_solution(pos_s, normals, w_s)
+    ok0 &= np.all(lam0 <= caps / load[:, None] * (1 + 1e-12), axis=-1)
+    feasible[ok0] = True
+    s_out[ok0] = 0.0
+    forces[ok0] = (lam0[..., None] * normals)[ok0]
+    certified[ok0] = True
+    method[ok0] = "zero"
+
+    simple = ~ok0 & np.all(mu > 0, axis=-1) & np.all(~np.isfinite(caps), axis=-1)
+    idx = np.nonzero(simple)[0]
+    if idx.size:
+        if k == 3:
+            a, B = component_parametrisation(pos_s[idx], F_s[idx], M_s[idx])
+        else:
+            a, B = nullspace_parametrisation(pos_s[idx], F_s[idx], M_s[idx])
+        n_, mu_, P_ = normals[idx], mu[idx], P[idx]
+        with np.errstate(all="ignore"):  # diverging (infeasible) stances overflow harmlessly
+            res = _fast(a, B, n_, mu_, P_, opening, w_s[idx], pos_s[idx])
+        good = res["optimal"]
+        gi = idx[good]
+        feasible[gi] = True
+        s_out[gi] = res["s"][good]
+        forces[gi] = res["forces"][good]
+        certified[gi] = True
+        method[gi] = "newton"
+        lam_out[gi] = res["lam"][good]
+        # dual wrench in original units: y = T^T y' / load
+        ys = _dual_wrench(pos_s[gi], res["gradF"][good], res["lam"][good])
+        dual[gi] = _dual_to_original(ys, centre[gi], length[gi], load[gi])
+        bad = res["infeasible"]
+        bi = idx[bad]
+        certified[bi] = True
+        method[bi] = "newton"
+    # undo units
+    forces = forces * load[:, None, None]
+    forces[zero_load & ok0] = 0.0
+    # 6. general fallback
+    rest = np.nonzero(~certified)[0]
+    if rest.size:
+        from forcedist.general import solve_general
+
+        for i in rest:
+            problem = ContactProblem.from_arrays(
+                positions[i], normals[i], mu[i], force[i], moment[i], P[i], [None if not np.isfinite(c) else c for c in caps[i]]
+            )
+            result = solve_general(problem, opening)
+            if result.feasible:
+                feasible[i] = True
+                s_out[i] = result.opening_scale
+                forces[i] = result.forces
+                bounded[i] = result.bounded
+        n_simple = int(np.sum(simple[rest]))
+        if n_simple:
+            log.info("fast path fell back to the general path on %d of %d stances", n_simple, Nst)
+    mu_star = np.where(feasible[:, None], intermediate_mu(mu, P, np.where(feasible, s_out, 0.0), opening), mu)
+    margins = np.where(feasible[:, None], margins_from_mu_star(mu, mu_star), np.nan)
+    fallbacks = int(rest.size)
+    return BatchForceDistribution(
+        feasible, s_out, forces, margins, mu_star, bounded, certified, method.astype(str), dual, lam_out,
+        fallbacks, opening,
+    )
+
+
+def _validate(positions, normals, mu, force, moment, P, caps) -> None:
+    from forcedist.errors import (
+        DegenerateContactsError,
+        ForceLimitError,
+        FrictionError,
+        NonFiniteError,
+        PriorityError,
+        ZeroNormalError,
+    )
+
+    for name, arr in (("positions", positions), ("normals", normals), ("mu", mu), ("force", force),
+                      ("moment", moment), ("priorities", P)):
+        if not np.all(np.isfinite(arr)):
+            bad = np.argwhere(~np.isfinite(arr))[0]
+            raise NonFiniteError(f"{name} must be finite, got a non-finite value at index {tuple(bad)}")
+    lengths = np.linalg.norm(normals, axis=-1)
+    if np.any(lengths <= 1e-12):
+        bad = np.argwhere(lengths <= 1e-12)[0]
+        raise ZeroNormalError(f"normal of stance {bad[0]} contact {bad[1]} has zero length")
+    if np.any(mu < 0):
+        bad = np.argwhere(mu < 0)[0]
+        raise FrictionError(f"mu must be >= 0, got {mu[tuple(bad)]} at stance {bad[0]} contact {bad[1]}")
+    if np.any(P <= 0):
+        bad = np.argwhere(P <= 0)[0]
+        raise PriorityError(f"priority must be > 0, got {P[tuple(bad)]} at stance {bad[0]} contact {bad[1]}")
+    if np.any(caps <= 0):
+        bad = np.argwhere(caps <= 0)[0]
+        raise ForceLimitError(f"max_force must be > 0, got {caps[tuple(bad)]} at stance {bad[0]} contact {bad[1]}")
+    if positions.shape[1] == 3:
+        r1, r2, r3 = positions[:, 0], positions[:, 1], positions[:, 2]
+        longest = np.max(np.linalg.norm(np.stack([r2 - r1, r3 - r2, r1 - r3], 1), axis=-1), axis=-1)
+        area2 = np.linalg.norm(np.cross(r2 - r1, r3 - r1), axis=-1)
+        bad = area2 <= 1e-12 * np.maximum(longest, 1e-300) ** 2
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise DegenerateContactsError(
+                f"stance {i}: contact points are collinear or coincident (no contact plane): "
+                f"{positions[i].tolist()}"
+            )
+
+
+def _dual_wrench(pos, gradF, lam):
+    """Least-squares y with A_i^T y = -lambda_i grad_F theta_i (scaled units), (M, 6)."""
+    M, k, _ = pos.shape
+    A = np.zeros((M, 3 * k, 6))
+    for i in range(k):
+        A[:, 3 * i : 3 * i + 3, :3] = np.eye(3)
+        x, y, z = pos[:, i, 0], pos[:, i, 1], pos[:, i, 2]
+        zero = np.zeros_like(x)
+        # A_i^T y = yF + yM x r_i = yF - [r_i]x yM
+        A[:, 3 * i : 3 * i + 3, 3:] = -np.stack(
+            [np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], 1
+        )
+    rhs = -(lam[..., None] * gradF).reshape(M, 3 * k)
+    AtA = np.einsum("nji,njk->nik", A, A)
+    Atb = np.einsum("nji,nj->ni", A, rhs)
+    return np.linalg.solve(AtA, Atb[..., None])[..., 0]
+
+
+def _dual_to_original(ys, centre, length, load):
+    yF, yM = ys[:, :3], ys[:, 3:]
+    return np.concatenate([yF + np.cross(centre, yM) / length[:, None], yM / length[:, None]], -1) / load[:, None]
+
+
+def _separating_wrench(a, B, normals, mu, wrench, pos):
+    """Phase one in the dual: y with y . w = 1 and A_i^T y in the dual cone of every real cone.
+
+    y = y0 + C q (y0 = w / |w|^2, C an orthonormal basis of w's orthogonal complement), and
+    v_i(q) = A_i^T y = y_F + y_M x r_i is affine in q, so ``min_q max_i angle(v_i, n_i) /
+    (pi/2 - phi_i)`` is the same kind of problem as the primal (cones of coefficient 1 / mu_i).
+    Any q with value <= 1 proves infeasibility (Farkas); the interior point iterates are checked
+    exactly. Returns ``(ok (M,), y (M, 6))`` in scaled units.
+    """
+    M, k = mu.shape
+    w = wrench
+    y0 = w / np.sum(w * w, axis=-1, keepdims=True)
+    U, _, _ = np.linalg.svd(w[:, :, None], full_matrices=True)
+    C = U[:, :, 1:]  # (M, 6, 5)
+    a_d = y0[:, None, :3] + np.cross(y0[:, None, 3:], pos)
+    B_d = C[:, None, :3, :] + np.cross(C[:, 3:, :].transpose(0, 2, 1)[:, None, :, :], pos[:, :, None, :]).transpose(
+        0, 1, 3, 2
+    )
+    mu_d = 1.0 / mu
+    ones = np.ones((M, k))
+    q, _, _, _, _, _ = interior_point(a_d, B_d, normals, mu_d, ones, "angle", max_iter=40, tol=1e-10, real_cones=False)
+    y = y0 + np.einsum("nij,nj->ni", C, q)
+    v = y[:, None, :3] + np.cross(y[:, None, 3:], pos)
+    vn = np.sum(v * normals, axis=-1)
+    vt = np.linalg.norm(v - vn[..., None] * normals, axis=-1)
+    beta = np.arctan2(vt, vn)
+    ok = np.all(beta <= np.pi / 2 - np.arctan(mu) - 1e-12, axis=-1)
+    return ok, y
+
+
+def _fast(a, B, normals, mu, P, opening, wrench, pos):
+    """IPM + Newton polish; phase one for the rest. Arrays over the given stances."""
+    Nst, k = mu.shape
+    p, s, lo, lr, conv, _ = interior_point(a, B, normals, mu, P, opening, max_iter=40, tol=1e-9)
+    big = np.maximum(np.max(lo, axis=-1, keepdims=True), np.max(lr, axis=-1, keepdims=True))
+    act_o = lo > 1e-7 * big
+    act_r = lr > 1e-7 * big
+    sat = act_r & (lr >= lo)
+    active = act_o | act_r
+    lam0 = np.where(sat, lr, lo)
+    res = minimax_newton(a, B, normals, mu, P, opening, start=(p, s, lam0, active, sat), rounds=3, max_iter=8)
+    optimal = res.certified.copy()
+    infeasible = np.zeros(Nst, dtype=bool)
+    rest = np.nonzero(~optimal)[0]
+    separating = np.full((Nst, 6), np.nan)
+    # Stances not certified here (infeasible ones included) are decided by the general path;
+    # _separating_wrench (a dual phase one) is kept for experiments but not run: it rarely certifies.
+    # gradient of theta at the optimum (for the dual wrench)
+    F = res.forces
+    N = np.sum(F * normals, axis=-1)
+    t = F - N[..., None] * normals
+    rho = np.linalg.norm(t, axis=-1)
+    that = t / np.maximum(rho, 1e-300)[..., None]
+    r2 = np.maximum(rho * rho + N * N, 1e-300)
+    gradF = (N[..., None] * that - rho[..., None] * normals) / r2[..., None]
+    return {"optimal": optimal, "infeasible": infeasible, "s": res.s, "forces": F, "lam": res.lam,
+            "gradF": gradF, "separating": separating}
+
+
+def solve_problems(problems: Sequence[ContactProblem], opening: str = "angle") -> BatchForceDistribution:
+    """:func:`solve_batch` on a list of problems with the same number of contacts."""
+    if not problems:
+        raise ShapeError("solve_problems needs at least one problem")
+    k = problems[0].num_contacts
+    if any(p.num_contacts != k for p in problems):
+        raise ShapeError("solve_problems needs problems with the same number of contacts")
+    return solve_batch(
+        np.array([p.positions for p in problems]),
+        np.array([p.normals for p in problems]),
+        np.array([p.mu for p in problems]),
+        np.array([p.force for p in problems]),
+        np.array([p.moment for p in problems]),
+        np.array([p.priorities for p in problems]),
+        np.array([p.max_forces for p in problems]),
+        opening,
+        validate=False,
+    )

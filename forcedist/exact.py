@@ -1,0 +1,158 @@
+"""The exact optimum of the margin against slip with contact point priority: :func:`solve_exact`.
+
+The paper opens the cones incrementally on a grid (Section 4.1); here the smallest opening scale
+s* at which a solution exists is computed exactly (see :mod:`forcedist.general` for the
+formulation, :mod:`forcedist.exact3` and :mod:`forcedist.batch` for the fast path):
+
+    s* = min over equilibrium forces inside the real cones of  max_i sigma_i(F_i),
+    sigma_i = P_i theta_i / phi_i  (angle opening, Eq. 15)  or  P_i tan(theta_i) / mu_i (friction)
+
+and the margins follow from Eq. (24) at mu*_i = intermediate mu at s* (saturated cones: 0).
+
+Dispatch: stances without cables (mu = 0) and without force limits go to the fast path (s* = 0
+test, interior point + Newton on the KKT system, certified); everything else, and whatever the
+fast path does not certify, to the general conic path. Every result carries
+``extras["certificate"]`` (JSON-able), checked by :func:`verify_certificate`:
+
+* ``{"kind": "kkt", "dual_wrench": y, "cone_multipliers": lambda, ...}`` (fast path): the KKT
+  multipliers; v_i = A_i^T y = -lambda_i grad theta_i(F_i) lies on the boundary of the dual of the
+  intermediate cone at s*, y . w = 0, and L(y) = s* (non-strict Farkas bound);
+* ``{"kind": "bracket", "upper", "lower", "dual_wrench", "cap_multipliers"}`` (general path):
+  forces with U(f) = upper and a dual wrench proving infeasibility below ``lower``;
+* ``{"kind": "zero"}``: s* = 0, all forces along their normals (nothing to improve);
+* ``{"kind": "separating_wrench", "dual_wrench": y, ...}`` (infeasible): A_i^T y + z_i n_i in
+  the dual of every real cone and y . w > sum z_i max_force_i.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from forcedist.general import lower_bound, solve_general, upper_bound
+from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
+from forcedist.problem import ContactProblem
+from forcedist.result import ForceDistribution
+
+__all__ = ["solve_exact", "verify_certificate"]
+
+
+def solve_exact(problem: ContactProblem, opening: str = "angle", fast: bool = True) -> ForceDistribution:
+    """The exact optimum s*, forces and margins of ``problem`` (``method="exact"``).
+
+    Args:
+        problem: k >= 2 contacts (mu = 0: cable or frictionless support; ``max_force``: normal
+            force limit) and the external wrench.
+        opening: ``"angle"`` (Eq. 15, default) or ``"friction"`` (how the paper's example opened).
+        fast: try the fast path first (else straight to the general conic path).
+
+    Returns:
+        :class:`~forcedist.result.ForceDistribution` with ``opening_scale = s*`` (the largest
+        opening demand of the returned forces, so every force lies inside its intermediate cone
+        at s*), ``bounded`` (False: optimum at infinite squeeze, see :mod:`forcedist.general`)
+        and ``extras["certificate"]``, ``extras["solver"]`` (``"zero"``, ``"newton"`` or
+        ``"general"``).
+    """
+    opening = check_opening(opening)
+    simple = bool(np.all(problem.mu > 0) and np.all(~np.isfinite(problem.max_forces)))
+    if fast and simple:
+        from forcedist.batch import solve_batch
+
+        batch = solve_batch(
+            problem.positions[None],
+            problem.normals[None],
+            problem.mu[None],
+            problem.force[None],
+            problem.moment[None],
+            problem.priorities[None],
+            None,
+            opening,
+            validate=False,
+        )
+        if batch.certified[0] and batch.method[0] in ("zero", "newton"):
+            return _from_batch(problem, batch, opening)
+    if problem.num_contacts == 3:
+        problem.require_contact_plane()
+    return solve_general(problem, opening)
+
+
+def _from_batch(problem: ContactProblem, batch, opening: str) -> ForceDistribution:
+    mu = problem.mu
+    solver = str(batch.method[0])
+    if not batch.feasible[0]:
+        extras: dict[str, Any] = {"solver": solver}
+        # infeasible on the fast path: the general path supplies the separating wrench
+        general = solve_general(problem, opening)
+        extras.update(general.extras)
+        extras["solver"] = solver
+        return ForceDistribution(False, "exact", opening, None, mu.copy(), None, None, True, extras)
+    forces = batch.forces[0]
+    s_star = float(batch.opening_scale[0])
+    if solver == "newton":
+        s_star = upper_bound(problem, forces, opening)
+        y = batch.dual_wrench[0]
+        lam = batch.cone_multipliers[0]
+        certificate = {
+            "kind": "kkt",
+            "dual_wrench": y.tolist(),
+            "cone_multipliers": lam.tolist(),
+            "upper": s_star,
+            "lower": lower_bound(problem, y, None, opening, strict=False),
+        }
+    else:
+        certificate = {"kind": "zero", "upper": 0.0, "lower": 0.0}
+    mu_star = intermediate_mu(mu, problem.priorities, s_star, opening)
+    margins = margins_from_mu_star(mu, mu_star)
+    extras = {"solver": solver, "certificate": certificate}
+    if problem.num_contacts == 3:
+        try:
+            from forcedist.component_frame import component_frame
+
+            frame = component_frame(problem)
+            p = frame.parameters_from_forces(forces)
+            extras["components"] = frame.components(p).to_dict()
+        except Exception:  # pragma: no cover - the component form is informative only
+            pass
+    return ForceDistribution(True, "exact", opening, s_star, mu_star, forces, margins, True, extras)
+
+
+def verify_certificate(problem: ContactProblem, result: ForceDistribution, tol: float = 1e-7) -> bool:
+    """Check ``result.extras["certificate"]`` against ``problem`` by the closed-form tests.
+
+    Feasible: the forces balance the load (residual <= 1e-9 relative), U(f) = opening_scale,
+    and the dual wrench gives L(y) >= opening_scale - tol (``kkt``: also y . w ~ 0 and, per
+    contact, v_i = A_i^T y = -lambda_i grad theta_i with lambda_i >= 0). Infeasible: L(y) = +inf.
+    """
+    cert = result.extras.get("certificate")
+    if cert is None:
+        return False
+    if not result.feasible:
+        if cert.get("dual_wrench") is None:
+            return False
+        z = cert.get("cap_multipliers")
+        return lower_bound(problem, np.asarray(cert["dual_wrench"]), z, result.opening) == math.inf
+    forces = np.asarray(result.forces)
+    load = max(problem.load_scale, 1e-300)
+    if np.max(np.abs(problem.residual(forces))) > 1e-9 * load and load > 1e-250:
+        return False
+    s = float(result.opening_scale)
+    if result.bounded and abs(upper_bound(problem, forces, result.opening) - s) > tol:
+        return False
+    if cert["kind"] == "zero":
+        return s == 0.0
+    y = cert.get("dual_wrench")
+    if y is None:
+        return s == 0.0
+    y = np.asarray(y, dtype=float)
+    if cert["kind"] == "kkt":
+        lam = np.asarray(cert["cone_multipliers"], dtype=float)
+        if np.any(lam < -1e-9):
+            return False
+        lb = lower_bound(problem, y, None, result.opening, strict=False)
+        return lb >= s - tol
+    lb = lower_bound(problem, y, cert.get("cap_multipliers"), result.opening)
+    if not result.bounded:
+        return lb <= s + tol
+    return lb >= s - max(tol, 1e-6 * max(1.0, s))

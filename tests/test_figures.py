@@ -1,0 +1,96 @@
+"""Figures: the force space graph draws the three conics and the solution (artists inspected)."""
+
+from __future__ import annotations
+
+import matplotlib
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon, Rectangle
+
+from forcedist.figures import force_space_graph, save_figure, solution_volume
+from forcedist.paper_example import paper_problem, paper_solution
+from forcedist.solution_space import SolutionSpace
+
+
+@pytest.fixture(scope="module")
+def solved():
+    problem = paper_problem()
+    solution = paper_solution(problem)
+    return SolutionSpace(problem, solution.mu_star), SolutionSpace(problem), solution
+
+
+def _by_gid(fig: Figure) -> dict[str, list]:
+    found: dict[str, list] = {}
+    for artist in fig.findobj():
+        gid = artist.get_gid()
+        if gid:
+            found.setdefault(gid, []).append(artist)
+    return found
+
+
+def test_force_space_graph_draws_conics_and_solution(solved):
+    star, _, solution = solved
+    fig = force_space_graph(star, solution)
+    assert isinstance(fig, Figure) and len(fig.axes) == 3
+    artists = _by_gid(fig)
+    points = star.graph_points(np.asarray(solution.extras["parameters"]))
+    for i, ax in enumerate(fig.axes):
+        conic = star.conics[i]
+        (region,) = artists[f"conic-E_C{i + 1}"]
+        assert isinstance(region, Polygon) and region.axes is ax
+        outline = region.get_xy()
+        # the drawn outline is the conic's boundary: E vanishes on it
+        assert np.abs(conic.evaluate(outline[:, 0], outline[:, 1])).max() < 1e-6
+        assert outline.shape[0] > 100
+        # the outline spans the conic's projections
+        proj = conic.projection(0)
+        assert outline[:, 0].min() == pytest.approx(proj.lower, abs=1e-3)
+        assert outline[:, 0].max() == pytest.approx(proj.upper, abs=1e-3)
+        (marker,) = artists[f"solution-P{i + 1}"]
+        assert marker.axes is ax
+        np.testing.assert_allclose(np.ravel(marker.get_xydata()), points[i])
+        # P_i lies in its conic region (Fig. 3a)
+        assert conic.contains(*points[i], tol=1e-9)
+
+
+def test_parallelogram_and_interval(solved):
+    star, real, solution = solved
+    t = solution.extras["sweep_value"]
+    fig = force_space_graph(star, sweep_value=t, show_interval=True, reference=real)
+    artists = _by_gid(fig)
+    (rect,) = artists["parallelogram"]
+    assert isinstance(rect, Rectangle)
+    r = star.rectangle(t)
+    assert rect.get_x() == pytest.approx(r.F_C2b.lower)
+    assert rect.get_y() == pytest.approx(r.F_C3g.lower)
+    assert rect.get_width() == pytest.approx(r.F_C2b.width)
+    assert "first-intersection" in artists
+    assert len(artists["sweep-interval"]) == 2
+    assert {"sweep-line-E_C1", "sweep-line-E_C2", "reference-E_C1"} <= set(artists)
+    # Fig. 8: no intersection, no first-intersection marker
+    fig8 = force_space_graph(star, sweep_value=0.907)
+    assert "first-intersection" not in _by_gid(fig8)
+
+
+def test_solution_volume_and_files(solved, tmp_path):
+    _, real, solution = solved
+    fig = solution_volume(real, solution, resolution=16)
+    artists = _by_gid(fig)
+    (cloud,) = artists["solution-volume"]
+    assert len(cloud.get_offsets()) > 0
+    assert "solution-point" in artists
+    assert {"conic-E_C1", "conic-E_C2", "conic-E_C3"} <= set(artists)
+    png, svg = save_figure(fig, tmp_path / "sub" / "volume")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert b"<svg" in svg.read_bytes()[:500]
+
+
+def test_no_pyplot_state():
+    import sys
+
+    before = "matplotlib.pyplot" in sys.modules
+    force_space_graph(SolutionSpace(paper_problem()))
+    if not before:
+        assert "matplotlib.pyplot" not in sys.modules
+    assert matplotlib.get_backend() is not None

@@ -1,0 +1,286 @@
+"""Scenario files: every shipped scenario loads and its start stance stands; every broken file in
+tests/scenario_files gets the error its first line promises; users' own files (mesh, URDF) load.
+
+"Stands" is checked from first principles: forward kinematics of the start q puts every contact
+point (foot centre - r n) on a terrain surface, the leg joints are within their limits, and the
+exact solver's forces balance the body wrench (Pinocchio CoM) inside the friction cones with the
+margins it claims (Eq. 24), all positive.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import robots
+import scenarios.errors as errors
+from forcedist.opening import margins_from_mu_star
+from scenarios import list_scenarios, load_scenario
+from scenarios.scenario import (
+    SHIPPED_SCENARIOS,
+    parse_scenario,
+    scenario_path,
+    settle_on_terrain,
+    solve_margin,
+    start_force_distribution,
+    start_stance_problem,
+)
+
+FILES = Path(__file__).parent / "scenario_files"
+BROKEN = sorted(FILES.glob("*.toml"))
+
+
+def test_shipped_scenarios_are_package_data():
+    assert list_scenarios() == SHIPPED_SCENARIOS
+    assert list_scenarios()[0] == "flat"
+    for name in SHIPPED_SCENARIOS:
+        path = scenario_path(name)
+        assert path.is_file() and path.parent.name == "data" and path.suffix == ".toml"
+
+
+@pytest.mark.parametrize("name", SHIPPED_SCENARIOS)
+def test_shipped_scenario_start_stance_stands(name):
+    scenario = load_scenario(name)
+    robot = scenario.robot
+    start = scenario.start
+    assert scenario.name == name and scenario.robot_name == robot.name
+    assert scenario.description
+    legs = robot.leg_names
+    assert list(start.footholds) == list(legs)
+    np.testing.assert_allclose(start.q[:7], start.base_pose.q7, atol=1e-12)
+    # feet on surfaces: FK contact points (centre - r n) on the terrain, within 1e-3 m
+    normals = np.array([start.footholds[leg].normal for leg in legs])
+    contacts = robots.contact_points_in_world(robot, start.q, normals)
+    claimed = np.array([start.footholds[leg].position for leg in legs])
+    np.testing.assert_allclose(contacts, claimed, atol=1e-6)
+    closest = scenario.terrain.closest_points(contacts)
+    assert np.all(closest.distance <= 1e-3)
+    for i, leg in enumerate(legs):
+        f = start.footholds[leg]
+        assert scenario.terrain.names[closest.surface_index[i]] == f.surface
+        assert f.mu == scenario.terrain.surface(f.surface).mu
+        np.testing.assert_allclose(f.normal, closest.normal[i], atol=1e-9)
+    # within reach: joints within limits (IK succeeded) and re-solved IK agrees
+    assert robot.within_limits(start.q)
+    for leg in legs:
+        f = start.footholds[leg]
+        ik = robots.solve_leg_ik(robot, leg, start.base_pose, f.position, f.normal)
+        assert ik.success, (name, leg, ik.reason)
+    # static equilibrium with a positive exact margin
+    problem = start_stance_problem(scenario)
+    result = solve_margin(problem, scenario.settings.opening)
+    assert result.method == "exact"
+    assert result.feasible and result.bounded
+    wrench = robots.body_wrench(robot, start.q, scenario.payload)
+    np.testing.assert_allclose(problem.force, wrench.force_in_world, atol=1e-12)
+    origin = start.base_pose.position
+    np.testing.assert_allclose(problem.positions, claimed - origin, atol=1e-12)
+    gravity = robot.mass * robots.GRAVITY
+    payload = (
+        np.zeros(3) if scenario.payload is None else np.asarray(scenario.payload.force_in_world)
+    )
+    np.testing.assert_allclose(problem.force, gravity + payload, atol=1e-9)
+    forces = result.forces
+    scale = np.linalg.norm(problem.force)
+    residual = problem.residual(forces)
+    assert np.linalg.norm(residual[:3]) <= 1e-6 * scale
+    assert np.linalg.norm(residual[3:]) <= 1e-6 * scale
+    cos = np.einsum("ij,ij->i", forces, problem.normals) / np.linalg.norm(forces, axis=1)
+    theta = np.arccos(np.clip(cos, -1.0, 1.0))
+    claimed_mu = np.tan(np.arctan(problem.mu) * (1.0 - result.margins))
+    assert np.all(theta <= np.arctan(claimed_mu) + 1e-6)
+    np.testing.assert_allclose(
+        margins_from_mu_star(problem.mu, result.mu_star), result.margins, atol=1e-9
+    )
+    assert np.min(result.margins) > 0.0
+    assert np.min(result.margins) >= scenario.settings.margin_threshold
+    # torques within the robot's limits for these forces
+    torques = robots.joint_torques(robot, start.q, dict(zip(legs, forces, strict=True)))
+    assert torques.within_limits
+    # the goal is modest and not already reached
+    travel = np.linalg.norm(scenario.goal.position - origin)
+    assert scenario.goal.tolerance < travel <= 0.4
+    assert not scenario.goal.reached(origin)
+    json.dumps(scenario.to_dict())
+
+
+def test_incline_margin_is_below_one_and_analytic():
+    scenario = load_scenario("incline")
+    ramp = scenario.terrain.surface("ramp")
+    for f in scenario.start.footholds.values():
+        assert f.surface == "ramp" and f.mu == ramp.mu == pytest.approx(0.65)
+        np.testing.assert_allclose(
+            f.normal, [-math.sin(math.radians(22)), 0.0, math.cos(math.radians(22))], atol=1e-9
+        )
+        assert f.position[2] == pytest.approx(f.position[0] * math.tan(math.radians(22)))
+    result = start_force_distribution(scenario)
+    # parallel normals, vertical load: the best is every force vertical, 22 deg off its normal
+    expected = 1.0 - math.radians(22.0) / math.atan(0.65)
+    assert np.min(result.margins) == pytest.approx(expected, abs=1e-6)
+    assert 0.2 < expected < 0.5
+
+
+def test_chimney_stance_presses_on_the_walls():
+    scenario = load_scenario("chimney")
+    result = start_force_distribution(scenario)
+    assert result.bounded  # the squeeze is capped by max_normal_force
+    for i, leg in enumerate(scenario.robot.leg_names):
+        f = scenario.start.footholds[leg]
+        assert abs(f.normal[2]) < 1e-12 and abs(abs(f.normal[1]) - 1.0) < 1e-12
+        force = result.forces[i]
+        normal_force = force @ f.normal
+        assert normal_force > abs(force[2])  # mostly horizontal, pressing on the wall
+        assert normal_force <= scenario.settings.max_normal_force + 1e-6
+    assert np.sum(result.forces[:, 2]) == pytest.approx(scenario.robot.mass * 9.81, rel=1e-9)
+
+
+def test_auto_start_settles_on_the_terrain():
+    scenario = load_scenario("stairs")
+    start = settle_on_terrain(scenario.robot, scenario.terrain, [0.35, 0.0])
+    heights = {leg: f.position[2] for leg, f in start.footholds.items()}
+    # front feet (x ~ 0.545) on the second tread (0.5 .. 0.7, z = 0.10), hind feet on the ground
+    assert heights["LF"] == pytest.approx(0.10) and heights["RF"] == pytest.approx(0.10)
+    assert heights["LH"] == pytest.approx(0.0) and heights["RH"] == pytest.approx(0.0)
+    assert start.base_pose.position[2] == pytest.approx(scenario.robot.standing_height + 0.05)
+    np.testing.assert_allclose(start.base_pose.position[:2], [0.35, 0.0])
+
+
+def test_robot_override_rebuilds_the_start():
+    scenario = load_scenario("flat", robot="go1")
+    assert scenario.robot_name == "go1" and scenario.robot.name == "go1"
+    assert scenario.start.base_pose.position[2] == pytest.approx(scenario.robot.standing_height)
+
+
+def _expectation(path: Path) -> tuple[str, str, str]:
+    first = path.read_text().splitlines()[0]
+    match = re.fullmatch(r"# expect: (\w+) \| ([^|]*) \| (.+)", first)
+    assert match, f"{path.name}: first line must be '# expect: Error | key | message'"
+    return match.group(1), match.group(2).strip(), match.group(3).strip()
+
+
+def test_there_is_a_broken_file_per_validation_rule():
+    kinds = {_expectation(p)[0] for p in BROKEN}
+    for kind in (
+        "UnknownKeyError",
+        "WrongTypeError",
+        "NegativeFrictionError",
+        "MeshFileNotFoundError",
+        "EmptyTerrainFileError",
+        "FootNotOnSurfaceError",
+    ):
+        assert kind in kinds
+
+
+@pytest.mark.parametrize("path", BROKEN, ids=[p.stem for p in BROKEN])
+def test_broken_file_gets_its_promised_message(path):
+    kind, key, message = _expectation(path)
+    with pytest.raises(errors.ScenarioFileError) as info:
+        load_scenario(path)
+    error = info.value
+    assert type(error).__name__ == kind
+    assert isinstance(error, getattr(errors, kind))
+    assert error.key == key
+    assert error.path == path
+    text = str(error)
+    assert text.startswith(f"{path}: {key}: " if key else f"{path}: ")
+    assert message in text
+
+
+def test_empty_terrain_file_error_is_also_an_empty_terrain_error():
+    with pytest.raises(errors.EmptyTerrainError):
+        load_scenario(FILES / "empty_terrain.toml")
+
+
+def test_unknown_scenario_name():
+    with pytest.raises(errors.UnknownScenarioError, match="flat, incline"):
+        load_scenario("no-such-scenario")
+
+
+def _user_file(tmp_path: Path, surfaces: str, robot: str = '[robot]\nname = "solo12"\n') -> Path:
+    text = f"""{robot}
+{surfaces}
+[start]
+position = [0.0, 0.0]
+footholds = "auto"
+
+[goal]
+position = [0.2, 0.0, 0.3]
+tolerance = 0.05
+"""
+    path = tmp_path / "mine.toml"
+    path.write_text(text)
+    return path
+
+
+def test_user_file_with_a_mesh_relative_to_it(tmp_path):
+    import trimesh
+
+    (tmp_path / "meshes").mkdir()
+    slab = trimesh.creation.box(extents=(2.0, 2.0, 0.1))
+    slab.apply_translation((0.0, 0.0, 0.05))
+    slab.export(tmp_path / "meshes" / "slab.stl")
+    path = _user_file(
+        tmp_path,
+        '[[surfaces]]\nname = "slab"\ntype = "mesh"\nmu = 0.7\npath = "meshes/slab.stl"\n',
+    )
+    scenario = load_scenario(str(path))
+    assert scenario.name == "mine"
+    for f in scenario.start.footholds.values():
+        assert f.surface == "slab" and f.mu == 0.7
+        assert f.position[2] == pytest.approx(0.1)
+        np.testing.assert_allclose(f.normal, [0, 0, 1], atol=1e-9)
+    assert scenario.start.base_pose.position[2] == pytest.approx(
+        0.1 + scenario.robot.standing_height
+    )
+
+
+def test_user_file_with_a_urdf_robot(tmp_path):
+    share = robots.catalog.example_robot_data_dir() / "robots" / "solo_description"
+    urdf = tmp_path / "solo.urdf"
+    shutil.copy(share / "robots" / "solo12.urdf", urdf)
+    robot_table = (
+        '[robot]\nurdf = "solo.urdf"\nname = "my_solo"\nfoot_radius = 0.016\n'
+        'foot_frames = { LF = "FL_FOOT", RF = "FR_FOOT", LH = "HL_FOOT", RH = "HR_FOOT" }\n'
+    )
+    path = _user_file(
+        tmp_path,
+        '[[surfaces]]\nname = "g"\ntype = "plane"\nmu = 0.5\nsize = [2.0, 2.0]\n',
+        robot_table,
+    )
+    scenario = load_scenario(path)
+    assert scenario.robot_name == "my_solo" and scenario.robot_spec.urdf == urdf
+    assert scenario.robot.leg_names == ("LF", "RF", "LH", "RH")
+    assert start_force_distribution(scenario).feasible
+
+
+def test_parse_from_mapping_and_payload_and_settings():
+    data = {
+        "robot": {"name": "solo12"},
+        "surfaces": [{"type": "plane", "mu": 0.6, "size": [2.0, 2.0]}],
+        "start": {"position": [0.0, 0.0], "footholds": "auto"},
+        "goal": {"position": [0.3, 0.0, 0.23], "tolerance": 0.05},
+        "planner": {"priorities": {"LH": 2.0}, "seed": 7, "max_normal_force": 50.0},
+        "payload": {"force": [0.0, 0.0, -10.0]},
+    }
+    scenario = parse_scenario(data)
+    assert scenario.terrain.names == ("plane0",)
+    assert scenario.settings.priorities == {"LF": 1.0, "RF": 1.0, "LH": 2.0, "RH": 1.0}
+    assert scenario.settings.seed == 7
+    problem = start_stance_problem(scenario)
+    np.testing.assert_allclose(problem.priorities, [1.0, 1.0, 2.0, 1.0])
+    assert np.all(problem.max_forces <= 50.0)
+    np.testing.assert_allclose(
+        problem.force, scenario.robot.mass * robots.GRAVITY + [0.0, 0.0, -10.0], atol=1e-9
+    )
+    # the moment is about the base origin: (c - o) x (m g) + payload moment (zero here)
+    wrench = robots.body_wrench(scenario.robot, scenario.start.q)
+    c = wrench.com_in_world - scenario.start.base_pose.position
+    np.testing.assert_allclose(
+        problem.moment, np.cross(c, scenario.robot.mass * robots.GRAVITY), atol=1e-9
+    )

@@ -1,0 +1,95 @@
+"""``stanceplan scenarios``: the table, the JSON contract, ``show``, user paths and errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.cli import main
+from scenarios import load_scenario, start_force_distribution, start_min_margin
+from scenarios.scenario import SHIPPED_SCENARIOS, scenario_path
+
+FILES = Path(__file__).parent / "scenario_files"
+
+
+def test_json_lists_every_shipped_scenario_with_computed_margins(capsys):
+    assert main(["scenarios", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [row["name"] for row in rows] == list(SHIPPED_SCENARIOS)
+    for row in rows:
+        scenario = load_scenario(row["name"])
+        assert row["robot"] == scenario.robot_name
+        assert row["surfaces"] == len(scenario.terrain.surfaces)
+        # computed, not stored: equal to the exact margin of the start stance
+        assert row["start_min_margin"] == pytest.approx(start_min_margin(scenario), abs=1e-9)
+        assert 0.0 < row["start_min_margin"] <= 1.0
+        assert row["start_feasible"] is True
+    by_name = {row["name"]: row for row in rows}
+    assert by_name["incline"]["start_min_margin"] < 0.5
+    assert by_name["mixed-friction"]["mu"] == [0.1, 0.8]
+
+
+def test_table_lists_names_and_margins(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    lines = out.splitlines()
+    assert lines[0].split()[:3] == ["name", "robot", "surfaces"]
+    for name in SHIPPED_SCENARIOS:
+        assert any(line.startswith(name + " ") for line in lines)
+    chimney = next(line for line in lines if line.startswith("chimney "))
+    margin = start_min_margin(load_scenario("chimney"))
+    assert f"{margin:.3f}" in chimney
+
+
+def test_show_a_shipped_scenario(capsys):
+    assert main(["scenarios", "show", "chimney"]) == 0
+    out = capsys.readouterr().out
+    assert "left_wall" in out and "right_wall" in out
+    assert "max normal force 20 N" in out
+    result = start_force_distribution(load_scenario("chimney"))
+    assert f"start min margin {np.min(result.margins):.3f}" in out
+
+
+def test_show_json_of_a_user_path(tmp_path, capsys):
+    mine = tmp_path / "my_scene.toml"
+    text = scenario_path("stairs").read_text()
+    mine.write_text(text.replace('name = "stairs"\ndescription', 'name = "mine"\ndescription'))
+    assert main(["scenarios", "show", str(mine), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["name"] == "mine" and data["path"] == str(mine)
+    assert [s["name"] for s in data["surfaces"]] == ["ground", "stairs"]
+    assert data["start_forces"]["feasible"] is True
+    assert set(data["start"]["footholds"]) == {"LF", "RF", "LH", "RH"}
+    # and a user path in the list form
+    assert main(["scenarios", str(mine), "flat", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["name"] for r in rows] == ["mine", "flat"]
+
+
+def test_errors_exit_2_with_one_line(capsys):
+    assert main(["scenarios", "show", "no-such-scenario"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown scenario 'no-such-scenario'" in err
+    broken = FILES / "negative_mu.toml"
+    assert main(["scenarios", "show", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert f"{broken}: surfaces[1].mu: friction coefficient" in err
+    assert main(["scenarios", "show"]) == 2
+    capsys.readouterr()
+
+
+def test_entry_point_runs():
+    out = subprocess.run(
+        [sys.executable, "-m", "planner", "scenarios", "--json", "flat"],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=60,
+    ).stdout
+    assert json.loads(out)[0]["name"] == "flat"
