@@ -16,7 +16,8 @@
 5. Stances not certified as optimal are tested for infeasibility the same way on the phase-one
    problem ``min max_i theta_i / phi_i`` (value > 1 certifies that the real cones admit no
    solution).
-6. The rest (and every stance with a cable, mu = 0, or a normal-force limit) is solved by the
+6. The rest (and every stance with a cable, mu = 0, a normal-force limit, or k = 2, whose
+   equilibrium matrix is rank deficient) is solved by the
    general conic path, one stance at a time (:func:`forcedist.general.solve_general`); their
    number is ``fallbacks`` and is logged.
 """
@@ -202,7 +203,7 @@ def solve_batch(
     certified[ok0] = True
     method[ok0] = "zero"
 
-    simple = ~ok0 & np.all(mu > 0, axis=-1) & np.all(~np.isfinite(caps), axis=-1)
+    simple = ~ok0 & np.all(mu > 0, axis=-1) & np.all(~np.isfinite(caps), axis=-1) & (k >= 3)
     idx = np.nonzero(simple)[0]
     if idx.size:
         if k == 3:
@@ -351,6 +352,37 @@ def _separating_wrench(a, B, normals, mu, wrench, pos):
     return ok, y
 
 
+def _gradients(F, normals):
+    N = np.sum(F * normals, axis=-1)
+    t = F - N[..., None] * normals
+    rho = np.linalg.norm(t, axis=-1)
+    that = t / np.maximum(rho, 1e-300)[..., None]
+    r2 = np.maximum(rho * rho + N * N, 1e-300)
+    return (N[..., None] * that - rho[..., None] * normals) / r2[..., None], np.arctan2(rho, N)
+
+
+def _bounds(F, lam, normals, mu, P, opening, pos):
+    """Vectorised U(f) (largest opening demand; inf outside a real cone) and the non-strict
+    Farkas bound L(y) of the multiplier wrench y (see forcedist.general.lower_bound)."""
+    g, theta = _gradients(F, normals)
+    phi = np.arctan(mu)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        demand = P * theta / phi if opening == "angle" else P * np.tan(np.minimum(theta, 1.5707)) / mu
+    upper = np.where(np.all(theta <= phi * (1 + 1e-9) + 1e-12, axis=-1), np.max(demand, axis=-1), np.inf)
+    y = _dual_wrench(pos, g, lam)
+    v = y[:, None, :3] + np.cross(y[:, None, 3:], pos)
+    vn = np.sum(v * normals, axis=-1)
+    vnorm = np.linalg.norm(v, axis=-1)
+    beta = np.arctan2(np.linalg.norm(v - vn[..., None] * normals, axis=-1), vn)
+    room = np.pi / 2 - beta
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lim = P * np.maximum(room, 0) / phi if opening == "angle" else P * np.tan(np.maximum(room, 0)) / mu
+    lim = np.where(room >= phi, np.inf, lim)
+    lim = np.where(room < -1e-15, -np.inf, lim)
+    lim = np.where(vnorm <= 1e-14 * np.max(vnorm, axis=-1, keepdims=True), np.inf, lim)
+    return upper, np.min(lim, axis=-1)
+
+
 def _fast(a, B, normals, mu, P, opening, wrench, pos):
     """IPM + Newton polish; phase one for the rest. Arrays over the given stances."""
     Nst, k = mu.shape
@@ -363,20 +395,38 @@ def _fast(a, B, normals, mu, P, opening, wrench, pos):
     lam0 = np.where(sat, lr, lo)
     res = minimax_newton(a, B, normals, mu, P, opening, start=(p, s, lam0, active, sat), rounds=3, max_iter=8)
     optimal = res.certified.copy()
+    forces_out = res.forces.copy()
+    s_best = res.s.copy()
+    lam_best = res.lam.copy()
+    # where Newton did not certify (e.g. a non-unique optimum makes its KKT matrix singular),
+    # accept the interior point iterate if its own multipliers certify it: L(y) >= U(f) - 1e-8
+    try_ipm = np.nonzero(~optimal & conv)[0]
+    if try_ipm.size:
+        F_ipm = a[try_ipm] + np.einsum("nkdm,nm->nkd", B[try_ipm], p[try_ipm])
+        lam_ipm = lo[try_ipm] + lr[try_ipm]
+        upper, lower = _bounds(F_ipm, lam_ipm, normals[try_ipm], mu[try_ipm], P[try_ipm], opening, pos[try_ipm])
+        good = np.isfinite(upper) & (lower >= upper - 1e-8 * np.maximum(1.0, upper))
+        gi = try_ipm[good]
+        optimal[gi] = True
+        forces_out[gi] = F_ipm[good]
+        s_best[gi] = upper[good]
+        lam_best[gi] = lam_ipm[good]
     infeasible = np.zeros(Nst, dtype=bool)
     rest = np.nonzero(~optimal)[0]
     separating = np.full((Nst, 6), np.nan)
-    # Stances not certified here (infeasible ones included) are decided by the general path;
-    # _separating_wrench (a dual phase one) is kept for experiments but not run: it rarely certifies.
+    if rest.size:
+        ok, y = _separating_wrench(a[rest], B[rest], normals[rest], mu[rest], wrench[rest], pos[rest])
+        infeasible[rest] = ok
+        separating[rest] = y
     # gradient of theta at the optimum (for the dual wrench)
-    F = res.forces
+    F = forces_out
     N = np.sum(F * normals, axis=-1)
     t = F - N[..., None] * normals
     rho = np.linalg.norm(t, axis=-1)
     that = t / np.maximum(rho, 1e-300)[..., None]
     r2 = np.maximum(rho * rho + N * N, 1e-300)
     gradF = (N[..., None] * that - rho[..., None] * normals) / r2[..., None]
-    return {"optimal": optimal, "infeasible": infeasible, "s": res.s, "forces": F, "lam": res.lam,
+    return {"optimal": optimal, "infeasible": infeasible, "s": s_best, "forces": F, "lam": lam_best,
             "gradF": gradF, "separating": separating}
 
 

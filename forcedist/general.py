@@ -127,7 +127,9 @@ def opening_demands(theta, mu, priorities, opening: str = "angle") -> np.ndarray
         else:
             sigma = priorities * np.tan(np.minimum(theta, np.pi / 2)) / mu
     tol = 1e-12
-    sigma = np.where(theta <= phi + tol, np.minimum(sigma, np.where(phi > 0, priorities, 0.0)), np.inf)
+    # round-off: angles within 1e-9 (relative) of the real cone count as on it
+    inside = theta <= phi * (1.0 + 1e-9) + tol
+    sigma = np.where(inside, np.minimum(sigma, np.where(phi > 0, priorities, 0.0)), np.inf)
     sigma = np.where((phi == 0) & (theta <= tol), 0.0, sigma)
     return np.where(theta <= tol, 0.0, sigma)
 
@@ -290,6 +292,70 @@ def _settings(clarabel, tight: bool = True):
     return settings
 
 
+def _slack_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
+    """Verdict by the largest uniform cone slack t (always solvable): ``max t`` subject to
+    equilibrium, ``(c_i n.F_i - t, e1.F_i, e2.F_i) in SOC``, ``n.F_i <= min(cap_i, 1e3)``,
+    ``t <= 1``. Feasible when t* >= 0 (only the verdict and the forces are used)."""
+    clarabel, sparse = _clarabel()
+    k = data.positions.shape[0]
+    n = 3 * k + 1
+    A_eq = np.zeros((6, n))
+    for i in range(k):
+        A_eq[:3, 3 * i : 3 * i + 3] = np.eye(3)
+        r = data.positions[i]
+        A_eq[3:, 3 * i : 3 * i + 3] = [[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]]
+    rows, rhs = [A_eq], [-data.wrench]
+    rays = [i for i in range(k) if tan_open[i] == 0.0]
+    for i in rays:
+        block = np.zeros((2, n))
+        block[0, 3 * i : 3 * i + 3] = data.e1[i]
+        block[1, 3 * i : 3 * i + 3] = data.e2[i]
+        rows.append(block)
+        rhs.append(np.zeros(2))
+    cones = [clarabel.ZeroConeT(6 + 2 * len(rays))]
+    nonneg = 0
+    for i in range(k):
+        block = np.zeros((2, n))
+        block[0, 3 * i : 3 * i + 3] = data.normals[i]  # n.F <= cap
+        block[1, 3 * i : 3 * i + 3] = -data.normals[i]  # n.F >= 0
+        rows.append(block)
+        rhs.append(np.array([min(caps[i], 1e3), 0.0]))
+        nonneg += 2
+    block = np.zeros((1, n))
+    block[0, -1] = 1.0  # t <= 1
+    rows.append(block)
+    rhs.append(np.ones(1))
+    cones.append(clarabel.NonnegativeConeT(nonneg + 1))
+    for i in range(k):
+        if tan_open[i] == 0.0:
+            continue
+        block = np.zeros((3, n))
+        block[0, 3 * i : 3 * i + 3] = -tan_open[i] * data.normals[i]
+        block[0, -1] = 1.0
+        block[1, 3 * i : 3 * i + 3] = -data.e1[i]
+        block[2, 3 * i : 3 * i + 3] = -data.e2[i]
+        rows.append(block)
+        rhs.append(np.zeros(3))
+        cones.append(clarabel.SecondOrderConeT(3))
+    q = np.zeros(n)
+    q[-1] = -1.0
+    try:
+        solver = clarabel.DefaultSolver(
+            sparse.csc_matrix((n, n)), q, sparse.csc_matrix(np.vstack(rows)), np.concatenate(rhs), cones,
+            _settings(clarabel),
+        )
+        solution = solver.solve()
+    except Exception as e:
+        raise SolverFailure(f"clarabel failed: {e}") from e
+    x = np.asarray(solution.x)
+    if str(solution.status) not in ("Solved", "AlmostSolved") or not np.all(np.isfinite(x)):
+        return _Solve("failed", None, None, None)
+    t = float(x[-1])
+    if t >= 0.0:
+        return _Solve("feasible", x[:-1].reshape(k, 3), None, None)
+    return _Solve("infeasible_uncertified", None, None, None)
+
+
 def _solve_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
     """Feasibility at intermediate friction coefficients ``tan_open`` (k,) (0 = a ray), with
     normal-force caps (scaled, inf = none): ``min sum n_i . F_i`` over the feasible set."""
@@ -364,11 +430,17 @@ def _solve_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
     y = z_all[:6].copy()
     if status in ("Solved", "AlmostSolved"):
         return _Solve("feasible", np.asarray(solution.x).reshape(k, 3), y, z_caps)
+    norm = float(np.linalg.norm(y)) + float(np.linalg.norm(z_caps))
+    if norm > 0 and np.isfinite(norm):
+        y, z_caps = y / norm, z_caps / norm
     if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
         # certificate z: A^T z = 0, b^T z < 0, z in K*; with b = -w on the equilibrium rows the
         # dual wrench is y = z_eq and y . w' - sum z_cap cap' = -b^T z > 0.
         return _Solve("infeasible", None, y, np.maximum(z_caps, 0.0))
     log.debug("clarabel status %s at tan_open=%s", status, tan_open)
+    verdict = _slack_at(data, tan_open, caps)
+    if verdict.status != "failed":
+        return verdict
     x = np.asarray(solution.x)
     forces = x.reshape(k, 3) if x.size == n and np.all(np.isfinite(x)) else None
     return _Solve("failed", forces, y, np.maximum(z_caps, 0.0))
@@ -382,9 +454,16 @@ def _project_equilibrium(data: _Scaled, forces: np.ndarray) -> np.ndarray:
         A[:3, 3 * i : 3 * i + 3] = np.eye(3)
         r = data.positions[i]
         A[3:, 3 * i : 3 * i + 3] = [[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]]
+    # contacts the solver left (numerically) unloaded are set to exactly zero, so that the
+    # correction cannot give them a random direction
+    forces = np.array(forces, dtype=float)
+    tiny = np.linalg.norm(forces, axis=1) <= 1e-8
+    forces[tiny] = 0.0
+    columns = np.repeat(~tiny, 3)
     f = forces.reshape(-1)
     residual = A @ f + data.wrench
-    correction = np.linalg.lstsq(A, residual, rcond=None)[0]
+    correction = np.zeros_like(f)
+    correction[columns] = np.linalg.lstsq(A[:, columns], residual, rcond=None)[0]
     return (f - correction).reshape(k, 3)
 
 
@@ -412,7 +491,9 @@ def _bisect(problem: ContactProblem, data: _Scaled, caps: np.ndarray, opening: s
     solves = 0
 
     def tan_open(s: float) -> np.ndarray:
-        return intermediate_mu(mu, priorities, s, opening)
+        # slightly conservative cones, so that solutions the solver accepts lie inside the
+        # exact cones after projection (the verdict moves by O(1e-9) in s)
+        return intermediate_mu(mu, priorities, s, opening) * (1.0 - 1e-8)
 
     def feasible_upper(forces: np.ndarray) -> tuple[np.ndarray, float]:
         f = _project_equilibrium(data, forces)
@@ -453,6 +534,11 @@ def _bisect(problem: ContactProblem, data: _Scaled, caps: np.ndarray, opening: s
             if u < best_u:
                 f_best, best_u = f, u
             hi = min(s, u)  # trust the verdict; U(f) may exceed s by the solver tolerance
+            if not math.isfinite(u):
+                log.debug("solution at s=%g leaves a real cone after projection", s)
+        elif result.status == "infeasible_uncertified":
+            lo = s
+            lower_tested = s
         elif result.status == "infeasible":
             lo = s
             lower_tested = s

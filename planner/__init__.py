@@ -11,20 +11,46 @@ from typing import Any
 
 __all__ = [
     "FootholdMap",
+    "PhaseSettings",
+    "Plan",
+    "PlanContact",
+    "PlanState",
+    "PlanVerification",
     "PlannerError",
+    "SearchResult",
+    "SearchSettings",
     "Stance",
     "StanceEvaluation",
     "StanceEvaluator",
     "build_foothold_map",
+    "plan_scenario",
+    "plan_support_phase",
+    "read_plan",
+    "verify_plan",
+    "write_plan",
+    "write_plan_html",
 ]
 
 _LAZY = {
     "FootholdMap": "planner.foothold_map",
+    "PhaseSettings": "planner.support_phase",
+    "Plan": "planner.plan",
+    "PlanContact": "planner.plan",
+    "PlanState": "planner.plan",
+    "PlanVerification": "planner.verify",
     "PlannerError": "planner.errors",
+    "SearchResult": "planner.search",
+    "SearchSettings": "planner.search",
     "Stance": "planner.stance",
     "StanceEvaluation": "planner.stance",
     "StanceEvaluator": "planner.stance",
     "build_foothold_map": "planner.foothold_map",
+    "plan_scenario": "planner.search",
+    "plan_support_phase": "planner.support_phase",
+    "read_plan": "planner.plan",
+    "verify_plan": "planner.verify",
+    "write_plan": "planner.plan",
+    "write_plan_html": "planner.scene",
 }
 
 

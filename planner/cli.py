@@ -239,6 +239,167 @@ def _register_explain(subparsers) -> None:
 _PLANNER_COMMANDS += [_register_score, _register_explain]
 
 
+# -- plan and view (stance-sequence search, meshcat scene) --------------------------------------
+
+
+def _run_plan(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.table import Table
+
+    from planner.plan import write_plan
+    from planner.scene import write_plan_html
+    from planner.search import plan_scenario
+    from planner.verify import verify_plan
+    from scenarios import load_scenario
+
+    t0 = time.perf_counter()
+    scenario = load_scenario(args.scenario, robot=args.robot)
+    overrides = {}
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    if args.time_limit is not None:
+        overrides["time_limit"] = args.time_limit
+    out = Path(args.out)
+    err = Console(stderr=True)
+    bar = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.fields[detail]}"),
+        TimeElapsedColumn(),
+        console=err,
+        transient=True,
+        disable=args.quiet,
+    )
+    with bar:
+        task = bar.add_task(f"plan {scenario.name}", total=1000, detail="")
+
+        def update(p) -> None:
+            done = 0.0 if p.start_distance <= 0 else 1.0 - p.best_distance / p.start_distance
+            bar.update(
+                task,
+                completed=int(1000 * min(max(done, 0.0), 1.0)),
+                detail=f"{p.stances} stances, {p.best_distance:.3f} m to go, "
+                f"{p.elapsed:.0f}/{p.time_limit:.0f} s",
+            )
+
+        result = plan_scenario(scenario, progress=update, **overrides)
+    plan_path = write_plan(result.plan, out / "plan.json")
+    html = None
+    if result.plan.states and not args.no_html:
+        html = write_plan_html(
+            result.plan,
+            out / "plan.html",
+            model=scenario.robot.model,
+            terrain_meshes=scenario.terrain.meshes(),
+            terrain_mu=[s.mu for s in scenario.terrain.surfaces],
+        )
+    check = verify_plan(plan_path, model=scenario.robot.model, require_goal=result.success)
+    table = Table(title=f"stanceplan plan {scenario.name} ({scenario.robot_name})")
+    table.add_column("item")
+    table.add_column("value", justify="right")
+    plan = result.plan
+    min_margin = plan.min_margin
+    rows = [
+        ("result", "plan found" if result.success else "no plan (partial)"),
+        ("steps (foot moves)", str(plan.summary.get("steps", 0))),
+        ("stances explored", str(result.stances)),
+        ("states", str(len(plan.states))),
+        ("min margin", f"{min_margin:.3f}" if plan.states else "-"),
+        ("threshold", f"{plan.margin_threshold:.3f}"),
+        ("distance to goal", f"{result.distance_to_goal:.3f} m"),
+        ("self-check", "ok" if check.ok else f"FAILED ({len(check.failures)})"),
+        ("planning time", f"{result.seconds:.1f} s"),
+        ("total time", f"{time.perf_counter() - t0:.1f} s"),
+        ("plan.json", str(plan_path)),
+    ]
+    if html is not None:
+        rows.append(("plan.html", f"{html.path} ({html.size_bytes / 1e6:.2f} MB)"))
+    for item, value in rows:
+        table.add_row(item, value)
+    if not args.quiet:
+        Console().print(table)
+    if not check.ok:
+        print(f"stanceplan plan: self-check failed: {check.failures[0]}", file=sys.stderr)
+        return 1
+    if not result.success:
+        print(f"stanceplan plan: {result.message}", file=sys.stderr)
+        print(f"stanceplan plan: partial plan saved to {plan_path}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _register_plan(subparsers) -> None:
+    p = subparsers.add_parser(
+        "plan",
+        help="plan a quasistatic stance sequence from a scenario's start to its goal (OMPL)",
+        description="Search a sequence of stances (one foot moved at a time, the body moved by "
+        "OMPL in each support phase) whose every state keeps the exact optimal margin against "
+        "slip above the scenario's threshold; write plan.json and plan.html (meshcat).",
+    )
+    p.add_argument(
+        "scenario", metavar="SCENARIO", nargs="?", default="flat",
+        help="shipped scenario name or TOML path (default: flat)",
+    )  # fmt: skip
+    p.add_argument("--robot", metavar="NAME", help="plan for this catalog robot instead")
+    p.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
+    p.add_argument(
+        "--out", metavar="DIR", default="stanceplan-out",
+        help="output directory (default ./stanceplan-out/)",
+    )  # fmt: skip
+    p.add_argument(
+        "--time-limit", metavar="S", type=float, help="time limit, s (default: the scenario's)"
+    )
+    p.add_argument("--no-html", action="store_true", help="do not write plan.html")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
+    p.set_defaults(func=_run_plan)
+
+
+def _run_view(args: argparse.Namespace) -> int:
+    import time
+
+    from planner.plan import read_plan
+    from planner.scene import serve_plan, stop_server
+
+    plan = read_plan(args.plan)
+    vis, url = serve_plan(plan)
+    try:
+        print(f"meshcat scene of {args.plan}: {url}", flush=True)
+        if args.no_block:
+            return 0
+        if args.duration is None:
+            print("press Ctrl-C to stop the server", flush=True)
+        deadline = None if args.duration is None else time.monotonic() + args.duration
+        while deadline is None or time.monotonic() < deadline:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        stop_server(vis)
+    return 0
+
+
+def _register_view(subparsers) -> None:
+    p = subparsers.add_parser(
+        "view",
+        help="serve a plan's meshcat scene live and print its URL",
+        description="Start meshcat's server, draw the plan (terrain, robot, cones, forces, "
+        "animation) and print the URL; blocks until Ctrl-C.",
+    )
+    p.add_argument("plan", metavar="PLAN_JSON", help="a plan.json written by stanceplan plan")
+    p.add_argument("--duration", type=float, help="serve for this many seconds, then stop")
+    p.add_argument(
+        "--no-block", action="store_true", help="print the URL and stop the server at once"
+    )
+    p.set_defaults(func=_run_view)
+
+
+_PLANNER_COMMANDS += [_register_plan, _register_view]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)

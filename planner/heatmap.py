@@ -6,10 +6,11 @@ when the mean normal is within 45 degrees of vertical, else from the wall's norm
 climber facing a wall). Screen axes: v = the world z (or y for the top view) projected onto the
 image plane, u = v x d, so that (u, v, d) is right-handed and d points at the viewer.
 
-Drawn in each panel: the terrain faces that face the viewer (n . d > 0.2), grey, lighter when
-nearer (painter's order); every candidate as a disc coloured by its best margin (viridis,
-``0 .. max``), grey crosses for candidates no standable stance uses; the best stance's support
-polygon (red) with its contacts (red stars) and the base origin (black +).
+Drawn in each panel: the terrain faces that face the viewer (n . d > 0.2), grey, lighter the
+more directly they face the viewer (painter's order by depth); every candidate as a disc
+coloured by its best margin (viridis, ``0 .. max``), grey crosses for candidates no standable
+stance uses; the best stance's support polygon (red) with its contacts (red stars) and the base
+origin (black +).
 
 :func:`render_heatmap` returns the pixel position and drawn colour of every candidate, so a test
 can read the PNG back and check the candidates are really there.
@@ -248,11 +249,13 @@ def _axis_label(axis: np.ndarray) -> str:
 
 
 def _draw_terrain(ax, terrain, u, v, d, lo, hi, PolyCollection) -> None:
-    """Terrain faces facing the viewer inside the panel, grey, nearer = lighter (painter)."""
+    """Terrain faces facing the viewer inside the panel, grey shaded by n . d (painter's order:
+    nearer faces drawn last)."""
     if terrain is None:
         return
     polygons = []
     depths = []
+    facings = []
     for _, vertices, faces in terrain.meshes():
         vertices = np.asarray(vertices, dtype=float)
         faces = np.asarray(faces, dtype=int)
@@ -277,18 +280,18 @@ def _draw_terrain(ax, terrain, u, v, d, lo, hi, PolyCollection) -> None:
             continue
         polygons.append(np.stack([tu[keep], tv[keep]], axis=2))
         depths.append((tri[keep] @ d).mean(axis=1))
+        facings.append((n[keep] @ d) / length[keep])
     if not polygons:
         return
     polys = np.concatenate(polygons)
     depth = np.concatenate(depths)
+    facing = np.concatenate(facings)
     order = np.argsort(depth, kind="stable")
-    span = float(depth.max() - depth.min())
-    shade = 0.93 if span < 1e-9 else 0.72 + 0.22 * (depth - depth.min()) / span
-    if np.ndim(shade):
-        shade = shade[order]
-        facecolors = np.stack([shade, shade, shade, np.ones_like(shade)], axis=1)
-    else:
-        facecolors = [(shade, shade, shade, 1.0)]
+    shade = (0.62 + 0.3 * facing)[order]  # Lambert-like: faces seen head-on are lightest
+    facecolors = np.stack([shade, shade, shade, np.ones_like(shade)], axis=1)
+    # edges in the face colour hide the hairline seams between adjacent triangles
     ax.add_collection(
-        PolyCollection(polys[order], facecolors=facecolors, edgecolors="none", zorder=1)
+        PolyCollection(
+            polys[order], facecolors=facecolors, edgecolors=facecolors, linewidths=0.6, zorder=1
+        )
     )

@@ -21,9 +21,11 @@ the robot's leg order; the other legs are tried when L gives no child):
 3. *Lift pose* B per candidate h: ``B = m' + o_0 + beta (I - n n^T)(c_3 - m')`` with m' the mean of
    the feet after the step, o_0 the start offset base - mean feet, c_3 the centroid of the three
    support feet and n their mean normal: the body leans toward the support triangle by beta.
-4. *Pre-score* (stance evaluator, exact optimal margin): B must be valid with the 4 old contacts,
-   the 3 support contacts (lift) and the 4 new contacts (place); the best ``children`` candidates by
-   lift margin are kept (one beta per foothold).
+4. *Pre-score* (stance evaluator, exact optimal margin of the three-contact lift stance at B,
+   the cheap test): candidates are taken nearest-first until ``prescore_pool`` have a valid lift
+   (per candidate the smallest lean beta reaching ``good_margin``, else the best), then ranked by
+   lift margin; the best ``children`` that also stand with the 4 old and the 4 new contacts at B
+   become children.
 5. *OMPL support phase* A -> B with the 4 old contacts (:mod:`planner.support_phase`, margin-aware
    objective), densified to 2 cm steps, every state evaluated.
 6. *Swing*: the foot goes up along its normal, over, and down onto h (IK of the swing leg; each
@@ -77,14 +79,20 @@ class SearchSettings:
         seed: seed of every OMPL call.
         step_length: largest foot displacement of one step (m).
         gait: leg order of the steps.
-        candidates: candidate footholds pre-scored per step.
+        candidates: candidate footholds considered per step (nearest the target first).
+        prescore_pool: candidates whose lift stance is valid kept for ranking.
+        good_margin: a lift margin this high stops leaning the body further.
         betas: body lean fractions toward the support triangle tried per candidate.
-        children: children kept per expansion.
+        children: children generated per node at most (lazily, best first).
+        sibling_penalty: added to a node's priority each time one of its children is made.
         clearances: swing clearances tried (m).
         swing_states: intermediate swing states.
         margin_weight: w_m in the edge cost.
         heuristic_weight: w_h (> 1: greedier).
         max_expansions: node expansions before giving up.
+        arrival: the final support phase onto the goal is tried once every foot is within
+            ``arrival * step_length`` of its nominal foothold at the goal (the robot arrives
+            standing, not stretched).
         phase: OMPL support-phase settings.
     """
 
@@ -93,13 +101,17 @@ class SearchSettings:
     step_length: float | None = None
     gait: tuple[str, ...] | None = None
     candidates: int = 10
+    prescore_pool: int = 4
+    good_margin: float = 0.5
     betas: tuple[float, ...] = (0.45, 0.65, 0.85)
-    children: int = 2
+    children: int = 3
+    sibling_penalty: float = 1.0
     clearances: tuple[float, ...] = (0.04, 0.07)
     swing_states: int = 7
     margin_weight: float = 1.0
     heuristic_weight: float = 1.5
     max_expansions: int = 400
+    arrival: float = 0.5
     phase: PhaseSettings = field(default_factory=PhaseSettings)
 
 
@@ -149,6 +161,7 @@ class _Node:
     last_leg: int  # index in the gait of the last moved leg (-1 at the start)
     depth: int
     min_margin: float
+    successors: Any = None  # generator of children (set when first expanded)
 
     def plan_states(self) -> list[PlanState]:
         chain = []
@@ -362,11 +375,13 @@ class _Search:
                 ik = solve_leg_ik(self.robot, leg, pose, p, n, q_leg_init=q_leg)
                 if not ik.success:
                     ok = False
+                    self._why = f"clearance {clearance}: {ik.reason}"
                     break
                 q_leg = ik.q_leg
                 ev = self.evaluate(x, support, q_free={leg: q_leg})
                 if not ev.ok:
                     ok = False
+                    self._why = f"clearance {clearance}: {ev.reason}"
                     break
                 states.append(self.state(ev, "swing", stance, leg))
             if ok:
@@ -413,22 +428,33 @@ class _Search:
         position = mean_after + self.offset0 + beta * shift
         return np.array([*position, node.x[3]])
 
-    def expand(self, node: _Node, stance_index: Callable[[], int]) -> list[_Node]:
+    def successors(self, node: _Node, stance_index: Callable[[], int]):
+        """Children of ``node``, generated lazily one at a time (best first): the next gait leg's
+        candidates, then the other legs' (with a cost penalty)."""
         legs_order = [
             self.gait[(node.last_leg + 1 + i) % len(self.gait)] for i in range(len(self.gait))
         ]
+        made = 0
         for attempt, leg in enumerate(legs_order):
-            children = self._expand_leg(node, leg, stance_index, penalty=0.5 * attempt)
-            if children or self.out_of_time():
-                return children
-        return []
+            if attempt and made:
+                return
+            for item in self._prescore(node, leg):
+                if self.out_of_time() or made >= self.s.children:
+                    return
+                _margin, _beta, xb, h, new_feet = item
+                child = self._transition(node, leg, xb, h, new_feet, stance_index, 0.5 * attempt)
+                if child is not None:
+                    made += 1
+                    yield child
 
-    def _expand_leg(self, node: _Node, leg: str, stance_index, penalty: float) -> list[_Node]:
+    def _prescore(self, node: _Node, leg: str) -> list:
+        """Candidate steps of ``leg``: (lift margin, beta, lift pose, foothold, new feet), best
+        lift margin first (module docstring, steps 1-4)."""
         support = {other: f for other, f in node.feet.items() if other != leg}
         scored = []
         self._why = ""
         for i in self.candidates(node, leg):
-            if self.out_of_time():
+            if self.out_of_time() or len(scored) >= self.s.prescore_pool:
                 break
             h = self.footholds.foothold(i)
             new_feet = dict(node.feet)
@@ -440,35 +466,31 @@ class _Search:
                 if not lift.ok:
                     self._why = f"lift: {lift.reason}"
                     continue
-                if best is not None and lift.min_margin <= best[0]:
-                    continue
-                old4 = self.evaluate(xb, node.feet)
-                if not old4.ok:
-                    self._why = f"old4: {old4.reason}"
-                    continue
-                new4 = self.evaluate(xb, new_feet)
-                if not new4.ok:
-                    self._why = f"new4: {new4.reason}"
-                    continue
-                best = (lift.min_margin, beta, xb, h, new_feet)
+                if best is None or lift.min_margin > best[0] + 1e-9:
+                    best = (lift.min_margin, beta, xb, h, new_feet)
+                if lift.min_margin >= self.s.good_margin:
+                    break  # good enough: no need to lean further
             if best is not None:
                 scored.append(best)
         logger.debug(
             "expand depth %d leg %s: %d candidates, %d pre-scored ok (%s)",
-            node.depth, leg, len(self.candidates(node, leg)), len(scored), self._why,
+            node.depth,
+            leg,
+            len(self.candidates(node, leg)),
+            len(scored),
+            self._why,
         )
         # best lift margin first; ties by candidate order (stable sort)
         scored.sort(key=lambda item: -round(item[0], 9))
-        children = []
-        for _margin, _beta, xb, h, new_feet in scored:
-            if len(children) >= self.s.children or self.out_of_time():
-                break
-            child = self._transition(node, leg, xb, h, new_feet, stance_index, penalty)
-            if child is not None:
-                children.append(child)
-        return children
+        return scored
 
     def _transition(self, node, leg, xb, h, new_feet, stance_index, penalty):
+        # the 4-contact stances at the lift pose: before lifting and after placing
+        for feet in (node.feet, new_feet):
+            ev = self.evaluate(xb, feet)
+            if not ev.ok:
+                logger.debug("transition %s: 4 contacts at the lift pose: %s", leg, ev.reason)
+                return None
         path = self.support_phase(node.x, xb, node.feet)
         if path is None:
             return None
@@ -482,14 +504,17 @@ class _Search:
         q_leg_old = np.asarray(old4.q)[self.robot.leg(leg).q_indices]
         lift = self.evaluate(xb, support, q_free={leg: q_leg_old}, touching=(leg,))
         if not lift.ok:
+            logger.debug("transition %s: lift: %s", leg, lift.reason)
             return None
         states.append(self.state(lift, "lift", k, leg))
         swing = self.swing(xb, support, leg, node.feet[leg], h, q_leg_old, k)
         if swing is None:
+            logger.debug("transition %s: swing: %s", leg, self._why)
             return None
         states.extend(swing)
         place = self.evaluate(xb, new_feet)
         if not place.ok:
+            logger.debug("transition %s: place: %s", leg, place.reason)
             return None
         states.append(self.state(place, "place", k, leg))
         margins = [s.min_margin for s in states]
@@ -512,6 +537,9 @@ class _Search:
         xg = np.array([*self.goal, node.x[3]])
         if np.linalg.norm(xg[:3] - node.x[:3]) > self.step:
             return None
+        # arrive standing: every foot near its nominal foothold at the goal
+        if self.feet_to_goal(node) > self.s.arrival * self.step:
+            return None
         if not self.evaluate(xg, node.feet).ok:
             return None
         path = self.support_phase(node.x, xg, node.feet)
@@ -522,17 +550,33 @@ class _Search:
         return _Node(
             feet=dict(node.feet), x=xg, q=np.asarray(states[-1].q) if states else node.q,
             states=states, parent=node, g=node.g + 0.5, last_leg=node.last_leg,
-            depth=node.depth + 1,
+            depth=node.depth,
             min_margin=min([node.min_margin, *[s.min_margin for s in states]]),
         )  # fmt: skip
 
     # -- best-first -----------------------------------------------------------------------------
 
+    def feet_to_goal(self, node: _Node) -> float:
+        """Largest distance of a foot to its nominal foothold at the goal (m)."""
+        xg = np.array([*self.goal, node.x[3]])
+        return max(
+            float(np.linalg.norm(np.asarray(f.position) - self.nominal(leg, xg)))
+            for leg, f in node.feet.items()
+        )
+
     def distance(self, node: _Node) -> float:
         return float(np.linalg.norm(node.x[:3] - self.goal))
 
     def heuristic(self, node: _Node) -> float:
-        return max(0.0, self.distance(node) - self.tolerance) * 4.0 / self.step
+        """Steps still needed, roughly: the base advances about step/4 per step, and each foot
+        farther than ``arrival * step`` from its nominal foothold at the goal needs a step."""
+        xg = np.array([*self.goal, node.x[3]])
+        feet = sum(
+            max(0.0, float(np.linalg.norm(np.asarray(f.position) - self.nominal(leg, xg)))
+                - self.s.arrival * self.step) / self.step
+            for leg, f in node.feet.items()
+        )  # fmt: skip
+        return max(0.0, self.distance(node) - self.tolerance) * 4.0 / self.step + feet
 
     def run(self, progress: Callable[[SearchProgress], None] | None) -> SearchResult:
         start_ev = self.evaluate(self.x0, self.scenario.start.footholds)
@@ -569,21 +613,27 @@ class _Search:
             if expansions >= self.s.max_expansions:
                 reason = f"{expansions} expansions done (limit)"
                 break
-            _, _, node = heapq.heappop(heap)
-            if self.distance(node) <= self.tolerance:
-                return self._result(node, True, "", created, expansions, start_distance)
-            final = self.final_approach(node, next_stance)
-            if final is not None and self.distance(final) <= self.tolerance:
-                return self._result(final, True, "", created + 1, expansions, start_distance)
+            f_node, _, node = heapq.heappop(heap)
+            if node.successors is None:  # first visit: goal test, final approach
+                if self.distance(node) <= self.tolerance:
+                    return self._result(node, True, "", created, expansions, start_distance)
+                final = self.final_approach(node, next_stance)
+                if final is not None and self.distance(final) <= self.tolerance:
+                    return self._result(final, True, "", created + 1, expansions, start_distance)
+                node.successors = self.successors(node, next_stance)
             expansions += 1
-            for child in self.expand(node, next_stance):
-                created += 1
-                if (self.distance(child), child.g) < (self.distance(best), best.g):
-                    best = child
-                if self.distance(child) <= self.tolerance:
-                    return self._result(child, True, "", created, expansions, start_distance)
-                f = child.g + self.s.heuristic_weight * self.heuristic(child)
-                heapq.heappush(heap, (f, next(counter), child))
+            child = next(node.successors, None)
+            if child is None:
+                continue  # no (more) children: the node is closed
+            # the node goes back with a sibling penalty: its next child is tried later
+            heapq.heappush(heap, (f_node + self.s.sibling_penalty, next(counter), node))
+            created += 1
+            if (self.distance(child), child.g) < (self.distance(best), best.g):
+                best = child
+            if self.distance(child) <= self.tolerance:
+                return self._result(child, True, "", created, expansions, start_distance)
+            f = child.g + self.s.heuristic_weight * self.heuristic(child)
+            heapq.heappush(heap, (f, next(counter), child))
             if progress is not None:
                 progress(SearchProgress(expansions, created, self.distance(best), start_distance,
                                         self.elapsed(), self.time_limit))  # fmt: skip

@@ -35,16 +35,24 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
-from forcedist.exact import solve_exact
 
 import robots
 from forcedist.errors import DegenerateContactsError, ShapeError
+from forcedist.exact import solve_exact
 from forcedist.opening import check_opening
 from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
 from planner.errors import StanceFormatError, UnknownLegError
 
-__all__ = ["BatchForces", "Stance", "StanceEvaluation", "StanceEvaluator", "solve_stances_batch"]
+__all__ = [
+    "BatchForces",
+    "Stance",
+    "StanceEvaluation",
+    "StanceEvaluator",
+    "solve_stances_batch",
+    "tipping_edges",
+    "tipping_infeasible",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -280,6 +288,7 @@ class BatchForces(NamedTuple):
     margins: np.ndarray
     mu_star: np.ndarray
     bounded: np.ndarray
+    tipping_edge: np.ndarray  # (N,) edge proven to tip (see tipping_edges), -1 where none
 
 
 def solve_stances_batch(
@@ -302,28 +311,106 @@ def solve_stances_batch(
     from forcedist import batch
 
     positions = np.asarray(positions, dtype=float)
+    normals = np.asarray(normals, dtype=float)
+    mu = np.asarray(mu, dtype=float)
+    force = np.asarray(force, dtype=float)
+    moment = np.asarray(moment, dtype=float)
     n, k = positions.shape[:2]
     priorities = np.broadcast_to(np.asarray(priorities, dtype=float), (n, k))
-    caps = None if max_force is None else np.full((n, k), float(max_force))
-    result = batch.solve_batch(
-        positions,
-        normals,
-        mu,
-        force,
-        moment,
-        priorities=priorities,
-        max_force=caps,
-        opening=opening,
-    )
-    feasible = np.asarray(result.feasible, dtype=bool)
-    return BatchForces(
-        feasible=feasible,
-        opening_scale=np.where(feasible, np.asarray(result.opening_scale, dtype=float), np.nan),
-        forces=np.where(feasible[:, None, None], np.asarray(result.forces, dtype=float), np.nan),
-        margins=np.where(feasible[:, None], np.asarray(result.margins, dtype=float), np.nan),
-        mu_star=np.asarray(result.mu_star, dtype=float),
-        bounded=np.asarray(result.bounded, dtype=bool),
-    )
+    feasible = np.zeros(n, dtype=bool)
+    scale = np.full(n, np.nan)
+    forces = np.full((n, k, 3), np.nan)
+    margins = np.full((n, k), np.nan)
+    mu_star = mu.copy()
+    bounded = np.ones(n, dtype=bool)
+    edges = tipping_edges(positions, normals, mu, force, moment)
+    rest = np.flatnonzero(edges < 0)
+    if rest.size:
+        caps = None if max_force is None else np.full((rest.size, k), float(max_force))
+        with np.errstate(all="ignore"):
+            result = batch.solve_batch(
+                positions[rest],
+                normals[rest],
+                mu[rest],
+                force[rest],
+                moment[rest],
+                priorities=np.ascontiguousarray(priorities[rest]),
+                max_force=caps,
+                opening=opening,
+            )
+        ok = np.asarray(result.feasible, dtype=bool)
+        feasible[rest] = ok
+        scale[rest[ok]] = np.asarray(result.opening_scale, dtype=float)[ok]
+        forces[rest[ok]] = np.asarray(result.forces, dtype=float)[ok]
+        margins[rest[ok]] = np.asarray(result.margins, dtype=float)[ok]
+        mu_star[rest] = np.asarray(result.mu_star, dtype=float)
+        bounded[rest] = np.asarray(result.bounded, dtype=bool)
+    return BatchForces(feasible, scale, forces, margins, mu_star, bounded, edges)
+
+
+def tipping_infeasible(
+    positions: np.ndarray,
+    normals: np.ndarray,
+    mu: np.ndarray,
+    force: np.ndarray,
+    moment: np.ndarray,
+) -> np.ndarray:
+    """Three-contact stances proven infeasible by the moment about a support edge (Eq. 5).
+
+    For the edge line through contacts i and j (unit direction e), only the third contact m has
+    a moment about it: moment balance about r_i, projected on e, gives (Eq. 5, the delta
+    components of the paper's component frame)
+
+        F_m . w = -(M_O - r_i x F_O) . e,     w = e x (r_m - r_i)   (normal to the contact plane)
+
+    If the whole cone of m (axis n_m, half-angle phi_m = atan(mu_m)) lies on one side of the
+    plane w . F = 0 (angle(n_m, +-w) + phi_m <= 90 deg) and the required F_m . w has the other
+    sign, no force in the real cone exists: the stance tips over that edge. This is a sufficient
+    condition for infeasibility (a proof), not a necessary one; stances it does not reject go to
+    the exact solver. Other contact counts than 3 return all False.
+
+    Arrays: positions (N, k, 3) relative to the wrench's origin, normals (N, k, 3), mu (N, k),
+    force and moment (N, 3). Returns (N,) bool.
+    """
+    return tipping_edges(positions, normals, mu, force, moment) >= 0
+
+
+def tipping_edges(
+    positions: np.ndarray,
+    normals: np.ndarray,
+    mu: np.ndarray,
+    force: np.ndarray,
+    moment: np.ndarray,
+) -> np.ndarray:
+    """(N,) index e of the first support edge a stance tips over (see
+    :func:`tipping_infeasible`), -1 where none: edge 0 is contacts (0, 1), 1 is (1, 2), 2 is
+    (2, 0)."""
+    positions = np.asarray(positions, dtype=float)
+    n, k = positions.shape[:2]
+    out = np.full(n, -1, dtype=int)
+    if k != 3 or n == 0:
+        return out
+    normals = np.asarray(normals, dtype=float)
+    unit_n = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
+    phi = np.arctan(np.asarray(mu, dtype=float))
+    force = np.asarray(force, dtype=float)
+    moment = np.asarray(moment, dtype=float)
+    tolerance = 1e-9 * (np.linalg.norm(force, axis=-1) + 1e-300)
+    for index, (i, j, m) in enumerate(((0, 1, 2), (1, 2, 0), (2, 0, 1))):
+        ri = positions[:, i]
+        edge = positions[:, j] - ri
+        e = edge / np.linalg.norm(edge, axis=-1, keepdims=True)
+        w = np.cross(e, positions[:, m] - ri)
+        h = np.linalg.norm(w, axis=-1)
+        w_hat = w / h[:, None]
+        required = -np.einsum("nd,nd->n", moment - np.cross(ri, force), e) / h  # F_m . w_hat
+        cos_axis = np.clip(np.einsum("nd,nd->n", unit_n[:, m], w_hat), -1.0, 1.0)
+        angle = np.arccos(cos_axis)  # angle(n_m, w_hat)
+        above = angle + phi[:, m] <= 0.5 * np.pi  # the cone lies in w . F >= 0
+        below = (np.pi - angle) + phi[:, m] <= 0.5 * np.pi  # the cone lies in w . F <= 0
+        tips = (above & (required < -tolerance)) | (below & (required > tolerance))
+        out[(out < 0) & tips] = index
+    return out
 
 
 class StanceEvaluator:
@@ -593,7 +680,12 @@ class StanceEvaluator:
                     margins=solved.margins[j] if ok else None,
                     bounded=bool(solved.bounded[j]),
                 )
-                results[i] = self._finish(c, distribution, None)
+                why = None
+                edge = int(solved.tipping_edge[j])
+                if edge >= 0:
+                    a, b = c.legs[edge], c.legs[(edge + 1) % 3]
+                    why = f"no force solution (tips over the edge {a}-{b})"
+                results[i] = self._finish(c, distribution, why)
         for i, c in enumerate(prepared):
             if isinstance(c, _Prepared) and not isinstance(results[i], StanceEvaluation):
                 distribution, why = self._solve(
@@ -844,6 +936,25 @@ class StanceEvaluator:
         """Exact optimal distribution in the base-origin/world-axes frame, or (None, reason)."""
         if len(legs) < 2:
             return None, f"no force solution ({len(legs)} contact(s); at least 2 needed)"
+        if len(legs) == 3:
+            edge = int(
+                tipping_edges(positions[None], normals[None], mu[None], force[None], moment[None])[
+                    0
+                ]
+            )
+            if edge >= 0:
+                a, b = legs[edge], legs[(edge + 1) % 3]
+                tipped = ForceDistribution(
+                    feasible=False,
+                    method="edge-moment",
+                    opening=self.opening,
+                    opening_scale=None,
+                    mu_star=np.asarray(mu, dtype=float).copy(),
+                    forces=None,
+                    margins=None,
+                    extras={"certificate": {"kind": "edge_moment", "edge": [a, b]}},
+                )
+                return tipped, f"no force solution (tips over the edge {a}-{b})"
         try:
             problem = _contact_problem(
                 positions, normals, mu, priorities, force, moment, legs, self.max_normal_force

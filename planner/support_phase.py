@@ -103,7 +103,7 @@ class PhaseSettings:
     max_step: float = 0.02
     max_angle_step: float = 0.05
     angle_weight: float = 0.3
-    check_step: float = 0.01
+    check_step: float = 0.02
     time_limit: float = 5.0
     max_polls: int = 4000
     simplify: bool = True

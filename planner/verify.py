@@ -314,7 +314,10 @@ def _check_state(
             )
     # 7. optional collisions and optimality
     if collision_check is not None:
-        pairs = tuple(collision_check(q, state.legs))
+        touching = state.legs
+        if state.phase == "lift" and state.swing_leg and state.swing_leg not in touching:
+            touching = (*touching, state.swing_leg)  # the lifted foot still rests on the ground
+        pairs = tuple(collision_check(q, touching))
         if pairs:
             failures.append(f"collision between {pairs[0][0]} and {pairs[0][1]}")
     if resolve is not None and k:
@@ -384,8 +387,10 @@ def verify_plan(
         model: the robot's Pinocchio model; default ``robots.load_robot(plan.robot).model``.
         tolerances: check tolerances (:class:`Tolerances`).
         require_goal: fail unless the last base is within the goal tolerance.
-        collision_check: ``f(q, contact_legs) -> colliding pairs`` (e.g.
-            ``robots.CollisionChecker(...).check(q, legs).pairs``); ``None`` skips the check.
+        collision_check: ``f(q, touching_legs) -> colliding pairs`` (e.g.
+            ``robots.CollisionChecker(...).check(q, legs).pairs``), the touching legs being the
+            contact legs plus, in a ``"lift"`` state, the lifted leg whose foot still rests on
+            the terrain unloaded; ``None`` skips the check.
         resolve: ``f(state) -> optimal min margin`` of the state's force problem solved anew;
             ``None`` skips the optimality check.
 

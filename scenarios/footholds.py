@@ -247,7 +247,7 @@ def sample_footholds(
             points inside solids.
 
     Returns:
-        A :class:`FootholdSet`, ordered by surface, then facet, then grid index (deterministic).
+        A :class:`FootholdSet`, grouped by surface, in a fixed order (deterministic).
     """
     spacing = float(spacing)
     if not math.isfinite(spacing) or spacing <= 0.0:

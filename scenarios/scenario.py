@@ -56,6 +56,7 @@ from scenarios.errors import (
 from scenarios.terrain import Surface, Terrain
 
 __all__ = [
+    "DEFAULT_SCENARIO",
     "SHIPPED_SCENARIOS",
     "Foothold",
     "Goal",
@@ -89,6 +90,9 @@ SHIPPED_SCENARIOS: tuple[str, ...] = (
     "rough",
     "mixed-friction",
 )
+
+#: The scenario ``stanceplan plan`` uses when given none.
+DEFAULT_SCENARIO = "flat"
 
 #: A start foothold must be this close to a surface (m).
 ON_SURFACE_TOLERANCE = 1e-3
@@ -215,7 +219,7 @@ class RobotSpec:
         return _load_urdf_cached(self)
 
 
-_URDF_CACHE: dict[RobotSpec, Any] = {}
+_URDF_CACHE: dict[tuple, Any] = {}  # (spec without frames, sorted frames) -> Robot
 
 
 def _load_urdf_cached(spec: RobotSpec) -> Any:
@@ -230,7 +234,7 @@ def _load_urdf_cached(spec: RobotSpec) -> Any:
         spec.foot_radius,
     )
     frames = tuple(sorted((spec.foot_frames or {}).items()))
-    cached = _URDF_CACHE.get((key, frames))  # type: ignore[arg-type]
+    cached = _URDF_CACHE.get((key, frames))
     if cached is None:
         cached = robots.load_urdf(
             spec.urdf,
@@ -240,7 +244,7 @@ def _load_urdf_cached(spec: RobotSpec) -> Any:
             foot_radius=spec.foot_radius,
             name=spec.name,
         )
-        _URDF_CACHE[(key, frames)] = cached  # type: ignore[index]
+        _URDF_CACHE[(key, frames)] = cached
     return cached
 
 

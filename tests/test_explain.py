@@ -122,7 +122,8 @@ def test_explain_cli_from_stance_file_and_map(incline_stance, tmp_path, capsys):
     assert "wrote" in captured.out
     # an entry of a foothold map
     score_dir = tmp_path / "score"
-    assert main(["score", "incline", "--swing", "RH", "--out", str(score_dir), "--best", "2"]) == 0
+    argv = ["score", "incline", "--swing", "RH", "--out", str(score_dir), "--best", "2"]
+    assert main([*argv, "--max-candidates", "12"]) == 0
     capsys.readouterr()
     out2 = tmp_path / "figs2"
     status = main(

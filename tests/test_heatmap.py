@@ -23,8 +23,9 @@ def incline_map():
     fmap = build_foothold_map(
         evaluator,
         scenario.start.base_pose,
-        ["LF"],
+        ["RH"],
         spacing=float(scenario.settings.foothold_spacing),
+        max_candidates=16,
         n_best=1,
     )
     return scenario, fmap

@@ -20,6 +20,7 @@ import pytest
 
 import robots
 import scenarios.errors as errors
+from forcedist.exact import solve_exact
 from forcedist.opening import margins_from_mu_star
 from scenarios import list_scenarios, load_scenario
 from scenarios.scenario import (
@@ -28,6 +29,7 @@ from scenarios.scenario import (
     scenario_path,
     settle_on_terrain,
     solve_margin,
+    stance_problem,
     start_force_distribution,
     start_stance_problem,
 )
@@ -74,8 +76,8 @@ def test_shipped_scenario_start_stance_stands(name):
         assert ik.success, (name, leg, ik.reason)
     # static equilibrium with a positive exact margin
     problem = start_stance_problem(scenario)
-    result = solve_margin(problem, scenario.settings.opening)
-    assert result.method == "exact"
+    result = solve_exact(problem, opening="angle")
+    assert scenario.settings.opening == "angle" and result.method == "exact"
     assert result.feasible and result.bounded
     wrench = robots.body_wrench(robot, start.q, scenario.payload)
     np.testing.assert_allclose(problem.force, wrench.force_in_world, atol=1e-12)
@@ -91,10 +93,12 @@ def test_shipped_scenario_start_stance_stands(name):
     residual = problem.residual(forces)
     assert np.linalg.norm(residual[:3]) <= 1e-6 * scale
     assert np.linalg.norm(residual[3:]) <= 1e-6 * scale
-    cos = np.einsum("ij,ij->i", forces, problem.normals) / np.linalg.norm(forces, axis=1)
+    magnitude = np.linalg.norm(forces, axis=1)
+    loaded = magnitude > 1e-9 * scale  # a zero force is inside every cone
+    cos = np.einsum("ij,ij->i", forces[loaded], problem.normals[loaded]) / magnitude[loaded]
     theta = np.arccos(np.clip(cos, -1.0, 1.0))
-    claimed_mu = np.tan(np.arctan(problem.mu) * (1.0 - result.margins))
-    assert np.all(theta <= np.arctan(claimed_mu) + 1e-6)
+    claimed_phi = np.arctan(problem.mu) * (1.0 - result.margins)  # Eq. 24: phi* = (1 - N) phi
+    assert np.all(theta <= claimed_phi[loaded] + 1e-6)
     np.testing.assert_allclose(
         margins_from_mu_star(problem.mu, result.mu_star), result.margins, atol=1e-9
     )
@@ -284,3 +288,33 @@ def test_parse_from_mapping_and_payload_and_settings():
     np.testing.assert_allclose(
         problem.moment, np.cross(c, scenario.robot.mass * robots.GRAVITY), atol=1e-9
     )
+
+
+@pytest.mark.parametrize("name", SHIPPED_SCENARIOS)
+def test_every_leg_can_be_lifted_from_the_start(name):
+    """Plannable by one-foot-at-a-time steps: for each leg there is a nearby base shift (toward
+    the centroid of the other three feet) whose three-contact stance is reachable and in
+    equilibrium with an exact margin above the scenario's threshold."""
+    scenario = load_scenario(name)
+    start = scenario.start
+    legs = scenario.robot.leg_names
+    feet = np.array([start.footholds[leg].position for leg in legs])
+    for k, lifted in enumerate(legs):
+        support = {leg: f for leg, f in start.footholds.items() if leg != lifted}
+        towards = np.delete(feet, k, axis=0).mean(axis=0) - feet.mean(axis=0)
+        best = -1.0
+        for shift in (towards * [1, 1, 0], towards * [1, 0, 0], towards * [1.5, 0, 0]):
+            pose = robots.BasePose(start.base_pose.position + shift, start.base_pose.quaternion)
+            ik = robots.solve_stance_ik(
+                scenario.robot,
+                pose,
+                {leg: (f.position, f.normal) for leg, f in support.items()},
+                q_init=start.q,
+            )
+            if not ik.success:
+                continue
+            problem = stance_problem(scenario.robot, pose, ik.q, support, scenario.settings)
+            result = solve_margin(problem, scenario.settings.opening)
+            if result.feasible:
+                best = max(best, float(np.min(result.margins)))
+        assert best >= scenario.settings.margin_threshold, (name, lifted, best)

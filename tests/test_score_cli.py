@@ -24,7 +24,19 @@ def scored(tmp_path_factory):
 
 
 def test_score_json_contract(scored, capsys):
-    status = main(["score", "incline", "--swing", "LH", "--out", str(scored), "--json"])
+    status = main(
+        [
+            "score",
+            "incline",
+            "--swing",
+            "LH",
+            "--out",
+            str(scored),
+            "--json",
+            "--max-candidates",
+            "16",
+        ]
+    )
     captured = capsys.readouterr()
     assert status == 0, captured.err
     data = json.loads(captured.out)
@@ -51,7 +63,18 @@ def test_score_json_contract(scored, capsys):
 
 def test_score_base_option_and_summary(tmp_path, capsys):
     status = main(
-        ["score", "flat", "--swing", "RF", "--base", "0.02,0.0,0.24,0.05", "--out", str(tmp_path)]
+        [
+            "score",
+            "flat",
+            "--swing",
+            "RF",
+            "--base",
+            "0.02,0.0,0.24,0.05",
+            "--out",
+            str(tmp_path),
+            "--max-candidates",
+            "12",
+        ]
     )
     captured = capsys.readouterr()
     assert status == 0, captured.err

@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from forcedist.exact import solve_exact
 
 import robots
+from forcedist.exact import solve_exact
 from planner.errors import UnknownLegError
 from planner.stance import Stance, StanceEvaluator
 from scenarios import load_scenario
@@ -149,7 +149,7 @@ def _inside(tri, c):
     signs = []
     for i in range(3):
         a, b = tri[i], tri[(i + 1) % 3]
-        signs.append(np.cross(b - a, c - a))
+        signs.append((b - a)[0] * (c - a)[1] - (b - a)[1] * (c - a)[0])
     return all(s > 0 for s in signs) or all(s < 0 for s in signs)
 
 
@@ -182,7 +182,9 @@ def test_unreachable_leg_is_the_first_reason(flat):
 
 def test_torque_limit_reason_under_a_heavy_payload(flat):
     robot = flat.robot
-    payload = robots.Payload(np.array([0.0, 0.0, -60.0 * robot.mass * 9.81]), np.zeros(3))
+    # a load far beyond the effort limits (solo12's URDF: 1000 N m per joint)
+    limit = max(float(np.max(leg.effort_limits)) for leg in robot.legs)
+    payload = robots.Payload(np.array([0.0, 0.0, -40.0 * limit]), np.zeros(3))
     evaluator = StanceEvaluator.from_scenario(flat, payload=payload)
     ev = evaluator.evaluate(_start_stance(flat))
     assert ev.feasible

@@ -1,0 +1,159 @@
+"""Benchmark of the force distribution solvers on the same random stances, one run.
+
+Prints a markdown table: per-stance latency (median and interquartile range) of the exact solver
+(single stance, fast path), the general conic path, the paper's incremental method, and a
+cvxpy + Clarabel bisection baseline; batch throughput of the exact solver for 3 and 4 contacts.
+Single-threaded (run via ``benchmarks/run_all.py``, which sets the BLAS thread counts to 1).
+
+Usage: ``python benchmarks/bench_forcedist.py [--quick]``
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from forcedist.batch import solve_batch
+from forcedist.exact import solve_exact
+from forcedist.general import solve_general
+from forcedist.problem import ContactProblem
+
+
+def random_stances(N, k, seed):
+    rng = np.random.default_rng(seed)
+    base = np.linspace(0, 2 * np.pi, k, endpoint=False)
+    ang = base + rng.uniform(-0.3, 0.3, (N, k)) + rng.uniform(0, 2 * np.pi, (N, 1))
+    rad = rng.uniform(0.6, 1.2, (N, k))
+    pos = np.stack([rad * np.cos(ang), rad * np.sin(ang), -0.6 + 0.15 * rng.standard_normal((N, k))], -1)
+    tilt = rng.uniform(0, 0.4, (N, k))
+    az = rng.uniform(0, 2 * np.pi, (N, k))
+    nrm = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], -1)
+    mu = rng.uniform(0.4, 1.0, (N, k))
+    P = rng.choice([0.5, 1.0, 1.0, 2.0, 3.0], (N, k)).astype(float)
+    W = rng.uniform(5, 20, N)
+    force = np.concatenate([0.15 * W[:, None] * rng.standard_normal((N, 2)), -W[:, None]], 1)
+    com = np.concatenate([0.25 * rng.standard_normal((N, 2)), np.zeros((N, 1))], 1)
+    moment = np.cross(com, force) + 0.05 * W[:, None] * rng.standard_normal((N, 3))
+    return pos, nrm, mu, force, moment, P
+
+
+def problems_of(arrays, indices):
+    pos, nrm, mu, force, moment, P = arrays
+    return [ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i]) for i in indices]
+
+
+def latency(fn, problems):
+    times = []
+    for problem in problems:
+        start = time.perf_counter()
+        fn(problem)
+        times.append(time.perf_counter() - start)
+    t = np.array(times) * 1e6
+    return np.median(t), np.percentile(t, 25), np.percentile(t, 75)
+
+
+def cvxpy_bisection(k):
+    import cvxpy as cp
+
+    G = cp.Parameter((6, 3 * k))
+    w = cp.Parameter(6)
+    c = cp.Parameter(k, nonneg=True)
+    g = cp.Variable(3 * k)
+    cons = [G @ g + w == 0] + [cp.SOC(c[i] * g[3 * i + 2], g[3 * i : 3 * i + 2]) for i in range(k)]
+    prob = cp.Problem(cp.Minimize(0), cons)
+
+    def solve(problem: ContactProblem) -> float:
+        Gv = np.zeros((6, 3 * k))
+        for i, contact in enumerate(problem.contacts):
+            n = contact.normal
+            e1 = np.cross(n, np.eye(3)[np.argmin(np.abs(n))])
+            e1 /= np.linalg.norm(e1)
+            R = np.column_stack([e1, np.cross(n, e1), n])
+            r = contact.position
+            cross = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+            Gv[:3, 3 * i : 3 * i + 3] = R
+            Gv[3:, 3 * i : 3 * i + 3] = cross @ R
+        G.value, w.value = Gv, problem.wrench
+        mu, P = problem.mu, problem.priorities
+
+        def feasible(s):
+            c.value = np.tan(np.arctan(mu) * np.clip(s / P, 0, 1))
+            try:
+                prob.solve(solver=cp.CLARABEL)
+            except cp.SolverError:
+                return False
+            return prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+
+        lo, hi = 0.0, float(P.max())
+        if not feasible(hi):
+            return float("nan")
+        while hi - lo > 1e-6:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
+        return hi
+
+    return solve
+
+
+def main(argv) -> int:
+    quick = "--quick" in argv
+    n_batch = 2000 if quick else 20000
+    n_single = 50 if quick else 200
+    n_slow = 10 if quick else 30
+    s3 = random_stances(n_batch, 3, seed=1)
+    s4 = random_stances(n_batch // 2, 4, seed=2)
+    s6 = random_stances(n_slow, 6, seed=3)
+    rows = []
+
+    start = time.perf_counter()
+    b3 = solve_batch(*s3[:5], priorities=s3[5])
+    t3 = time.perf_counter() - start
+    start = time.perf_counter()
+    b4 = solve_batch(*s4[:5], priorities=s4[5])
+    t4 = time.perf_counter() - start
+    fast3 = np.isin(b3.method, ["zero", "newton"])
+    feasible_fast = np.nonzero(fast3 & b3.feasible)[0]
+
+    single = problems_of(s3, feasible_fast[:n_single])
+    solve_exact(single[0])
+    m, q1, q3 = latency(solve_exact, single)
+    rows.append(("exact, 3 contacts, single stance (solve_exact, fast path)", m, q1, q3, len(single)))
+    m, q1, q3 = latency(solve_general, single[:n_slow])
+    rows.append(("general conic path (Clarabel bisection), 3 contacts", m, q1, q3, n_slow))
+    m, q1, q3 = latency(solve_general, problems_of(s6, range(n_slow)))
+    rows.append(("general conic path, 6 contacts", m, q1, q3, n_slow))
+    try:
+        from forcedist.incremental import solve_incremental
+
+        m, q1, q3 = latency(lambda p: solve_incremental(p, step=0.01), single[:n_slow])
+        rows.append(("paper's incremental method (step 0.01)", m, q1, q3, n_slow))
+    except ImportError:
+        pass
+    baseline = cvxpy_bisection(3)
+    m_cvx, q1, q3 = latency(baseline, single[:n_slow])
+    rows.append(("cvxpy + Clarabel bisection baseline (to 1e-6)", m_cvx, q1, q3, n_slow))
+
+    print("| solver | median us/stance | IQR us | stances |")
+    print("|---|---:|---:|---:|")
+    for name, m, q1, q3, count in rows:
+        print(f"| {name} | {m:,.0f} | {q1:,.0f} - {q3:,.0f} | {count} |")
+    print()
+    print("| batch | stances | seconds | stances/s | fast path | fallbacks | feasible |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for name, b, t in (("exact, 3 contacts", b3, t3), ("exact, 4 contacts", b4, t4)):
+        fast = int(np.sum(np.isin(b.method, ["zero", "newton"])))
+        print(
+            f"| {name} | {len(b)} | {t:.2f} | {len(b) / t:,.0f} | {fast} | {b.fallbacks} | "
+            f"{int(np.sum(b.feasible))} |"
+        )
+    per_stance_batch = t3 / len(b3) * 1e6
+    print()
+    print(f"batch 3-contact: {per_stance_batch:.0f} us/stance; cvxpy baseline / batch = "
+          f"{m_cvx / per_stance_batch:,.0f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

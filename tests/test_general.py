@@ -1,0 +1,75 @@
+"""The general conic path: brackets, separating wrenches, closed-form bounds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from forcedist.exact import verify_certificate
+from forcedist.general import lower_bound, opening_demands, solve_general, upper_bound
+from forcedist.problem import Contact, ContactProblem
+
+PAPER = ContactProblem.from_arrays(
+    [[4.0, 4.0, -3.9], [-4.0, 4.1, -4.0], [0.0, -4.0, -4.1]],
+    [[-0.577, -0.577, 0.577], [0.667, -0.333, 0.667], [0.0, 0.707, 0.707]],
+    [0.2, 0.32, 0.15],
+    [0.0, 0.1, -8.0],
+    [2.0, 0.1, 0.0],
+)
+
+
+def test_opening_demands_closed_form():
+    theta = np.array([0.1, 0.0, 0.3])
+    mu = np.array([0.5, 0.5, 0.2])
+    P = np.array([2.0, 1.0, 1.0])
+    sigma = opening_demands(theta, mu, P, "angle")
+    assert math.isclose(sigma[0], 2.0 * 0.1 / math.atan(0.5))
+    assert sigma[1] == 0.0
+    assert sigma[2] == math.inf  # 0.3 rad > atan(0.2): outside the real cone
+    sigma_f = opening_demands(theta[:1], mu[:1], P[:1], "friction")
+    assert math.isclose(sigma_f[0], 2.0 * math.tan(0.1) / 0.5)
+
+
+def test_bracket_certificate_on_paper_example():
+    for opening in ("angle", "friction"):
+        result = solve_general(PAPER, opening)
+        cert = result.extras["certificate"]
+        assert cert["kind"] == "bracket"
+        # both bounds are recomputed from the forces and the dual wrench
+        upper = upper_bound(PAPER, result.forces, opening)
+        lower = lower_bound(PAPER, np.asarray(cert["dual_wrench"]), cert["cap_multipliers"], opening)
+        assert lower <= result.opening_scale <= upper + 1e-15
+        assert upper - lower <= 1e-6
+        assert verify_certificate(PAPER, result)
+
+
+def test_separating_wrench_for_a_single_frictionless_foot_pushed_up():
+    # one support along +z and a cable along +z cannot hold an upward load
+    contacts = (Contact([0, 0, 0], [0, 0, 1], 0.0), Contact([1, 0, 0], [0, 0, 1], 0.5))
+    problem = ContactProblem(contacts, [0, 0, 1.0], [0, 0, 0])
+    result = solve_general(problem)
+    assert not result.feasible
+    y = np.asarray(result.extras["certificate"]["dual_wrench"])
+    assert lower_bound(problem, y) == math.inf
+    assert result.extras["certificate"]["verified"]
+
+
+def test_lower_bound_rejects_non_certificates():
+    y = np.zeros(6)
+    assert lower_bound(PAPER, y) == -math.inf
+    assert lower_bound(PAPER, -PAPER.wrench) == -math.inf  # y . w < 0
+
+
+def test_force_limit_is_honoured():
+    contacts = tuple(
+        Contact(c.position, c.normal, c.mu, c.priority, 5.8) for c in PAPER.contacts
+    )
+    problem = ContactProblem(contacts, PAPER.force, PAPER.moment)
+    result = solve_general(problem, "angle")
+    free = solve_general(PAPER, "angle")
+    assert result.feasible
+    normal = np.sum(result.forces * problem.normals, axis=1)
+    assert np.all(normal <= 5.8 * (1 + 1e-9))
+    assert result.opening_scale >= free.opening_scale - 1e-7
+    assert verify_certificate(problem, result)
