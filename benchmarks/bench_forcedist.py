@@ -26,7 +26,9 @@ def random_stances(N, k, seed):
     base = np.linspace(0, 2 * np.pi, k, endpoint=False)
     ang = base + rng.uniform(-0.3, 0.3, (N, k)) + rng.uniform(0, 2 * np.pi, (N, 1))
     rad = rng.uniform(0.6, 1.2, (N, k))
-    pos = np.stack([rad * np.cos(ang), rad * np.sin(ang), -0.6 + 0.15 * rng.standard_normal((N, k))], -1)
+    pos = np.stack(
+        [rad * np.cos(ang), rad * np.sin(ang), -0.6 + 0.15 * rng.standard_normal((N, k))], -1
+    )
     tilt = rng.uniform(0, 0.4, (N, k))
     az = rng.uniform(0, 2 * np.pi, (N, k))
     nrm = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], -1)
@@ -41,7 +43,10 @@ def random_stances(N, k, seed):
 
 def problems_of(arrays, indices):
     pos, nrm, mu, force, moment, P = arrays
-    return [ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i]) for i in indices]
+    return [
+        ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
+        for i in indices
+    ]
 
 
 def latency(fn, problems):
@@ -119,7 +124,9 @@ def main(argv) -> int:
     single = problems_of(s3, feasible_fast[:n_single])
     solve_exact(single[0])
     m, q1, q3 = latency(solve_exact, single)
-    rows.append(("exact, 3 contacts, single stance (solve_exact, fast path)", m, q1, q3, len(single)))
+    rows.append(
+        ("exact, 3 contacts, single stance (solve_exact, fast path)", m, q1, q3, len(single))
+    )
     m, q1, q3 = latency(solve_general, single[:n_slow])
     rows.append(("general conic path (Clarabel bisection), 3 contacts", m, q1, q3, n_slow))
     m, q1, q3 = latency(solve_general, problems_of(s6, range(n_slow)))
@@ -150,8 +157,10 @@ def main(argv) -> int:
         )
     per_stance_batch = t3 / len(b3) * 1e6
     print()
-    print(f"batch 3-contact: {per_stance_batch:.0f} us/stance; cvxpy baseline / batch = "
-          f"{m_cvx / per_stance_batch:,.0f}x")
+    print(
+        f"batch 3-contact: {per_stance_batch:.0f} us/stance; cvxpy baseline / batch = "
+        f"{m_cvx / per_stance_batch:,.0f}x"
+    )
     return 0
 
 

@@ -107,7 +107,9 @@ def nullspace_parametrisation(positions, force, moment) -> tuple[np.ndarray, np.
         )
     w = np.concatenate([np.asarray(force, float), np.asarray(moment, float)], axis=-1)
     U, S, Vt = np.linalg.svd(A, full_matrices=True)
-    f0 = -np.einsum("nij,nj->ni", np.swapaxes(Vt[:, :6, :], 1, 2), np.einsum("nji,nj->ni", U, w) / S)
+    f0 = -np.einsum(
+        "nij,nj->ni", np.swapaxes(Vt[:, :6, :], 1, 2), np.einsum("nji,nj->ni", U, w) / S
+    )
     Z = np.swapaxes(Vt[:, 6:, :], 1, 2)  # (N, 3k, 3k-6)
     return f0.reshape(Nst, k, 3), Z.reshape(Nst, k, 3, 3 * k - 6)
 
@@ -129,7 +131,9 @@ def _check_arrays(positions, normals, mu, force, moment, priorities, max_force):
     if mu.shape != (Nst, k):
         raise ShapeError(f"mu must have shape {(Nst, k)}, got {mu.shape}")
     if force.shape != (Nst, 3) or moment.shape != (Nst, 3):
-        raise ShapeError(f"force and moment must have shape {(Nst, 3)}, got {force.shape}, {moment.shape}")
+        raise ShapeError(
+            f"force and moment must have shape {(Nst, 3)}, got {force.shape}, {moment.shape}"
+        )
     P = np.ones((Nst, k)) if priorities is None else np.asarray(priorities, dtype=float)
     if P.shape != (Nst, k):
         raise ShapeError(f"priorities must have shape {(Nst, k)}, got {P.shape}")
@@ -238,7 +242,13 @@ def solve_batch(
 
         for i in rest:
             problem = ContactProblem.from_arrays(
-                positions[i], normals[i], mu[i], force[i], moment[i], P[i], [None if not np.isfinite(c) else c for c in caps[i]]
+                positions[i],
+                normals[i],
+                mu[i],
+                force[i],
+                moment[i],
+                P[i],
+                [None if not np.isfinite(c) else c for c in caps[i]],
             )
             result = solve_general(problem, opening)
             if result.feasible:
@@ -249,12 +259,24 @@ def solve_batch(
         n_simple = int(np.sum(simple[rest]))
         if n_simple:
             log.info("fast path fell back to the general path on %d of %d stances", n_simple, Nst)
-    mu_star = np.where(feasible[:, None], intermediate_mu(mu, P, np.where(feasible, s_out, 0.0), opening), mu)
+    mu_star = np.where(
+        feasible[:, None], intermediate_mu(mu, P, np.where(feasible, s_out, 0.0), opening), mu
+    )
     margins = np.where(feasible[:, None], margins_from_mu_star(mu, mu_star), np.nan)
     fallbacks = int(rest.size)
     return BatchForceDistribution(
-        feasible, s_out, forces, margins, mu_star, bounded, certified, method.astype(str), dual, lam_out,
-        fallbacks, opening,
+        feasible,
+        s_out,
+        forces,
+        margins,
+        mu_star,
+        bounded,
+        certified,
+        method.astype(str),
+        dual,
+        lam_out,
+        fallbacks,
+        opening,
     )
 
 
@@ -268,24 +290,38 @@ def _validate(positions, normals, mu, force, moment, P, caps) -> None:
         ZeroNormalError,
     )
 
-    for name, arr in (("positions", positions), ("normals", normals), ("mu", mu), ("force", force),
-                      ("moment", moment), ("priorities", P)):
+    for name, arr in (
+        ("positions", positions),
+        ("normals", normals),
+        ("mu", mu),
+        ("force", force),
+        ("moment", moment),
+        ("priorities", P),
+    ):
         if not np.all(np.isfinite(arr)):
             bad = np.argwhere(~np.isfinite(arr))[0]
-            raise NonFiniteError(f"{name} must be finite, got a non-finite value at index {tuple(bad)}")
+            raise NonFiniteError(
+                f"{name} must be finite, got a non-finite value at index {tuple(bad)}"
+            )
     lengths = np.linalg.norm(normals, axis=-1)
     if np.any(lengths <= 1e-12):
         bad = np.argwhere(lengths <= 1e-12)[0]
         raise ZeroNormalError(f"normal of stance {bad[0]} contact {bad[1]} has zero length")
     if np.any(mu < 0):
         bad = np.argwhere(mu < 0)[0]
-        raise FrictionError(f"mu must be >= 0, got {mu[tuple(bad)]} at stance {bad[0]} contact {bad[1]}")
+        raise FrictionError(
+            f"mu must be >= 0, got {mu[tuple(bad)]} at stance {bad[0]} contact {bad[1]}"
+        )
     if np.any(P <= 0):
         bad = np.argwhere(P <= 0)[0]
-        raise PriorityError(f"priority must be > 0, got {P[tuple(bad)]} at stance {bad[0]} contact {bad[1]}")
+        raise PriorityError(
+            f"priority must be > 0, got {P[tuple(bad)]} at stance {bad[0]} contact {bad[1]}"
+        )
     if np.any(caps <= 0):
         bad = np.argwhere(caps <= 0)[0]
-        raise ForceLimitError(f"max_force must be > 0, got {caps[tuple(bad)]} at stance {bad[0]} contact {bad[1]}")
+        raise ForceLimitError(
+            f"max_force must be > 0, got {caps[tuple(bad)]} at stance {bad[0]} contact {bad[1]}"
+        )
     if positions.shape[1] == 3:
         r1, r2, r3 = positions[:, 0], positions[:, 1], positions[:, 2]
         longest = np.max(np.linalg.norm(np.stack([r2 - r1, r3 - r2, r1 - r3], 1), axis=-1), axis=-1)
@@ -309,7 +345,8 @@ def _dual_wrench(pos, gradF, lam):
         zero = np.zeros_like(x)
         # A_i^T y = yF + yM x r_i = yF - [r_i]x yM
         A[:, 3 * i : 3 * i + 3, 3:] = -np.stack(
-            [np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], 1
+            [np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)],
+            1,
         )
     rhs = -(lam[..., None] * gradF).reshape(M, 3 * k)
     AtA = np.einsum("nji,njk->nik", A, A)
@@ -319,7 +356,10 @@ def _dual_wrench(pos, gradF, lam):
 
 def _dual_to_original(ys, centre, length, load):
     yF, yM = ys[:, :3], ys[:, 3:]
-    return np.concatenate([yF + np.cross(centre, yM) / length[:, None], yM / length[:, None]], -1) / load[:, None]
+    return (
+        np.concatenate([yF + np.cross(centre, yM) / length[:, None], yM / length[:, None]], -1)
+        / load[:, None]
+    )
 
 
 def _separating_wrench(a, B, normals, mu, wrench, pos):
@@ -337,12 +377,14 @@ def _separating_wrench(a, B, normals, mu, wrench, pos):
     U, _, _ = np.linalg.svd(w[:, :, None], full_matrices=True)
     C = U[:, :, 1:]  # (M, 6, 5)
     a_d = y0[:, None, :3] + np.cross(y0[:, None, 3:], pos)
-    B_d = C[:, None, :3, :] + np.cross(C[:, 3:, :].transpose(0, 2, 1)[:, None, :, :], pos[:, :, None, :]).transpose(
-        0, 1, 3, 2
-    )
+    B_d = C[:, None, :3, :] + np.cross(
+        C[:, 3:, :].transpose(0, 2, 1)[:, None, :, :], pos[:, :, None, :]
+    ).transpose(0, 1, 3, 2)
     mu_d = 1.0 / mu
     ones = np.ones((M, k))
-    q, _, _, _, _, _ = interior_point(a_d, B_d, normals, mu_d, ones, "angle", max_iter=40, tol=1e-10, real_cones=False)
+    q, _, _, _, _, _ = interior_point(
+        a_d, B_d, normals, mu_d, ones, "angle", max_iter=40, tol=1e-10, real_cones=False
+    )
     y = y0 + np.einsum("nij,nj->ni", C, q)
     v = y[:, None, :3] + np.cross(y[:, None, 3:], pos)
     vn = np.sum(v * normals, axis=-1)
@@ -367,8 +409,12 @@ def _bounds(F, lam, normals, mu, P, opening, pos):
     g, theta = _gradients(F, normals)
     phi = np.arctan(mu)
     with np.errstate(divide="ignore", invalid="ignore"):
-        demand = P * theta / phi if opening == "angle" else P * np.tan(np.minimum(theta, 1.5707)) / mu
-    upper = np.where(np.all(theta <= phi * (1 + 1e-9) + 1e-12, axis=-1), np.max(demand, axis=-1), np.inf)
+        demand = (
+            P * theta / phi if opening == "angle" else P * np.tan(np.minimum(theta, 1.5707)) / mu
+        )
+    upper = np.where(
+        np.all(theta <= phi * (1 + 1e-9) + 1e-12, axis=-1), np.max(demand, axis=-1), np.inf
+    )
     y = _dual_wrench(pos, g, lam)
     v = y[:, None, :3] + np.cross(y[:, None, 3:], pos)
     vn = np.sum(v * normals, axis=-1)
@@ -376,7 +422,11 @@ def _bounds(F, lam, normals, mu, P, opening, pos):
     beta = np.arctan2(np.linalg.norm(v - vn[..., None] * normals, axis=-1), vn)
     room = np.pi / 2 - beta
     with np.errstate(divide="ignore", invalid="ignore"):
-        lim = P * np.maximum(room, 0) / phi if opening == "angle" else P * np.tan(np.maximum(room, 0)) / mu
+        lim = (
+            P * np.maximum(room, 0) / phi
+            if opening == "angle"
+            else P * np.tan(np.maximum(room, 0)) / mu
+        )
     lim = np.where(room >= phi, np.inf, lim)
     lim = np.where(room < -1e-15, -np.inf, lim)
     lim = np.where(vnorm <= 1e-14 * np.max(vnorm, axis=-1, keepdims=True), np.inf, lim)
@@ -385,7 +435,7 @@ def _bounds(F, lam, normals, mu, P, opening, pos):
 
 def _fast(a, B, normals, mu, P, opening, wrench, pos):
     """IPM + Newton polish; phase one for the rest. Arrays over the given stances."""
-    Nst, k = mu.shape
+    Nst, _k = mu.shape
     p, s, lo, lr, conv, _ = interior_point(a, B, normals, mu, P, opening, max_iter=40, tol=1e-9)
     big = np.maximum(np.max(lo, axis=-1, keepdims=True), np.max(lr, axis=-1, keepdims=True))
     act_o = lo > 1e-7 * big
@@ -393,7 +443,9 @@ def _fast(a, B, normals, mu, P, opening, wrench, pos):
     sat = act_r & (lr >= lo)
     active = act_o | act_r
     lam0 = np.where(sat, lr, lo)
-    res = minimax_newton(a, B, normals, mu, P, opening, start=(p, s, lam0, active, sat), rounds=3, max_iter=8)
+    res = minimax_newton(
+        a, B, normals, mu, P, opening, start=(p, s, lam0, active, sat), rounds=3, max_iter=8
+    )
     optimal = res.certified.copy()
     forces_out = res.forces.copy()
     s_best = res.s.copy()
@@ -404,7 +456,9 @@ def _fast(a, B, normals, mu, P, opening, wrench, pos):
     if try_ipm.size:
         F_ipm = a[try_ipm] + np.einsum("nkdm,nm->nkd", B[try_ipm], p[try_ipm])
         lam_ipm = lo[try_ipm] + lr[try_ipm]
-        upper, lower = _bounds(F_ipm, lam_ipm, normals[try_ipm], mu[try_ipm], P[try_ipm], opening, pos[try_ipm])
+        upper, lower = _bounds(
+            F_ipm, lam_ipm, normals[try_ipm], mu[try_ipm], P[try_ipm], opening, pos[try_ipm]
+        )
         good = np.isfinite(upper) & (lower >= upper - 1e-8 * np.maximum(1.0, upper))
         gi = try_ipm[good]
         optimal[gi] = True
@@ -415,7 +469,9 @@ def _fast(a, B, normals, mu, P, opening, wrench, pos):
     rest = np.nonzero(~optimal)[0]
     separating = np.full((Nst, 6), np.nan)
     if rest.size:
-        ok, y = _separating_wrench(a[rest], B[rest], normals[rest], mu[rest], wrench[rest], pos[rest])
+        ok, y = _separating_wrench(
+            a[rest], B[rest], normals[rest], mu[rest], wrench[rest], pos[rest]
+        )
         infeasible[rest] = ok
         separating[rest] = y
     # gradient of theta at the optimum (for the dual wrench)
@@ -426,11 +482,20 @@ def _fast(a, B, normals, mu, P, opening, wrench, pos):
     that = t / np.maximum(rho, 1e-300)[..., None]
     r2 = np.maximum(rho * rho + N * N, 1e-300)
     gradF = (N[..., None] * that - rho[..., None] * normals) / r2[..., None]
-    return {"optimal": optimal, "infeasible": infeasible, "s": s_best, "forces": F, "lam": lam_best,
-            "gradF": gradF, "separating": separating}
+    return {
+        "optimal": optimal,
+        "infeasible": infeasible,
+        "s": s_best,
+        "forces": F,
+        "lam": lam_best,
+        "gradF": gradF,
+        "separating": separating,
+    }
 
 
-def solve_problems(problems: Sequence[ContactProblem], opening: str = "angle") -> BatchForceDistribution:
+def solve_problems(
+    problems: Sequence[ContactProblem], opening: str = "angle"
+) -> BatchForceDistribution:
     """:func:`solve_batch` on a list of problems with the same number of contacts."""
     if not problems:
         raise ShapeError("solve_problems needs at least one problem")

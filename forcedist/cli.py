@@ -49,9 +49,15 @@ def _incremental(problem: ContactProblem, args: argparse.Namespace) -> ForceDist
     )
 
 
+def _exact(problem: ContactProblem, args: argparse.Namespace) -> ForceDistribution:
+    from forcedist.exact import solve_exact
+
+    return solve_exact(problem, opening=args.opening)
+
+
 #: Method registry of ``stanceplan solve``: name -> callable(problem, args).
-METHODS: dict[str, Method] = {"incremental": _incremental}
-DEFAULT_METHOD = "incremental"
+METHODS: dict[str, Method] = {"exact": _exact, "incremental": _incremental}
+DEFAULT_METHOD = "exact"
 
 
 def register(subparsers) -> None:
@@ -76,7 +82,14 @@ def register(subparsers) -> None:
         description="Read a problem {contacts: [...], wrench: {force, moment}} and print the "
         "force distribution as JSON on stdout.",
     )
-    solve.add_argument("problem", help="problem JSON file ('-' reads stdin)")
+    solve.add_argument("problem", nargs="?", help="problem JSON file ('-' reads stdin)")
+    solve.add_argument(
+        "--batch",
+        metavar="FILE.jsonl",
+        default=None,
+        help="solve one problem per line; print one result per line, in order (a bad line's "
+        'result is {"error": "...", "line": n})',
+    )
     solve.add_argument(
         "--method", choices=sorted(METHODS), default=DEFAULT_METHOD, help="force solver"
     )
@@ -126,13 +139,53 @@ def run_solve(args: argparse.Namespace) -> int:
     """``stanceplan solve``: print the JSON result on stdout."""
     if args.step is not None and not (args.step > 0.0 and math.isfinite(args.step)):
         raise ParameterError(f"--step must be finite and > 0, got {args.step}")
-    problem = load_problem(args.problem)
     method = METHODS.get(args.method)
     if method is None:
         raise ParameterError(f"unknown method {args.method!r}; choose from {sorted(METHODS)}")
+    if args.batch is not None:
+        if args.problem is not None:
+            raise ParameterError("give either PROBLEM.json or --batch FILE.jsonl, not both")
+        return _run_batch(args, method)
+    if args.problem is None:
+        raise ParameterError("missing PROBLEM.json (or --batch FILE.jsonl)")
+    problem = load_problem(args.problem)
     result = method(problem, args)
     print(json.dumps(result.to_dict(), indent=2, default=_json_default))
     return 0
+
+
+def _run_batch(args: argparse.Namespace, method: Method) -> int:
+    """``--batch``: one JSON problem per line in, one JSON result per line out, in order.
+
+    Empty lines are skipped (no output). A line that is not a valid problem, or whose solve
+    raises a StanceplanError, gives ``{"error": "<message>", "line": n}`` (1-based) and the run
+    continues; the exit status is 0 when every line was solved, 1 otherwise.
+    """
+    from forcedist.errors import StanceplanError
+
+    path = args.batch
+    try:
+        text = sys.stdin.read() if path == "-" else Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise ProblemFormatError(f"cannot read {path}: {e.strerror or e}") from e
+    except UnicodeDecodeError as e:
+        raise ProblemFormatError(f"{path} is not UTF-8 text: {e.reason}") from e
+    failures = 0
+    for number, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            try:
+                data = json.loads(line)
+            except json.JSONDecodeError as e:
+                raise ProblemFormatError(f"invalid JSON: {e.msg} at column {e.colno}") from e
+            out = method(ContactProblem.from_dict(data), args).to_dict()
+        except StanceplanError as e:
+            failures += 1
+            out = {"error": str(e), "line": number}
+        print(json.dumps(out, default=_json_default), flush=False)
+    sys.stdout.flush()
+    return 1 if failures else 0
 
 
 def _json_default(value: Any) -> Any:

@@ -39,7 +39,9 @@ from forcedist.result import ForceDistribution
 __all__ = ["solve_exact", "verify_certificate"]
 
 
-def solve_exact(problem: ContactProblem, opening: str = "angle", fast: bool = True) -> ForceDistribution:
+def solve_exact(
+    problem: ContactProblem, opening: str = "angle", fast: bool = True
+) -> ForceDistribution:
     """The exact optimum s*, forces and margins of ``problem`` (``method="exact"``).
 
     Args:
@@ -118,7 +120,9 @@ def _from_batch(problem: ContactProblem, batch, opening: str) -> ForceDistributi
     return ForceDistribution(True, "exact", opening, s_star, mu_star, forces, margins, True, extras)
 
 
-def verify_certificate(problem: ContactProblem, result: ForceDistribution, tol: float = 1e-7) -> bool:
+def verify_certificate(
+    problem: ContactProblem, result: ForceDistribution, tol: float = 1e-7
+) -> bool:
     """Check ``result.extras["certificate"]`` against ``problem`` by the closed-form tests.
 
     Feasible: the forces balance the load (residual <= 1e-9 relative), U(f) = opening_scale,

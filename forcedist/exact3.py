@@ -47,6 +47,7 @@ Hessian of theta (F = N n + rho t, |t| = 1, e = n x t, r^2 = |F|^2)::
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from dataclasses import dataclass
 
@@ -137,10 +138,10 @@ def normal_only_solution(positions, normals, wrench, tol: float = 1e-11):
     scale = np.linalg.norm(w, axis=-1) + 1e-300
     U, S, Vt = np.linalg.svd(G, full_matrices=False)  # (N,6,k), (N,k), (N,k,k)
     cutoff = 1e-10 * S[:, :1]
-    inv = np.where(S > cutoff, 1.0 / np.where(S > cutoff, S, 1.0), 0.0)
+    inv = np.where(cutoff < S, 1.0 / np.where(cutoff < S, S, 1.0), 0.0)
     coeff = np.einsum("nji,nj->ni", U, -w) * inv
     lam = np.einsum("ni,nil->nl", coeff, Vt)
-    rank = np.sum(S > cutoff, axis=-1)
+    rank = np.sum(cutoff < S, axis=-1)
     k = G.shape[-1]
     # one-dimensional family lam + t z (rank k - 1): pick the middle of {t : lam + t z >= 0}
     z = Vt[:, -1, :]
@@ -283,10 +284,8 @@ def _solve_stacked(J, R):
     except np.linalg.LinAlgError:
         out = np.full(R.shape, np.nan)
         for i in range(J.shape[0]):
-            try:
+            with contextlib.suppress(np.linalg.LinAlgError):
                 out[i] = np.linalg.solve(J[i], -R[i])
-            except np.linalg.LinAlgError:
-                pass
         return out
 
 
@@ -358,7 +357,7 @@ def minimax_newton(
             p_, s_, lam_ = p[idx], s[idx], lam[idx]
             act_, sat_ = active[idx], sat[idx]
             phi_, P_, mu_ = phi[idx], P[idx], mu[idx]
-            F_, th_, gp_, Hp_, _ = _angles(a_, B_, n_, p_)
+            _F, th_, gp_, Hp_, _ = _angles(a_, B_, n_, p_)
             tau_, d1_, d2_ = _targets(s_, phi_, P_, mu_, opening, sat_)
             R = _residual(th_, gp_, lam_, s_, tau_, d1_, act_)
             merit = np.sum(R * R, axis=-1)
@@ -369,7 +368,14 @@ def minimax_newton(
                 idx = idx[keep]
                 if idx.size == 0:
                     break
-                a_, B_, n_, p_, s_, lam_ = a_[keep], B_[keep], n_[keep], p_[keep], s_[keep], lam_[keep]
+                a_, B_, n_, p_, s_, lam_ = (
+                    a_[keep],
+                    B_[keep],
+                    n_[keep],
+                    p_[keep],
+                    s_[keep],
+                    lam_[keep],
+                )
                 act_, sat_, phi_, P_, mu_ = act_[keep], sat_[keep], phi_[keep], P_[keep], mu_[keep]
                 th_, gp_, Hp_ = th_[keep], gp_[keep], Hp_[keep]
                 tau_, d1_, d2_, R, merit = tau_[keep], d1_[keep], d2_[keep], R[keep], merit[keep]
@@ -409,8 +415,8 @@ def minimax_newton(
             if np.any(stuck):
                 todo[idx[stuck]] = False  # no progress: leave for the active-set check / fallback
         # active-set update
-        F, th, gp, Hp, gF = _angles(a, B, n, p, second=False)
-        tau, d1, d2 = _targets(s, phi, P, mu, opening, sat)
+        F, th, gp, _Hp, _gF = _angles(a, B, n, p, second=False)
+        tau, d1, _d2 = _targets(s, phi, P, mu, opening, sat)
         R = _residual(th, gp, lam, s, tau, d1, active)
         kkt = np.max(np.abs(R), axis=-1)
         changed = np.zeros(Nst, dtype=bool)
@@ -436,8 +442,8 @@ def minimax_newton(
         done = ~changed & (kkt <= 1e-9)
         if np.all(done):
             break
-    F, th, gp, Hp, gF = _angles(a, B, n, p, second=False)
-    tau, d1, d2 = _targets(s, phi, P, mu, opening, sat)
+    F, th, gp, _Hp, _gF = _angles(a, B, n, p, second=False)
+    tau, d1, _d2 = _targets(s, phi, P, mu, opening, sat)
     R = _residual(th, gp, lam, s, tau, d1, active)
     kkt = np.max(np.abs(R), axis=-1)
     normal = np.sum(F * n, axis=-1)
@@ -501,7 +507,7 @@ def interior_point(
     p0=None,
     real_cones: bool = True,
 ):
-    """Primal-dual interior point for ``min s`` s.t. ``theta_i(p) <= tau_i(s)``, ``theta_i <= phi_i``.
+    """Primal-dual interior point: ``min s`` s.t. ``theta_i(p) <= tau_i(s)``, ``theta_i <= phi_i``.
 
     Each contact has two constraints (opening and real cone, so saturation needs no active-set
     guess); slacks w > 0 and multipliers lambda > 0 follow the perturbed KKT conditions
@@ -521,7 +527,7 @@ def interior_point(
     c = P / (phi if opening == "angle" else mu)
     limit = phi if real_cones else np.full_like(phi, 10.0)  # 10 rad: never active
     p = _initial_point(a, B, n, c) if p0 is None else np.array(p0, dtype=float)
-    F, th, gp, Hp = _angles_psd(a, B, n, p)
+    _F, th, _gp, _Hp = _angles_psd(a, B, n, p)
     s = np.max(c * (th if opening == "angle" else np.tan(np.minimum(th, 1.4))), axis=-1)
     s = np.maximum(s, 1e-3 * np.max(P, axis=-1))
 
@@ -533,10 +539,12 @@ def interior_point(
         x = kk * s2
         return np.arctan(x), kk / (1 + x * x), -2 * kk**3 * s2 / (1 + x * x) ** 2
 
-    hv, h1, h2 = h(s)
+    hv, h1, _h2 = h(s)
     cons = np.concatenate([th - hv, th - limit], axis=-1)  # (N, 2k)
     w = np.maximum(-cons, 1e-2)
-    lam = np.concatenate([np.broadcast_to(1.0 / (k * h1), (Nst, k)), np.full((Nst, k), 1e-2)], axis=-1)
+    lam = np.concatenate(
+        [np.broadcast_to(1.0 / (k * h1), (Nst, k)), np.full((Nst, k), 1e-2)], axis=-1
+    )
     lam = np.array(lam)
     nv = m + 1
     converged = np.zeros(Nst, dtype=bool)
@@ -552,7 +560,7 @@ def interior_point(
         M = active.size
 
         def evaluate(pp, ss, ww, ll, idx_phi=phi_, aa=a_, BB=B_, nn=n_, sel=active, lim=lim_):
-            F_, th_, gp_, Hp_ = _angles_psd(aa, BB, nn, pp)
+            _F, th_, gp_, Hp_ = _angles_psd(aa, BB, nn, pp)
             if opening == "angle":
                 hv_ = idx_phi * ss[:, None] / P[sel]
                 h1_ = idx_phi / P[sel] + 0 * hv_
@@ -574,7 +582,7 @@ def interior_point(
             rp = cons_ + ww
             return cons_, Jc, rd, rp, Hp_, h2_
 
-        cons_, Jc, rd, rp, Hp_, h2_ = evaluate(p_, s_, w_, l_)
+        _cons, Jc, rd, rp, Hp_, h2_ = evaluate(p_, s_, w_, l_)
         gap = np.sum(w_ * l_, axis=-1) / (2 * k)
         err = np.maximum(np.max(np.abs(rd), axis=-1), np.max(np.abs(rp), axis=-1))
         conv = (err <= tol) & (gap <= tol)

@@ -66,7 +66,7 @@ from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
 
 __all__ = [
-    "SolverFailure",
+    "SolverFailureError",
     "cone_angles",
     "dual_wrench_per_contact",
     "lower_bound",
@@ -82,7 +82,7 @@ log = logging.getLogger(__name__)
 SQUEEZE_CAPS: tuple[float, float] = (1e3, 1e6)
 
 
-class SolverFailure(ForcedistError, RuntimeError):
+class SolverFailureError(ForcedistError, RuntimeError):
     """The conic solver failed on a subproblem (wraps the third-party status)."""
 
 
@@ -173,7 +173,9 @@ def lower_bound(
     caps = problem.max_forces
     if np.any((z > 0) & ~np.isfinite(caps)):
         return -math.inf
-    margin = float(y @ problem.wrench - np.sum(np.where(z > 0, z * np.where(np.isfinite(caps), caps, 0), 0)))
+    margin = float(
+        y @ problem.wrench - np.sum(np.where(z > 0, z * np.where(np.isfinite(caps), caps, 0), 0))
+    )
     if strict and not margin > 0.0:
         return -math.inf
     if not strict and margin < -1e-9 * float(np.linalg.norm(y) * np.linalg.norm(problem.wrench)):
@@ -207,7 +209,7 @@ def lower_bound(
     return float(np.min(limits))
 
 
-# -- the conic subproblems --------------------------------------------------------------------------
+# -- the conic subproblems ---------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -277,7 +279,7 @@ def _clarabel():
         import clarabel
         import scipy.sparse as sparse
     except ImportError as e:  # pragma: no cover - declared dependencies
-        raise SolverFailure(f"the general path needs clarabel and scipy: {e}") from e
+        raise SolverFailureError(f"the general path needs clarabel and scipy: {e}") from e
     return clarabel, sparse
 
 
@@ -341,12 +343,16 @@ def _slack_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
     q[-1] = -1.0
     try:
         solver = clarabel.DefaultSolver(
-            sparse.csc_matrix((n, n)), q, sparse.csc_matrix(np.vstack(rows)), np.concatenate(rhs), cones,
+            sparse.csc_matrix((n, n)),
+            q,
+            sparse.csc_matrix(np.vstack(rows)),
+            np.concatenate(rhs),
+            cones,
             _settings(clarabel),
         )
         solution = solver.solve()
     except Exception as e:
-        raise SolverFailure(f"clarabel failed: {e}") from e
+        raise SolverFailureError(f"clarabel failed: {e}") from e
     x = np.asarray(solution.x)
     if str(solution.status) not in ("Solved", "AlmostSolved") or not np.all(np.isfinite(x)):
         return _Solve("failed", None, None, None)
@@ -418,7 +424,7 @@ def _solve_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
             solver = clarabel.DefaultSolver(P, q, A, b, cones, _settings(clarabel, tight))
             solution = solver.solve()
         except Exception as e:  # clarabel raises plain exceptions on bad data
-            raise SolverFailure(f"clarabel failed: {e}") from e
+            raise SolverFailureError(f"clarabel failed: {e}") from e
         status = str(solution.status)
         if status in ("Solved", "AlmostSolved", "PrimalInfeasible", "AlmostPrimalInfeasible"):
             break
@@ -467,7 +473,7 @@ def _project_equilibrium(data: _Scaled, forces: np.ndarray) -> np.ndarray:
     return (f - correction).reshape(k, 3)
 
 
-# -- the driver ---------------------------------------------------------------------------------------
+# -- the driver ----------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -482,7 +488,9 @@ class _Bisection:
     solves: int
 
 
-def _bisect(problem: ContactProblem, data: _Scaled, caps: np.ndarray, opening: str, tol: float) -> _Bisection:
+def _bisect(
+    problem: ContactProblem, data: _Scaled, caps: np.ndarray, opening: str, tol: float
+) -> _Bisection:
     mu = data.mu
     priorities = data.priorities
     friction = mu > 0
@@ -574,7 +582,14 @@ def _scaled_problem(problem: ContactProblem, data: _Scaled, caps: np.ndarray) ->
     for i, c in enumerate(problem.contacts):
         cap = caps[i]
         contacts.append(
-            Contact(data.positions[i], c.normal, c.mu, c.priority, None if not np.isfinite(cap) else cap, c.name)
+            Contact(
+                data.positions[i],
+                c.normal,
+                c.mu,
+                c.priority,
+                None if not np.isfinite(cap) else cap,
+                c.name,
+            )
         )
     return ContactProblem(tuple(contacts), data.wrench[:3], data.wrench[3:])
 
@@ -617,15 +632,23 @@ def solve_general(
         solves = run.solves
         if run.feasible and not _caps_free(data, run.forces, SQUEEZE_CAPS[0]):
             # the least-squeeze solution is large: compare with capped problems
-            capped1 = _bisect(problem, data, np.full_like(user_caps, SQUEEZE_CAPS[0]), opening, tol_s)
-            capped2 = _bisect(problem, data, np.full_like(user_caps, SQUEEZE_CAPS[1]), opening, tol_s)
+            capped1 = _bisect(
+                problem, data, np.full_like(user_caps, SQUEEZE_CAPS[0]), opening, tol_s
+            )
+            capped2 = _bisect(
+                problem, data, np.full_like(user_caps, SQUEEZE_CAPS[1]), opening, tol_s
+            )
             solves += capped1.solves + capped2.solves
             s1, s2 = capped1.upper, capped2.upper
             if capped2.feasible and _caps_free(data, capped2.forces, SQUEEZE_CAPS[1], slack=0.5):
                 run = capped2  # attained, just with large forces
             elif capped1.feasible and capped2.feasible:
                 ratio = SQUEEZE_CAPS[1] / SQUEEZE_CAPS[0]
-                s_inf = max(s2 - (s1 - s2) / (ratio - 1.0), 0.0, run.lower if math.isfinite(run.lower) else 0.0)
+                s_inf = max(
+                    s2 - (s1 - s2) / (ratio - 1.0),
+                    0.0,
+                    run.lower if math.isfinite(run.lower) else 0.0,
+                )
                 s_inf = min(s_inf, s2)
                 bounded = False
                 squeeze = {
@@ -634,7 +657,9 @@ def solve_general(
                     "gap_to_infimum": s1 - s_inf,
                     "opening_scale_at_cap_1e6": s2,
                 }
-                run = _Bisection(True, s_inf, run.lower, run.lower_tested, capped1.forces, run.y, run.z, solves)
+                run = _Bisection(
+                    True, s_inf, run.lower, run.lower_tested, capped1.forces, run.y, run.z, solves
+                )
     return _result(problem, data, run, opening, bounded, squeeze, solves)
 
 
@@ -676,7 +701,11 @@ def _result(
         s_star = upper_bound(problem, forces, opening)
     mu_star = intermediate_mu(mu, problem.priorities, s_star, opening)
     margins = margins_from_mu_star(mu, mu_star)
-    lb = lower_bound(problem, y, z, opening) if y is not None else (0.0 if s_star == 0 else -math.inf)
+    lb = (
+        lower_bound(problem, y, z, opening)
+        if y is not None
+        else (0.0 if s_star == 0 else -math.inf)
+    )
     extras["certificate"] = {
         "kind": "bracket",
         "upper": upper_bound(problem, forces, opening),
@@ -686,4 +715,6 @@ def _result(
     }
     if squeeze is not None:
         extras["squeeze"] = squeeze
-    return ForceDistribution(True, "exact", opening, s_star, mu_star, forces, margins, bounded, extras)
+    return ForceDistribution(
+        True, "exact", opening, s_star, mu_star, forces, margins, bounded, extras
+    )

@@ -46,6 +46,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import logging
+import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
@@ -80,6 +81,8 @@ class SearchSettings:
         step_length: largest foot displacement of one step (m).
         gait: leg order of the steps.
         candidates: candidate footholds considered per step (nearest the target first).
+        step_fractions: the target foothold is approached by these fractions of the full step,
+            ``candidates / len(step_fractions)`` candidates nearest each.
         prescore_pool: candidates whose lift stance is valid kept for ranking.
         good_margin: a lift margin this high stops leaning the body further.
         betas: body lean fractions toward the support triangle tried per candidate.
@@ -100,16 +103,17 @@ class SearchSettings:
     seed: int | None = None
     step_length: float | None = None
     gait: tuple[str, ...] | None = None
-    candidates: int = 10
+    candidates: int = 12
+    step_fractions: tuple[float, ...] = (1.0, 0.65, 0.35)
     prescore_pool: int = 4
     good_margin: float = 0.5
-    betas: tuple[float, ...] = (0.45, 0.65, 0.85)
+    betas: tuple[float, ...] = (0.45, 0.7, 0.95)
     children: int = 3
     sibling_penalty: float = 1.0
     clearances: tuple[float, ...] = (0.04, 0.07)
     swing_states: int = 7
-    margin_weight: float = 1.0
-    heuristic_weight: float = 1.5
+    margin_weight: float = 0.5
+    heuristic_weight: float = 3.0
     max_expansions: int = 400
     arrival: float = 0.5
     phase: PhaseSettings = field(default_factory=PhaseSettings)
@@ -403,17 +407,24 @@ class _Search:
         if length > self.step:  # the foot goes toward its nominal foothold, one step at most
             target = current + move * (self.step / length)
         P = self.footholds.position
-        d_target = np.linalg.norm(P - target, axis=1)
         d_move = np.linalg.norm(P - current, axis=1)
-        mask = (
-            (d_move <= self.step + 1e-9) & (d_move >= 0.02) & (d_target <= 0.5 * self.step + 0.02)
-        )
+        mask = (d_move <= self.step + 1e-9) & (d_move >= 0.02)
         for other, f in node.feet.items():
             if other != leg:
                 mask &= np.linalg.norm(P - np.asarray(f.position), axis=1) > 0.06
         idx = np.flatnonzero(mask)
-        order = idx[np.lexsort((idx, np.round(d_target[idx], 9)))]
-        return order[: self.s.candidates].tolist()
+        # the full step first, then shorter ones (a shorter step can keep a larger margin)
+        fractions = self.s.step_fractions
+        per = max(1, math.ceil(self.s.candidates / len(fractions)))
+        out: list[int] = []
+        for fraction in fractions:
+            aim = current + fraction * (target - current)
+            d = np.linalg.norm(P[idx] - aim, axis=1)
+            near = d <= 0.25 * self.step + 0.02
+            ranked = idx[near][np.lexsort((idx[near], np.round(d[near], 9)))]
+            out.extend(int(i) for i in ranked if int(i) not in out)
+            out = out[: per * (fractions.index(fraction) + 1)]
+        return out
 
     def lift_pose(self, node: _Node, leg: str, new_feet: Mapping[str, Any], beta: float):
         feet_after = np.array([np.asarray(f.position, float) for f in new_feet.values()])

@@ -17,7 +17,9 @@ def stances(N, k, seed):
     base = np.linspace(0, 2 * np.pi, k, endpoint=False)
     ang = base + rng.uniform(-0.3, 0.3, (N, k)) + rng.uniform(0, 2 * np.pi, (N, 1))
     rad = rng.uniform(0.6, 1.2, (N, k))
-    pos = np.stack([rad * np.cos(ang), rad * np.sin(ang), -0.6 + 0.15 * rng.standard_normal((N, k))], -1)
+    pos = np.stack(
+        [rad * np.cos(ang), rad * np.sin(ang), -0.6 + 0.15 * rng.standard_normal((N, k))], -1
+    )
     tilt = rng.uniform(0, 0.5, (N, k))
     az = rng.uniform(0, 2 * np.pi, (N, k))
     nrm = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], -1)
@@ -25,7 +27,9 @@ def stances(N, k, seed):
     P = rng.choice([0.5, 1.0, 2.0], (N, k))
     W = rng.uniform(5, 20, N)
     force = np.concatenate([0.15 * W[:, None] * rng.standard_normal((N, 2)), -W[:, None]], 1)
-    moment = np.cross(np.concatenate([0.2 * rng.standard_normal((N, 2)), np.zeros((N, 1))], 1), force)
+    moment = np.cross(
+        np.concatenate([0.2 * rng.standard_normal((N, 2)), np.zeros((N, 1))], 1), force
+    )
     return pos, nrm, mu, force, moment, P
 
 
@@ -46,7 +50,10 @@ def test_batch_matches_single_stances(k):
 
 def test_solve_problems_and_single_entry_agree():
     pos, nrm, mu, force, moment, P = stances(6, 3, seed=9)
-    problems = [ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i]) for i in range(6)]
+    problems = [
+        ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
+        for i in range(6)
+    ]
     batch = solve_problems(problems)
     for i, problem in enumerate(problems):
         single = solve_exact(problem)
@@ -56,7 +63,7 @@ def test_solve_problems_and_single_entry_agree():
 
 
 def test_nullspace_parametrisation_balances_any_p():
-    pos, nrm, mu, force, moment, P = stances(3, 5, seed=1)
+    pos, nrm, mu, force, moment, _P = stances(3, 5, seed=1)
     a, B = nullspace_parametrisation(pos, force, moment)
     p = np.random.default_rng(0).standard_normal((3, B.shape[-1]))
     F = a + np.einsum("nkdm,nm->nkd", B, p)
@@ -66,10 +73,46 @@ def test_nullspace_parametrisation_balances_any_p():
 
 
 def test_bad_input_raises_named_errors():
-    pos, nrm, mu, force, moment, P = stances(2, 3, seed=2)
+    pos, nrm, mu, force, moment, _P = stances(2, 3, seed=2)
     with pytest.raises(ShapeError):
         solve_batch(pos[:, :2], nrm, mu, force, moment)
     bad_mu = mu.copy()
     bad_mu[1, 2] = -0.1
-    with pytest.raises(FrictionError, match="-0.1"):
+    with pytest.raises(FrictionError, match=r"-0\.1"):
         solve_batch(pos, nrm, bad_mu, force, moment)
+
+
+def test_cli_batch_keeps_going_past_bad_lines(tmp_path, capsys):
+    import json
+
+    from planner.cli import main
+
+    good = {
+        "contacts": [
+            {"position": [4, 4, -3.9], "normal": [-0.577, -0.577, 0.577], "mu": 0.2},
+            {"position": [-4, 4.1, -4], "normal": [0.667, -0.333, 0.667], "mu": 0.32},
+            {"position": [0, -4, -4.1], "normal": [0, 0.707, 0.707], "mu": 0.15, "max_force": 100},
+        ],
+        "wrench": {"force": [0, 0.1, -8], "moment": [2, 0.1, 0]},
+    }
+    cable = {
+        "contacts": [
+            {"position": [0, 0.4, -0.3], "normal": [1, 0, 0], "mu": 0.8},
+            {"position": [0, -0.4, -0.3], "normal": [1, 0, 0], "mu": 0.8},
+            {"position": [0, 0, 0.5], "normal": [-0.4, 0, 1], "mu": 0},
+        ],
+        "wrench": {"force": [0, 0, -10], "moment": [0, 2.5, 0]},
+    }
+    path = tmp_path / "problems.jsonl"
+    path.write_text(
+        "\n".join([json.dumps(good), "{not json", json.dumps({"contacts": []}), json.dumps(cable)])
+        + "\n"
+    )
+    status = main(["solve", "--batch", str(path)])
+    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert status == 1 and len(lines) == 4
+    assert lines[0]["feasible"] and lines[0]["method"] == "exact" and lines[0]["bounded"] is True
+    assert lines[0]["opening_scale"] > 0
+    assert lines[1]["line"] == 2 and "JSON" in lines[1]["error"]
+    assert lines[2]["line"] == 3 and "wrench" in lines[2]["error"]
+    assert lines[3]["feasible"] and lines[3]["margins"][2] == 0.0

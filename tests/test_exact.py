@@ -30,8 +30,12 @@ PAPER = dict(
 def paper(priorities=None, mu=None, scale=1.0):
     d = dict(PAPER)
     return ContactProblem.from_arrays(
-        d["positions"], d["normals"], d["mu"] if mu is None else mu,
-        np.array(d["force"]) * scale, np.array(d["moment"]) * scale, priorities,
+        d["positions"],
+        d["normals"],
+        d["mu"] if mu is None else mu,
+        np.array(d["force"]) * scale,
+        np.array(d["moment"]) * scale,
+        priorities,
     )
 
 
@@ -110,7 +114,9 @@ def test_all_cones_saturated_without_solution_has_separating_wrench():
 
 
 def test_zero_load():
-    problem = ContactProblem.from_arrays(PAPER["positions"], PAPER["normals"], PAPER["mu"], [0, 0, 0], [0, 0, 0])
+    problem = ContactProblem.from_arrays(
+        PAPER["positions"], PAPER["normals"], PAPER["mu"], [0, 0, 0], [0, 0, 0]
+    )
     result = solve_exact(problem)
     assert result.feasible and result.opening_scale == 0.0
     assert np.all(result.forces == 0.0)
@@ -121,7 +127,9 @@ def test_flat_ground_vertical_load_is_exactly_zero():
     positions = [[1, 0, 0], [-0.5, 0.8, 0], [-0.5, -0.8, 0], [0.1, 0.1, 0]]
     normals = [[0, 0, 1]] * 4
     for k in (3, 4):
-        problem = ContactProblem.from_arrays(positions[:k], normals[:k], [0.5] * k, [0, 0, -10], [0.5, -0.3, 0])
+        problem = ContactProblem.from_arrays(
+            positions[:k], normals[:k], [0.5] * k, [0, 0, -10], [0.5, -0.3, 0]
+        )
         result = solve_exact(problem)
         check_solution(problem, result)
         assert result.opening_scale == 0.0 and result.extras["solver"] == "zero"
@@ -142,8 +150,12 @@ def test_invariance_rigid_motion_and_permutation():
     problem = paper(priorities=[3.0, 1.0, 2.0])
     base = solve_exact(problem, "angle")
     angle = 0.7
-    R = np.array([[math.cos(angle), -math.sin(angle), 0], [math.sin(angle), math.cos(angle), 0], [0, 0, 1]])
-    R = R @ np.array([[1, 0, 0], [0, math.cos(0.3), -math.sin(0.3)], [0, math.sin(0.3), math.cos(0.3)]])
+    R = np.array(
+        [[math.cos(angle), -math.sin(angle), 0], [math.sin(angle), math.cos(angle), 0], [0, 0, 1]]
+    )
+    R = R @ np.array(
+        [[1, 0, 0], [0, math.cos(0.3), -math.sin(0.3)], [0, math.sin(0.3), math.cos(0.3)]]
+    )
     moved = solve_exact(problem.transformed(R, [1.0, -2.0, 0.5]), "angle")
     assert abs(moved.opening_scale - base.opening_scale) <= 1e-9
     assert np.allclose(moved.forces, base.forces @ R.T, atol=1e-7)
@@ -157,7 +169,9 @@ def test_invariance_rigid_motion_and_permutation():
 def test_nearly_collinear_feet():
     positions = [[-1.0, 0.0, 0.0], [0.0, 1e-3, 0.0], [1.0, 0.0, 0.0]]
     normals = [[0.1, 0, 1], [0, 0.05, 1], [-0.1, 0, 1]]
-    problem = ContactProblem.from_arrays(positions, normals, [0.8, 0.8, 0.8], [0, 0, -10], [0, 0, 0.05])
+    problem = ContactProblem.from_arrays(
+        positions, normals, [0.8, 0.8, 0.8], [0, 0, -10], [0, 0, 0.05]
+    )
     result = solve_exact(problem, "angle")
     check_solution(problem, result)
     general = solve_general(problem, "angle")
@@ -169,12 +183,17 @@ def _tilted_contact_problem(tilt, mu):
     """A flat triangle; contact 1's normal tilted by ``tilt`` from the contact-plane normal."""
     positions = [[1.0, 0.0, 0.0], [-0.5, 0.9, 0.0], [-0.5, -0.9, 0.0]]
     normals = [[-math.sin(tilt), 0.0, math.cos(tilt)], [0, 0, 1], [0, 0, 1]]
-    return ContactProblem.from_arrays(positions, normals, [mu, 0.6, 0.6], [1.0, 0.5, -10.0], [0.5, 0.5, 0.0])
+    return ContactProblem.from_arrays(
+        positions, normals, [mu, 0.6, 0.6], [1.0, 0.5, -10.0], [0.5, 0.5, 0.0]
+    )
 
 
 @pytest.mark.parametrize(
     ("tilt", "mu", "kind"),
-    [(math.radians(70), 1.0, ConicKind.HYPERBOLA), (math.radians(60), math.tan(math.radians(30)), ConicKind.PARABOLA)],
+    [
+        (math.radians(70), 1.0, ConicKind.HYPERBOLA),
+        (math.radians(60), math.tan(math.radians(30)), ConicKind.PARABOLA),
+    ],
 )
 def test_hyperbolic_and_parabolic_conics(tilt, mu, kind):
     problem = _tilted_contact_problem(tilt, mu)

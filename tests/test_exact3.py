@@ -36,7 +36,7 @@ def test_angle_derivatives_by_finite_differences():
     n /= np.linalg.norm(n, axis=-1, keepdims=True)
     a += 2 * n
     p = 0.3 * rng.standard_normal((1, 3))
-    _, th, gp, Hp, _ = _angles(a, B, n, p)
+    _, _th, gp, Hp, _ = _angles(a, B, n, p)
     eps = 1e-6
     for j in range(3):
         dp = np.zeros((1, 3))
@@ -49,9 +49,11 @@ def test_angle_derivatives_by_finite_differences():
 
 def test_interior_point_then_newton_certifies_the_paper_example():
     scale = PAPER.load_scale
-    a, B = component_parametrisation(PAPER.positions[None], PAPER.force[None] / scale, PAPER.moment[None] / scale)
+    a, B = component_parametrisation(
+        PAPER.positions[None], PAPER.force[None] / scale, PAPER.moment[None] / scale
+    )
     n, mu, P = PAPER.normals[None], PAPER.mu[None], PAPER.priorities[None]
-    p, s, lo, lr, conv, _ = interior_point(a, B, n, mu, P, "angle")
+    p, s, lo, _lr, conv, _ = interior_point(a, B, n, mu, P, "angle")
     assert conv[0]
     active = lo > 1e-7 * lo.max()
     res = minimax_newton(a, B, n, mu, P, "angle", start=(p, s, lo, active, np.zeros_like(active)))

@@ -54,7 +54,9 @@ class Oracle:
             e1 /= np.linalg.norm(e1)
             e2 = np.cross(n, e1)
             R = np.column_stack([e1, e2, n])
-            cross = np.array([[0, -r[i, 2], r[i, 1]], [r[i, 2], 0, -r[i, 0]], [-r[i, 1], r[i, 0], 0]])
+            cross = np.array(
+                [[0, -r[i, 2], r[i, 1]], [r[i, 2], 0, -r[i, 0]], [-r[i, 1], r[i, 0], 0]]
+            )
             G[:3, 3 * i : 3 * i + 3] = R
             G[3:, 3 * i : 3 * i + 3] = cross @ R
         self.G.value = G
@@ -116,5 +118,7 @@ def test_agrees_with_cvxpy(k, count):
         n = problem.normals
         normal = np.sum(forces * n, axis=1)
         tangential = np.linalg.norm(forces - normal[:, None] * n, axis=1)
-        assert np.all(tangential <= _tan_open(mu, P, s) * normal * (1 + 1e-9) + 1e-12 * problem.load_scale)
+        assert np.all(
+            tangential <= _tan_open(mu, P, s) * normal * (1 + 1e-9) + 1e-12 * problem.load_scale
+        )
     assert verdicts["feasible"] >= count // 3 and verdicts["infeasible"] >= 1

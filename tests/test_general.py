@@ -38,7 +38,9 @@ def test_bracket_certificate_on_paper_example():
         assert cert["kind"] == "bracket"
         # both bounds are recomputed from the forces and the dual wrench
         upper = upper_bound(PAPER, result.forces, opening)
-        lower = lower_bound(PAPER, np.asarray(cert["dual_wrench"]), cert["cap_multipliers"], opening)
+        lower = lower_bound(
+            PAPER, np.asarray(cert["dual_wrench"]), cert["cap_multipliers"], opening
+        )
         assert lower <= result.opening_scale <= upper + 1e-15
         assert upper - lower <= 1e-6
         assert verify_certificate(PAPER, result)
@@ -62,9 +64,7 @@ def test_lower_bound_rejects_non_certificates():
 
 
 def test_force_limit_is_honoured():
-    contacts = tuple(
-        Contact(c.position, c.normal, c.mu, c.priority, 5.8) for c in PAPER.contacts
-    )
+    contacts = tuple(Contact(c.position, c.normal, c.mu, c.priority, 5.8) for c in PAPER.contacts)
     problem = ContactProblem(contacts, PAPER.force, PAPER.moment)
     result = solve_general(problem, "angle")
     free = solve_general(PAPER, "angle")
