@@ -104,11 +104,11 @@ def cvxpy_bisection(k):
 
 def main(argv) -> int:
     quick = "--quick" in argv
-    n_batch = 2000 if quick else 20000
+    n_batch = 1000 if quick else 5000
     n_single = 50 if quick else 200
     n_slow = 10 if quick else 30
     s3 = random_stances(n_batch, 3, seed=1)
-    s4 = random_stances(n_batch // 2, 4, seed=2)
+    s4 = random_stances(n_batch // 5, 4, seed=2)
     s6 = random_stances(n_slow, 6, seed=3)
     rows = []
 

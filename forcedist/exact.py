@@ -58,6 +58,10 @@ def solve_exact(
         ``"general"``).
     """
     opening = check_opening(opening)
+    if problem.num_contacts == 3:
+        # as in the paper's three-contact analysis (and forcedist.batch): no contact plane, no
+        # problem (DegenerateContactsError); two contacts are solved by the general path
+        problem.require_contact_plane()
     simple = bool(np.all(problem.mu > 0) and np.all(~np.isfinite(problem.max_forces)))
     if fast and simple:
         from forcedist.batch import solve_batch
@@ -75,8 +79,6 @@ def solve_exact(
         )
         if batch.certified[0] and batch.method[0] in ("zero", "newton"):
             return _from_batch(problem, batch, opening)
-    if problem.num_contacts == 3:
-        problem.require_contact_plane()
     return solve_general(problem, opening)
 
 

@@ -330,11 +330,11 @@ def minimax_newton(
         lam = np.where(active, lam, 0.0)
     else:
         p = _initial_point(a, B, n, c)
-        F, th, gp, Hp, _ = _angles(a, B, n, p)
+        _F, th, gp, _Hp, _ = _angles(a, B, n, p)
         s = np.max(c * np.tan(np.minimum(th, 1.5)) if opening == "friction" else c * th, axis=-1)
         active = np.ones((Nst, k), dtype=bool)
         sat = np.zeros((Nst, k), dtype=bool)
-        tau, d1, d2 = _targets(s, phi, P, mu, opening, sat)
+        _tau, d1, _d2 = _targets(s, phi, P, mu, opening, sat)
         # multipliers: least squares on stationarity with sum lam tau' = 1
         G = gp
         Mk = np.einsum("nkm,nlm->nkl", G, G)

@@ -83,6 +83,8 @@ class SearchSettings:
         candidates: candidate footholds considered per step (nearest the target first).
         step_fractions: the target foothold is approached by these fractions of the full step,
             ``candidates / len(step_fractions)`` candidates nearest each.
+        probe_height, edge_clearance, edge_radius: which footholds are candidates (flat and
+            free around the foot, see ``_Search._edge_clearance``).
         prescore_pool: candidates whose lift stance is valid kept for ranking.
         good_margin: a lift margin this high stops leaning the body further.
         betas: body lean fractions toward the support triangle tried per candidate.
@@ -105,6 +107,9 @@ class SearchSettings:
     gait: tuple[str, ...] | None = None
     candidates: int = 12
     step_fractions: tuple[float, ...] = (1.0, 0.65, 0.35)
+    probe_height: float = 0.05
+    edge_clearance: float = 0.05
+    edge_radius: float = 0.025
     prescore_pool: int = 4
     good_margin: float = 0.5
     betas: tuple[float, ...] = (0.45, 0.7, 0.95)
@@ -232,11 +237,45 @@ class _Search:
         self.footholds = sample_footholds(
             scenario.terrain, float(sc.foothold_spacing), region=np.array([lo, hi])
         )
+        self.clear = self._edge_clearance(scenario.terrain)
         self.ompl_calls = 0
         self.t0 = time.perf_counter()
         self._cache: dict[tuple, Any] = {}
 
     # -- geometry -------------------------------------------------------------------------------
+
+    def _edge_clearance(self, terrain) -> np.ndarray:
+        """Mask of the sampled footholds with a flat, free neighbourhood.
+
+        1. No riser or wall next to the foot: the probe q = p + h n (h = ``probe_height`` along
+           the normal) is at distance h from the surface under it; a riser or wall within
+           c = ``edge_clearance`` of q makes its distance to the terrain smaller than min(h, c)
+           (a shank next to a riser hits it once the body moves on).
+        2. No edge under the foot: rays cast along -n from ``p + r t_k + h n`` (t_k = +-t1, +-t2,
+           tangent directions; r = ``edge_radius``) hit the terrain at distance h +- 1 cm (the
+           same plane around the foothold: not next to a drop-off, where the lower leg would hit
+           the edge).
+        """
+        h, c, r = (float(self.s.probe_height), float(self.s.edge_clearance),
+                   float(self.s.edge_radius))  # fmt: skip
+        n_f = len(self.footholds)
+        keep = np.ones(n_f, dtype=bool)
+        if h <= 0.0 or n_f == 0:
+            return keep
+        P, N = self.footholds.position, self.footholds.normal
+        if c > 0.0:
+            distance = np.asarray(terrain.closest_points(P + h * N).distance, dtype=float)
+            keep &= distance >= min(h, c) - 1e-3
+        if r > 0.0:
+            helper = np.where(np.abs(N[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+            t1 = np.cross(N, helper)
+            t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+            t2 = np.cross(N, t1)
+            for t in (t1, -t1, t2, -t2):
+                hits = terrain.ray_cast(P + r * t + h * N, -N)
+                dist = np.where(hits.hit, np.asarray(hits.distance, dtype=float), np.inf)
+                keep &= np.abs(dist - h) <= 0.01
+        return keep
 
     def pose(self, x: np.ndarray):
         from robots import BasePose
@@ -408,7 +447,7 @@ class _Search:
             target = current + move * (self.step / length)
         P = self.footholds.position
         d_move = np.linalg.norm(P - current, axis=1)
-        mask = (d_move <= self.step + 1e-9) & (d_move >= 0.02)
+        mask = (d_move <= self.step + 1e-9) & (d_move >= 0.02) & self.clear
         for other, f in node.feet.items():
             if other != leg:
                 mask &= np.linalg.norm(P - np.asarray(f.position), axis=1) > 0.06
