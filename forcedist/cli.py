@@ -55,8 +55,33 @@ def _exact(problem: ContactProblem, args: argparse.Namespace) -> ForceDistributi
     return solve_exact(problem, opening=args.opening)
 
 
+def _sphere(problem: ContactProblem, args: argparse.Namespace) -> ForceDistribution:
+    """Section 5: centre of the largest inscribed sphere of the solution volume (3 contacts)."""
+    from forcedist.criteria import solve_sphere
+
+    if getattr(args, "box_ratio", None) is not None:
+        raise ParameterError("--box-ratio applies to --method box only")
+    return solve_sphere(problem, force_bound=getattr(args, "force_bound", None))
+
+
+def _box(problem: ContactProblem, args: argparse.Namespace) -> ForceDistribution:
+    """Section 5: centre of the bounding box, or of the largest box of ratio --box-ratio."""
+    from forcedist.criteria import solve_box
+
+    return solve_box(
+        problem,
+        ratio=getattr(args, "box_ratio", None),
+        force_bound=getattr(args, "force_bound", None),
+    )
+
+
 #: Method registry of ``stanceplan solve``: name -> callable(problem, args).
-METHODS: dict[str, Method] = {"exact": _exact, "incremental": _incremental}
+METHODS: dict[str, Method] = {
+    "box": _box,
+    "exact": _exact,
+    "incremental": _incremental,
+    "sphere": _sphere,
+}
 DEFAULT_METHOD = "exact"
 
 
@@ -111,6 +136,13 @@ def register(subparsers) -> None:
         default=None,
         help="bound on the free force components where a conic is unbounded "
         "(default 1000 x the load scale)",
+    )
+    solve.add_argument(
+        "--box-ratio",
+        metavar="A,B,C",
+        default=None,
+        help="--method box: centre of the largest inscribed box with side ratio A:B:C "
+        "(F_C1a:F_C2b:F_C3g) instead of the bounding box centre",
     )
     solve.set_defaults(func=run_solve)
 

@@ -638,3 +638,247 @@ def interior_point(
         iterations[active] += 1
         active = active[keep]
     return p, s, lam[:, :k], lam[:, k:], converged, iterations
+
+
+# -- phase one: a convex feasibility problem with an exact Farkas certificate ------------------
+
+
+def _signed_cone_distance(a, B, n, p, cphi, sphi, eps):
+    """g_i = rho_eps,i cos(phi_i) - N_i sin(phi_i) and its p-gradient (N,k,m) and p-Hessian.
+
+    rho_eps = sqrt(|F_t|^2 + eps^2) (smoothed tangential force), N = n . F. For eps = 0 this is
+    |F| sin(theta - phi): the signed distance of F to the boundary of the cone of half-angle phi
+    (negative inside). g is convex in F (a norm minus a linear function).
+    """
+    F = a + (B @ p[:, None, :, None])[..., 0]
+    N = np.sum(F * n, axis=-1)
+    t = F - N[..., None] * n
+    rho2 = np.sum(t * t, axis=-1)
+    rho_e = np.sqrt(rho2 + eps * eps)
+    g = rho_e * cphi - N * sphi
+    that = t / rho_e[..., None]
+    gF = cphi[..., None] * that - sphi[..., None] * n  # (N,k,3)
+    Bt = np.swapaxes(B, -1, -2)  # (N,k,m,3)
+    gp = (Bt @ gF[..., None])[..., 0]  # (N,k,m)
+    # Hessian in F: cos(phi) (T - that that^T) / rho_e, T = I - n n^T
+    Bn = (Bt @ n[..., None])[..., 0]  # (N,k,m)
+    Bth = (Bt @ that[..., None])[..., 0]
+    BtB = Bt @ B
+    coef = cphi / rho_e
+    Hp = coef[..., None, None] * (
+        BtB - Bn[..., :, None] * Bn[..., None, :] - Bth[..., :, None] * Bth[..., None, :]
+    )
+    return F, N, g, gF, gp, Hp
+
+
+def dual_wrench_of(positions, v):
+    """Least-squares y (N,6) with A_i^T y = y_F + y_M x r_i = v_i for all i (v of shape (N,k,3)).
+
+    The normal equations (sum_i A_i A_i^T) y = sum_i A_i v_i, with A_i = [I; [r_i]x], are solved
+    in closed form per stance (6 x 6).
+    """
+    r = positions
+    k = r.shape[1]
+    x, y_, z = r[..., 0], r[..., 1], r[..., 2]
+    Nst = r.shape[0]
+    M = np.zeros((Nst, 6, 6))
+    M[:, 0, 0] = M[:, 1, 1] = M[:, 2, 2] = k
+    # A_i A_i^T = [[I, [r]x^T], [[r]x, [r]x [r]x^T]]
+    cx = np.zeros((Nst, k, 3, 3))
+    cx[..., 0, 1], cx[..., 0, 2] = -z, y_
+    cx[..., 1, 0], cx[..., 1, 2] = z, -x
+    cx[..., 2, 0], cx[..., 2, 1] = -y_, x
+    S = cx.sum(axis=1)
+    M[:, 3:, :3] = S
+    M[:, :3, 3:] = np.swapaxes(S, -1, -2)
+    M[:, 3:, 3:] = np.sum(cx @ np.swapaxes(cx, -1, -2), axis=1)
+    rhs = np.concatenate([v.sum(axis=1), np.sum(np.cross(r, v), axis=1)], axis=-1)
+    return np.linalg.solve(M, rhs[..., None])[..., 0]
+
+
+def separating_check(positions, normals, mu, wrench, y):
+    """Exact Farkas test (N,): y . w > 0 and v_i = A_i^T y in the dual of every real cone
+    (angle of v_i from n_i at most pi/2 - atan(mu_i); v_i = 0 allowed)."""
+    v = y[:, None, :3] + np.cross(y[:, None, 3:], positions)
+    vn = np.sum(v * normals, axis=-1)
+    vt = np.linalg.norm(v - vn[..., None] * normals, axis=-1)
+    vnorm = np.linalg.norm(v, axis=-1)
+    inside = (np.arctan2(vt, vn) <= np.pi / 2 - np.arctan(mu)) | (vnorm == 0.0)
+    return np.all(inside, axis=-1) & (np.sum(y * wrench, axis=-1) > 0.0)
+
+
+def _farkas_from_multipliers(positions, normals, mu, wrench, lam, gF):
+    """A separating wrench from phase-one multipliers, checked exactly.
+
+    y: least squares A_i^T y = v_i = -lambda_i grad_F g_i (lambda normalised to sum 1). The
+    contacts with negligible lambda_i should have A_i^T y = 0, which round-off may push just
+    outside the dual cone; y + eps |y| d with A_i^T d ~ n_i there (and ~0 elsewhere) moves them
+    strictly inside while the active ones keep their angular margin. The smallest eps of a short
+    list that passes :func:`separating_check` is used. Returns ``(ok (M,), y (M, 6))``.
+    """
+    lam = lam / np.sum(lam, axis=-1, keepdims=True)
+    v = -lam[..., None] * gF
+    y = dual_wrench_of(positions, v)
+    small = lam < 1e-3 * np.max(lam, axis=-1, keepdims=True)
+    d = dual_wrench_of(positions, np.where(small[..., None], normals, 0.0))
+    ny = np.linalg.norm(y, axis=-1, keepdims=True)
+    nd = np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-300)
+    ok = np.zeros(y.shape[0], dtype=bool)
+    best = y.copy()
+    for eps in (0.0, 1e-10, 1e-8, 1e-6, 1e-4):
+        trial = y + (eps * ny / nd) * d
+        good = ~ok & separating_check(positions, normals, mu, wrench, trial)
+        best[good] = trial[good]
+        ok |= good
+        if np.all(ok):
+            break
+    return ok, best
+
+
+@dataclass(frozen=True)
+class PhaseOneResult:
+    """Output of :func:`phase_one` (arrays over N stances).
+
+    Attributes:
+        feasible: a p with every force strictly inside its real cone was found (``p``).
+        infeasible: a separating wrench ``y`` was found and checked exactly
+            (:func:`separating_check`): no equilibrium forces exist inside the real cones.
+        p: last iterate (N, m); y: dual wrench (N, 6) (NaN where not certified).
+        iterations: (N,); lam: last multipliers (N, k); t: last level (N,).
+    """
+
+    feasible: np.ndarray
+    infeasible: np.ndarray
+    p: np.ndarray
+    y: np.ndarray
+    iterations: np.ndarray
+    lam: np.ndarray
+    t: np.ndarray
+
+
+def phase_one(
+    a,
+    B,
+    normals,
+    mu,
+    wrench,
+    positions,
+    p0=None,
+    max_iter: int = 40,
+    margin: float = 1e-7,
+) -> PhaseOneResult:
+    """Feasibility of the real cones: ``min_p max_i g_i(p)`` by a primal-dual interior point.
+
+    g_i = |F_t,i| cos(phi~_i) - (n_i . F_i) sin(phi~_i) with phi~_i = atan(mu_i) + margin is
+    convex in p (F_i = a_i + B_i p), so this is a convex problem ``min t`` subject to
+    ``g_i(p) <= t``. A stance is feasible when some iterate has every g_i < 0 at the real angles
+    (forces strictly inside the real cones), and infeasible when the optimum t* > 0: its
+    multipliers (lambda_i >= 0, sum 1, sum lambda_i B_i^T grad g_i = 0) give
+    ``v_i = -lambda_i grad_F g_i`` on the boundary of the dual of the slightly wider cone
+    phi~_i, hence strictly inside the dual of the real cone, and the dual wrench y with
+    A_i^T y = v_i has ``y . w = sum_i lambda_i g_i = t* > 0`` (g is positively homogeneous,
+    F . grad g = g): the conic Farkas lemma proves infeasibility. Every y is re-checked exactly
+    (:func:`separating_check`); the margin (1e-7 rad) keeps that check strict.
+
+    Args: a (N,k,3), B (N,k,3,m), unit normals (N,k,3), mu > 0 (N,k), scaled wrench (N,6) and
+    positions (N,k,3) (forces and lengths O(1)).
+    """
+    Nst, k, _, m = B.shape
+    phi_r = np.arctan(mu)
+    c_r, s_r = np.cos(phi_r), np.sin(phi_r)
+    phi = phi_r + margin
+    cphi, sphi = np.cos(phi), np.sin(phi)
+    scale = np.maximum(np.linalg.norm(np.sum(a, axis=1), axis=-1), 1e-12)  # ~ the load
+    eps = 1e-9 * scale
+    p = _initial_point(a, B, normals, np.ones((Nst, k)), iterations=(1, 1)) if p0 is None else p0
+    p = np.array(p, dtype=float)
+    F, Nf, g, _gF, _gp, _Hp = _signed_cone_distance(a, B, normals, p, cphi, sphi, eps[:, None])
+    t = np.max(g, axis=-1) + 0.5 * scale
+    w = t[:, None] - g
+    lam = np.full((Nst, k), 1.0 / k)
+    feasible = np.zeros(Nst, dtype=bool)
+    infeasible = np.zeros(Nst, dtype=bool)
+    y_out = np.full((Nst, 6), np.nan)
+    p_out = p.copy()
+    iterations = np.zeros(Nst, dtype=int)
+    act = np.arange(Nst)
+    nv = m + 1
+    eye = np.eye(nv)
+    for _it in range(max_iter + 1):
+        if act.size == 0:
+            break
+        a_, B_, n_ = a[act], B[act], normals[act]
+        cp_, sp_, e_ = cphi[act], sphi[act], eps[act][:, None]
+        p_, t_, w_, l_ = p[act], t[act], w[act], lam[act]
+        F, Nf, g, gF, gp, Hp = _signed_cone_distance(a_, B_, n_, p_, cp_, sp_, e_)
+        # strictly inside the real cones?
+        rho = np.linalg.norm(F - Nf[..., None] * n_, axis=-1)
+        inside = np.all(rho * c_r[act] - Nf * s_r[act] < 0.0, axis=-1)
+        # residuals
+        rd_p = np.sum(l_[..., None] * gp, axis=1)
+        rd_t = 1.0 - np.sum(l_, axis=-1)
+        rp = g - t_[:, None] + w_
+        gap = np.sum(w_ * l_, axis=-1) / k
+        sc = scale[act]
+        err = np.maximum(np.max(np.abs(rd_p), axis=-1), np.abs(rd_t))
+        err = np.maximum(err, np.max(np.abs(rp), axis=-1) / sc)
+        cand = ~inside & (t_ > 0) & (_it >= 2)
+        done = inside.copy()
+        if np.any(cand):
+            ci = np.nonzero(cand)[0]
+            ok, y = _farkas_from_multipliers(
+                positions[act[ci]], n_[ci], mu[act[ci]], wrench[act[ci]], l_[ci], gF[ci]
+            )
+            infeasible[act[ci[ok]]] = True
+            y_out[act[ci[ok]]] = y[ok]
+            done[ci[ok]] = True
+        feasible[act[inside]] = True
+        p_out[act] = p_
+        if _it == max_iter:
+            break
+        keep = ~done
+        act = act[keep]
+        if act.size == 0:
+            break
+        (a_, B_, n_, p_, t_, w_, l_, g, gp, Hp, rd_p, rd_t, rp, gap) = (
+            x[keep] for x in (a_, B_, n_, p_, t_, w_, l_, g, gp, Hp, rd_p, rd_t, rp, gap)
+        )
+        cp_, sp_, e_ = cp_[keep], sp_[keep], e_[keep]
+        M = act.size
+        J = np.concatenate([gp, -np.ones((M, k, 1))], axis=-1)  # (M,k,nv)
+        W = np.zeros((M, nv, nv))
+        W[:, :m, :m] = np.sum(l_[..., None, None] * Hp, axis=1)
+        rc = w_ * l_ - 0.1 * gap[:, None]
+        D = l_ / w_
+        Jt = np.swapaxes(J, 1, 2)
+        K = W + Jt @ (D[..., None] * J) + 1e-13 * eye
+        rd = np.concatenate([rd_p, rd_t[:, None]], axis=-1)
+        rhs = -rd - (Jt @ ((-rc + l_ * rp) / w_)[..., None])[..., 0]
+        dx = _solve_stacked(K, rhs * -1.0)
+        bad = ~np.all(np.isfinite(dx), axis=-1)
+        dx[bad] = 0.0
+        dw = -rp - (J @ dx[..., None])[..., 0]
+        dl = (-rc - l_ * dw) / w_
+        with np.errstate(divide="ignore", invalid="ignore"):
+            aw = np.min(np.where(dw < 0, -0.99 * w_ / dw, np.inf), axis=-1)
+            al = np.min(np.where(dl < 0, -0.99 * l_ / dl, np.inf), axis=-1)
+        alpha = np.minimum(1.0, np.minimum(aw, al))
+        # primal feasibility w = t - g(p) > 0 is kept exactly: backtrack until it holds
+        acc = np.zeros(M, dtype=bool)
+        new_p, new_t, new_w = p_.copy(), t_.copy(), w_.copy()
+        for _ls in range(20):
+            tp = p_ + alpha[:, None] * dx[:, :m]
+            tt = t_ + alpha * dx[:, m]
+            _F, _N, tg, _, _, _ = _signed_cone_distance(a_, B_, n_, tp, cp_, sp_, e_)
+            tw = tt[:, None] - tg
+            ok = ~acc & np.all(tw > 0.0, axis=-1)
+            new_p[ok], new_t[ok], new_w[ok] = tp[ok], tt[ok], tw[ok]
+            acc |= ok
+            if np.all(acc):
+                break
+            alpha = np.where(acc, alpha, 0.5 * alpha)
+        p[act], t[act], w[act] = new_p, new_t, new_w
+        lam[act] = np.maximum(l_ + alpha[:, None] * dl, 1e-300)
+        iterations[act] += 1
+        log.debug('phase one alpha %s t %s aw %s al %s', alpha[:3], new_t[:3], aw[:3], al[:3])
+    return PhaseOneResult(feasible, infeasible, p_out, y_out, iterations, lam, t)

@@ -8,7 +8,11 @@ Design (see the README section "planner: stanceplan plan")::
     edge  = one foot moved (gait order)           lift     3 contacts at B            (4 -> 3)
     f     = g + w_h * h                           swing    3 contacts at B, foot up-over-down (IK)
     g     = sum (1 + w_m (1 - min margin))        place    4 contacts at B            (3 -> 4)
-    h     = steps left ~ 4 |B - goal| / step
+    h     = 4 |B - goal| / step + sum_legs (|foot - nominal at goal| - arrival step)+ / step
+
+Children are generated lazily, best first: a popped node yields its next child and goes back on
+the heap with its priority raised by ``sibling_penalty`` (so a failing branch falls back to the
+siblings of its nodes without generating every child up front).
 
 Expansion of a node (feet F, base A), leg L next in the gait (LH, LF, RH, RF for quadrupeds, else
 the robot's leg order; the other legs are tried when L gives no child):
@@ -50,11 +54,13 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from forcedist.errors import StanceplanError
 from planner.errors import PlannerError
 from planner.plan import Plan, PlanContact, PlanState
 from planner.support_phase import PhaseSettings, plan_support_phase
@@ -121,7 +127,7 @@ class SearchSettings:
     heuristic_weight: float = 3.0
     max_expansions: int = 400
     arrival: float = 0.5
-    phase: PhaseSettings = field(default_factory=PhaseSettings)
+    phase: PhaseSettings = field(default_factory=lambda: PhaseSettings(optimize_iterations=300))
 
 
 @dataclass(frozen=True)
@@ -239,6 +245,7 @@ class _Search:
         )
         self.clear = self._edge_clearance(scenario.terrain)
         self.ompl_calls = 0
+        self.phase_planners: dict[str, int] = {}
         self.t0 = time.perf_counter()
         self._cache: dict[tuple, Any] = {}
 
@@ -299,16 +306,18 @@ class _Search:
         those feet excluded from the terrain pairs."""
         from planner.stance import Stance
 
-        key = None
-        if q_free is None:
-            key = (
-                tuple(np.round(x, 9).tolist()),
-                tuple(sorted((leg, _foothold_key(f)) for leg, f in feet.items())),
-                tuple(touching),
-            )
-            hit = self._cache.get(key)
-            if hit is not None:
-                return hit
+        key = (
+            tuple(np.round(x, 9).tolist()),
+            tuple(sorted((leg, _foothold_key(f)) for leg, f in feet.items())),
+            tuple(touching),
+            tuple(
+                (leg, tuple(np.round(np.asarray(v, dtype=float), 9).tolist()))
+                for leg, v in sorted((q_free or {}).items())
+            ),
+        )
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit
         stance = Stance(self.pose(x), dict(feet), dict(q_free or {}))
         if touching:
             ev = self.evaluator_nc.evaluate(stance)
@@ -321,10 +330,9 @@ class _Search:
                     ev = replace(ev, ok=False, reason=f"collision between {a} and {b}")
         else:
             ev = self.evaluator.evaluate(stance)
-        if key is not None:
-            if len(self._cache) > 20000:
-                self._cache.clear()
-            self._cache[key] = ev
+        if len(self._cache) > 20000:
+            self._cache.clear()
+        self._cache[key] = ev
         return ev
 
     def state(self, ev, phase: str, stance: int, swing: str | None) -> PlanState:
@@ -375,6 +383,8 @@ class _Search:
             seed=self.seed * 100003 + self.ompl_calls,
             settings=phase,
         )
+        key = path.planner if path.success else "failed"
+        self.phase_planners[key] = self.phase_planners.get(key, 0) + 1
         if not path.success:
             logger.debug("support phase failed: %s", path.reason)
             return None
@@ -465,6 +475,13 @@ class _Search:
             out = out[: per * (fractions.index(fraction) + 1)]
         return out
 
+    def leg_on(self, x: np.ndarray, leg: str, foothold: Any) -> np.ndarray | None:
+        """Joints of ``leg`` holding its foot on ``foothold`` from base x (IK), or None."""
+        from robots import solve_leg_ik
+
+        ik = solve_leg_ik(self.robot, leg, self.pose(x), foothold.position, foothold.normal)
+        return np.asarray(ik.q_leg, dtype=float) if ik.success else None
+
     def lift_pose(self, node: _Node, leg: str, new_feet: Mapping[str, Any], beta: float):
         feet_after = np.array([np.asarray(f.position, float) for f in new_feet.values()])
         mean_after = feet_after.mean(axis=0)
@@ -512,7 +529,11 @@ class _Search:
             best = None
             for beta in self.s.betas:
                 xb = self.lift_pose(node, leg, new_feet, beta)
-                lift = self.evaluate(xb, support, touching=(leg,))
+                q_leg = self.leg_on(xb, leg, node.feet[leg])
+                if q_leg is None:
+                    self._why = f"lift: leg {leg} cannot keep its foothold"
+                    continue
+                lift = self.evaluate(xb, support, q_free={leg: q_leg}, touching=(leg,))
                 if not lift.ok:
                     self._why = f"lift: {lift.reason}"
                     continue
@@ -719,6 +740,7 @@ class _Search:
             "step_length": self.step,
             "candidate_footholds": len(self.footholds),
             "ompl_calls": self.ompl_calls,
+            "support_phases": dict(sorted(self.phase_planners.items())),
         }
         sc = self.scenario
         payload = None
@@ -728,7 +750,7 @@ class _Search:
                 np.asarray(sc.payload.moment_about_base_in_world, dtype=float),
             )
         plan = Plan(
-            scenario=str(sc.path) if sc.path is not None and sc.name not in _shipped() else sc.name,
+            scenario=_scenario_reference(sc),
             robot=sc.robot_name,
             seed=self.seed,
             margin_threshold=self.threshold,
@@ -751,10 +773,21 @@ class _Search:
         )
 
 
-def _shipped() -> tuple[str, ...]:
+def _scenario_reference(scenario: Any) -> str:
+    """How ``plan.json`` names the scenario: the shipped name, else the TOML path (so that
+    ``scenarios.load_scenario`` finds the same terrain again, e.g. for ``stanceplan view``)."""
     from scenarios import list_scenarios
+    from scenarios.scenario import scenario_path
 
-    return tuple(list_scenarios())
+    if scenario.path is None:
+        return str(scenario.name)
+    if scenario.name in list_scenarios():
+        try:
+            if scenario_path(scenario.name).resolve() == Path(scenario.path).resolve():
+                return str(scenario.name)
+        except StanceplanError:
+            pass
+    return str(scenario.path)
 
 
 def plan_scenario(

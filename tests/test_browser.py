@@ -70,3 +70,20 @@ def test_plan_html_renders_robot_and_terrain(tmp_path):
     # not blank: the picture has structure (variance well above a flat page's)
     assert image.std(axis=(0, 1)).max() > 10.0
     assert len(np.unique(image.reshape(-1, 3)[::7], axis=0)) > 50
+
+
+@pytest.mark.browser
+def test_planned_flat_walk_renders(tmp_path):
+    from planner.search import plan_scenario
+    from scenarios import load_scenario
+
+    scenario = load_scenario("flat")
+    result = plan_scenario(scenario)
+    assert result.success
+    html = write_plan_html(result.plan, tmp_path / "plan.html")
+    assert html.size_bytes < 3_000_000
+    counts, image = load_page(html.path)
+    assert counts["terrain"] == len(scenario.terrain.surfaces)
+    assert counts["robot"] >= 1 + 4 * 3 * 2
+    assert counts["cones"] >= 4 + result.plan.summary["steps"]  # start footholds + new ones
+    assert image.std(axis=(0, 1)).max() > 10.0

@@ -1,0 +1,85 @@
+"""`stanceplan plan` and `stanceplan view` end to end (subprocesses, as a user runs them)."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from planner.plan import read_plan
+from planner.verify import verify_plan
+
+FLAT = Path(__file__).resolve().parents[1] / "scenarios" / "data" / "flat.toml"
+
+
+def stanceplan(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    env = dict(os.environ, COLUMNS="120")
+    return subprocess.run(
+        [sys.executable, "-m", "planner", *args],
+        cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env,
+    )  # fmt: skip
+
+
+def test_plan_without_arguments_plans_flat_into_stanceplan_out(tmp_path):
+    out = stanceplan("plan", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    plan_path = tmp_path / "stanceplan-out" / "plan.json"
+    html = tmp_path / "stanceplan-out" / "plan.html"
+    assert plan_path.is_file() and html.is_file()
+    for word in ("plan found", "states", "min margin", "planning time", "self-check"):
+        assert word in out.stdout
+    plan = read_plan(plan_path)
+    assert plan.scenario == "flat" and plan.summary["success"]
+    assert verify_plan(plan_path).ok
+    # no OMPL chatter, no nanobind leak report at exit
+    assert "leaked" not in out.stderr and "nanobind" not in out.stderr
+    assert "Info:" not in out.stderr and "Warning:" not in out.stderr
+
+
+def test_unreachable_goal_exits_1_with_how_far_it_got(tmp_path):
+    text = FLAT.read_text()
+    text = re.sub(r"(\[goal\]\s*\nposition = )\[[^\]]*\]", r"\1[0.3, 0.0, 0.6]", text)
+    assert "[0.3, 0.0, 0.6]" in text
+    scenario = tmp_path / "unreachable.toml"
+    scenario.write_text(text)
+    out = stanceplan("plan", str(scenario), "--time-limit", "3", "--out", "o", cwd=tmp_path)
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert "no plan" in out.stderr and "from the goal" in out.stderr
+    assert "partial plan saved to" in out.stderr
+    partial = read_plan(tmp_path / "o" / "plan.json")
+    assert not partial.summary["success"]
+    assert partial.summary["distance_to_goal"] > 0.05
+    assert verify_plan(partial, require_goal=False).ok
+
+
+def test_bad_scenario_is_exit_2(tmp_path):
+    out = stanceplan("plan", "no-such-scenario", cwd=tmp_path)
+    assert out.returncode == 2
+    assert out.stderr.count("\n") == 1 and "no-such-scenario" in out.stderr
+
+
+@pytest.fixture(scope="module")
+def flat_plan(tmp_path_factory) -> Path:
+    from planner.plan import write_plan
+    from planner.search import plan_scenario
+
+    result = plan_scenario("flat")
+    return write_plan(result.plan, tmp_path_factory.mktemp("view") / "plan.json")
+
+
+def test_view_serves_the_scene_and_stops(flat_plan, tmp_path):
+    out = stanceplan("view", str(flat_plan), "--duration", "1", cwd=tmp_path, timeout=120)
+    assert out.returncode == 0, out.stderr
+    match = re.search(r"http://127\.0\.0\.1:\d+/static/", out.stdout)
+    assert match, out.stdout
+
+
+def test_view_bad_file_is_exit_2(tmp_path):
+    bad = tmp_path / "plan.json"
+    bad.write_text("{}")
+    out = stanceplan("view", str(bad), "--no-block", cwd=tmp_path)
+    assert out.returncode == 2 and "missing key" in out.stderr
