@@ -127,6 +127,22 @@ def main(argv) -> int:
     rows.append(
         ("exact, 3 contacts, single stance (solve_exact, fast path)", m, q1, q3, len(single))
     )
+    infeasible = problems_of(s3, np.nonzero(fast3 & ~b3.feasible)[0][:n_single])
+    m, q1, q3 = latency(solve_exact, infeasible)
+    rows.append(
+        (
+            "exact, 3 contacts, single infeasible stance (phase one, separating wrench)",
+            m,
+            q1,
+            q3,
+            len(infeasible),
+        )
+    )
+    four = problems_of(s4, range(n_slow))
+    m, q1, q3 = latency(solve_exact, four)
+    rows.append(
+        ("exact, 4 contacts, single stance (solve_exact, incl. fallbacks)", m, q1, q3, n_slow)
+    )
     m, q1, q3 = latency(solve_general, single[:n_slow])
     rows.append(("general conic path (Clarabel bisection), 3 contacts", m, q1, q3, n_slow))
     m, q1, q3 = latency(solve_general, problems_of(s6, range(n_slow)))

@@ -1,6 +1,7 @@
 """Run every benchmark of stanceplan and print their tables.
 
-Usage: ``python benchmarks/run_all.py [NAME ...]`` (names without ``bench_`` and ``.py``; default: all).
+Usage: ``python benchmarks/run_all.py [NAME ...]`` (names without ``bench_`` and ``.py``;
+default: all).
 Each ``benchmarks/bench_*.py`` is a script that prints its own table (median, spread, what was
 compared, on which input). They run one after another in fresh interpreters, single-threaded BLAS.
 """

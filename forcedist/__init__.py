@@ -5,6 +5,7 @@ slip with contact point priority, exact and fast, for 3 or more contacts.
 """
 
 from forcedist.component_frame import ComponentFrame, component_frame
+from forcedist.criteria import solve_box, solve_sphere
 from forcedist.errors import ForcedistError, StanceplanError
 from forcedist.incremental import solve_incremental
 from forcedist.problem import Contact, ContactProblem
@@ -20,5 +21,7 @@ __all__ = [
     "SolutionSpace",
     "StanceplanError",
     "component_frame",
+    "solve_box",
     "solve_incremental",
+    "solve_sphere",
 ]

@@ -10,12 +10,14 @@
 3. The equilibrium forces are parametrised affinely, F_i = a_i + B_i p: for k = 3 by the paper's
    component frame (p = (F_C1a, F_C2b, F_C3g), Section 3.2), for k >= 4 by the least-norm
    solution and an orthonormal basis of the null space of the 6 x 3k equilibrium matrix.
-4. A primal-dual interior point method (:func:`forcedist.exact3.interior_point`) approaches the
-   optimum; Newton's method on the KKT system (:func:`forcedist.exact3.minimax_newton`),
-   started from it with its active set, makes it exact and certifies it.
-5. Stances not certified as optimal are tested for infeasibility the same way on the phase-one
-   problem ``min max_i theta_i / phi_i`` (value > 1 certifies that the real cones admit no
-   solution).
+4. Phase one (:func:`forcedist.exact3.phase_one`): the convex problem
+   ``min_p max_i |F_t,i| cos phi_i - (n_i . F_i) sin phi_i`` decides feasibility of the real
+   cones: a strictly feasible point, or (optimum > 0) a separating wrench y, checked exactly
+   (y . w > 0, A_i^T y in every dual cone: the conic Farkas lemma).
+5. From the strictly feasible point, a primal-dual interior point method
+   (:func:`forcedist.exact3.interior_point`) approaches the optimum; Newton's method on the KKT
+   system (:func:`forcedist.exact3.minimax_newton`), started from it with its active set, makes
+   it exact and certifies it.
 6. The rest (and every stance with a cable, mu = 0, a normal-force limit, or k = 2, whose
    equilibrium matrix is rank deficient) is solved by the
    general conic path, one stance at a time (:func:`forcedist.general.solve_general`); their
@@ -36,6 +38,7 @@ from forcedist.exact3 import (
     interior_point,
     minimax_newton,
     normal_only_solution,
+    phase_one,
 )
 from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
 from forcedist.problem import ContactProblem
@@ -61,8 +64,10 @@ class BatchForceDistribution:
             path decided (its own bracket certificate is in ``solve_general``'s extras).
         method: (N,) str array, ``"zero"`` (s* = 0 test), ``"newton"`` (fast path),
             ``"general"`` (conic fallback).
-        dual_wrench: (N, 6) KKT multiplier y of the equilibrium equations (fast path; NaN
-            elsewhere): A_i^T y = -lambda_i grad theta_i(F_i).
+        dual_wrench: (N, 6) fast path only (NaN elsewhere): at an optimum the KKT multiplier y
+            of the equilibrium equations (A_i^T y = -lambda_i grad theta_i(F_i)); where
+            infeasible, the separating wrench of phase one (y . w > 0, A_i^T y in the dual of
+            every real cone).
         cone_multipliers: (N, k) lambda_i of the fast path's Lagrangian (NaN elsewhere).
         fallbacks: number of stances that went to the general path.
         opening: ``"angle"`` or ``"friction"``.
@@ -232,6 +237,7 @@ def solve_batch(
         bi = idx[bad]
         certified[bi] = True
         method[bi] = "newton"
+        dual[bi] = _dual_to_original(res["separating"][bad], centre[bi], length[bi], load[bi])
     # undo units
     forces = forces * load[:, None, None]
     forces[zero_load & ok0] = 0.0
@@ -362,38 +368,6 @@ def _dual_to_original(ys, centre, length, load):
     )
 
 
-def _separating_wrench(a, B, normals, mu, wrench, pos):
-    """Phase one in the dual: y with y . w = 1 and A_i^T y in the dual cone of every real cone.
-
-    y = y0 + C q (y0 = w / |w|^2, C an orthonormal basis of w's orthogonal complement), and
-    v_i(q) = A_i^T y = y_F + y_M x r_i is affine in q, so ``min_q max_i angle(v_i, n_i) /
-    (pi/2 - phi_i)`` is the same kind of problem as the primal (cones of coefficient 1 / mu_i).
-    Any q with value <= 1 proves infeasibility (Farkas); the interior point iterates are checked
-    exactly. Returns ``(ok (M,), y (M, 6))`` in scaled units.
-    """
-    M, k = mu.shape
-    w = wrench
-    y0 = w / np.sum(w * w, axis=-1, keepdims=True)
-    U, _, _ = np.linalg.svd(w[:, :, None], full_matrices=True)
-    C = U[:, :, 1:]  # (M, 6, 5)
-    a_d = y0[:, None, :3] + np.cross(y0[:, None, 3:], pos)
-    B_d = C[:, None, :3, :] + np.cross(
-        C[:, 3:, :].transpose(0, 2, 1)[:, None, :, :], pos[:, :, None, :]
-    ).transpose(0, 1, 3, 2)
-    mu_d = 1.0 / mu
-    ones = np.ones((M, k))
-    q, _, _, _, _, _ = interior_point(
-        a_d, B_d, normals, mu_d, ones, "angle", max_iter=40, tol=1e-10, real_cones=False
-    )
-    y = y0 + np.einsum("nij,nj->ni", C, q)
-    v = y[:, None, :3] + np.cross(y[:, None, 3:], pos)
-    vn = np.sum(v * normals, axis=-1)
-    vt = np.linalg.norm(v - vn[..., None] * normals, axis=-1)
-    beta = np.arctan2(vt, vn)
-    ok = np.all(beta <= np.pi / 2 - np.arctan(mu) - 1e-12, axis=-1)
-    return ok, y
-
-
 def _gradients(F, normals):
     N = np.sum(F * normals, axis=-1)
     t = F - N[..., None] * normals
@@ -434,9 +408,48 @@ def _bounds(F, lam, normals, mu, P, opening, pos):
 
 
 def _fast(a, B, normals, mu, P, opening, wrench, pos):
-    """IPM + Newton polish; phase one for the rest. Arrays over the given stances."""
-    Nst, _k = mu.shape
-    p, s, lo, lr, conv, _ = interior_point(a, B, normals, mu, P, opening, max_iter=40, tol=1e-9)
+    """Phase one (feasibility, separating wrench), then IPM + Newton polish on the feasible
+    stances, started from phase one's strictly feasible point. Arrays over the given stances."""
+    Nst, k = mu.shape
+    one = phase_one(a, B, normals, mu, wrench, pos)
+    optimal = np.zeros(Nst, dtype=bool)
+    forces_out = np.full((Nst, k, 3), np.nan)
+    s_best = np.full(Nst, np.nan)
+    lam_best = np.full((Nst, k), np.nan)
+    f = np.nonzero(one.feasible)[0]
+    if f.size:
+        a_f, B_f, n_f, mu_f, P_f = a[f], B[f], normals[f], mu[f], P[f]
+        opt_f, F_f, s_f, lam_f = _optimise(a_f, B_f, n_f, mu_f, P_f, opening, pos[f], one.p[f])
+        optimal[f] = opt_f
+        forces_out[f] = F_f
+        s_best[f] = s_f
+        lam_best[f] = lam_f
+    infeasible = one.infeasible.copy()
+    separating = np.where(infeasible[:, None], one.y, np.nan)
+    # gradient of theta at the optimum (for the dual wrench)
+    F = np.where(optimal[:, None, None], forces_out, 1.0)
+    N = np.sum(F * normals, axis=-1)
+    t = F - N[..., None] * normals
+    rho = np.linalg.norm(t, axis=-1)
+    that = t / np.maximum(rho, 1e-300)[..., None]
+    r2 = np.maximum(rho * rho + N * N, 1e-300)
+    gradF = (N[..., None] * that - rho[..., None] * normals) / r2[..., None]
+    return {
+        "optimal": optimal,
+        "infeasible": infeasible,
+        "s": s_best,
+        "forces": forces_out,
+        "lam": lam_best,
+        "gradF": gradF,
+        "separating": separating,
+    }
+
+
+def _optimise(a, B, normals, mu, P, opening, pos, p0):
+    """Interior point from the strictly feasible p0, Newton polish, IPM certificate check."""
+    p, s, lo, lr, conv, _ = interior_point(
+        a, B, normals, mu, P, opening, max_iter=40, tol=1e-9, p0=p0
+    )
     big = np.maximum(np.max(lo, axis=-1, keepdims=True), np.max(lr, axis=-1, keepdims=True))
     act_o = lo > 1e-7 * big
     act_r = lr > 1e-7 * big
@@ -465,32 +478,7 @@ def _fast(a, B, normals, mu, P, opening, wrench, pos):
         forces_out[gi] = F_ipm[good]
         s_best[gi] = upper[good]
         lam_best[gi] = lam_ipm[good]
-    infeasible = np.zeros(Nst, dtype=bool)
-    rest = np.nonzero(~optimal)[0]
-    separating = np.full((Nst, 6), np.nan)
-    if rest.size:
-        ok, y = _separating_wrench(
-            a[rest], B[rest], normals[rest], mu[rest], wrench[rest], pos[rest]
-        )
-        infeasible[rest] = ok
-        separating[rest] = y
-    # gradient of theta at the optimum (for the dual wrench)
-    F = forces_out
-    N = np.sum(F * normals, axis=-1)
-    t = F - N[..., None] * normals
-    rho = np.linalg.norm(t, axis=-1)
-    that = t / np.maximum(rho, 1e-300)[..., None]
-    r2 = np.maximum(rho * rho + N * N, 1e-300)
-    gradF = (N[..., None] * that - rho[..., None] * normals) / r2[..., None]
-    return {
-        "optimal": optimal,
-        "infeasible": infeasible,
-        "s": s_best,
-        "forces": F,
-        "lam": lam_best,
-        "gradF": gradF,
-        "separating": separating,
-    }
+    return optimal, forces_out, s_best, lam_best
 
 
 def solve_problems(

@@ -27,7 +27,10 @@ Largest inscribed sphere (:func:`inscribed_sphere`)
     min_i d_i. Each iteration adds, for the LP's centre, the tangent at the nearest boundary
     point of every R_i (the cut that is tight for d_i) - or, for a centre outside R_i, the tangent
     where the segment from the best centre so far leaves R_i (a separating cut) - until the
-    bracket is below ``rtol * r``. d_i is exact up to round-off: the nearest boundary point solves
+    bracket is below ``rtol * r`` (or stops improving at the LP's precision, ~1e-9 relative).
+    When a single cylinder limits the sphere it can slide along that cylinder's axis and the
+    optimal centre is not unique: the best centre the exchange method evaluated is returned.
+    d_i is exact up to round-off: the nearest boundary point solves
     the Lagrange conditions ``E(b) = 0``, ``(b - q) x grad E(b) = 0`` by Newton's method, started
     from the best of 256 exact ray exits (the distance to the boundary is the smallest exit
     distance over all rays from q). The radius is the paper's quality of the solution space; the
@@ -206,7 +209,7 @@ class InscribedBox:
     force_bound: float
 
 
-# -- helpers ----------------------------------------------------------------------------------------
+# -- helpers --------------------------------------------------------------------------------------
 
 
 def parse_box_ratio(ratio) -> np.ndarray:
@@ -305,7 +308,7 @@ class _Volume:
         return inside
 
 
-# -- Clarabel SOCPs ---------------------------------------------------------------------------------
+# -- Clarabel SOCPs -------------------------------------------------------------------------------
 
 
 def _clarabel():
@@ -404,8 +407,8 @@ def _max_slack_point(volume: _Volume):
     box_A, box_b = _box_rows(nvar, volume.bound)
     cap = np.zeros((1, nvar))
     cap[0, 3] = 1.0
-    lin_A = np.vstack(lin_A + [box_A, cap])
-    lin_b = np.concatenate(lin_b + [box_b, [1.0]])
+    lin_A = np.vstack([*lin_A, box_A, cap])
+    lin_b = np.concatenate([*lin_b, box_b, [1.0]])
     q = np.zeros(nvar)
     q[3] = -1.0
     status, z = _solve_socp(q, blocks, lin_A, lin_b)
@@ -414,7 +417,7 @@ def _max_slack_point(volume: _Volume):
     return float(z[3]), z[:3]
 
 
-# -- 2-D geometry of one region -----------------------------------------------------------------
+# -- 2-D geometry of one region -------------------------------------------------------------------
 
 
 def _gradient(region: Conic, x) -> np.ndarray:
@@ -426,7 +429,7 @@ def _gradient(region: Conic, x) -> np.ndarray:
 def _ray_exits(region: Conic, q, directions) -> np.ndarray:
     """Exact exit distance t >= 0 of the rays q + t w (w unit rows of ``directions``) from the
     physical region (q inside): the larger root of E(q + t w) = 0 on the physical branch."""
-    A, B, C, D, E, F = region.coefficients
+    A, B, C, D, E, _ = region.coefficients
     lx, ly, lc = region.branch
     wx, wy = directions[:, 0], directions[:, 1]
     c2 = A * wx * wx + B * wy * wy + C * wx * wy
@@ -565,7 +568,7 @@ def _segment_exit(region: Conic, q_in, q_out):
     return q_in + min(t, length) * w[0]
 
 
-# -- the inscribed sphere -----------------------------------------------------------------------
+# -- the inscribed sphere -------------------------------------------------------------------------
 
 
 def _linprog(c, A_ub, b_ub):
@@ -703,7 +706,7 @@ def inscribed_sphere(
     distances = np.array([d for d, _ in final])
     radius = max(float(min(distances.min(), volume.bound - np.max(np.abs(best_p)))), 0.0)
     touch = np.empty((3, 3))
-    for i, (d, near) in enumerate(final):
+    for i, (_, near) in enumerate(final):
         jx, jy = CONIC_VARIABLES[i]
         point = best_p.copy()
         if near:
@@ -723,7 +726,7 @@ def inscribed_sphere(
     )
 
 
-# -- the bounding box and the inscribed box -----------------------------------------------------
+# -- the bounding box and the inscribed box -------------------------------------------------------
 
 
 def _volume_blocks(volume: _Volume, nvar: int, point_map: np.ndarray, point_offset=None):
@@ -756,8 +759,8 @@ def bounding_box(problem: ContactProblem, force_bound: float | None = None) -> B
     point_map = np.eye(3)
     blocks, lin_A, lin_b = _volume_blocks(volume, 3, point_map)
     box_A, box_b = _box_rows(3, volume.bound)
-    lin_A = np.vstack(lin_A + [box_A])
-    lin_b = np.concatenate(lin_b + [box_b])
+    lin_A = np.vstack([*lin_A, box_A])
+    lin_b = np.concatenate([*lin_b, box_b])
     lower, upper = np.empty(3), np.empty(3)
     lower_points, upper_points = np.empty((3, 3)), np.empty((3, 3))
     for j in range(3):
@@ -825,8 +828,8 @@ def inscribed_box(problem: ContactProblem, ratio, force_bound: float | None = No
     box_A, box_b = _box_rows(nvar, volume.bound, half_widths=half)
     nonneg = np.zeros((1, nvar))
     nonneg[0, 3] = -1.0  # t >= 0
-    lin_A = np.vstack(lin_A + [box_A, nonneg])
-    lin_b = np.concatenate(lin_b + [box_b, [0.0]])
+    lin_A = np.vstack([*lin_A, box_A, nonneg])
+    lin_b = np.concatenate([*lin_b, box_b, [0.0]])
     q = np.zeros(nvar)
     q[3] = -1.0
     status, z = _solve_socp(q, blocks, lin_A, lin_b)
@@ -840,7 +843,7 @@ def inscribed_box(problem: ContactProblem, ratio, force_bound: float | None = No
     return InscribedBox(True, ratio, centre * S, sides * S, vertices * S, bound_active, bound)
 
 
-# -- ForceDistribution results ------------------------------------------------------------------
+# -- ForceDistribution results --------------------------------------------------------------------
 
 
 def _distribution(

@@ -86,11 +86,20 @@ def _from_batch(problem: ContactProblem, batch, opening: str) -> ForceDistributi
     mu = problem.mu
     solver = str(batch.method[0])
     if not batch.feasible[0]:
-        extras: dict[str, Any] = {"solver": solver}
-        # infeasible on the fast path: the general path supplies the separating wrench
-        general = solve_general(problem, opening)
-        extras.update(general.extras)
-        extras["solver"] = solver
+        y = batch.dual_wrench[0]
+        finite = bool(np.all(np.isfinite(y)))
+        verified = finite and lower_bound(problem, y, None, opening) == math.inf
+        if not verified:  # pragma: no cover - the fast path checks the same conditions
+            return solve_general(problem, opening)
+        extras: dict[str, Any] = {
+            "solver": solver,
+            "certificate": {
+                "kind": "separating_wrench",
+                "dual_wrench": y.tolist(),
+                "cap_multipliers": [0.0] * problem.num_contacts,
+                "verified": True,
+            },
+        }
         return ForceDistribution(False, "exact", opening, None, mu.copy(), None, None, True, extras)
     forces = batch.forces[0]
     s_star = float(batch.opening_scale[0])

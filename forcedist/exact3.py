@@ -38,6 +38,11 @@ so a KKT point with lambda >= 0 that satisfies all constraints is a global optim
    grad_F theta_i, least squares) is part of the certificate. Stances that fail go to the
    general conic path (:func:`forcedist.general.solve_general`); the caller counts them.
 
+Feasibility of the real cones is decided first by :func:`phase_one`, a convex problem
+(signed distances to the cone boundaries, ``g_i = |F_t| cos phi_i - N_i sin phi_i``) whose
+multipliers give an exact separating wrench when no solution exists, and whose iterates give a
+strictly feasible start (all theta_i < phi_i < pi/2, where theta is pseudo-convex) otherwise.
+
 Hessian of theta (F = N n + rho t, |t| = 1, e = n x t, r^2 = |F|^2)::
 
     grad theta   = (N t - rho n) / r^2
@@ -55,9 +60,13 @@ import numpy as np
 
 __all__ = [
     "MinimaxResult",
+    "PhaseOneResult",
     "component_parametrisation",
+    "dual_wrench_of",
     "minimax_newton",
     "normal_only_solution",
+    "phase_one",
+    "separating_check",
 ]
 
 log = logging.getLogger(__name__)
@@ -766,6 +775,7 @@ def phase_one(
     p0=None,
     max_iter: int = 40,
     margin: float = 1e-7,
+    smoothing: float = 1e-3,
 ) -> PhaseOneResult:
     """Feasibility of the real cones: ``min_p max_i g_i(p)`` by a primal-dual interior point.
 
@@ -789,7 +799,7 @@ def phase_one(
     phi = phi_r + margin
     cphi, sphi = np.cos(phi), np.sin(phi)
     scale = np.maximum(np.linalg.norm(np.sum(a, axis=1), axis=-1), 1e-12)  # ~ the load
-    eps = 1e-9 * scale
+    eps = smoothing * scale
     p = _initial_point(a, B, normals, np.ones((Nst, k)), iterations=(1, 1)) if p0 is None else p0
     p = np.array(p, dtype=float)
     F, Nf, g, _gF, _gp, _Hp = _signed_cone_distance(a, B, normals, p, cphi, sphi, eps[:, None])
@@ -819,9 +829,6 @@ def phase_one(
         rd_t = 1.0 - np.sum(l_, axis=-1)
         rp = g - t_[:, None] + w_
         gap = np.sum(w_ * l_, axis=-1) / k
-        sc = scale[act]
-        err = np.maximum(np.max(np.abs(rd_p), axis=-1), np.abs(rd_t))
-        err = np.maximum(err, np.max(np.abs(rp), axis=-1) / sc)
         cand = ~inside & (t_ > 0) & (_it >= 2)
         done = inside.copy()
         if np.any(cand):
@@ -880,5 +887,4 @@ def phase_one(
         p[act], t[act], w[act] = new_p, new_t, new_w
         lam[act] = np.maximum(l_ + alpha[:, None] * dl, 1e-300)
         iterations[act] += 1
-        log.debug('phase one alpha %s t %s aw %s al %s', alpha[:3], new_t[:3], aw[:3], al[:3])
     return PhaseOneResult(feasible, infeasible, p_out, y_out, iterations, lam, t)

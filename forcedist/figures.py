@@ -324,6 +324,7 @@ def solution_volume(
         ax.scatter(
             [p[0]], [p[1]], [p[2]], s=40, color="crimson", label="solution", gid="solution-point"
         )
+        _draw_criterion(ax, solution)
     ax.set_xlim(*ranges[0])
     ax.set_ylim(*ranges[1])
     ax.set_zlim(*ranges[2])
@@ -334,6 +335,46 @@ def solution_volume(
     if title:
         ax.set_title(title)
     return fig
+
+
+def _draw_criterion(ax, solution) -> None:
+    """Overlay of a Section 5 result (:mod:`forcedist.criteria`): the inscribed sphere as a
+    wireframe (gid ``"criterion-sphere"``) or the box edges (gid ``"criterion-box"``)."""
+    if not isinstance(solution, ForceDistribution):
+        return
+    extras = solution.extras
+    if solution.method == "sphere" and "radius" in extras:
+        c, r = np.asarray(extras["centre"], dtype=float), float(extras["radius"])
+        u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 25), np.linspace(0, np.pi, 13))
+        ax.plot_wireframe(
+            c[0] + r * np.cos(u) * np.sin(v),
+            c[1] + r * np.sin(u) * np.sin(v),
+            c[2] + r * np.cos(v),
+            color="crimson",
+            lw=0.4,
+            alpha=0.6,
+            label=f"inscribed sphere (r = {r:.3g})",
+            gid="criterion-sphere",
+        )
+        return
+    if solution.method != "box":
+        return
+    if "vertices" in extras:
+        vertices = np.asarray(extras["vertices"], dtype=float)
+        lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+        label = "largest inscribed box"
+    elif "lower" in extras:
+        lo, hi = np.asarray(extras["lower"], float), np.asarray(extras["upper"], float)
+        label = "bounding box"
+    else:
+        return
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)])
+    for a in range(8):
+        for b in range(a + 1, 8):
+            if np.sum(corners[a] != corners[b]) == 1:
+                ends = lo + (hi - lo) * corners[[a, b]]
+                ax.plot(*ends.T, color="crimson", lw=0.8, gid="criterion-box", label=label)
+                label = None
 
 
 def save_figure(fig: Figure, path) -> tuple[Path, Path]:

@@ -200,7 +200,9 @@ class ContactProblem:
             raise ShapeError(f"positions must have shape (k, 3), got {positions.shape}")
         k = positions.shape[0]
         if normals.shape != (k, 3):
-            raise ShapeError(f"normals must have shape ({k}, 3) like positions, got {normals.shape}")
+            raise ShapeError(
+                f"normals must have shape ({k}, 3) like positions, got {normals.shape}"
+            )
         if mu.shape != (k,):
             raise ShapeError(f"mu must have {k} values (one per contact), got shape {mu.shape}")
         if priorities is None:
@@ -238,10 +240,14 @@ class ContactProblem:
             raise ProblemFormatError(f"a problem must be a JSON object, got {type(data).__name__}")
         for key in ("contacts", "wrench"):
             if key not in data:
-                raise ProblemFormatError(f"missing key {key!r} (a problem needs 'contacts', 'wrench')")
+                raise ProblemFormatError(
+                    f"missing key {key!r} (a problem needs 'contacts', 'wrench')"
+                )
         raw_contacts = data["contacts"]
         if not isinstance(raw_contacts, list):
-            raise ProblemFormatError(f"'contacts' must be a list, got {type(raw_contacts).__name__}")
+            raise ProblemFormatError(
+                f"'contacts' must be a list, got {type(raw_contacts).__name__}"
+            )
         contacts = []
         allowed = {"position", "normal", "mu", "priority", "max_force", "name"}
         for i, raw in enumerate(raw_contacts):
@@ -362,9 +368,8 @@ class ContactProblem:
         longest = max(lengths)
         for (i, j), length in zip(((1, 2), (2, 3), (3, 1)), lengths, strict=True):
             if length <= 1e-12 * max(longest, 1.0):
-                raise DegenerateContactsError(
-                    f"contact points C{i} and C{j} coincide at {self.contacts[i - 1].position.tolist()}"
-                )
+                where = self.contacts[i - 1].position.tolist()
+                raise DegenerateContactsError(f"contact points C{i} and C{j} coincide at {where}")
         area2 = float(np.linalg.norm(np.cross(edges[0], -edges[2])))
         if area2 <= 1e-12 * longest**2:
             raise DegenerateContactsError(

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from robots.errors import ModelFileNotFoundError, UnknownRobotError
@@ -57,7 +57,6 @@ class CatalogEntry:
     foot_center_offset: tuple[float, float, float] | None = None
     standing_q_leg: tuple[float, ...] | None = None
     description: str = ""
-    extra: dict = field(default_factory=dict)
 
 
 def _quad(lf: str, rf: str, lh: str, rh: str) -> dict[str, str]:

@@ -50,10 +50,8 @@ def terrain_mesh(vertices: Any, faces: Any) -> coal.BVHModelOBBRSS:
         raise ConfigurationSizeError(f"terrain face indices must be in [0, {len(V) - 1}]")
     mesh = coal.BVHModelOBBRSS()
     mesh.beginModel(len(F), len(V))
-    for v in V:
-        mesh.addVertex(np.array(v))
-    for a, b, c in F:
-        mesh.addTriangle(np.array(V[a]), np.array(V[b]), np.array(V[c]))
+    mesh.addVertices(np.ascontiguousarray(V))  # shared vertices: V vertices, F triangles
+    mesh.addTriangles(np.ascontiguousarray(F))
     mesh.endModel()
     return mesh
 
@@ -94,7 +92,6 @@ class CollisionChecker:
                 self._remove_adjacent(gm)
             self.self_pairs = [(p.first, p.second) for p in gm.collisionPairs]
         self.obstacle_names: list[str] = []
-        self._terrain_pairs: dict[int, list[int]] = {}  # obstacle geom id -> robot geom ids
         for item in obstacles:
             self._add_obstacle(gm, *item)
         foot_ids = {}
@@ -125,7 +122,6 @@ class CollisionChecker:
         obj = pin.GeometryObject(f"terrain:{name}", 0, 0, pin.SE3.Identity(), mesh)
         gid = gm.addGeometryObject(obj)
         self.obstacle_names.append(name)
-        self._terrain_pairs[gid] = list(range(self._n_robot))
         for i in range(self._n_robot):
             gm.addCollisionPair(pin.CollisionPair(i, gid))
 

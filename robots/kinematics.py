@@ -18,6 +18,7 @@ from robots.robot import Leg, Robot
 
 __all__ = [
     "contact_jacobian_in_world",
+    "contact_point_jacobian",
     "contact_points_in_world",
     "foot_positions_in_base",
     "foot_positions_in_world",
@@ -63,8 +64,7 @@ def foot_positions_in_world(robot: Robot, q: Any) -> np.ndarray:
 
 def foot_positions_in_base(robot: Robot, q: Any) -> np.ndarray:
     """Foot frame centres in the base frame, ``R_b^T (p_i - o_b)``, (n_legs, 3)."""
-    q = robot.check_q(q)
-    pin.framesForwardKinematics(robot.model, robot.data, q)
+    _update_frames(robot, q)
     base = robot.data.oMi[1]
     return np.array(
         [base.actInv(robot.data.oMf[leg.foot_frame_id].translation) for leg in robot.legs]
@@ -93,6 +93,17 @@ def leg_jacobian_in_world(robot: Robot, q: Any, leg: str | Leg) -> np.ndarray:
     return np.array(J[:3])
 
 
+def contact_point_jacobian(
+    linear: np.ndarray, angular: np.ndarray, radius: float, normal_in_world: np.ndarray
+) -> np.ndarray:
+    """Jacobian of the contact point ``c = p - r n`` fixed on the foot sphere, world axes.
+
+    ``J_c = J_lin + r [n]x J_ang`` from the LOCAL_WORLD_ALIGNED linear (3, m) and angular (3, m)
+    rows of the foot frame Jacobian (``c_dot = p_dot + omega x (-r n)``); ``n`` is a unit (3,).
+    """
+    return linear + radius * np.cross(normal_in_world, angular.T).T
+
+
 def contact_jacobian_in_world(
     robot: Robot, q: Any, leg: str | Leg, normal_in_world: Any = None
 ) -> np.ndarray:
@@ -107,4 +118,4 @@ def contact_jacobian_in_world(
     J = pin.computeFrameJacobian(
         robot.model, robot.data, q, leg.foot_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     )
-    return J[:3] + leg.foot_radius * np.cross(n, J[3:].T).T
+    return contact_point_jacobian(J[:3], J[3:], leg.foot_radius, n)

@@ -116,3 +116,19 @@ def test_cli_batch_keeps_going_past_bad_lines(tmp_path, capsys):
     assert lines[1]["line"] == 2 and "JSON" in lines[1]["error"]
     assert lines[2]["line"] == 3 and "wrench" in lines[2]["error"]
     assert lines[3]["feasible"] and lines[3]["margins"][2] == 0.0
+
+
+def test_fallbacks_are_rare_and_infeasibility_is_certified_on_the_fast_path():
+    """A fixed random set of 400 three-contact stances: every infeasible stance is decided by
+    phase one's separating wrench (checked against the closed-form Farkas test), and at most
+    1% of the stances fall back to the conic path."""
+    from forcedist.general import lower_bound
+
+    pos, nrm, mu, force, moment, P = stances(400, 3, seed=21)
+    batch = solve_batch(pos, nrm, mu, force, moment, P)
+    assert batch.fallbacks <= 4
+    infeasible = np.nonzero(~batch.feasible & (batch.method == "newton"))[0]
+    assert infeasible.size >= 10
+    for i in infeasible[:10]:
+        problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
+        assert lower_bound(problem, batch.dual_wrench[i]) == np.inf

@@ -7,6 +7,7 @@ import pinocchio as pin
 import pytest
 
 from robots import CollisionChecker, ConfigurationSizeError, list_robots, load_robot
+from robots.collisions import terrain_mesh
 
 GROUND = (
     "ground",
@@ -77,3 +78,14 @@ def test_bad_terrain_mesh():
         CollisionChecker(robot, [("bad", np.zeros((3, 2)), np.array([[0, 1, 2]]))])
     with pytest.raises(ConfigurationSizeError):
         CollisionChecker(robot, [("bad", np.zeros((3, 3)), np.array([[0, 1, 5]]))])
+
+
+def test_terrain_mesh_shares_vertices():
+    """The BVH holds exactly the given vertices and triangles (no duplicated corners)."""
+    vertices, faces = GROUND[1], GROUND[2]
+    mesh = terrain_mesh(vertices, faces)
+    assert (mesh.num_vertices, mesh.num_tris) == (len(vertices), len(faces))
+    np.testing.assert_array_equal(np.asarray(mesh.vertices()), vertices)
+    for k, face in enumerate(faces):
+        triangle = mesh.tri_indices(k)
+        assert [triangle[0], triangle[1], triangle[2]] == face.tolist()

@@ -102,6 +102,7 @@ def test_all_cones_saturated_without_solution_has_separating_wrench():
     assert not result.feasible and result.forces is None
     cert = result.extras["certificate"]
     assert cert["kind"] == "separating_wrench"
+    assert result.extras["solver"] == "newton"  # decided by the fast path's phase one
     assert verify_certificate(problem, result)
     y = np.asarray(cert["dual_wrench"])
     # direct check: A_i^T y in the dual cone of every real cone, y . w > 0

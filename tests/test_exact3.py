@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from forcedist.component_frame import component_frame
-from forcedist.exact3 import _angles, component_parametrisation, interior_point, minimax_newton
+from forcedist.exact3 import (
+    _angles,
+    component_parametrisation,
+    interior_point,
+    minimax_newton,
+    phase_one,
+)
+from forcedist.general import cone_angles, lower_bound, solve_general
 from forcedist.problem import ContactProblem
 
 PAPER = ContactProblem.from_arrays(
@@ -63,3 +70,67 @@ def test_interior_point_then_newton_certifies_the_paper_example():
     assert np.allclose(np.einsum("nk,nkm->nm", res.lam, gp), 0.0, atol=1e-9)
     assert np.all(res.lam > 0)
     assert np.allclose(th[0], np.arctan(mu[0]) * res.s[0] / P[0], atol=1e-12)
+
+
+def _scaled(problem):
+    """Scaled arrays of one problem as forcedist.batch prepares them (centre, spread, load)."""
+    pos = problem.positions
+    centre = pos.mean(axis=0)
+    length = float(np.max(np.linalg.norm(pos - centre, axis=1)))
+    M = problem.moment - np.cross(centre, problem.force)
+    load = float(np.linalg.norm(problem.force) + np.linalg.norm(M) / length)
+    ps = ((pos - centre) / length)[None]
+    Fs, Ms = problem.force[None] / load, M[None] / (load * length)
+    a, B = component_parametrisation(ps, Fs, Ms)
+    return a, B, ps, np.concatenate([Fs, Ms], axis=-1), centre, length, load
+
+
+def test_phase_one_feasible_point_is_strictly_inside_the_real_cones():
+    a, B, ps, w, *_ = _scaled(PAPER)
+    one = phase_one(a, B, PAPER.normals[None], PAPER.mu[None], w, ps)
+    assert one.feasible[0] and not one.infeasible[0]
+    F = a[0] + B[0] @ one.p[0]
+    theta = cone_angles(PAPER.normals, F)
+    assert np.all(theta < np.arctan(PAPER.mu))
+
+
+def test_phase_one_separating_wrench_proves_infeasibility():
+    problem = ContactProblem.from_arrays(
+        PAPER.positions, PAPER.normals, [0.05, 0.05, 0.05], PAPER.force, PAPER.moment
+    )
+    a, B, ps, w, centre, length, load = _scaled(problem)
+    one = phase_one(a, B, problem.normals[None], problem.mu[None], w, ps)
+    assert one.infeasible[0] and not one.feasible[0]
+    # back to the problem's units: y = T^T y' / load (see forcedist.general._Scaled)
+    yF, yM = one.y[0, :3], one.y[0, 3:]
+    y = np.concatenate([yF + np.cross(centre, yM) / length, yM / length]) / load
+    # the independent closed-form Farkas test of forcedist.general: L(y) = +inf
+    assert lower_bound(problem, y) == np.inf
+    assert y @ problem.wrench > 0
+    for c in problem.contacts:
+        v = y[:3] + np.cross(y[3:], c.position)
+        vn = v @ c.normal
+        assert np.linalg.norm(v - vn * c.normal) * c.mu < vn
+
+
+def test_phase_one_verdict_matches_the_conic_path_on_random_stances():
+    rng = np.random.default_rng(11)
+    decided = 0
+    for _ in range(25):
+        pos = rng.uniform(-1, 1, (3, 3)) * [1, 1, 0.2]
+        nrm = np.array([0, 0, 1.0]) + 0.5 * rng.standard_normal((3, 3))
+        problem = ContactProblem.from_arrays(
+            pos,
+            nrm,
+            rng.uniform(0.2, 0.9, 3),
+            [*(3 * rng.standard_normal(2)), -10.0],
+            3 * rng.standard_normal(3),
+        )
+        a, B, ps, w, *_ = _scaled(problem)
+        one = phase_one(a, B, problem.normals[None], problem.mu[None], w, ps)
+        reference = solve_general(problem).feasible
+        # never a wrong verdict; an undecided stance goes to the conic path
+        assert not (one.feasible[0] and not reference)
+        assert not (one.infeasible[0] and reference)
+        decided += bool(one.feasible[0] or one.infeasible[0])
+    assert decided >= 22
