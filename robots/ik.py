@@ -36,15 +36,16 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
-from robots.errors import ConfigurationSizeError
+from robots.errors import ConfigurationSizeError, UnsupportedModelError
 from robots.robot import BasePose, Leg, Robot
 
 __all__ = [
+    "FootInBase",
     "LegChain",
     "LegIK",
     "LegIKBatch",
@@ -105,6 +106,14 @@ class StanceIK:
 # -- leg chain geometry ---------------------------------------------------------------------------
 
 
+class FootInBase(NamedTuple):
+    """Foot centre ``position_in_base`` (..., 3) and its Jacobian ``d p / d q`` (..., 3, n) in the
+    base frame (``None`` when not asked for)."""
+
+    position_in_base: np.ndarray
+    jacobian_in_base: np.ndarray | None
+
+
 @dataclass(frozen=True, eq=False)
 class LegChain:
     """A leg's serial chain extracted from the Pinocchio model (base frame).
@@ -132,9 +141,7 @@ class LegChain:
         """Foot centre in the base frame for joints q (..., n) -> (..., 3)."""
         return self.forward_with_jacobian(q, jacobian=False)[0]
 
-    def forward_with_jacobian(
-        self, q: np.ndarray, jacobian: bool = True
-    ) -> tuple[np.ndarray, np.ndarray | None]:
+    def forward_with_jacobian(self, q: np.ndarray, jacobian: bool = True) -> FootInBase:
         """Foot centre (..., 3) and its Jacobian d p / d q (..., 3, n) in the base frame.
 
         Column i is ``a_i^base x (p - o_i)`` for revolute joint i (origin o_i, axis a_i^base).
@@ -154,9 +161,9 @@ class LegChain:
             R = R @ _rotation_matrices(self.axes[i], q[..., i])
         p = o + R @ self.foot
         if not jacobian:
-            return p, None
+            return FootInBase(p, None)
         J = np.stack([_cross(axes_b[i], p - origins[i]) for i in range(n)], axis=-1)
-        return p, J
+        return FootInBase(p, J)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -203,8 +210,6 @@ def leg_chain(robot: Robot, leg: str | Leg) -> LegChain:
             revolute = False
         axes.append(S[3:] / max(np.linalg.norm(S[3:]), 1e-300))
     if not revolute:
-        from robots.errors import UnsupportedModelError
-
         raise UnsupportedModelError(
             f"leg {leg.name} of {robot.name}: only revolute leg joints are supported"
         )
@@ -259,7 +264,7 @@ def _wrap_into_limits(theta: np.ndarray, ref: np.ndarray, lower: np.ndarray, upp
     return np.where(inside_any, np.clip(best, lower, upper), fallback), inside_any
 
 
-def _analytic(chain: LegChain, w: np.ndarray, ref: np.ndarray):
+def _analytic(chain: LegChain, w: np.ndarray):
     """All analytic candidates for targets w (M, 3): q (M, 4, 3), valid (M, 4)."""
     (R1, R2, R3), (t1, t2, t3) = chain.rotations, chain.translations
     a1, a2, a3 = chain.axes
@@ -349,7 +354,7 @@ def _solve_in_base(
     n = chain.axes.shape[0]
     lower, upper = chain.lower, chain.upper
     if chain.analytic:
-        qs, valid = _analytic(chain, w, ref)
+        qs, valid = _analytic(chain, w)
         qw, inside = _wrap_into_limits(qs, ref, lower, upper)
         feasible = valid & inside.all(axis=2)
         p = chain.forward(qw)
@@ -540,7 +545,9 @@ def _scalar_solver(robot: Robot, leg: Leg) -> _Scalar | None:
     return solver
 
 
-def _targets_in_base(robot: Robot, leg: Leg, base_pose: BasePose, points: Any, normals: Any):
+def _targets_in_base(leg: Leg, base_pose: BasePose, points: Any, normals: Any) -> np.ndarray:
+    """Foot-centre targets ``p* = c + r n`` of contact points and normals (M, 3) (world), in the
+    base frame: ``w = R_b^T (p* - o_b)``."""
     try:
         points = np.asarray(points, dtype=float)
         normals = np.asarray(normals, dtype=float)
@@ -593,7 +600,7 @@ def solve_leg_ik_batch(
     """
     leg = robot.leg(leg)
     chain = leg_chain(robot, leg)
-    w = _targets_in_base(robot, leg, base_pose, contact_points_in_world, normals_in_world)
+    w = _targets_in_base(leg, base_pose, contact_points_in_world, normals_in_world)
     ref = _reference(robot, leg, q_leg_init)
     q, success, residual, p = _solve_in_base(chain, w, ref, tol, refine)
     return LegIKBatch(
@@ -622,7 +629,7 @@ def solve_leg_ik(
     normal = np.asarray(normal_in_world, dtype=float).reshape(1, -1)
     solver = _scalar_solver(robot, leg)
     if solver is not None:  # fast path: analytic solution in Python floats
-        w = _targets_in_base(robot, leg, base_pose, point, normal)[0]
+        w = _targets_in_base(leg, base_pose, point, normal)[0]
         ref = _reference(robot, leg, q_leg_init)
         q = solver.solve(_t(w), _t(ref), tol)
         if q is not None:
@@ -659,6 +666,9 @@ def solve_stance_ik(
     Legs not in ``footholds`` keep their joints from ``q_init`` (default ``q_standing``); each
     solved leg chooses the solution closest to its joints in ``q_init``.
     """
+    unknown = set(footholds) - set(robot.leg_names)
+    if unknown:
+        robot.leg(sorted(unknown)[0])  # raises UnknownLegError listing the legs
     q = robot.q_with(base_pose, q_init)
     results: dict[str, LegIK] = {}
     failed = None
@@ -671,7 +681,4 @@ def solve_stance_ik(
         q[leg.q_indices] = result.q_leg
         if not result.success and failed is None:
             failed = leg.name
-    unknown = set(footholds) - set(robot.leg_names)
-    if unknown:
-        robot.leg(sorted(unknown)[0])  # raises UnknownLegError listing the legs
     return StanceIK(success=failed is None, q=q, legs=results, failed_leg=failed)

@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from robots.errors import ConfigurationSizeError
-from robots.kinematics import normals_array
+from robots.kinematics import contact_point_jacobian, normals_array
 from robots.robot import BasePose, Leg, Robot
 
 __all__ = [
@@ -70,6 +70,30 @@ class JointTorques:
     worst_joint: str
     base_residual: np.ndarray
 
+    @classmethod
+    def from_tau(
+        cls,
+        names: tuple[str, ...],
+        tau: np.ndarray,
+        effort_limits: np.ndarray,
+        base_residual: np.ndarray,
+    ) -> JointTorques:
+        """The result for torques ``tau`` (N m) on joints ``names`` with their effort limits.
+
+        ``margin_j = 1 - |tau_j| / L_j`` (``-inf`` where ``L_j <= 0``: no torque allowed).
+        """
+        with np.errstate(divide="ignore", invalid="ignore"):
+            margin = np.where(effort_limits > 0, 1.0 - np.abs(tau) / effort_limits, -np.inf)
+        return cls(
+            names=names,
+            tau=tau,
+            effort_limits=effort_limits,
+            margin=margin,
+            within_limits=bool(np.all(margin >= 0.0)),
+            worst_joint=names[int(np.argmin(margin))],
+            base_residual=np.asarray(base_residual, dtype=float),
+        )
+
     def by_joint(self) -> dict[str, float]:
         """Joint name -> torque (N m)."""
         return dict(zip(self.names, self.tau.tolist(), strict=True))
@@ -105,10 +129,11 @@ class LegStatics:
         if normal_in_world is None:
             return self.jacobian_in_world
         n = np.asarray(normal_in_world, dtype=float)
-        n = n / np.linalg.norm(n)
-        return (
-            self.jacobian_in_world
-            + self.foot_radius * np.cross(n, self.angular_jacobian_in_world.T).T
+        return contact_point_jacobian(
+            self.jacobian_in_world,
+            self.angular_jacobian_in_world,
+            self.foot_radius,
+            n / np.linalg.norm(n),
         )
 
     def joint_torque(self, force_in_world: Any = None, normal_in_world: Any = None) -> np.ndarray:
@@ -159,19 +184,8 @@ def _torques_result(robot: Robot, tau_by_leg: dict[str, np.ndarray], base_residu
         names.extend(leg.joint_names)
         taus.append(tau_by_leg[leg.name])
         limits.append(leg.effort_limits)
-    tau = np.concatenate(taus)
-    effort = np.concatenate(limits)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        margin = np.where(effort > 0, 1.0 - np.abs(tau) / effort, -np.inf)
-    worst = int(np.argmin(margin))
-    return JointTorques(
-        names=tuple(names),
-        tau=tau,
-        effort_limits=effort,
-        margin=margin,
-        within_limits=bool(np.all(margin >= 0.0)),
-        worst_joint=names[worst],
-        base_residual=np.asarray(base_residual, dtype=float),
+    return JointTorques.from_tau(
+        tuple(names), np.concatenate(taus), np.concatenate(limits), base_residual
     )
 
 
@@ -201,13 +215,23 @@ def joint_torques(
     for name, f in forces.items():
         leg = robot.leg(name)
         J = pin.getFrameJacobian(model, data, leg.foot_frame_id, _LWA)
-        Jc = J[:3]
         n = normals[name]
-        if n is not None:
-            Jc = Jc + leg.foot_radius * np.cross(n, J[3:].T).T
+        Jc = J[:3] if n is None else contact_point_jacobian(J[:3], J[3:], leg.foot_radius, n)
         residual -= Jc.T @ f
     tau_by_leg = {leg.name: residual[leg.v_indices] for leg in robot.legs}
     return _torques_result(robot, tau_by_leg, residual[:6])
+
+
+def _mass_and_com(model: pin.Model, data: pin.Data, joints, fallback: np.ndarray):
+    """Total mass and CoM (world) of the bodies of ``joints``: ``sum m_k oMi_k c_k / sum m_k``
+    (``fallback`` as the CoM of a massless set), from ``data.oMi`` (forward kinematics done)."""
+    mass = 0.0
+    moment = np.zeros(3)
+    for j in joints:
+        inertia = model.inertias[j]
+        mass += inertia.mass
+        moment += inertia.mass * data.oMi[j].act(inertia.lever)
+    return mass, (moment / mass if mass > 0 else np.asarray(fallback, dtype=float))
 
 
 def leg_statics(robot: Robot, leg: str | Leg, base_pose: BasePose, q_leg: Any) -> LegStatics:
@@ -224,13 +248,10 @@ def leg_statics(robot: Robot, leg: str | Leg, base_pose: BasePose, q_leg: Any) -
     pin.updateFramePlacements(model, data)
     J = pin.getFrameJacobian(model, data, leg.foot_frame_id, _LWA)
     cols = leg.v_indices
-    mass = 0.0
-    moment = np.zeros(3)
-    for j in model.subtrees[leg.joint_ids[0]]:
-        inertia = model.inertias[j]
-        mass += inertia.mass
-        moment += inertia.mass * data.oMi[j].act(inertia.lever)
-    com = moment / mass if mass > 0 else np.array(data.oMi[leg.joint_ids[0]].translation)
+    first = leg.joint_ids[0]
+    mass, com = _mass_and_com(
+        model, data, model.subtrees[first], np.array(data.oMi[first].translation)
+    )
     return LegStatics(
         leg=leg.name,
         q_leg=np.array(q[leg.q_indices]),
@@ -258,14 +279,8 @@ def trunk_statics(robot: Robot, base_pose: BasePose) -> TrunkStatics:
         q[:7] = (0, 0, 0, 0, 0, 0, 1)
         pin.forwardKinematics(model, data, q)
         in_legs = {j for leg in robot.legs for j in model.subtrees[leg.joint_ids[0]]}
-        mass, moment = 0.0, np.zeros(3)
-        for j in range(1, model.njoints):
-            if j in in_legs:
-                continue
-            inertia = model.inertias[j]
-            mass += inertia.mass
-            moment += inertia.mass * data.oMi[j].act(inertia.lever)
-        com_in_base = moment / mass if mass > 0 else np.zeros(3)
+        trunk = [j for j in range(1, model.njoints) if j not in in_legs]
+        mass, com_in_base = _mass_and_com(model, data, trunk, np.zeros(3))
         cached = robot._chains[key] = (mass, com_in_base)
     mass, com_in_base = cached
     return TrunkStatics(float(mass), base_pose.to_world(com_in_base))

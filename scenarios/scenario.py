@@ -67,6 +67,7 @@ __all__ = [
     "StartStance",
     "list_scenarios",
     "load_scenario",
+    "min_margin",
     "parse_scenario",
     "scenario_path",
     "settle_on_terrain",
@@ -219,22 +220,15 @@ class RobotSpec:
         return _load_urdf_cached(self)
 
 
-_URDF_CACHE: dict[tuple, Any] = {}  # (spec without frames, sorted frames) -> Robot
+_URDF_CACHE: dict[tuple, Any] = {}  # (spec fields, sorted foot frames) -> Robot
 
 
 def _load_urdf_cached(spec: RobotSpec) -> Any:
     import robots
 
-    key = RobotSpec(
-        spec.name,
-        spec.urdf,
-        None,
-        spec.srdf,
-        spec.package_dirs,
-        spec.foot_radius,
-    )
     frames = tuple(sorted((spec.foot_frames or {}).items()))
-    cached = _URDF_CACHE.get((key, frames))
+    key = (spec.name, spec.urdf, spec.srdf, spec.package_dirs, spec.foot_radius, frames)
+    cached = _URDF_CACHE.get(key)
     if cached is None:
         cached = robots.load_urdf(
             spec.urdf,
@@ -244,7 +238,7 @@ def _load_urdf_cached(spec: RobotSpec) -> Any:
             foot_radius=spec.foot_radius,
             name=spec.name,
         )
-        _URDF_CACHE[(key, frames)] = cached
+        _URDF_CACHE[key] = cached
     return cached
 
 
@@ -1052,11 +1046,7 @@ def _settings(r: _Reader, raw: Any, legs: tuple[str, ...]) -> PlannerSettings:
             return default
         return r.number(table[name], f"planner.{name}", minimum, maximum, strict_minimum=strict)
 
-    max_force = (
-        r.number(table["max_normal_force"], "planner.max_normal_force", 0.0, strict_minimum=True)
-        if "max_normal_force" in table
-        else None
-    )
+    max_force = num("max_normal_force", None)
     margin = num("margin_threshold", defaults.margin_threshold, 0.0, False)
     if margin >= 1.0:
         raise r.fail(
@@ -1249,13 +1239,16 @@ def start_stance_problem(scenario: Scenario, torque_limits: bool = True) -> Any:
 
 def solve_margin(problem: Any, opening: str = "angle") -> Any:
     """The exact optimal force distribution (forcedist's exact solver, Eqs. 15 and 24)."""
-    try:
-        from forcedist.exact import solve_exact
-    except ImportError:  # the dedicated exact module is optional; the general one is exact too
-        from forcedist.general import solve_general
+    from forcedist.exact import solve_exact
 
-        return solve_general(problem, opening=opening)
     return solve_exact(problem, opening=opening)
+
+
+def min_margin(distribution: Any) -> float | None:
+    """``min_i N_i`` (Eq. 24) of a ``forcedist.ForceDistribution``; ``None`` when infeasible."""
+    if not distribution.feasible or distribution.margins is None:
+        return None
+    return float(np.min(distribution.margins))
 
 
 def start_force_distribution(scenario: Scenario) -> Any:
@@ -1265,7 +1258,4 @@ def start_force_distribution(scenario: Scenario) -> Any:
 
 def start_min_margin(scenario: Scenario) -> float | None:
     """Exact optimal margin of the start stance, min over contacts (Eq. 24); ``None`` if none."""
-    result = start_force_distribution(scenario)
-    if not result.feasible or result.margins is None:
-        return None
-    return float(np.min(result.margins))
+    return min_margin(start_force_distribution(scenario))

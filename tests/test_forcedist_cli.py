@@ -38,7 +38,8 @@ def test_example_prints_the_table_and_writes_figures(tmp_path, capsys):
 
 
 def test_solve_prints_the_contract(problem_file, capsys):
-    argv = ["solve", str(problem_file), "--opening", "friction", "--step", "0.1"]
+    argv = ["solve", str(problem_file), "--method", "incremental"]
+    argv += ["--opening", "friction", "--step", "0.1"]
     assert main(argv) == 0
     result = json.loads(capsys.readouterr().out)
     assert set(result) >= CONTRACT_KEYS
@@ -47,6 +48,14 @@ def test_solve_prints_the_contract(problem_file, capsys):
     forces = np.array(result["forces"])
     assert forces.shape == (3, 3)
     assert np.abs(paper_problem().residual(forces)).max() < 1e-9
+
+
+def test_exact_is_the_default_method(problem_file, capsys):
+    assert main(["solve", str(problem_file)]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["method"] == "exact" and result["opening"] == "angle"
+    assert result["opening_scale"] is not None and result["bounded"] is True
+    assert np.abs(paper_problem().residual(np.array(result["forces"]))).max() < 1e-9
 
 
 def test_method_registry_dispatch(problem_file, capsys, monkeypatch):
