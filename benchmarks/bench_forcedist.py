@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from forcedist.batch import solve_batch
+from forcedist.batch import margin_at_least, solve_batch
 from forcedist.exact import solve_exact
 from forcedist.general import solve_general
 from forcedist.problem import ContactProblem
@@ -170,6 +170,19 @@ def main(argv) -> int:
         print(
             f"| {name} | {len(b)} | {t:.2f} | {len(b) / t:,.0f} | {fast} | {b.fallbacks} | "
             f"{int(np.sum(b.feasible))} |"
+        )
+    print()
+    print("| margin_at_least (T = 0.2), same stances | stances | seconds | stances/s | agrees |")
+    print("|---|---:|---:|---:|---:|")
+    for name, s, b, t_full in (("3 contacts", s3, b3, t3), ("4 contacts", s4, b4, t4)):
+        start = time.perf_counter()
+        verdict = margin_at_least(*s[:5], 0.2, priorities=s[5])
+        t = time.perf_counter() - start
+        mins = np.where(b.feasible, np.min(b.margins, axis=-1), -np.inf)
+        agree = int(np.sum((verdict == (mins >= 0.2)) | (np.abs(mins - 0.2) <= 1e-7)))
+        print(
+            f"| {name} (solve_batch: {len(b) / t_full:,.0f}/s) | {len(b)} | {t:.2f} | "
+            f"{len(b) / t:,.0f} | {agree}/{len(b)} |"
         )
     per_stance_batch = t3 / len(b3) * 1e6
     print()

@@ -43,7 +43,13 @@ from forcedist.exact3 import (
 from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
 from forcedist.problem import ContactProblem
 
-__all__ = ["BatchForceDistribution", "nullspace_parametrisation", "solve_batch", "solve_problems"]
+__all__ = [
+    "BatchForceDistribution",
+    "margin_at_least",
+    "nullspace_parametrisation",
+    "solve_batch",
+    "solve_problems",
+]
 
 log = logging.getLogger(__name__)
 
@@ -501,3 +507,150 @@ def solve_problems(
         opening,
         validate=False,
     )
+
+
+# -- threshold test for planners ---------------------------------------------------------------
+
+
+def threshold_scale(mu, priorities, threshold: float, opening: str = "angle") -> np.ndarray:
+    """s_T (N,): the largest opening scale at which every contact with mu_i > 0 keeps margin >= T.
+
+    Margins at the optimum follow from s* alone (Eq. 24 with Eq. 15 and saturation)::
+
+        angle:    m_i(s) = 1 - min(1, s / P_i)
+        friction: m_i(s) = 1 - atan(mu_i min(1, s / P_i)) / atan(mu_i)
+
+    Each m_i is non-increasing in s, and for 0 < T <= 1 ``m_i(s) >= T`` iff ``s <= s_i(T)`` with
+    ``s_i(T) = P_i (1 - T)`` (angle) or ``P_i tan((1 - T) phi_i) / mu_i`` (friction). Hence
+    ``min_i m_i(s*) >= T``  iff  ``s* <= s_T = min_i s_i(T)``, the minimum over contacts with
+    mu_i > 0 (mu_i = 0 contacts have margin 0 by definition and are excluded). Only for equal
+    priorities are the cones at s_T the uniformly shrunk cones phi_i (1 - T); with priorities
+    the low-priority contacts (large P_i) are opened less than that (phi_i min(1, s_T / P_i)).
+    NaN where no contact has mu_i > 0.
+    """
+    mu = np.asarray(mu, dtype=float)
+    P = np.asarray(priorities, dtype=float)
+    T = float(threshold)
+    phi = np.arctan(mu)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tan_part = np.tan((1.0 - T) * phi) / mu
+    si = P * (1.0 - T) + 0.0 * mu if opening == "angle" else P * tan_part
+    si = np.where(mu > 0, si, np.inf)
+    out = np.min(si, axis=-1)
+    return np.where(np.isfinite(out), out, np.nan)
+
+
+def margin_at_least(
+    positions,
+    normals,
+    mu,
+    force,
+    moment,
+    threshold: float,
+    priorities=None,
+    max_force=None,
+    opening: str = "angle",
+    validate: bool = True,
+) -> np.ndarray:
+    """Whether the exact optimal min margin of each stance is >= ``threshold``: (N,) bool.
+
+    "Min margin" is ``min_i N_i`` over the contacts with mu_i > 0 of the margins against slip
+    (Eq. 24) of the exact optimum of :func:`solve_batch` (the same priorities P_i, the same
+    ``opening``): ``N_i = 1 - phi*_i(s*) / phi_i`` with ``phi*_i(s) = phi_i min(1, s / P_i)``
+    (angle) or ``atan(mu_i min(1, s / P_i))`` (friction). Contacts with mu_i = 0 (cables,
+    frictionless supports) have margin 0 by definition and are excluded from the min (a stance
+    whose contacts all have mu_i = 0 counts as having the margin whenever it is feasible).
+    An infeasible stance never has the margin. With priorities, a contact with a large P_i is
+    allowed to have a smaller margin than the others at the optimum; the min is then usually
+    attained at the contact with the smallest P_i (angle opening: ``min_i N_i = 1 - s*/min P``).
+
+    Decision: ``min_i N_i(s*) >= T``  iff  ``s* <= s_T`` (:func:`threshold_scale`), i.e. iff the
+    stance is feasible with every cone at ``phi*_i(s_T)`` (saturated cones at their real angle).
+    That is ONE phase-one test (:func:`forcedist.exact3.phase_one`) on those cones: a strictly
+    feasible point proves True, an exactly checked separating wrench proves False. T <= 0 asks
+    for feasibility of the real cones (s_T = max P_i), T = 1 for s* = 0 (forces along the
+    normals: :func:`forcedist.exact3.normal_only_solution`), T > 1 is always False. Stances the
+    single test cannot decide (s* within round-off of s_T), and stances with a cable (mu = 0),
+    a ``max_force`` or k = 2 contacts, are decided by :func:`solve_batch` and its margins
+    (so the verdict equals solve_batch's up to ~1e-9 in s near the threshold).
+
+    Args: as :func:`solve_batch`, plus ``threshold`` T (dimensionless margin, 0..1).
+    """
+    opening = check_opening(opening)
+    T = float(threshold)
+    if not np.isfinite(T):
+        from forcedist.errors import ParameterError
+
+        raise ParameterError(f"threshold must be a finite number, got {threshold!r}")
+    positions, normals, mu, force, moment, P, caps = _check_arrays(
+        positions, normals, mu, force, moment, priorities, max_force
+    )
+    Nst, k, _ = positions.shape
+    if validate:
+        _validate(positions, normals, mu, force, moment, P, caps)
+    out = np.zeros(Nst, dtype=bool)
+    if T > 1.0 or Nst == 0:
+        return out
+    normals = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
+    pos_s, F_s, M_s, w_s, _centre, _length, _load = _units(positions, force, moment)
+    undecided = np.ones(Nst, dtype=bool)
+    simple = np.all(mu > 0, axis=-1) & np.all(~np.isfinite(caps), axis=-1) & (k >= 3)
+    idx = np.nonzero(simple)[0]
+    if idx.size:
+        ok0, _lam0 = normal_only_solution(pos_s[idx], normals[idx], w_s[idx])
+        out[idx[ok0]] = True  # s* = 0: every margin is 1
+        undecided[idx[ok0]] = False
+        if T < 1.0:
+            rest = idx[~ok0]
+            if rest.size:
+                if T <= 0.0:
+                    s_T = np.max(P[rest], axis=-1)
+                else:
+                    s_T = threshold_scale(mu[rest], P[rest], T, opening)
+                mu_T = intermediate_mu(mu[rest], P[rest], s_T, opening)
+                if k == 3:
+                    a, B = component_parametrisation(pos_s[rest], F_s[rest], M_s[rest])
+                else:
+                    a, B = nullspace_parametrisation(pos_s[rest], F_s[rest], M_s[rest])
+                with np.errstate(all="ignore"):
+                    one = phase_one(a, B, normals[rest], mu_T, w_s[rest], pos_s[rest])
+                yes = one.feasible
+                no = one.infeasible & ~one.feasible
+                out[rest[yes]] = True
+                undecided[rest[yes | no]] = False
+        else:
+            undecided[idx[~ok0]] = False  # T = 1 needs s* = 0
+    left = np.nonzero(undecided)[0]
+    if left.size:
+        res = solve_batch(
+            positions[left],
+            normals[left],
+            mu[left],
+            force[left],
+            moment[left],
+            P[left],
+            caps[left],
+            opening,
+            validate=False,
+        )
+        m = np.where(mu[left] > 0, res.margins, np.inf)
+        mins = np.min(m, axis=-1)
+        out[left] = res.feasible & (mins >= T - 1e-12)
+        log.debug("margin_at_least: %d of %d stances decided by solve_batch", left.size, Nst)
+    return out
+
+
+def _units(positions, force, moment):
+    """Centre and scale a batch (see :func:`solve_batch`): scaled positions, force, moment,
+    wrench, the centre, length and load scales."""
+    centre = positions.mean(axis=1)
+    rel = positions - centre[:, None, :]
+    length = np.max(np.linalg.norm(rel, axis=-1), axis=-1)
+    length = np.where(length > 0, length, 1.0)
+    pos_s = rel / length[:, None, None]
+    M_c = moment - np.cross(centre, force)
+    load = np.linalg.norm(force, axis=-1) + np.linalg.norm(M_c, axis=-1) / length
+    load = np.where(load <= 0, 1.0, load)
+    F_s = force / load[:, None]
+    M_s = M_c / (load * length)[:, None]
+    return pos_s, F_s, M_s, np.concatenate([F_s, M_s], axis=-1), centre, length, load

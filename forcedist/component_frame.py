@@ -70,6 +70,7 @@ __all__ = [
     "CONIC_VARIABLES",
     "PARAMETER_NAMES",
     "ComponentFrame",
+    "EdgeVectors",
     "ForceComponents",
     "GraphPoints",
     "component_frame",
@@ -107,6 +108,17 @@ class ForceComponents(NamedTuple):
     def to_dict(self) -> dict[str, float]:
         """The components as a JSON-ready mapping of floats (scalars only)."""
         return {k: float(v) for k, v in self._asdict().items()}
+
+
+class EdgeVectors(NamedTuple):
+    """The Cartesian directions (problem frame) of a conic's variables.
+
+    Contact i's force is ``F_Ci = a_i + u x + v y`` with
+    ``(x, y) = (p[CONIC_VARIABLES[i][0]], p[CONIC_VARIABLES[i][1]])``.
+    """
+
+    u: np.ndarray
+    v: np.ndarray
 
 
 class GraphPoints(NamedTuple):
@@ -222,14 +234,14 @@ class ComponentFrame:
         """S_gamma = F_C3g + F_C1g (Eq. 6)."""
         return float(self.edge_sums[2])
 
-    def edge_vectors(self, contact: int) -> tuple[np.ndarray, np.ndarray]:
+    def edge_vectors(self, contact: int) -> EdgeVectors:
         """(u, v): the Cartesian directions of conic E_C(contact+1)'s variables (x, y).
 
         F_Ci = a_i + u x + v y with (x, y) = (p[CONIC_VARIABLES[i][0]], p[CONIC_VARIABLES[i][1]]).
         """
         jx, jy = CONIC_VARIABLES[contact]
         B = self.jacobians[contact]
-        return B[:, jx].copy(), B[:, jy].copy()
+        return EdgeVectors(B[:, jx].copy(), B[:, jy].copy())
 
     # -- maps of p ------------------------------------------------------------------------------
 

@@ -36,7 +36,7 @@ from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_st
 from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
 
-__all__ = ["solve_exact", "verify_certificate"]
+__all__ = ["has_margin", "solve_exact", "verify_certificate"]
 
 
 def solve_exact(
@@ -80,6 +80,35 @@ def solve_exact(
         if batch.certified[0] and batch.method[0] in ("zero", "newton"):
             return _from_batch(problem, batch, opening)
     return solve_general(problem, opening)
+
+
+def has_margin(problem: ContactProblem, threshold: float, opening: str = "angle") -> bool:
+    """Whether the exact optimal min margin of ``problem`` is >= ``threshold``.
+
+    The min is over the contacts with mu_i > 0 of the margins (Eq. 24) of :func:`solve_exact`'s
+    optimum (mu = 0 contacts have margin 0 by definition and are excluded); an infeasible stance
+    has no margin. Decided by one phase-one feasibility test at the opening scale s_T where the
+    margins reach the threshold (see :func:`forcedist.batch.margin_at_least`, which this wraps,
+    and :func:`forcedist.batch.threshold_scale`).
+    """
+    from forcedist.batch import margin_at_least
+
+    if problem.num_contacts == 3:
+        problem.require_contact_plane()
+    caps = problem.max_forces
+    verdict = margin_at_least(
+        problem.positions[None],
+        problem.normals[None],
+        problem.mu[None],
+        problem.force[None],
+        problem.moment[None],
+        threshold,
+        problem.priorities[None],
+        None if not np.any(np.isfinite(caps)) else caps[None],
+        opening,
+        validate=False,
+    )
+    return bool(verdict[0])
 
 
 def _from_batch(problem: ContactProblem, batch, opening: str) -> ForceDistribution:

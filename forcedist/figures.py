@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -32,7 +33,7 @@ from forcedist.errors import ShapeError
 from forcedist.result import ForceDistribution
 from forcedist.solution_space import SolutionSpace
 
-__all__ = ["force_space_graph", "save_figure", "solution_volume"]
+__all__ = ["SavedFigure", "force_space_graph", "save_figure", "solution_volume"]
 
 _COLORS = ("tab:blue", "tab:orange", "tab:green")
 _LABELS = {"F_C1a": r"$F_{C1\alpha}$", "F_C2b": r"$F_{C2\beta}$", "F_C3g": r"$F_{C3\gamma}$"}
@@ -50,6 +51,19 @@ def _parameters(solution) -> np.ndarray | None:
     if p.shape != (3,):
         raise ShapeError(f"a solution is p of shape (3,) or a ForceDistribution, got {p.shape}")
     return p
+
+
+def _parameter_projections(space: SolutionSpace, j: int) -> list[Interval]:
+    """Projections on parameter p[j] of the two conics that involve it (clipped to the force
+    bound): E_Ci's projection on its x axis where ``CONIC_VARIABLES[i][0] == j``, on y where
+    ``CONIC_VARIABLES[i][1] == j``."""
+    intervals = []
+    for i, (jx, jy) in enumerate(CONIC_VARIABLES):
+        if jx == j:
+            intervals.append(space.conics[i].projection(0, space.force_bound))
+        if jy == j:
+            intervals.append(space.conics[i].projection(1, space.force_bound))
+    return intervals
 
 
 def _view(interval: Interval, center: float, half_width: float) -> tuple[float, float]:
@@ -125,12 +139,7 @@ def force_space_graph(
     half = max(space.scale, 1e-12)
     views = []
     for j in range(3):
-        intervals = []
-        for i, (jx, jy) in enumerate(CONIC_VARIABLES):
-            if jx == j:
-                intervals.append(space.conics[i].projection(0, space.force_bound))
-            if jy == j:
-                intervals.append(space.conics[i].projection(1, space.force_bound))
+        intervals = _parameter_projections(space, j)
         hull = Interval(
             min(iv.lower for iv in intervals if not iv.empty)
             if any(not iv.empty for iv in intervals)
@@ -277,12 +286,7 @@ def solution_volume(
     p = _parameters(solution)
     ranges = []
     for j in range(3):
-        intervals = []
-        for i, (jx, jy) in enumerate(CONIC_VARIABLES):
-            if jx == j:
-                intervals.append(space.conics[i].projection(0, space.force_bound))
-            if jy == j:
-                intervals.append(space.conics[i].projection(1, space.force_bound))
+        intervals = _parameter_projections(space, j)
         common = intervals[0].intersect(intervals[1])
         if not common.empty and not common.clipped:  # show the whole conics around it
             hull = Interval(min(iv.lower for iv in intervals), max(iv.upper for iv in intervals))
@@ -377,7 +381,14 @@ def _draw_criterion(ax, solution) -> None:
                 label = None
 
 
-def save_figure(fig: Figure, path) -> tuple[Path, Path]:
+class SavedFigure(NamedTuple):
+    """The two files :func:`save_figure` wrote."""
+
+    png: Path
+    svg: Path
+
+
+def save_figure(fig: Figure, path) -> SavedFigure:
     """Write ``fig`` as PNG and SVG at ``path`` (suffix replaced); returns both paths."""
     base = Path(path)
     if base.suffix.lower() in (".png", ".svg"):
@@ -386,4 +397,4 @@ def save_figure(fig: Figure, path) -> tuple[Path, Path]:
     png, svg = base.with_suffix(".png"), base.with_suffix(".svg")
     fig.savefig(png, dpi=110)
     fig.savefig(svg)
-    return png, svg
+    return SavedFigure(png, svg)

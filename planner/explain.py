@@ -125,11 +125,6 @@ def explain_problem(
 
     Files ``force_space_graph.<fmt>`` and ``solution_volume.<fmt>`` in ``out_dir``.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     from forcedist.figures import force_space_graph, solution_volume
     from forcedist.solution_space import SolutionSpace
 
@@ -179,7 +174,6 @@ def explain_problem(
             path = out / f"{name}.{fmt}"
             fig.savefig(path, dpi=110)
             files.append(path)
-        plt.close(fig)
     logger.info("explain: wrote %s", ", ".join(str(f) for f in files))
     return ExplainResult(problem, distribution, legs, tuple(files))
 
@@ -245,8 +239,11 @@ def stance_from_dict(data: Mapping[str, Any], scenario: Any) -> Any:
         normal = np.asarray(closest.normal[0]) if normal is None else _vector(normal, "normal")
         surface = terrain.names[int(closest.surface_index[0])]
         mu = raw.get("mu")
-        mu = float(terrain.mu[int(closest.surface_index[0])]) if mu is None else float(mu)
-        contacts[str(raw["leg"])] = Foothold(position, normal, mu, surface)
+        if mu is None:
+            mu = float(terrain.mu[int(closest.surface_index[0])])
+        elif isinstance(mu, bool) or not isinstance(mu, (int, float)):
+            raise StanceFormatError(f"contacts[{i}].mu must be a number, got {mu!r}")
+        contacts[str(raw["leg"])] = Foothold(position, normal, float(mu), surface)
     return Stance(pose, contacts)
 
 

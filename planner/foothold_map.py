@@ -35,7 +35,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -44,7 +44,13 @@ import robots
 import scenarios
 from forcedist.opening import check_opening
 from planner.errors import FootholdMapError, UnknownLegError
-from planner.stance import Stance, StanceEvaluation, StanceEvaluator, solve_stances_batch
+from planner.stance import (
+    Stance,
+    StanceEvaluation,
+    StanceEvaluator,
+    contacts_and_wrench_json,
+    solve_stances_batch,
+)
 from robots.robot import GRAVITY
 from robots.torques import trunk_statics
 from scenarios.scenario import Foothold
@@ -183,20 +189,15 @@ class BestStance:
         "moment"}, "forces", "margins", "opening_scale"}`` (world frame, moment about the world
         origin): exactly the keys of the ``stanceplan score --json`` contract."""
         return {
-            "contacts": [
-                {
-                    "leg": leg,
-                    "position": self.positions[i].tolist(),
-                    "normal": self.normals[i].tolist(),
-                    "mu": float(self.mu[i]),
-                    "priority": float(self.priorities[i]),
-                }
-                for i, leg in enumerate(self.legs)
-            ],
-            "wrench": {
-                "force": self.force_in_world.tolist(),
-                "moment": self.moment_about_world_origin().tolist(),
-            },
+            **contacts_and_wrench_json(
+                self.legs,
+                self.positions,
+                self.normals,
+                self.mu,
+                self.priorities,
+                self.force_in_world,
+                self.moment_about_world_origin(),
+            ),
             "forces": self.forces_in_world.tolist(),
             "margins": self.margins.tolist(),
             "opening_scale": float(self.opening_scale),
@@ -674,12 +675,6 @@ def _best_stances(
                     "best stance %s rejected: %s", entry.candidate_indices, evaluation.reason
                 )
                 continue
-            entry = _with_evaluation(entry, evaluation)
+            entry = replace(entry, evaluation=evaluation)
         best.append(entry)
     return best
-
-
-def _with_evaluation(entry: BestStance, evaluation: StanceEvaluation) -> BestStance:
-    from dataclasses import replace
-
-    return replace(entry, evaluation=evaluation)

@@ -22,13 +22,13 @@ import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from planner.errors import PlannerError
 
-__all__ = ["HeatmapImage", "render_heatmap", "view_basis"]
+__all__ = ["HeatmapImage", "ViewBasis", "render_heatmap", "view_basis"]
 
 logger = logging.getLogger(__name__)
 
@@ -63,7 +63,16 @@ class HeatmapImage:
     view_axes: np.ndarray
 
 
-def view_basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+class ViewBasis(NamedTuple):
+    """Screen axes of a panel (world frame, unit vectors): ``u`` right, ``v`` up, ``d`` towards
+    the viewer; ``u = v x d``, so (u, v, d) is right-handed."""
+
+    u: np.ndarray
+    v: np.ndarray
+    d: np.ndarray
+
+
+def view_basis(d: np.ndarray) -> ViewBasis:
     """Screen basis (u, v, d) for the view direction d (unit, pointing at the viewer).
 
     v is the world z projected onto the image plane (world y for a top view), u = v x d.
@@ -76,7 +85,7 @@ def view_basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     v = up - (up @ d) * d
     v /= np.linalg.norm(v)
     u = np.cross(v, d)
-    return u, v, d
+    return ViewBasis(u, v, d)
 
 
 def _panel_axes(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -115,11 +124,10 @@ def render_heatmap(
 ) -> HeatmapImage:
     """Write the heat map of ``foothold_map`` over ``terrain`` to the PNG ``path``."""
     import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.collections import PolyCollection
     from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
 
     path = Path(path)
     legs = [leg for leg, c in foothold_map.candidates.items() if len(c)]
@@ -144,7 +152,8 @@ def render_heatmap(
     base = np.asarray(foothold_map.base_pose.position, dtype=float)
 
     n_panels = len(axes)
-    fig = plt.figure(figsize=(panel_size[0] * n_panels + 1.2, panel_size[1]), dpi=dpi)
+    fig = Figure(figsize=(panel_size[0] * n_panels + 1.2, panel_size[1]), dpi=dpi)
+    FigureCanvasAgg(fig)  # no pyplot: no global figure state, nothing to close
     grid = fig.add_gridspec(1, n_panels + 1, width_ratios=[1.0] * n_panels + [0.05])
     pixel_uv: list[tuple[Any, np.ndarray]] = []
     for p, d in enumerate(axes):
@@ -225,7 +234,6 @@ def render_heatmap(
         pixels[members, 1] = height - xy[:, 1]
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
-    plt.close(fig)
     logger.info("heat map written to %s", path)
     per_leg = {leg: owner == i for i, leg in enumerate(legs)}
     return HeatmapImage(

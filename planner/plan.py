@@ -36,7 +36,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -48,6 +48,7 @@ __all__ = [
     "Plan",
     "PlanContact",
     "PlanFormatError",
+    "PlanPayload",
     "PlanState",
     "read_plan",
     "write_plan",
@@ -89,6 +90,20 @@ def _float(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise PlanFormatError(f"{name} must be a number, got {value!r}")
     return float(value)
+
+
+def _int(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise PlanFormatError(f"{name} must be an integer, got {value!r}")
+    return int(value)
+
+
+class PlanPayload(NamedTuple):
+    """The payload wrench of a plan, world frame: force (N) and moment about the base origin
+    (N m), added to gravity in every state's wrench."""
+
+    force_in_world: np.ndarray
+    moment_about_base_in_world: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -268,7 +283,7 @@ class PlanState:
             else _float(opening_scale, f"{where}.opening_scale"),
             swing_leg=swing,
             phase=str(data.get("phase", "support")),
-            stance=int(data.get("stance", 0)),
+            stance=_int(data.get("stance", 0), f"{where}.stance"),
         )
 
 
@@ -285,7 +300,8 @@ class Plan:
         goal_position: goal of the base (world, m).
         goal_tolerance: largest allowed distance of the last base to the goal (m), measured with
             ``goal_metric`` (``"xyz"``: Euclidean, ``"xy"``: horizontal).
-        payload: ``None`` or (force, moment about the base origin) in the world frame.
+        payload: ``None`` or a :class:`PlanPayload` (force, moment about the base origin, world
+            frame); a ``(force, moment)`` pair is converted.
         states: the states.
         summary: free-form summary (success, stances, states, min_margin, seconds, ...).
         opening: how the friction cones open, ``"angle"`` (Eq. 15) or ``"friction"``.
@@ -299,7 +315,7 @@ class Plan:
     foot_radius: Mapping[str, float]
     goal_position: np.ndarray
     goal_tolerance: float
-    payload: tuple[np.ndarray, np.ndarray] | None
+    payload: PlanPayload | None
     states: tuple[PlanState, ...]
     summary: Mapping[str, Any] = field(default_factory=dict)
     opening: str = "angle"
@@ -314,7 +330,9 @@ class Plan:
             object.__setattr__(
                 self,
                 "payload",
-                (_array(force, (3,), "payload force"), _array(moment, (3,), "payload moment")),
+                PlanPayload(
+                    _array(force, (3,), "payload force"), _array(moment, (3,), "payload moment")
+                ),
             )
         if self.goal_metric not in ("xyz", "xy"):
             raise PlanFormatError(f"goal_metric must be 'xyz' or 'xy', got {self.goal_metric!r}")
@@ -363,7 +381,10 @@ class Plan:
             "goal_metric": self.goal_metric,
             "payload": None
             if self.payload is None
-            else {"force": self.payload[0].tolist(), "moment": self.payload[1].tolist()},
+            else {
+                "force": self.payload.force_in_world.tolist(),
+                "moment": self.payload.moment_about_base_in_world.tolist(),
+            },
             "states": [s.to_dict() for s in self.states],
             "summary": _jsonable(dict(self.summary)),
         }
@@ -391,7 +412,7 @@ class Plan:
         return cls(
             scenario=str(_key(data, "scenario", "plan")),
             robot=str(_key(data, "robot", "plan")),
-            seed=int(_key(data, "seed", "plan")),
+            seed=_int(_key(data, "seed", "plan"), "seed"),
             margin_threshold=_float(_key(data, "margin_threshold", "plan"), "margin_threshold"),
             foot_radius={str(k): _float(v, f"foot_radius.{k}") for k, v in foot_radius.items()},
             goal_position=_key(goal, "position", "plan.goal"),

@@ -36,6 +36,7 @@ import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -56,6 +57,7 @@ __all__ = [
     "MARGIN_BINS",
     "PlanScene",
     "SceneFile",
+    "ServedPlan",
     "StaticWindow",
     "draw_plan",
     "margin_color",
@@ -354,7 +356,7 @@ def draw_plan(
     cone_height = 0.08
     for s in plan.states:
         for c in s.contacts:
-            key = (c.leg, *np.round(c.position, 6).tolist())
+            key = _foothold_key(c)
             if key in footholds:
                 continue
             path = f"cones/{c.leg}_{len([k for k in footholds if k[0] == c.leg])}"
@@ -387,9 +389,7 @@ def draw_plan(
         with anim.at_frame(vis, frame_index) as fr:
             for path, j in joint_nodes:
                 fr[path].set_transform(np.array(data.oMi[j].homogeneous))
-            in_contact = {
-                footholds[(c.leg, *np.round(c.position, 6).tolist())][0] for c in state.contacts
-            }
+            in_contact = {footholds[_foothold_key(c)][0] for c in state.contacts}
             for path in cone_visible:
                 visible = path in in_contact
                 if cone_visible[path] != visible:
@@ -412,7 +412,7 @@ def draw_plan(
         vis[f"forces/{leg}"].set_transform(T @ np.diag([*scale, 1.0]))
         for b in range(MARGIN_BINS):
             vis[f"forces/{leg}/m{b}"].set_property("visible", b == current_bin)
-    standing = {footholds[(c.leg, *np.round(c.position, 6).tolist())][0] for c in first.contacts}
+    standing = {footholds[_foothold_key(c)][0] for c in first.contacts}
     for path in cone_visible:
         vis[path].set_property("visible", path in standing)
     _set_camera(vis, plan)
@@ -424,6 +424,11 @@ def draw_plan(
         force_paths=tuple(f"forces/{leg}" for leg in legs),
         frame_states=tuple(keep),
     )
+
+
+def _foothold_key(contact) -> tuple:
+    """A contact's foothold identity: its leg and its position rounded to 1 um."""
+    return (contact.leg, *np.round(contact.position, 6).tolist())
 
 
 def _arrows(state, legs: Sequence[str], force_scale: float) -> dict:
@@ -509,12 +514,19 @@ def write_plan_html(
     return SceneFile(path=path, size_bytes=path.stat().st_size, frames=len(scene.frame_states))
 
 
+class ServedPlan(NamedTuple):
+    """A plan drawn in a live meshcat server: the ``visualizer`` and the page ``url``."""
+
+    visualizer: meshcat.Visualizer
+    url: str
+
+
 def serve_plan(
     plan: Plan,
     model: pin.Model | None = None,
     terrain_meshes: Sequence[tuple[str, np.ndarray, np.ndarray]] | None = None,
     terrain_mu: Sequence[float] | None = None,
-) -> tuple[meshcat.Visualizer, str]:
+) -> ServedPlan:
     """Start meshcat's server, draw ``plan`` in it and return ``(visualizer, url)``.
 
     The caller stops the server with :func:`stop_server` (a Visualizer has no ``close()``).
@@ -534,7 +546,7 @@ def serve_plan(
     except BaseException:
         stop_server(vis)
         raise
-    return vis, vis.url()
+    return ServedPlan(vis, vis.url())
 
 
 def stop_server(vis: meshcat.Visualizer) -> None:

@@ -47,6 +47,7 @@ it got.
 
 from __future__ import annotations
 
+import collections
 import heapq
 import itertools
 import logging
@@ -127,7 +128,7 @@ class SearchSettings:
     heuristic_weight: float = 3.0
     max_expansions: int = 400
     arrival: float = 0.5
-    phase: PhaseSettings = field(default_factory=lambda: PhaseSettings(optimize_iterations=300))
+    phase: PhaseSettings = field(default_factory=PhaseSettings)
 
 
 @dataclass(frozen=True)
@@ -177,6 +178,7 @@ class _Node:
     depth: int
     min_margin: float
     successors: Any = None  # generator of children (set when first expanded)
+    phase: Any = None  # the SupportPath of the edge's support phase (None at the root)
 
     def plan_states(self) -> list[PlanState]:
         chain = []
@@ -246,6 +248,8 @@ class _Search:
         self.clear = self._edge_clearance(scenario.terrain)
         self.ompl_calls = 0
         self.phase_planners: dict[str, int] = {}
+        self.optimizer_runs = {"optimized": 0, "improved": 0, "evaluations": 0}
+        self.optimizer_rules: dict[str, int] = {}
         self.t0 = time.perf_counter()
         self._cache: dict[tuple, Any] = {}
 
@@ -367,7 +371,8 @@ class _Search:
     # -- support phase --------------------------------------------------------------------------
 
     def support_phase(self, a: np.ndarray, b: np.ndarray, feet: Mapping[str, Any]):
-        """Dense valid base path a -> b with the 4 contacts ``feet``, or None."""
+        """OMPL's plan of the base motion a -> b with the 4 contacts ``feet``
+        (:class:`planner.support_phase.SupportPath`; its ``states`` are dense), or None."""
         lo = np.minimum(a, b) - np.array([0.08, 0.08, 0.05, 0.3])
         hi = np.maximum(a, b) + np.array([0.08, 0.08, 0.05, 0.3])
         self.ompl_calls += 1
@@ -385,10 +390,17 @@ class _Search:
         )
         key = path.planner if path.success else "failed"
         self.phase_planners[key] = self.phase_planners.get(key, 0) + 1
+        if path.success:
+            self.optimizer_rules[path.rule] = self.optimizer_rules.get(path.rule, 0) + 1
+        if path.optimized:
+            self.optimizer_runs["optimized"] += 1
+            self.optimizer_runs["evaluations"] += int(path.optimizer_evaluations)
+            if path.cost is not None and path.cost < path.first_cost - 1e-12:
+                self.optimizer_runs["improved"] += 1
         if not path.success:
             logger.debug("support phase failed: %s", path.reason)
             return None
-        return path.states
+        return path
 
     # -- swing ----------------------------------------------------------------------------------
 
@@ -562,12 +574,12 @@ class _Search:
             if not ev.ok:
                 logger.debug("transition %s: 4 contacts at the lift pose: %s", leg, ev.reason)
                 return None
-        path = self.support_phase(node.x, xb, node.feet)
-        if path is None:
+        phase = self.support_phase(node.x, xb, node.feet)
+        if phase is None:
             return None
         k = stance_index()
         states = []
-        for x in path[1:]:
+        for x in phase.states[1:]:
             ev = self.evaluate(x, node.feet)
             states.append(self.state(ev, "support", k, None))
         support = {other: f for other, f in node.feet.items() if other != leg}
@@ -601,6 +613,7 @@ class _Search:
             last_leg=self.gait.index(leg),
             depth=node.depth + 1,
             min_margin=min(edge_margin, node.min_margin),
+            phase=phase,
         )
 
     def final_approach(self, node: _Node, stance_index) -> _Node | None:
@@ -613,16 +626,19 @@ class _Search:
             return None
         if not self.evaluate(xg, node.feet).ok:
             return None
-        path = self.support_phase(node.x, xg, node.feet)
-        if path is None:
+        phase = self.support_phase(node.x, xg, node.feet)
+        if phase is None:
             return None
         k = stance_index()
-        states = [self.state(self.evaluate(x, node.feet), "support", k, None) for x in path[1:]]
+        states = [
+            self.state(self.evaluate(x, node.feet), "support", k, None) for x in phase.states[1:]
+        ]
         return _Node(
             feet=dict(node.feet), x=xg, q=np.asarray(states[-1].q) if states else node.q,
             states=states, parent=node, g=node.g + 0.5, last_leg=node.last_leg,
             depth=node.depth,
             min_margin=min([node.min_margin, *[s.min_margin for s in states]]),
+            phase=phase,
         )  # fmt: skip
 
     # -- best-first -----------------------------------------------------------------------------
@@ -715,6 +731,55 @@ class _Search:
         )
         return self._result(best, False, message, created, expansions, start_distance)
 
+    def _optimizer_summary(self, node: _Node | None) -> dict:
+        """What the margin-aware optimising pass gained on the support phases of the plan
+        (first OMPL path vs final path: objective cost, min margin over the phase's dense
+        states), plus counts over every support phase planned during the search."""
+        phases = []
+        while node is not None:
+            if node.phase is not None and node.phase.cost is not None:
+                phases.append(node.phase)
+            node = node.parent
+        phases.reverse()
+        optimized = [p for p in phases if p.optimized]
+
+        def total(values) -> float | None:
+            values = [float(v) for v in values if v is not None]
+            return float(sum(values)) if values else None
+
+        def lowest(values) -> float | None:
+            values = [float(v) for v in values if v is not None]
+            return float(min(values)) if values else None
+
+        s = self.phase
+        return {
+            "planner": "BITstar",
+            "objective": "integral of 1 + lambda (1 - margin) ds, sampled at the 2 cm checks",
+            "margin_weight": float(s.margin_weight),
+            "rule": (
+                f"skip if mean(1 - margin) <= {s.satisfied_gap:g} ('satisfied') or the margin "
+                f"varies <= {s.flat_tolerance:g} along the first path ('constant'); "
+                f"{s.optimize_evaluations} stance evaluations if it dips > {s.dip_tolerance:g} "
+                f"below the endpoints' ('dip'); else {s.polish_evaluations} ('polish')"
+            ),
+            "plan_phase_rules": dict(sorted(collections.Counter(p.rule for p in phases).items())),
+            "plan_phases": len(phases),
+            "plan_phases_optimized": len(optimized),
+            "plan_phases_improved": sum(
+                1 for p in optimized if p.cost is not None and p.cost < p.first_cost - 1e-12
+            ),
+            "cost_before": total(p.first_cost for p in phases),
+            "cost_after": total(p.cost for p in phases),
+            "min_margin_before": lowest(p.first_min_margin for p in phases),
+            "min_margin_after": lowest(p.min_margin for p in phases),
+            "optimized_min_margin_before": lowest(p.first_min_margin for p in optimized),
+            "optimized_min_margin_after": lowest(p.min_margin for p in optimized),
+            "search_phase_rules": dict(sorted(self.optimizer_rules.items())),
+            "search_phases_optimized": int(self.optimizer_runs["optimized"]),
+            "search_phases_improved": int(self.optimizer_runs["improved"]),
+            "search_optimizer_evaluations": int(self.optimizer_runs["evaluations"]),
+        }
+
     def _result(self, node, success, message, created, expansions, start_distance) -> SearchResult:
         states = node.plan_states() if node is not None else []
         seconds = self.elapsed()
@@ -741,6 +806,7 @@ class _Search:
             "candidate_footholds": len(self.footholds),
             "ompl_calls": self.ompl_calls,
             "support_phases": dict(sorted(self.phase_planners.items())),
+            "optimizer": self._optimizer_summary(node),
         }
         sc = self.scenario
         payload = None

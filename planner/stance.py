@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
+import pinocchio as pin
 
 import robots
 from forcedist.errors import DegenerateContactsError, ShapeError
@@ -43,12 +44,14 @@ from forcedist.opening import check_opening
 from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
 from planner.errors import StanceFormatError, UnknownLegError
+from robots.kinematics import contact_point_jacobian
 
 __all__ = [
     "BatchForces",
     "Stance",
     "StanceEvaluation",
     "StanceEvaluator",
+    "contacts_and_wrench_json",
     "solve_stances_batch",
     "tipping_edges",
     "tipping_infeasible",
@@ -56,7 +59,7 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-_LWA = None  # pin.LOCAL_WORLD_ALIGNED, set on first use (pinocchio imported lazily)
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 def _frozen_array(value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
@@ -187,20 +190,15 @@ class StanceEvaluation:
         Positions and the wrench in the world frame, the moment about the *world origin*.
         """
         return {
-            "contacts": [
-                {
-                    "leg": leg,
-                    "position": self.contact_points_in_world[i].tolist(),
-                    "normal": self.normals[i].tolist(),
-                    "mu": float(self.mu[i]),
-                    "priority": float(self.priorities[i]),
-                }
-                for i, leg in enumerate(self.legs)
-            ],
-            "wrench": {
-                "force": self.wrench_force_in_world.tolist(),
-                "moment": self.wrench_moment_about_world_origin.tolist(),
-            },
+            **contacts_and_wrench_json(
+                self.legs,
+                self.contact_points_in_world,
+                self.normals,
+                self.mu,
+                self.priorities,
+                self.wrench_force_in_world,
+                self.wrench_moment_about_world_origin,
+            ),
             "forces": None if self.forces_in_world is None else self.forces_in_world.tolist(),
             "margins": None if self.margins is None else self.margins.tolist(),
             "opening_scale": None if self.opening_scale is None else float(self.opening_scale),
@@ -212,6 +210,36 @@ class StanceEvaluation:
                 "quaternion": self.q[3:7].tolist(),
             },
         }
+
+
+def contacts_and_wrench_json(
+    legs: Sequence[str],
+    positions_in_world: np.ndarray,
+    normals: np.ndarray,
+    mu: np.ndarray,
+    priorities: np.ndarray,
+    force_in_world: np.ndarray,
+    moment_about_world_origin: np.ndarray,
+) -> dict[str, Any]:
+    """The ``"contacts"`` and ``"wrench"`` keys of the stance JSON (``stanceplan score --json``):
+    ``{"contacts": [{"leg", "position", "normal", "mu", "priority"}], "wrench": {"force",
+    "moment"}}``, world frame, the moment about the world origin (``M_W = M_O + o x F_O``)."""
+    return {
+        "contacts": [
+            {
+                "leg": leg,
+                "position": positions_in_world[i].tolist(),
+                "normal": normals[i].tolist(),
+                "mu": float(mu[i]),
+                "priority": float(priorities[i]),
+            }
+            for i, leg in enumerate(legs)
+        ],
+        "wrench": {
+            "force": np.asarray(force_in_world, dtype=float).tolist(),
+            "moment": np.asarray(moment_about_world_origin, dtype=float).tolist(),
+        },
+    }
 
 
 def _contact_problem(
@@ -588,11 +616,6 @@ class StanceEvaluator:
         once per evaluated stance. Returns a :class:`robots.JointTorques` (``base_residual`` the
         six base rows of ``g - sum J^T F``: zero at equilibrium).
         """
-        import pinocchio as pin
-
-        global _LWA
-        if _LWA is None:
-            _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         robot = self.robot
         model, data = robot.model, robot.data
         residual = np.array(pin.computeGeneralizedGravity(model, data, q))
@@ -601,22 +624,10 @@ class StanceEvaluator:
         for i, name in enumerate(legs):
             leg = robot.leg(name)
             J = pin.getFrameJacobian(model, data, leg.foot_frame_id, _LWA)
-            Jc = J[:3] + leg.foot_radius * np.cross(normals[i], J[3:].T).T
+            Jc = contact_point_jacobian(J[:3], J[3:], leg.foot_radius, normals[i])
             residual -= Jc.T @ forces[i]
-        tau = residual[self._leg_v_indices]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            margin = np.where(
-                self._effort_limits > 0, 1.0 - np.abs(tau) / self._effort_limits, -np.inf
-            )
-        worst = int(np.argmin(margin))
-        return robots.JointTorques(
-            names=self._joint_names,
-            tau=tau,
-            effort_limits=self._effort_limits,
-            margin=margin,
-            within_limits=bool(np.all(margin >= 0.0)),
-            worst_joint=self._joint_names[worst],
-            base_residual=residual[:6],
+        return robots.JointTorques.from_tau(
+            self._joint_names, residual[self._leg_v_indices], self._effort_limits, residual[:6]
         )
 
     # -- evaluation -----------------------------------------------------------------------------
@@ -680,11 +691,8 @@ class StanceEvaluator:
                     margins=solved.margins[j] if ok else None,
                     bounded=bool(solved.bounded[j]),
                 )
-                why = None
                 edge = int(solved.tipping_edge[j])
-                if edge >= 0:
-                    a, b = c.legs[edge], c.legs[(edge + 1) % 3]
-                    why = f"no force solution (tips over the edge {a}-{b})"
+                why = _tipping_reason(c.legs, edge) if edge >= 0 else None
                 results[i] = self._finish(c, distribution, why)
         for i, c in enumerate(prepared):
             if isinstance(c, _Prepared) and not isinstance(results[i], StanceEvaluation):
@@ -954,7 +962,7 @@ class StanceEvaluator:
                     margins=None,
                     extras={"certificate": {"kind": "edge_moment", "edge": [a, b]}},
                 )
-                return tipped, f"no force solution (tips over the edge {a}-{b})"
+                return tipped, _tipping_reason(legs, edge)
         try:
             problem = _contact_problem(
                 positions, normals, mu, priorities, force, moment, legs, self.max_normal_force
@@ -964,6 +972,11 @@ class StanceEvaluator:
             return None, f"no force solution (degenerate contacts: {e})"
         except ShapeError as e:
             return None, f"no force solution ({e})"
+
+
+def _tipping_reason(legs: Sequence[str], edge: int) -> str:
+    """The reason of a stance that tips over support edge ``edge`` (see :func:`tipping_edges`)."""
+    return f"no force solution (tips over the edge {legs[edge]}-{legs[(edge + 1) % 3]})"
 
 
 def _degenerate(points: np.ndarray) -> bool:

@@ -17,8 +17,10 @@ Per state (contacts i = 1..k, base origin o, world frame, gravity g = (0, 0, -9.
    ``phi*_i = (1 - N_i) atan(mu_i)``, ``n_i . F_i > 0``, and ``N_i >= threshold``; with an
    opening scale s*, the margins are those of the opening (Eq. 15):
    ``N_i = 1 - atan(mu*_i(s*)) / atan(mu_i)``.
-6. **Torques**: ``tau = g(q) - sum_i J_i(q)^T F_i`` (J_i: LOCAL_WORLD_ALIGNED linear Jacobian of the
-   foot frame) within the model's effort limits on every actuated joint.
+6. **Torques**: ``tau = g(q) - sum_i J_i(q)^T F_i`` within the model's effort limits on every
+   actuated joint; F_i acts at the contact point, fixed on the foot sphere, so J_i is its
+   Jacobian ``J_lin + r [n_i]x J_ang`` (LOCAL_WORLD_ALIGNED rows of the foot frame Jacobian), the
+   torques the planner computes (:mod:`planner.stance`, :func:`robots.joint_torques`).
 7. Optionally **collisions** (with a ``collision_check`` callable) and **optimality** (with a
    ``resolve`` callable re-solving the force distribution: its optimal min margin must equal the
    written one).
@@ -42,6 +44,7 @@ import pinocchio as pin
 from forcedist.opening import intermediate_mu, margins_from_mu_star
 from planner.errors import PlannerError
 from planner.plan import Plan, PlanState, read_plan
+from robots.kinematics import contact_point_jacobian
 
 __all__ = [
     "PlanVerification",
@@ -240,8 +243,8 @@ def _check_state(
     force = m.mass * m.gravity
     moment = np.cross(com - origin, force)
     if plan.payload is not None:
-        force = force + plan.payload[0]
-        moment = moment + plan.payload[1]
+        force = force + plan.payload.force_in_world
+        moment = moment + plan.payload.moment_about_base_in_world
     wrench_error = max(
         float(np.linalg.norm(force - state.wrench_force)) / m.weight,
         float(np.linalg.norm(moment - state.wrench_moment)) / m.weight,
@@ -299,8 +302,10 @@ def _check_state(
         for i, c in enumerate(state.contacts):
             J = pin.getFrameJacobian(
                 model, data, m.frame_id(c.frame), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-            )[:3]
-            tau = tau - J.T @ state.forces[i]
+            )
+            radius = plan.foot_radius.get(c.leg, 0.0)  # a missing radius is a failure above
+            Jc = contact_point_jacobian(J[:3], J[3:], radius, c.normal)
+            tau = tau - Jc.T @ state.forces[i]
         tau_joints = tau[6:]
         limits = np.array(model.effortLimit[6:], dtype=float)
         finite = np.isfinite(limits) & (limits > 0)

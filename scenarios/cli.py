@@ -18,7 +18,13 @@ from typing import Any
 import numpy as np
 
 from scenarios.errors import ScenarioError
-from scenarios.scenario import Scenario, list_scenarios, load_scenario, start_force_distribution
+from scenarios.scenario import (
+    Scenario,
+    list_scenarios,
+    load_scenario,
+    min_margin,
+    start_force_distribution,
+)
 
 __all__ = ["register", "scenario_summary"]
 
@@ -50,9 +56,7 @@ def register(subparsers: Any) -> None:
 def scenario_summary(scenario: Scenario) -> dict[str, Any]:
     """The JSON object of one ``stanceplan scenarios --json`` row (keys are added, not renamed)."""
     result = start_force_distribution(scenario)
-    margin = (
-        float(np.min(result.margins)) if result.feasible and result.margins is not None else None
-    )
+    margin = min_margin(result)
     start = np.asarray(scenario.start.base_pose.position, dtype=float)
     return {
         "name": scenario.name,
@@ -121,11 +125,7 @@ def _show(scenario: Scenario, as_json: bool) -> int:
     legs = [leg for leg in scenario.robot.leg_names if leg in scenario.start.footholds]
     if as_json:
         out = scenario.to_dict()
-        out["start_min_margin"] = (
-            float(np.min(result.margins))
-            if result.feasible and result.margins is not None
-            else None
-        )
+        out["start_min_margin"] = min_margin(result)
         out["start_forces"] = result.to_dict()
         out["start_forces"]["legs"] = legs
         print(json.dumps(out, indent=2, default=_json_default))
@@ -162,7 +162,7 @@ def _show(scenario: Scenario, as_json: bool) -> int:
     if result.feasible:
         bounded = "" if result.bounded else " (optimum at infinite squeeze: infimum)"
         print(
-            f"  start min margin {float(np.min(result.margins)):.3f}, opening scale "
+            f"  start min margin {min_margin(result):.3f}, opening scale "
             f"{result.opening_scale:.4g}{bounded}"
         )
     else:

@@ -17,6 +17,7 @@ __all__ = [
     "EmptyTerrainError",
     "EmptyTerrainFileError",
     "FootNotOnSurfaceError",
+    "FootholdError",
     "InvalidValueError",
     "MeshFileNotFoundError",
     "MeshLoadError",
@@ -52,6 +53,10 @@ class PrimitiveError(TerrainError):
 
 class MeshLoadError(TerrainError):
     """A mesh or image file could not be read."""
+
+
+class FootholdError(ScenarioError, ValueError):
+    """A foothold has a malformed position or normal (wrong size, not finite, zero normal)."""
 
 
 class UnknownScenarioError(ScenarioError, LookupError):

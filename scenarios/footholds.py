@@ -29,7 +29,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -38,6 +38,7 @@ from scenarios.terrain import Terrain
 
 __all__ = [
     "FootholdSet",
+    "LegReach",
     "ReachableFootholds",
     "leg_reach",
     "reachable_footholds",
@@ -332,8 +333,20 @@ def _free(
     return free
 
 
-def leg_reach(robot: Any, leg: Any) -> tuple[np.ndarray, float]:
-    """(first joint position in the base frame (3,), upper bound on its distance to a contact).
+class LegReach(NamedTuple):
+    """A ball that holds every contact point a leg reaches (base frame).
+
+    Attributes:
+        hip_in_base: (3,) the leg's first joint position in the base frame, m.
+        reach: upper bound on the distance from it to any contact point, m.
+    """
+
+    hip_in_base: np.ndarray
+    reach: float
+
+
+def leg_reach(robot: Any, leg: Any) -> LegReach:
+    """The ball around the leg's first joint that holds every contact point it reaches.
 
     The bound is ``sum_k |t_k| + r``: the translations of the joint placements below the first
     joint and of the foot frame placement in its parent joint, plus the foot radius.
@@ -346,7 +359,7 @@ def leg_reach(robot: Any, leg: Any) -> tuple[np.ndarray, float]:
         raise ScenarioError(f"leg {leg.name}: its first joint is not attached to the base")
     reach = sum(float(np.linalg.norm(model.jointPlacements[j].translation)) for j in ids[1:])
     reach += float(np.linalg.norm(model.frames[leg.foot_frame_id].placement.translation))
-    return np.array(first.translation, dtype=float), reach + float(leg.foot_radius)
+    return LegReach(np.array(first.translation, dtype=float), reach + float(leg.foot_radius))
 
 
 def reachable_footholds(

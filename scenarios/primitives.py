@@ -72,14 +72,21 @@ def _vector(value: Any, n: int, name: str) -> np.ndarray:
     return array
 
 
-def _positive(value: Any, name: str, allow_zero: bool = False) -> float:
+def _finite(value: Any, name: str) -> float:
     if isinstance(value, bool):
         raise PrimitiveError(f"{name} must be a number, got {value!r}")
     try:
         number = float(value)
     except (TypeError, ValueError) as e:
         raise PrimitiveError(f"{name} must be a number, got {value!r}") from e
-    if not math.isfinite(number) or number < 0.0 or (number == 0.0 and not allow_zero):
+    if not math.isfinite(number):
+        raise PrimitiveError(f"{name} must be finite, got {number}")
+    return number
+
+
+def _positive(value: Any, name: str, allow_zero: bool = False) -> float:
+    number = _finite(value, name)
+    if number < 0.0 or (number == 0.0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
         raise PrimitiveError(f"{name} must be finite and {bound}, got {number}")
     return number
@@ -219,8 +226,8 @@ def incline(
     height above ``start`` at local x is ``x tan a``. With ``sides`` the wedge under the slope
     gets its two triangular sides and its vertical back face.
     """
-    angle = float(angle)
-    if not math.isfinite(angle) or not 0.0 < angle < math.pi / 2:
+    angle = _finite(angle, f"incline {name!r} angle")
+    if not 0.0 < angle < math.pi / 2:
         raise PrimitiveError(
             f"incline {name!r} angle must be in (0, 90) degrees (turn a descending ramp with "
             f"yaw), got {math.degrees(angle)} degrees"
@@ -314,15 +321,15 @@ def stepping_stones(
         )
     sx, sy = (_positive(v, f"stepping_stones {name!r} size") for v in _vector(size, 2, "size"))
     if np.ndim(height) == 0:
-        tops = np.full(len(c), float(height))
+        tops = np.full(len(c), _finite(height, f"stepping_stones {name!r} height"))
     else:
         tops = _vector(height, len(c), f"stepping_stones {name!r} height (one per stone)")
-    bottom = float(bottom_z)
+    bottom = _finite(bottom_z, f"stepping_stones {name!r} bottom_z")
     R = rpy_matrix((0.0, 0.0, yaw))
     quads = []
     for i, (x, y) in enumerate(c):
         top = float(tops[i])
-        if not math.isfinite(top) or top <= bottom:
+        if top <= bottom:
             raise PrimitiveError(
                 f"stepping_stones {name!r} stone {i}: top {top} must be above bottom {bottom}"
             )
@@ -396,9 +403,7 @@ def heightfield(
         raise PrimitiveError(f"heightfield {name!r} heights must be finite")
     lx, ly = (_positive(v, f"heightfield {name!r} size") for v in _vector(size, 2, "size"))
     origin = _vector(origin, 3, "origin")
-    scale = float(height_scale)
-    if not math.isfinite(scale):
-        raise PrimitiveError(f"heightfield {name!r} height_scale must be finite, got {scale}")
+    scale = _finite(height_scale, f"heightfield {name!r} height_scale")
     rows, cols = values.shape
     xs = origin[0] + np.linspace(0.0, lx, cols)
     ys = origin[1] + np.linspace(0.0, ly, rows)
@@ -439,7 +444,10 @@ def mesh_file(
         raise MeshLoadError(f"cannot load mesh file {str(path)!r}: {e}") from e
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise MeshLoadError(f"mesh file {str(path)!r} has no triangles")
-    scale_vec = np.broadcast_to(np.asarray(scale, dtype=float), (3,)).copy()
+    try:
+        scale_vec = np.broadcast_to(np.asarray(scale, dtype=float), (3,)).copy()
+    except (TypeError, ValueError) as e:
+        raise PrimitiveError(f"mesh {name!r} scale must be 1 or 3 numbers, got {scale!r}") from e
     if not np.all(np.isfinite(scale_vec)) or np.any(scale_vec == 0.0):
         raise PrimitiveError(f"mesh {name!r} scale must be finite and non-zero, got {scale!r}")
     vertices = np.asarray(loaded.vertices, dtype=float) * scale_vec

@@ -39,6 +39,7 @@ from scenarios import primitives
 from scenarios.errors import (
     EmptyTerrainError,
     EmptyTerrainFileError,
+    FootholdError,
     FootNotOnSurfaceError,
     InvalidValueError,
     MeshFileNotFoundError,
@@ -119,14 +120,27 @@ class Foothold:
     surface: str
 
     def __post_init__(self) -> None:
-        position = np.array(self.position, dtype=float).reshape(3)
-        normal = np.array(self.normal, dtype=float).reshape(3)
-        normal = normal / np.linalg.norm(normal) + 0.0  # + 0.0 turns -0.0 into 0.0
+        try:
+            position = np.array(self.position, dtype=float).reshape(3)
+            normal = np.array(self.normal, dtype=float).reshape(3)
+            mu = float(self.mu)
+        except (TypeError, ValueError) as e:
+            raise FootholdError(
+                f"a foothold needs a position (3,), a normal (3,) and a number mu, got "
+                f"{self.position!r}, {self.normal!r}, {self.mu!r}"
+            ) from e
+        length = float(np.linalg.norm(normal))
+        if not (np.all(np.isfinite(position)) and math.isfinite(length) and length > 1e-12):
+            raise FootholdError(
+                f"a foothold needs a finite position and a finite non-zero normal, got "
+                f"{position.tolist()} and {normal.tolist()}"
+            )
+        normal = normal / length + 0.0  # + 0.0 turns -0.0 into 0.0
         position.setflags(write=False)
         normal.setflags(write=False)
         object.__setattr__(self, "position", position)
         object.__setattr__(self, "normal", normal)
-        object.__setattr__(self, "mu", float(self.mu))
+        object.__setattr__(self, "mu", mu)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -400,6 +414,15 @@ class _Reader:
     def fail(self, cls: type[ScenarioFileError], key: str, detail: str) -> ScenarioFileError:
         return cls(self.path, key, detail)
 
+    def optional(
+        self, table: Mapping[str, Any], key: str, name: str, read: Any, default: Any, *args: Any
+    ) -> Any:
+        """``read(table[name], "<key>.<name>", *args)`` when ``name`` is in ``table``, else
+        ``default`` (``read`` is one of the typed readers below)."""
+        if name not in table:
+            return default
+        return read(table[name], f"{key}.{name}" if key else name, *args)
+
     def table(
         self,
         value: Any,
@@ -571,7 +594,7 @@ def _rpy(r: _Reader, table: dict, key: str, name: str = "rpy_deg") -> np.ndarray
 
 
 def _yaw(r: _Reader, table: dict, key: str) -> float:
-    return math.radians(r.number(table["yaw_deg"], f"{key}.yaw_deg")) if "yaw_deg" in table else 0.0
+    return math.radians(r.optional(table, key, "yaw_deg", r.number, 0.0))
 
 
 def _surface(r: _Reader, raw: Any, index: int) -> Surface:
@@ -591,7 +614,7 @@ def _surface(r: _Reader, raw: Any, index: int) -> Surface:
         _COMMON_SURFACE_KEYS + _SURFACE_KEYS[kind],
         ("mu", *_SURFACE_REQUIRED[kind]),
     )
-    name = r.string(table["name"], f"{key}.name") if "name" in table else f"{kind}{index}"
+    name = r.optional(table, key, "name", r.string, f"{kind}{index}")
     if not name:
         raise r.fail(InvalidValueError, f"{key}.name", "must not be empty")
     mu_value = table["mu"]
@@ -607,9 +630,7 @@ def _surface(r: _Reader, raw: Any, index: int) -> Surface:
             holes = []
             if "holes" in table:
                 holes = list(r.matrix(table["holes"], f"{key}.holes", columns=4))
-            center = (
-                r.vector(table["center"], f"{key}.center") if "center" in table else np.zeros(3)
-            )
+            center = r.optional(table, key, "center", r.vector, np.zeros(3))
             return primitives.plane(
                 name,
                 mu,
@@ -619,7 +640,7 @@ def _surface(r: _Reader, raw: Any, index: int) -> Surface:
                 holes=holes,
             )
         if kind == "box":
-            bottom = r.boolean(table["bottom"], f"{key}.bottom") if "bottom" in table else False
+            bottom = r.optional(table, key, "bottom", r.boolean, False)
             return primitives.box(
                 name,
                 mu,
@@ -630,8 +651,8 @@ def _surface(r: _Reader, raw: Any, index: int) -> Surface:
             )
         if kind == "incline":
             angle = r.number(table["angle_deg"], f"{key}.angle_deg", 0.0, 89.0, strict_minimum=True)
-            start = r.vector(table["start"], f"{key}.start") if "start" in table else np.zeros(3)
-            sides = r.boolean(table["sides"], f"{key}.sides") if "sides" in table else True
+            start = r.optional(table, key, "start", r.vector, np.zeros(3))
+            sides = r.optional(table, key, "sides", r.boolean, True)
             return primitives.incline(
                 name,
                 mu,
@@ -643,12 +664,8 @@ def _surface(r: _Reader, raw: Any, index: int) -> Surface:
                 sides=sides,
             )
         if kind == "stairs":
-            start = r.vector(table["start"], f"{key}.start") if "start" in table else np.zeros(3)
-            top = (
-                r.number(table["top_length"], f"{key}.top_length", 0.0, strict_minimum=True)
-                if "top_length" in table
-                else None
-            )
+            start = r.optional(table, key, "start", r.vector, np.zeros(3))
+            top = r.optional(table, key, "top_length", r.number, None, 0.0, None, True)
             return primitives.stairs(
                 name,
                 mu,
@@ -667,9 +684,7 @@ def _surface(r: _Reader, raw: Any, index: int) -> Surface:
                 height: Any = r.vector(height_value, f"{key}.height", (len(centers),))
             else:
                 height = r.number(height_value, f"{key}.height")
-            bottom_z = (
-                r.number(table["bottom_z"], f"{key}.bottom_z") if "bottom_z" in table else 0.0
-            )
+            bottom_z = r.optional(table, key, "bottom_z", r.number, 0.0)
             return primitives.stepping_stones(
                 name,
                 mu,
@@ -692,14 +707,8 @@ def _surface(r: _Reader, raw: Any, index: int) -> Surface:
                 heights: Any = r.file(table["image"], f"{key}.image", "heightfield image")
             else:
                 heights = r.matrix(table["heights"], f"{key}.heights")
-            origin = (
-                r.vector(table["origin"], f"{key}.origin") if "origin" in table else np.zeros(3)
-            )
-            scale = (
-                r.number(table["height_scale"], f"{key}.height_scale")
-                if "height_scale" in table
-                else 1.0
-            )
+            origin = r.optional(table, key, "origin", r.vector, np.zeros(3))
+            scale = r.optional(table, key, "height_scale", r.number, 1.0)
             return primitives.heightfield(
                 name,
                 mu,
@@ -716,14 +725,8 @@ def _surface(r: _Reader, raw: Any, index: int) -> Surface:
             if isinstance(scale_value, list)
             else r.number(scale_value, f"{key}.scale")
         )
-        position = (
-            r.vector(table["position"], f"{key}.position") if "position" in table else np.zeros(3)
-        )
-        flip = (
-            r.boolean(table["flip_normals"], f"{key}.flip_normals")
-            if "flip_normals" in table
-            else False
-        )
+        position = r.optional(table, key, "position", r.vector, np.zeros(3))
+        flip = r.optional(table, key, "flip_normals", r.boolean, False)
         return primitives.mesh_file(
             name,
             mu,
@@ -799,7 +802,7 @@ def _robot_spec(r: _Reader, raw: Any) -> RobotSpec:
             'must be a table leg name -> URDF frame name, e.g. { LF = "lf_foot", ... }',
         )
     frames = {leg: r.string(v, f"robot.foot_frames.{leg}") for leg, v in frames_raw.items()}
-    srdf = r.file(table["srdf"], "robot.srdf", "SRDF file") if "srdf" in table else None
+    srdf = r.optional(table, "robot", "srdf", r.file, None, "SRDF file")
     dirs: list[Path] = []
     if "package_dirs" in table:
         value = table["package_dirs"]
@@ -808,10 +811,8 @@ def _robot_spec(r: _Reader, raw: Any) -> RobotSpec:
         for i, item in enumerate(value):
             p = Path(r.string(item, f"robot.package_dirs[{i}]"))
             dirs.append(p if p.is_absolute() else r.base_dir / p)
-    radius = (
-        r.number(table["foot_radius"], "robot.foot_radius", 0.0) if "foot_radius" in table else 0.02
-    )
-    name = r.string(table["name"], "robot.name") if "name" in table else urdf.stem
+    radius = r.optional(table, "robot", "foot_radius", r.number, 0.02, 0.0)
+    name = r.optional(table, "robot", "name", r.string, urdf.stem)
     return RobotSpec(name, urdf, frames, srdf, tuple(dirs), radius)
 
 
@@ -1041,10 +1042,8 @@ def _settings(r: _Reader, raw: Any, legs: tuple[str, ...]) -> PlannerSettings:
                 )
             priorities[leg] = r.number(p, f"planner.priorities.{leg}", 0.0, strict_minimum=True)
 
-    def num(name: str, default: float, minimum: float = 0.0, strict: bool = True, maximum=None):
-        if name not in table:
-            return default
-        return r.number(table[name], f"planner.{name}", minimum, maximum, strict_minimum=strict)
+    def num(name: str, default: Any, minimum: float = 0.0, strict: bool = True) -> Any:
+        return r.optional(table, "planner", name, r.number, default, minimum, None, strict)
 
     max_force = num("max_normal_force", None)
     margin = num("margin_threshold", defaults.margin_threshold, 0.0, False)
@@ -1056,14 +1055,14 @@ def _settings(r: _Reader, raw: Any, legs: tuple[str, ...]) -> PlannerSettings:
         margin_threshold=margin,
         priorities=priorities,
         time_limit=num("time_limit", defaults.time_limit),
-        seed=r.integer(table["seed"], "planner.seed", 0) if "seed" in table else defaults.seed,
+        seed=r.optional(table, "planner", "seed", r.integer, defaults.seed, 0),
         foothold_spacing=num("foothold_spacing", defaults.foothold_spacing),
         step_length=num("step_length", defaults.step_length),
         base_step=num("base_step", defaults.base_step),
         max_normal_force=max_force,
-        opening=r.string(table["opening"], "planner.opening", ("angle", "friction"))
-        if "opening" in table
-        else defaults.opening,
+        opening=r.optional(
+            table, "planner", "opening", r.string, defaults.opening, ("angle", "friction")
+        ),
     )
 
 
@@ -1072,7 +1071,7 @@ def _payload(r: _Reader, raw: Any) -> Any:
 
     table = r.table(raw, "payload", ("force", "moment"), ("force",))
     force = r.vector(table["force"], "payload.force")
-    moment = r.vector(table["moment"], "payload.moment") if "moment" in table else np.zeros(3)
+    moment = r.optional(table, "payload", "moment", r.vector, np.zeros(3))
     return robots.Payload(force, moment)
 
 
@@ -1098,10 +1097,8 @@ def parse_scenario(
         base_dir = path.parent if path is not None else Path.cwd()
     r = _Reader(path, Path(base_dir))
     table = r.table(data, "", _TOP_KEYS, ("robot", "surfaces", "start", "goal"))
-    name = (
-        r.string(table["name"], "name") if "name" in table else (path.stem if path else "scenario")
-    )
-    description = r.string(table["description"], "description") if "description" in table else ""
+    name = r.optional(table, "", "name", r.string, path.stem if path else "scenario")
+    description = r.optional(table, "", "description", r.string, "")
     spec = _robot_spec(r, table["robot"])
     if robot is not None:
         spec = RobotSpec(name=robot)

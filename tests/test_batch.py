@@ -132,3 +132,42 @@ def test_fallbacks_are_rare_and_infeasibility_is_certified_on_the_fast_path():
     for i in infeasible[:10]:
         problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
         assert lower_bound(problem, batch.dual_wrench[i]) == np.inf
+
+
+@pytest.mark.parametrize("k", [3, 4])
+@pytest.mark.parametrize("opening", ["angle", "friction"])
+def test_margin_at_least_matches_exact_min_margin(k, opening):
+    """One phase-one test at s_T decides min_i N_i(s*) >= T exactly like the full solve
+    (mixed priorities, saturated cones included: P = 0.5 cones saturate whenever s* >= 0.5)."""
+    from forcedist.batch import margin_at_least
+
+    pos, nrm, mu, force, moment, P = stances(160, k, seed=20 + k)
+    b = solve_batch(pos, nrm, mu, force, moment, P, opening=opening)
+    mins = np.where(b.feasible, np.min(b.margins, axis=-1), -np.inf)
+    assert np.any(b.feasible & (np.min(b.margins, axis=-1) == 0.0)) or opening == "friction"
+    for T in (0.0, 0.05, 0.2, 0.4, 0.7):
+        verdict = margin_at_least(pos, nrm, mu, force, moment, T, P, opening=opening)
+        near = np.abs(mins - T) <= 1e-7
+        assert np.all((verdict == (mins >= T)) | near), T
+    assert not np.any(margin_at_least(pos, nrm, mu, force, moment, 1.5, P, opening=opening))
+
+
+def test_margin_at_least_mu_zero_and_single_problem():
+    """mu = 0 contacts are excluded from the min (solve_batch path) and has_margin agrees."""
+    from forcedist.batch import margin_at_least
+    from forcedist.exact import has_margin
+
+    pos, nrm, mu, force, moment, P = stances(12, 4, seed=5)
+    mu = mu.copy()
+    mu[:, 0] = 0.0
+    b = solve_batch(pos, nrm, mu, force, moment, P)
+    mins = np.where(b.feasible, np.min(np.where(mu > 0, b.margins, np.inf), axis=-1), -np.inf)
+    verdict = margin_at_least(pos, nrm, mu, force, moment, 0.1, P)
+    assert np.all((verdict == (mins >= 0.1)) | (np.abs(mins - 0.1) <= 1e-7))
+    pos, nrm, mu, force, moment, P = stances(10, 3, seed=6)
+    for i in range(10):
+        problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
+        ref = solve_exact(problem)
+        m = min(ref.margins) if ref.feasible else -1.0
+        if abs(m - 0.2) > 1e-7:
+            assert has_margin(problem, 0.2) == (m >= 0.2)

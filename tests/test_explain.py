@@ -83,11 +83,17 @@ def test_explain_stance_figures(incline_stance, tmp_path):
         if path.suffix == ".png":
             assert _not_blank(path)
     # the figures' distribution is the stance's
-    if ev.feasible:
-        np.testing.assert_allclose(result.distribution.margins, ev.margins, atol=1e-6)
-        assert result.distribution.margins == pytest.approx(
-            solve_exact(ev.problem()).margins, abs=1e-9
-        )
+    assert ev.feasible, ev.reason
+    np.testing.assert_allclose(result.distribution.margins, ev.margins, atol=1e-6)
+    assert result.distribution.margins == pytest.approx(solve_exact(ev.problem()).margins, abs=1e-9)
+    # and its forces balance the stance's wrench (Eqs. 1-4, base origin, world axes)
+    problem = ev.problem()
+    forces = np.asarray(result.distribution.forces)
+    residual_force = forces.sum(axis=0) + problem.force
+    residual_moment = np.cross(problem.positions, forces).sum(axis=0) + problem.moment
+    weight = np.linalg.norm(problem.force)
+    assert np.linalg.norm(residual_force) < 1e-6 * weight
+    assert np.linalg.norm(residual_moment) < 1e-6 * weight
 
 
 def test_explain_refuses_four_contacts(tmp_path):

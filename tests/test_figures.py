@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-import matplotlib
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
@@ -78,7 +80,18 @@ def test_solution_volume_and_files(solved, tmp_path):
     fig = solution_volume(real, solution, resolution=16)
     artists = _by_gid(fig)
     (cloud,) = artists["solution-volume"]
-    assert len(cloud.get_offsets()) > 0
+    # every scattered point p is a solution: its forces lie in the real friction cones
+    points = np.column_stack([np.asarray(c, dtype=float) for c in cloud._offsets3d])
+    assert len(points) > 10
+    forces = real.frame.forces(points)  # (M, 3, 3)
+    normals = real.problem.normals
+    along = np.einsum("mij,ij->mi", forces, normals)
+    across = np.linalg.norm(forces - along[..., None] * normals, axis=2)
+    assert np.all(along >= 0.0)
+    assert np.all(across <= real.problem.mu * along + 1e-9)
+    # and the optimum is among the points' hull (it is a solution too)
+    p_opt = np.asarray(solution.extras["parameters"], dtype=float)
+    assert np.all(p_opt >= points.min(axis=0) - 1e-9) and np.all(p_opt <= points.max(axis=0) + 1e-9)
     assert "solution-point" in artists
     assert {"conic-E_C1", "conic-E_C2", "conic-E_C3"} <= set(artists)
     png, svg = save_figure(fig, tmp_path / "sub" / "volume")
@@ -87,10 +100,17 @@ def test_solution_volume_and_files(solved, tmp_path):
 
 
 def test_no_pyplot_state():
-    import sys
-
-    before = "matplotlib.pyplot" in sys.modules
-    force_space_graph(SolutionSpace(paper_problem()))
-    if not before:
-        assert "matplotlib.pyplot" not in sys.modules
-    assert matplotlib.get_backend() is not None
+    """Drawing the figures never imports pyplot (no global figure state), checked in a fresh
+    interpreter so that other tests' imports do not hide it."""
+    code = (
+        "import sys\n"
+        "from forcedist.figures import force_space_graph, solution_volume\n"
+        "from forcedist.paper_example import paper_problem\n"
+        "from forcedist.solution_space import SolutionSpace\n"
+        "space = SolutionSpace(paper_problem())\n"
+        "force_space_graph(space)\n"
+        "solution_volume(space, resolution=6)\n"
+        "print('matplotlib.pyplot' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", out.stderr

@@ -59,6 +59,7 @@ def test_payload_and_xy_goal_round_trip():
     data["goal_metric"] = "xy"
     again = Plan.from_dict(data)
     assert np.allclose(again.payload[0], [0, 0, -5])
+    assert np.allclose(again.payload.moment_about_base_in_world, [0.1, 0, 0])
     assert again.to_dict()["payload"] == data["payload"]
     assert again.goal_metric == "xy"
 
@@ -73,6 +74,8 @@ def test_payload_and_xy_goal_round_trip():
         (lambda d: d["states"][0]["base"].__setitem__("quaternion", [0, 0, 0, 2]), "unit norm"),
         (lambda d: d["goal"].pop("tolerance"), "plan.goal is missing key 'tolerance'"),
         (lambda d: d["states"][0].__setitem__("phase", "flying"), "phase must be one of"),
+        (lambda d: d.__setitem__("seed", "zero"), "seed must be an integer"),
+        (lambda d: d["states"][1].__setitem__("stance", 1.5), "states[1].stance must be an"),
     ],
 )
 def test_malformed_plans_are_named(plan, edit, message):

@@ -226,3 +226,12 @@ def test_primitive_parameter_errors():
         primitives.stairs("s", 0.5, steps=0, rise=0.1, run=0.2, width=1.0)
     with pytest.raises(PrimitiveError, match="2-D"):
         primitives.heightfield("h", 0.5, heights=[1.0, 2.0], size=(1.0, 1.0))
+
+
+def test_non_numbers_are_primitive_errors():
+    with pytest.raises(PrimitiveError, match="angle must be a number"):
+        primitives.incline("ramp", 0.8, angle="steep", length=1.0, width=1.0)
+    with pytest.raises(PrimitiveError, match="bottom_z must be finite"):
+        primitives.stepping_stones(
+            "stones", 0.8, centers=[[0.0, 0.0]], size=[0.2, 0.2], height=0.1, bottom_z=math.nan
+        )

@@ -25,6 +25,8 @@ from forcedist.opening import margins_from_mu_star
 from scenarios import list_scenarios, load_scenario
 from scenarios.scenario import (
     SHIPPED_SCENARIOS,
+    Foothold,
+    min_margin,
     parse_scenario,
     scenario_path,
     settle_on_terrain,
@@ -318,3 +320,21 @@ def test_every_leg_can_be_lifted_from_the_start(name):
             if result.feasible:
                 best = max(best, float(np.min(result.margins)))
         assert best >= scenario.settings.margin_threshold, (name, lifted, best)
+
+
+def test_foothold_normalises_and_rejects_bad_normals():
+    foothold = Foothold([0.1, 0.2, 0.0], [0.0, 0.0, 2.0], 0.6, "ground")
+    np.testing.assert_array_equal(foothold.normal, [0.0, 0.0, 1.0])
+    with pytest.raises(errors.FootholdError, match="non-zero normal"):
+        Foothold([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.6, "ground")
+    with pytest.raises(errors.FootholdError, match="position"):
+        Foothold([0.0, 0.0], [0.0, 0.0, 1.0], 0.6, "ground")
+
+
+def test_min_margin_is_the_smallest_eq24_margin():
+    result = start_force_distribution(load_scenario("flat"))
+    assert result.feasible
+    expected = margins_from_mu_star(
+        np.asarray(start_stance_problem(load_scenario("flat")).mu), result.mu_star
+    )
+    assert min_margin(result) == pytest.approx(float(np.min(expected)), abs=1e-9)

@@ -63,6 +63,19 @@ def _check(name: str, tmp_path, resolve_every: int) -> None:
     phases = [s.phase for s in plan.states]
     assert phases[0] == "start" and phases.count("lift") == phases.count("place") >= 4
     assert {len(s.contacts) for s in plan.states} == {3, 4}
+    _check_ompl_summary(plan.summary)
+
+
+def _check_ompl_summary(summary) -> None:
+    """Every support phase was planned by OMPL (BIT*, RRTConnect as fallback), and the
+    optimiser's report is consistent: it never makes a phase's cost worse."""
+    assert summary["ompl_calls"] == sum(summary["support_phases"].values())
+    assert set(summary["support_phases"]) <= {"BITstar", "RRTConnect", "trivial", "failed"}
+    opt = summary["optimizer"]
+    assert opt["plan_phases"] >= 1 and sum(opt["plan_phase_rules"].values()) == opt["plan_phases"]
+    assert set(opt["plan_phase_rules"]) <= {"satisfied", "constant", "dip", "polish", "fallback"}
+    assert opt["cost_after"] <= opt["cost_before"] + 1e-9
+    assert 0.0 <= opt["min_margin_after"] <= 1.0 and 0.0 <= opt["min_margin_before"] <= 1.0
 
 
 @pytest.mark.slow
@@ -87,6 +100,10 @@ def test_flat_plan_is_deterministic_and_valid():
     summary = a.plan.summary
     assert summary["success"] and summary["states"] == len(a.plan.states)
     assert summary["min_margin"] == pytest.approx(a.plan.min_margin)
+    _check_ompl_summary(summary)
+    # flat ground, vertical forces: margin 1 along every phase, the optimiser is skipped
+    assert summary["optimizer"]["plan_phase_rules"] == {"satisfied": summary["optimizer"]["plan_phases"]}
+    assert summary["optimizer"]["search_optimizer_evaluations"] == 0
 
 
 def test_unreachable_goal_returns_partial_plan():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 import textwrap
@@ -27,7 +28,7 @@ def wall(x: np.ndarray) -> bool:
     return not (abs(x[0]) < 0.1 and x[1] < 0.4)
 
 
-def test_direct_motion_when_free():
+def test_free_space_bitstar_finds_the_straight_motion():
     calls = []
 
     def free(x):
@@ -35,17 +36,25 @@ def test_direct_motion_when_free():
         return True
 
     path = plan_support_phase(START, GOAL, free, LOWER, UPPER)
-    assert path.success and path.planner == "direct"
+    assert path.success and path.planner == "BITstar" and path.rule == "off"
+    assert len(path.waypoints) == 2  # BIT*'s first edge: start -> goal
     steps = np.linalg.norm(np.diff(path.states[:, :3], axis=0), axis=1)
     assert steps.max() <= 0.02 + 1e-12
     assert np.abs(np.diff(path.states[:, 3])).max() <= 0.05 + 1e-12
     assert np.allclose(path.states[0], START) and np.allclose(path.states[-1], GOAL)
+    # the dense states are the validator's own states: nothing evaluated twice, few extras
+    assert len(calls) == path.checks
+    assert path.checks <= len(path.states) + 2
+    # on a straight line
+    direction = (GOAL - START) / np.linalg.norm(GOAL - START)
+    offsets = (path.states - START) - np.outer((path.states - START) @ direction, direction)
+    assert np.abs(offsets).max() < 1e-12
 
 
 def test_around_a_wall_every_dense_state_valid_and_deterministic():
     a = plan_support_phase(START, GOAL, wall, LOWER, UPPER, seed=3)
     b = plan_support_phase(START, GOAL, wall, LOWER, UPPER, seed=3)
-    assert a.success and a.planner == "RRTConnect"
+    assert a.success and a.planner in ("BITstar", "RRTConnect")
     assert all(wall(x) for x in a.states)
     assert np.max(a.states[:, 1]) >= 0.4  # it went around
     steps = np.linalg.norm(np.diff(a.states[:, :3], axis=0), axis=1)
@@ -53,21 +62,64 @@ def test_around_a_wall_every_dense_state_valid_and_deterministic():
     assert np.array_equal(a.states, b.states)  # same seed, same path
 
 
-def test_margin_objective_prefers_high_margin():
-    # two ways around an obstacle block |x| < 0.1, |y| < 0.3: margin is low for y > 0
-    def valid(x):
-        return not (abs(x[0]) < 0.1 and abs(x[1]) < 0.3)
+def dip(x) -> float:
+    """A margin field with a low-margin region on the straight line: 0.15 at the origin,
+    0.9 far from it."""
+    return 0.9 - 0.75 * math.exp(-(x[0] ** 2 + x[1] ** 2) / 0.1**2)
 
-    def margin(x):
-        return 0.05 if x[1] > 0 else 0.9
 
-    settings = PhaseSettings(optimize_iterations=1500, margin_weight=1.0)
-    path = plan_support_phase(START, GOAL, valid, LOWER, UPPER, margin=margin, seed=1,
-                              settings=settings)  # fmt: skip
-    assert path.success and path.cost is not None
-    assert all(valid(x) for x in path.states)
-    middle = path.states[np.abs(path.states[:, 0]) < 0.1]
-    assert np.all(middle[:, 1] < 0)  # it passed on the high-margin side
+DIP_START = np.array([-0.2, 0.0, 0.25, 0.0])
+DIP_GOAL = np.array([0.2, 0.0, 0.25, 0.0])
+DIP_LOWER = np.array([-0.25, -0.2, 0.24, -0.05])
+DIP_UPPER = np.array([0.25, 0.2, 0.26, 0.05])
+
+
+def _dense_cost(states, margin, lam):
+    """Independent trapezoid of 1 + lam (1 - N) over the dense polyline (scaled metric)."""
+    w = np.array([1.0, 1.0, 1.0, PhaseSettings().angle_weight])
+    total = 0.0
+    for a, b in zip(states[:-1], states[1:], strict=True):
+        length = float(np.linalg.norm((b - a) * w))
+        total += length * (1 + lam * (1 - 0.5 * (margin(a) + margin(b))))
+    return total
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_optimiser_raises_the_min_margin_of_a_dip(seed):
+    settings = PhaseSettings(optimize_evaluations=120)
+    path = plan_support_phase(DIP_START, DIP_GOAL, lambda x: True, DIP_LOWER, DIP_UPPER,
+                              margin=dip, seed=seed, settings=settings)  # fmt: skip
+    assert path.success and path.rule == "dip" and path.optimized
+    # the first path is BIT*'s straight motion through the dip ...
+    assert path.first_min_margin == pytest.approx(0.15, abs=1e-3)
+    # ... the optimised path goes around it: higher min margin, lower cost
+    assert path.min_margin == pytest.approx(min(dip(x) for x in path.states), abs=1e-12)
+    assert path.min_margin >= path.first_min_margin + 0.25
+    assert path.cost < path.first_cost
+    assert path.cost == pytest.approx(_dense_cost(path.states, dip, settings.margin_weight))
+    straight = densify(np.array([DIP_START, DIP_GOAL]), 0.02, 0.05)
+    assert path.first_cost == pytest.approx(_dense_cost(straight, dip, settings.margin_weight))
+    assert path.optimizer_evaluations <= 120 + 40  # the budget (+ the last iteration's edge)
+    steps = np.linalg.norm(np.diff(path.states[:, :3], axis=0), axis=1)
+    assert steps.max() <= 0.02 + 1e-12
+    again = plan_support_phase(DIP_START, DIP_GOAL, lambda x: True, DIP_LOWER, DIP_UPPER,
+                               margin=dip, seed=seed, settings=settings)  # fmt: skip
+    assert np.array_equal(path.states, again.states)  # deterministic for a seed
+
+
+def test_optimiser_rule_skips_constant_and_full_margins():
+    for field, rule in ((lambda x: 1.0, "satisfied"), (lambda x: 0.334, "constant")):
+        path = plan_support_phase(DIP_START, DIP_GOAL, lambda x: True, DIP_LOWER, DIP_UPPER,
+                                  margin=field)  # fmt: skip
+        assert path.success and path.rule == rule and not path.optimized
+        assert path.optimizer_evaluations == 0 and len(path.waypoints) == 2
+        assert path.cost == pytest.approx(path.first_cost)
+    # the minimum at an endpoint: only a short polishing pass
+    ramp = plan_support_phase(DIP_START, DIP_GOAL, lambda x: True, DIP_LOWER, DIP_UPPER,
+                              margin=lambda x: 0.5 + x[0])  # fmt: skip
+    assert ramp.rule == "polish" and ramp.optimized
+    assert ramp.optimizer_evaluations <= PhaseSettings().polish_evaluations + 40
+    assert ramp.min_margin == pytest.approx(0.3)  # bounded by the start's margin
 
 
 def test_failures_are_results():
@@ -107,9 +159,12 @@ def test_no_ompl_output_and_no_leak_warnings_at_exit():
         wall = lambda x: not (abs(x[0]) < 0.1 and x[1] < 0.4)
         lo, hi = np.array([-1, -1, 0.1, -1.0]), np.array([1, 1, 0.4, 1.0])
         p = plan_support_phase([-0.6, 0, 0.25, 0], [0.6, 0, 0.25, 0], wall, lo, hi,
-                               margin=lambda x: 0.5,
-                               settings=PhaseSettings(optimize_iterations=200))
+                               margin=lambda x: 0.9 - 0.7 * np.exp(-(x[0]**2 + x[1]**2) / 0.01))
         assert p.success
+        q = plan_support_phase([-0.2, 0, 0.25, 0], [0.2, 0, 0.25, 0], lambda x: True,
+                               lo, hi, margin=lambda x: 0.9 - 0.7 * np.exp(-(x[0]**2 + x[1]**2) / 0.01),
+                               settings=PhaseSettings(optimize_evaluations=60))
+        assert q.success and q.optimized
         """
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -120,3 +120,33 @@ def test_base_step_tolerance_is_a_parameter(data):
     report = verify_plan(Plan.from_dict(data), tolerances=Tolerances(max_base_step=0.005))
     assert any("at most 0.5 cm" in f for f in report.failures)
     assert np.isfinite(report.distance_to_goal)
+
+
+def test_torques_act_at_the_contact_points(data):
+    """With tangential forces the torque ratio is that of the contact-point Jacobian
+    (robots.joint_torques with normals), not of the foot-centre one."""
+    from dataclasses import replace
+
+    from robots import joint_torques, load_robot
+
+    robot = load_robot("solo12")
+    plan = Plan.from_dict(data)
+    state = plan.states[0]
+    points = np.array([c.position for c in state.contacts])
+    edge = (points[1] - points[0]) / np.linalg.norm(points[1] - points[0])
+    forces = np.array(state.forces)
+    forces[0] += 5.0 * edge  # an internal squeeze along C1C2: equilibrium is unchanged
+    forces[1] -= 5.0 * edge
+    squeezed = replace(plan, states=(replace(state, forces=forces),))
+    report = verify_plan(squeezed, require_goal=False).states[0]
+    assert report.equilibrium_residual < 1e-9
+    by_leg = {c.leg: forces[i] for i, c in enumerate(state.contacts)}
+    normals = {c.leg: c.normal for c in state.contacts}
+
+    def ratio(torques):
+        return float(np.max(np.abs(torques.tau) / torques.effort_limits))
+
+    at_contacts = ratio(joint_torques(robot, state.q, by_leg, normals_in_world=normals))
+    at_centres = ratio(joint_torques(robot, state.q, by_leg))
+    assert report.torque_ratio == pytest.approx(at_contacts, rel=1e-9)
+    assert abs(at_contacts - at_centres) > 1e-3 * at_contacts  # the two Jacobians differ
