@@ -2,7 +2,10 @@
 
 Run:  python benchmarks/bench_plan.py [SCENARIO ...] [--repeat N]
 
-Prints, per scenario: success, steps, states, min margin, planning time (s) and the time limit.
+Prints, per scenario: success, steps, states, min margin, planning time (s), the time limit, and
+what OMPL did in the plan's support phases: the planners used (BIT*, RRTConnect fallback), the
+optimiser rule per phase (satisfied / constant / dip / polish), and the optimiser's gain (sum of
+the phases' objective cost and their min margin, first OMPL path -> final path).
 Target: the default scenario (flat) in under 60 s.
 """
 
@@ -25,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=1, help="runs per scenario (median shown)")
     args = parser.parse_args(argv)
     header = f"{'scenario':16} {'ok':>3} {'steps':>5} {'states':>6} {'min margin':>10} " \
-             f"{'time s':>8} {'limit s':>7}"  # fmt: skip
+             f"{'time s':>8} {'limit s':>7}  OMPL support phases / optimiser"  # fmt: skip
     print(header)
     print("-" * len(header))
     worst = 0
@@ -40,11 +43,24 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{name:16} {'yes' if result.success else 'no':>3} {plan.summary.get('steps', 0):>5} "
             f"{len(plan.states):>6} {plan.min_margin:>10.3f} {statistics.median(times):>8.2f} "
-            f"{scenario.settings.time_limit:>7.0f}",
+            f"{scenario.settings.time_limit:>7.0f}  {_ompl(plan.summary)}",
             flush=True,
         )
         worst = max(worst, 0 if result.success else 1)
     return worst
+
+
+def _ompl(summary: dict) -> str:
+    opt = summary.get("optimizer") or {}
+    if not opt.get("plan_phases"):
+        return "-"
+    rules = ",".join(f"{k}:{v}" for k, v in opt["plan_phase_rules"].items())
+    planners = ",".join(f"{k}:{v}" for k, v in summary["support_phases"].items())
+    return (
+        f"{planners} | plan phases {rules} | cost {opt['cost_before']:.3f}->{opt['cost_after']:.3f}"
+        f" | phase min margin {opt['min_margin_before']:.3f}->{opt['min_margin_after']:.3f}"
+        f" | optimiser evaluations {opt['search_optimizer_evaluations']}"
+    )
 
 
 if __name__ == "__main__":

@@ -62,6 +62,7 @@ __all__ = [
     "SwingMap",
     "build_foothold_map",
     "leg_candidates",
+    "load_share",
     "solve_stances_batch",
 ]
 
@@ -639,6 +640,28 @@ def stance_of(
     return Stance(base_pose, contacts, q_free)
 
 
+def load_share(smap: SwingMap, candidates: Mapping[str, FootholdCandidates]) -> np.ndarray:
+    """Smallest share of the total normal force carried by one support foot, per stance.
+
+    ``min_i (n_i . F_i) / sum_j (n_j . F_j)`` with the optimal forces F_i of the map (world
+    frame); ``-inf`` where the stance has no force solution. On level ground with vertical forces
+    this is the smallest barycentric coordinate of the CoM in the support triangle: 0 on an edge
+    (about to tip), 1/3 at the centroid. The map uses it to rank stances of equal margin.
+    """
+    n = len(smap)
+    share = np.full(n, -np.inf)
+    if n == 0:
+        return share
+    normal = np.zeros((n, len(smap.support_legs)))
+    for j, leg in enumerate(smap.support_legs):
+        normals = candidates[leg].normals[smap.combos[:, j]]
+        normal[:, j] = np.einsum("nj,nj->n", smap.forces_in_world[:, j], normals)
+    total = normal.sum(axis=1)
+    ok = smap.feasible & np.isfinite(total) & (total > 0.0)
+    share[ok] = np.min(normal[ok], axis=1) / total[ok]
+    return share
+
+
 def _best_stances(
     evaluator: StanceEvaluator,
     base_pose: Any,
@@ -647,7 +670,7 @@ def _best_stances(
     n_best: int,
     verify: bool,
 ) -> list[BestStance]:
-    ranked: list[tuple[float, float, int, int]] = []
+    ranked: list[tuple[float, float, float, int, int]] = []
     for m_index, smap in enumerate(maps):
         value = np.where(smap.standable, smap.min_margin, -np.inf)
         mean = np.full(len(smap), -np.inf)
@@ -656,13 +679,19 @@ def _best_stances(
         limit = min(len(smap), max(4 * n_best, n_best + 20))
         if limit == 0:
             continue
-        top = np.argsort(-value, kind="stable")[:limit]
+        # margins agree to round-off on whole families of stances (flat ground: 1 everywhere),
+        # so they are compared to 1e-9 and ties go to the stance whose least loaded foot
+        # carries the largest share of the load (the one farthest from tipping)
+        share = load_share(smap, candidates)
+        top = np.lexsort((-share, -np.round(mean, 9), -np.round(value, 9)))[:limit]
         ranked.extend(
-            (float(value[r]), float(mean[r]), m_index, int(r)) for r in top if np.isfinite(value[r])
+            (round(float(value[r]), 9), round(float(mean[r]), 9), float(share[r]), m_index, int(r))
+            for r in top
+            if np.isfinite(value[r])
         )
-    ranked.sort(key=lambda item: (-item[0], -item[1], item[2], item[3]))
+    ranked.sort(key=lambda item: (-item[0], -item[1], -item[2], item[3], item[4]))
     best: list[BestStance] = []
-    for _, _, m_index, row in ranked:
+    for _, _, _, m_index, row in ranked:
         if len(best) >= n_best:
             break
         entry = best_stance(evaluator, base_pose, candidates, maps[m_index], row)

@@ -192,7 +192,8 @@ def render_heatmap(
             )
         if best is not None:
             bu, bv = best.positions @ u, best.positions @ v
-            ax.fill(bu, bv, facecolor="none", edgecolor="red", linewidth=1.5, zorder=5)
+            # the support polygon goes under the candidates (they stay readable), its feet on top
+            ax.fill(bu, bv, facecolor="none", edgecolor="red", linewidth=1.5, zorder=2)
             ax.scatter(bu, bv, marker="*", s=90, c="red", edgecolors="none", zorder=6)
             for leg, x, y in zip(best.legs, bu, bv, strict=True):
                 ax.annotate(

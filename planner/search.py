@@ -30,8 +30,11 @@ the robot's leg order; the other legs are tried when L gives no child):
    (per candidate the smallest lean beta reaching ``good_margin``, else the best), then ranked by
    lift margin; the best ``children`` that also stand with the 4 old and the 4 new contacts at B
    become children.
-5. *OMPL support phase* A -> B with the 4 old contacts (:mod:`planner.support_phase`, margin-aware
-   objective), densified to 2 cm steps, every state evaluated.
+5. *OMPL support phase* A -> B with the 4 old contacts (:mod:`planner.support_phase`): BIT* with
+   the margin-aware objective (motionCost = integral of 1 + lambda (1 - margin) ds at the 2 cm
+   validity checks), its optimising pass where the rule says it can help, RRTConnect +
+   PathSimplifier as fallback; the dense states are OMPL's checked states (<= 2 cm apart). The
+   optimiser's gain over the plan's phases is reported in ``summary["optimizer"]``.
 6. *Swing*: the foot goes up along its normal, over, and down onto h (IK of the swing leg; each
    intermediate state a 3-contact stance evaluated with collisions); a higher clearance is tried
    when the first collides.

@@ -17,7 +17,7 @@ import pytest
 import robots
 from forcedist.exact import solve_exact
 from forcedist.problem import ContactProblem
-from planner.foothold_map import build_foothold_map
+from planner.foothold_map import build_foothold_map, load_share
 from planner.stance import Stance, StanceEvaluator
 from scenarios import load_scenario
 
@@ -92,7 +92,8 @@ def test_map_shape_and_json_keys(context):
             assert set(c) == {"leg", "position", "normal", "mu", "priority"}
             assert c["leg"] != SWING
     margins = [min(b["margins"]) for b in data["best"]]
-    assert margins == sorted(margins, reverse=True)
+    # ranked by margin, compared to 1e-9 (ties are broken by the load share)
+    assert all(a >= b - 1e-9 for a, b in zip(margins, margins[1:], strict=False))
 
 
 def test_best_stances_resolved_by_forcedist(context):
@@ -205,6 +206,23 @@ def test_best_margin_per_candidate_is_the_maximum(context):
                 expected[i] = value[rows].max()
         np.testing.assert_array_equal(fmap.best_margin[leg], expected)
     assert fmap.best[0].min_margin == pytest.approx(value.max())
+
+
+def test_ties_in_margin_go_to_the_stance_farthest_from_tipping(context):
+    scenario, _, fmap = context
+    smap = fmap.maps[0]
+    share = load_share(smap, fmap.candidates)
+    value = np.where(smap.standable, smap.min_margin, -np.inf)
+    best = fmap.best[0]
+    normal = np.einsum("kj,kj->k", best.forces_in_world, best.normals)
+    best_share = normal.min() / normal.sum()
+    # the load share is the oracle n_i . F_i / sum_j n_j . F_j of the best stance's own forces
+    tied = smap.standable & (np.abs(value - best.min_margin) <= 1e-9)
+    assert best_share == pytest.approx(share[tied].max(), abs=1e-9)
+    if scenario.name == "flat":
+        # vertical forces on level ground: the share is the CoM's smallest barycentric coordinate
+        assert best.min_margin == pytest.approx(1.0, abs=1e-12)
+        assert 0.15 < best_share <= 1.0 / 3.0 + 1e-12
 
 
 def _toward(scenario, leg):
