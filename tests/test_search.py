@@ -102,8 +102,9 @@ def test_flat_plan_is_deterministic_and_valid():
     assert summary["min_margin"] == pytest.approx(a.plan.min_margin)
     _check_ompl_summary(summary)
     # flat ground, vertical forces: margin 1 along every phase, the optimiser is skipped
-    assert summary["optimizer"]["plan_phase_rules"] == {"satisfied": summary["optimizer"]["plan_phases"]}
-    assert summary["optimizer"]["search_optimizer_evaluations"] == 0
+    opt = summary["optimizer"]
+    assert opt["plan_phase_rules"] == {"satisfied": opt["plan_phases"]}
+    assert opt["search_optimizer_evaluations"] == 0
 
 
 def test_unreachable_goal_returns_partial_plan():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import subprocess
 import sys
@@ -78,7 +79,7 @@ def _dense_cost(states, margin, lam):
     """Independent trapezoid of 1 + lam (1 - N) over the dense polyline (scaled metric)."""
     w = np.array([1.0, 1.0, 1.0, PhaseSettings().angle_weight])
     total = 0.0
-    for a, b in zip(states[:-1], states[1:], strict=True):
+    for a, b in itertools.pairwise(states):
         length = float(np.linalg.norm((b - a) * w))
         total += length * (1 + lam * (1 - 0.5 * (margin(a) + margin(b))))
     return total
@@ -158,12 +159,12 @@ def test_no_ompl_output_and_no_leak_warnings_at_exit():
         from planner.support_phase import plan_support_phase, PhaseSettings
         wall = lambda x: not (abs(x[0]) < 0.1 and x[1] < 0.4)
         lo, hi = np.array([-1, -1, 0.1, -1.0]), np.array([1, 1, 0.4, 1.0])
+        dip = lambda x: 0.9 - 0.7 * np.exp(-(x[0] ** 2 + x[1] ** 2) / 0.01)
         p = plan_support_phase([-0.6, 0, 0.25, 0], [0.6, 0, 0.25, 0], wall, lo, hi,
-                               margin=lambda x: 0.9 - 0.7 * np.exp(-(x[0]**2 + x[1]**2) / 0.01))
+                               margin=dip)
         assert p.success
         q = plan_support_phase([-0.2, 0, 0.25, 0], [0.2, 0, 0.25, 0], lambda x: True,
-                               lo, hi, margin=lambda x: 0.9 - 0.7 * np.exp(-(x[0]**2 + x[1]**2) / 0.01),
-                               settings=PhaseSettings(optimize_evaluations=60))
+                               lo, hi, margin=dip, settings=PhaseSettings(optimize_evaluations=60))
         assert q.success and q.optimized
         """
     )
