@@ -9,6 +9,7 @@ toward a lifted leg lowering the margin.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -93,7 +94,7 @@ def test_map_shape_and_json_keys(context):
             assert c["leg"] != SWING
     margins = [min(b["margins"]) for b in data["best"]]
     # ranked by margin, compared to 1e-9 (ties are broken by the load share)
-    assert all(a >= b - 1e-9 for a, b in zip(margins, margins[1:], strict=False))
+    assert all(a >= b - 1e-9 for a, b in itertools.pairwise(margins))
 
 
 def test_best_stances_resolved_by_forcedist(context):
