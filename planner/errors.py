@@ -12,8 +12,11 @@ from forcedist.errors import StanceplanError
 
 __all__ = [
     "FootholdMapError",
+    "PlanFormatError",
+    "PlanVerificationError",
     "PlannerError",
     "StanceFormatError",
+    "SupportPhaseError",
     "UnknownLegError",
 ]
 
@@ -32,3 +35,15 @@ class StanceFormatError(PlannerError, ValueError):
 
 class FootholdMapError(PlannerError, ValueError):
     """A foothold map cannot be built from the given inputs (no candidates, bad base, ...)."""
+
+
+class PlanFormatError(PlannerError, ValueError):
+    """A ``plan.json`` (or the mapping given to :meth:`Plan.from_dict`) is malformed."""
+
+
+class SupportPhaseError(PlannerError, ValueError):
+    """Bad input to :func:`plan_support_phase` (dimensions, bounds, start/goal outside)."""
+
+
+class PlanVerificationError(PlannerError):
+    """A plan failed re-verification (the message lists the first failures)."""

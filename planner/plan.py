@@ -40,7 +40,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from planner.errors import PlannerError
+from planner.errors import PlanFormatError, PlannerError
 
 __all__ = [
     "PHASES",
@@ -56,10 +56,6 @@ __all__ = [
 
 PLAN_FORMAT = "stanceplan-plan/1"
 PHASES: tuple[str, ...] = ("start", "support", "lift", "swing", "place")
-
-
-class PlanFormatError(PlannerError, ValueError):
-    """A ``plan.json`` (or the mapping given to :meth:`Plan.from_dict`) is malformed."""
 
 
 def _array(value: Any, shape: tuple[int | None, ...], name: str) -> np.ndarray:

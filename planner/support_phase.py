@@ -79,7 +79,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from planner.errors import PlannerError
+from planner.errors import SupportPhaseError
 
 __all__ = [
     "MarginObjective",
@@ -92,10 +92,6 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
-
-
-class SupportPhaseError(PlannerError, ValueError):
-    """Bad input to :func:`plan_support_phase` (dimensions, bounds, start/goal outside)."""
 
 
 _QUIET = False

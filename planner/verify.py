@@ -42,7 +42,7 @@ import numpy as np
 import pinocchio as pin
 
 from forcedist.opening import intermediate_mu, margins_from_mu_star
-from planner.errors import PlannerError
+from planner.errors import PlanVerificationError
 from planner.plan import Plan, PlanState, read_plan
 from robots.kinematics import contact_point_jacobian
 
@@ -53,10 +53,6 @@ __all__ = [
     "Tolerances",
     "verify_plan",
 ]
-
-
-class PlanVerificationError(PlannerError):
-    """A plan failed re-verification (the message lists the first failures)."""
 
 
 @dataclass(frozen=True)
