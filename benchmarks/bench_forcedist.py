@@ -184,6 +184,24 @@ def main(argv) -> int:
             f"| {name} (solve_batch: {len(b) / t_full:,.0f}/s) | {len(b)} | {t:.2f} | "
             f"{len(b) / t:,.0f} | {agree}/{len(b)} |"
         )
+    from forcedist.exact_dual import solve_dual
+
+    start = time.perf_counter()
+    sol = solve_dual(s3[0], s3[1], s3[2], s3[5], s3[3], s3[4])
+    t_dual = time.perf_counter() - start
+    n_cert = int(np.sum(sol.certified))
+    print()
+    print(
+        "| dual path (forcedist.exact_dual), 3 contacts | stances | certified | seconds | "
+        "stances/s (all tried) | median Newton iterations (certified) |"
+    )
+    print("|---|---:|---:|---:|---:|---:|")
+    print(
+        f"| solve_dual on the whole batch | {len(sol.s)} | {n_cert} "
+        f"({100 * n_cert / len(sol.s):.0f}%) | {t_dual:.3f} | {len(sol.s) / t_dual:,.0f} | "
+        f"{np.median(sol.iterations[sol.certified]):.0f} |"
+    )
+    print(f"solve_batch: {int(np.sum(b3.via_dual))} of {len(b3)} stances answered by the dual path")
     per_stance_batch = t3 / len(b3) * 1e6
     print()
     print(

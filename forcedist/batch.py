@@ -77,6 +77,8 @@ class BatchForceDistribution:
         cone_multipliers: (N, k) lambda_i of the fast path's Lagrangian (NaN elsewhere).
         fallbacks: number of stances that went to the general path.
         opening: ``"angle"`` or ``"friction"``.
+        via_dual: (N,) bool, the ``"newton"`` stances certified by the dual (support-function)
+            Newton of :mod:`forcedist.exact_dual` (k = 3 only, tried first).
     """
 
     feasible: np.ndarray
@@ -91,6 +93,7 @@ class BatchForceDistribution:
     cone_multipliers: np.ndarray
     fallbacks: int
     opening: str
+    via_dual: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.feasible.shape[0])
@@ -165,6 +168,7 @@ def solve_batch(
     max_force=None,
     opening: str = "angle",
     validate: bool = True,
+    use_dual: bool = True,
 ) -> BatchForceDistribution:
     """Exact s*, forces and margins of N stances of k >= 2 contacts (see the module docstring).
 
@@ -177,6 +181,8 @@ def solve_batch(
         opening: ``"angle"`` (Eq. 15) or ``"friction"``.
         validate: check every stance like :class:`~forcedist.problem.ContactProblem` does
             (bad stances raise the same named errors).
+        use_dual: k = 3: try the dual Newton of :mod:`forcedist.exact_dual` first (stances it
+            certifies skip phase one and the interior point; the rest take the path above).
     """
     opening = check_opening(opening)
     positions, normals, mu, force, moment, P, caps = _check_arrays(
@@ -219,6 +225,24 @@ def solve_batch(
     method[ok0] = "zero"
 
     simple = ~ok0 & np.all(mu > 0, axis=-1) & np.all(~np.isfinite(caps), axis=-1) & (k >= 3)
+    via_dual = np.zeros(Nst, dtype=bool)
+    if use_dual and k == 3 and np.any(simple):
+        from forcedist.exact_dual import solve_dual
+
+        di = np.nonzero(simple)[0]
+        with np.errstate(all="ignore"):  # rejected trial points overflow harmlessly
+            sol = solve_dual(pos_s[di], normals[di], mu[di], P[di], F_s[di], M_s[di], opening)
+        ok = sol.certified
+        gi = di[ok]
+        feasible[gi] = True
+        s_out[gi] = sol.s[ok]
+        forces[gi] = sol.forces[ok]
+        certified[gi] = True
+        method[gi] = "newton"
+        lam_out[gi] = sol.lam[ok]
+        dual[gi] = _dual_to_original(sol.dual_wrench[ok], centre[gi], length[gi], load[gi])
+        via_dual[gi] = True
+        simple[gi] = False
     idx = np.nonzero(simple)[0]
     if idx.size:
         if k == 3:
@@ -289,6 +313,7 @@ def solve_batch(
         lam_out,
         fallbacks,
         opening,
+        via_dual,
     )
 
 

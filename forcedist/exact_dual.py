@@ -1,0 +1,594 @@
+"""Exact three-contact optimum by the dual (support-function) formulation: :func:`solve_dual`.
+
+The paper's structure of the three-contact solution space (Section 3.2) makes the exact problem a
+small, smooth root-finding problem. Frame and notation (problem frame, any units):
+
+* e = e_delta, the unit normal of the contact plane (oriented so that sum_i n_i . e > 0), and an
+  orthonormal in-plane basis P = [b1 b2] (3 x 2) with b1 x b2 = e. The contact points are
+  r_i = P rho_i + h e (rho_i in R^2, h the height of the plane).
+* Eq. (5): every equilibrium force has a FIXED e-component, F_i . e = d_i (the paper's F_C1d,
+  F_C2d, F_C3d; the in-plane edge components do not enter it). Here d solves the 3 x 3 system
+  (force along e and moment about the two in-plane axes)::
+
+      sum_i d_i = -e . F_O,     sum_i d_i rho_i = h G + J^T (P^T M_O),   J = [[0, -1], [1, 0]]
+
+  (J rotates by +90 degrees in the plane).
+* F_i = d_i e + P g_i with g_i in R^2 the in-plane part. The remaining equilibrium equations are
+  linear in g: ``sum_i g_i = G := -P^T F_O`` and ``sum_i cross2(rho_i, g_i) = m := -e . M_O``,
+  i.e. ``sum_i L_i g_i = T`` with L_i = [[1, 0], [0, 1], [-rho_iy, rho_ix]] and T = (G, m).
+
+At opening scale t, contact i allows C_i(tau) = {g : angle(d_i e + P g, n_i) <= tau}, tau_i(t) =
+phi_i t / P_i (angle opening, Eq. 15) or atan(mu_i t / P_i) (friction opening), a convex conic
+section (ellipse, parabola or one branch of a hyperbola). T is feasible at t iff
+``u . T <= H(u, t) = sum_i h_i(L_i^T u; tau_i(t))`` for every u in R^3 (h_i the support function
+of C_i), and at the optimum s* there is u* with ``grad_u H(u*, s*) = sum_i L_i g_i(L_i^T u*) = T``.
+
+Support point (closed form). With c = 1 / sin^2(tau) = (1 + mu*^2) / mu*^2, Q = I - (1 + mu*^2)
+n n^T (the cone is F^T Q F <= 0, n . F >= 0) and w(kappa) = P v - kappa e, the Lagrange conditions
+of ``max v . g`` give F = Q^{-1} w / (2 lambda) with w on the boundary of the polar cone,
+``q(kappa) = w^T Q^{-1} w = |v|^2 + kappa^2 - c (a - kappa b)^2 = 0`` (a = n_p . v, n_p = P^T n,
+b = n . e), i.e. ``A kappa^2 + 2 B kappa + C = 0`` with A = 1 - c b^2, B = c a b, C = |v|^2 - c a^2.
+By LP-type duality h(v) = min { kappa d : P v - kappa e in the polar cone } (d > 0), and the
+minimising endpoint is the root where q decreases: ``kappa* = (-B - S) / A``, S = sqrt(B^2 - A C)
+(evaluated as C / (S - B) when B < 0). It is valid (C_i bounded in direction v) iff S is real and
+w(kappa*) lies on the polar nappe, ``a - kappa* b < 0``; otherwise h = +inf (the unbounded
+directions of a parabola or hyperbola). Then::
+
+    h(v) = d kappa*,   g(v) = grad h = d (v - c nu n_p) / S,   nu = a - kappa* b,   lambda = S / 2d
+    Hess h = (d / S)(I - c n_p n_p^T) + (c b / S)(n_p g^T + g n_p^T) + (A / (d S)) g g^T
+    dg/dc  = (d / S)(c b k_c - nu) n_p + g (b nu + A k_c) / S,     k_c = -nu^2 / (2 S)
+
+Newton. The four equations ``sum_i L_i g_i(L_i^T u; tau_i(t)) = T``, ``u . u_ref = 1`` in (u, t)
+are solved by damped Newton with the analytic Jacobian (``(N, 4, 4)`` solves over the batch), a
+backtracking line search on the residual norm that rejects steps where some h_i is infinite, and
+u renormalised to the unit sphere after every step (the equations are homogeneous of degree 0 in
+u). Start: the IRLS point of :func:`forcedist.exact3._initial_point`, t0 its largest opening
+demand, u0 the least-squares dual of the multiplier estimate L_i^T u = lambda_i grad_g theta_i.
+
+Certificate (the ``"kkt"`` kind of :func:`forcedist.exact.verify_certificate`). The forces
+F_i = d_i e + P g_i balance the load and lie on their cones at tau_i(t); the dual wrench y with
+``A_i^T y = y_F + y_M x r_i = -gamma w_i`` (w_i = P v_i - kappa_i e) exists in closed form
+(:func:`_dual_wrench`); it has y . w = 0 and
+A_i^T y on the boundary of the dual of the cone at tau_i(t), so its Farkas bound L(y) = s*; the
+multipliers lambda_i = gamma |w_i| |F_i| > 0 (normalised by sum_i lambda_i tau_i'(s*) = 1) are the
+KKT multipliers of ``min s : theta_i(F_i) <= tau_i(s)``. A stance is certified when the Newton
+residual is round-off, the equilibrium residual <= 1e-10 (scaled units), 0 < s* < min_i P_i (no
+cone saturated), every lambda_i > 0 and L(y) >= U(f) - 1e-10 max(1, U(f)) with U(f) the largest
+opening demand of the forces (= s*). Everything else (inactive contacts, saturation, d_i <= 0,
+unbounded squeeze, non-convergence, infeasible stances) is left to the caller's existing path.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "DualSolution",
+    "PlaneFrame",
+    "SupportPoints",
+    "plane_frame",
+    "solve_dual",
+    "support_points",
+]
+
+_HALF_PI = 0.5 * np.pi
+
+
+@dataclass(frozen=True)
+class PlaneFrame:
+    """The contact-plane frame of stacked 3-contact problems (arrays over N stances).
+
+    Attributes:
+        e_delta: (N, 3) unit plane normal, oriented so that sum_i n_i . e_delta > 0.
+        basis: (N, 3, 2) orthonormal in-plane basis P = [b1 b2], b1 x b2 = e_delta.
+        rho: (N, 3, 2) in-plane contact coordinates rho_i = P^T r_i.
+        height: (N,) h = e_delta . r_i (the same for the three points).
+        d: (N, 3) fixed normal components d_i = F_i . e_delta (Eq. 5).
+        target: (N, 3) T = (G, m) = (-P^T F_O, -e_delta . M_O).
+    """
+
+    e_delta: np.ndarray
+    basis: np.ndarray
+    rho: np.ndarray
+    height: np.ndarray
+    d: np.ndarray
+    target: np.ndarray
+
+
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def plane_frame(positions, normals, force, moment) -> PlaneFrame:
+    """The frame of the module docstring for positions (N, 3, 3), unit normals (N, 3, 3) and the
+    wrench (F_O, M_O) about the origin, (N, 3) each."""
+    r = np.asarray(positions, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    F = np.asarray(force, dtype=float)
+    M = np.asarray(moment, dtype=float)
+    e = _unit(np.cross(r[:, 1] - r[:, 0], r[:, 2] - r[:, 0]))
+    flip = np.sum(n @ e[..., None], axis=(1, 2)) < 0
+    e = np.where(flip[:, None], -e, e)
+    b1 = _unit(r[:, 1] - r[:, 0])
+    b2 = np.cross(e, b1)
+    P = np.stack([b1, b2], axis=-1)  # (N, 3, 2)
+    rho = r @ P  # (N, 3, 2)
+    h = np.einsum("nkd,nd->n", r, e) / 3.0
+    G = -np.einsum("ndj,nd->nj", P, F)
+    m = -np.sum(e * M, axis=-1)
+    PM = np.einsum("ndj,nd->nj", P, M)
+    JtPM = np.stack([PM[:, 1], -PM[:, 0]], axis=-1)  # J^T x = (x2, -x1)
+    Lam = np.concatenate([np.ones((r.shape[0], 1, 3)), np.swapaxes(rho, 1, 2)], axis=1)
+    rhs = np.concatenate([-np.sum(e * F, axis=-1)[:, None], h[:, None] * G + JtPM], axis=-1)
+    d = np.linalg.solve(Lam, rhs[..., None])[..., 0]
+    return PlaneFrame(e, P, rho, h, d, np.concatenate([G, m[:, None]], axis=-1))
+
+
+@dataclass(frozen=True)
+class SupportPoints:
+    """Support points of the conic sections C_i in directions v (arrays of any batch shape).
+
+    Attributes:
+        g: (..., 2) the maximiser of v . g over C (in-plane part of the force F = d e + P g).
+        h: (...) the support function value h(v) = v . g = d kappa* (+inf where invalid).
+        valid: (...) the section is bounded in direction v (and d > 0).
+        kappa: (...) the multiplier kappa* of the fixed normal component.
+        lam: (...) the multiplier lambda = S / (2 d) of the cone constraint F^T Q F <= 0.
+        hess: (..., 2, 2) Hessian of h in v (None unless asked for).
+        dg_dc: (..., 2) derivative of g in c = 1 / sin^2(tau) (None unless asked for).
+    """
+
+    g: np.ndarray
+    h: np.ndarray
+    valid: np.ndarray
+    kappa: np.ndarray
+    lam: np.ndarray
+    hess: np.ndarray | None = None
+    dg_dc: np.ndarray | None = None
+
+
+def support_points(v, n_p, b, d, c, derivatives: bool = False) -> SupportPoints:
+    """Closed-form support points (module docstring) of C = {g : angle(d e + P g, n) <= tau}.
+
+    Args:
+        v: (..., 2) directions; n_p = P^T n (..., 2); b = n . e (...); d = F . e (...);
+        c = 1 / sin^2(tau) (...).
+        derivatives: also return the Hessian of h and dg/dc.
+    """
+    a = np.sum(n_p * v, axis=-1)
+    A = 1.0 - c * b * b
+    B = c * a * b
+    C = np.sum(v * v, axis=-1) - c * a * a
+    D = B * B - A * C
+    with np.errstate(all="ignore"):
+        S = np.sqrt(D)
+        kappa = np.where(B >= 0.0, (-B - S) / A, C / (S - B))
+        nu = a - kappa * b
+        valid = (D > 0.0) & np.isfinite(kappa) & (nu < 0.0) & (d > 0.0) & (S > 0.0)
+        g = (d / S)[..., None] * (v - (c * nu)[..., None] * n_p)
+    g = np.where(valid[..., None], g, np.nan)
+    h = np.where(valid, d * kappa, np.inf)
+    lam = np.where(valid, S / (2.0 * d), np.nan)
+    if not derivatives:
+        return SupportPoints(g, h, valid, kappa, lam)
+    with np.errstate(all="ignore"):
+        nn = n_p[..., :, None] * n_p[..., None, :]
+        ng = n_p[..., :, None] * g[..., None, :]
+        eye = np.eye(2)
+        hess = (
+            (d / S)[..., None, None] * (eye - c[..., None, None] * nn)
+            + (c * b / S)[..., None, None] * (ng + np.swapaxes(ng, -1, -2))
+            + (A / (d * S))[..., None, None] * (g[..., :, None] * g[..., None, :])
+        )
+        k_c = -nu * nu / (2.0 * S)
+        dg_dc = ((d / S) * (c * b * k_c - nu))[..., None] * n_p + g * ((b * nu + A * k_c) / S)[
+            ..., None
+        ]
+    return SupportPoints(g, h, valid, kappa, lam, hess, dg_dc)
+
+
+def _openings(t, phi, mu, P, opening):
+    """c_i(t) = 1 / sin^2 tau_i(t), dc_i/dt and tau_i(t), tau_i'(t) (unsaturated), (M, 3)."""
+    t = t[:, None]
+    if opening == "angle":
+        k = phi / P
+        tau = k * t
+        s = np.sin(tau)
+        c = 1.0 / (s * s)
+        dc = -2.0 * np.cos(tau) / (s * s * s) * k
+        dtau = k + 0.0 * t
+    else:
+        k = mu / P
+        ms = k * t
+        tau = np.arctan(ms)
+        c = 1.0 + 1.0 / (ms * ms)
+        dc = -2.0 / (ms * ms * ms) * k
+        dtau = k / (1.0 + ms * ms)
+    return c, dc, tau, dtau
+
+
+@dataclass(frozen=True)
+class DualSolution:
+    """Output of :func:`solve_dual` (arrays over N stances; units of the inputs).
+
+    Attributes:
+        certified: (N,) the optimum is certified (module docstring); elsewhere the other
+            fields are NaN and the caller must use another path.
+        s: (N,) s* = U(f), the largest opening demand of the forces.
+        forces: (N, 3, 3) F_i = d_i e + P g_i, on their cones at tau_i(s*).
+        lam: (N, 3) KKT multipliers (A_i^T y = -lambda_i grad_F theta_i, sum lambda_i tau_i' = 1).
+        dual_wrench: (N, 6) y (same units as the inputs: positions and wrench as given).
+        u: (N, 3) the unit dual direction u* (grad_u H(u*, s*) = T).
+        lower: (N,) the Farkas bound L(y) of the dual wrench (>= s* - 1e-10 max(1, s*)).
+        iterations: (N,) Newton iterations.
+        residual: (N,) final |sum_i L_i g_i - T|.
+    """
+
+    certified: np.ndarray
+    s: np.ndarray
+    forces: np.ndarray
+    lam: np.ndarray
+    dual_wrench: np.ndarray
+    u: np.ndarray
+    lower: np.ndarray
+    iterations: np.ndarray
+    residual: np.ndarray
+
+
+class _Stances:
+    """Per-stance constants of the Newton iteration (a subset of the batch)."""
+
+    def __init__(self, fr: PlaneFrame, normals, mu, P, opening, idx=None):
+        sel = slice(None) if idx is None else idx
+        self.opening = opening
+        self.rho = fr.rho[sel]
+        self.d = fr.d[sel]
+        self.T = fr.target[sel]
+        basis = fr.basis[sel]
+        n = normals[sel]
+        self.n_p = n @ basis  # (M, 3, 2)
+        self.b = np.einsum("nkd,nd->nk", n, fr.e_delta[sel])
+        self.mu = mu[sel]
+        self.phi = np.arctan(self.mu)
+        self.P = P[sel]
+        M = self.rho.shape[0]
+        L = np.zeros((M, 3, 3, 2))
+        L[:, :, 0, 0] = 1.0
+        L[:, :, 1, 1] = 1.0
+        L[:, :, 2, 0] = -self.rho[..., 1]
+        L[:, :, 2, 1] = self.rho[..., 0]
+        self.L = L
+        self.t_max = (
+            0.999 * _HALF_PI * np.min(self.P / self.phi, axis=-1)
+            if opening == "angle"
+            else np.full(M, np.inf)
+        )
+
+    def take(self, idx):
+        out = object.__new__(_Stances)
+        for key, value in self.__dict__.items():
+            out.__dict__[key] = value[idx] if isinstance(value, np.ndarray) else value
+        return out
+
+    def evaluate(self, u, t, jacobian: bool = True):
+        """Residual R (M, 3), validity (M,), support points and (optionally) J (M, 4, 4).
+
+        Written out with L_i = [[1, 0], [0, 1], [-rho_y, rho_x]]: v_i = L_i^T u =
+        (u_1 - rho_y u_3, u_2 + rho_x u_3), L_i g = (g_x, g_y, rho_x g_y - rho_y g_x).
+        """
+        rx, ry = self.rho[..., 0], self.rho[..., 1]
+        v = np.stack([u[:, :1] - ry * u[:, 2:3], u[:, 1:2] + rx * u[:, 2:3]], axis=-1)
+        with np.errstate(all="ignore"):
+            c, dc, _tau, _dtau = _openings(t, self.phi, self.mu, self.P, self.opening)
+        sp = support_points(v, self.n_p, self.b, self.d, c, derivatives=jacobian)
+        ok = np.all(sp.valid, axis=-1) & (t > 0.0) & (t < self.t_max)
+        gx, gy = sp.g[..., 0], sp.g[..., 1]
+        R = np.stack([gx.sum(axis=-1), gy.sum(axis=-1), (rx * gy - ry * gx).sum(axis=-1)], axis=-1)
+        R = np.where(ok[:, None], R - self.T, np.inf)
+        if not jacobian:
+            return R, ok, sp, None
+        H = sp.hess
+        h11, h12, h22 = H[..., 0, 0], H[..., 0, 1], H[..., 1, 1]
+        J = np.empty((u.shape[0], 4, 4))
+        J[:, 0, 0] = h11.sum(axis=-1)
+        J[:, 0, 1] = J[:, 1, 0] = h12.sum(axis=-1)
+        J[:, 1, 1] = h22.sum(axis=-1)
+        J[:, 0, 2] = J[:, 2, 0] = (rx * h12 - ry * h11).sum(axis=-1)
+        J[:, 1, 2] = J[:, 2, 1] = (rx * h22 - ry * h12).sum(axis=-1)
+        J[:, 2, 2] = (ry * ry * h11 - 2.0 * rx * ry * h12 + rx * rx * h22).sum(axis=-1)
+        dgx, dgy = sp.dg_dc[..., 0] * dc, sp.dg_dc[..., 1] * dc
+        J[:, 0, 3] = dgx.sum(axis=-1)
+        J[:, 1, 3] = dgy.sum(axis=-1)
+        J[:, 2, 3] = (rx * dgy - ry * dgx).sum(axis=-1)
+        J[:, 3, :3] = u
+        J[:, 3, 3] = 0.0
+        return R, ok, sp, J
+
+
+def _start(positions, normals, mu, P, opening, force, moment, fr: PlaneFrame):
+    """(u0, t0): IRLS point (forcedist.exact3) -> largest demand and least-squares dual."""
+    from forcedist.exact3 import _initial_point, component_parametrisation
+
+    phi = np.arctan(mu)
+    a, B = component_parametrisation(positions, force, moment)
+    cw = P / (phi if opening == "angle" else mu)
+    p = _initial_point(a, B, normals, cw)
+    F = a + np.einsum("nkdm,nm->nkd", B, p)
+    N = np.sum(F * normals, axis=-1)
+    tan_v = F - N[..., None] * normals
+    rho = np.linalg.norm(tan_v, axis=-1)
+    theta = np.arctan2(rho, N)
+    that = tan_v / np.maximum(rho, 1e-300)[..., None]
+    r2 = np.maximum(rho * rho + N * N, 1e-300)
+    gF = (N[..., None] * that - rho[..., None] * normals) / r2[..., None]
+    demand = cw * theta if opening == "angle" else cw * np.tan(np.minimum(theta, 1.5))
+    t0 = np.max(demand, axis=-1)
+    # multipliers of the IRLS objective sum_i sigma_i^(2q) at its last weights (q = 4):
+    # lambda_i ~ sigma_i^(2q - 1) d sigma_i / d theta_i
+    rel = demand / np.maximum(t0[:, None], 1e-300)
+    lam = rel**7 * (cw if opening == "angle" else cw * (1.0 + np.tan(np.minimum(theta, 1.5)) ** 2))
+    lam = np.maximum(lam, 1e-3 * np.max(lam, axis=-1, keepdims=True))
+    nu = np.einsum("ndj,nkd->nkj", fr.basis, gF)  # grad_g theta_i
+    nu = nu / np.maximum(np.linalg.norm(nu, axis=-1, keepdims=True), 1e-300)
+    # least squares: L_i^T u = lam_i nu_i
+    L = np.zeros((*positions.shape[:2], 3, 2))
+    L[:, :, 0, 0] = 1.0
+    L[:, :, 1, 1] = 1.0
+    L[:, :, 2, 0] = -fr.rho[..., 1]
+    L[:, :, 2, 1] = fr.rho[..., 0]
+    LLt = np.einsum("nkab,nkcb->nac", L, L)
+    rhs = np.einsum("nkab,nkb->na", L, lam[..., None] * nu)
+    u0 = np.linalg.solve(LLt, rhs[..., None])[..., 0]
+    u0 = _unit(u0)
+    return u0, np.maximum(t0, 1e-6)
+
+
+def solve_dual(
+    positions,
+    normals,
+    mu,
+    priorities,
+    force,
+    moment,
+    opening: str = "angle",
+    max_iter: int = 16,
+    tol: float = 1e-13,
+) -> DualSolution:
+    """Exact s* of N three-contact stances by Newton on the dual optimality conditions.
+
+    Args:
+        positions: (N, 3, 3) contact points; normals: (N, 3, 3) normals (any length > 0);
+        mu, priorities: (N, 3), all mu_i > 0; force, moment: (N, 3) the external wrench about
+            the origin. Internally centred and scaled like :func:`forcedist.batch.solve_batch`
+            (contact spread 1, load scale 1); results are in the units of the inputs.
+        opening: ``"angle"`` or ``"friction"``.
+        max_iter: Newton iterations; tol: residual tolerance |sum L_i g_i - T| (scaled units).
+
+    Returns:
+        :class:`DualSolution`; stances with ``certified = False`` must be solved another way.
+    """
+    r0 = np.asarray(positions, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    mu = np.asarray(mu, dtype=float)
+    P = np.asarray(priorities, dtype=float)
+    force0 = np.asarray(force, dtype=float)
+    moment0 = np.asarray(moment, dtype=float)
+    # units (the answer does not depend on them): centre, contact spread, load scale
+    centre = r0.mean(axis=1)
+    rel = r0 - centre[:, None, :]
+    length = np.max(np.linalg.norm(rel, axis=-1), axis=-1)
+    length = np.where(length > 0, length, 1.0)
+    r = rel / length[:, None, None]
+    M_c = moment0 - np.cross(centre, force0)
+    load = np.linalg.norm(force0, axis=-1) + np.linalg.norm(M_c, axis=-1) / length
+    load = np.where(load > 0, load, 1.0)
+    force = force0 / load[:, None]
+    moment = M_c / (load * length)[:, None]
+    with np.errstate(all="ignore"):
+        fr = plane_frame(r, n, force, moment)
+        u0, t0 = _start(r, n, mu, P, opening, force, moment, fr)
+        st = _Stances(fr, n, mu, P, opening)
+        scale = 1.0 + np.linalg.norm(fr.target, axis=-1)
+        conv, iters, res = _newton_state(st, u0, t0, max_iter, tol * scale)
+        u, t = conv.u, conv.t
+        out = _certify(st, fr, r, n, mu, P, force, moment, opening, u, t, conv.converged)
+    y = out["y"]
+    yM = y[:, 3:] / length[:, None]
+    yF = y[:, :3] + np.cross(centre, y[:, 3:]) / length[:, None]
+    y = np.concatenate([yF, yM], axis=-1) / load[:, None]
+    return DualSolution(
+        out["certified"],
+        out["s"],
+        out["forces"] * load[:, None, None],
+        out["lam"],
+        y,
+        u,
+        out["lower"],
+        iters,
+        res,
+    )
+
+
+@dataclass(frozen=True)
+class _NewtonState:
+    u: np.ndarray
+    t: np.ndarray
+    converged: np.ndarray
+
+
+def _newton_state(st, u, t, max_iter, tol):
+    """:func:`_newton` keeping the final (u, t) of every stance."""
+    M = u.shape[0]
+    u_out = u.copy()
+    t_out = t.copy()
+    conv = np.zeros(M, dtype=bool)
+    iters = np.zeros(M, dtype=int)
+    res = np.full(M, np.inf)
+    todo = np.arange(M)
+    sub = st
+    R, ok, _sp, J = sub.evaluate(u, t)
+    for _ in range(6):  # a start outside the domain of H: widen the opening
+        bad = ~ok
+        if not np.any(bad):
+            break
+        t = np.where(bad, np.minimum(2.0 * t, 0.9 * sub.t_max), t)
+        R, ok, _sp, J = sub.evaluate(u, t)
+    norm = np.linalg.norm(R, axis=-1)
+    tol = np.broadcast_to(tol, (M,)).copy()
+    for _it in range(max_iter + 1):
+        u_out[todo], t_out[todo], res[todo] = u, t, norm
+        done_now = ok & (norm <= tol[todo])
+        conv[todo[done_now]] = True
+        keep = ok & ~done_now
+        if _it == max_iter or not np.any(keep):
+            break
+        todo, u, t, R, J, norm = todo[keep], u[keep], t[keep], R[keep], J[keep], norm[keep]
+        sub = sub.take(keep)
+        rhs = np.concatenate([-R, np.zeros((todo.size, 1))], axis=-1)
+        step = _solve(J, rhs)
+        finite = np.all(np.isfinite(step), axis=-1)
+        step = np.where(finite[:, None], step, 0.0)
+        alpha = np.ones(todo.size)
+        accepted = np.zeros(todo.size, dtype=bool)
+        new = [u.copy(), t.copy(), R.copy(), J.copy(), norm.copy()]
+        pending = np.nonzero(finite)[0]
+        for _ls in range(8):
+            if pending.size == 0:
+                break
+            a_ = alpha[pending]
+            tu = _unit(u[pending] + a_[:, None] * step[pending, :3])
+            tt = t[pending] + a_ * step[pending, 3]
+            tR, tok, _tsp, tJ = sub.take(pending).evaluate(tu, tt)
+            tn = np.linalg.norm(tR, axis=-1)
+            good = tok & (tn <= (1.0 - 1e-4 * a_) * norm[pending])
+            gi = pending[good]
+            accepted[gi] = True
+            for arr, val in zip(new, (tu, tt, tR, tJ, tn), strict=True):
+                arr[gi] = val[good]
+            alpha[pending[~good]] *= 0.5
+            pending = pending[~good]
+        iters[todo] += 1
+        u, t, R, J, norm = new
+        ok = accepted
+    return _NewtonState(u_out, t_out, conv), iters, res
+
+
+def _solve(J, rhs):
+    try:
+        return np.linalg.solve(J, rhs[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        out = np.full(rhs.shape, np.nan)
+        for i in range(J.shape[0]):
+            with contextlib.suppress(np.linalg.LinAlgError):
+                out[i] = np.linalg.solve(J[i], rhs[i])
+        return out
+
+
+def _dual_wrench(fr: PlaneFrame, u, kappa):
+    """y (N, 6) with A_i^T y = y_F + y_M x r_i = -(P v_i - kappa_i e), v_i = L_i^T u.
+
+    With P v_i = P u_12 + u_3 e x r_i and kappa_i = k0 + k1 . rho_i (the affine interpolant of
+    the three kappa_i): y_M = -u_3 e + P (k1_y, -k1_x), y_F = -P u_12 + k0 e - h (y_M,pl x e),
+    y_M,pl = P (k1_y, -k1_x) the in-plane part of y_M.
+    """
+    e, Pb, rho, h = fr.e_delta, fr.basis, fr.rho, fr.height
+    Lam = np.concatenate([np.ones((e.shape[0], 3, 1)), rho], axis=-1)  # rows (1, rho_i)
+    k = np.linalg.solve(Lam, kappa[..., None])[..., 0]  # (k0, k1x, k1y)
+    ym_pl = np.einsum("ndj,nj->nd", Pb, np.stack([k[:, 2], -k[:, 1]], axis=-1))
+    yM = -u[:, 2:3] * e + ym_pl
+    yF = -np.einsum("ndj,nj->nd", Pb, u[:, :2]) + k[:, :1] * e - h[:, None] * np.cross(ym_pl, e)
+    return np.concatenate([yF, yM], axis=-1)
+
+
+def _certify(st, fr, r, n, mu, P, force, moment, opening, u, t, converged):
+    """Forces, multipliers, dual wrench and the closed-form checks of the module docstring."""
+    Nst = r.shape[0]
+    with np.errstate(all="ignore"):
+        _R, ok, sp, _J = st.evaluate(u, t, jacobian=False)
+        forces = fr.d[..., None] * fr.e_delta[:, None, :] + np.einsum(
+            "ndj,nkj->nkd", fr.basis, sp.g
+        )
+        # equilibrium residual, scaled by the load
+        res_F = forces.sum(axis=1) + force
+        res_M = np.cross(r, forces).sum(axis=1) + moment
+        spread = np.max(np.linalg.norm(r - r.mean(axis=1, keepdims=True), axis=-1), axis=-1)
+        load = np.linalg.norm(force, axis=-1) + np.linalg.norm(
+            moment - np.cross(r.mean(axis=1), force), axis=-1
+        ) / np.maximum(spread, 1e-300)
+        eq = np.maximum(np.max(np.abs(res_F), axis=-1), np.max(np.abs(res_M), axis=-1) / spread)
+        balanced = eq <= 1e-10 * np.maximum(load, 1e-300)
+        # opening demand of each force: U(f)
+        N = np.sum(forces * n, axis=-1)
+        tang = np.linalg.norm(forces - N[..., None] * n, axis=-1)
+        theta = np.arctan2(tang, N)
+        phi = np.arctan(mu)
+        if opening == "angle":
+            demand = P * theta / phi
+        else:
+            demand = P * np.tan(np.minimum(theta, _HALF_PI)) / mu
+        inside_real = np.all(theta <= phi, axis=-1)
+        upper = np.max(demand, axis=-1)
+        _c, _dc, tau, dtau = _openings(t, phi, mu, P, opening)
+        # dual wrench, scaled so that sum lambda_i tau_i' = 1
+        w = np.einsum("ndj,nkj->nkd", fr.basis, np.einsum("nkab,na->nkb", st.L, u))
+        w = w - sp.kappa[..., None] * fr.e_delta[:, None, :]
+        lam_raw = np.linalg.norm(w, axis=-1) * np.linalg.norm(forces, axis=-1)
+        gamma = 1.0 / np.sum(lam_raw * dtau, axis=-1)
+        lam = gamma[:, None] * lam_raw
+        y = gamma[:, None] * _dual_wrench(fr, u, sp.kappa)
+        lower = _farkas_bound(r, n, mu, P, opening, y)
+        wrench = np.concatenate([force, moment], axis=-1)
+        yw = np.sum(y * wrench, axis=-1)
+        yw_ok = np.abs(yw) <= 1e-9 * np.linalg.norm(y, axis=-1) * np.linalg.norm(wrench, axis=-1)
+        certified = (
+            converged
+            & ok
+            & balanced
+            & inside_real
+            & (t > 0)
+            & (upper < np.min(P, axis=-1) * (1.0 - 1e-9))
+            & np.all(sp.lam > 0, axis=-1)
+            & (gamma > 0)
+            & np.all(lam > 0, axis=-1)
+            & yw_ok
+            & (lower >= upper - 1e-10 * np.maximum(1.0, upper))
+            & (np.abs(upper - t) <= 1e-9 * np.maximum(1.0, t))
+            & np.all(np.isfinite(y), axis=-1)
+        )
+    nan = np.nan
+    return {
+        "certified": certified,
+        "s": np.where(certified, upper, nan),
+        "forces": np.where(certified[:, None, None], forces, nan),
+        "lam": np.where(certified[:, None], lam, nan),
+        "y": np.where(certified[:, None], y, nan),
+        "lower": np.where(certified, lower, nan),
+        "tau": tau,
+        "n": Nst,
+    }
+
+
+def _farkas_bound(r, n, mu, P, opening, y):
+    """Vectorised non-strict Farkas bound L(y) of :func:`forcedist.general.lower_bound`
+    (the y . w condition is checked separately)."""
+    v = y[:, None, :3] + np.cross(y[:, None, 3:], r)
+    vn = np.sum(v * n, axis=-1)
+    vt = np.linalg.norm(v - vn[..., None] * n, axis=-1)
+    beta = np.arctan2(vt, vn)
+    room = _HALF_PI - beta
+    phi = np.arctan(mu)
+    if opening == "angle":
+        lim = P * np.maximum(room, 0.0) / phi
+    else:
+        lim = P * np.tan(np.maximum(room, 0.0)) / mu
+    lim = np.where(room >= phi, np.inf, lim)
+    lim = np.where(room < -1e-15, -np.inf, lim)
+    scale = np.linalg.norm(v, axis=-1)
+    lim = np.where(
+        scale <= 1e-14 * np.maximum(1.0, np.linalg.norm(y, axis=-1))[:, None], np.inf, lim
+    )
+    return np.min(lim, axis=-1)
