@@ -3,10 +3,12 @@
 Scene tree (meshcat paths under ``/meshcat``)::
 
     terrain/<surface>            triangle mesh of each terrain surface (grey, darker = less mu)
-    robot/base                   box between the hips, animated with the base pose
-    robot/<joint>                one node per leg joint, animated with oMi(q) of the joint;
-        link                     capsule (cylinder + sphere) from the joint to its child joint /
-                                 foot frame, static in the joint frame (simplified robot meshes)
+    robot/base                   node of the free-flyer joint, animated with the base pose oMi[1]
+    robot/<joint>                one node per joint carrying visual geometry, animated with oMi(q)
+        visual/<geometry>        each URDF visual geometry object (``robot.visual_model``), static
+                                 at its placement in the joint frame, so its world pose is
+                                 oMg = oMi[parentJoint] * placement (pin.updateGeometryPlacements);
+                                 meshes simplified (below), boxes/spheres/cylinders as primitives
     cones/<leg>_<n>              friction cone of each foothold the plan uses: apex at the contact
                                  point, axis the normal, half-angle atan(mu) (Eq. 12); visible
                                  while the foot stands on it
@@ -15,9 +17,16 @@ Scene tree (meshcat paths under ``/meshcat``)::
         m<b>                     the arrow in colour bin b of the margin N_i (red: N = 0, green:
                                  N = 1); only the bin of the current margin is visible
 
-The robot is drawn from its Pinocchio model alone (joint placements and foot frames), so the page
-stays small whatever the robot's visual meshes weigh. The animation (meshcat.animation) has one
-key frame per kept state (at most ``max_frames``; every change of contacts is kept).
+Robot meshes: each distinct mesh file is loaded once (the triangles Pinocchio parsed, else
+trimesh), simplified by quadric decimation (fast-simplification through trimesh) to at most
+``MESH_FACE_LIMIT`` faces, the targets chosen so that all the robot's objects together stay
+within ``ROBOT_FACE_BUDGET`` faces (~24 bytes a face in the page: ~0.3 MB). Colour: the URDF
+material, else neutral grey. When the visual geometry cannot be loaded (missing file,
+unsupported format or shape), a warning is logged and the robot is drawn from its kinematic
+model instead: ``robot/base/body`` (box between the hips), ``robot/<joint>/link`` + ``joint``
+(a capsule to the child joint / foot frame), ``robot/<joint>/foot`` (sphere).
+The animation (meshcat.animation) has one key frame per kept state (at most ``max_frames``;
+every change of contacts is kept).
 
 Static page: :func:`write_plan_html` records the meshcat commands in-process (the same scene tree
 and command encoding meshcat's server uses for ``static_html()``) and writes a single HTML file
@@ -38,8 +47,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
+import coal
 import numpy as np
 import pinocchio as pin
+import trimesh
 import umsgpack
 
 with warnings.catch_warnings():  # meshcat's server module imports a deprecated pyzmq ioloop
@@ -50,18 +61,25 @@ with warnings.catch_warnings():  # meshcat's server module imports a deprecated 
     from meshcat.animation import Animation
     from meshcat.servers.tree import SceneTree, find_node, walk
 
+from forcedist.errors import StanceplanError
 from planner.errors import PlannerError
 from planner.plan import Plan
 
 __all__ = [
     "MARGIN_BINS",
+    "MESH_FACE_LIMIT",
+    "ROBOT_FACE_BUDGET",
     "PlanScene",
+    "RobotMeshError",
     "SceneFile",
     "ServedPlan",
     "StaticWindow",
+    "VisualPart",
     "draw_plan",
     "margin_color",
+    "robot_visual_parts",
     "serve_plan",
+    "simplify_mesh",
     "static_html",
     "stop_server",
     "write_plan_html",
@@ -89,13 +107,20 @@ class SceneFile:
 
 @dataclass(frozen=True)
 class PlanScene:
-    """What :func:`draw_plan` drew: object paths and the animated state indices."""
+    """What :func:`draw_plan` drew: object paths and the animated state indices.
+
+    ``robot_drawing`` is ``"meshes"`` (the URDF visual geometry) or ``"capsules"`` (the
+    fallback from the kinematic model); ``robot_mesh_faces`` the triangles of the robot's
+    meshes in the scene (0 for capsules).
+    """
 
     robot_paths: tuple[str, ...]
     terrain_paths: tuple[str, ...]
     cone_paths: tuple[str, ...]
     force_paths: tuple[str, ...]
     frame_states: tuple[int, ...]
+    robot_drawing: str = "capsules"
+    robot_mesh_faces: int = 0
 
 
 class StaticWindow:
@@ -270,68 +295,365 @@ def _select_frames(plan: Plan, max_frames: int) -> list[int]:
     return keep
 
 
-def draw_plan(
-    vis: meshcat.Visualizer,
-    plan: Plan,
-    model: pin.Model,
-    terrain_meshes: Sequence[tuple[str, np.ndarray, np.ndarray]] = (),
-    terrain_mu: Sequence[float] | None = None,
-    max_frames: int = 240,
-    fps: int = 20,
-    play: bool = True,
-) -> PlanScene:
-    """Draw ``plan`` over the terrain in ``vis`` and set its animation.
+# -- the robot from its URDF visual geometry ------------------------------------------------------
 
-    Args:
-        vis: a meshcat visualizer (live, or on a :class:`StaticWindow`).
-        plan: the plan.
-        model: the robot's Pinocchio model (free-flyer root).
-        terrain_meshes: ``(name, vertices (V, 3), faces (F, 3))`` per surface, world frame.
-        terrain_mu: friction coefficient per surface (shade: darker = more slippery).
-        max_frames: most animation key frames (states are subsampled, contact changes kept).
-        fps: key frames per second.
-        play: start the animation on load.
+MESH_FACE_LIMIT = 2_000
+ROBOT_FACE_BUDGET = 12_000
+_MESH_FACE_FLOOR = 80
+_NEUTRAL_GREY = 0x5A5F6A
+
+
+class RobotMeshError(SceneError):
+    """The robot's visual geometry cannot be drawn (missing mesh file, unsupported format/shape)."""
+
+
+@dataclass(frozen=True, eq=False)
+class VisualPart:
+    """One visual geometry object of the robot, ready for meshcat.
+
+    ``placement_in_joint`` (4x4) is Pinocchio's ``GeometryObject.placement``: the pose of the
+    geometry frame in the frame of ``parent_joint``, so its pose in the world is
+    ``oMg = oMi[parent_joint] * placement`` (what ``pin.updateGeometryPlacements`` computes).
+    ``shape`` is ``"mesh"`` (``vertices`` (V, 3) in the geometry frame, metres, mesh scale
+    applied; ``faces`` (F, 3)), or a primitive ``"box"`` / ``"sphere"`` / ``"cylinder"`` /
+    ``"ellipsoid"`` with ``dims`` (box: full sides; sphere: radius; cylinder: length along the
+    geometry z axis, radius; ellipsoid: radii) and empty arrays. ``source_faces`` is the face
+    count before simplification.
     """
-    if not plan.states:
-        raise SceneError("the plan has no states to draw")
-    data = model.createData()
-    vis["/Grid"].set_property("visible", False)
-    vis["/Axes"].set_property("visible", False)
-    # terrain
-    terrain_paths = []
-    for i, (name, vertices, faces) in enumerate(terrain_meshes):
-        mu = None if terrain_mu is None else float(terrain_mu[i])
-        shade = 0.55 if mu is None else 0.35 + 0.4 * min(mu, 1.0)
-        grey = round(255 * shade)
-        color = (grey << 16) | (grey << 8) | min(255, grey + 12)
-        path = f"terrain/{_clean(name)}"
-        vis[path].set_object(
-            mg.TriangularMeshGeometry(np.asarray(vertices), np.asarray(faces)),
-            mg.MeshLambertMaterial(color=color),
+
+    name: str
+    parent_joint: int
+    placement_in_joint: np.ndarray
+    shape: str
+    dims: tuple[float, ...]
+    vertices: np.ndarray
+    faces: np.ndarray
+    color: int
+    opacity: float
+    source: str
+    source_faces: int
+
+
+def _rgb_int(rgba: Sequence[float]) -> int:
+    r, g, b = (min(max(round(255 * float(c)), 0), 255) for c in list(rgba)[:3])
+    return (r << 16) | (g << 8) | b
+
+
+def _load_mesh(obj: pin.GeometryObject) -> trimesh.Trimesh:
+    """The triangle mesh of a mesh geometry object, in its geometry frame, scale applied.
+
+    Pinocchio already parsed the file into a BVH (``obj.geometry``: vertices with
+    ``meshScale`` applied, triangles), so that is used when present (any format Pinocchio's
+    loader reads, e.g. COLLADA without pycollada); otherwise trimesh loads ``obj.meshPath`` and
+    the mesh is scaled by ``obj.meshScale``.
+    """
+    geom = obj.geometry
+    if hasattr(geom, "num_tris") and int(geom.num_tris) > 0 and int(geom.num_vertices) > 0:
+        vertices = np.array(geom.vertices(), dtype=float).reshape(-1, 3)
+        tris = [geom.tri_indices(i) for i in range(int(geom.num_tris))]
+        faces = np.array([[t[0], t[1], t[2]] for t in tris], dtype=np.int64)
+        mesh = trimesh.Trimesh(vertices, faces, process=True)
+    else:
+        path = str(obj.meshPath)
+        try:
+            mesh = trimesh.load(path, force="mesh")
+        except Exception as e:  # trimesh raises many types (OSError, ValueError, ImportError...)
+            raise RobotMeshError(f"{obj.name}: cannot load mesh {path!r}: {e}") from e
+        if not isinstance(mesh, trimesh.Trimesh):
+            raise RobotMeshError(f"{obj.name}: {path!r} is not a triangle mesh")
+        mesh = mesh.copy()
+        mesh.apply_scale(np.asarray(obj.meshScale, dtype=float))
+    if len(mesh.faces) == 0:
+        raise RobotMeshError(f"{obj.name}: mesh {str(obj.meshPath)!r} has no triangles")
+    return mesh
+
+
+def simplify_mesh(mesh: trimesh.Trimesh, face_count: int) -> trimesh.Trimesh:
+    """``mesh`` reduced to at most ``face_count`` faces.
+
+    First quadric edge-collapse decimation (trimesh's ``simplify_quadric_decimation``, the
+    fast-simplification package); a mesh already within the budget is returned unchanged. The
+    decimator does not collapse open borders, so a CAD shell with many holes can stall above the
+    target: the rest is then done by vertex clustering (:func:`_cluster_vertices`).
+    """
+    if face_count < 4:
+        raise RobotMeshError(f"face budget {face_count} is too small (at least 4)")
+    if len(mesh.faces) <= face_count:
+        return mesh
+    out = _decimate(mesh, face_count)
+    if len(out.faces) > face_count:
+        out = _cluster_vertices(out, face_count)
+    if not 0 < len(out.faces) <= face_count:
+        raise RobotMeshError(f"cannot simplify a {len(mesh.faces)}-face mesh to {face_count} faces")
+    return out
+
+
+def _cluster_vertices(mesh: trimesh.Trimesh, face_count: int) -> trimesh.Trimesh:
+    """Vertex-clustering simplification to at most ``face_count`` faces.
+
+    Vertices in the same cube of side ``h`` (grid ``floor(v / h)``) merge into their mean;
+    faces that lose a corner and duplicate faces are dropped. ``h`` is the smallest (bisection
+    over 30 steps, between 1e-6 and 1 of the bounding-box diagonal) that fits the budget.
+    """
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0))) or 1.0
+
+    def clustered(h: float) -> tuple[np.ndarray, np.ndarray]:
+        cells = np.floor((vertices - vertices.min(axis=0)) / h).astype(np.int64)
+        _, inverse = np.unique(cells, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        n = int(inverse.max()) + 1
+        merged = np.zeros((n, 3))
+        np.add.at(merged, inverse, vertices)
+        merged /= np.bincount(inverse, minlength=n)[:, None]
+        f = inverse[faces]
+        f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+        _, first = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+        return merged, f[np.sort(first)]
+
+    lo, hi = 1e-6 * diagonal, diagonal
+    best = clustered(hi)
+    for _ in range(30):
+        mid = math.sqrt(lo * hi)
+        candidate = clustered(mid)
+        if len(candidate[1]) <= face_count:
+            hi, best = mid, candidate
+        else:
+            lo = mid
+    out = trimesh.Trimesh(best[0], best[1], process=True)
+    out.remove_unreferenced_vertices()
+    return out
+
+
+def _decimate(mesh: trimesh.Trimesh, face_count: int) -> trimesh.Trimesh:
+    """One quadric decimation to ``face_count`` faces (or the input when already within).
+
+    The decimator's error thresholds are absolute (``1e-9 (k + 3)^aggression`` at iteration
+    k), so the mesh is first moved to its bounding-box centre and scaled to a unit diagonal,
+    ``v' = (v - c) / d``, and scaled back after: the result does not depend on the units (a
+    metre-sized link otherwise collapses its thin parts away).
+    """
+    if len(mesh.faces) <= face_count:
+        return mesh
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    centre = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
+    diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0))) or 1.0
+    unit = trimesh.Trimesh((vertices - centre) / diagonal, mesh.faces, process=False)
+    try:
+        out = unit.simplify_quadric_decimation(face_count=face_count, aggression=3)
+    except ImportError as e:
+        raise RobotMeshError(f"mesh simplification needs fast-simplification: {e}") from e
+    return trimesh.Trimesh(np.asarray(out.vertices) * diagonal + centre, out.faces, process=True)
+
+
+def _face_targets(
+    sources: dict, budget: int, limit: int, floor: int = _MESH_FACE_FLOOR
+) -> dict[object, int]:
+    """Faces per distinct mesh so that the page's robot geometry stays within ``budget``.
+
+    ``sources[key] = (faces, weight, count)``: a mesh used by ``count`` objects (each a copy in
+    the page). Target ``t_k = clip(lam * weight_k, floor, min(limit, faces_k))`` with the
+    largest ``lam`` (bisection) such that ``sum_k count_k * t_k <= budget``; the weight is the
+    square root of the mesh's surface area, so big parts keep more detail than small ones.
+    """
+
+    def targets(lam: float) -> dict:
+        return {
+            k: int(min(f, limit, max(min(floor, f), lam * w))) for k, (f, w, _) in sources.items()
+        }
+
+    def total(t: dict) -> int:
+        return sum(t[k] * sources[k][2] for k in sources)
+
+    full = {k: min(f, limit) for k, (f, _, _) in sources.items()}
+    if total(full) <= budget:
+        return full
+    lo, hi = 0.0, max(full[k] / max(w, 1e-12) for k, (_, w, _) in sources.items())
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if total(targets(mid)) <= budget else (lo, mid)
+    return targets(lo)
+
+
+def robot_visual_parts(
+    visual_model: pin.GeometryModel,
+    model: pin.Model | None = None,
+    face_budget: int = ROBOT_FACE_BUDGET,
+    mesh_face_limit: int = MESH_FACE_LIMIT,
+) -> tuple[VisualPart, ...]:
+    """The robot's visual geometry objects as :class:`VisualPart` s, meshes simplified.
+
+    Each distinct mesh (same file and scale) is loaded and simplified once, to at most
+    ``mesh_face_limit`` faces, the targets chosen by :func:`_face_targets` so the faces of all
+    objects together (each object is a copy in the page) stay within ``face_budget``.
+    Colour: the URDF material (``meshColor``) when the object has one (``overrideMaterial``),
+    else a neutral dark grey. Raises :class:`RobotMeshError` when a mesh cannot be loaded or a
+    shape has no meshcat counterpart.
+    """
+    if visual_model.ngeoms == 0:
+        raise RobotMeshError("the visual model has no geometry")
+    if model is not None:
+        for obj in visual_model.geometryObjects:
+            if not 0 <= int(obj.parentJoint) < model.njoints:
+                raise RobotMeshError(f"{obj.name}: parent joint {obj.parentJoint} not in model")
+    kinds = []
+    meshes: dict[tuple, trimesh.Trimesh] = {}
+    counts: dict[tuple, int] = {}
+    for obj in visual_model.geometryObjects:
+        geom = obj.geometry
+        if hasattr(geom, "num_tris") or isinstance(geom, coal.Convex):
+            key = (str(obj.meshPath), *np.round(np.asarray(obj.meshScale, float), 9).tolist())
+            if key not in meshes:
+                meshes[key] = _load_mesh(obj)
+            counts[key] = counts.get(key, 0) + 1
+            kinds.append(("mesh", key))
+        elif isinstance(geom, coal.Box):
+            kinds.append(("box", tuple(2.0 * np.asarray(geom.halfSide, float))))
+        elif isinstance(geom, coal.Sphere):
+            kinds.append(("sphere", (float(geom.radius),)))
+        elif isinstance(geom, coal.Cylinder):
+            kinds.append(("cylinder", (2.0 * float(geom.halfLength), float(geom.radius))))
+        elif isinstance(geom, coal.Ellipsoid):
+            kinds.append(("ellipsoid", tuple(np.asarray(geom.radii, float))))
+        elif isinstance(geom, coal.Capsule):
+            key = ("capsule", float(geom.halfLength), float(geom.radius))
+            if key not in meshes:
+                meshes[key] = trimesh.creation.capsule(
+                    height=2.0 * float(geom.halfLength), radius=float(geom.radius), count=[12, 12]
+                )
+            counts[key] = counts.get(key, 0) + 1
+            kinds.append(("mesh", key))
+        else:
+            raise RobotMeshError(
+                f"{obj.name}: unsupported visual shape {type(geom).__name__} "
+                "(supported: meshes, box, sphere, cylinder, ellipsoid, capsule)"
+            )
+    sources = {k: (len(m.faces), math.sqrt(max(float(m.area), 1e-12)), counts[k])
+               for k, m in meshes.items()}  # fmt: skip
+    targets = _face_targets(sources, face_budget, mesh_face_limit)
+    simplified = {}
+    for key, mesh in meshes.items():  # each distinct mesh once; its parts share the arrays
+        small = simplify_mesh(mesh, targets[key])
+        vertices = np.array(small.vertices, dtype=float)
+        faces = np.array(small.faces, dtype=np.int64)
+        vertices.flags.writeable = faces.flags.writeable = False
+        simplified[key] = (vertices, faces)
+    parts = []
+    for obj, (shape, spec) in zip(visual_model.geometryObjects, kinds, strict=True):
+        rgba = np.asarray(obj.meshColor, dtype=float)
+        color = _rgb_int(rgba) if obj.overrideMaterial else _NEUTRAL_GREY
+        opacity = float(rgba[3]) if obj.overrideMaterial and rgba.size == 4 else 1.0
+        if shape == "mesh":
+            vertices, faces = simplified[spec]
+            dims, source, source_faces = (), str(spec[0]), len(meshes[spec].faces)
+        else:
+            vertices, faces = np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+            dims, source, source_faces = spec, shape, 0
+        parts.append(
+            VisualPart(
+                name=str(obj.name),
+                parent_joint=int(obj.parentJoint),
+                placement_in_joint=np.array(obj.placement.homogeneous),
+                shape=shape,
+                dims=tuple(float(d) for d in dims),
+                vertices=vertices,
+                faces=faces,
+                color=color,
+                opacity=min(max(opacity, 0.0), 1.0),
+                source=source,
+                source_faces=source_faces,
+            )
         )
-        terrain_paths.append(path)
-    # robot: base box + one capsule per leg link
-    frames = sorted(
-        {c.frame: c.leg for s in plan.states for c in s.contacts}.items(), key=lambda kv: kv[1]
-    )
-    foot_frames = [f for f, _ in frames]
-    leg_of_frame = dict(frames)
-    chains = _leg_joints(model, foot_frames)
-    q0 = plan.states[0].q
-    pin.framesForwardKinematics(model, data, q0)
+    return tuple(parts)
+
+
+_Y_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])  # Rx(+90 deg)
+
+
+def _meshcat_part(part: VisualPart):
+    """(meshcat geometry, transform of the geometry in the part's frame) of a visual part."""
+    if part.shape == "mesh":
+        return mg.TriangularMeshGeometry(part.vertices, part.faces), np.eye(4)
+    if part.shape == "box":
+        return mg.Box(list(part.dims)), np.eye(4)
+    if part.shape == "sphere":
+        return mg.Sphere(part.dims[0]), np.eye(4)
+    if part.shape == "ellipsoid":
+        return mg.Ellipsoid(list(part.dims)), np.eye(4)
+    if part.shape == "cylinder":  # coal's cylinder axis is z, meshcat's (three.js) is y
+        return mg.Cylinder(part.dims[0], part.dims[1]), _Y_TO_Z
+    raise RobotMeshError(f"{part.name}: unknown part shape {part.shape!r}")
+
+
+def _joint_node(model: pin.Model, j: int) -> str:
+    """The scene node of joint ``j``: ``robot/base`` for the free flyer (joint 1)."""
+    if j == 0:
+        return "robot/universe"
+    return "robot/base" if j == 1 else f"robot/{_clean(model.names[j])}"
+
+
+def _draw_robot_meshes(vis, model: pin.Model, parts: Sequence[VisualPart]):
+    """Each part under its parent joint's node: ``robot/<joint>/visual/<part>``.
+
+    Returns (animated joint nodes ``[(path, joint id)]``, robot node paths). The joint nodes
+    get ``oMi`` per frame, the parts their static ``placement_in_joint`` below it, so the
+    world pose of a part is ``oMi[parent_joint] * placement`` (``pin.updateGeometryPlacements``).
+    """
+    joints = sorted({1} | {p.parent_joint for p in parts})
+    joint_nodes = [(_joint_node(model, j), j) for j in joints if j > 0]
+    robot_paths = [path for path, _ in joint_nodes]
+    for part in parts:
+        geometry, local = _meshcat_part(part)
+        transparent = part.opacity < 1.0
+        material = mg.MeshLambertMaterial(
+            color=part.color, opacity=part.opacity, transparent=transparent
+        )
+        path = f"{_joint_node(model, part.parent_joint)}/visual/{_clean(part.name)}"
+        vis[path].set_object(geometry, material)
+        vis[path].set_transform(part.placement_in_joint @ local)
+        robot_paths.append(path)
+    return joint_nodes, robot_paths
+
+
+def _visual_model_of(plan: Plan, model: pin.Model) -> pin.GeometryModel:
+    """The visual model of the plan's catalog robot, if it matches ``model`` (joint names)."""
+    from robots import load_robot
+
+    try:
+        robot = load_robot(plan.robot)
+        if list(robot.model.names) != list(model.names):
+            raise RobotMeshError(
+                f"the catalog robot {plan.robot!r} has other joints than the model drawn"
+            )
+        return robot.visual_model
+    except StanceplanError as e:
+        if isinstance(e, RobotMeshError):
+            raise
+        raise RobotMeshError(f"no visual model for {plan.robot!r}: {e}") from e
+
+
+def _body_box(model: pin.Model, data: pin.Data, chains: dict[str, list[int]]):
+    """Size (3,) and centre (3,) in the base frame of a box spanning the hips (oMi computed)."""
     base_inv = data.oMi[1].inverse()
     hips = np.array([(base_inv * data.oMi[ch[0]]).translation for ch in chains.values() if ch])
-    if hips.size:
-        size = np.maximum(hips.max(axis=0) - hips.min(axis=0), 0.04)
-        size = size + np.array([0.06, 0.06, 0.0])
-        size[2] = max(0.06, 0.35 * min(size[0], size[1]))
-        centre = (hips.max(axis=0) + hips.min(axis=0)) / 2
-    else:
-        size, centre = np.array([0.3, 0.2, 0.08]), np.zeros(3)
+    if not hips.size:
+        return np.array([0.3, 0.2, 0.08]), np.zeros(3)
+    size = np.maximum(hips.max(axis=0) - hips.min(axis=0), 0.04)
+    size = size + np.array([0.06, 0.06, 0.0])
+    size[2] = max(0.06, 0.35 * min(size[0], size[1]))
+    return size, (hips.max(axis=0) + hips.min(axis=0)) / 2
+
+
+def _draw_robot_capsules(vis, plan, model, chains, leg_of_frame, size, centre, link_radius):
+    """The fallback robot from the kinematic model: base box, a capsule per link, foot spheres.
+
+    Nodes ``robot/base/body``, ``robot/<joint>/link`` and ``/joint``, ``robot/<joint>/foot``.
+    Returns (animated joint nodes ``[(path, joint id)]``, robot node paths).
+    """
     vis["robot/base/body"].set_object(mg.Box(size.tolist()), mg.MeshLambertMaterial(color=0x3A6EA5))
     vis["robot/base/body"].set_transform(mtf.translation_matrix(centre))
     robot_paths = ["robot/base"]
-    link_radius = max(0.012, 0.08 * float(np.min(size[:2])))
     joint_nodes: list[tuple[str, int]] = [("robot/base", 1)]
     for frame, chain in chains.items():
         for a, j in enumerate(chain):
@@ -351,6 +673,81 @@ def draw_plan(
         foot_T = np.array(model.frames[model.getFrameId(frame)].placement.homogeneous)
         vis[fpath].set_object(mg.Sphere(foot_r), mg.MeshLambertMaterial(color=0xD08020))
         vis[fpath].set_transform(foot_T)
+    return joint_nodes, robot_paths
+
+
+def draw_plan(
+    vis: meshcat.Visualizer,
+    plan: Plan,
+    model: pin.Model,
+    terrain_meshes: Sequence[tuple[str, np.ndarray, np.ndarray]] = (),
+    terrain_mu: Sequence[float] | None = None,
+    max_frames: int = 240,
+    fps: int = 20,
+    play: bool = True,
+    visual_model: pin.GeometryModel | None = None,
+    meshes: bool = True,
+) -> PlanScene:
+    """Draw ``plan`` over the terrain in ``vis`` and set its animation.
+
+    Args:
+        vis: a meshcat visualizer (live, or on a :class:`StaticWindow`).
+        plan: the plan.
+        model: the robot's Pinocchio model (free-flyer root).
+        terrain_meshes: ``(name, vertices (V, 3), faces (F, 3))`` per surface, world frame.
+        terrain_mu: friction coefficient per surface (shade: darker = more slippery).
+        max_frames: most animation key frames (states are subsampled, contact changes kept).
+        fps: key frames per second.
+        play: start the animation on load.
+        visual_model: the robot's visual geometry (built on ``model``); default: the visual
+            model of the catalog robot ``plan.robot`` when its joints are ``model``'s.
+        meshes: draw the visual meshes (simplified, :func:`robot_visual_parts`); when False,
+            or when they cannot be loaded (logged warning), the robot is drawn as capsules.
+    """
+    if not plan.states:
+        raise SceneError("the plan has no states to draw")
+    data = model.createData()
+    vis["/Grid"].set_property("visible", False)
+    vis["/Axes"].set_property("visible", False)
+    # terrain
+    terrain_paths = []
+    for i, (name, vertices, faces) in enumerate(terrain_meshes):
+        mu = None if terrain_mu is None else float(terrain_mu[i])
+        shade = 0.55 if mu is None else 0.35 + 0.4 * min(mu, 1.0)
+        grey = round(255 * shade)
+        color = (grey << 16) | (grey << 8) | min(255, grey + 12)
+        path = f"terrain/{_clean(name)}"
+        vis[path].set_object(
+            mg.TriangularMeshGeometry(np.asarray(vertices), np.asarray(faces)),
+            mg.MeshLambertMaterial(color=color),
+        )
+        terrain_paths.append(path)
+    # robot: its visual meshes (simplified), or capsules from the kinematic model
+    frames = sorted(
+        {c.frame: c.leg for s in plan.states for c in s.contacts}.items(), key=lambda kv: kv[1]
+    )
+    chains = _leg_joints(model, [f for f, _ in frames])
+    q0 = plan.states[0].q
+    pin.framesForwardKinematics(model, data, q0)
+    size, centre = _body_box(model, data, chains)
+    link_radius = max(0.012, 0.08 * float(np.min(size[:2])))
+    drawing, mesh_faces = "capsules", 0
+    joint_nodes: list[tuple[str, int]] = []
+    robot_paths: list[str] = []
+    if meshes:
+        try:
+            vm = visual_model if visual_model is not None else _visual_model_of(plan, model)
+            parts = robot_visual_parts(vm, model)
+        except RobotMeshError as e:
+            logger.warning("%s: drawing the robot as capsules: %s", plan.robot, e)
+        else:
+            joint_nodes, robot_paths = _draw_robot_meshes(vis, model, parts)
+            drawing = "meshes"
+            mesh_faces = sum(len(p.faces) for p in parts)
+    if drawing == "capsules":
+        joint_nodes, robot_paths = _draw_robot_capsules(
+            vis, plan, model, chains, dict(frames), size, centre, link_radius
+        )
     # friction cones, one per distinct foothold
     footholds: dict[tuple, tuple[str, str]] = {}
     cone_height = 0.08
@@ -423,6 +820,8 @@ def draw_plan(
         cone_paths=tuple(p for p, _ in footholds.values()),
         force_paths=tuple(f"forces/{leg}" for leg in legs),
         frame_states=tuple(keep),
+        robot_drawing=drawing,
+        robot_mesh_faces=mesh_faces,
     )
 
 
@@ -491,11 +890,14 @@ def write_plan_html(
     terrain_meshes: Sequence[tuple[str, np.ndarray, np.ndarray]] | None = None,
     terrain_mu: Sequence[float] | None = None,
     max_frames: int = 240,
+    visual_model: pin.GeometryModel | None = None,
+    meshes: bool = True,
 ) -> SceneFile:
     """Write the self-contained ``plan.html`` of ``plan`` (module docstring) and return it.
 
     ``model`` defaults to ``robots.load_robot(plan.robot).model``, the terrain to the plan's
-    scenario terrain (``scenarios.load_scenario(plan.scenario)``).
+    scenario terrain (``scenarios.load_scenario(plan.scenario)``); ``visual_model`` and
+    ``meshes`` as in :func:`draw_plan`.
     """
     if model is None:
         model = _model_of(plan)
@@ -503,7 +905,16 @@ def write_plan_html(
         terrain_meshes, terrain_mu = _scenario_terrain(plan)
     window = StaticWindow()
     vis = meshcat.Visualizer(window=window)
-    scene = draw_plan(vis, plan, model, terrain_meshes, terrain_mu, max_frames=max_frames)
+    scene = draw_plan(
+        vis,
+        plan,
+        model,
+        terrain_meshes,
+        terrain_mu,
+        max_frames=max_frames,
+        visual_model=visual_model,
+        meshes=meshes,
+    )
     html = window.get_scene()
     path = Path(path)
     try:
@@ -526,6 +937,8 @@ def serve_plan(
     model: pin.Model | None = None,
     terrain_meshes: Sequence[tuple[str, np.ndarray, np.ndarray]] | None = None,
     terrain_mu: Sequence[float] | None = None,
+    visual_model: pin.GeometryModel | None = None,
+    meshes: bool = True,
 ) -> ServedPlan:
     """Start meshcat's server, draw ``plan`` in it and return ``(visualizer, url)``.
 
@@ -542,7 +955,9 @@ def serve_plan(
     except Exception as e:  # meshcat raises RuntimeError / zmq errors when the server fails
         raise SceneError(f"cannot start the meshcat server: {e}") from e
     try:
-        draw_plan(vis, plan, model, terrain_meshes, terrain_mu)
+        draw_plan(
+            vis, plan, model, terrain_meshes, terrain_mu, visual_model=visual_model, meshes=meshes
+        )
     except BaseException:
         stop_server(vis)
         raise

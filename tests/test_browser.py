@@ -1,5 +1,8 @@
 """plan.html in headless Chromium: the robot and terrain meshes exist, the picture is not blank.
 
+The robot is found by its visual meshes' names (``robot/<joint>/visual/<geometry>``, each a
+three.js mesh with the simplified URDF mesh's vertices).
+
 Fails (does not skip) when Chromium or Playwright is missing: CI installs both.
 """
 
@@ -29,6 +32,13 @@ MESHES_JS = """() => {
       if (p.name in found && p.parent && p.parent.name === 'meshcat') { found[p.name] += 1; break; }
     }
   });
+  const visual = {};
+  viewer.scene.traverse(o => {
+    if (!o.isMesh || !o.parent || !o.parent.parent || o.parent.parent.name !== 'visual') return;
+    const position = o.geometry && o.geometry.attributes && o.geometry.attributes.position;
+    visual[o.parent.name] = position ? position.count : 0;
+  });
+  found.visual = visual;
   return found;
 }"""
 
@@ -56,6 +66,16 @@ def load_page(html_path: Path, width: int = 640, height: int = 480):
     return counts, np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float)
 
 
+def check_robot_meshes(counts: dict, robot_name: str = "solo12") -> None:
+    """Every visual geometry of the robot is a mesh in the page, with realistic vertex counts."""
+    names = {o.name for o in load_robot(robot_name).visual_model.geometryObjects}
+    visual = counts["visual"]
+    assert set(visual) == names
+    assert counts["robot"] == len(names)
+    assert min(visual.values()) > 100  # simplified meshes, still real shapes (not boxes)
+    assert visual["base_link_0"] > 500 and sum(visual.values()) > 3000
+
+
 @pytest.mark.browser
 def test_plan_html_renders_robot_and_terrain(tmp_path):
     plan = standing_plan(n_states=4)
@@ -65,7 +85,7 @@ def test_plan_html_renders_robot_and_terrain(tmp_path):
     )  # fmt: skip
     counts, image = load_page(html.path)
     assert counts["terrain"] == 1
-    assert counts["robot"] >= 1 + 4 * 3 * 2  # base box + link capsules and joints
+    check_robot_meshes(counts)
     assert counts["cones"] == 4 and counts["forces"] > 0
     # not blank: the picture has structure (variance well above a flat page's)
     assert image.std(axis=(0, 1)).max() > 10.0
@@ -84,6 +104,6 @@ def test_planned_flat_walk_renders(tmp_path):
     assert html.size_bytes < 3_000_000
     counts, image = load_page(html.path)
     assert counts["terrain"] == len(scenario.terrain.surfaces)
-    assert counts["robot"] >= 1 + 4 * 3 * 2
+    check_robot_meshes(counts)
     assert counts["cones"] >= 4 + result.plan.summary["steps"]  # start footholds + new ones
     assert image.std(axis=(0, 1)).max() > 10.0

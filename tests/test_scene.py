@@ -3,32 +3,66 @@
 from __future__ import annotations
 
 import base64
+import logging
 import re
 from dataclasses import replace
 
+import coal
 import numpy as np
+import pinocchio as pin
 import pytest
+import trimesh
 import umsgpack
 from _plan_helpers import standing_plan
 
-from planner.scene import MARGIN_BINS, _select_frames, margin_color, write_plan_html
+import planner.scene as scene
+from planner.scene import (
+    MARGIN_BINS,
+    MESH_FACE_LIMIT,
+    RobotMeshError,
+    _cluster_vertices,
+    _face_targets,
+    _load_mesh,
+    _select_frames,
+    margin_color,
+    robot_visual_parts,
+    simplify_mesh,
+    write_plan_html,
+)
 from robots import load_robot
 
 GROUND = ("ground", np.array([[-1, -1, 0], [2, -1, 0], [2, 1, 0], [-1, 1, 0]], float),
           np.array([[0, 1, 2], [0, 2, 3]]))  # fmt: skip
 
 
+def _blobs(html: str) -> list[str]:
+    return re.findall(r'^"([A-Za-z0-9+/=]+)"', html, flags=re.M)
+
+
 def _commands(html: str) -> list[dict]:
-    blobs = re.findall(r'^"([A-Za-z0-9+/=]+)"', html, flags=re.M)
-    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in _blobs(html)]
+
+
+def _transforms(commands: list[dict]) -> dict[str, np.ndarray]:
+    """Static node transforms (meshcat sends 4x4 matrices column-major)."""
+    return {
+        c["path"]: np.array(c["matrix"], dtype=float).reshape(4, 4).T
+        for c in commands
+        if c["type"] == "set_transform"
+    }
 
 
 @pytest.fixture(scope="module")
-def page(tmp_path_factory):
+def solo():
+    return load_robot("solo12")
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory, solo):
     plan = standing_plan(n_states=5)
     path = tmp_path_factory.mktemp("scene") / "plan.html"
     written = write_plan_html(
-        plan, path, model=load_robot("solo12").model, terrain_meshes=[GROUND], terrain_mu=[0.8]
+        plan, path, model=solo.model, terrain_meshes=[GROUND], terrain_mu=[0.8]
     )
     return plan, written, path.read_text()
 
@@ -43,14 +77,57 @@ def test_page_is_self_contained(page):
     assert written.size_bytes < 3_000_000
 
 
-def test_scene_objects_and_animation(page):
+def test_robot_is_drawn_from_its_visual_meshes(page, solo):
+    _, _, html = page
+    commands = _commands(html)
+    vm = solo.visual_model
+    robot_objects = {
+        c["path"]: c for c in commands if c["type"] == "set_object" and "/visual/" in c["path"]
+    }
+    assert len(robot_objects) == vm.ngeoms == 17
+    assert "/meshcat/robot/base/visual/base_link_0" in robot_objects
+    assert "/meshcat/robot/FL_KFE/visual/FL_LOWER_LEG_0" in robot_objects
+    assert "/meshcat/robot/base/body" not in {c["path"] for c in commands}  # no capsules
+    vertex_counts = []
+    for c in robot_objects.values():
+        (geometry,) = c["object"]["geometries"]
+        assert geometry["type"] == "BufferGeometry"
+        index = geometry["data"]["index"]
+        faces = len(index["array"].data) // 4 // 3  # uint32 (3, F), packed as msgpack Ext
+        assert 0 < faces <= MESH_FACE_LIMIT
+        position = geometry["data"]["attributes"]["position"]
+        vertex_counts.append(len(position["array"].data) // 4 // 3)  # float32 (3, V)
+    assert min(vertex_counts) > 100 and sum(vertex_counts) > 3000  # real meshes, not boxes
+    # the robot's geometry stays small: <= ~300 KB of the page
+    robot_bytes = sum(
+        len(b)
+        for b, c in zip(_blobs(html), commands, strict=True)
+        if c["type"] == "set_object" and c["path"].startswith("/meshcat/robot/")
+    )
+    assert robot_bytes < 320_000
+
+
+def test_mesh_placements_match_pinocchio_geometry_placements(page, solo):
+    """Static pose of each visual part: T(joint node) @ T(part) == oMg of Pinocchio."""
+    plan, _, html = page
+    transforms = _transforms(_commands(html))
+    model, vm = solo.model, solo.visual_model
+    data, gdata = model.createData(), vm.createData()
+    pin.forwardKinematics(model, data, plan.states[0].q)
+    pin.updateGeometryPlacements(model, data, vm, gdata)
+    for i, obj in enumerate(vm.geometryObjects):
+        j = int(obj.parentJoint)
+        node = "/meshcat/robot/base" if j == 1 else f"/meshcat/robot/{model.names[j]}"
+        world = transforms[node] @ transforms[f"{node}/visual/{obj.name}"]
+        assert np.allclose(world, gdata.oMg[i].homogeneous, atol=1e-9), obj.name
+
+
+def test_scene_objects_and_animation(page, solo):
     plan, _, html = page
     commands = _commands(html)
     objects = {c["path"] for c in commands if c["type"] == "set_object"}
     assert "/meshcat/terrain/ground/<object>" not in objects  # objects live on the node path
     assert "/meshcat/terrain/ground" in objects
-    assert "/meshcat/robot/base/body" in objects
-    assert sum(p.startswith("/meshcat/robot/") for p in objects) >= 1 + 4 * 3 * 2
     assert {f"/meshcat/cones/{leg}_0" for leg in ("LF", "RF", "LH", "RH")} <= objects
     assert {f"/meshcat/forces/LF/m{b}/shaft" for b in range(MARGIN_BINS)} <= objects
     (animation,) = [c for c in commands if c["type"] == "set_animation"]
@@ -59,13 +136,148 @@ def test_scene_objects_and_animation(page):
     position = next(t for t in base["tracks"] if t["name"] == ".position")
     xs = [k["value"][0] for k in position["keys"]]
     assert np.allclose(xs, [s.base_position[0] for s in plan.states])
+    # a knee joint node follows oMi of the knee in every frame
+    model, data = solo.model, solo.model.createData()
+    knee = next(t for t in clips["/meshcat/robot/FL_KFE"]["tracks"] if t["name"] == ".position")
+    for k, s in zip(knee["keys"], plan.states, strict=True):
+        pin.forwardKinematics(model, data, s.q)
+        assert np.allclose(k["value"], data.oMi[model.getJointId("FL_KFE")].translation, atol=1e-6)
     # force arrows: length |F| * scale, margin 1 -> the greenest bin visible
     scale = next(t for t in clips["/meshcat/forces/LF"]["tracks"] if t["name"] == ".scale")
-    weight = load_robot("solo12").mass * 9.81
+    weight = solo.mass * 9.81
     expected = 0.6 * np.linalg.norm(plan.states[0].forces[0]) / weight
     assert scale["keys"][0]["value"][1] == pytest.approx(expected, rel=1e-6)
     top = clips[f"/meshcat/forces/LF/m{MARGIN_BINS - 1}"]["tracks"][0]
     assert top["name"] == ".visible" and top["keys"][0]["value"] is True
+
+
+def test_capsules_when_meshes_are_off_or_missing(tmp_path, solo, caplog):
+    plan = standing_plan(n_states=2)
+    off = write_plan_html(
+        plan, tmp_path / "off.html", model=solo.model, terrain_meshes=[GROUND], meshes=False
+    )
+    objects = {c["path"] for c in _commands(off.path.read_text()) if c["type"] == "set_object"}
+    assert "/meshcat/robot/base/body" in objects
+    assert sum(p.startswith("/meshcat/robot/") for p in objects) >= 1 + 4 * 3 * 2
+    assert not any("/visual/" in p for p in objects)
+    # a visual model whose mesh file does not exist: warning, capsules
+    missing = pin.GeometryModel()
+    missing.addGeometryObject(
+        pin.GeometryObject("ghost", 1, 0, pin.SE3.Identity(), coal.BVHModelOBBRSS(),
+                           "/nonexistent/ghost.stl", np.ones(3), False, np.ones(4))
+    )  # fmt: skip
+    with caplog.at_level(logging.WARNING, logger="planner.scene"):
+        broken = write_plan_html(
+            plan, tmp_path / "broken.html", model=solo.model, terrain_meshes=[GROUND],
+            visual_model=missing,
+        )  # fmt: skip
+    assert any("capsules" in r.message and "ghost" in r.message for r in caplog.records)
+    objects = {c["path"] for c in _commands(broken.path.read_text()) if c["type"] == "set_object"}
+    assert "/meshcat/robot/base/body" in objects and not any("/visual/" in p for p in objects)
+
+
+def test_unsupported_shape_is_an_error_for_the_parts():
+    gm = pin.GeometryModel()
+    gm.addGeometryObject(
+        pin.GeometryObject("plane", 1, 0, pin.SE3.Identity(), coal.Halfspace(0, 0, 1, 0))
+    )
+    with pytest.raises(RobotMeshError, match="unsupported visual shape"):
+        robot_visual_parts(gm)
+
+
+def test_primitives_map_to_meshcat_primitives(tmp_path, solo):
+    """Box/sphere/cylinder/capsule; three.js cylinders run along y, coal's along z."""
+    gm = pin.GeometryModel()
+    R = pin.rpy.rpyToMatrix(0.3, -0.2, 0.7)
+    placement = pin.SE3(R, np.array([0.01, 0.02, -0.03]))
+    color = np.array([0.2, 0.4, 0.6, 1.0])
+    shapes = {
+        "box": coal.Box(0.1, 0.2, 0.3),
+        "ball": coal.Sphere(0.05),
+        "can": coal.Cylinder(0.02, 0.1),
+        "pill": coal.Capsule(0.02, 0.1),
+    }
+    for name, shape in shapes.items():
+        gm.addGeometryObject(
+            pin.GeometryObject(name, 1, 0, placement, shape, "", np.ones(3), True, color)
+        )
+    parts = {p.name: p for p in robot_visual_parts(gm, solo.model)}
+    assert parts["box"].shape == "box" and parts["box"].dims == pytest.approx((0.1, 0.2, 0.3))
+    assert parts["ball"].dims == pytest.approx((0.05,))
+    assert parts["can"].shape == "cylinder" and parts["can"].dims == pytest.approx((0.1, 0.02))
+    pill = parts["pill"]
+    assert pill.shape == "mesh" and len(pill.faces) > 50
+    # capsule: radius 0.02 around the z axis, z in [-0.07, 0.07]
+    assert np.allclose(pill.vertices.min(axis=0), [-0.02, -0.02, -0.07], atol=2e-3)
+    assert all(p.color == 0x336699 for p in parts.values())
+    html = write_plan_html(
+        standing_plan(n_states=1), tmp_path / "p.html", model=solo.model,
+        terrain_meshes=[GROUND], visual_model=gm,
+    ).path.read_text()  # fmt: skip
+    commands = _commands(html)
+    transforms = _transforms(commands)
+    can = next(c for c in commands if c["path"] == "/meshcat/robot/base/visual/can"
+               and c["type"] == "set_object")  # fmt: skip
+    assert can["object"]["geometries"][0]["type"] == "CylinderGeometry"
+    T = transforms["/meshcat/robot/base/visual/can"]
+    assert np.allclose(T[:3, :3] @ [0.0, 1.0, 0.0], R[:, 2], atol=1e-12)  # y -> geometry z
+    assert np.allclose(T[:3, 3], placement.translation)
+
+
+def test_file_loading_matches_pinocchios_mesh(solo):
+    """trimesh reading the STL (empty BVH) gives the mesh Pinocchio parsed, scale applied."""
+    obj = solo.visual_model.geometryObjects[0]
+    from_bvh = _load_mesh(obj)
+    scale = np.array([2.0, 1.0, 0.5])
+    copy = pin.GeometryObject(
+        obj.name, int(obj.parentJoint), obj.placement, coal.BVHModelOBBRSS(), obj.meshPath, scale
+    )
+    from_file = _load_mesh(copy)
+    assert np.allclose(from_file.bounds, from_bvh.bounds * scale, atol=1e-6)
+    assert len(from_file.faces) == len(from_bvh.faces)
+
+
+def test_identical_files_are_loaded_and_simplified_once(solo, monkeypatch):
+    loads = []
+    real = scene._load_mesh
+    monkeypatch.setattr(scene, "_load_mesh", lambda obj: loads.append(obj.meshPath) or real(obj))
+    parts = robot_visual_parts(solo.visual_model, solo.model)
+    paths = [o.meshPath for o in solo.visual_model.geometryObjects]
+    assert sorted(loads) == sorted(set(paths)) and len(set(paths)) < len(paths)
+    by_name = {p.name: p for p in parts}
+    assert by_name["FL_FOOT_0"].vertices is by_name["HR_FOOT_0"].vertices  # one simplified copy
+    total = sum(len(p.faces) for p in parts)
+    assert total <= scene.ROBOT_FACE_BUDGET
+    assert all(len(p.faces) <= MESH_FACE_LIMIT for p in parts)
+
+
+def test_simplification_keeps_the_shape():
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.05)  # 5120 faces
+    small = simplify_mesh(sphere, 400)
+    assert 200 < len(small.faces) <= 400
+    radii = np.linalg.norm(small.vertices, axis=1)
+    assert np.abs(radii - 0.05).max() < 0.05 * 0.05  # within 5 % of the radius
+    assert simplify_mesh(sphere, 10_000) is sphere
+    with pytest.raises(RobotMeshError):
+        simplify_mesh(sphere, 2)
+
+
+def test_vertex_clustering_meets_the_budget_on_open_meshes():
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
+    open_mesh = trimesh.Trimesh(sphere.vertices, sphere.faces[::2])  # every other face: holes
+    out = _cluster_vertices(open_mesh, 300)
+    assert 0 < len(out.faces) <= 300
+    assert np.abs(np.linalg.norm(out.vertices, axis=1) - 1.0).max() < 0.25
+
+
+def test_face_targets_fit_the_budget():
+    sources = {"big": (10_000, 4.0, 1), "leg": (3_000, 2.0, 4), "bolt": (50, 0.1, 8)}
+    t = _face_targets(sources, budget=6_000, limit=2_000)
+    assert sum(t[k] * sources[k][2] for k in sources) <= 6_000
+    assert t["big"] <= 2_000 and t["bolt"] == 50  # below the floor: kept whole
+    assert t["big"] > t["leg"] > 0
+    roomy = _face_targets(sources, budget=10**6, limit=2_000)
+    assert roomy == {"big": 2_000, "leg": 2_000, "bolt": 50}
 
 
 def test_margin_colours_go_red_to_green():
