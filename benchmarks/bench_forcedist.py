@@ -201,7 +201,14 @@ def main(argv) -> int:
         f"({100 * n_cert / len(sol.s):.0f}%) | {t_dual:.3f} | {len(sol.s) / t_dual:,.0f} | "
         f"{np.median(sol.iterations[sol.certified]):.0f} |"
     )
-    print(f"solve_batch: {int(np.sum(b3.via_dual))} of {len(b3)} stances answered by the dual path")
+    vd = b3.via_dual
+    n_inactive = int(np.sum(vd & np.any(b3.cone_multipliers == 0, axis=-1)))
+    n_sat = int(np.sum(vd & np.any(b3.opening_scale[:, None] >= s3[5], axis=-1)))
+    print(
+        f"solve_batch: {int(np.sum(vd))} of {len(b3)} stances answered by the dual path "
+        f"({n_inactive} with an inactive contact, {n_sat} with a saturated cone); "
+        f"{int(np.sum(b3.feasible & ~vd))} feasible stances left to the old path"
+    )
     per_stance_batch = t3 / len(b3) * 1e6
     print()
     print(

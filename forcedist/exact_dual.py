@@ -52,10 +52,28 @@ F_i = d_i e + P g_i balance the load and lie on their cones at tau_i(t); the dua
 A_i^T y on the boundary of the dual of the cone at tau_i(t), so its Farkas bound L(y) = s*; the
 multipliers lambda_i = gamma |w_i| |F_i| > 0 (normalised by sum_i lambda_i tau_i'(s*) = 1) are the
 KKT multipliers of ``min s : theta_i(F_i) <= tau_i(s)``. A stance is certified when the Newton
-residual is round-off, the equilibrium residual <= 1e-10 (scaled units), 0 < s* < min_i P_i (no
-cone saturated), every lambda_i > 0 and L(y) >= U(f) - 1e-10 max(1, U(f)) with U(f) the largest
-opening demand of the forces (= s*). Everything else (inactive contacts, saturation, d_i <= 0,
-unbounded squeeze, non-convergence, infeasible stances) is left to the caller's existing path.
+residual is round-off, the equilibrium residual <= 1e-10 (scaled units), s* > 0, every
+lambda_i > 0 (saturated cones included) and L(y) >= U(f) - 1e-10 max(1, U(f)) with U(f) the
+largest opening demand of the forces (= s*).
+
+Saturated cones. tau_i(t) = tau_i(min(t, P_i)): a cone with t >= P_i stays at its real angle
+phi_i (its support point no longer depends on t, d tau_i/dt = 0) inside the same Newton; its
+multiplier is that of theta_i <= phi_i, the normalisation runs over the unsaturated cones only
+(at least one must be active), and its dual vector is moved into the interior of the real dual
+cone by a relative 1e-11 of kappa_i (:func:`_saturated_kappa`) so that L(y) does not hinge on
+round-off at exactly the real angle (y . w then is a relative 1e-11, inside the 1e-9 allowance).
+
+One inactive contact j (lambda_j = 0, F_j strictly inside its cone). Then L_j^T u = 0, so
+u = +-(rho_jy, -rho_jx, 1) / |.| (the moment about r_j), and the u-component of the equations is
+the scalar ``f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T = 0`` (:func:`_inactive_root`:
+f is non-decreasing in t, f' = sum_i d_i (dkappa_i/dc_i) dc_i/dt; safeguarded Newton in
+(0, max_i P_i]). Every root is a lower bound on s* (u . T > H(u, t) below it); g_j = the first
+two components of T - sum_{i != j} L_i g_i (the third is f = 0) makes the forces balance, and
+the candidate is an optimum iff F_j lies strictly inside C_j(tau_j(t)). The six candidates
+(j, sign) are tried on the stances Newton leaves, each through the same certificate (kappa_j = 0,
+w_j = 0, lambda_j = 0; the first certified one is kept: any two certified ones agree).
+Everything else (two inactive contacts, d_i <= 0, unbounded squeeze, non-convergence,
+infeasible stances) is left to the caller's existing path.
 """
 
 from __future__ import annotations
@@ -210,6 +228,28 @@ def _openings(t, phi, mu, P, opening):
     return c, dc, tau, dtau
 
 
+def _openings_sat(t, phi, mu, P, opening):
+    """As :func:`_openings` with saturation: tau_i(t) = tau_i(min(t, P_i)) (the cone stops at its
+    real angle phi_i once t >= P_i; there dc_i/dt = dtau_i/dt = 0). Also the mask t >= P_i."""
+    tt = np.minimum(t[:, None], P)
+    sat = t[:, None] >= P
+    if opening == "angle":
+        k = phi / P
+        tau = k * tt
+        s = np.sin(tau)
+        c = 1.0 / (s * s)
+        dc = np.where(sat, 0.0, -2.0 * np.cos(tau) / (s * s * s) * k)
+        dtau = np.where(sat, 0.0, k)
+    else:
+        k = mu / P
+        ms = k * tt
+        tau = np.arctan(ms)
+        c = 1.0 + 1.0 / (ms * ms)
+        dc = np.where(sat, 0.0, -2.0 / (ms * ms * ms) * k)
+        dtau = np.where(sat, 0.0, k / (1.0 + ms * ms))
+    return c, dc, tau, dtau, sat
+
+
 @dataclass(frozen=True)
 class DualSolution:
     """Output of :func:`solve_dual` (arrays over N stances; units of the inputs).
@@ -261,11 +301,8 @@ class _Stances:
         L[:, :, 2, 0] = -self.rho[..., 1]
         L[:, :, 2, 1] = self.rho[..., 0]
         self.L = L
-        self.t_max = (
-            0.999 * _HALF_PI * np.min(self.P / self.phi, axis=-1)
-            if opening == "angle"
-            else np.full(M, np.inf)
-        )
+        # beyond max_i P_i every cone is saturated (the t-column of the Jacobian vanishes)
+        self.t_max = np.max(self.P, axis=-1) * (1.0 - 1e-12) + 0.0 * M
 
     def take(self, idx):
         out = object.__new__(_Stances)
@@ -282,7 +319,7 @@ class _Stances:
         rx, ry = self.rho[..., 0], self.rho[..., 1]
         v = np.stack([u[:, :1] - ry * u[:, 2:3], u[:, 1:2] + rx * u[:, 2:3]], axis=-1)
         with np.errstate(all="ignore"):
-            c, dc, _tau, _dtau = _openings(t, self.phi, self.mu, self.P, self.opening)
+            c, dc, _tau, _dtau, _sat = _openings_sat(t, self.phi, self.mu, self.P, self.opening)
         sp = support_points(v, self.n_p, self.b, self.d, c, derivatives=jacobian)
         ok = np.all(sp.valid, axis=-1) & (t > 0.0) & (t < self.t_max)
         gx, gy = sp.g[..., 0], sp.g[..., 1]
@@ -356,6 +393,7 @@ def solve_dual(
     opening: str = "angle",
     max_iter: int = 16,
     tol: float = 1e-13,
+    inactive: bool = True,
 ) -> DualSolution:
     """Exact s* of N three-contact stances by Newton on the dual optimality conditions.
 
@@ -366,6 +404,7 @@ def solve_dual(
             (contact spread 1, load scale 1); results are in the units of the inputs.
         opening: ``"angle"`` or ``"friction"``.
         max_iter: Newton iterations; tol: residual tolerance |sum L_i g_i - T| (scaled units).
+        inactive: also try the one-inactive-contact candidates on the stances Newton leaves.
 
     Returns:
         :class:`DualSolution`; stances with ``certified = False`` must be solved another way.
@@ -396,6 +435,19 @@ def solve_dual(
         conv, iters, res = _newton_state(st, u0, t0, max_iter, tol * scale)
         u, t = conv.u, conv.t
         out = _certify(st, fr, r, n, mu, P, force, moment, opening, u, t, conv.converged)
+        if inactive:
+            left = np.nonzero(~out["certified"])[0]
+            if left.size:
+                res_in, u_in, _t_in = _solve_inactive(
+                    st, fr, r, n, mu, P, force, moment, opening, left
+                )
+                got = left[res_in["certified"]]
+                for key in ("certified", "s", "forces", "lam", "y", "lower"):
+                    out[key][got] = res_in[key][res_in["certified"]]
+                u = u.copy()
+                u[got] = u_in[res_in["certified"]]
+                res = res.copy()
+                res[got] = 0.0
     y = out["y"]
     yM = y[:, 3:] / length[:, None]
     yF = y[:, :3] + np.cross(centre, y[:, 3:]) / length[:, None]
@@ -504,14 +556,33 @@ def _dual_wrench(fr: PlaneFrame, u, kappa):
     return np.concatenate([yF, yM], axis=-1)
 
 
-def _certify(st, fr, r, n, mu, P, force, moment, opening, u, t, converged):
-    """Forces, multipliers, dual wrench and the closed-form checks of the module docstring."""
+def _certify(
+    st, fr, r, n, mu, P, force, moment, opening, u, t, converged, inactive=None, g_inactive=None
+):
+    """Forces, multipliers, dual wrench and the closed-form checks of the module docstring.
+
+    ``inactive`` (N, 3) marks at most one contact per stance whose force is strictly inside its
+    cone (multiplier 0, L_j^T u = 0, kappa_j = 0); its in-plane part is ``g_inactive`` (N, 2).
+    Cones with t >= P_i are saturated (tau_i = phi_i, tau_i' = 0); their dual vectors are moved
+    into the interior of the dual of the real cone by a relative 1e-11 of kappa_i (see
+    :func:`_saturated_kappa`), so that the Farkas bound L(y) does not hinge on round-off at
+    exactly the real angle.
+    """
     Nst = r.shape[0]
+    if inactive is None:
+        inactive = np.zeros((Nst, 3), dtype=bool)
     with np.errstate(all="ignore"):
-        _R, ok, sp, _J = st.evaluate(u, t, jacobian=False)
-        forces = fr.d[..., None] * fr.e_delta[:, None, :] + np.einsum(
-            "ndj,nkj->nkd", fr.basis, sp.g
-        )
+        rx, ry = st.rho[..., 0], st.rho[..., 1]
+        v = np.stack([u[:, :1] - ry * u[:, 2:3], u[:, 1:2] + rx * u[:, 2:3]], axis=-1)
+        c, _dc, tau, dtau, sat = _openings_sat(t, st.phi, st.mu, st.P, opening)
+        sp = support_points(v, st.n_p, st.b, st.d, c)
+        active = ~inactive
+        valid = np.all(sp.valid | inactive, axis=-1)
+        g = sp.g
+        kappa = np.where(inactive, 0.0, sp.kappa)
+        if g_inactive is not None:
+            g = np.where(inactive[..., None], g_inactive[:, None, :], g)
+        forces = fr.d[..., None] * fr.e_delta[:, None, :] + np.einsum("ndj,nkj->nkd", fr.basis, g)
         # equilibrium residual, scaled by the load
         res_F = forces.sum(axis=1) + force
         res_M = np.cross(r, forces).sum(axis=1) + moment
@@ -530,30 +601,34 @@ def _certify(st, fr, r, n, mu, P, force, moment, opening, u, t, converged):
             demand = P * theta / phi
         else:
             demand = P * np.tan(np.minimum(theta, _HALF_PI)) / mu
-        inside_real = np.all(theta <= phi, axis=-1)
+        # round-off at exactly the real angle (saturated cones): 1e-12 relative
+        inside_real = np.all(theta <= phi * (1.0 + 1e-12), axis=-1)
         upper = np.max(demand, axis=-1)
-        _c, _dc, tau, dtau = _openings(t, phi, mu, P, opening)
-        # dual wrench, scaled so that sum lambda_i tau_i' = 1
-        w = np.einsum("ndj,nkj->nkd", fr.basis, np.einsum("nkab,na->nkb", st.L, u))
-        w = w - sp.kappa[..., None] * fr.e_delta[:, None, :]
+        # the inactive force is strictly inside its cone at tau(t)
+        strict = np.all(~inactive | (theta < tau * (1.0 - 1e-9)), axis=-1)
+        # dual wrench, scaled so that sum_{i unsaturated} lambda_i tau_i' = 1
+        kappa = _saturated_kappa(sp, kappa, sat & active, v, st)
+        w = np.einsum("ndj,nkj->nkd", fr.basis, v) - kappa[..., None] * fr.e_delta[:, None, :]
+        w = np.where(inactive[..., None], 0.0, w)
         lam_raw = np.linalg.norm(w, axis=-1) * np.linalg.norm(forces, axis=-1)
         gamma = 1.0 / np.sum(lam_raw * dtau, axis=-1)
         lam = gamma[:, None] * lam_raw
-        y = gamma[:, None] * _dual_wrench(fr, u, sp.kappa)
+        y = gamma[:, None] * _dual_wrench(fr, u, kappa)
         lower = _farkas_bound(r, n, mu, P, opening, y)
         wrench = np.concatenate([force, moment], axis=-1)
         yw = np.sum(y * wrench, axis=-1)
         yw_ok = np.abs(yw) <= 1e-9 * np.linalg.norm(y, axis=-1) * np.linalg.norm(wrench, axis=-1)
         certified = (
             converged
-            & ok
+            & valid
             & balanced
             & inside_real
+            & strict
             & (t > 0)
-            & (upper < np.min(P, axis=-1) * (1.0 - 1e-9))
-            & np.all(sp.lam > 0, axis=-1)
+            & np.all(inactive | (sp.lam > 0), axis=-1)
+            & np.any(active & ~sat, axis=-1)
             & (gamma > 0)
-            & np.all(lam > 0, axis=-1)
+            & np.all(inactive | (lam > 0), axis=-1)
             & yw_ok
             & (lower >= upper - 1e-10 * np.maximum(1.0, upper))
             & (np.abs(upper - t) <= 1e-9 * np.maximum(1.0, t))
@@ -570,6 +645,151 @@ def _certify(st, fr, r, n, mu, P, force, moment, opening, u, t, converged):
         "tau": tau,
         "n": Nst,
     }
+
+
+def _saturated_kappa(sp, kappa, sat, v, st):
+    """kappa_i + 1e-11 (|kappa_i| + |v_i|) for saturated cones.
+
+    q(kappa) = w^T Q^{-1} w decreases through its root kappa* (q' = -2 S < 0), so the larger
+    kappa puts w_i = P v_i - kappa_i e strictly inside the polar of the real cone: A_i^T y then
+    lies strictly inside the dual of the real cone (the Farkas limit of contact i is +inf instead
+    of P_i up to round-off), at the price of y . w = -gamma 1e-11 (...) d_i (a relative 1e-11, well
+    within the 1e-9 allowance of the non-strict bound)."""
+    bump = 1e-11 * (np.abs(kappa) + np.linalg.norm(v, axis=-1))
+    return np.where(sat, kappa + bump, kappa)
+
+
+def _inactive_direction(st, j, sign):
+    """u (M, 3) with L_j^T u = 0: u = sign (rho_jy, -rho_jx, 1) / |.| (the moment about r_j)."""
+    rho = st.rho[:, j]
+    u = np.stack([rho[:, 1], -rho[:, 0], np.ones(rho.shape[0])], axis=-1)
+    return sign * _unit(u)
+
+
+def _inactive_root(st, u, j, iterations: int = 24, tol: float = 1e-15, skip=None):
+    """Root t of f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T (contact j inactive).
+
+    f is non-decreasing in t (the sections C_i(tau_i(t)) grow with t, and stop growing once
+    saturated), f = +inf where some section is unbounded in direction L_i^T u. Every root is a
+    lower bound on s* (u . T > H(u, t) for t below it: infeasible by the support-function test),
+    and an upper bound once g_j = (T - sum_{i != j} L_i g_i)_{12} lies in C_j(tau_j(t)).
+    Safeguarded Newton (f' = sum_i d_i (dkappa_i/dc_i) dc_i/dt) in the bracket (0, max_i P_i];
+    returns (t, converged, f(max P) < 0: no root, u separates T from the real cones).
+    """
+    M = u.shape[0]
+    rx, ry = st.rho[..., 0], st.rho[..., 1]
+    v = np.stack([u[:, :1] - ry * u[:, 2:3], u[:, 1:2] + rx * u[:, 2:3]], axis=-1)
+    others = np.ones(3, dtype=bool)
+    others[j] = False
+    uT = np.sum(u * st.T, axis=-1)
+    scale = 1.0 + np.abs(uT)
+
+    def f(t, sel):
+        c, dc, _tau, _dtau, _sat = _openings_sat(t, st.phi[sel], st.mu[sel], st.P[sel], st.opening)
+        vs, d, b = v[sel], st.d[sel], st.b[sel]
+        sp = support_points(vs, st.n_p[sel], b, d, c)
+        a = np.sum(st.n_p[sel] * vs, axis=-1)
+        nu = a - sp.kappa * b
+        S = 2.0 * d * sp.lam
+        dh = d * (-nu * nu / (2.0 * S)) * dc
+        h = np.where(others, sp.h, 0.0)
+        dh = np.where(others, dh, 0.0)
+        return np.sum(h, axis=-1) - uT[sel], np.sum(dh, axis=-1)
+
+    hi = np.max(st.P, axis=-1)
+    lo = np.zeros(M)
+    both = np.concatenate([hi, 1e-6 * hi])
+    f_both, _ = f(both, np.concatenate([np.arange(M), np.arange(M)]))
+    f_hi, f_lo = f_both[:M], f_both[M:]
+    separating = np.isfinite(f_hi) & (f_hi < 0)
+    if skip is not None:
+        separating = separating & ~skip
+    # no sign change in (1e-6 max P, max P): no root there (the wrong sign of u, mostly)
+    lost = ~(np.isfinite(f_lo) & (f_lo < 0)) | separating
+    lo = np.where(lost, lo, 1e-6 * hi)
+    t = 0.5 * (lo + hi)
+    conv = np.zeros(M, dtype=bool)
+    todo = np.nonzero(~lost & (True if skip is None else ~skip))[0]
+    for _ in range(iterations):
+        if todo.size == 0:
+            break
+        tt = t[todo]
+        ft, dft = f(tt, todo)
+        done = np.isfinite(ft) & (np.abs(ft) <= tol * scale[todo])
+        conv[todo[done]] = True
+        pos = ~np.isfinite(ft) | (ft > 0)
+        h_, l_ = np.where(pos, tt, hi[todo]), np.where(pos, lo[todo], tt)
+        hi[todo], lo[todo] = h_, l_
+        tn = tt - ft / dft
+        bad = ~np.isfinite(tn) | (tn <= l_) | (tn >= h_)
+        t[todo] = np.where(done, tt, np.where(bad, 0.5 * (l_ + h_), tn))
+        todo = todo[~done & (h_ - l_ > 1e-15 * h_)]
+    return t, conv & ~separating, separating
+
+
+def _solve_inactive(st, fr, r, n, mu, P, force, moment, opening, idx):
+    """Certified optima with one inactive contact for the stances ``idx`` (module docstring,
+    case (a)): for j = 1..3 and both signs of u, the 1-D root of :func:`_inactive_root`, then
+    g_j from the two remaining equations and the certificate of :func:`_certify`. Returns the
+    certificate dictionary over ``idx`` and the (u, t, iterations) used."""
+    M = idx.size
+    sub = st.take(idx)
+    frs = PlaneFrame(*(getattr(fr, k)[idx] for k in PlaneFrame.__dataclass_fields__))
+    best = {
+        "certified": np.zeros(M, dtype=bool),
+        "s": np.full(M, np.nan),
+        "forces": np.full((M, 3, 3), np.nan),
+        "lam": np.full((M, 3), np.nan),
+        "y": np.full((M, 6), np.nan),
+        "lower": np.full(M, np.nan),
+    }
+    u_best = np.full((M, 3), np.nan)
+    t_best = np.full(M, np.nan)
+    skip = np.zeros(M, dtype=bool)  # certified, or separated from the real cones
+    for j in range(3):
+        for sign in (1.0, -1.0):
+            u = _inactive_direction(sub, j, sign)
+            t, conv, sep = _inactive_root(sub, u, j, skip=skip)
+            skip |= sep
+            # g_j: the two in-plane force equations (the moment equation is f(t) = 0)
+            ci = np.nonzero(conv & ~skip)[0]
+            if ci.size == 0:
+                continue
+            s2 = sub.take(ci)
+            rx, ry = s2.rho[..., 0], s2.rho[..., 1]
+            uc, tc = u[ci], t[ci]
+            v = np.stack([uc[:, :1] - ry * uc[:, 2:3], uc[:, 1:2] + rx * uc[:, 2:3]], axis=-1)
+            c, _dc, _tau, _dtau, _sat = _openings_sat(tc, s2.phi, s2.mu, s2.P, opening)
+            sp = support_points(v, s2.n_p, s2.b, s2.d, c)
+            others = np.arange(3) != j
+            g_j = s2.T[:, :2] - np.sum(np.where(others[None, :, None], sp.g, 0.0), axis=1)
+            inactive = np.zeros((ci.size, 3), dtype=bool)
+            inactive[:, j] = True
+            gi = idx[ci]
+            fr2 = PlaneFrame(*(getattr(frs, k)[ci] for k in PlaneFrame.__dataclass_fields__))
+            out = _certify(
+                s2,
+                fr2,
+                r[gi],
+                n[gi],
+                mu[gi],
+                P[gi],
+                force[gi],
+                moment[gi],
+                opening,
+                uc,
+                tc,
+                np.ones(ci.size, dtype=bool),
+                inactive,
+                g_j,
+            )
+            new = ci[out["certified"]]
+            for key in ("certified", "s", "forces", "lam", "y", "lower"):
+                best[key][new] = out[key][out["certified"]]
+            u_best[new] = u[new]
+            t_best[new] = t[new]
+            skip[new] = True
+    return best, u_best, t_best
 
 
 def _farkas_bound(r, n, mu, P, opening, y):

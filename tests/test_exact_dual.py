@@ -164,25 +164,38 @@ def test_agrees_with_existing_solver_on_random_stances(opening):
     assert not np.any(oracle.via_dual)
     assert np.array_equal(with_dual.feasible, oracle.feasible)
     f = oracle.feasible
-    assert np.max(np.abs(with_dual.opening_scale[f] - oracle.opening_scale[f])) <= 1e-8
+    ds = with_dual.opening_scale - oracle.opening_scale
+    # the oracle's fast path is exact to ~1e-9; its Clarabel fallback brackets s* to ~1e-7
+    exact = f & (oracle.method == "newton")
+    assert np.max(np.abs(ds[exact])) <= 1e-8
+    bisect = f & (oracle.method == "general")
+    assert np.all(np.abs(ds[bisect]) <= 1e-6)
+    assert np.all(ds[bisect & with_dual.via_dual] <= 1e-9)  # the dual answer is certified
     used = np.nonzero(with_dual.via_dual)[0]
-    assert used.size >= 60  # the common case (three active, unsaturated cones)
+    assert used.size >= 0.9 * np.sum(f & (with_dual.method != "zero"))
+    n_inactive = n_saturated = 0
     for i in used:
         problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
         F = with_dual.forces[i]
         s = with_dual.opening_scale[i]
         assert np.max(np.abs(problem.residual(F))) <= 1e-9 * problem.load_scale
         assert abs(upper_bound(problem, F, opening) - s) <= 1e-12 * max(1.0, s)
-        # every cone active, on its intermediate cone at s*, none saturated
+        # active cones on their intermediate cone at s* (saturated: the real cone), at most
+        # one inactive contact strictly inside it
+        lam = with_dual.cone_multipliers[i]
+        assert np.all(lam >= 0) and np.sum(lam == 0) <= 1
         mu_star = with_dual.mu_star[i]
         Nn = np.sum(F * problem.normals, axis=1)
         tang = np.linalg.norm(F - Nn[:, None] * problem.normals, axis=1)
-        assert np.allclose(tang, mu_star * Nn, rtol=1e-9)
-        assert s < problem.priorities.min()
+        on = lam > 0
+        assert np.allclose(tang[on], mu_star[on] * Nn[on], rtol=1e-9)
+        assert np.all(tang[~on] < mu_star[~on] * Nn[~on])
+        n_inactive += int(np.any(~on))
+        n_saturated += int(np.any(s >= problem.priorities))
         # the dual wrench proves s* >= L(y) = s* (bracket to round-off)
         y = with_dual.dual_wrench[i]
         assert lower_bound(problem, y, None, opening, strict=False) >= s - 1e-10 * max(1.0, s)
-        assert np.all(with_dual.cone_multipliers[i] > 0)
+    assert n_inactive >= 30 and n_saturated >= 30
 
 
 def test_dual_wrench_is_the_kkt_multiplier():
@@ -199,7 +212,7 @@ def test_dual_wrench_is_the_kkt_multiplier():
         grad = (N[:, None] * t / rho[:, None] - rho[:, None] * nrm[i]) / (rho**2 + N**2)[:, None]
         lam = sol.lam[i]
         assert np.allclose(v, -lam[:, None] * grad, atol=1e-9 * np.abs(v).max())
-        tau_prime = np.arctan(mu[i]) / P[i]
+        tau_prime = np.where(sol.s[i] >= P[i], 0.0, np.arctan(mu[i]) / P[i])  # saturated: 0
         assert abs(np.sum(lam * tau_prime) - 1.0) <= 1e-12
         w = np.concatenate([force[i], moment[i]])
         assert abs(y @ w) <= 1e-9 * np.linalg.norm(y) * np.linalg.norm(w)
