@@ -127,6 +127,21 @@ def main(argv) -> int:
     rows.append(
         ("exact, 3 contacts, single stance (solve_exact, fast path)", m, q1, q3, len(single))
     )
+    from forcedist.exact_scalar import solve_exact_scalar
+
+    scalar = [p for p in single if solve_exact_scalar(p) is not None]
+    if scalar:
+        m, q1, q3 = latency(solve_exact, scalar)
+        rows.append(
+            (
+                f"exact, 3 contacts, single stance answered by the scalar kernel "
+                f"(forcedist.exact_scalar; {len(scalar)} of {len(single)})",
+                m,
+                q1,
+                q3,
+                len(scalar),
+            )
+        )
     infeasible = problems_of(s3, np.nonzero(fast3 & ~b3.feasible)[0][:n_single])
     m, q1, q3 = latency(solve_exact, infeasible)
     rows.append(

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from forcedist.exact_scalar import solve_exact_scalar
 from forcedist.general import lower_bound, solve_general, upper_bound
 from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
 from forcedist.problem import ContactProblem
@@ -59,6 +60,13 @@ def solve_exact(
     """
     opening = check_opening(opening)
     if problem.num_contacts == 3:
+        if fast:
+            # the common case (three active, unsaturated cones, no cable, no force limit) in
+            # plain floats (forcedist.exact_scalar), certified like the dual path; it checks the
+            # contact plane itself. Everything it does not certify takes the path below.
+            result = solve_exact_scalar(problem, opening)
+            if result is not None:
+                return result
         # as in the paper's three-contact analysis (and forcedist.batch): no contact plane, no
         # problem (DegenerateContactsError); two contacts are solved by the general path
         problem.require_contact_plane()

@@ -1,0 +1,901 @@
+"""Exact three-contact optimum of ONE stance in plain Python floats: :func:`solve_scalar`.
+
+The algorithm is :mod:`forcedist.exact_dual` (read its docstring for the derivation) written for a
+single stance with the ``math`` module, tuples and hand-unrolled 2 x 2 / 3 x 3 / 4 x 4 algebra, so
+that one stance costs tens of microseconds instead of the milliseconds of numpy's per-call
+overhead. Nothing of numpy is used until the result is packed (:func:`solve_exact_scalar`).
+
+Frame and notation (scaled units: positions centred on their mean and divided by the contact
+spread ``length = max_i |r_i - c|``, forces divided by ``load = |F_O| + |M_c| / length``,
+M_c = M_O - c x F_O the moment about the centre c; the answer does not depend on the units):
+
+* e = unit((r_2 - r_1) x (r_3 - r_1)), flipped so that sum_i n_i . e > 0; P = [b1 b2] with
+  b1 = unit(r_2 - r_1), b2 = e x b1; rho_i = P^T r_i; h = e . r_i (the plane's height).
+* Eq. (5): F_i . e = d_i is fixed by equilibrium,
+  ``sum_i d_i = -e . F_O``, ``sum_i d_i rho_i = h G + J^T (P^T M_O)`` (solved by Cramer's rule),
+  G = -P^T F_O, J^T (x, y) = (y, -x).
+* F_i = d_i e + P g_i; the rest of equilibrium is ``sum_i L_i g_i = T = (G, m)``, m = -e . M_O,
+  L_i g = (g_x, g_y, rho_ix g_y - rho_iy g_x).
+* Opening (Eq. 15): tau_i(t) = phi_i t / P_i (angle) or atan(mu_i t / P_i) (friction),
+  c_i = 1 / sin^2 tau_i; the in-plane section C_i(tau_i) has the closed-form support point
+  g_i(v) = d (v - c nu n_p) / S of :func:`forcedist.exact_dual.support_points` (same Hessian and
+  dg/dc).
+
+Newton: the 4 equations ``sum_i L_i g_i(L_i^T u; tau_i(t)) = T``, ``u . u_ref = 1`` in (u, t)
+(u_ref the current iterate, u renormalised after every step), 4 x 4 Gaussian elimination with
+partial pivoting, backtracking on the residual norm (step halved up to 8 times, a step is taken
+when ``|R_new| <= (1 - 1e-4 alpha) |R|`` and every support point exists). Start: the IRLS point
+of :func:`forcedist.exact3._initial_point` (weights (c_i / N_i)^2, then sharpened by the
+relative demands, exponents q = 1, 1, 2, 4), written in the plane coordinates: the paper's free
+parameters p = (F_C1a, F_C2b, F_C3g) (Section 3.2) give g_1 = S_g e_g + p_1 e_a - p_3 e_g,
+g_2 = S_a e_a - p_1 e_a + p_2 e_b, g_3 = S_b e_b - p_2 e_b + p_3 e_g (edge sums S of Eqs. 6-8
+from the in-plane moment about each contact point); t0 is its largest opening demand and u0 the
+least-squares dual of L_i^T u = lambda_i grad_g theta_i.
+
+Certificate (the ``"kkt"`` kind of :func:`forcedist.exact.verify_certificate`), checked in
+scaled units exactly as :func:`forcedist.exact_dual._certify` does: Newton converged
+(|R| <= 1e-13 (1 + |T|)), equilibrium residual <= 1e-10 of the load, every force inside its
+real cone, 0 < s* < min_i P_i (1 - 1e-9) (no saturation), every cone multiplier
+lambda_i = gamma |w_i| |F_i| > 0 (w_i = P v_i - kappa_i e, gamma normalising
+sum_i lambda_i tau_i'(s*) = 1), |y . w| <= 1e-9 |y| |w|, the Farkas bound L(y) >= U(f) - 1e-10
+max(1, U(f)), |U(f) - t| <= 1e-9 max(1, t), with U(f) = max_i sigma_i(F_i) the largest opening
+demand. The dual wrench is y = gamma (y_F, y_M), y_M = -u_3 e + P (k1_y, -k1_x),
+y_F = -P u_12 + k0 e - h (y_M,pl x e), (k0, k1) the affine interpolant of the kappa_i.
+
+Not covered (``certified = False``, the caller takes the existing path): mu_i = 0, a
+``max_force``, zero load, s* = 0, a saturated cone, an inactive contact (lambda_i = 0), d_i <= 0,
+unbounded sections where Newton needs them, non-convergence, infeasible stances.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from forcedist.problem import ContactProblem
+from forcedist.result import ForceDistribution
+
+__all__ = ["ScalarSolution", "solve_exact_scalar", "solve_scalar"]
+
+_HALF_PI = 0.5 * math.pi
+_INF = math.inf
+_sqrt = math.sqrt
+_sin = math.sin
+_cos = math.cos
+_atan = math.atan
+_atan2 = math.atan2
+_tan = math.tan
+
+
+class ScalarSolution(NamedTuple):
+    """Output of :func:`solve_scalar` (units of the inputs; problem frame).
+
+    Attributes:
+        certified: the optimum is certified (module docstring); otherwise ``reason`` says why
+            and the numeric fields are ``None``.
+        reason: ``""`` when certified, else a short label (``"mu=0"``, ``"not converged"``, ...).
+        opening_scale: s* = U(f), the largest opening demand of ``forces`` (original units).
+        forces: ((F_1x, F_1y, F_1z), ...): F_i = load (d_i e + P g_i), on their cones at s*.
+        cone_multipliers: (lambda_1, lambda_2, lambda_3) > 0, sum_i lambda_i tau_i'(s*) = 1.
+        dual_wrench: (y_F, y_M) 6 floats, the KKT multiplier of the equilibrium equations in
+            the original units (A_i^T y = -lambda_i grad_F theta_i(F_i)).
+        lower: the non-strict Farkas bound L(y) of :func:`forcedist.general.lower_bound`
+            (original units; = s* to round-off).
+        iterations: Newton iterations taken.
+        residual: final |sum_i L_i g_i - T| (scaled units).
+    """
+
+    certified: bool
+    reason: str
+    opening_scale: float | None = None
+    forces: tuple | None = None
+    cone_multipliers: tuple | None = None
+    dual_wrench: tuple | None = None
+    lower: float | None = None
+    iterations: int = 0
+    residual: float = _INF
+
+
+def _fail(reason: str, iterations: int = 0, residual: float = _INF) -> ScalarSolution:
+    return ScalarSolution(False, reason, iterations=iterations, residual=residual)
+
+
+def _support(vx, vy, npx, npy, b, d, c, deriv):
+    """Support point of C = {g : angle(d e + P g, n) <= tau} in direction v (c = 1/sin^2 tau).
+
+    Returns None where h(v) = +inf (no real root, or the root is on the far nappe), else
+    ``(gx, gy, kappa, S)`` or, with ``deriv``, ``(gx, gy, kappa, S, h11, h12, h22, dgx, dgy)``
+    (Hessian of h and dg/dc; formulas of :mod:`forcedist.exact_dual`). The Newton loop of
+    :func:`solve_scalar` inlines the same formulas.
+    """
+    a = npx * vx + npy * vy
+    A = 1.0 - c * b * b
+    B = c * a * b
+    C = vx * vx + vy * vy - c * a * a
+    D = B * B - A * C
+    if not D > 0.0:
+        return None
+    S = _sqrt(D)
+    if B >= 0.0:
+        if A == 0.0:
+            return None
+        kappa = (-B - S) / A
+    else:
+        kappa = C / (S - B)
+    nu = a - kappa * b
+    if not nu < 0.0 or not -_INF < kappa < _INF:
+        return None
+    f = d / S
+    cn = c * nu
+    gx = f * (vx - cn * npx)
+    gy = f * (vy - cn * npy)
+    if not deriv:
+        return gx, gy, kappa, S
+    cbS = c * b / S
+    AdS = A / (d * S)
+    fc = f * c
+    h11 = f - fc * npx * npx + 2.0 * cbS * npx * gx + AdS * gx * gx
+    h12 = -fc * npx * npy + cbS * (npx * gy + gx * npy) + AdS * gx * gy
+    h22 = f - fc * npy * npy + 2.0 * cbS * npy * gy + AdS * gy * gy
+    k_c = -nu * nu / (2.0 * S)
+    q1 = f * (c * b * k_c - nu)
+    q2 = (b * nu + A * k_c) / S
+    return gx, gy, kappa, S, h11, h12, h22, q1 * npx + gx * q2, q1 * npy + gy * q2
+
+
+def _solve4(r0, r1, r2, r3):
+    """x with J x = r for the rows ``r_i = (J_i0, J_i1, J_i2, J_i3, r_i)``: Gaussian elimination
+    with partial pivoting (unrolled), back substitution; None when singular or not finite."""
+    # column 0
+    rows = [r0, r1, r2, r3]
+    i, best = 0, abs(r0[0])
+    for j in (1, 2, 3):
+        x = abs(rows[j][0])
+        if x > best:
+            i, best = j, x
+    if not 0.0 < best < _INF:
+        return None
+    a0, a1, a2, a3, a4 = rows.pop(i)
+    inv = 1.0 / a0
+    red = []
+    for c0, c1, c2, c3, c4 in rows:
+        f = c0 * inv
+        red.append((c1 - f * a1, c2 - f * a2, c3 - f * a3, c4 - f * a4))
+    # column 1
+    s0, s1, s2 = red
+    i, best = 0, abs(s0[0])
+    x = abs(s1[0])
+    if x > best:
+        i, best = 1, x
+    x = abs(s2[0])
+    if x > best:
+        i, best = 2, x
+    if not 0.0 < best < _INF:
+        return None
+    b1, b2, b3, b4 = red.pop(i)
+    inv = 1.0 / b1
+    (c1, c2, c3, c4), (e1, e2, e3, e4) = red
+    f = c1 * inv
+    c2, c3, c4 = c2 - f * b2, c3 - f * b3, c4 - f * b4
+    f = e1 * inv
+    e2, e3, e4 = e2 - f * b2, e3 - f * b3, e4 - f * b4
+    # column 2
+    if abs(e2) > abs(c2):
+        c2, c3, c4, e2, e3, e4 = e2, e3, e4, c2, c3, c4
+    if not 0.0 < abs(c2) < _INF:
+        return None
+    f = e2 / c2
+    e3, e4 = e3 - f * c3, e4 - f * c4
+    if not abs(e3) > 0.0:
+        return None
+    x3 = e4 / e3
+    x2 = (c4 - c3 * x3) / c2
+    x1 = (b4 - b2 * x2 - b3 * x3) * inv
+    x0 = (a4 - a1 * x1 - a2 * x2 - a3 * x3) / a0
+    if not (-_INF < x0 < _INF and -_INF < x1 < _INF and -_INF < x2 < _INF and -_INF < x3 < _INF):
+        return None
+    return x0, x1, x2, x3
+
+
+def _solve3(M, r):
+    """x with M x = r (3 x 3, Cramer's rule); None when singular."""
+    (a, b, c), (d, e, f), (g, h, i) = M
+    A = e * i - f * h
+    B = f * g - d * i
+    C = d * h - e * g
+    det = a * A + b * B + c * C
+    if det == 0.0 or not -_INF < det < _INF:
+        return None
+    r0, r1, r2 = r
+    x0 = (r0 * A + r1 * (c * h - b * i) + r2 * (b * f - c * e)) / det
+    x1 = (r0 * B + r1 * (a * i - c * g) + r2 * (c * d - a * f)) / det
+    x2 = (r0 * C + r1 * (b * g - a * h) + r2 * (a * e - b * d)) / det
+    return x0, x1, x2
+
+
+def _unit2(x, y):
+    s = _sqrt(x * x + y * y)
+    return x / s, y / s
+
+
+def solve_scalar(
+    positions,
+    normals,
+    mu,
+    priorities,
+    force,
+    moment,
+    opening: str = "angle",
+    max_iter: int = 16,
+    tol: float = 1e-13,
+) -> ScalarSolution:
+    """Exact s* of one three-contact stance by Newton on the dual optimality conditions.
+
+    Args:
+        positions: 3 contact points (3 floats each), problem frame; normals: 3 normals (any
+            length > 0); mu, priorities: 3 floats each (mu_i > 0, P_i > 0); force, moment: the
+            external wrench (F_O, M_O) about the origin, 3 floats each.
+        opening: ``"angle"`` (Eq. 15) or ``"friction"`` (not checked here).
+        max_iter: Newton iterations; tol: residual tolerance relative to 1 + |T| (scaled units).
+
+    Returns:
+        :class:`ScalarSolution`; when ``certified`` is False the stance must be solved another
+        way (module docstring lists the cases).
+    """
+    pos = [[float(x) for x in r] for r in positions]
+    nrm = []
+    for n in normals:
+        nx, ny, nz = (float(x) for x in n)
+        ln = _sqrt(nx * nx + ny * ny + nz * nz)
+        nrm.append((nx / ln, ny / ln, nz / ln))
+    return _solve(
+        pos,
+        nrm,
+        [float(x) for x in mu],
+        [float(x) for x in priorities],
+        [float(x) for x in force],
+        [float(x) for x in moment],
+        opening == "angle",
+        max_iter,
+        tol,
+    )
+
+
+def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13):
+    """:func:`solve_scalar` on Python floats: positions (3 x 3), unit normals, mu, P (3 each),
+    force, moment (3 each); ``angle``: the angle opening (else friction)."""
+    mu1, mu2, mu3 = mu
+    if not (mu1 > 0.0 and mu2 > 0.0 and mu3 > 0.0):
+        return _fail("mu=0")
+    P1, P2, P3 = Pr
+    (r1x, r1y, r1z), (r2x, r2y, r2z), (r3x, r3y, r3z) = positions
+    Fx, Fy, Fz = force
+    Mx, My, Mz = moment
+    # -- units: centre, spread, load
+    cx = (r1x + r2x + r3x) / 3.0
+    cy = (r1y + r2y + r3y) / 3.0
+    cz = (r1z + r2z + r3z) / 3.0
+    a1x, a1y, a1z = r1x - cx, r1y - cy, r1z - cz
+    a2x, a2y, a2z = r2x - cx, r2y - cy, r2z - cz
+    a3x, a3y, a3z = r3x - cx, r3y - cy, r3z - cz
+    length = _sqrt(
+        max(
+            a1x * a1x + a1y * a1y + a1z * a1z,
+            a2x * a2x + a2y * a2y + a2z * a2z,
+            a3x * a3x + a3y * a3y + a3z * a3z,
+        )
+    )
+    if not length > 0.0:
+        return _fail("coincident contacts")
+    il = 1.0 / length
+    s1x, s1y, s1z = a1x * il, a1y * il, a1z * il
+    s2x, s2y, s2z = a2x * il, a2y * il, a2z * il
+    s3x, s3y, s3z = a3x * il, a3y * il, a3z * il
+    Mcx = Mx - (cy * Fz - cz * Fy)
+    Mcy = My - (cz * Fx - cx * Fz)
+    Mcz = Mz - (cx * Fy - cy * Fx)
+    load = _sqrt(Fx * Fx + Fy * Fy + Fz * Fz) + _sqrt(Mcx * Mcx + Mcy * Mcy + Mcz * Mcz) * il
+    if not 0.0 < load < _INF:
+        return _fail("zero load")
+    iF = 1.0 / load
+    iM = iF * il
+    fx, fy, fz = Fx * iF, Fy * iF, Fz * iF
+    mx, my, mz = Mcx * iM, Mcy * iM, Mcz * iM
+    # -- plane frame (Eq. 5)
+    ax, ay, az = s2x - s1x, s2y - s1y, s2z - s1z
+    bx, by, bz = s3x - s1x, s3y - s1y, s3z - s1z
+    ex, ey, ez = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    le = _sqrt(ex * ex + ey * ey + ez * ez)
+    la = _sqrt(ax * ax + ay * ay + az * az)
+    if not (le > 0.0 and la > 0.0):
+        return _fail("no contact plane")
+    ex, ey, ez = ex / le, ey / le, ez / le
+    (n1x, n1y, n1z), (n2x, n2y, n2z), (n3x, n3y, n3z) = nrm
+    if (n1x + n2x + n3x) * ex + (n1y + n2y + n3y) * ey + (n1z + n2z + n3z) * ez < 0.0:
+        ex, ey, ez = -ex, -ey, -ez
+    p1x, p1y, p1z = ax / la, ay / la, az / la
+    p2x, p2y, p2z = ey * p1z - ez * p1y, ez * p1x - ex * p1z, ex * p1y - ey * p1x
+    x1 = s1x * p1x + s1y * p1y + s1z * p1z
+    y1 = s1x * p2x + s1y * p2y + s1z * p2z
+    x2 = s2x * p1x + s2y * p1y + s2z * p1z
+    y2 = s2x * p2x + s2y * p2y + s2z * p2z
+    x3 = s3x * p1x + s3y * p1y + s3z * p1z
+    y3 = s3x * p2x + s3y * p2y + s3z * p2z
+    h = ((s1x + s2x + s3x) * ex + (s1y + s2y + s3y) * ey + (s1z + s2z + s3z) * ez) / 3.0
+    Gx = -(p1x * fx + p1y * fy + p1z * fz)
+    Gy = -(p2x * fx + p2y * fy + p2z * fz)
+    m = -(ex * mx + ey * my + ez * mz)
+    q0 = -(ex * fx + ey * fy + ez * fz)
+    q1 = h * Gx + (p2x * mx + p2y * my + p2z * mz)
+    q2 = h * Gy - (p1x * mx + p1y * my + p1z * mz)
+    det = (x2 - x1) * (y3 - y1) - (x3 - x1) * (y2 - y1)
+    if det == 0.0:
+        return _fail("no contact plane")
+    d1 = (q0 * (x2 * y3 - x3 * y2) + q1 * (y2 - y3) + q2 * (x3 - x2)) / det
+    d2 = (q0 * (x3 * y1 - x1 * y3) + q1 * (y3 - y1) + q2 * (x1 - x3)) / det
+    d3 = (q0 * (x1 * y2 - x2 * y1) + q1 * (y1 - y2) + q2 * (x2 - x1)) / det
+    if not (d1 > 0.0 and d2 > 0.0 and d3 > 0.0):
+        return _fail("d<=0")
+    Tn = _sqrt(Gx * Gx + Gy * Gy + m * m)
+    phi1, phi2, phi3 = _atan(mu1), _atan(mu2), _atan(mu3)
+    # n_p = P^T n_i, b_i = n_i . e
+    np1x = n1x * p1x + n1y * p1y + n1z * p1z
+    np1y = n1x * p2x + n1y * p2y + n1z * p2z
+    np2x = n2x * p1x + n2y * p1y + n2z * p1z
+    np2y = n2x * p2x + n2y * p2y + n2z * p2z
+    np3x = n3x * p1x + n3y * p1y + n3z * p1z
+    np3y = n3x * p2x + n3y * p2y + n3z * p2z
+    b1 = n1x * ex + n1y * ey + n1z * ez
+    b2 = n2x * ex + n2y * ey + n2z * ez
+    b3 = n3x * ex + n3y * ey + n3z * ez
+    if angle:
+        k1, k2, k3 = phi1 / P1, phi2 / P2, phi3 / P3
+        t_max = 0.999 * _HALF_PI / max(k1, k2, k3)
+        cw1, cw2, cw3 = 1.0 / k1, 1.0 / k2, 1.0 / k3
+    else:
+        k1, k2, k3 = mu1 / P1, mu2 / P2, mu3 / P3
+        t_max = _INF
+        cw1, cw2, cw3 = 1.0 / k1, 1.0 / k2, 1.0 / k3
+    cons = (
+        (x1, y1, np1x, np1y, b1, d1, k1, b1 * b1, d1 * b1),
+        (x2, y2, np2x, np2y, b2, d2, k2, b2 * b2, d2 * b2),
+        (x3, y3, np3x, np3y, b3, d3, k3, b3 * b3, d3 * b3),
+    )
+
+    # -- start: IRLS in the paper's parameters p = (F_C1a, F_C2b, F_C3g), plane coordinates
+    eax, eay = _unit2(x2 - x1, y2 - y1)
+    ebx, eby = _unit2(x3 - x2, y3 - y2)
+    egx, egy = _unit2(x1 - x3, y1 - y3)
+    S_b = (m - (x1 * Gy - y1 * Gx)) / ((x2 - x1) * eby - (y2 - y1) * ebx)
+    S_g = (m - (x2 * Gy - y2 * Gx)) / ((x3 - x2) * egy - (y3 - y2) * egx)
+    S_a = (m - (x3 * Gy - y3 * Gx)) / ((x1 - x3) * eay - (y1 - y3) * eax)
+    # g_1 = S_g e_g + p_0 e_a - p_2 e_g; g_2 = S_a e_a - p_0 e_a + p_1 e_b;
+    # g_3 = S_b e_b - p_1 e_b + p_2 e_g: (g0, first column, second column) per contact
+    irls = (
+        (S_g * egx, S_g * egy, eax, eay, -egx, -egy),
+        (S_a * eax, S_a * eay, -eax, -eay, ebx, eby),
+        (S_b * ebx, S_b * eby, -ebx, -eby, egx, egy),
+    )
+    quad = []
+    for (g0x, g0y, ux, uy, vx, vy), (_x, _y, npx, npy, _b, _d, _k, _bb, db) in zip(
+        irls, cons, strict=True
+    ):
+        su = npx * ux + npy * uy
+        sv = npx * vx + npy * vy
+        sg = npx * g0x + npy * g0y
+        lx = g0x - sg * npx - db * npx
+        ly = g0y - sg * npy - db * npy
+        quad.append(
+            (
+                ux * ux + uy * uy - su * su,
+                ux * vx + uy * vy - su * sv,
+                vx * vx + vy * vy - sv * sv,
+                ux * lx + uy * ly,
+                vx * lx + vy * ly,
+            )
+        )
+    (a1_11, a1_12, a1_22, l1_1, l1_2), (a2_11, a2_12, a2_22, l2_1, l2_2) = quad[0], quad[1]
+    a3_11, a3_12, a3_22, l3_1, l3_2 = quad[2]
+    Nbar = max(_sqrt(fx * fx + fy * fy + fz * fz) / 3.0, 1e-12)
+    floor = 0.05 * Nbar
+    N1 = N2 = N3 = Nbar
+    sig1 = sig2 = sig3 = 0.0
+    for q in (1, 1, 2, 4):
+        w1 = (cw1 / max(N1, floor)) ** 2
+        w2 = (cw2 / max(N2, floor)) ** 2
+        w3 = (cw3 / max(N3, floor)) ** 2
+        if q > 1:
+            smax = max(sig1, sig2, sig3)
+            if smax > 0.0:
+                e2 = 2 * (q - 1)
+                w1 *= (sig1 / smax) ** e2
+                w2 *= (sig2 / smax) ** e2
+                w3 *= (sig3 / smax) ** e2
+        wmax = max(w1, w2, w3)
+        if not 0.0 < wmax < _INF:
+            return _fail("start")
+        w1, w2, w3 = w1 / wmax, w2 / wmax, w3 / wmax
+        # contact 1 depends on (p0, p2), contact 2 on (p0, p1), contact 3 on (p1, p2)
+        M00 = w1 * a1_11 + w2 * a2_11 + 1e-12
+        M11 = w2 * a2_22 + w3 * a3_11 + 1e-12
+        M22 = w1 * a1_22 + w3 * a3_22 + 1e-12
+        M01 = w2 * a2_12
+        M02 = w1 * a1_12
+        M12 = w3 * a3_12
+        p = _solve3(
+            ((M00, M01, M02), (M01, M11, M12), (M02, M12, M22)),
+            (-(w1 * l1_1 + w2 * l2_1), -(w2 * l2_2 + w3 * l3_1), -(w1 * l1_2 + w3 * l3_2)),
+        )
+        if p is None:
+            return _fail("start")
+        pa, pb, pg = p
+        g1x = S_g * egx + pa * eax - pg * egx
+        g1y = S_g * egy + pa * eay - pg * egy
+        g2x = S_a * eax - pa * eax + pb * ebx
+        g2y = S_a * eay - pa * eay + pb * eby
+        g3x = S_b * ebx - pb * ebx + pg * egx
+        g3y = S_b * eby - pb * eby + pg * egy
+        N1 = d1 * b1 + np1x * g1x + np1y * g1y
+        N2 = d2 * b2 + np2x * g2x + np2y * g2y
+        N3 = d3 * b3 + np3x * g3x + np3y * g3y
+        t1 = d1 * d1 + g1x * g1x + g1y * g1y - N1 * N1
+        t2 = d2 * d2 + g2x * g2x + g2y * g2y - N2 * N2
+        t3 = d3 * d3 + g3x * g3x + g3y * g3y - N3 * N3
+        rh1 = _sqrt(t1) if t1 > 0.0 else 0.0
+        rh2 = _sqrt(t2) if t2 > 0.0 else 0.0
+        rh3 = _sqrt(t3) if t3 > 0.0 else 0.0
+        sig1 = cw1 * rh1 / max(N1, floor)
+        sig2 = cw2 * rh2 / max(N2, floor)
+        sig3 = cw3 * rh3 / max(N3, floor)
+    # (u0, t0): largest demand and the least-squares dual of L_i^T u = lam_i grad_g theta_i
+    A00 = A11 = 3.0
+    A02 = -(y1 + y2 + y3)
+    A12 = x1 + x2 + x3
+    A22 = x1 * x1 + y1 * y1 + x2 * x2 + y2 * y2 + x3 * x3 + y3 * y3
+    th1, th2, th3 = _atan2(rh1, N1), _atan2(rh2, N2), _atan2(rh3, N3)
+    if angle:
+        dem1, dem2, dem3 = cw1 * th1, cw2 * th2, cw3 * th3
+    else:
+        tn1, tn2, tn3 = _tan(min(th1, 1.5)), _tan(min(th2, 1.5)), _tan(min(th3, 1.5))
+        dem1, dem2, dem3 = cw1 * tn1, cw2 * tn2, cw3 * tn3
+    t0 = max(dem1, dem2, dem3)
+    it0 = 1.0 / max(t0, 1e-300)
+    if angle:
+        l1, l2, l3 = (dem1 * it0) ** 7 * cw1, (dem2 * it0) ** 7 * cw2, (dem3 * it0) ** 7 * cw3
+    else:
+        l1 = (dem1 * it0) ** 7 * cw1 * (1.0 + tn1 * tn1)
+        l2 = (dem2 * it0) ** 7 * cw2 * (1.0 + tn2 * tn2)
+        l3 = (dem3 * it0) ** 7 * cw3 * (1.0 + tn3 * tn3)
+    lfl = 1e-3 * max(l1, l2, l3)
+    R0 = R1 = R2 = 0.0
+    for lam, N, rh, gx, gy, npx, npy, rx, ry in (
+        (max(l1, lfl), N1, rh1, g1x, g1y, np1x, np1y, x1, y1),
+        (max(l2, lfl), N2, rh2, g2x, g2y, np2x, np2y, x2, y2),
+        (max(l3, lfl), N3, rh3, g3x, g3y, np3x, np3y, x3, y3),
+    ):
+        irh = 1.0 / max(rh, 1e-300)
+        nux = N * (gx - N * npx) * irh - rh * npx
+        nuy = N * (gy - N * npy) * irh - rh * npy
+        sc = lam / max(_sqrt(nux * nux + nuy * nuy), 1e-300)
+        sx, sy = sc * nux, sc * nuy
+        R0 += sx
+        R1 += sy
+        R2 += rx * sy - ry * sx
+    u = _solve3(((A00, 0.0, A02), (0.0, A11, A12), (A02, A12, A22)), (R0, R1, R2))
+    if u is None:
+        return _fail("start")
+    u1, u2, u3 = u
+    lu = _sqrt(u1 * u1 + u2 * u2 + u3 * u3)
+    if not 0.0 < lu < _INF:
+        return _fail("start")
+    u1, u2, u3 = u1 / lu, u2 / lu, u3 / lu
+    t = max(t0, 1e-6)
+
+    # -- Newton on the dual optimality conditions (support points inlined, module docstring)
+    def evaluate(u1, u2, u3, t):
+        """(R0, R1, R2, |R|, J rows 0-2, support points) or None outside the domain of H."""
+        if not 0.0 < t < t_max:
+            return None
+        R0 = -Gx
+        R1 = -Gy
+        R2 = -m
+        J00 = J01 = J11 = J02 = J12 = J22 = J03 = J13 = J23 = 0.0
+        sps = []
+        for rx, ry, npx, npy, b, d, k, bb, _db in cons:
+            if angle:
+                tau = k * t
+                s = _sin(tau)
+                c = 1.0 / (s * s)
+                dc = -2.0 * _cos(tau) * c / s * k
+            else:
+                ms = k * t
+                c = 1.0 + 1.0 / (ms * ms)
+                dc = -2.0 / (ms * ms * ms) * k
+            vx = u1 - ry * u3
+            vy = u2 + rx * u3
+            a = npx * vx + npy * vy
+            A = 1.0 - c * bb
+            B = c * a * b
+            D = B * B - A * (vx * vx + vy * vy - c * a * a)
+            if not D > 0.0:
+                return None
+            S = _sqrt(D)
+            if B >= 0.0:
+                if A == 0.0:
+                    return None
+                kappa = (-B - S) / A
+            else:
+                kappa = (vx * vx + vy * vy - c * a * a) / (S - B)
+            nu = a - kappa * b
+            if not nu < 0.0 or not -_INF < kappa < _INF:
+                return None
+            iS = 1.0 / S
+            f = d * iS
+            cn = c * nu
+            gx = f * (vx - cn * npx)
+            gy = f * (vy - cn * npy)
+            R0 += gx
+            R1 += gy
+            R2 += rx * gy - ry * gx
+            sps.append((gx, gy, kappa, S))
+            cbS = c * b * iS
+            AdS = A * iS / d
+            fc = f * c
+            h11 = f - fc * npx * npx + 2.0 * cbS * npx * gx + AdS * gx * gx
+            h12 = -fc * npx * npy + cbS * (npx * gy + gx * npy) + AdS * gx * gy
+            h22 = f - fc * npy * npy + 2.0 * cbS * npy * gy + AdS * gy * gy
+            k_c = -0.5 * nu * nu * iS
+            qa = f * (c * b * k_c - nu) * dc
+            qb = (b * nu + A * k_c) * iS * dc
+            dgx = qa * npx + gx * qb
+            dgy = qa * npy + gy * qb
+            J00 += h11
+            J01 += h12
+            J11 += h22
+            J02 += rx * h12 - ry * h11
+            J12 += rx * h22 - ry * h12
+            J22 += ry * ry * h11 - 2.0 * rx * ry * h12 + rx * rx * h22
+            J03 += dgx
+            J13 += dgy
+            J23 += rx * dgy - ry * dgx
+        norm = _sqrt(R0 * R0 + R1 * R1 + R2 * R2)
+        if not norm < _INF:
+            return None
+        return (
+            norm,
+            (J00, J01, J02, J03, -R0),
+            (J01, J11, J12, J13, -R1),
+            (J02, J12, J22, J23, -R2),
+            sps,
+        )
+
+    ev = evaluate(u1, u2, u3, t)
+    for _ in range(6):  # a start outside the domain of H: widen the opening
+        if ev is not None:
+            break
+        t = min(2.0 * t, 0.9 * t_max)
+        ev = evaluate(u1, u2, u3, t)
+    if ev is None:
+        return _fail("start outside the domain")
+    tol_abs = tol * (1.0 + Tn)
+    converged = False
+    iters = 0
+    norm = ev[0]
+    for it in range(max_iter + 1):
+        if norm <= tol_abs:
+            converged = True
+            break
+        if it == max_iter:
+            break
+        step = _solve4(ev[1], ev[2], ev[3], (u1, u2, u3, 0.0, 0.0))
+        iters += 1
+        if step is None:
+            break
+        su1, su2, su3, st = step
+        alpha = 1.0
+        accepted = None
+        for _ls in range(8):
+            v1, v2, v3 = u1 + alpha * su1, u2 + alpha * su2, u3 + alpha * su3
+            ln = _sqrt(v1 * v1 + v2 * v2 + v3 * v3)
+            v1, v2, v3 = v1 / ln, v2 / ln, v3 / ln
+            tt = t + alpha * st
+            trial = evaluate(v1, v2, v3, tt)
+            if trial is not None and trial[0] <= (1.0 - 1e-4 * alpha) * norm:
+                accepted = trial
+                break
+            alpha *= 0.5
+        if accepted is None:
+            break
+        u1, u2, u3, t, ev = v1, v2, v3, tt, accepted
+        norm = ev[0]
+    if not converged:
+        return _fail("not converged", iters, norm)
+
+    # -- certificate (scaled units), at the converged point
+    (g1x, g1y, ka, S1), (g2x, g2y, kb, S2), (g3x, g3y, kc, S3) = ev[4]
+    if not (S1 > 0.0 and S2 > 0.0 and S3 > 0.0):
+        return _fail("lambda<=0", iters, norm)
+    forces_s = []
+    upper = 0.0
+    lam_raw = []
+    dtaus = []
+    sFx, sFy, sFz = fx, fy, fz
+    sMx, sMy, sMz = mx, my, mz
+    for gx, gy, kappa, (rx, ry, _npx, _npy, _b, d, k, _bb, _db), (nx, ny, nz), (
+        sx,
+        sy,
+        sz,
+    ), mu_i, phi, P_i in (
+        (g1x, g1y, ka, cons[0], nrm[0], (s1x, s1y, s1z), mu1, phi1, P1),
+        (g2x, g2y, kb, cons[1], nrm[1], (s2x, s2y, s2z), mu2, phi2, P2),
+        (g3x, g3y, kc, cons[2], nrm[2], (s3x, s3y, s3z), mu3, phi3, P3),
+    ):
+        Fix = d * ex + gx * p1x + gy * p2x
+        Fiy = d * ey + gx * p1y + gy * p2y
+        Fiz = d * ez + gx * p1z + gy * p2z
+        forces_s.append((Fix, Fiy, Fiz))
+        sFx += Fix
+        sFy += Fiy
+        sFz += Fiz
+        sMx += sy * Fiz - sz * Fiy
+        sMy += sz * Fix - sx * Fiz
+        sMz += sx * Fiy - sy * Fix
+        N = Fix * nx + Fiy * ny + Fiz * nz
+        tx, ty, tz = Fix - N * nx, Fiy - N * ny, Fiz - N * nz
+        theta = _atan2(_sqrt(tx * tx + ty * ty + tz * tz), N)
+        if not theta <= phi:
+            return _fail("outside the real cone", iters, norm)
+        dem = P_i * theta / phi if angle else P_i * _tan(min(theta, _HALF_PI)) / mu_i
+        if dem > upper:
+            upper = dem
+        if angle:
+            dtaus.append(k)
+        else:
+            ms = k * t
+            dtaus.append(k / (1.0 + ms * ms))
+        vx, vy = u1 - ry * u3, u2 + rx * u3
+        wx = p1x * vx + p2x * vy - kappa * ex
+        wy = p1y * vx + p2y * vy - kappa * ey
+        wz = p1z * vx + p2z * vy - kappa * ez
+        lam_raw.append(_sqrt((wx * wx + wy * wy + wz * wz) * (Fix * Fix + Fiy * Fiy + Fiz * Fiz)))
+    # equilibrium residual relative to the load (scaled units: spread 1, load 1 up to round-off)
+    spread = _sqrt(
+        max(
+            s1x * s1x + s1y * s1y + s1z * s1z,
+            s2x * s2x + s2y * s2y + s2z * s2z,
+            s3x * s3x + s3y * s3y + s3z * s3z,
+        )
+    )
+    eq = max(abs(sFx), abs(sFy), abs(sFz), max(abs(sMx), abs(sMy), abs(sMz)) / spread)
+    cmx = (s1x + s2x + s3x) / 3.0
+    cmy = (s1y + s2y + s3y) / 3.0
+    cmz = (s1z + s2z + s3z) / 3.0
+    rmx = mx - (cmy * fz - cmz * fy)
+    rmy = my - (cmz * fx - cmx * fz)
+    rmz = mz - (cmx * fy - cmy * fx)
+    load_s = _sqrt(fx * fx + fy * fy + fz * fz) + _sqrt(rmx * rmx + rmy * rmy + rmz * rmz) / spread
+    if not eq <= 1e-10 * max(load_s, 1e-300):
+        return _fail("equilibrium", iters, norm)
+    if not (t > 0.0 and upper < min(P1, P2, P3) * (1.0 - 1e-9)):
+        return _fail("saturated", iters, norm)
+    if not abs(upper - t) <= 1e-9 * max(1.0, t):
+        return _fail("demand", iters, norm)
+    gsum = lam_raw[0] * dtaus[0] + lam_raw[1] * dtaus[1] + lam_raw[2] * dtaus[2]
+    if not 0.0 < gsum < _INF:
+        return _fail("lambda<=0", iters, norm)
+    gamma = 1.0 / gsum
+    lam = (gamma * lam_raw[0], gamma * lam_raw[1], gamma * lam_raw[2])
+    if not (lam[0] > 0.0 and lam[1] > 0.0 and lam[2] > 0.0):
+        return _fail("lambda<=0", iters, norm)
+    # dual wrench: kappa_i = k0 + k1 . rho_i
+    k1x = ((kb - ka) * (y3 - y1) - (kc - ka) * (y2 - y1)) / det
+    k1y = ((x2 - x1) * (kc - ka) - (x3 - x1) * (kb - ka)) / det
+    k0 = ka - k1x * x1 - k1y * y1
+    plx = p1x * k1y - p2x * k1x
+    ply = p1y * k1y - p2y * k1x
+    plz = p1z * k1y - p2z * k1x
+    yMx = gamma * (-u3 * ex + plx)
+    yMy = gamma * (-u3 * ey + ply)
+    yMz = gamma * (-u3 * ez + plz)
+    cxx, cxy, cxz = ply * ez - plz * ey, plz * ex - plx * ez, plx * ey - ply * ex
+    yFx = gamma * (-(p1x * u1 + p2x * u2) + k0 * ex - h * cxx)
+    yFy = gamma * (-(p1y * u1 + p2y * u2) + k0 * ey - h * cxy)
+    yFz = gamma * (-(p1z * u1 + p2z * u2) + k0 * ez - h * cxz)
+    ys = (yFx, yFy, yFz, yMx, yMy, yMz)
+    yn = _sqrt(yFx * yFx + yFy * yFy + yFz * yFz + yMx * yMx + yMy * yMy + yMz * yMz)
+    if not yn < _INF:
+        return _fail("dual wrench", iters, norm)
+    wn = _sqrt(fx * fx + fy * fy + fz * fz + mx * mx + my * my + mz * mz)
+    yw = yFx * fx + yFy * fy + yFz * fz + yMx * mx + yMy * my + yMz * mz
+    if not abs(yw) <= 1e-9 * yn * wn:
+        return _fail("y.w", iters, norm)
+    scaled = ((s1x, s1y, s1z), (s2x, s2y, s2z), (s3x, s3y, s3z))
+    lower_s = _bound(scaled, nrm, mu, Pr, ys, yn, angle)
+    if not lower_s >= upper - 1e-10 * max(1.0, upper):
+        return _fail("farkas bound", iters, norm)
+
+    # -- back to the original units
+    forces = tuple((load * x, load * y, load * z) for x, y, z in forces_s)
+    iml = il * iF
+    oMx, oMy, oMz = yMx * iml, yMy * iml, yMz * iml
+    oFx = (yFx + (cy * yMz - cz * yMy) * il) * iF
+    oFy = (yFy + (cz * yMx - cx * yMz) * il) * iF
+    oFz = (yFz + (cx * yMy - cy * yMx) * il) * iF
+    y_orig = (oFx, oFy, oFz, oMx, oMy, oMz)
+    # U(f) and L(y) are invariant under the change of units (the angles of F_i and of
+    # A_i^T y = (A_i^T y)_scaled / load do not change): the scaled values are the original ones
+    # up to round-off, and forcedist.general.upper_bound / lower_bound(strict=False) give them
+    s_star = upper
+    lower = lower_s
+    return ScalarSolution(True, "", s_star, forces, lam, y_orig, lower, iters, norm)
+
+
+def _bound(positions, nrm, mu, Pr, y, ynorm, angle):
+    """Non-strict Farkas bound L(y) of :func:`forcedist.general.lower_bound` (no caps; the
+    y . w condition is checked by the caller): the largest s with every v_i = y_F + y_M x r_i
+    in the dual of the intermediate cone at s, i.e. angle(v_i, n_i) <= pi/2 - phi*_i(s)."""
+    yFx, yFy, yFz, yMx, yMy, yMz = y
+    out = _INF
+    for (sx, sy, sz), (nx, ny, nz), mu_i, P_i in zip(positions, nrm, mu, Pr, strict=True):
+        vx = yFx + yMy * sz - yMz * sy
+        vy = yFy + yMz * sx - yMx * sz
+        vz = yFz + yMx * sy - yMy * sx
+        if _sqrt(vx * vx + vy * vy + vz * vz) <= 1e-14 * max(1.0, ynorm):
+            continue  # v_i = 0 lies in every dual cone
+        vn = vx * nx + vy * ny + vz * nz
+        tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
+        room = _HALF_PI - _atan2(_sqrt(tx * tx + ty * ty + tz * tz), vn)
+        phi = _atan(mu_i)
+        if room < -1e-15:
+            return -_INF
+        if phi == 0.0 or room >= phi:
+            continue
+        lim = P_i * max(room, 0.0) / phi if angle else P_i * _tan(max(room, 0.0)) / mu_i
+        if lim < out:
+            out = lim
+    return out
+
+
+def _components(forces, positions):
+    """The nine force components of Section 3.2 (``ForceComponents.to_dict()``): each force
+    resolved in its basis of two edges and e_delta = unit((r2 - r1) x (r3 - r1))."""
+    (r1, r2, r3) = positions
+
+    def sub(a, b):
+        return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+    def unit(a):
+        s = _sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+        return (a[0] / s, a[1] / s, a[2] / s)
+
+    def dot(a, b):
+        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+    e_a, e_b, e_g = unit(sub(r2, r1)), unit(sub(r3, r2)), unit(sub(r1, r3))
+    u, v = sub(r2, r1), sub(r3, r1)
+    e_d = unit((u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]))
+    out = {}
+    for F, (e1, e2), (n1, n2, nd) in zip(
+        forces,
+        ((e_a, e_g), (e_a, e_b), (e_b, e_g)),
+        (("F_C1a", "F_C1g", "F_C1d"), ("F_C2a", "F_C2b", "F_C2d"), ("F_C3b", "F_C3g", "F_C3d")),
+        strict=True,
+    ):
+        # in-plane part resolved on (e1, e2) by the 2 x 2 Gram system (both edges are in the
+        # plane, orthogonal to e_d)
+        fd = dot(F, e_d)
+        g11, g12, g22 = dot(e1, e1), dot(e1, e2), dot(e2, e2)
+        b1, b2 = dot(F, e1), dot(F, e2)
+        gdet = g11 * g22 - g12 * g12
+        out[n1] = (b1 * g22 - b2 * g12) / gdet
+        out[n2] = (g11 * b2 - g12 * b1) / gdet
+        out[nd] = fd
+    return {key: float(out[key]) for key in _COMPONENT_ORDER}
+
+
+_COMPONENT_ORDER = (
+    "F_C1a",
+    "F_C1g",
+    "F_C1d",
+    "F_C2a",
+    "F_C2b",
+    "F_C2d",
+    "F_C3b",
+    "F_C3g",
+    "F_C3d",
+)
+
+
+def _require_plane(problem: ContactProblem, positions) -> None:
+    """:meth:`ContactProblem.require_contact_plane` without numpy for the clear cases: edges
+    longer than 2e-12 max(longest, 1) and twice the area above 2e-12 longest^2 (twice the
+    thresholds there); anything closer is decided (and raised) by the method itself."""
+    (r1x, r1y, r1z), (r2x, r2y, r2z), (r3x, r3y, r3z) = positions
+    ax, ay, az = r2x - r1x, r2y - r1y, r2z - r1z
+    bx, by, bz = r3x - r2x, r3y - r2y, r3z - r2z
+    cx, cy, cz = r1x - r3x, r1y - r3y, r1z - r3z
+    la = _sqrt(ax * ax + ay * ay + az * az)
+    lb = _sqrt(bx * bx + by * by + bz * bz)
+    lc = _sqrt(cx * cx + cy * cy + cz * cz)
+    longest = max(la, lb, lc)
+    # (r2 - r1) x (r3 - r1) = a x (-c)
+    nx, ny, nz = -(ay * cz - az * cy), -(az * cx - ax * cz), -(ax * cy - ay * cx)
+    area2 = _sqrt(nx * nx + ny * ny + nz * nz)
+    edge = 2e-12 * max(longest, 1.0)
+    if not (min(la, lb, lc) > edge and area2 > 2e-12 * longest * longest):
+        problem.require_contact_plane()
+
+
+def solve_exact_scalar(problem: ContactProblem, opening: str = "angle") -> ForceDistribution | None:
+    """:func:`forcedist.exact.solve_exact`'s result for a 3-contact ``problem`` by the scalar
+    kernel, or None when the kernel does not certify it (the caller takes its existing path).
+
+    The result has the same fields as the fast path of ``solve_exact``: ``opening_scale`` =
+    U(f) (:func:`forcedist.general.upper_bound` of the returned forces), mu_star (Eq. 15),
+    margins (Eq. 24), and ``extras = {"solver": "newton", "certificate": {"kind": "kkt",
+    "dual_wrench", "cone_multipliers", "upper", "lower"}, "components": {...}}``.
+    ``opening`` must already be checked (:func:`forcedist.opening.check_opening`).
+
+    Raises:
+        DegenerateContactsError: as :meth:`ContactProblem.require_contact_plane` (no plane).
+    """
+    contacts = problem.contacts
+    if len(contacts) != 3:
+        return None
+    mu = []
+    Pr = []
+    for c in contacts:
+        if c.max_force is not None or not c.mu > 0.0:
+            return None
+        mu.append(c.mu)
+        Pr.append(c.priority)
+    positions = [c.position.tolist() for c in contacts]
+    _require_plane(problem, positions)
+    normals = [c.normal.tolist() for c in contacts]
+    # Contact normals are unit already (forcedist.problem.Contact normalises them)
+    sol = _solve(
+        positions,
+        normals,
+        mu,
+        Pr,
+        problem.force.tolist(),
+        problem.moment.tolist(),
+        opening == "angle",
+    )
+    if not sol.certified:
+        return None
+    angle = opening == "angle"
+    s = sol.opening_scale
+    mu_star = []
+    margins = []
+    for mu_i, P_i in zip(mu, Pr, strict=True):
+        frac = min(max(s / P_i, 0.0), 1.0)
+        phi = _atan(mu_i)
+        ms = _tan(phi * frac) if angle else mu_i * frac
+        mu_star.append(ms)
+        margins.append(min(max(1.0 - _atan(ms) / phi, 0.0), 1.0))
+    certificate = {
+        "kind": "kkt",
+        "dual_wrench": list(sol.dual_wrench),
+        "cone_multipliers": list(sol.cone_multipliers),
+        "upper": s,
+        "lower": sol.lower,
+    }
+    extras = {
+        "solver": "newton",
+        "certificate": certificate,
+        "components": _components(sol.forces, positions),
+    }
+    return ForceDistribution(
+        True,
+        "exact",
+        opening,
+        s,
+        np.array(mu_star),
+        np.array(sol.forces),
+        np.array(margins),
+        True,
+        extras,
+    )

@@ -1,0 +1,206 @@
+"""forcedist.exact_scalar: the plain-float 3-contact kernel against the numpy paths.
+
+Oracle: :func:`forcedist.batch.solve_batch` (phase one + interior point + KKT Newton, and the
+numpy dual path) on the same stances, and the closed-form certificate check
+:func:`forcedist.exact.verify_certificate`. Tolerances: s* within 1e-9, forces within 1e-7 of
+the largest force, margins within 1e-9, equilibrium residual <= 1e-9 x load scale, the
+certificate's bracket U(f) - L(y) <= 1e-10.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from forcedist.batch import solve_batch
+from forcedist.component_frame import component_frame
+from forcedist.errors import DegenerateContactsError
+from forcedist.exact import solve_exact, verify_certificate
+from forcedist.exact_scalar import solve_exact_scalar, solve_scalar
+from forcedist.general import lower_bound, upper_bound
+from forcedist.problem import ContactProblem
+
+PAPER = dict(
+    positions=[[4.0, 4.0, -3.9], [-4.0, 4.1, -4.0], [0.0, -4.0, -4.1]],
+    normals=[[-0.577, -0.577, 0.577], [0.667, -0.333, 0.667], [0.0, 0.707, 0.707]],
+    mu=[0.2, 0.32, 0.15],
+    force=[0.0, 0.1, -8.0],
+    moment=[2.0, 0.1, 0.0],
+)
+
+
+def random_stances(N, seed):
+    """Three feet around the origin, tilted normals (up to 0.5 rad), mixed priorities."""
+    rng = np.random.default_rng(seed)
+    base = np.linspace(0, 2 * np.pi, 3, endpoint=False)
+    ang = base + rng.uniform(-0.35, 0.35, (N, 3)) + rng.uniform(0, 2 * np.pi, (N, 1))
+    rad = rng.uniform(0.6, 1.2, (N, 3))
+    pos = np.stack(
+        [rad * np.cos(ang), rad * np.sin(ang), -0.6 + 0.15 * rng.standard_normal((N, 3))], -1
+    )
+    tilt = rng.uniform(0, 0.5, (N, 3))
+    az = rng.uniform(0, 2 * np.pi, (N, 3))
+    nrm = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], -1)
+    mu = rng.uniform(0.4, 1.0, (N, 3))
+    P = rng.choice([0.5, 1.0, 1.0, 2.0, 3.0], (N, 3)).astype(float)
+    W = rng.uniform(1, 30, N)
+    force = np.concatenate([0.15 * W[:, None] * rng.standard_normal((N, 2)), -W[:, None]], 1)
+    com = np.concatenate([0.2 * rng.standard_normal((N, 2)), np.zeros((N, 1))], 1)
+    moment = np.cross(com, force) + 0.05 * W[:, None] * rng.standard_normal((N, 3))
+    # a rigid motion per stance, so that the frame is not always the world's
+    offset = rng.uniform(-3, 3, (N, 3))
+    pos = pos + offset[:, None, :]
+    moment = moment + np.cross(offset, force)
+    return pos, nrm, mu, force, moment, P
+
+
+@pytest.mark.parametrize("opening", ["angle", "friction"])
+def test_agrees_with_solve_batch_on_random_stances(opening):
+    N = 320
+    pos, nrm, mu, force, moment, P = random_stances(N, 21 if opening == "angle" else 22)
+    batch = solve_batch(pos, nrm, mu, force, moment, P, opening=opening)
+    certified = 0
+    for i in range(N):
+        problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
+        result = solve_exact_scalar(problem, opening)
+        if result is None:
+            continue
+        certified += 1
+        assert batch.feasible[i]
+        s = result.opening_scale
+        assert abs(s - batch.opening_scale[i]) <= 1e-9 * max(1.0, s)
+        F = result.forces
+        scale = np.max(np.abs(batch.forces[i]))
+        assert np.max(np.abs(F - batch.forces[i])) <= 1e-7 * scale
+        assert np.max(np.abs(result.margins - batch.margins[i])) <= 1e-9
+        assert np.max(np.abs(result.mu_star - batch.mu_star[i])) <= 1e-9
+        # mathematics: equilibrium, on the intermediate cones at s*, a tight certificate
+        assert np.max(np.abs(problem.residual(F))) <= 1e-9 * problem.load_scale
+        assert abs(upper_bound(problem, F, opening) - s) <= 1e-12 * max(1.0, s)
+        Nn = np.sum(F * problem.normals, axis=1)
+        tang = np.linalg.norm(F - Nn[:, None] * problem.normals, axis=1)
+        assert np.allclose(tang, result.mu_star * Nn, rtol=1e-9)
+        cert = result.extras["certificate"]
+        assert cert["kind"] == "kkt" and cert["upper"] == s
+        y = np.asarray(cert["dual_wrench"])
+        lb = lower_bound(problem, y, None, opening, strict=False)
+        assert abs(lb - cert["lower"]) <= 1e-12 * max(1.0, s)
+        assert lb >= s - 1e-10 * max(1.0, s)
+        assert np.all(np.asarray(cert["cone_multipliers"]) > 0)
+        assert verify_certificate(problem, result, tol=1e-10)
+    # the common case: three active cones, none saturated
+    assert certified >= 0.25 * N
+
+
+def test_same_result_structure_as_the_numpy_path():
+    rng_stances = random_stances(60, 5)
+    compared = 0
+    for i in range(60):
+        args = [a[i] for a in rng_stances]
+        problem = ContactProblem.from_arrays(*args[:5], args[5])
+        result = solve_exact_scalar(problem, "angle")
+        if result is None:
+            continue
+        reference = solve_exact(problem, "angle", fast=True)
+        assert reference.extras["solver"] == "newton"
+        assert set(result.to_dict()) == set(reference.to_dict())
+        assert result.extras.keys() == reference.extras.keys()
+        assert result.extras["certificate"].keys() == {
+            "kind",
+            "dual_wrench",
+            "cone_multipliers",
+            "upper",
+            "lower",
+        }
+        assert isinstance(result.forces, np.ndarray) and result.forces.shape == (3, 3)
+        # the component form of Section 3.2, as component_frame computes it
+        frame = component_frame(problem)
+        expected = frame.components(frame.parameters_from_forces(result.forces)).to_dict()
+        got = result.extras["components"]
+        assert list(got) == list(expected)
+        load = problem.load_scale
+        assert max(abs(got[k] - expected[k]) for k in got) <= 1e-9 * load
+        compared += 1
+    assert compared >= 10
+
+
+@pytest.mark.parametrize(
+    "opening,s_star,margin", [("friction", 0.595540, None), ("angle", 0.603544, 1 - 0.603544)]
+)
+def test_paper_example(opening, s_star, margin):
+    problem = ContactProblem.from_arrays(**PAPER)
+    result = solve_exact_scalar(problem, opening)
+    assert result is not None
+    assert abs(result.opening_scale - s_star) <= 5e-7
+    assert verify_certificate(problem, result, tol=1e-10)
+    oracle = solve_batch(
+        problem.positions[None],
+        problem.normals[None],
+        problem.mu[None],
+        problem.force[None],
+        problem.moment[None],
+        opening=opening,
+        use_dual=False,
+    )
+    assert abs(oracle.opening_scale[0] - result.opening_scale) <= 1e-9
+    if margin is not None:  # Eq. (15) with equal priorities: equal margins 1 - s*
+        assert np.allclose(result.margins, margin, atol=5e-7)
+    # solve_exact answers it through the kernel (same numbers)
+    direct = solve_exact(problem, opening)
+    assert direct.opening_scale == result.opening_scale
+    assert np.array_equal(direct.forces, result.forces)
+
+
+def test_falls_back_where_it_must():
+    # infeasible: cones too narrow for the load
+    narrow = dict(PAPER, mu=[0.02, 0.03, 0.02])
+    problem = ContactProblem.from_arrays(**narrow)
+    assert solve_exact_scalar(problem) is None
+    result = solve_exact(problem)
+    assert not result.feasible
+    assert verify_certificate(problem, result)
+    # saturated: contact 1 opens fastest (P = 0.2) and reaches its real cone before s*
+    problem = ContactProblem.from_arrays(**PAPER, priorities=[0.2, 1.0, 1.0])
+    sol = solve_scalar(
+        problem.positions,
+        problem.normals,
+        problem.mu,
+        problem.priorities,
+        problem.force,
+        problem.moment,
+    )
+    assert not sol.certified and sol.reason
+    assert solve_exact_scalar(problem) is None
+    result = solve_exact(problem)
+    assert result.feasible and result.opening_scale > 0.2
+    assert result.margins[0] == 0.0
+    assert verify_certificate(problem, result)
+    # cable (mu = 0) and force limits are not the kernel's
+    cable = ContactProblem.from_arrays(**dict(PAPER, mu=[0.2, 0.0, 0.15]))
+    assert solve_exact_scalar(cable) is None
+    capped = ContactProblem.from_arrays(**PAPER, max_forces=[10.0, 10.0, 10.0])
+    assert solve_exact_scalar(capped) is None
+    # zero load: s* = 0, the existing path
+    zero = ContactProblem.from_arrays(**dict(PAPER, force=[0, 0, 0], moment=[0, 0, 0]))
+    assert solve_exact_scalar(zero) is None
+    assert solve_exact(zero).opening_scale == 0.0
+
+
+def test_degenerate_contacts_raise_like_the_problem_check():
+    collinear = dict(PAPER, positions=[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    problem = ContactProblem.from_arrays(**collinear)
+    with pytest.raises(DegenerateContactsError):
+        solve_exact_scalar(problem)
+    with pytest.raises(DegenerateContactsError):
+        solve_exact(problem)
+
+
+def test_invariant_under_rigid_motion_and_load_scale():
+    problem = ContactProblem.from_arrays(**PAPER)
+    base = solve_exact_scalar(problem, "angle")
+    R = np.linalg.qr(np.random.default_rng(3).standard_normal((3, 3)))[0]
+    moved = problem.transformed(R, [10.0, -5.0, 2.0]).scaled_load(1e4)
+    other = solve_exact_scalar(moved, "angle")
+    assert other is not None
+    assert abs(other.opening_scale - base.opening_scale) <= 1e-12
+    assert np.allclose(other.forces, 1e4 * base.forces @ R.T, rtol=0, atol=1e-9 * 1e4 * 8)
