@@ -42,9 +42,19 @@ max(1, U(f)), |U(f) - t| <= 1e-9 max(1, t), with U(f) = max_i sigma_i(F_i) the l
 demand. The dual wrench is y = gamma (y_F, y_M), y_M = -u_3 e + P (k1_y, -k1_x),
 y_F = -P u_12 + k0 e - h (y_M,pl x e), (k0, k1) the affine interpolant of the kappa_i.
 
+Also covered, as in :mod:`forcedist.exact_dual`: saturated cones (t >= P_i: the real cone,
+c_i = 1 + 1/mu_i^2, dc_i/dt = tau_i'= 0, kappa_i + 1e-11 (|kappa_i| + |v_i|) in the dual
+wrench, at least one active unsaturated cone, margin exactly 0); one inactive contact j
+(u = +-(rho_jy, -rho_jx, 1)/|.|, scalar root of f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) -
+u . T by safeguarded Newton, g_j from the two remaining equations, F_j strictly inside its cone,
+kappa_j = 0, lambda_j = 0; the contact with the shortest L_j^T u0 is tried first, before Newton
+when it is clearly the shortest); s* = 0 (``kind = "zero"``: lambda_i = d_i / b_i is the only
+normal-only candidate since F_i . e = d_i, accepted when the in-plane residual is <= 1e-11 of
+the load and lambda_i >= -1e-13; :func:`forcedist.exact3.normal_only_solution`); zero load.
+
 Not covered (``certified = False``, the caller takes the existing path): mu_i = 0, a
-``max_force``, zero load, s* = 0, a saturated cone, an inactive contact (lambda_i = 0), d_i <= 0,
-unbounded sections where Newton needs them, non-convergence, infeasible stances.
+``max_force``, d_i <= 0, two inactive contacts, unbounded sections where Newton needs them,
+non-convergence, infeasible stances (``"separated"``: some u separates T from the real cones).
 """
 
 from __future__ import annotations
@@ -96,6 +106,7 @@ class ScalarSolution(NamedTuple):
     lower: float | None = None
     iterations: int = 0
     residual: float = _INF
+    kind: str = "kkt"
 
 
 def _fail(reason: str, iterations: int = 0, residual: float = _INF) -> ScalarSolution:
@@ -297,8 +308,11 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     Mcy = My - (cz * Fx - cx * Fz)
     Mcz = Mz - (cx * Fy - cy * Fx)
     load = _sqrt(Fx * Fx + Fy * Fy + Fz * Fz) + _sqrt(Mcx * Mcx + Mcy * Mcy + Mcz * Mcz) * il
+    if load == 0.0:  # zero load: s* = 0 with zero forces
+        zero = (0.0, 0.0, 0.0)
+        return ScalarSolution(True, "", 0.0, (zero, zero, zero), kind="zero", residual=0.0)
     if not 0.0 < load < _INF:
-        return _fail("zero load")
+        return _fail("load")
     iF = 1.0 / load
     iM = iF * il
     fx, fy, fz = Fx * iF, Fy * iF, Fz * iF
@@ -336,10 +350,7 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     d1 = (q0 * (x2 * y3 - x3 * y2) + q1 * (y2 - y3) + q2 * (x3 - x2)) / det
     d2 = (q0 * (x3 * y1 - x1 * y3) + q1 * (y3 - y1) + q2 * (x1 - x3)) / det
     d3 = (q0 * (x1 * y2 - x2 * y1) + q1 * (y1 - y2) + q2 * (x2 - x1)) / det
-    if not (d1 > 0.0 and d2 > 0.0 and d3 > 0.0):
-        return _fail("d<=0")
     Tn = _sqrt(Gx * Gx + Gy * Gy + m * m)
-    phi1, phi2, phi3 = _atan(mu1), _atan(mu2), _atan(mu3)
     # n_p = P^T n_i, b_i = n_i . e
     np1x = n1x * p1x + n1y * p1y + n1z * p1z
     np1y = n1x * p2x + n1y * p2y + n1z * p2z
@@ -350,18 +361,41 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     b1 = n1x * ex + n1y * ey + n1z * ez
     b2 = n2x * ex + n2y * ey + n2z * ez
     b3 = n3x * ex + n3y * ey + n3z * ez
+    # -- s* = 0 (forcedist.exact3.normal_only_solution): F_i = lambda_i n_i. Every equilibrium
+    # solution has F_i . e = d_i (Eq. 5), so lambda_i = d_i / b_i is the only candidate; the
+    # other three equations (sum_i L_i g_i = T with g_i = lambda_i n_p,i) decide it.
+    wn = _sqrt(fx * fx + fy * fy + fz * fz + mx * mx + my * my + mz * mz)
+    if abs(b1) > 1e-9 and abs(b2) > 1e-9 and abs(b3) > 1e-9:
+        l1, l2, l3 = d1 / b1, d2 / b2, d3 / b3
+        floor0 = -1e-13 * wn
+        if l1 >= floor0 and l2 >= floor0 and l3 >= floor0:
+            g1x, g1y, g2x, g2y = l1 * np1x, l1 * np1y, l2 * np2x, l2 * np2y
+            g3x, g3y = l3 * np3x, l3 * np3y
+            R0 = g1x + g2x + g3x - Gx
+            R1 = g1y + g2y + g3y - Gy
+            R2 = x1 * g1y - y1 * g1x + x2 * g2y - y2 * g2x + x3 * g3y - y3 * g3x - m
+            if _sqrt(R0 * R0 + R1 * R1 + R2 * R2) <= 1e-11 * wn:
+                l1, l2, l3 = max(l1, 0.0) * load, max(l2, 0.0) * load, max(l3, 0.0) * load
+                forces = tuple(
+                    (lam * nx_, lam * ny_, lam * nz_)
+                    for lam, (nx_, ny_, nz_) in zip((l1, l2, l3), nrm, strict=True)
+                )
+                return ScalarSolution(True, "", 0.0, forces, kind="zero", residual=0.0)
+    if not (d1 > 0.0 and d2 > 0.0 and d3 > 0.0):
+        return _fail("d<=0")
+    phi1, phi2, phi3 = _atan(mu1), _atan(mu2), _atan(mu3)
     if angle:
         k1, k2, k3 = phi1 / P1, phi2 / P2, phi3 / P3
-        t_max = 0.999 * _HALF_PI / max(k1, k2, k3)
-        cw1, cw2, cw3 = 1.0 / k1, 1.0 / k2, 1.0 / k3
     else:
         k1, k2, k3 = mu1 / P1, mu2 / P2, mu3 / P3
-        t_max = _INF
-        cw1, cw2, cw3 = 1.0 / k1, 1.0 / k2, 1.0 / k3
+    cw1, cw2, cw3 = 1.0 / k1, 1.0 / k2, 1.0 / k3
+    # beyond max_i P_i every cone is saturated (the t-column of the Jacobian vanishes)
+    t_max = max(P1, P2, P3) * (1.0 - 1e-12)
+    # saturated cones (t >= P_i) stay at their real angle: c_i = 1 / sin^2 phi_i = 1 + 1/mu_i^2
     cons = (
-        (x1, y1, np1x, np1y, b1, d1, k1, b1 * b1, d1 * b1),
-        (x2, y2, np2x, np2y, b2, d2, k2, b2 * b2, d2 * b2),
-        (x3, y3, np3x, np3y, b3, d3, k3, b3 * b3, d3 * b3),
+        (x1, y1, np1x, np1y, b1, d1, k1, b1 * b1, d1 * b1, P1, 1.0 + 1.0 / (mu1 * mu1)),
+        (x2, y2, np2x, np2y, b2, d2, k2, b2 * b2, d2 * b2, P2, 1.0 + 1.0 / (mu2 * mu2)),
+        (x3, y3, np3x, np3y, b3, d3, k3, b3 * b3, d3 * b3, P3, 1.0 + 1.0 / (mu3 * mu3)),
     )
 
     # -- start: IRLS in the paper's parameters p = (F_C1a, F_C2b, F_C3g), plane coordinates
@@ -379,7 +413,7 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         (S_b * ebx, S_b * eby, -ebx, -eby, egx, egy),
     )
     quad = []
-    for (g0x, g0y, ux, uy, vx, vy), (_x, _y, npx, npy, _b, _d, _k, _bb, db) in zip(
+    for (g0x, g0y, ux, uy, vx, vy), (_x, _y, npx, npy, _b, _d, _k, _bb, db, _P, _cs) in zip(
         irls, cons, strict=True
     ):
         su = npx * ux + npy * uy
@@ -461,6 +495,7 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         tn1, tn2, tn3 = _tan(min(th1, 1.5)), _tan(min(th2, 1.5)), _tan(min(th3, 1.5))
         dem1, dem2, dem3 = cw1 * tn1, cw2 * tn2, cw3 * tn3
     t0 = max(dem1, dem2, dem3)
+
     it0 = 1.0 / max(t0, 1e-300)
     if angle:
         l1, l2, l3 = (dem1 * it0) ** 7 * cw1, (dem2 * it0) ** 7 * cw2, (dem3 * it0) ** 7 * cw3
@@ -503,8 +538,11 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         R2 = -m
         J00 = J01 = J11 = J02 = J12 = J22 = J03 = J13 = J23 = 0.0
         sps = []
-        for rx, ry, npx, npy, b, d, k, bb, _db in cons:
-            if angle:
+        for rx, ry, npx, npy, b, d, k, bb, _db, P_i, c_sat in cons:
+            if t >= P_i:
+                c = c_sat
+                dc = 0.0
+            elif angle:
                 tau = k * t
                 s = _sin(tau)
                 c = 1.0 / (s * s)
@@ -571,67 +609,238 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
             sps,
         )
 
+    ctx = (
+        cons,
+        nrm,
+        ((s1x, s1y, s1z), (s2x, s2y, s2z), (s3x, s3y, s3z)),
+        mu,
+        Pr,
+        (phi1, phi2, phi3),
+        angle,
+        (ex, ey, ez, p1x, p1y, p1z, p2x, p2y, p2z, h, det),
+        (fx, fy, fz, mx, my, mz, wn),
+        (load, il, iF, cx, cy, cz),
+    )
+    # The contact whose dual vector L_j^T u0 is the shortest is the likely inactive one (lambda_j
+    # = 0 means L_j^T u* = 0); when it is clearly the shortest, its candidate goes first (saves
+    # a failing Newton), signed like u0.
+    vn1 = _sqrt((u1 - y1 * u3) ** 2 + (u2 + x1 * u3) ** 2)
+    vn2 = _sqrt((u1 - y2 * u3) ** 2 + (u2 + x2 * u3) ** 2)
+    vn3 = _sqrt((u1 - y3 * u3) ** 2 + (u2 + x3 * u3) ** 2)
+    order = sorted((0, 1, 2), key=(vn1, vn2, vn3).__getitem__)
+    jf = order[0]
+    rjx, rjy = cons[jf][0], cons[jf][1]
+    sf = 1.0 if u1 * rjy - u2 * rjx + u3 >= 0.0 else -1.0
+    vns = sorted((vn1, vn2, vn3))
+    tried = None
+    if vns[0] < 0.55 * vns[1]:
+        tried = (jf, sf)
+        sol = _try_inactive(ctx, cons, angle, Gx, Gy, m, jf, sf, 0, _INF)
+        if sol is not None:
+            return sol
+    reason = "start outside the domain"
+    iters = 0
+    norm = _INF
     ev = evaluate(u1, u2, u3, t)
     for _ in range(6):  # a start outside the domain of H: widen the opening
         if ev is not None:
             break
         t = min(2.0 * t, 0.9 * t_max)
         ev = evaluate(u1, u2, u3, t)
-    if ev is None:
-        return _fail("start outside the domain")
-    tol_abs = tol * (1.0 + Tn)
-    converged = False
-    iters = 0
-    norm = ev[0]
-    for it in range(max_iter + 1):
-        if norm <= tol_abs:
-            converged = True
-            break
-        if it == max_iter:
-            break
-        step = _solve4(ev[1], ev[2], ev[3], (u1, u2, u3, 0.0, 0.0))
-        iters += 1
-        if step is None:
-            break
-        su1, su2, su3, st = step
-        alpha = 1.0
-        accepted = None
-        for _ls in range(8):
-            v1, v2, v3 = u1 + alpha * su1, u2 + alpha * su2, u3 + alpha * su3
-            ln = _sqrt(v1 * v1 + v2 * v2 + v3 * v3)
-            v1, v2, v3 = v1 / ln, v2 / ln, v3 / ln
-            tt = t + alpha * st
-            trial = evaluate(v1, v2, v3, tt)
-            if trial is not None and trial[0] <= (1.0 - 1e-4 * alpha) * norm:
-                accepted = trial
-                break
-            alpha *= 0.5
-        if accepted is None:
-            break
-        u1, u2, u3, t, ev = v1, v2, v3, tt, accepted
+    if ev is not None:
+        tol_abs = tol * (1.0 + Tn)
+        converged = False
         norm = ev[0]
-    if not converged:
-        return _fail("not converged", iters, norm)
+        for it in range(max_iter + 1):
+            if norm <= tol_abs:
+                converged = True
+                break
+            if it == max_iter:
+                break
+            step = _solve4(ev[1], ev[2], ev[3], (u1, u2, u3, 0.0, 0.0))
+            iters += 1
+            if step is None:
+                break
+            su1, su2, su3, st = step
+            alpha = 1.0
+            accepted = None
+            for _ls in range(8):
+                v1, v2, v3 = u1 + alpha * su1, u2 + alpha * su2, u3 + alpha * su3
+                ln = _sqrt(v1 * v1 + v2 * v2 + v3 * v3)
+                v1, v2, v3 = v1 / ln, v2 / ln, v3 / ln
+                tt = t + alpha * st
+                trial = evaluate(v1, v2, v3, tt)
+                if trial is not None and trial[0] <= (1.0 - 1e-4 * alpha) * norm:
+                    accepted = trial
+                    break
+                alpha *= 0.5
+            if accepted is None:
+                break
+            u1, u2, u3, t, ev = v1, v2, v3, tt, accepted
+            norm = ev[0]
+        reason = "not converged"
+        if converged:
+            sol = _certify(ctx, u1, u2, u3, t, ev[4], -1, 0.0, 0.0, iters, norm)
+            if sol.certified:
+                return sol
+            reason = sol.reason
 
-    # -- certificate (scaled units), at the converged point
-    (g1x, g1y, ka, S1), (g2x, g2y, kb, S2), (g3x, g3y, kc, S3) = ev[4]
-    if not (S1 > 0.0 and S2 > 0.0 and S3 > 0.0):
-        return _fail("lambda<=0", iters, norm)
+    # -- one inactive contact j (lambda_j = 0): the scalar root of f(t) along u = +-(moment
+    # about r_j); the likely inactive contact first
+    for j in order:
+        for sign in (sf, -sf) if j == jf else (1.0, -1.0):
+            if (j, sign) == tried:
+                continue
+            sol = _try_inactive(ctx, cons, angle, Gx, Gy, m, j, sign, iters, norm)
+            if sol is not None:
+                return sol
+    return _fail(reason, iters, norm)
+
+
+def _try_inactive(ctx, cons, angle, Gx, Gy, m, j, sign, iters, norm):
+    """The candidate with contact j inactive (:func:`_inactive_root`) through the certificate:
+    the certified solution, a failure when u separates T from the real cones (infeasible, left
+    to the caller), or None (not this candidate)."""
+    root = _inactive_root(cons, angle, Gx, Gy, m, j, sign, max(p[9] for p in cons))
+    if root is None:
+        return None
+    if root is _SEPARATING:
+        return _fail("separated", iters, norm)
+    t_j, (v1, v2, v3), sps, gjx, gjy = root
+    sol = _certify(ctx, v1, v2, v3, t_j, sps, j, gjx, gjy, iters, 0.0)
+    return sol if sol.certified else None
+
+
+_SEPARATING = object()
+
+
+def _opening_c(k, P_i, c_sat, t, angle):
+    """(c_i, dc_i/dt) at opening scale t with saturation (t >= P_i: the real cone, dc/dt = 0)."""
+    if t >= P_i:
+        return c_sat, 0.0
+    if angle:
+        tau = k * t
+        s = _sin(tau)
+        c = 1.0 / (s * s)
+        return c, -2.0 * _cos(tau) * c / s * k
+    ms = k * t
+    return 1.0 + 1.0 / (ms * ms), -2.0 / (ms * ms * ms) * k
+
+
+def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, iterations=24, tol=1e-15):
+    """Contact j inactive: the root t of f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T with
+    u = sign (rho_jy, -rho_jx, 1) / |.| (:func:`forcedist.exact_dual._inactive_root`).
+
+    f is non-decreasing in t (f' = sum_i d_i (dkappa_i/dc_i) dc_i/dt, dkappa/dc = -nu^2 / 2S),
+    +inf where a section is unbounded in direction L_i^T u. Safeguarded Newton in the bracket
+    (1e-6 max P, max P]. Returns None (no root there, or not converged), ``_SEPARATING`` when
+    f(max P) < 0 (u separates T from the real cones), else ``(t, u, sps, g_jx, g_jy)`` with the
+    support points ``sps[i] = (g_x, g_y, kappa, S)`` (i != j) and g_j the first two components
+    of T - sum_{i != j} L_i g_i (the third is f(t) = 0).
+    """
+    rjx, rjy = cons[j][0], cons[j][1]
+    ln = sign / _sqrt(rjx * rjx + rjy * rjy + 1.0)
+    u1, u2, u3 = rjy * ln, -rjx * ln, ln
+    uT = u1 * Gx + u2 * Gy + u3 * m
+    others = [cons[i] for i in (0, 1, 2) if i != j]
+
+    def f(t, points=False):
+        val = -uT
+        dval = 0.0
+        sps = []
+        for rx, ry, npx, npy, b, d, k, bb, _db, P_i, c_sat in others:
+            c, dc = _opening_c(k, P_i, c_sat, t, angle)
+            vx = u1 - ry * u3
+            vy = u2 + rx * u3
+            a = npx * vx + npy * vy
+            A = 1.0 - c * bb
+            B = c * a * b
+            C = vx * vx + vy * vy - c * a * a
+            D = B * B - A * C
+            if not D > 0.0:
+                return _INF, 0.0, None
+            S = _sqrt(D)
+            if B >= 0.0:
+                if A == 0.0:
+                    return _INF, 0.0, None
+                kappa = (-B - S) / A
+            else:
+                kappa = C / (S - B)
+            nu = a - kappa * b
+            if not nu < 0.0 or not -_INF < kappa < _INF:
+                return _INF, 0.0, None
+            val += d * kappa
+            dval += d * (-0.5 * nu * nu / S) * dc
+            if points:
+                fS = d / S
+                cn = c * nu
+                sps.append((fS * (vx - cn * npx), fS * (vy - cn * npy), kappa, S))
+        return val, dval, sps
+
+    scale = 1.0 + abs(uT)
+    f_hi = f(hi)[0]
+    if f_hi < 0.0:
+        return _SEPARATING
+    lo = 1e-6 * hi
+    if not f(lo)[0] < 0.0:
+        return None  # no sign change in (1e-6 max P, max P) (the wrong sign of u, mostly)
+    t = 0.5 * (lo + hi)
+    for _ in range(iterations):
+        ft, dft, _sp = f(t)
+        if ft < _INF and abs(ft) <= tol * scale:
+            break
+        if ft > 0.0:
+            hi = t
+        else:
+            lo = t
+        tn = t - ft / dft if (dft > 0.0 and ft < _INF) else lo - 1.0
+        if not lo < tn < hi:
+            tn = 0.5 * (lo + hi)
+        if not hi - lo > 1e-15 * hi:
+            return None
+        t = tn
+    else:
+        return None
+    _ft, _dft, sps = f(t, True)
+    if sps is None:
+        return None
+    (gax, gay, _ka, _Sa), (gbx, gby, _kb, _Sb) = sps
+    sps.insert(j, None)
+    return t, (u1, u2, u3), sps, Gx - gax - gbx, Gy - gay - gby
+
+
+def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
+    """The closed-form certificate of :func:`forcedist.exact_dual._certify` at (u, t), scaled
+    units: ``sps[i] = (g_x, g_y, kappa, S)`` the support points; contact ``j`` (-1: none) is
+    inactive with in-plane force (gjx, gjy), kappa_j = 0, w_j = 0, lambda_j = 0, and must lie
+    strictly inside its cone at tau_j(t). Saturated cones (t >= P_i) stay at their real angle
+    (tau_i' = 0) and get kappa_i + 1e-11 (|kappa_i| + |v_i|) (:func:`forcedist.exact_dual.
+    _saturated_kappa`). Returns a certified :class:`ScalarSolution` (original units) or a
+    failure with the reason."""
+    cons, nrm, spos, mu, Pr, phis, angle, frame, wrench, units = ctx
+    ex, ey, ez, p1x, p1y, p1z, p2x, p2y, p2z, h, det = frame
+    fx, fy, fz, mx, my, mz, wn = wrench
+    if not t > 0.0:
+        return _fail("t<=0", iters, norm)
     forces_s = []
     upper = 0.0
-    lam_raw = []
-    dtaus = []
+    lam_raw = [0.0, 0.0, 0.0]
+    dtaus = [0.0, 0.0, 0.0]
+    kap = [0.0, 0.0, 0.0]
+    free = False
     sFx, sFy, sFz = fx, fy, fz
     sMx, sMy, sMz = mx, my, mz
-    for gx, gy, kappa, (rx, ry, _npx, _npy, _b, d, k, _bb, _db), (nx, ny, nz), (
-        sx,
-        sy,
-        sz,
-    ), mu_i, phi, P_i in (
-        (g1x, g1y, ka, cons[0], nrm[0], (s1x, s1y, s1z), mu1, phi1, P1),
-        (g2x, g2y, kb, cons[1], nrm[1], (s2x, s2y, s2z), mu2, phi2, P2),
-        (g3x, g3y, kc, cons[2], nrm[2], (s3x, s3y, s3z), mu3, phi3, P3),
-    ):
+    for i in (0, 1, 2):
+        rx, ry, _npx, _npy, _b, d, k, _bb, _db, P_i, _cs = cons[i]
+        nx, ny, nz = nrm[i]
+        sx, sy, sz = spos[i]
+        phi = phis[i]
+        if i == j:
+            gx, gy = gjx, gjy
+        else:
+            gx, gy, kappa, S = sps[i]
+            if not S > 0.0:
+                return _fail("lambda<=0", iters, norm)
         Fix = d * ex + gx * p1x + gy * p2x
         Fiy = d * ey + gx * p1y + gy * p2y
         Fiz = d * ez + gx * p1z + gy * p2z
@@ -645,22 +854,38 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         N = Fix * nx + Fiy * ny + Fiz * nz
         tx, ty, tz = Fix - N * nx, Fiy - N * ny, Fiz - N * nz
         theta = _atan2(_sqrt(tx * tx + ty * ty + tz * tz), N)
-        if not theta <= phi:
+        # round-off at exactly the real angle (saturated cones): 1e-12 relative
+        if not theta <= phi * (1.0 + 1e-12):
             return _fail("outside the real cone", iters, norm)
-        dem = P_i * theta / phi if angle else P_i * _tan(min(theta, _HALF_PI)) / mu_i
+        dem = P_i * theta / phi if angle else P_i * _tan(min(theta, _HALF_PI)) / mu[i]
         if dem > upper:
             upper = dem
-        if angle:
-            dtaus.append(k)
-        else:
-            ms = k * t
-            dtaus.append(k / (1.0 + ms * ms))
+        sat = t >= P_i
+        if i == j:
+            frac = 1.0 if sat else t / P_i
+            tau = phi * frac if angle else _atan(mu[i] * frac)
+            if not theta < tau * (1.0 - 1e-9):
+                return _fail("inactive force on its cone", iters, norm)
+            continue
         vx, vy = u1 - ry * u3, u2 + rx * u3
+        if sat:
+            kappa += 1e-11 * (abs(kappa) + _sqrt(vx * vx + vy * vy))
+        else:
+            free = True
+            if angle:
+                dtaus[i] = k
+            else:
+                ms = k * t
+                dtaus[i] = k / (1.0 + ms * ms)
+        kap[i] = kappa
         wx = p1x * vx + p2x * vy - kappa * ex
         wy = p1y * vx + p2y * vy - kappa * ey
         wz = p1z * vx + p2z * vy - kappa * ez
-        lam_raw.append(_sqrt((wx * wx + wy * wy + wz * wz) * (Fix * Fix + Fiy * Fiy + Fiz * Fiz)))
+        lam_raw[i] = _sqrt((wx * wx + wy * wy + wz * wz) * (Fix * Fix + Fiy * Fiy + Fiz * Fiz))
+    if not free:
+        return _fail("all cones saturated", iters, norm)
     # equilibrium residual relative to the load (scaled units: spread 1, load 1 up to round-off)
+    (s1x, s1y, s1z), (s2x, s2y, s2z), (s3x, s3y, s3z) = spos
     spread = _sqrt(
         max(
             s1x * s1x + s1y * s1y + s1z * s1z,
@@ -678,8 +903,6 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     load_s = _sqrt(fx * fx + fy * fy + fz * fz) + _sqrt(rmx * rmx + rmy * rmy + rmz * rmz) / spread
     if not eq <= 1e-10 * max(load_s, 1e-300):
         return _fail("equilibrium", iters, norm)
-    if not (t > 0.0 and upper < min(P1, P2, P3) * (1.0 - 1e-9)):
-        return _fail("saturated", iters, norm)
     if not abs(upper - t) <= 1e-9 * max(1.0, t):
         return _fail("demand", iters, norm)
     gsum = lam_raw[0] * dtaus[0] + lam_raw[1] * dtaus[1] + lam_raw[2] * dtaus[2]
@@ -687,9 +910,14 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         return _fail("lambda<=0", iters, norm)
     gamma = 1.0 / gsum
     lam = (gamma * lam_raw[0], gamma * lam_raw[1], gamma * lam_raw[2])
-    if not (lam[0] > 0.0 and lam[1] > 0.0 and lam[2] > 0.0):
-        return _fail("lambda<=0", iters, norm)
-    # dual wrench: kappa_i = k0 + k1 . rho_i
+    for i in (0, 1, 2):
+        if i != j and not lam[i] > 0.0:
+            return _fail("lambda<=0", iters, norm)
+    # dual wrench: kappa_i = k0 + k1 . rho_i (affine interpolant)
+    ka, kb, kc = kap
+    x1, y1 = cons[0][0], cons[0][1]
+    x2, y2 = cons[1][0], cons[1][1]
+    x3, y3 = cons[2][0], cons[2][1]
     k1x = ((kb - ka) * (y3 - y1) - (kc - ka) * (y2 - y1)) / det
     k1y = ((x2 - x1) * (kc - ka) - (x3 - x1) * (kb - ka)) / det
     k0 = ka - k1x * x1 - k1y * y1
@@ -707,29 +935,27 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     yn = _sqrt(yFx * yFx + yFy * yFy + yFz * yFz + yMx * yMx + yMy * yMy + yMz * yMz)
     if not yn < _INF:
         return _fail("dual wrench", iters, norm)
-    wn = _sqrt(fx * fx + fy * fy + fz * fz + mx * mx + my * my + mz * mz)
     yw = yFx * fx + yFy * fy + yFz * fz + yMx * mx + yMy * my + yMz * mz
     if not abs(yw) <= 1e-9 * yn * wn:
         return _fail("y.w", iters, norm)
-    scaled = ((s1x, s1y, s1z), (s2x, s2y, s2z), (s3x, s3y, s3z))
-    lower_s = _bound(scaled, nrm, mu, Pr, ys, yn, angle)
+    lower_s = _bound(spos, nrm, mu, Pr, ys, yn, angle)
     if not lower_s >= upper - 1e-10 * max(1.0, upper):
         return _fail("farkas bound", iters, norm)
 
     # -- back to the original units
+    load, il, iF, cx, cy, cz = units
     forces = tuple((load * x, load * y, load * z) for x, y, z in forces_s)
     iml = il * iF
     oMx, oMy, oMz = yMx * iml, yMy * iml, yMz * iml
     oFx = (yFx + (cy * yMz - cz * yMy) * il) * iF
     oFy = (yFy + (cz * yMx - cx * yMz) * il) * iF
     oFz = (yFz + (cx * yMy - cy * yMx) * il) * iF
-    y_orig = (oFx, oFy, oFz, oMx, oMy, oMz)
     # U(f) and L(y) are invariant under the change of units (the angles of F_i and of
     # A_i^T y = (A_i^T y)_scaled / load do not change): the scaled values are the original ones
     # up to round-off, and forcedist.general.upper_bound / lower_bound(strict=False) give them
-    s_star = upper
-    lower = lower_s
-    return ScalarSolution(True, "", s_star, forces, lam, y_orig, lower, iters, norm)
+    return ScalarSolution(
+        True, "", upper, forces, lam, (oFx, oFy, oFz, oMx, oMy, oMz), lower_s, iters, norm
+    )
 
 
 def _bound(positions, nrm, mu, Pr, y, ynorm, angle):
@@ -871,20 +1097,29 @@ def solve_exact_scalar(problem: ContactProblem, opening: str = "angle") -> Force
     mu_star = []
     margins = []
     for mu_i, P_i in zip(mu, Pr, strict=True):
-        frac = min(max(s / P_i, 0.0), 1.0)
+        if s >= P_i:  # saturated: the real cone, margin exactly 0 (Eq. 24)
+            mu_star.append(_tan(_atan(mu_i)) if angle else mu_i)
+            margins.append(0.0)
+            continue
+        frac = max(s / P_i, 0.0)
         phi = _atan(mu_i)
         ms = _tan(phi * frac) if angle else mu_i * frac
         mu_star.append(ms)
         margins.append(min(max(1.0 - _atan(ms) / phi, 0.0), 1.0))
-    certificate = {
-        "kind": "kkt",
-        "dual_wrench": list(sol.dual_wrench),
-        "cone_multipliers": list(sol.cone_multipliers),
-        "upper": s,
-        "lower": sol.lower,
-    }
+    if sol.kind == "zero":
+        certificate = {"kind": "zero", "upper": 0.0, "lower": 0.0}
+        solver = "zero"
+    else:
+        certificate = {
+            "kind": "kkt",
+            "dual_wrench": list(sol.dual_wrench),
+            "cone_multipliers": list(sol.cone_multipliers),
+            "upper": s,
+            "lower": sol.lower,
+        }
+        solver = "newton"
     extras = {
-        "solver": "newton",
+        "solver": solver,
         "certificate": certificate,
         "components": _components(sol.forces, positions),
     }

@@ -16,7 +16,7 @@ from forcedist.batch import solve_batch
 from forcedist.component_frame import component_frame
 from forcedist.errors import DegenerateContactsError
 from forcedist.exact import solve_exact, verify_certificate
-from forcedist.exact_scalar import solve_exact_scalar, solve_scalar
+from forcedist.exact_scalar import solve_exact_scalar
 from forcedist.general import lower_bound, upper_bound
 from forcedist.problem import ContactProblem
 
@@ -79,17 +79,19 @@ def test_agrees_with_solve_batch_on_random_stances(opening):
         assert abs(upper_bound(problem, F, opening) - s) <= 1e-12 * max(1.0, s)
         Nn = np.sum(F * problem.normals, axis=1)
         tang = np.linalg.norm(F - Nn[:, None] * problem.normals, axis=1)
-        assert np.allclose(tang, result.mu_star * Nn, rtol=1e-9)
         cert = result.extras["certificate"]
+        on = np.asarray(cert["cone_multipliers"]) > 0  # active: on the cone at s*
+        assert np.allclose(tang[on], (result.mu_star * Nn)[on], rtol=1e-9)
+        assert np.all(tang[~on] < (result.mu_star * Nn)[~on])
         assert cert["kind"] == "kkt" and cert["upper"] == s
         y = np.asarray(cert["dual_wrench"])
         lb = lower_bound(problem, y, None, opening, strict=False)
         assert abs(lb - cert["lower"]) <= 1e-12 * max(1.0, s)
         assert lb >= s - 1e-10 * max(1.0, s)
-        assert np.all(np.asarray(cert["cone_multipliers"]) > 0)
+        assert np.sum(~on) <= 1
         assert verify_certificate(problem, result, tol=1e-10)
-    # the common case: three active cones, none saturated
-    assert certified >= 0.25 * N
+    # three active cones, saturated cones, one inactive contact: most feasible stances
+    assert certified >= 0.6 * N
 
 
 def test_same_result_structure_as_the_numpy_path():
@@ -159,31 +161,11 @@ def test_falls_back_where_it_must():
     result = solve_exact(problem)
     assert not result.feasible
     assert verify_certificate(problem, result)
-    # saturated: contact 1 opens fastest (P = 0.2) and reaches its real cone before s*
-    problem = ContactProblem.from_arrays(**PAPER, priorities=[0.2, 1.0, 1.0])
-    sol = solve_scalar(
-        problem.positions,
-        problem.normals,
-        problem.mu,
-        problem.priorities,
-        problem.force,
-        problem.moment,
-    )
-    assert not sol.certified and sol.reason
-    assert solve_exact_scalar(problem) is None
-    result = solve_exact(problem)
-    assert result.feasible and result.opening_scale > 0.2
-    assert result.margins[0] == 0.0
-    assert verify_certificate(problem, result)
     # cable (mu = 0) and force limits are not the kernel's
     cable = ContactProblem.from_arrays(**dict(PAPER, mu=[0.2, 0.0, 0.15]))
     assert solve_exact_scalar(cable) is None
     capped = ContactProblem.from_arrays(**PAPER, max_forces=[10.0, 10.0, 10.0])
     assert solve_exact_scalar(capped) is None
-    # zero load: s* = 0, the existing path
-    zero = ContactProblem.from_arrays(**dict(PAPER, force=[0, 0, 0], moment=[0, 0, 0]))
-    assert solve_exact_scalar(zero) is None
-    assert solve_exact(zero).opening_scale == 0.0
 
 
 def test_degenerate_contacts_raise_like_the_problem_check():
@@ -204,3 +186,119 @@ def test_invariant_under_rigid_motion_and_load_scale():
     assert other is not None
     assert abs(other.opening_scale - base.opening_scale) <= 1e-12
     assert np.allclose(other.forces, 1e4 * base.forces @ R.T, rtol=0, atol=1e-9 * 1e4 * 8)
+
+
+@pytest.mark.parametrize("opening", ["angle", "friction"])
+def test_saturated_and_inactive_cases_agree_with_solve_batch(opening):
+    N = 240
+    pos, nrm, mu, force, moment, P = random_stances(N, 31 if opening == "angle" else 32)
+    batch = solve_batch(pos, nrm, mu, force, moment, P, opening=opening, use_dual=False)
+    seen = {"saturated": 0, "inactive": 0}
+    for i in range(N):
+        problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
+        result = solve_exact_scalar(problem, opening)
+        if result is None:
+            continue
+        s = result.opening_scale
+        lam = np.asarray(result.extras["certificate"]["cone_multipliers"])
+        sat = s >= P[i]
+        if not (np.any(sat) or np.any(lam == 0)):
+            continue
+        assert batch.feasible[i]
+        if batch.method[i] == "newton":
+            assert abs(s - batch.opening_scale[i]) <= 1e-9 * max(1.0, s)
+        else:  # the Clarabel bisection's answer is an upper bound to its tolerance
+            assert s <= batch.opening_scale[i] + 1e-9 * max(1.0, s)
+        assert verify_certificate(problem, result, tol=1e-10)
+        F = result.forces
+        assert np.max(np.abs(problem.residual(F))) <= 1e-9 * problem.load_scale
+        assert abs(upper_bound(problem, F, opening) - s) <= 1e-12 * max(1.0, s)
+        # saturated cones: margin exactly 0, force inside the real cone (to round-off)
+        assert np.all(result.margins[sat] == 0.0)
+        assert np.all(result.margins[~sat] > 0.0)
+        Nn = np.sum(F * problem.normals, axis=1)
+        tang = np.linalg.norm(F - Nn[:, None] * problem.normals, axis=1)
+        assert np.all(tang <= problem.mu * Nn * (1 + 1e-9))
+        seen["saturated"] += int(np.any(sat))
+        if np.any(lam == 0):
+            # one inactive contact: exactly one zero multiplier, its force strictly inside
+            # its intermediate cone at s*; the others on theirs
+            assert np.sum(lam == 0) == 1
+            j = int(np.argmin(lam))
+            assert tang[j] < result.mu_star[j] * Nn[j] * (1 - 1e-9)
+            seen["inactive"] += 1
+        cert = result.extras["certificate"]
+        lb = lower_bound(problem, np.asarray(cert["dual_wrench"]), None, opening, strict=False)
+        assert lb >= s - 1e-10 * max(1.0, s)
+    assert seen["saturated"] >= 10 and seen["inactive"] >= 20
+
+
+def test_saturated_paper_example():
+    # contact 1 opens fastest (P = 0.2) and reaches its real cone before s*
+    problem = ContactProblem.from_arrays(**PAPER, priorities=[0.2, 1.0, 1.0])
+    result = solve_exact_scalar(problem)
+    assert result is not None and result.opening_scale > 0.2
+    assert result.margins[0] == 0.0 and np.all(result.margins[1:] > 0)
+    assert verify_certificate(problem, result, tol=1e-10)
+    oracle = solve_exact(problem, fast=False)
+    assert abs(result.opening_scale - oracle.opening_scale) <= 1e-6
+    assert result.opening_scale <= oracle.opening_scale + 1e-12
+
+
+def test_zero_opening_scale():
+    # forces along the normals balance the load: s* = 0 exactly, no opening needed
+    problem = ContactProblem.from_arrays(**PAPER)
+    lam = np.array([2.0, 3.0, 4.5])
+    F = lam[:, None] * problem.normals
+    wrench_F = -F.sum(axis=0)
+    wrench_M = -np.cross(problem.positions, F).sum(axis=0)
+    zero = ContactProblem.from_arrays(**dict(PAPER, force=wrench_F, moment=wrench_M))
+    result = solve_exact_scalar(zero)
+    assert result is not None
+    assert result.opening_scale == 0.0
+    assert result.extras["solver"] == "zero" and result.extras["certificate"]["kind"] == "zero"
+    assert np.allclose(result.forces, F, rtol=0, atol=1e-12 * np.max(np.abs(F)))
+    assert np.all(result.margins == 1.0)
+    assert verify_certificate(zero, result)
+    batch = solve_batch(
+        zero.positions[None],
+        zero.normals[None],
+        zero.mu[None],
+        zero.force[None],
+        zero.moment[None],
+        use_dual=False,
+    )
+    assert batch.method[0] == "zero" and batch.opening_scale[0] == 0.0
+    # the same result as solve_exact's numpy s* = 0 path
+    from forcedist.exact import _from_batch
+
+    reference = _from_batch(zero, batch, "angle")
+    assert set(result.to_dict()) == set(reference.to_dict())
+    assert result.extras["certificate"] == reference.extras["certificate"]
+    assert np.allclose(result.forces, reference.forces, rtol=0, atol=1e-12 * np.max(np.abs(F)))
+    assert np.array_equal(result.margins, reference.margins)
+    # a slightly perturbed load needs an opening: not the zero case
+    off = ContactProblem.from_arrays(
+        **dict(PAPER, force=wrench_F + np.array([0.05, 0.0, 0.0]), moment=wrench_M)
+    )
+    other = solve_exact_scalar(off)
+    assert other is None or other.opening_scale > 0.0
+    # a negative magnitude: not the zero case either
+    neg = ContactProblem.from_arrays(
+        **dict(
+            PAPER,
+            force=wrench_F + 2 * 2.0 * problem.normals[0],
+            moment=wrench_M + 2 * 2.0 * np.cross(problem.positions[0], problem.normals[0]),
+        )
+    )
+    other = solve_exact_scalar(neg)
+    assert other is None or other.opening_scale > 0.0
+
+
+def test_zero_load():
+    zero = ContactProblem.from_arrays(**dict(PAPER, force=[0, 0, 0], moment=[0, 0, 0]))
+    result = solve_exact_scalar(zero)
+    assert result is not None and result.opening_scale == 0.0
+    assert np.all(result.forces == 0.0)
+    assert verify_certificate(zero, result)
+    assert solve_exact(zero).opening_scale == 0.0
