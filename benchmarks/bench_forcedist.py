@@ -205,16 +205,35 @@ def main(argv) -> int:
     sol = solve_dual(s3[0], s3[1], s3[2], s3[5], s3[3], s3[4])
     t_dual = time.perf_counter() - start
     n_cert = int(np.sum(sol.certified))
+    n_inf = int(np.sum(sol.infeasible))
+    n_feas = int(np.sum(b3.feasible & (b3.method != "zero")))
+    n_no = int(np.sum(~b3.feasible))
     print()
     print(
-        "| dual path (forcedist.exact_dual), 3 contacts | stances | certified | seconds | "
+        "| dual path (forcedist.exact_dual), 3 contacts | stances | certified optimal "
+        "(of feasible, s* > 0) | certified infeasible (of infeasible) | seconds | "
         "stances/s (all tried) | median Newton iterations (certified) |"
     )
-    print("|---|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|")
     print(
-        f"| solve_dual on the whole batch | {len(sol.s)} | {n_cert} "
-        f"({100 * n_cert / len(sol.s):.0f}%) | {t_dual:.3f} | {len(sol.s) / t_dual:,.0f} | "
+        f"| solve_dual on the whole batch | {len(sol.s)} | {n_cert} of {n_feas} "
+        f"({100 * n_cert / max(n_feas, 1):.1f}%) | {n_inf} of {n_no} "
+        f"({100 * n_inf / max(n_no, 1):.1f}%) | {t_dual:.3f} | {len(sol.s) / t_dual:,.0f} | "
         f"{np.median(sol.iterations[sol.certified]):.0f} |"
+    )
+    no_idx = np.nonzero(~b3.feasible)[0][:n_single]
+    lat = {}
+    for use_dual in (True, False):
+        times = []
+        for i in no_idx:
+            one = [a[i : i + 1] for a in s3]
+            start = time.perf_counter()
+            solve_batch(*one[:5], priorities=one[5], use_dual=use_dual)
+            times.append(time.perf_counter() - start)
+        lat[use_dual] = np.median(times) * 1e6 if times else float("nan")
+    print(
+        f"single infeasible stance through solve_batch ({len(no_idx)} stances, median): "
+        f"{lat[True]:,.0f} us with the dual path, {lat[False]:,.0f} us with use_dual=False"
     )
     vd = b3.via_dual
     n_inactive = int(np.sum(vd & np.any(b3.cone_multipliers == 0, axis=-1)))

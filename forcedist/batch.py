@@ -78,7 +78,8 @@ class BatchForceDistribution:
         fallbacks: number of stances that went to the general path.
         opening: ``"angle"`` or ``"friction"``.
         via_dual: (N,) bool, the ``"newton"`` stances certified by the dual (support-function)
-            Newton of :mod:`forcedist.exact_dual` (k = 3 only, tried first).
+            Newton of :mod:`forcedist.exact_dual` (k = 3 only, tried first): optima, and
+            infeasible stances with its separating wrench (re-checked in the original units).
     """
 
     feasible: np.ndarray
@@ -227,7 +228,7 @@ def solve_batch(
     simple = ~ok0 & np.all(mu > 0, axis=-1) & np.all(~np.isfinite(caps), axis=-1) & (k >= 3)
     via_dual = np.zeros(Nst, dtype=bool)
     if use_dual and k == 3 and np.any(simple):
-        from forcedist.exact_dual import solve_dual
+        from forcedist.exact_dual import farkas_separates, solve_dual
 
         di = np.nonzero(simple)[0]
         with np.errstate(all="ignore"):  # rejected trial points overflow harmlessly
@@ -243,6 +244,19 @@ def solve_batch(
         dual[gi] = _dual_to_original(sol.dual_wrench[ok], centre[gi], length[gi], load[gi])
         via_dual[gi] = True
         simple[gi] = False
+        # infeasible: the dual path's separating wrench, re-checked in the original units
+        bi = di[sol.infeasible]
+        if bi.size:
+            y0 = sol.dual_wrench[sol.infeasible]
+            y0 = _dual_to_original(y0, centre[bi], length[bi], load[bi])
+            w0 = np.concatenate([force[bi], moment[bi]], axis=-1)
+            good = farkas_separates(positions[bi], normals[bi], mu[bi], w0, y0)
+            bi, y0 = bi[good], y0[good]
+            certified[bi] = True
+            method[bi] = "newton"
+            dual[bi] = y0
+            via_dual[bi] = True
+            simple[bi] = False
     idx = np.nonzero(simple)[0]
     if idx.size:
         if k == 3:

@@ -32,7 +32,10 @@ By LP-type duality h(v) = min { kappa d : P v - kappa e in the polar cone } (d >
 minimising endpoint is the root where q decreases: ``kappa* = (-B - S) / A``, S = sqrt(B^2 - A C)
 (evaluated as C / (S - B) when B < 0). It is valid (C_i bounded in direction v) iff S is real and
 w(kappa*) lies on the polar nappe, ``a - kappa* b < 0``; otherwise h = +inf (the unbounded
-directions of a parabola or hyperbola). Then::
+directions of a parabola or hyperbola). For d < 0 (the plane misses the apex on the other side:
+a hyperbola branch, A > 0, otherwise the section is empty) h(v) = d max{kappa : ...} takes the
+other root kappa* = (-B + S) / A, and every formula below holds with S replaced by -S (so that
+lambda = S / 2d stays > 0). Then::
 
     h(v) = d kappa*,   g(v) = grad h = d (v - c nu n_p) / S,   nu = a - kappa* b,   lambda = S / 2d
     Hess h = (d / S)(I - c n_p n_p^T) + (c b / S)(n_p g^T + g n_p^T) + (A / (d S)) g g^T
@@ -72,8 +75,36 @@ two components of T - sum_{i != j} L_i g_i (the third is f = 0) makes the forces
 the candidate is an optimum iff F_j lies strictly inside C_j(tau_j(t)). The six candidates
 (j, sign) are tried on the stances Newton leaves, each through the same certificate (kappa_j = 0,
 w_j = 0, lambda_j = 0; the first certified one is kept: any two certified ones agree).
-Everything else (two inactive contacts, d_i <= 0, unbounded squeeze, non-convergence,
-infeasible stances) is left to the caller's existing path.
+Newton runs ``first_iter`` iterations first; the one-inactive candidates are tried on the stances
+it leaves (an optimum at a kink of H, where Newton cannot converge), and only the stances those
+leave get the rest of ``max_iter``.
+
+Infeasible stances (``DualSolution.infeasible``). No solution exists in the real cones iff some u
+has ``f(u) = u . T - H(u) > 0`` with H at the real cones (tau_i = phi_i), and then the dual wrench
+y of :func:`_dual_wrench` with ``A_i^T y = kappa_i e - P v_i`` (kappa_i the support multipliers)
+is a separating wrench: ``-A_i^T y`` lies in the polar of the real cone i, and for any
+equilibrium forces (F_i . e = d_i, sum_i L_i g_i = T)
+``y . w = -sum_i A_i^T y . F_i = u . T - sum_i kappa_i d_i = f(u) > 0`` (Farkas). In order, each
+step only on the stances the previous ones leave (cheap, certain exits first):
+
+1. Empty section (closed form, :func:`_empty_section_certificate`): d_i < 0 while e lies inside
+   the dual of the real cone i (n_i . e > sin phi_i: every force of the cone has F . e >= 0),
+   or d_i > 0 while -e does. u = 0 and kappa = +-1 at contact i give y . w = |d_i| > 0.
+2. Eight directions: the six inactive-contact directions (L_j^T u = 0, h_j = 0) and +-T/|T|.
+3. The optimality Newton (above).
+4. Ascent of the concave, positively homogeneous f on the unit sphere (:func:`_ascent`) from
+   the Newton iterate, +-u0, -T/|T| and 26 fixed directions (H is finite only on part of the
+   sphere when a section is a parabola or hyperbola): tangent-plane Newton and a projected
+   gradient step, until f > 1e-13 (1 + |T|).
+
+The multipliers are moved into the interior of the dual cones by a relative 1e-12 .. 1e-6
+(:func:`_separating_from_direction`) and every certificate is checked by
+:func:`farkas_separates` (the conditions under which :func:`forcedist.general.lower_bound`
+returns +inf, so :func:`forcedist.exact.verify_certificate` accepts it), in the scaled units and
+again in the units of the inputs. d_i < 0 with a hyperbolic section (the plane cuts the cone
+below the apex) is handled by :func:`support_points` (the other root).
+Everything else (two inactive contacts, unbounded squeeze, non-convergence) is left to the
+caller's existing path.
 """
 
 from __future__ import annotations
@@ -87,12 +118,18 @@ __all__ = [
     "DualSolution",
     "PlaneFrame",
     "SupportPoints",
+    "farkas_separates",
     "plane_frame",
     "solve_dual",
     "support_points",
 ]
 
 _HALF_PI = 0.5 * np.pi
+# fixed start directions of the separating ascent (the 26 of {-1, 0, 1}^3 without 0): H is
+# finite only on part of the sphere when a section is a parabola or hyperbola
+_GRID = [
+    (i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)
+]
 
 
 @dataclass(frozen=True)
@@ -182,10 +219,23 @@ def support_points(v, n_p, b, d, c, derivatives: bool = False) -> SupportPoints:
     C = np.sum(v * v, axis=-1) - c * a * a
     D = B * B - A * C
     with np.errstate(all="ignore"):
-        S = np.sqrt(D)
-        kappa = np.where(B >= 0.0, (-B - S) / A, C / (S - B))
+        S0 = np.sqrt(D)
+        # d > 0: the smallest kappa with w(kappa) in the polar cone (the root where q decreases);
+        # d < 0: the largest one (the root where q increases), a bounded interval only for a
+        # hyperbolic section (A > 0); the formulas below then hold with S -> -S
+        neg = d < 0.0
+        k_lo = np.where(B >= 0.0, (-B - S0) / A, C / (S0 - B))
+        k_hi = np.where(B <= 0.0, (-B + S0) / A, C / (-B - S0))
+        kappa = np.where(neg, k_hi, k_lo)
+        S = np.where(neg, -S0, S0)
         nu = a - kappa * b
-        valid = (D > 0.0) & np.isfinite(kappa) & (nu < 0.0) & (d > 0.0) & (S > 0.0)
+        valid = (
+            (D > 0.0)
+            & np.isfinite(kappa)
+            & (nu < 0.0)
+            & (S0 > 0.0)
+            & ((d > 0.0) | (neg & (A > 0.0)))
+        )
         g = (d / S)[..., None] * (v - (c * nu)[..., None] * n_p)
     g = np.where(valid[..., None], g, np.nan)
     h = np.where(valid, d * kappa, np.inf)
@@ -276,6 +326,7 @@ class DualSolution:
     lower: np.ndarray
     iterations: np.ndarray
     residual: np.ndarray
+    infeasible: np.ndarray
 
 
 class _Stances:
@@ -394,6 +445,9 @@ def solve_dual(
     max_iter: int = 16,
     tol: float = 1e-13,
     inactive: bool = True,
+    separate: bool = True,
+    separate_iter: int = 12,
+    first_iter: int = 8,
 ) -> DualSolution:
     """Exact s* of N three-contact stances by Newton on the dual optimality conditions.
 
@@ -405,6 +459,11 @@ def solve_dual(
         opening: ``"angle"`` or ``"friction"``.
         max_iter: Newton iterations; tol: residual tolerance |sum L_i g_i - T| (scaled units).
         inactive: also try the one-inactive-contact candidates on the stances Newton leaves.
+        first_iter: Newton iterations before the one-inactive-contact candidates are tried
+            (the rest of ``max_iter`` is spent on the stances those leave).
+        separate: certify infeasibility (module docstring, "Infeasible stances"): the
+            closed-form empty-section test and a few directions before the Newton, the ascent
+            of u . T - H(u) (at most ``separate_iter`` steps) on the stances it leaves.
 
     Returns:
         :class:`DualSolution`; stances with ``certified = False`` must be solved another way.
@@ -416,6 +475,7 @@ def solve_dual(
     P = np.asarray(priorities, dtype=float)
     force0 = np.asarray(force, dtype=float)
     moment0 = np.asarray(moment, dtype=float)
+    Nst = r0.shape[0]
     # units (the answer does not depend on them): centre, contact spread, load scale
     centre = r0.mean(axis=1)
     rel = r0 - centre[:, None, :]
@@ -427,31 +487,111 @@ def solve_dual(
     load = np.where(load > 0, load, 1.0)
     force = force0 / load[:, None]
     moment = M_c / (load * length)[:, None]
+    wrench = np.concatenate([force, moment], axis=-1)
+    out = {
+        "certified": np.zeros(Nst, dtype=bool),
+        "s": np.full(Nst, np.nan),
+        "forces": np.full((Nst, 3, 3), np.nan),
+        "lam": np.full((Nst, 3), np.nan),
+        "y": np.full((Nst, 6), np.nan),
+        "lower": np.full(Nst, np.nan),
+    }
+    infeasible = np.zeros(Nst, dtype=bool)
+    u = np.full((Nst, 3), np.nan)
+    iters = np.zeros(Nst, dtype=int)
+    res = np.full(Nst, np.inf)
     with np.errstate(all="ignore"):
         fr = plane_frame(r, n, force, moment)
-        u0, t0 = _start(r, n, mu, P, opening, force, moment, fr)
         st = _Stances(fr, n, mu, P, opening)
-        scale = 1.0 + np.linalg.norm(fr.target, axis=-1)
-        conv, iters, res = _newton_state(st, u0, t0, max_iter, tol * scale)
-        u, t = conv.u, conv.t
-        out = _certify(st, fr, r, n, mu, P, force, moment, opening, u, t, conv.converged)
-        if inactive:
-            left = np.nonzero(~out["certified"])[0]
-            if left.size:
-                res_in, u_in, _t_in = _solve_inactive(
-                    st, fr, r, n, mu, P, force, moment, opening, left
+        # (1) an empty section C_i (the plane F . e = d_i misses the real cone): closed form
+        ok, y_sep = _empty_section_certificate(st, fr, r, n, mu, wrench)
+        infeasible |= ok
+        out["y"][ok] = y_sep[ok]
+        # (2) cheap directions: u . T > H(u) at the real cones
+        idx = np.nonzero(~infeasible)[0]
+        if idx.size:
+            sub, frs = st.take(idx), _take_frame(fr, idx)
+            cands = [_inactive_direction(sub, j, sg) for j in range(3) for sg in (1.0, -1.0)]
+            cands += [-_unit(sub.T), _unit(sub.T)]
+            ok, y_sep, _best_u, _best_gap = _try_directions(
+                sub, frs, r[idx], n[idx], mu[idx], wrench[idx], cands
+            )
+            infeasible[idx[ok]] = True
+            out["y"][idx[ok]] = y_sep[ok]
+        # (3) the optimality Newton (and one inactive contact) on the rest
+        idx = np.nonzero(~infeasible)[0]
+        if idx.size:
+            sub, frs = st.take(idx), _take_frame(fr, idx)
+            ri, ni, mui, Pi, fi, mi = r[idx], n[idx], mu[idx], P[idx], force[idx], moment[idx]
+            u0, t0 = _start(ri, ni, mui, Pi, opening, fi, mi, frs)
+            scale = 1.0 + np.linalg.norm(frs.target, axis=-1)
+            # a first round of Newton; an optimum with an inactive contact (a kink of H, where
+            # Newton cannot converge) is found by the 1-D roots instead, and only the stances
+            # left continue the Newton from where they stopped
+            first = min(max_iter, first_iter) if inactive else max_iter
+            conv, it_, res_ = _newton_state(sub, u0, t0, first, tol * scale)
+            u_i, t_i, c_i = conv.u.copy(), conv.t.copy(), conv.converged.copy()
+            o = _certify(sub, frs, ri, ni, mui, Pi, fi, mi, opening, u_i, t_i, c_i)
+            if inactive:
+                left = np.nonzero(~o["certified"])[0]
+                if left.size:
+                    res_in, u_in, _t_in = _solve_inactive(
+                        sub, frs, ri, ni, mui, Pi, fi, mi, opening, left
+                    )
+                    got = left[res_in["certified"]]
+                    for key in out:
+                        o[key][got] = res_in[key][res_in["certified"]]
+                    u_i[got] = u_in[res_in["certified"]]
+                    res_ = res_.copy()
+                    res_[got] = 0.0
+                left = np.nonzero(~o["certified"] & ~c_i)[0]
+                if left.size and max_iter > first:
+                    s2, fr2 = sub.take(left), _take_frame(frs, left)
+                    c2, it2, res2 = _newton_state(
+                        s2, u_i[left], t_i[left], max_iter - first, (tol * scale)[left]
+                    )
+                    o2 = _certify(
+                        s2,
+                        fr2,
+                        ri[left],
+                        ni[left],
+                        mui[left],
+                        Pi[left],
+                        fi[left],
+                        mi[left],
+                        opening,
+                        c2.u,
+                        c2.t,
+                        c2.converged,
+                    )
+                    for key in out:
+                        o[key][left] = o2[key]
+                    u_i[left], t_i[left] = c2.u, c2.t
+                    it_[left] += it2
+                    res_[left] = res2
+            for key in out:
+                out[key][idx] = o[key]
+            u[idx], iters[idx], res[idx] = u_i, it_, res_
+            # (4) ascent of u . T - H(u) at the real cones on the stances left undecided
+            left = np.nonzero(~o["certified"])[0]
+            if left.size and separate:
+                gl = idx[left]
+                s2, fr2 = sub.take(left), _take_frame(frs, left)
+                starts = [u_i[left], u0[left], -u0[left], -_unit(s2.T)]
+                ok, y_sep, u_sep = _ascent(
+                    s2, fr2, r[gl], n[gl], mu[gl], wrench[gl], starts, separate_iter
                 )
-                got = left[res_in["certified"]]
-                for key in ("certified", "s", "forces", "lam", "y", "lower"):
-                    out[key][got] = res_in[key][res_in["certified"]]
-                u = u.copy()
-                u[got] = u_in[res_in["certified"]]
-                res = res.copy()
-                res[got] = 0.0
+                infeasible[gl[ok]] = True
+                out["y"][gl[ok]] = y_sep[ok]
+                u[gl[ok]] = u_sep[ok]
     y = out["y"]
     yM = y[:, 3:] / length[:, None]
     yF = y[:, :3] + np.cross(centre, y[:, 3:]) / length[:, None]
     y = np.concatenate([yF, yM], axis=-1) / load[:, None]
+    # the separating wrenches once more in the units of the inputs (round-off of the change)
+    w0 = np.concatenate([force0, moment0], axis=-1)
+    kept = infeasible & farkas_separates(r0, n, mu, w0, np.where(infeasible[:, None], y, 0.0))
+    y = np.where((out["certified"] | kept)[:, None], y, np.nan)
     return DualSolution(
         out["certified"],
         out["s"],
@@ -462,7 +602,251 @@ def solve_dual(
         out["lower"],
         iters,
         res,
+        kept,
     )
+
+
+def _take_frame(fr: PlaneFrame, idx) -> PlaneFrame:
+    return PlaneFrame(*(getattr(fr, k)[idx] for k in PlaneFrame.__dataclass_fields__))
+
+
+def farkas_separates(positions, normals, mu, wrench, y) -> np.ndarray:
+    """(N,) bool: y is a separating wrench for the real cones, by exactly the test of
+    :func:`forcedist.general.lower_bound` returning +inf (so that
+    :func:`forcedist.exact.verify_certificate` accepts it): ``y . w > 0`` and every
+    ``v_i = A_i^T y = y_F + y_M x r_i`` is (numerically) zero, ``|v_i| <= 1e-14 max(1, |y|)``, or
+    lies in the dual of the real cone, ``pi/2 - angle(v_i, n_i) >= atan(mu_i)``.
+
+    Farkas: any equilibrium ``sum_i A_i F_i + w = 0`` with F_i in the cones would give
+    ``0 <= sum_i v_i . F_i = -y . w < 0``. Arrays: positions, normals (unit) (N, 3, 3), mu (N, 3),
+    wrench (N, 6) = (F_O, M_O) about the origin of the positions, y (N, 6).
+    """
+    v = y[:, None, :3] + np.cross(y[:, None, 3:], positions)
+    vn = np.sum(v * normals, axis=-1)
+    vt = np.linalg.norm(v - vn[..., None] * normals, axis=-1)
+    with np.errstate(all="ignore"):
+        room = _HALF_PI - np.arctan2(vt, vn)
+        tiny = (
+            np.linalg.norm(v, axis=-1)
+            <= 1e-14 * np.maximum(1.0, np.linalg.norm(y, axis=-1))[:, None]
+        )
+        inside = tiny | (room >= np.arctan(mu))
+        return (
+            np.all(inside, axis=-1)
+            & (np.sum(y * wrench, axis=-1) > 0.0)
+            & np.all(np.isfinite(y), axis=-1)
+        )
+
+
+def _plane_signs(st):
+    """s_i = +1 where e lies strictly inside the dual of the real cone i (n_i . e > sin phi_i:
+    the section is an ellipse and every F in the cone has F . e >= 0), -1 where -e does
+    (n_i . e < -sin phi_i), 0 otherwise (the plane through the apex cuts the cone)."""
+    sin_phi = st.mu / np.sqrt(1.0 + st.mu * st.mu)
+    return np.where(st.b > sin_phi, 1.0, np.where(st.b < -sin_phi, -1.0, 0.0))
+
+
+def _empty_section_certificate(st, fr, r, n, mu, wrench):
+    """Infeasibility decided by one contact: C_i is empty when d_i < 0 while every force of the
+    real cone has F . e >= 0 (s_i = +1 of :func:`_plane_signs`), or d_i > 0 while F . e <= 0
+    (s_i = -1). Certificate (u = 0, A_i^T y = kappa_i e, :func:`_dual_wrench`): kappa_i = s_i at
+    the offending contact(s), kappa_j = eps s_j elsewhere (s_j = 0: A_j^T y = 0; eps = min(1e-3,
+    a quarter of sum_bad |d_i| / sum_others |d_j|)), so that
+    ``A_j^T y = kappa_j e`` lies in the dual of every real cone and
+    ``y . w = -sum_j kappa_j d_j > 0``. Returns (ok (N,), y (N, 6)) in the units of the inputs."""
+    sg = _plane_signs(st)
+    bad = sg * st.d < 0.0
+    # the others' share -eps sum_j s_j d_j of y . w stays below a quarter of the offending one
+    gain = np.sum(np.where(bad, -sg * st.d, 0.0), axis=-1)
+    cost = np.sum(np.where(bad, 0.0, np.abs(st.d)), axis=-1)
+    eps = np.minimum(1e-3, 0.25 * gain / np.maximum(cost, 1e-300))[:, None]
+    kappa = np.where(bad, sg, eps * sg)
+    yw = -np.sum(kappa * st.d, axis=-1)
+    ok = np.any(bad, axis=-1) & (yw > 0.0)
+    if not np.any(ok):
+        return ok, np.full((r.shape[0], 6), np.nan)
+    y = _dual_wrench(fr, np.zeros((r.shape[0], 3)), kappa)
+    ok &= farkas_separates(r, n, mu, wrench, y)
+    return ok, y
+
+
+def _real_eval(st, u, hessian: bool = False):
+    """u . T - H(u) at the real cones (tau_i = phi_i), with its gradient T - sum_i L_i g_i and
+    (optionally) K = sum_i L_i Hess h_i L_i^T; contacts with L_i^T u = 0 contribute h_i = 0
+    (kappa_i = 0). Returns (gap (M,), -inf where some h_i = inf; grad (M, 3); K; kappa (M, 3);
+    v (M, 3, 2); zero (M, 3))."""
+    rx, ry = st.rho[..., 0], st.rho[..., 1]
+    v = np.stack([u[:, :1] - ry * u[:, 2:3], u[:, 1:2] + rx * u[:, 2:3]], axis=-1)
+    c = 1.0 + 1.0 / (st.mu * st.mu)
+    sp = support_points(v, st.n_p, st.b, st.d, c, derivatives=hessian)
+    zero = np.linalg.norm(v, axis=-1) <= 1e-12 * np.linalg.norm(u, axis=-1)[:, None]
+    valid = np.all(sp.valid | zero, axis=-1)
+    h = np.where(zero, 0.0, sp.h)
+    gap = np.where(valid, np.sum(u * st.T, axis=-1) - np.sum(h, axis=-1), -np.inf)
+    g = np.where(zero[..., None], 0.0, sp.g)
+    gx, gy = g[..., 0], g[..., 1]
+    Lg = np.stack([gx.sum(axis=-1), gy.sum(axis=-1), (rx * gy - ry * gx).sum(axis=-1)], axis=-1)
+    grad = st.T - Lg
+    kappa = np.where(zero, 0.0, sp.kappa)
+    K = None
+    if hessian:
+        H = np.where(zero[..., None, None], 0.0, sp.hess)
+        h11, h12, h22 = H[..., 0, 0], H[..., 0, 1], H[..., 1, 1]
+        K = np.empty((u.shape[0], 3, 3))
+        K[:, 0, 0] = h11.sum(axis=-1)
+        K[:, 0, 1] = K[:, 1, 0] = h12.sum(axis=-1)
+        K[:, 1, 1] = h22.sum(axis=-1)
+        K[:, 0, 2] = K[:, 2, 0] = (rx * h12 - ry * h11).sum(axis=-1)
+        K[:, 1, 2] = K[:, 2, 1] = (rx * h22 - ry * h12).sum(axis=-1)
+        K[:, 2, 2] = (ry * ry * h11 - 2.0 * rx * ry * h12 + rx * rx * h22).sum(axis=-1)
+    return gap, grad, K, kappa, v, zero
+
+
+def _separating_from_direction(st, fr, r, n, mu, wrench, u, kappa, v, zero):
+    """The separating wrench of a direction u with u . T > H(u) (real cones).
+
+    y = :func:`_dual_wrench` (fr, u, kappa') has ``A_i^T y = -(P v_i - kappa'_i e)`` and
+    ``y . w = u . T - sum_i kappa'_i d_i`` (for any equilibrium forces, F_i . e = d_i). With
+    kappa' = kappa* (the support multipliers) -w_i lies on the boundary of the real dual cone and
+    y . w = u . T - H(u) > 0; kappa' = kappa* + sign(d_i) beta (|kappa*| + |v_i|) (beta = 1e-12
+    .. 1e-6: q(kappa) decreases through kappa* for d_i > 0 and increases for d_i < 0, so w_i
+    moves into the polar cone) makes the membership
+    strict against round-off; contacts with v_i = 0 take kappa'_j = beta s_j
+    (:func:`_plane_signs`). The smallest beta that passes :func:`farkas_separates` is used.
+    Returns (ok (M,), y (M, 6))."""
+    M = u.shape[0]
+    ok = np.zeros(M, dtype=bool)
+    y = np.full((M, 6), np.nan)
+    sg = _plane_signs(st)
+    vn = np.linalg.norm(v, axis=-1)
+    for beta in (1e-12, 1e-10, 1e-8, 1e-6):
+        todo = np.nonzero(~ok)[0]
+        if todo.size == 0:
+            break
+        kz = kappa[todo]
+        bump = np.sign(st.d[todo]) * beta * (np.abs(kz) + vn[todo])
+        k2 = np.where(zero[todo], beta * sg[todo], kz + bump)
+        trial = _dual_wrench(_take_frame(fr, todo), u[todo], k2)
+        good = farkas_separates(r[todo], n[todo], mu[todo], wrench[todo], trial)
+        ok[todo[good]] = True
+        y[todo[good]] = trial[good]
+    return ok, y
+
+
+def _try_directions(st, fr, r, n, mu, wrench, cands):
+    """Certify infeasibility from a list of directions (each (M, 3), unit), all evaluated in one
+    stacked call; the best direction (largest u . T - H(u)) of each stance is tried first, then
+    the other separating ones. Returns (ok, y, best u, its gap)."""
+    M = st.T.shape[0]
+    C = len(cands)
+    U = np.concatenate(cands)  # (C M, 3), candidate-major
+    rows = np.tile(np.arange(M), C)
+    gap, _grad, _K, kappa, v, zero = _real_eval(st.take(rows), U)
+    gapm = gap.reshape(C, M)
+    order = np.argsort(-gapm, axis=0, kind="stable")
+    best = order[0]
+    best_u = U.reshape(C, M, 3)[best, np.arange(M)]
+    best_gap = gapm[best, np.arange(M)]
+    ok = np.zeros(M, dtype=bool)
+    y = np.full((M, 6), np.nan)
+    tol = 1e-13 * (1.0 + np.linalg.norm(st.T, axis=-1))
+    for rank in range(C):
+        ci = order[rank]
+        todo = np.nonzero(~ok & (gapm[ci, np.arange(M)] > tol))[0]
+        if todo.size == 0:
+            break
+        flat = ci[todo] * M + todo
+        got, yt = _separating_from_direction(
+            st.take(todo),
+            _take_frame(fr, todo),
+            r[todo],
+            n[todo],
+            mu[todo],
+            wrench[todo],
+            U[flat],
+            kappa[flat],
+            v[flat],
+            zero[flat],
+        )
+        ok[todo[got]] = True
+        y[todo[got]] = yt[got]
+    return ok, y, best_u, best_gap
+
+
+def _ascent(st, fr, r, n, mu, wrench, starts, max_iter):
+    """Maximise the concave, positively homogeneous f(u) = u . T - H(u) (real cones) on the unit
+    sphere, from the best of ``starts`` and 26 fixed directions, until f > 1e-13 (1 + |T|) gives a
+    separating wrench (:func:`_separating_from_direction`). Newton in the tangent plane: with
+    grad f = T - sum_i L_i g_i and Hess f = -K (K u = 0 by homogeneity),
+    ``[[K, u], [u^T, 0]] (delta, m) = (grad f, 0)``, u <- unit(u + alpha delta), alpha halved
+    until f increases (and stays finite); also a projected-gradient step (H has kinks where some
+    L_i^T u = 0, near which Newton stalls), the better of the two is kept (only when the full
+    Newton step fails); a stance stops once f <= 0 no longer increases (a maximum <= 0: no
+    separation). Returns (ok (M,), y (M, 6), u (M, 3))."""
+    M = st.T.shape[0]
+    grid = [np.broadcast_to(_unit(np.array(g, dtype=float)), (M, 3)) for g in _GRID]
+    ok, y, u, gap = _try_directions(st, fr, r, n, mu, wrench, [_unit(s) for s in starts] + grid)
+    tol = 1e-13 * (1.0 + np.linalg.norm(st.T, axis=-1))
+    todo = np.nonzero(~ok & np.isfinite(gap))[0]
+    for _ in range(max_iter):
+        if todo.size == 0:
+            break
+        s2 = st.take(todo)
+        uc = u[todo]
+        g0, grad, K, _kappa, _v, _zero = _real_eval(s2, uc, hessian=True)
+        A = np.zeros((todo.size, 4, 4))
+        A[:, :3, :3] = K
+        A[:, :3, 3] = uc
+        A[:, 3, :3] = uc
+        rhs = np.concatenate([grad, np.zeros((todo.size, 1))], axis=-1)
+        step = _solve(A, rhs)[:, :3]
+        proj = grad - np.sum(grad * uc, axis=-1, keepdims=True) * uc
+        bad = ~np.all(np.isfinite(step), axis=-1) | (np.sum(step * proj, axis=-1) <= 0.0)
+        step = np.where(bad[:, None], proj, step)
+        # and a projected-gradient step of 0.5 rad (Newton stalls near a kink of H, where some
+        # L_i^T u = 0); the better of the two backtracked trials is taken
+        gstep = 0.5 * _unit(proj)
+        moved = np.zeros(todo.size, dtype=bool)
+        full = np.zeros(todo.size, dtype=bool)
+        for direction in (step, gstep):
+            pend = np.nonzero(np.all(np.isfinite(direction), axis=-1) & ~full)[0]
+            if pend.size == 0:
+                continue
+            # the backtracking alphas 1, 1/2, ..., 1/512 in one stacked evaluation
+            alphas = 0.5 ** np.arange(10)
+            tu = _unit(uc[pend][None] + alphas[:, None, None] * direction[pend][None])
+            tg = _real_eval(s2.take(np.tile(pend, alphas.size)), tu.reshape(-1, 3))[0]
+            tg = tg.reshape(alphas.size, pend.size)
+            good = np.isfinite(tg) & (tg > np.maximum(g0[pend], gap[todo[pend]])[None])
+            first = np.argmax(good, axis=0)
+            hit = np.any(good, axis=0)
+            gi = pend[hit]
+            u[todo[gi]] = tu[first[hit], np.nonzero(hit)[0]]
+            gap[todo[gi]] = tg[first[hit], np.nonzero(hit)[0]]
+            moved[gi] = True
+            full[gi] |= first[hit] == 0  # a full Newton step: no gradient trial needed
+        cand = np.nonzero(moved & (gap[todo] > tol[todo]))[0]
+        if cand.size:
+            ci = todo[cand]
+            _g, _gr, _K, kappa, v, zero = _real_eval(st.take(ci), u[ci])
+            got, yt = _separating_from_direction(
+                st.take(ci),
+                _take_frame(fr, ci),
+                r[ci],
+                n[ci],
+                mu[ci],
+                wrench[ci],
+                u[ci],
+                kappa,
+                v,
+                zero,
+            )
+            ok[ci[got]] = True
+            y[ci[got]] = yt[got]
+        # converged to a maximum <= 0 (a feasible stance: sup f = 0 at s* <= max P_i): stop
+        stalled = gap[todo] - g0 <= 1e-10 * (1.0 + np.abs(g0))
+        todo = todo[moved & ~ok[todo] & ~(stalled & (gap[todo] <= 0.0))]
+    return ok, y, u
 
 
 @dataclass(frozen=True)
@@ -648,15 +1032,16 @@ def _certify(
 
 
 def _saturated_kappa(sp, kappa, sat, v, st):
-    """kappa_i + 1e-11 (|kappa_i| + |v_i|) for saturated cones.
+    """kappa_i + sign(d_i) 1e-11 (|kappa_i| + |v_i|) for saturated cones.
 
-    q(kappa) = w^T Q^{-1} w decreases through its root kappa* (q' = -2 S < 0), so the larger
-    kappa puts w_i = P v_i - kappa_i e strictly inside the polar of the real cone: A_i^T y then
-    lies strictly inside the dual of the real cone (the Farkas limit of contact i is +inf instead
-    of P_i up to round-off), at the price of y . w = -gamma 1e-11 (...) d_i (a relative 1e-11, well
-    within the 1e-9 allowance of the non-strict bound)."""
+    q(kappa) = w^T Q^{-1} w decreases through its root kappa* (q' = -2 S < 0) for d_i > 0 (and
+    increases for d_i < 0, where kappa* is the upper root), so the larger (smaller) kappa puts
+    w_i = P v_i - kappa_i e strictly inside the polar of the real cone: A_i^T y then lies strictly
+    inside the dual of the real cone (the Farkas limit of contact i is +inf instead of P_i up to
+    round-off), at the price of y . w = -gamma 1e-11 (...) |d_i| (a relative 1e-11, well within
+    the 1e-9 allowance of the non-strict bound)."""
     bump = 1e-11 * (np.abs(kappa) + np.linalg.norm(v, axis=-1))
-    return np.where(sat, kappa + bump, kappa)
+    return np.where(sat, kappa + np.sign(st.d) * bump, kappa)
 
 
 def _inactive_direction(st, j, sign):

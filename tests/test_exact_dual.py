@@ -171,7 +171,7 @@ def test_agrees_with_existing_solver_on_random_stances(opening):
     bisect = f & (oracle.method == "general")
     assert np.all(np.abs(ds[bisect]) <= 1e-6)
     assert np.all(ds[bisect & with_dual.via_dual] <= 1e-9)  # the dual answer is certified
-    used = np.nonzero(with_dual.via_dual)[0]
+    used = np.nonzero(with_dual.via_dual & with_dual.feasible)[0]
     assert used.size >= 0.9 * np.sum(f & (with_dual.method != "zero"))
     n_inactive = n_saturated = 0
     for i in used:
@@ -262,3 +262,132 @@ def test_scaled_and_moved_problem_gives_the_same_opening():
     assert np.sum(both) >= 0.8 * np.sum(base.certified) and np.sum(both) >= 10
     assert np.allclose(base.s[both], moved.s[both], atol=1e-10)
     assert np.allclose(7.0 * base.forces[both] @ R.T, moved.forces[both], atol=1e-8 * 7 * 30)
+
+
+def infeasible_result(problem, y, opening):
+    """The ForceDistribution of an infeasible verdict, as forcedist.exact builds it."""
+    from forcedist.result import ForceDistribution
+
+    extras = {
+        "solver": "newton",
+        "certificate": {
+            "kind": "separating_wrench",
+            "dual_wrench": list(map(float, y)),
+            "cap_multipliers": [0.0] * problem.num_contacts,
+        },
+    }
+    return ForceDistribution(
+        False, "exact", opening, None, problem.mu.copy(), None, None, True, extras
+    )
+
+
+@pytest.mark.parametrize("opening,seed", [("angle", 21), ("friction", 22)])
+def test_infeasible_verdicts_agree_and_certificates_verify(opening, seed):
+    """Same feasibility as the old path on every stance; every infeasible verdict of the dual
+    path carries a separating wrench that verify_certificate accepts (L(y) = +inf): y . w > 0
+    and A_i^T y inside the dual of every real cone."""
+    pos, nrm, mu, force, moment, P = random_stances(400, seed)
+    with_dual = solve_batch(pos, nrm, mu, force, moment, P, opening=opening)
+    oracle = solve_batch(pos, nrm, mu, force, moment, P, opening=opening, use_dual=False)
+    assert np.array_equal(with_dual.feasible, oracle.feasible)
+    infeasible = ~oracle.feasible
+    assert np.sum(infeasible) >= 100
+    dual_no = with_dual.via_dual & ~with_dual.feasible
+    # the dual path decides (nearly) every infeasible stance itself
+    assert np.sum(dual_no) >= 0.97 * np.sum(infeasible)
+    sol = solve_dual(pos, nrm, mu, P, force, moment, opening)
+    assert not np.any(sol.infeasible & sol.certified)
+    assert np.array_equal(sol.infeasible, dual_no)
+    # some separations come from the ascent (every section non-empty), not the closed form
+    fr = plane_frame(pos, nrm / np.linalg.norm(nrm, axis=-1, keepdims=True), force, moment)
+    assert np.sum(dual_no & np.all(fr.d > 0, axis=-1)) >= 1
+    assert np.sum(dual_no & np.any(fr.d < 0, axis=-1)) >= 50
+    for i in np.nonzero(dual_no)[0]:
+        problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
+        y = with_dual.dual_wrench[i]
+        assert y @ problem.wrench > 0
+        assert lower_bound(problem, y, None, opening) == np.inf
+        assert verify_certificate(problem, infeasible_result(problem, y, opening))
+        assert with_dual.certified[i] and with_dual.method[i] == "newton"
+
+
+def test_empty_section_and_hyperbolic_section_decided():
+    """d_i < 0 with e inside the dual of cone i: the plane F . e = d_i misses the cone (empty
+    section, closed-form certificate with u = 0); d_i < 0 with a hyperbolic section: the
+    support function of the branch (upper root) and the ascent decide it."""
+    base = dict(
+        positions=[[1.0, 0.0, 0.0], [-0.5, 0.8, 0.0], [-0.5, -0.8, 0.0]],
+        normals=[[0.0, 0.0, 1.0]] * 3,
+        mu=[0.5, 0.5, 0.5],
+    )
+    # weight far outside the support triangle: contact 1 would have to pull (d_1 < 0)
+    problem = ContactProblem.from_arrays(
+        **base, force=[0.0, 0.0, -10.0], moment=np.cross([-3.0, 0.0, 0.0], [0.0, 0.0, -10.0])
+    )
+    args = [a[None] for a in (problem.positions, problem.normals, problem.mu)]
+    sol = solve_dual(*args, problem.priorities[None], problem.force[None], problem.moment[None])
+    assert sol.infeasible[0]
+    assert verify_certificate(problem, infeasible_result(problem, sol.dual_wrench[0], "angle"))
+    fr = plane_frame(*args[:2], problem.force[None], problem.moment[None])
+    assert fr.d[0, 0] < 0
+    # hyperbolic section: contact 1 tilted by more than 90 deg - phi from the plane normal
+    tilt = np.pi / 2 - np.arctan(0.5) + 0.3
+    n1 = [np.sin(tilt), 0.0, np.cos(tilt)]
+    problem = ContactProblem.from_arrays(
+        positions=base["positions"],
+        normals=[n1, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]],
+        mu=base["mu"],
+        force=[0.0, 0.0, -10.0],
+        moment=np.cross([-3.0, 0.0, 0.0], [0.0, 0.0, -10.0]),
+    )
+    args = [a[None] for a in (problem.positions, problem.normals, problem.mu)]
+    fr = plane_frame(*args[:2], problem.force[None], problem.moment[None])
+    assert fr.d[0, 0] < 0
+    sol = solve_dual(*args, problem.priorities[None], problem.force[None], problem.moment[None])
+    oracle = solve_batch(*args, problem.force[None], problem.moment[None], use_dual=False)
+    assert not oracle.feasible[0] and sol.infeasible[0]
+    assert verify_certificate(problem, infeasible_result(problem, sol.dual_wrench[0], "angle"))
+
+
+def test_support_points_of_a_hyperbola_branch_below_the_apex():
+    """d < 0: the plane F . e = d cuts the cone in one hyperbola branch (tilt > pi/2 - tau);
+    support values and gradients against brute force on the branch's boundary samples, the
+    Hessian against central differences."""
+    alpha, tau, d = 1.3, 0.5, -0.7
+    n = np.array([np.sin(alpha), 0.0, np.cos(alpha)])
+    t1 = np.array([np.cos(alpha), 0.0, -np.sin(alpha)])
+    t2 = np.array([0.0, 1.0, 0.0])
+    psi = np.linspace(0, 2 * np.pi, 400_000, endpoint=False)
+    ray = np.cos(tau) * n + np.sin(tau) * (np.cos(psi)[:, None] * t1 + np.sin(psi)[:, None] * t2)
+    keep = ray[:, 2] < -1e-9
+    g = (d / ray[keep, 2])[:, None] * ray[keep, :2]
+    ang = np.random.default_rng(3).uniform(0, 2 * np.pi, 64)
+    v = np.stack([np.cos(ang), np.sin(ang)], -1)
+    sp = support(n, tau, d, v, derivatives=True)
+    assert np.any(sp.valid) and np.any(~sp.valid)
+    brute = (g @ v.T).max(axis=0)
+    for j in np.nonzero(sp.valid)[0]:
+        assert abs(sp.h[j] - brute[j]) <= 1e-6 * max(1.0, abs(brute[j]))
+        F = np.array([sp.g[j, 0], sp.g[j, 1], d])
+        assert abs(np.arccos(F @ n / np.linalg.norm(F)) - tau) <= 1e-10
+        assert sp.lam[j] > 0
+        eps = 1e-6
+        for k in range(2):
+            dv = np.zeros((1, 2))
+            dv[0, k] = eps
+            fd = support(n, tau, d, v[j : j + 1] + dv).g - support(n, tau, d, v[j : j + 1] - dv).g
+            assert np.allclose(sp.hess[j, :, k], fd[0] / (2 * eps), rtol=1e-5, atol=1e-6)
+        # h is the support function: gradient = g
+        fdh = [
+            (support(n, tau, d, v[j : j + 1] + e).h - support(n, tau, d, v[j : j + 1] - e).h)[0]
+            / 2e-7
+            for e in (np.array([[1e-7, 0.0]]), np.array([[0.0, 1e-7]]))
+        ]
+        assert np.allclose(fdh, sp.g[j], rtol=1e-5, atol=1e-6)
+        c = 1 / np.sin(tau) ** 2
+        n_p, b, dd = n[None, :2], np.array([n[2]]), np.array([d])
+        gp = support_points(v[j : j + 1], n_p, b, dd, np.array([c * (1 + 1e-7)])).g
+        gm = support_points(v[j : j + 1], n_p, b, dd, np.array([c * (1 - 1e-7)])).g
+        assert np.allclose(sp.dg_dc[j], (gp - gm)[0] / (2e-7 * c), rtol=1e-5, atol=1e-6)
+    for j in np.nonzero(~sp.valid)[0]:
+        assert brute[j] > 100.0
