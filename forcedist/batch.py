@@ -282,6 +282,32 @@ def solve_batch(
         certified[bi] = True
         method[bi] = "newton"
         dual[bi] = _dual_to_original(res["separating"][bad], centre[bi], length[bi], load[bi])
+    # 5b. k >= 4 stances the fast path left: certified bisection + minimum-norm KKT polish
+    if k >= 4:
+        left = np.nonzero(simple & ~certified)[0]
+        if left.size:
+            from forcedist.exact_k import solve_k_batch
+
+            with np.errstate(all="ignore"):
+                kr = solve_k_batch(
+                    pos_s[left], normals[left], mu[left], P[left], F_s[left], M_s[left], opening
+                )
+            gi = left[kr.certified]
+            feasible[gi] = True
+            s_out[gi] = kr.s[kr.certified]
+            forces[gi] = kr.forces[kr.certified]
+            certified[gi] = True
+            method[gi] = "newton"
+            lam_out[gi] = kr.lam[kr.certified]
+            dual[gi] = _dual_to_original(
+                kr.dual_wrench[kr.certified], centre[gi], length[gi], load[gi]
+            )
+            bi = left[kr.infeasible]
+            certified[bi] = True
+            method[bi] = "newton"
+            dual[bi] = _dual_to_original(
+                kr.dual_wrench[kr.infeasible], centre[bi], length[bi], load[bi]
+            )
     # undo units
     forces = forces * load[:, None, None]
     forces[zero_load & ok0] = 0.0

@@ -1,0 +1,130 @@
+"""forcedist.exact_k: certified k >= 4 optima against the general conic path (Clarabel)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from forcedist.batch import _units
+from forcedist.exact import verify_certificate
+from forcedist.exact_k import solve_exact_k, solve_k_batch
+from forcedist.general import cone_angles, solve_general, upper_bound
+from forcedist.opening import intermediate_mu
+from forcedist.problem import ContactProblem
+
+
+def stances(N, k, seed):
+    """Random stances: tilted normals, mixed priorities (as benchmarks/bench_forcedist.py)."""
+    rng = np.random.default_rng(seed)
+    base = np.linspace(0, 2 * np.pi, k, endpoint=False)
+    ang = base + rng.uniform(-0.3, 0.3, (N, k)) + rng.uniform(0, 2 * np.pi, (N, 1))
+    rad = rng.uniform(0.6, 1.2, (N, k))
+    pos = np.stack(
+        [rad * np.cos(ang), rad * np.sin(ang), -0.6 + 0.15 * rng.standard_normal((N, k))], -1
+    )
+    tilt = rng.uniform(0, 0.4, (N, k))
+    az = rng.uniform(0, 2 * np.pi, (N, k))
+    nrm = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], -1)
+    mu = rng.uniform(0.4, 1.0, (N, k))
+    P = rng.choice([0.5, 1.0, 1.0, 2.0, 3.0], (N, k)).astype(float)
+    W = rng.uniform(5, 20, N)
+    force = np.concatenate([0.15 * W[:, None] * rng.standard_normal((N, 2)), -W[:, None]], 1)
+    com = np.concatenate([0.25 * rng.standard_normal((N, 2)), np.zeros((N, 1))], 1)
+    moment = np.cross(com, force) + 0.05 * W[:, None] * rng.standard_normal((N, 3))
+    return pos, nrm, mu, force, moment, P
+
+
+def _solve(pos, nrm, mu, force, moment, P, opening):
+    nrm = nrm / np.linalg.norm(nrm, axis=-1, keepdims=True)
+    pos_s, F_s, M_s, _w, _centre, _length, load = _units(pos, force, moment)
+    res = solve_k_batch(pos_s, nrm, mu, P, F_s, M_s, opening)
+    return res, load
+
+
+@pytest.mark.parametrize(
+    ("k", "N", "opening", "seed"),
+    [(4, 110, "angle", 1), (4, 100, "friction", 2), (6, 35, "angle", 3), (6, 30, "friction", 4)],
+)
+def test_certified_results_match_general(k, N, opening, seed):
+    pos, nrm, mu, force, moment, P = stances(N, k, seed)
+    res, load = _solve(pos, nrm, mu, force, moment, P, opening)
+    assert res.certified.sum() + res.infeasible.sum() >= 0.2 * N  # the path must do real work
+    for i in np.nonzero(res.certified | res.infeasible)[0]:
+        problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
+        ref = solve_general(problem, opening)
+        assert ref.feasible == (not res.infeasible[i])
+        if res.infeasible[i]:
+            continue
+        assert res.upper[i] - res.lower[i] <= 1e-9
+        assert abs(res.s[i] - ref.opening_scale) <= 1e-7
+        forces = res.forces[i] * load[i]
+        assert np.max(np.abs(problem.residual(forces))) <= 1e-9 * problem.load_scale
+        # inside the intermediate cones at s*
+        tau = np.arctan(intermediate_mu(mu[i], P[i], res.s[i], opening))
+        theta = cone_angles(problem.normals, forces)
+        assert np.all(theta <= tau + 1e-9)
+        assert abs(upper_bound(problem, forces, opening) - res.s[i]) <= 1e-9
+
+
+@pytest.mark.parametrize("k", [4, 6])
+def test_single_stance_certificate_verifies(k):
+    pos, nrm, mu, force, moment, P = stances(30, k, 10 + k)
+    done = 0
+    for i in range(30):
+        problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
+        result = solve_exact_k(problem)
+        if result is None:
+            continue
+        done += 1
+        assert verify_certificate(problem, result)
+        if result.feasible:
+            cert = result.extras["certificate"]
+            assert cert["upper"] - cert["lower"] <= 1e-9
+    assert done >= 3
+
+
+@pytest.mark.parametrize("opening", ["angle", "friction"])
+def test_incline_non_unique_optimum(opening):
+    """4 coplanar feet on a 20 deg slope, vertical gravity, equal priorities: vertical forces on
+    every foot are optimal (a one-parameter family of load splits); s* = 20 deg / phi (angle
+    opening) or tan(20 deg) / mu (friction opening) exactly."""
+    slope = math.radians(20.0)
+    R = np.array(
+        [[1, 0, 0], [0, math.cos(slope), -math.sin(slope)], [0, math.sin(slope), math.cos(slope)]]
+    )
+    feet = np.array([[0.4, 0.3, 0], [-0.4, 0.3, 0], [-0.4, -0.3, 0], [0.4, -0.3, 0]]) @ R.T
+    n = np.tile(R @ [0, 0, 1.0], (4, 1))
+    mu = np.full(4, 0.8)
+    com = np.array([0.05, -0.02, 0.5])
+    force = np.array([0, 0, -100.0])
+    problem = ContactProblem.from_arrays(feet, n, mu, force, np.cross(com, force))
+    result = solve_exact_k(problem, opening)
+    assert result is not None and result.feasible
+    expected = slope / math.atan(0.8) if opening == "angle" else math.tan(slope) / 0.8
+    assert abs(result.opening_scale - expected) <= 1e-9
+    assert verify_certificate(problem, result)
+    assert np.max(np.abs(problem.residual(result.forces))) <= 1e-9 * problem.load_scale
+
+
+def test_infeasible_has_separating_wrench():
+    pos, nrm, mu, force, moment, _P = stances(1, 4, 0)
+    problem = ContactProblem.from_arrays(pos[0], nrm[0], 0.05 * mu[0], force[0], 40 * moment[0])
+    ref = solve_general(problem)
+    result = solve_exact_k(problem)
+    if result is not None:
+        assert result.feasible == ref.feasible
+        assert verify_certificate(problem, result)
+
+
+def test_not_handled_cases_return_none():
+    pos, nrm, mu, force, moment, _P = stances(1, 4, 0)
+    mu0 = mu[0].copy()
+    mu0[0] = 0.0
+    assert (
+        solve_exact_k(ContactProblem.from_arrays(pos[0], nrm[0], mu0, force[0], moment[0])) is None
+    )
+    caps = [50.0, None, None, None]
+    problem = ContactProblem.from_arrays(pos[0], nrm[0], mu[0], force[0], moment[0], None, caps)
+    assert solve_exact_k(problem) is None
