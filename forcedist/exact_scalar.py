@@ -52,9 +52,17 @@ when it is clearly the shortest); s* = 0 (``kind = "zero"``: lambda_i = d_i / b_
 normal-only candidate since F_i . e = d_i, accepted when the in-plane residual is <= 1e-11 of
 the load and lambda_i >= -1e-13; :func:`forcedist.exact3.normal_only_solution`); zero load.
 
+Infeasible stances decided in closed form (``kind = "separating"``, :func:`_empty_section`):
+some d_i < 0 while every force of the real cone i has F . e >= 0 (or the mirror case), with the
+separating wrench of :func:`forcedist.exact_dual._empty_section_certificate`, checked by a
+slightly stricter plain-float port of :func:`forcedist.exact_dual.farkas_separates` in the units
+of the inputs; :func:`solve_exact_scalar` returns it with the ``"separating_wrench"``
+certificate of :func:`forcedist.exact.solve_exact`'s numpy path.
+
 Not covered (``certified = False``, the caller takes the existing path): mu_i = 0, a
-``max_force``, d_i <= 0, two inactive contacts, unbounded sections where Newton needs them,
-non-convergence, infeasible stances (``"separated"``: some u separates T from the real cones).
+``max_force``, other d_i <= 0, two inactive contacts, unbounded sections where Newton needs
+them, non-convergence, other infeasible stances (``"separated"``: some u separates T from the
+real cones).
 """
 
 from __future__ import annotations
@@ -382,7 +390,19 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
                 )
                 return ScalarSolution(True, "", 0.0, forces, kind="zero", residual=0.0)
     if not (d1 > 0.0 and d2 > 0.0 and d3 > 0.0):
-        return _fail("d<=0")
+        sep = _empty_section(
+            (d1, d2, d3),
+            (b1, b2, b3),
+            mu,
+            ((x1, y1), (x2, y2), (x3, y3)),
+            (ex, ey, ez, p1x, p1y, p1z, p2x, p2y, p2z, h, det),
+            (il, iF, cx, cy, cz),
+            positions,
+            nrm,
+            force,
+            moment,
+        )
+        return sep if sep is not None else _fail("d<=0")
     phi1, phi2, phi3 = _atan(mu1), _atan(mu2), _atan(mu3)
     if angle:
         k1, k2, k3 = phi1 / P1, phi2 / P2, phi3 / P3
@@ -695,6 +715,85 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
             if sol is not None:
                 return sol
     return _fail(reason, iters, norm)
+
+
+def _empty_section(ds, bs, mu, rho, frame, units, positions, nrm, force, moment):
+    """Infeasibility decided by one contact in closed form (step 1 of the infeasible stances of
+    :mod:`forcedist.exact_dual`, :func:`forcedist.exact_dual._empty_section_certificate`).
+
+    The plane section C_i = {g : d_i e + P g in the real cone i} is empty when d_i < 0 while
+    every force of the cone has F . e >= 0 (s_i = +1: b_i = n_i . e > sin phi_i, e strictly
+    inside the dual cone), or d_i > 0 while F . e <= 0 (s_i = -1: b_i < -sin phi_i). Since every
+    equilibrium solution has F_i . e = d_i (Eq. 5), no solution exists. Separating wrench
+    (u = 0 in :func:`forcedist.exact_dual._dual_wrench`): A_i^T y = kappa_i e with kappa_i = s_i
+    at the offending contacts and kappa_j = eps s_j elsewhere (eps = min(1e-3, a quarter of
+    sum_bad |d_i| / sum_others |d_j|)), so that every A_j^T y lies in the dual of its real cone
+    (or is 0) and ``y . w = -sum_j kappa_j d_j > 0`` (Farkas). y (the affine interpolant
+    kappa_i = k0 + k1 . rho_i): y_M = P (k1_y, -k1_x), y_F = k0 e - h (y_M x e) in scaled units,
+    then in the units of the inputs.
+
+    Checked in the units of the inputs by the test of :func:`forcedist.exact_dual.
+    farkas_separates` (= :func:`forcedist.general.lower_bound` returning +inf) made slightly
+    stricter, so that round-off in numpy's version cannot disagree: ``y . w > 1e-12 |y| |w|``,
+    every v_i = y_F + y_M x r_i either ``|v_i| <= 0.5e-14 max(1, |y|)`` or
+    ``pi/2 - angle(v_i, n_i) >= atan(mu_i) + 1e-12``. Returns a ``kind="separating"``
+    :class:`ScalarSolution` (``dual_wrench`` set) or None (not decided here)."""
+    sg = []
+    for b, mu_i in zip(bs, mu, strict=True):
+        sin_phi = mu_i / _sqrt(1.0 + mu_i * mu_i)
+        sg.append(1.0 if b > sin_phi else (-1.0 if b < -sin_phi else 0.0))
+    bad = [s * d < 0.0 for s, d in zip(sg, ds, strict=True)]
+    if not (bad[0] or bad[1] or bad[2]):
+        return None
+    gain = 0.0
+    cost = 0.0
+    for s, d, bd in zip(sg, ds, bad, strict=True):
+        if bd:
+            gain -= s * d
+        else:
+            cost += abs(d)
+    eps = min(1e-3, 0.25 * gain / max(cost, 1e-300))
+    ka, kb, kc = (s if bd else eps * s for s, bd in zip(sg, bad, strict=True))
+    if not -(ka * ds[0] + kb * ds[1] + kc * ds[2]) > 0.0:
+        return None
+    ex, ey, ez, p1x, p1y, p1z, p2x, p2y, p2z, h, det = frame
+    (x1, y1), (x2, y2), (x3, y3) = rho
+    k1x = ((kb - ka) * (y3 - y1) - (kc - ka) * (y2 - y1)) / det
+    k1y = ((x2 - x1) * (kc - ka) - (x3 - x1) * (kb - ka)) / det
+    k0 = ka - k1x * x1 - k1y * y1
+    yMx = p1x * k1y - p2x * k1x
+    yMy = p1y * k1y - p2y * k1x
+    yMz = p1z * k1y - p2z * k1x
+    yFx = k0 * ex - h * (yMy * ez - yMz * ey)
+    yFy = k0 * ey - h * (yMz * ex - yMx * ez)
+    yFz = k0 * ez - h * (yMx * ey - yMy * ex)
+    il, iF, cx, cy, cz = units
+    iml = il * iF
+    oMx, oMy, oMz = yMx * iml, yMy * iml, yMz * iml
+    oFx = (yFx + (cy * yMz - cz * yMy) * il) * iF
+    oFy = (yFy + (cz * yMx - cx * yMz) * il) * iF
+    oFz = (yFz + (cx * yMy - cy * yMx) * il) * iF
+    y = (oFx, oFy, oFz, oMx, oMy, oMz)
+    yn = _sqrt(sum(x * x for x in y))
+    if not 0.0 < yn < _INF:
+        return None
+    Fx, Fy, Fz = force
+    Mx, My, Mz = moment
+    wn = _sqrt(Fx * Fx + Fy * Fy + Fz * Fz + Mx * Mx + My * My + Mz * Mz)
+    if not oFx * Fx + oFy * Fy + oFz * Fz + oMx * Mx + oMy * My + oMz * Mz > 1e-12 * yn * wn:
+        return None
+    tiny = 0.5e-14 * max(1.0, yn)
+    for (sx, sy, sz), (nx, ny, nz), mu_i in zip(positions, nrm, mu, strict=True):
+        vx = oFx + oMy * sz - oMz * sy
+        vy = oFy + oMz * sx - oMx * sz
+        vz = oFz + oMx * sy - oMy * sx
+        if _sqrt(vx * vx + vy * vy + vz * vz) <= tiny:
+            continue
+        vn = vx * nx + vy * ny + vz * nz
+        tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
+        if not _HALF_PI - _atan2(_sqrt(tx * tx + ty * ty + tz * tz), vn) >= _atan(mu_i) + 1e-12:
+            return None
+    return ScalarSolution(True, "", dual_wrench=y, kind="separating", residual=0.0)
 
 
 def _try_inactive(ctx, cons, angle, Gx, Gy, m, j, sign, iters, norm):
@@ -1092,6 +1191,19 @@ def solve_exact_scalar(problem: ContactProblem, opening: str = "angle") -> Force
     )
     if not sol.certified:
         return None
+    if sol.kind == "separating":  # infeasible: the result solve_exact's numpy path returns
+        extras = {
+            "solver": "newton",
+            "certificate": {
+                "kind": "separating_wrench",
+                "dual_wrench": list(sol.dual_wrench),
+                "cap_multipliers": [0.0, 0.0, 0.0],
+                "verified": True,
+            },
+        }
+        return ForceDistribution(
+            False, "exact", opening, None, np.array(mu), None, None, True, extras
+        )
     angle = opening == "angle"
     s = sol.opening_scale
     mu_star = []

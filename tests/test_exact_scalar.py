@@ -66,7 +66,10 @@ def test_agrees_with_solve_batch_on_random_stances(opening):
         if result is None:
             continue
         certified += 1
-        assert batch.feasible[i]
+        assert result.feasible == batch.feasible[i]
+        if not result.feasible:  # the closed-form empty-section exit (own test below)
+            assert verify_certificate(problem, result)
+            continue
         s = result.opening_scale
         assert abs(s - batch.opening_scale[i]) <= 1e-9 * max(1.0, s)
         F = result.forces
@@ -101,7 +104,7 @@ def test_same_result_structure_as_the_numpy_path():
         args = [a[i] for a in rng_stances]
         problem = ContactProblem.from_arrays(*args[:5], args[5])
         result = solve_exact_scalar(problem, "angle")
-        if result is None:
+        if result is None or not result.feasible:  # infeasible: test_infeasible_exit_...
             continue
         reference = solve_exact(problem, "angle", fast=True)
         assert reference.extras["solver"] == "newton"
@@ -154,7 +157,7 @@ def test_paper_example(opening, s_star, margin):
 
 
 def test_falls_back_where_it_must():
-    # infeasible: cones too narrow for the load
+    # infeasible with every d_i > 0 (cones too narrow for the load): not the closed-form exit
     narrow = dict(PAPER, mu=[0.02, 0.03, 0.02])
     problem = ContactProblem.from_arrays(**narrow)
     assert solve_exact_scalar(problem) is None
@@ -198,6 +201,9 @@ def test_saturated_and_inactive_cases_agree_with_solve_batch(opening):
         problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
         result = solve_exact_scalar(problem, opening)
         if result is None:
+            continue
+        if not result.feasible:
+            assert not batch.feasible[i]
             continue
         s = result.opening_scale
         lam = np.asarray(result.extras["certificate"]["cone_multipliers"])
@@ -292,7 +298,9 @@ def test_zero_opening_scale():
         )
     )
     other = solve_exact_scalar(neg)
-    assert other is None or other.opening_scale > 0.0
+    assert other is None or not other.feasible or other.opening_scale > 0.0
+    if other is not None and not other.feasible:  # contact 1 would have to pull
+        assert verify_certificate(neg, other)
 
 
 def test_zero_load():
@@ -302,3 +310,74 @@ def test_zero_load():
     assert np.all(result.forces == 0.0)
     assert verify_certificate(zero, result)
     assert solve_exact(zero).opening_scale == 0.0
+
+
+def _infeasible_stances(N, seed):
+    """random_stances with the load pushed off the support: many d_i < 0 (a foot would have to
+    pull), some infeasible with every d_i > 0 (narrow cones), some feasible."""
+    pos, nrm, mu, force, moment, P = random_stances(N, seed)
+    rng = np.random.default_rng(seed + 100)
+    shift = rng.uniform(-1.5, 1.5, (N, 3)) * np.array([1.0, 1.0, 0.0])
+    moment = moment + np.cross(shift, force)
+    mu = mu * rng.choice([1.0, 1.0, 0.3], (N, 1))
+    return pos, nrm, mu, force, moment, P
+
+
+@pytest.mark.parametrize("opening", ["angle", "friction"])
+def test_infeasible_exit_agrees_with_solve_batch(opening):
+    # the closed-form empty-section exit: same verdict as solve_batch on every stance it
+    # answers, a separating wrench that verify_certificate (general.lower_bound = +inf) accepts,
+    # the result structure of solve_exact's numpy path, and y . w > 0 recomputed here
+    from forcedist.exact import _from_batch
+
+    N = 320
+    pos, nrm, mu, force, moment, P = _infeasible_stances(N, 41 if opening == "angle" else 42)
+    batch = solve_batch(pos, nrm, mu, force, moment, P, opening=opening)
+    exits = 0
+    for i in range(N):
+        problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
+        result = solve_exact_scalar(problem, opening)
+        if result is None:
+            continue
+        assert result.feasible == batch.feasible[i]
+        if result.feasible:
+            continue
+        exits += 1
+        cert = result.extras["certificate"]
+        y = np.asarray(cert["dual_wrench"])
+        assert verify_certificate(problem, result)
+        assert lower_bound(problem, y, None, opening) == np.inf
+        assert float(y @ problem.wrench) > 0.0
+        # Farkas by hand: v_i = y_F + y_M x r_i in the dual of every real cone
+        v = y[:3] + np.cross(y[3:], problem.positions)
+        vn = np.sum(v * problem.normals, axis=1)
+        vt = np.linalg.norm(v - vn[:, None] * problem.normals, axis=1)
+        small = np.linalg.norm(v, axis=1) <= 1e-14 * max(1.0, np.linalg.norm(y))
+        assert np.all(small | (vt <= vn / problem.mu + 1e-12 * np.linalg.norm(v, axis=1)))
+        one = [a[i : i + 1] for a in (pos, nrm, mu, force, moment, P)]
+        ref_batch = solve_batch(*one[:5], priorities=one[5], opening=opening, validate=False)
+        reference = _from_batch(problem, ref_batch, opening)
+        assert result.to_dict().keys() == reference.to_dict().keys()
+        assert cert.keys() == reference.extras["certificate"].keys()
+        assert result.extras.keys() == reference.extras.keys()
+        assert cert["kind"] == "separating_wrench" and cert["cap_multipliers"] == [0.0] * 3
+        assert np.array_equal(result.mu_star, problem.mu)
+        assert result.opening_scale is None and result.forces is None
+        # solve_exact answers it through the kernel
+        direct = solve_exact(problem, opening)
+        assert not direct.feasible and direct.extras == result.extras
+    assert exits >= 60
+
+
+def test_infeasible_exit_invariant_under_rigid_motion_and_load_scale():
+    # a foot that would have to pull: the load far outside the support
+    problem = ContactProblem.from_arrays(**dict(PAPER, moment=[40.0, -30.0, 0.0]))
+    result = solve_exact_scalar(problem)
+    assert result is not None and not result.feasible
+    assert verify_certificate(problem, result)
+    R = np.linalg.qr(np.random.default_rng(7).standard_normal((3, 3)))[0]
+    for scale in (1e-6, 1e6):
+        moved = problem.transformed(R, [30.0, -5.0, 2.0]).scaled_load(scale)
+        other = solve_exact_scalar(moved)
+        assert other is not None and not other.feasible
+        assert verify_certificate(moved, other)
