@@ -292,16 +292,19 @@ def solve_batch(
                 kr = solve_k_batch(
                     pos_s[left], normals[left], mu[left], P[left], F_s[left], M_s[left], opening
                 )
-            gi = left[kr.certified]
+            # its minimum-norm polish may unload a foot of a non-unique optimum (F_i = 0);
+            # those stances go on to the general path, whose interior solution loads every foot
+            with np.errstate(invalid="ignore"):
+                pushing = np.all(np.sum(kr.forces * normals[left], axis=-1) > 1e-6, axis=-1)
+            take = kr.certified & pushing
+            gi = left[take]
             feasible[gi] = True
-            s_out[gi] = kr.s[kr.certified]
-            forces[gi] = kr.forces[kr.certified]
+            s_out[gi] = kr.s[take]
+            forces[gi] = kr.forces[take]
             certified[gi] = True
             method[gi] = "newton"
-            lam_out[gi] = kr.lam[kr.certified]
-            dual[gi] = _dual_to_original(
-                kr.dual_wrench[kr.certified], centre[gi], length[gi], load[gi]
-            )
+            lam_out[gi] = kr.lam[take]
+            dual[gi] = _dual_to_original(kr.dual_wrench[take], centre[gi], length[gi], load[gi])
             bi = left[kr.infeasible]
             certified[bi] = True
             method[bi] = "newton"
