@@ -548,9 +548,34 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     u1, u2, u3 = u1 / lu, u2 / lu, u3 / lu
     t = max(t0, 1e-6)
 
-    # -- Newton on the dual optimality conditions (support points inlined, module docstring)
+    # -- Newton on the dual optimality conditions (support points inlined, module docstring).
+    # Per-contact constants of the support-point formula hoisted out of the loop: the products
+    # of n_p and rho that the Hessian and its moment rows need.
+    econs = tuple(
+        (
+            rx,
+            ry,
+            npx,
+            npy,
+            b,
+            d,
+            k,
+            bb,
+            P_i,
+            c_sat,
+            npx * npx,
+            npx * npy,
+            npy * npy,
+            rx * rx,
+            ry * ry,
+            2.0 * rx * ry,
+            1.0 / d,
+        )
+        for rx, ry, npx, npy, b, d, k, bb, _db, P_i, c_sat in cons
+    )
+
     def evaluate(u1, u2, u3, t):
-        """(R0, R1, R2, |R|, J rows 0-2, support points) or None outside the domain of H."""
+        """(|R|, J rows 0-2 with -R, support points) or None outside the domain of H."""
         if not 0.0 < t < t_max:
             return None
         R0 = -Gx
@@ -558,7 +583,7 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         R2 = -m
         J00 = J01 = J11 = J02 = J12 = J22 = J03 = J13 = J23 = 0.0
         sps = []
-        for rx, ry, npx, npy, b, d, k, bb, _db, P_i, c_sat in cons:
+        for rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, nxx, nxy, nyy, rxx, ryy, rxy2, id_ in econs:
             if t >= P_i:
                 c = c_sat
                 dc = 0.0
@@ -576,7 +601,8 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
             a = npx * vx + npy * vy
             A = 1.0 - c * bb
             B = c * a * b
-            D = B * B - A * (vx * vx + vy * vy - c * a * a)
+            C = vx * vx + vy * vy - c * a * a
+            D = B * B - A * C
             if not D > 0.0:
                 return None
             S = _sqrt(D)
@@ -585,7 +611,7 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
                     return None
                 kappa = (-B - S) / A
             else:
-                kappa = (vx * vx + vy * vy - c * a * a) / (S - B)
+                kappa = C / (S - B)
             nu = a - kappa * b
             if not nu < 0.0 or not -_INF < kappa < _INF:
                 return None
@@ -598,12 +624,15 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
             R1 += gy
             R2 += rx * gy - ry * gx
             sps.append((gx, gy, kappa, S))
+            # H = f I - f c n_p n_p^T + (c b / S)(n_p g^T + g n_p^T) + (A / (d S)) g g^T
             cbS = c * b * iS
-            AdS = A * iS / d
+            hAdS = 0.5 * A * iS * id_
+            qx = cbS * npx + hAdS * gx
+            qy = cbS * npy + hAdS * gy
             fc = f * c
-            h11 = f - fc * npx * npx + 2.0 * cbS * npx * gx + AdS * gx * gx
-            h12 = -fc * npx * npy + cbS * (npx * gy + gx * npy) + AdS * gx * gy
-            h22 = f - fc * npy * npy + 2.0 * cbS * npy * gy + AdS * gy * gy
+            h11 = f - fc * nxx + 2.0 * qx * gx
+            h12 = qx * gy + qy * gx - fc * nxy
+            h22 = f - fc * nyy + 2.0 * qy * gy
             k_c = -0.5 * nu * nu * iS
             qa = f * (c * b * k_c - nu) * dc
             qb = (b * nu + A * k_c) * iS * dc
@@ -614,7 +643,7 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
             J11 += h22
             J02 += rx * h12 - ry * h11
             J12 += rx * h22 - ry * h12
-            J22 += ry * ry * h11 - 2.0 * rx * ry * h12 + rx * rx * h22
+            J22 += ryy * h11 - rxy2 * h12 + rxx * h22
             J03 += dgx
             J13 += dgy
             J23 += rx * dgy - ry * dgx
@@ -655,7 +684,7 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     tried = None
     if vns[0] < 0.55 * vns[1]:
         tried = (jf, sf)
-        sol = _try_inactive(ctx, cons, angle, Gx, Gy, m, jf, sf, 0, _INF)
+        sol = _try_inactive(ctx, cons, angle, Gx, Gy, m, jf, sf, 0, _INF, t0)
         if sol is not None:
             return sol
     reason = "start outside the domain"
@@ -711,7 +740,7 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         for sign in (sf, -sf) if j == jf else (1.0, -1.0):
             if (j, sign) == tried:
                 continue
-            sol = _try_inactive(ctx, cons, angle, Gx, Gy, m, j, sign, iters, norm)
+            sol = _try_inactive(ctx, cons, angle, Gx, Gy, m, j, sign, iters, norm, t0)
             if sol is not None:
                 return sol
     return _fail(reason, iters, norm)
@@ -796,11 +825,12 @@ def _empty_section(ds, bs, mu, rho, frame, units, positions, nrm, force, moment)
     return ScalarSolution(True, "", dual_wrench=y, kind="separating", residual=0.0)
 
 
-def _try_inactive(ctx, cons, angle, Gx, Gy, m, j, sign, iters, norm):
+def _try_inactive(ctx, cons, angle, Gx, Gy, m, j, sign, iters, norm, t_start=None):
     """The candidate with contact j inactive (:func:`_inactive_root`) through the certificate:
     the certified solution, a failure when u separates T from the real cones (infeasible, left
-    to the caller), or None (not this candidate)."""
-    root = _inactive_root(cons, angle, Gx, Gy, m, j, sign, max(p[9] for p in cons))
+    to the caller), or None (not this candidate). ``t_start``: the first Newton iterate of
+    the root (the IRLS estimate of s*), when it lies inside the bracket."""
+    root = _inactive_root(cons, angle, Gx, Gy, m, j, sign, max(p[9] for p in cons), t_start)
     if root is None:
         return None
     if root is _SEPARATING:
@@ -826,16 +856,19 @@ def _opening_c(k, P_i, c_sat, t, angle):
     return 1.0 + 1.0 / (ms * ms), -2.0 / (ms * ms * ms) * k
 
 
-def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, iterations=24, tol=1e-15):
+def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations=24, tol=1e-15):
     """Contact j inactive: the root t of f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T with
     u = sign (rho_jy, -rho_jx, 1) / |.| (:func:`forcedist.exact_dual._inactive_root`).
 
     f is non-decreasing in t (f' = sum_i d_i (dkappa_i/dc_i) dc_i/dt, dkappa/dc = -nu^2 / 2S),
     +inf where a section is unbounded in direction L_i^T u. Safeguarded Newton in the bracket
-    (1e-6 max P, max P]. Returns None (no root there, or not converged), ``_SEPARATING`` when
-    f(max P) < 0 (u separates T from the real cones), else ``(t, u, sps, g_jx, g_jy)`` with the
-    support points ``sps[i] = (g_x, g_y, kappa, S)`` (i != j) and g_j the first two components
-    of T - sum_{i != j} L_i g_i (the third is f(t) = 0).
+    (1e-6 max P, max P], started at ``t_start`` when it lies inside (the IRLS estimate of s*,
+    close to the root when contact j is the inactive one; f(t_start) < 0 also proves the sign
+    change, f being non-decreasing), else at the midpoint. Returns None (no root there, or not
+    converged), ``_SEPARATING`` when f(max P) < 0 (u separates T from the real cones), else
+    ``(t, u, sps, g_jx, g_jy)`` with the support points ``sps[i] = (g_x, g_y, kappa, S)``
+    (i != j) and g_j the first two components of T - sum_{i != j} L_i g_i (the third is
+    f(t) = 0).
     """
     rjx, rjy = cons[j][0], cons[j][1]
     ln = sign / _sqrt(rjx * rjx + rjy * rjy + 1.0)
@@ -881,9 +914,17 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, iterations=24, tol=1e-15
     if f_hi < 0.0:
         return _SEPARATING
     lo = 1e-6 * hi
-    if not f(lo)[0] < 0.0:
+    if t_start is not None and lo < t_start < hi:
+        t = t_start
+        ft = f(t)[0]
+        if ft < 0.0:
+            lo = t  # f(1e-6 max P) <= f(t_start) < 0: the sign change is proved
+        elif not f(lo)[0] < 0.0:
+            return None
+    elif not f(lo)[0] < 0.0:
         return None  # no sign change in (1e-6 max P, max P) (the wrong sign of u, mostly)
-    t = 0.5 * (lo + hi)
+    else:
+        t = 0.5 * (lo + hi)
     for _ in range(iterations):
         ft, dft, _sp = f(t)
         if ft < _INF and abs(ft) <= tol * scale:
