@@ -669,6 +669,7 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         (ex, ey, ez, p1x, p1y, p1z, p2x, p2y, p2z, h, det),
         (fx, fy, fz, mx, my, mz, wn),
         (load, il, iF, cx, cy, cz),
+        _scaled_load(s1x, s1y, s1z, s2x, s2y, s2z, s3x, s3y, s3z, fx, fy, fz, mx, my, mz),
     )
     # The contact whose dual vector L_j^T u0 is the shortest is the likely inactive one (lambda_j
     # = 0 means L_j^T u* = 0); when it is clearly the shortest, its candidate goes first (saves
@@ -949,6 +950,27 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
     return t, (u1, u2, u3), sps, Gx - gax - gbx, Gy - gay - gby
 
 
+def _scaled_load(s1x, s1y, s1z, s2x, s2y, s2z, s3x, s3y, s3z, fx, fy, fz, mx, my, mz):
+    """(spread, 1e-10 load_s) of the scaled stance for the equilibrium test of :func:`_certify`:
+    spread = max_i |s_i|, load_s = |f| + |m - c_s x f| / spread (c_s the mean of the s_i); both
+    are 1 up to round-off in scaled units."""
+    spread = _sqrt(
+        max(
+            s1x * s1x + s1y * s1y + s1z * s1z,
+            s2x * s2x + s2y * s2y + s2z * s2z,
+            s3x * s3x + s3y * s3y + s3z * s3z,
+        )
+    )
+    cmx = (s1x + s2x + s3x) / 3.0
+    cmy = (s1y + s2y + s3y) / 3.0
+    cmz = (s1z + s2z + s3z) / 3.0
+    rmx = mx - (cmy * fz - cmz * fy)
+    rmy = my - (cmz * fx - cmx * fz)
+    rmz = mz - (cmx * fy - cmy * fx)
+    load_s = _sqrt(fx * fx + fy * fy + fz * fz) + _sqrt(rmx * rmx + rmy * rmy + rmz * rmz) / spread
+    return spread, 1e-10 * max(load_s, 1e-300)
+
+
 def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
     """The closed-form certificate of :func:`forcedist.exact_dual._certify` at (u, t), scaled
     units: ``sps[i] = (g_x, g_y, kappa, S)`` the support points; contact ``j`` (-1: none) is
@@ -957,7 +979,7 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
     (tau_i' = 0) and get kappa_i + 1e-11 (|kappa_i| + |v_i|) (:func:`forcedist.exact_dual.
     _saturated_kappa`). Returns a certified :class:`ScalarSolution` (original units) or a
     failure with the reason."""
-    cons, nrm, spos, mu, Pr, phis, angle, frame, wrench, units = ctx
+    cons, nrm, spos, mu, Pr, phis, angle, frame, wrench, units, _eq = ctx
     ex, ey, ez, p1x, p1y, p1z, p2x, p2y, p2z, h, det = frame
     fx, fy, fz, mx, my, mz, wn = wrench
     if not t > 0.0:
@@ -1024,24 +1046,11 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
         lam_raw[i] = _sqrt((wx * wx + wy * wy + wz * wz) * (Fix * Fix + Fiy * Fiy + Fiz * Fiz))
     if not free:
         return _fail("all cones saturated", iters, norm)
-    # equilibrium residual relative to the load (scaled units: spread 1, load 1 up to round-off)
-    (s1x, s1y, s1z), (s2x, s2y, s2z), (s3x, s3y, s3z) = spos
-    spread = _sqrt(
-        max(
-            s1x * s1x + s1y * s1y + s1z * s1z,
-            s2x * s2x + s2y * s2y + s2z * s2z,
-            s3x * s3x + s3y * s3y + s3z * s3z,
-        )
-    )
+    # equilibrium residual relative to the load (scaled units: spread 1, load 1 up to round-off;
+    # spread and load_s of the scaled stance are computed once, :func:`_scaled_load`)
+    spread, eq_tol = _eq
     eq = max(abs(sFx), abs(sFy), abs(sFz), max(abs(sMx), abs(sMy), abs(sMz)) / spread)
-    cmx = (s1x + s2x + s3x) / 3.0
-    cmy = (s1y + s2y + s3y) / 3.0
-    cmz = (s1z + s2z + s3z) / 3.0
-    rmx = mx - (cmy * fz - cmz * fy)
-    rmy = my - (cmz * fx - cmx * fz)
-    rmz = mz - (cmx * fy - cmy * fx)
-    load_s = _sqrt(fx * fx + fy * fy + fz * fz) + _sqrt(rmx * rmx + rmy * rmy + rmz * rmz) / spread
-    if not eq <= 1e-10 * max(load_s, 1e-300):
+    if not eq <= eq_tol:
         return _fail("equilibrium", iters, norm)
     if not abs(upper - t) <= 1e-9 * max(1.0, t):
         return _fail("demand", iters, norm)
@@ -1126,39 +1135,40 @@ def _bound(positions, nrm, mu, Pr, y, ynorm, angle):
 
 def _components(forces, positions):
     """The nine force components of Section 3.2 (``ForceComponents.to_dict()``): each force
-    resolved in its basis of two edges and e_delta = unit((r2 - r1) x (r3 - r1))."""
-    (r1, r2, r3) = positions
+    resolved in its basis of two edges and e_delta = unit((r2 - r1) x (r3 - r1)).
 
-    def sub(a, b):
-        return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-    def unit(a):
-        s = _sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-        return (a[0] / s, a[1] / s, a[2] / s)
-
-    def dot(a, b):
-        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-    e_a, e_b, e_g = unit(sub(r2, r1)), unit(sub(r3, r2)), unit(sub(r1, r3))
-    u, v = sub(r2, r1), sub(r3, r1)
-    e_d = unit((u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]))
-    out = {}
-    for F, (e1, e2), (n1, n2, nd) in zip(
-        forces,
-        ((e_a, e_g), (e_a, e_b), (e_b, e_g)),
-        (("F_C1a", "F_C1g", "F_C1d"), ("F_C2a", "F_C2b", "F_C2d"), ("F_C3b", "F_C3g", "F_C3d")),
-        strict=True,
+    The in-plane part of F_i is resolved on its two edges (e1, e2) by the 2 x 2 Gram system
+    (both edges lie in the plane, orthogonal to e_delta); F_C.d = F_i . e_delta."""
+    (r1x, r1y, r1z), (r2x, r2y, r2z), (r3x, r3y, r3z) = positions
+    ux, uy, uz = r2x - r1x, r2y - r1y, r2z - r1z
+    vx, vy, vz = r3x - r1x, r3y - r1y, r3z - r1z
+    s = _sqrt(ux * ux + uy * uy + uz * uz)
+    ea = (ux / s, uy / s, uz / s)
+    bx, by, bz = r3x - r2x, r3y - r2y, r3z - r2z
+    s = _sqrt(bx * bx + by * by + bz * bz)
+    eb = (bx / s, by / s, bz / s)
+    gx, gy, gz = r1x - r3x, r1y - r3y, r1z - r3z
+    s = _sqrt(gx * gx + gy * gy + gz * gz)
+    eg = (gx / s, gy / s, gz / s)
+    dx, dy, dz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    s = _sqrt(dx * dx + dy * dy + dz * dz)
+    dx, dy, dz = dx / s, dy / s, dz / s
+    out = []
+    for (Fx, Fy, Fz), (e1x, e1y, e1z), (e2x, e2y, e2z) in (
+        (forces[0], ea, eg),
+        (forces[1], ea, eb),
+        (forces[2], eb, eg),
     ):
-        # in-plane part resolved on (e1, e2) by the 2 x 2 Gram system (both edges are in the
-        # plane, orthogonal to e_d)
-        fd = dot(F, e_d)
-        g11, g12, g22 = dot(e1, e1), dot(e1, e2), dot(e2, e2)
-        b1, b2 = dot(F, e1), dot(F, e2)
+        g11 = e1x * e1x + e1y * e1y + e1z * e1z
+        g12 = e1x * e2x + e1y * e2y + e1z * e2z
+        g22 = e2x * e2x + e2y * e2y + e2z * e2z
+        b1 = Fx * e1x + Fy * e1y + Fz * e1z
+        b2 = Fx * e2x + Fy * e2y + Fz * e2z
         gdet = g11 * g22 - g12 * g12
-        out[n1] = (b1 * g22 - b2 * g12) / gdet
-        out[n2] = (g11 * b2 - g12 * b1) / gdet
-        out[nd] = fd
-    return {key: float(out[key]) for key in _COMPONENT_ORDER}
+        out.append(float((b1 * g22 - b2 * g12) / gdet))
+        out.append(float((g11 * b2 - g12 * b1) / gdet))
+        out.append(float(Fx * dx + Fy * dy + Fz * dz))
+    return dict(zip(_COMPONENT_ORDER, out, strict=True))
 
 
 _COMPONENT_ORDER = (
