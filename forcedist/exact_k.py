@@ -96,13 +96,13 @@ class ExactKResult:
     outer_calls: int
 
 
-def _strict_lower(y, wrench, pos, normals, mu, P, opening):
-    """Vectorised strict Farkas bound L(y) (general.lower_bound with z = 0, strict=True)."""
+def _farkas_limit(y, pos, normals, mu, P, opening):
+    """Vectorised Farkas bound L(y) = min_i (the largest s whose cone i still has
+    v_i = A_i^T y in its dual), as :func:`forcedist.general.lower_bound` with z = 0."""
     v = y[:, None, :3] + np.cross(y[:, None, 3:], pos)
     vn = np.sum(v * normals, axis=-1)
     vnorm = np.linalg.norm(v, axis=-1)
-    beta = np.arctan2(np.linalg.norm(v - vn[..., None] * normals, axis=-1), vn)
-    room = np.pi / 2 - beta
+    room = np.pi / 2 - np.arctan2(np.linalg.norm(v - vn[..., None] * normals, axis=-1), vn)
     phi = np.arctan(mu)
     with np.errstate(divide="ignore", invalid="ignore"):
         lim = (
@@ -114,7 +114,12 @@ def _strict_lower(y, wrench, pos, normals, mu, P, opening):
     lim = np.where(room < -1e-15, -np.inf, lim)
     ny = np.maximum(np.linalg.norm(y, axis=-1, keepdims=True), 1.0)
     lim = np.where(vnorm <= 1e-14 * ny, np.inf, lim)
-    out = np.min(lim, axis=-1)
+    return np.min(lim, axis=-1)
+
+
+def _strict_lower(y, wrench, pos, normals, mu, P, opening):
+    """Vectorised strict Farkas bound L(y) (general.lower_bound with z = 0, strict=True)."""
+    out = _farkas_limit(y, pos, normals, mu, P, opening)
     return np.where(np.sum(y * wrench, axis=-1) > 0, out, -np.inf)
 
 
@@ -198,22 +203,7 @@ def _certify(F, lam, nu, zero, n, mu, P, opening, pos):
     v = np.where(zero[..., None], -nu, -np.where(zero, 0.0, lam)[..., None] * gF)
     y = dual_wrench_of(pos, v)
     U = np.max(opening_demands(cone_angles(n, F), mu, P, opening), axis=-1)
-    vv = y[:, None, :3] + np.cross(y[:, None, 3:], pos)
-    vn = np.sum(vv * n, axis=-1)
-    vnorm = np.linalg.norm(vv, axis=-1)
-    room = np.pi / 2 - np.arctan2(np.linalg.norm(vv - vn[..., None] * n, axis=-1), vn)
-    phi = np.arctan(mu)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lim = (
-            P * np.maximum(room, 0) / phi
-            if opening == "angle"
-            else P * np.tan(np.maximum(room, 0)) / mu
-        )
-    lim = np.where(room >= phi, np.inf, lim)
-    lim = np.where(room < -1e-15, -np.inf, lim)
-    ny = np.maximum(np.linalg.norm(y, axis=-1, keepdims=True), 1.0)
-    lim = np.where(vnorm <= 1e-14 * ny, np.inf, lim)
-    return y, U, np.min(lim, axis=-1)
+    return y, U, _farkas_limit(y, pos, n, mu, P, opening)
 
 
 def _multiplier_estimate(a, B, n, mu, P, opening, p, s, active):
