@@ -226,6 +226,23 @@ def solve_batch(
     method[ok0] = "zero"
 
     simple = ~ok0 & np.all(mu > 0, axis=-1) & np.all(~np.isfinite(caps), axis=-1) & (k >= 3)
+
+    def accept_optimum(rows, s, F, lam, y_scaled):
+        """Record certified optima (scaled units; the dual wrench is mapped back)."""
+        feasible[rows] = True
+        s_out[rows] = s
+        forces[rows] = F
+        certified[rows] = True
+        method[rows] = "newton"
+        lam_out[rows] = lam
+        dual[rows] = _dual_to_original(y_scaled, centre[rows], length[rows], load[rows])
+
+    def accept_infeasible(rows, y):
+        """Record certified infeasibility with its separating wrench y (original units)."""
+        certified[rows] = True
+        method[rows] = "newton"
+        dual[rows] = y
+
     via_dual = np.zeros(Nst, dtype=bool)
     if use_dual and k == 3 and np.any(simple):
         from forcedist.exact_dual import farkas_separates, solve_dual
@@ -235,13 +252,7 @@ def solve_batch(
             sol = solve_dual(pos_s[di], normals[di], mu[di], P[di], F_s[di], M_s[di], opening)
         ok = sol.certified
         gi = di[ok]
-        feasible[gi] = True
-        s_out[gi] = sol.s[ok]
-        forces[gi] = sol.forces[ok]
-        certified[gi] = True
-        method[gi] = "newton"
-        lam_out[gi] = sol.lam[ok]
-        dual[gi] = _dual_to_original(sol.dual_wrench[ok], centre[gi], length[gi], load[gi])
+        accept_optimum(gi, sol.s[ok], sol.forces[ok], sol.lam[ok], sol.dual_wrench[ok])
         via_dual[gi] = True
         simple[gi] = False
         # infeasible: the dual path's separating wrench, re-checked in the original units
@@ -252,9 +263,7 @@ def solve_batch(
             w0 = np.concatenate([force[bi], moment[bi]], axis=-1)
             good = farkas_separates(positions[bi], normals[bi], mu[bi], w0, y0)
             bi, y0 = bi[good], y0[good]
-            certified[bi] = True
-            method[bi] = "newton"
-            dual[bi] = y0
+            accept_infeasible(bi, y0)
             via_dual[bi] = True
             simple[bi] = False
     idx = np.nonzero(simple)[0]
@@ -268,20 +277,13 @@ def solve_batch(
             res = _fast(a, B, n_, mu_, P_, opening, w_s[idx], pos_s[idx])
         good = res["optimal"]
         gi = idx[good]
-        feasible[gi] = True
-        s_out[gi] = res["s"][good]
-        forces[gi] = res["forces"][good]
-        certified[gi] = True
-        method[gi] = "newton"
-        lam_out[gi] = res["lam"][good]
-        # dual wrench in original units: y = T^T y' / load
         ys = _dual_wrench(pos_s[gi], res["gradF"][good], res["lam"][good])
-        dual[gi] = _dual_to_original(ys, centre[gi], length[gi], load[gi])
+        accept_optimum(gi, res["s"][good], res["forces"][good], res["lam"][good], ys)
         bad = res["infeasible"]
         bi = idx[bad]
-        certified[bi] = True
-        method[bi] = "newton"
-        dual[bi] = _dual_to_original(res["separating"][bad], centre[bi], length[bi], load[bi])
+        accept_infeasible(
+            bi, _dual_to_original(res["separating"][bad], centre[bi], length[bi], load[bi])
+        )
     # 5b. k >= 4 stances the fast path left: certified bisection + minimum-norm KKT polish
     if k >= 4:
         left = np.nonzero(simple & ~certified)[0]
@@ -297,20 +299,12 @@ def solve_batch(
             with np.errstate(invalid="ignore"):
                 pushing = np.all(np.sum(kr.forces * normals[left], axis=-1) > 1e-6, axis=-1)
             take = kr.certified & pushing
-            gi = left[take]
-            feasible[gi] = True
-            s_out[gi] = kr.s[take]
-            forces[gi] = kr.forces[take]
-            certified[gi] = True
-            method[gi] = "newton"
-            lam_out[gi] = kr.lam[take]
-            dual[gi] = _dual_to_original(kr.dual_wrench[take], centre[gi], length[gi], load[gi])
-            bi = left[kr.infeasible]
-            certified[bi] = True
-            method[bi] = "newton"
-            dual[bi] = _dual_to_original(
-                kr.dual_wrench[kr.infeasible], centre[bi], length[bi], load[bi]
+            accept_optimum(
+                left[take], kr.s[take], kr.forces[take], kr.lam[take], kr.dual_wrench[take]
             )
+            bi = left[kr.infeasible]
+            y_sep = kr.dual_wrench[kr.infeasible]
+            accept_infeasible(bi, _dual_to_original(y_sep, centre[bi], length[bi], load[bi]))
     # undo units
     forces = forces * load[:, None, None]
     forces[zero_load & ok0] = 0.0
