@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _stances import random_stances
 
 from forcedist.batch import nullspace_parametrisation, solve_batch, solve_problems
 from forcedist.errors import FrictionError, ShapeError
@@ -13,24 +14,9 @@ from forcedist.problem import ContactProblem
 
 
 def stances(N, k, seed):
-    rng = np.random.default_rng(seed)
-    base = np.linspace(0, 2 * np.pi, k, endpoint=False)
-    ang = base + rng.uniform(-0.3, 0.3, (N, k)) + rng.uniform(0, 2 * np.pi, (N, 1))
-    rad = rng.uniform(0.6, 1.2, (N, k))
-    pos = np.stack(
-        [rad * np.cos(ang), rad * np.sin(ang), -0.6 + 0.15 * rng.standard_normal((N, k))], -1
+    return random_stances(
+        N, k, seed, max_tilt=0.5, priorities=(0.5, 1.0, 2.0), com_sigma=0.2, moment_noise=None
     )
-    tilt = rng.uniform(0, 0.5, (N, k))
-    az = rng.uniform(0, 2 * np.pi, (N, k))
-    nrm = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], -1)
-    mu = rng.uniform(0.4, 1.0, (N, k))
-    P = rng.choice([0.5, 1.0, 2.0], (N, k))
-    W = rng.uniform(5, 20, N)
-    force = np.concatenate([0.15 * W[:, None] * rng.standard_normal((N, 2)), -W[:, None]], 1)
-    moment = np.cross(
-        np.concatenate([0.2 * rng.standard_normal((N, 2)), np.zeros((N, 1))], 1), force
-    )
-    return pos, nrm, mu, force, moment, P
 
 
 @pytest.mark.parametrize("k", [3, 4])

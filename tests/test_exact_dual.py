@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _stances import random_stances as _random_stances
 
 from forcedist.batch import solve_batch
 from forcedist.exact import solve_exact, verify_certificate
@@ -110,23 +111,19 @@ def test_support_derivatives_match_finite_differences():
 
 
 def random_stances(N, seed):
-    rng = np.random.default_rng(seed)
-    base = np.linspace(0, 2 * np.pi, 3, endpoint=False)
-    ang = base + rng.uniform(-0.4, 0.4, (N, 3)) + rng.uniform(0, 2 * np.pi, (N, 1))
-    rad = rng.uniform(0.5, 1.3, (N, 3))
-    pos = np.stack(
-        [rad * np.cos(ang), rad * np.sin(ang), -0.6 + 0.2 * rng.standard_normal((N, 3))], -1
+    return _random_stances(
+        N,
+        3,
+        seed,
+        jitter=0.4,
+        radius=(0.5, 1.3),
+        z_sigma=0.2,
+        max_tilt=0.6,
+        mu=(0.3, 1.0),
+        priorities=(0.5, 1.0, 2.0, 3.0),
+        weight=(1.0, 30.0),
+        lateral=0.2,
     )
-    tilt = rng.uniform(0, 0.6, (N, 3))
-    az = rng.uniform(0, 2 * np.pi, (N, 3))
-    nrm = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], -1)
-    mu = rng.uniform(0.3, 1.0, (N, 3))
-    P = rng.choice([0.5, 1.0, 2.0, 3.0], (N, 3))
-    W = rng.uniform(1, 30, N)
-    force = np.concatenate([0.2 * W[:, None] * rng.standard_normal((N, 2)), -W[:, None]], 1)
-    com = np.concatenate([0.25 * rng.standard_normal((N, 2)), np.zeros((N, 1))], 1)
-    moment = np.cross(com, force) + 0.05 * W[:, None] * rng.standard_normal((N, 3))
-    return pos, nrm, mu, force, moment, P
 
 
 def test_plane_frame_fixed_normal_components_and_target():

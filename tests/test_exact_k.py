@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from _stances import random_stances
 
 from forcedist.batch import _units
 from forcedist.exact import verify_certificate
@@ -17,23 +18,7 @@ from forcedist.problem import ContactProblem
 
 def stances(N, k, seed):
     """Random stances: tilted normals, mixed priorities (as benchmarks/bench_forcedist.py)."""
-    rng = np.random.default_rng(seed)
-    base = np.linspace(0, 2 * np.pi, k, endpoint=False)
-    ang = base + rng.uniform(-0.3, 0.3, (N, k)) + rng.uniform(0, 2 * np.pi, (N, 1))
-    rad = rng.uniform(0.6, 1.2, (N, k))
-    pos = np.stack(
-        [rad * np.cos(ang), rad * np.sin(ang), -0.6 + 0.15 * rng.standard_normal((N, k))], -1
-    )
-    tilt = rng.uniform(0, 0.4, (N, k))
-    az = rng.uniform(0, 2 * np.pi, (N, k))
-    nrm = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], -1)
-    mu = rng.uniform(0.4, 1.0, (N, k))
-    P = rng.choice([0.5, 1.0, 1.0, 2.0, 3.0], (N, k)).astype(float)
-    W = rng.uniform(5, 20, N)
-    force = np.concatenate([0.15 * W[:, None] * rng.standard_normal((N, 2)), -W[:, None]], 1)
-    com = np.concatenate([0.25 * rng.standard_normal((N, 2)), np.zeros((N, 1))], 1)
-    moment = np.cross(com, force) + 0.05 * W[:, None] * rng.standard_normal((N, 3))
-    return pos, nrm, mu, force, moment, P
+    return random_stances(N, k, seed)
 
 
 def _solve(pos, nrm, mu, force, moment, P, opening):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _stances import random_stances as _random_stances
 
 from forcedist.batch import solve_batch
 from forcedist.component_frame import component_frame
@@ -30,28 +31,11 @@ PAPER = dict(
 
 
 def random_stances(N, seed):
-    """Three feet around the origin, tilted normals (up to 0.5 rad), mixed priorities."""
-    rng = np.random.default_rng(seed)
-    base = np.linspace(0, 2 * np.pi, 3, endpoint=False)
-    ang = base + rng.uniform(-0.35, 0.35, (N, 3)) + rng.uniform(0, 2 * np.pi, (N, 1))
-    rad = rng.uniform(0.6, 1.2, (N, 3))
-    pos = np.stack(
-        [rad * np.cos(ang), rad * np.sin(ang), -0.6 + 0.15 * rng.standard_normal((N, 3))], -1
+    """Three feet around the origin, tilted normals (up to 0.5 rad), mixed priorities, and a
+    rigid motion per stance, so that the frame is not always the world's."""
+    return _random_stances(
+        N, 3, seed, jitter=0.35, max_tilt=0.5, weight=(1.0, 30.0), com_sigma=0.2, offset=3.0
     )
-    tilt = rng.uniform(0, 0.5, (N, 3))
-    az = rng.uniform(0, 2 * np.pi, (N, 3))
-    nrm = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], -1)
-    mu = rng.uniform(0.4, 1.0, (N, 3))
-    P = rng.choice([0.5, 1.0, 1.0, 2.0, 3.0], (N, 3)).astype(float)
-    W = rng.uniform(1, 30, N)
-    force = np.concatenate([0.15 * W[:, None] * rng.standard_normal((N, 2)), -W[:, None]], 1)
-    com = np.concatenate([0.2 * rng.standard_normal((N, 2)), np.zeros((N, 1))], 1)
-    moment = np.cross(com, force) + 0.05 * W[:, None] * rng.standard_normal((N, 3))
-    # a rigid motion per stance, so that the frame is not always the world's
-    offset = rng.uniform(-3, 3, (N, 3))
-    pos = pos + offset[:, None, :]
-    moment = moment + np.cross(offset, force)
-    return pos, nrm, mu, force, moment, P
 
 
 @pytest.mark.parametrize("opening", ["angle", "friction"])
