@@ -216,16 +216,56 @@ def solve_batch(
     dual = np.full((Nst, 6), np.nan)
     lam_out = np.full((Nst, k), np.nan)
 
-    # 2. s* = 0
-    ok0, lam0 = normal_only_solution(pos_s, normals, w_s)
-    ok0 &= np.all(lam0 <= caps / load[:, None] * (1 + 1e-12), axis=-1)
-    feasible[ok0] = True
-    s_out[ok0] = 0.0
-    forces[ok0] = (lam0[..., None] * normals)[ok0]
-    certified[ok0] = True
-    method[ok0] = "zero"
+    simple = np.all(mu > 0, axis=-1) & np.all(~np.isfinite(caps), axis=-1) & (k >= 3)
+    via_dual = np.zeros(Nst, dtype=bool)
+    done = np.zeros(Nst, dtype=bool)
+    # 1. k = 3: the vectorised dual Newton (forcedist.exact_vector) decides most stances,
+    # s* = 0 and the closed-form infeasible ones included
+    if use_dual and k == 3:
+        vi = np.nonzero(simple & ~zero_load)[0]
+        if vi.size:
+            from forcedist.exact_dual import farkas_separates
+            from forcedist.exact_vector import INFEASIBLE, OPTIMAL, ZERO, solve_vector
 
-    simple = ~ok0 & np.all(mu > 0, axis=-1) & np.all(~np.isfinite(caps), axis=-1) & (k >= 3)
+            vs = solve_vector(
+                positions[vi], normals[vi], mu[vi], P[vi], force[vi], moment[vi], opening
+            )
+            found = (vs.status == OPTIMAL) | (vs.status == ZERO)
+            g = vi[found]
+            feasible[g] = True
+            s_out[g] = vs.opening_scale[found]
+            forces[g] = vs.forces[found] / load[g, None, None]  # scaled, like every path here
+            certified[g] = True
+            method[g] = np.where(vs.status[found] == ZERO, "zero", "newton")
+            lam_out[g] = vs.cone_multipliers[found]
+            dual[g] = vs.dual_wrench[found]
+            # infeasible: the separating wrench, re-checked by the test verify_certificate uses
+            bad = np.nonzero(vs.status == INFEASIBLE)[0]
+            y0 = vs.dual_wrench[bad]
+            w0 = np.concatenate([force[vi[bad]], moment[vi[bad]]], axis=-1)
+            keep = farkas_separates(positions[vi[bad]], normals[vi[bad]], mu[vi[bad]], w0, y0)
+            g_inf = vi[bad[keep]]
+            certified[g_inf] = True
+            method[g_inf] = "newton"
+            dual[g_inf] = y0[keep]
+            decided = np.concatenate([g, g_inf])
+            done[decided] = True
+            via_dual[decided] = True
+    # 2. s* = 0
+    rest = np.nonzero(~done)[0]
+    ok0 = np.zeros(Nst, dtype=bool)
+    if rest.size:
+        ok_r, lam0 = normal_only_solution(pos_s[rest], normals[rest], w_s[rest])
+        ok_r &= np.all(lam0 <= caps[rest] / load[rest, None] * (1 + 1e-12), axis=-1)
+        g = rest[ok_r]
+        ok0[g] = True
+        feasible[g] = True
+        s_out[g] = 0.0
+        forces[g] = lam0[ok_r][..., None] * normals[g]
+        certified[g] = True
+        method[g] = "zero"
+
+    simple &= ~ok0 & ~done
 
     def accept_optimum(rows, s, F, lam, y_scaled):
         """Record certified optima (scaled units; the dual wrench is mapped back)."""
@@ -243,7 +283,6 @@ def solve_batch(
         method[rows] = "newton"
         dual[rows] = y
 
-    via_dual = np.zeros(Nst, dtype=bool)
     if use_dual and k == 3 and np.any(simple):
         from forcedist.exact_dual import farkas_separates, solve_dual
 

@@ -31,15 +31,28 @@ Steps, each only on the stances the previous ones leave:
    L_i^T u = lambda_i grad_g theta_i.
 4. One inactive contact first where its dual vector |L_j^T u0| is clearly the shortest
    (< 0.55 of the next): u = +-(y_j, -x_j, 1) / |.|, the scalar root of
-   ``f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T`` (safeguarded Newton), g_j from the two
-   remaining equations.
+   ``f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T`` (f is non-decreasing: safeguarded
+   Newton in the bracket (1e-6 max P, max P]), g_j from the two remaining equations.
 5. Newton on the dual optimality conditions ``sum_i L_i g_i(L_i^T u; tau_i(t)) = T`` in (u, t),
    u on the unit sphere: the step solves ``K Q z + (dR/dt) dt = -R`` with Q an orthonormal basis
    of the tangent plane at u (K = sum_i L_i Hess h_i L_i^T has K u = 0, h_i being positively
    homogeneous; this is the bordered 4 x 4 system of :mod:`forcedist.exact_scalar` with the
-   gauge row u . du = 0 eliminated), Cramer's rule, backtracking on |R| (up to 8 halvings,
-   ``|R_new| <= (1 - 1e-4 alpha) |R|``), u <- unit(u + alpha Q z).
-6. The other one-inactive candidates (contacts by |L_j^T u0|, both signs) on what is left.
+   gauge row u . du = 0 eliminated), Cramer's rule, backtracking on |R| (up to 3 halvings,
+   ``|R_new| <= (1 - 1e-4 alpha) |R|``; a stance whose line search fails leaves for step 7),
+   u <- unit(u + alpha Q z).
+6. All six one-inactive candidates (j = 1..3, both signs) of the stances left, in one stacked
+   call. Every root is a lower bound on s*; the largest one is kept with its u.
+7. Infeasible stances (``status = INFEASIBLE``): a direction u with
+   ``u . T - H(u) > 1e-13 (1 + |T|)`` at the real cones among the six inactive directions,
+   +-T/|T|, u0, Newton's last iterate and 26 fixed directions, then the ascent of that concave
+   function on the sphere (tangent-plane Newton, the projected gradient where that fails) from
+   the best of them; y = the dual wrench of (u, kappa) with kappa moved into the polar cone by
+   a relative 1e-12 .. 1e-6 (:func:`forcedist.exact_dual._separating_from_direction`),
+   checked in the units of the inputs.
+8. Newton again (step 5, 12 iterations) from the largest one-inactive root of step 6, moved off
+   the kink L_j^T u = 0 by 1e-2 (then 1e-1) towards the outward normal of C_j at the force g_j
+   that root left outside its cone: a nearly inactive contact (lambda_j small, u* close to that
+   root), where the first Newton stalls.
 
 Every candidate passes the certificate of :func:`forcedist.exact_scalar._certify`, vectorised:
 Newton converged (|R| <= 1e-13 (1 + |T|)), equilibrium residual <= 1e-10 of the load, every force
@@ -72,9 +85,11 @@ _GRID = [
     for k in (-1, 0, 1)
     if (i, j, k) != (0, 0, 0)
 ]
-LS = 3
-EPS = (1e-2,)
-RESTART = 12
+_LINE_SEARCH = 3  # halvings of the first Newton's step (step 5)
+_RESTART_ITER = 12  # Newton iterations of a restart (step 8)
+_RESTART_OFFSETS = (1e-2, 1e-1)  # moves of u off the kink L_j^T u = 0 (step 8)
+_CLEAR = 0.55  # |L_j^T u0| below this fraction of the next: contact j inactive first (step 4)
+_IRLS = (1, 1, 2, 4)  # exponents q of the start's reweighting (step 3)
 
 
 @dataclass(frozen=True)
@@ -160,17 +175,18 @@ class _Set:
 
 def _openings(st, t, angle):
     """c_i, dc_i/dt (3, M) at opening scale t (M,) with saturation (t >= P_i: the real cone)."""
-    sat = t >= st.P
+    free = t < st.P
     tt = np.minimum(t, st.P)
     if angle:
-        tau = st.k * tt
-        s = np.sin(tau)
+        s = np.sin(st.k * tt)
         c = 1.0 / (s * s)
-        dc = np.where(sat, 0.0, -2.0 * np.cos(tau) * c / s * st.k)
+        # dc/dt = -2 cos(tau) k / sin^3(tau), with cos(tau) = sqrt(1 - s^2) (0 < tau <= pi/2)
+        dc = np.sqrt(1.0 - s * s) * c / s * st.m2k * free
     else:
         ms = st.k * tt
-        c = 1.0 + 1.0 / (ms * ms)
-        dc = np.where(sat, 0.0, -2.0 / (ms * ms * ms) * st.k)
+        ims = 1.0 / ms
+        c = 1.0 + ims * ims
+        dc = ims * ims * ims * st.m2k * free
     return c, dc
 
 
@@ -403,16 +419,14 @@ def _inactive_root(st, j, sign, t_start, angle, iterations=24, tol=1e-15):
         val = np.where(valid & np.isfinite(val), val, np.inf)
         return val, dval, (gx, gy, kappa, S)
 
+    # f is non-decreasing: a bracket (lo, hi] shrinks around the root; an iterate with
+    # |f| <= tol is a root (f(hi) >= 0 then holds; f(lo) < 0 is checked first)
     hi = np.max(st.P, axis=0)
     lo = 1e-6 * hi
-    alls = np.arange(M)
-    f_hi = f(st, hi, alls)[0]
-    f_lo = f(st, lo, alls)[0]
-    ok = (f_hi >= 0.0) & (f_lo < 0.0)
-    start_in = ok & (t_start > lo) & (t_start < hi)
-    t = np.where(start_in, t_start, 0.5 * (lo + hi))
+    t = np.where((t_start > lo) & (t_start < hi), t_start, 0.5 * (lo + hi))
     found = np.zeros(M, dtype=bool)
-    todo = np.nonzero(ok)[0]
+    sp = [np.full((3, M), np.nan) for _ in range(4)]
+    todo = np.nonzero(f(st, lo, np.arange(M))[0] < 0.0)[0]  # else no root in (lo, hi]
     scale = 1.0 + np.abs(uT)
     s, s_rows = st, np.arange(M)  # the working set, compacted when it has halved
     for _ in range(iterations):
@@ -421,11 +435,14 @@ def _inactive_root(st, j, sign, t_start, angle, iterations=24, tol=1e-15):
         if todo.size < 0.5 * s_rows.size:
             s, s_rows = st.take(todo), todo
         pick = np.searchsorted(s_rows, todo)
-        ft, dft, _sp = f(s, t[s_rows], s_rows)
+        ft, dft, spt = f(s, t[s_rows], s_rows)
         ft, dft = ft[pick], dft[pick]
         tt = t[todo]
         done = np.isfinite(ft) & (np.abs(ft) <= tol * scale[todo])
-        found[todo[done]] = True
+        gi = todo[done]
+        found[gi] = True
+        for arr, val in zip(sp, spt, strict=True):
+            arr[:, gi] = val[:, pick[done]]
         pos = ft > 0.0
         h_ = np.where(pos, tt, hi[todo])
         l_ = np.where(pos, lo[todo], tt)
@@ -434,11 +451,10 @@ def _inactive_root(st, j, sign, t_start, angle, iterations=24, tol=1e-15):
         bad = ~np.isfinite(tn) | ~(dft > 0.0) | (tn <= l_) | (tn >= h_)
         t[todo] = np.where(done, tt, np.where(bad, 0.5 * (l_ + h_), tn))
         todo = todo[~done & (h_ - l_ > 1e-15 * h_)]
-    _v, _dv, sp = f(st, t, alls)
     gx, gy = sp[0], sp[1]
     gjx = st.Gx - np.where(others, gx, 0.0).sum(0)
     gjy = st.Gy - np.where(others, gy, 0.0).sum(0)
-    return u1, u2, u3, t, found, sp, (gjx, gjy)
+    return u1, u2, u3, t, found, tuple(sp), (gjx, gjy)
 
 
 def _certify(st, ct, u1, u2, u3, t, sp, j, gj, angle):
@@ -782,6 +798,9 @@ def _sets(s, x, y, h, e, p1, p2, det, d, npx, npy, bn, nrm, mu, P, f, mom, angle
             "xx": x * x,
             "yy": y * y,
             "xy2": 2.0 * x * y,
+            "c_sat": 1.0 + 1.0 / (mu * mu),
+            "m2k": -2.0 * k,
+            "sin_phi": mu / np.sqrt(1.0 + mu * mu),
         },
         {"t_max": np.max(P, axis=0) * (1.0 - 1e-12)},
     )
@@ -825,7 +844,7 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
     """Steps 3-7 of the module docstring on the stances ``work`` (all d_i > 0)."""
     status, s_out, forces, lam_out, y_out, lower_out, iters, inactive_out = out
     M = work.size
-    x, y, d, npx, npy, bn, P = st.x, st.y, st.d, st.npx, st.npy, st.b, st.P
+    x, y, d, npx, npy, bn = st.x, st.y, st.d, st.npx, st.npy, st.b
     Gx, Gy, m = st.Gx, st.Gy, st.m
     f = np.stack([ct.fx, ct.fy, ct.fz])
     cw = 1.0 / st.k
@@ -865,7 +884,7 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
     N = np.broadcast_to(Nbar, (3, M))
     sig = np.zeros((3, M))
     good = np.ones(M, dtype=bool)
-    for q in (1, 1, 2, 4):
+    for q in _IRLS:
         w = (cw / np.maximum(N, floor)) ** 2
         if q > 1:
             smax = np.max(sig, axis=0)
@@ -923,7 +942,7 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
     jf = order[0]
     sf = np.where(u1 * y[jf, cols] - u2 * x[jf, cols] + u3 >= 0.0, 1.0, -1.0)
     vs = np.take_along_axis(vn, order, axis=0)
-    clear = good & (vs[0] < 0.55 * vs[1])
+    clear = good & (vs[0] < _CLEAR * vs[1])
     decided = ~good
     tol_abs = tol * (1.0 + np.sqrt(Gx * Gx + Gy * Gy + m * m))
 
@@ -958,12 +977,16 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
         )
         record(rows[fi], cert, j[fi])
         # the largest root so far (a lower bound on s*) and its direction: a restart point
-        better = ~cert[0] & (t_[fi] > best_t[rows[fi]])
-        bi = rows[fi][better]
-        best_t[bi] = t_[fi][better]
-        best_u[:, bi] = np.stack([u1_[fi], u2_[fi], u3_[fi]])[:, better]
-        best_j[bi] = j[fi][better]
-        best_g[:, bi] = np.stack(gj)[:, better]
+        # (``rows`` may repeat a stance: the candidates are taken in increasing t, so that the
+        # last, largest one is kept)
+        cand = np.nonzero(~cert[0])[0]
+        cand = cand[np.argsort(t_[fi][cand], kind="stable")]
+        cand = cand[t_[fi][cand] > best_t[rows[fi][cand]]]
+        bi = rows[fi][cand]
+        best_t[bi] = t_[fi][cand]
+        best_u[:, bi] = np.stack([u1_[fi], u2_[fi], u3_[fi]])[:, cand]
+        best_j[bi] = j[fi][cand]
+        best_g[:, bi] = np.stack(gj)[:, cand]
 
     best_t = np.full(M, -np.inf)
     best_u = np.full((3, M), np.nan)
@@ -979,7 +1002,15 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
     if rows.size:
         sub = st.take(rows)
         (v1, v2, v3), tN, sp, conv, it = _newton(
-            sub, u1[rows], u2[rows], u3[rows], t0[rows], angle, max_iter, tol_abs[rows], LS
+            sub,
+            u1[rows],
+            u2[rows],
+            u3[rows],
+            t0[rows],
+            angle,
+            max_iter,
+            tol_abs[rows],
+            _LINE_SEARCH,
         )
         iters[work[rows]] = it
         u_last[:, rows] = np.stack([v1, v2, v3])
@@ -998,17 +1029,20 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
                 angle,
             )
             record(rows[ci], cert, np.full(ci.size, -1))
-    # -- 6. the other one-inactive candidates, the likely contacts first
-    for rank in range(3):
-        for flip in (1.0, -1.0):
-            rows = np.nonzero(~decided)[0]
-            if rank == 0 and flip == 1.0:
-                rows = rows[~clear[rows]]  # (jf, sf) was tried in step 4
-            if rows.size == 0:
-                continue
-            sign = sf[rows] * flip if rank == 0 else np.full(rows.size, flip)
-            try_inactive(rows, order[rank, rows], sign)
-    # -- 8. infeasible: a direction u with u . T > H(u) at the real cones (a separating wrench)
+
+    # -- 6. all one-inactive candidates (contacts j, both signs), in one stacked call
+    rows = np.nonzero(~decided & good)[0]
+    if rows.size:
+        js, signs, rs = [], [], []
+        for jj in range(3):
+            for sg in (1.0, -1.0):
+                # (jf, sf) of the clear stances was tried in step 4
+                keep = ~(clear[rows] & (jf[rows] == jj) & (sf[rows] == sg))
+                rs.append(rows[keep])
+                js.append(np.full(keep.sum(), jj))
+                signs.append(np.full(keep.sum(), sg))
+        try_inactive(np.concatenate(rs), np.concatenate(js), np.concatenate(signs))
+    # -- 7. infeasible: a direction u with u . T > H(u) at the real cones (a separating wrench)
     rows = np.nonzero(~decided & good)[0]
     if rows.size:
         sub, csub = st.take(rows), ct.take(rows)
@@ -1018,21 +1052,19 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
         cands += [u_last[:, rows], np.stack([u1[rows], u2[rows], u3[rows]])]
         cands += [np.broadcast_to(g, (rows.size, 3)).T for g in _GRID]
         ok, y_sep, best = _separate(sub, csub, cands)
+        left = np.nonzero(~ok & np.isfinite(best[0]))[0]
+        if left.size:
+            ok_a, y_a = _ascent(sub.take(left), csub.take(left), best[:, left], angle)
+            ok[left] = ok_a
+            y_sep[:, left[ok_a]] = y_a[:, ok_a]
         g = work[rows[ok]]
         status[g] = INFEASIBLE
         y_out[g] = y_sep[:, ok].T
         decided[rows[ok]] = True
-        left = np.nonzero(~ok & np.isfinite(best[0]))[0]
-        if left.size:
-            ok, y_sep = _ascent(sub.take(left), csub.take(left), best[:, left], angle)
-            g = work[rows[left[ok]]]
-            status[g] = INFEASIBLE
-            y_out[g] = y_sep[:, ok].T
-            decided[rows[left[ok]]] = True
-    # -- 7. Newton again from the best one-inactive root, moved off the kink L_j^T u = 0
+    # -- 8. Newton again from the best one-inactive root, moved off the kink L_j^T u = 0
     # towards the outward normal of C_j at the force g_j it left outside (a nearly inactive
     # contact: lambda_j small, u* close to that root)
-    for eps in EPS:
+    for eps in _RESTART_OFFSETS:
         rows = np.nonzero(~decided & np.isfinite(best_t))[0]
         if rows.size == 0:
             break
@@ -1050,7 +1082,7 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
         lw = np.sqrt(w1 * w1 + w2 * w2 + w3 * w3)
         sub = st.take(rows)
         (v1, v2, v3), tN, sp, conv, it = _newton(
-            sub, w1 / lw, w2 / lw, w3 / lw, best_t[rows], angle, RESTART, tol_abs[rows]
+            sub, w1 / lw, w2 / lw, w3 / lw, best_t[rows], angle, _RESTART_ITER, tol_abs[rows]
         )
         iters[work[rows]] += it
         ci = np.nonzero(conv)[0]
@@ -1089,9 +1121,9 @@ def _separate(st, ct, cands):
     M = st.size
     C = len(cands)
     rows = np.tile(np.arange(M), C)
-    sub, csub = st.take(rows), ct.take(rows)
+    sub = st.take(rows)
     u1, u2, u3 = np.concatenate(cands, axis=1)
-    c = 1.0 + 1.0 / (csub.mu * csub.mu)
+    c = sub.c_sat
     vx = u1 - sub.y * u3
     vy = u2 + sub.x * u3
     _gx, _gy, kappa, _S, _nu, _A, valid = _support(sub, vx, vy, c)
@@ -1102,8 +1134,7 @@ def _separate(st, ct, cands):
     Tn = np.sqrt(sub.Gx**2 + sub.Gy**2 + sub.m**2)
     gap = u1 * sub.Gx + u2 * sub.Gy + u3 * sub.m - h.sum(0)
     try_ = valid & np.isfinite(gap) & (gap > 1e-13 * (1.0 + Tn))
-    sin_phi = csub.mu / np.sqrt(1.0 + csub.mu * csub.mu)
-    sg = np.where(sub.b > sin_phi, 1.0, np.where(sub.b < -sin_phi, -1.0, 0.0))
+    sg = np.where(sub.b > sub.sin_phi, 1.0, np.where(sub.b < -sub.sin_phi, -1.0, 0.0))
     # the best candidate of each stance (largest finite gap): the ascent's start
     gm = np.where(valid & np.isfinite(gap), gap, -np.inf).reshape(C, M)
     pick = np.argmax(gm, axis=0)
@@ -1115,7 +1146,7 @@ def _separate(st, ct, cands):
         pend = np.nonzero(try_ & ~ok[rows])[0]
         if pend.size == 0:
             break
-        s2, c2 = sub.take(pend), csub.take(pend)
+        s2, c2 = sub.take(pend), ct.take(rows[pend])
         kz = kappa[:, pend]
         k2 = np.where(
             zero[:, pend],
