@@ -236,9 +236,11 @@ def _evaluate(st, u1, u2, u3, t, angle, jacobian=True, real=False):
     qx = cbS * st.npx + hAdS * gx
     qy = cbS * st.npy + hAdS * gy
     fc = f * c
-    h11 = f - fc * st.nxx + 2.0 * qx * gx
-    h12 = qx * gy + qy * gx - fc * st.nxy
-    h22 = f - fc * st.nyy + 2.0 * qy * gy
+    fcx = fc * st.npx
+    fcy = fc * st.npy
+    h11 = f - fcx * st.npx + 2.0 * qx * gx
+    h12 = qx * gy + qy * gx - fcx * st.npy
+    h22 = f - fcy * st.npy + 2.0 * qy * gy
     k_c = -0.5 * nu * nu * iS
     qa = f * (c * st.b * k_c - nu) * dc
     qb = (st.b * nu + A * k_c) * iS * dc
@@ -247,9 +249,11 @@ def _evaluate(st, u1, u2, u3, t, angle, jacobian=True, real=False):
     J00 = h11.sum(0)
     J01 = h12.sum(0)
     J11 = h22.sum(0)
-    J02 = (st.x * h12 - st.y * h11).sum(0)
-    J12 = (st.x * h22 - st.y * h12).sum(0)
-    J22 = (st.yy * h11 - st.xy2 * h12 + st.xx * h22).sum(0)
+    xh12 = st.x * h12
+    yh12 = st.y * h12
+    J02 = (xh12 - st.y * h11).sum(0)
+    J12 = (st.x * h22 - yh12).sum(0)
+    J22 = (st.y * (st.y * h11 - xh12) + st.x * (st.x * h22 - yh12)).sum(0)
     J03 = dgx.sum(0)
     J13 = dgy.sum(0)
     J23 = (st.x * dgy - st.y * dgx).sum(0)
@@ -289,14 +293,19 @@ def _step(u1, u2, u3, R, J):
     return zq * qx + zw * wx, zq * qy + zw * wy, zq * qz + zw * wz, dt
 
 
-def _newton(st, u1, u2, u3, t, angle, max_iter, tol, line_search=8):
-    """Damped Newton (module docstring, step 5) from (u, t); returns the final iterate, the
-    support points there, converged (M,) and the iteration counts."""
+def _newton(st, u1, u2, u3, t, angle, max_iter, tol, line_search=3):
+    """Damped Newton (module docstring, step 5) from (u, t). The full step is tried on every
+    stance in one call; the stances it does not improve try ``alpha = 1/2 .. 1/2^line_search``
+    in one stacked call (the first that passes is taken); a stance none passes stops.
+
+    Returns the final iterate (u, t), the support points there, converged (M,), alive (M,: not
+    converged but still improving when ``max_iter`` ran out) and the iteration counts."""
     M = t.shape[0]
     out_u = [u1.copy(), u2.copy(), u3.copy()]
     out_t = t.copy()
     out_sp = [np.full((3, M), np.nan) for _ in range(4)]
     conv = np.zeros(M, dtype=bool)
+    alive = np.zeros(M, dtype=bool)
     iters = np.zeros(M, dtype=int)
     norm, R, sp, J = _evaluate(st, u1, u2, u3, t, angle)
     for _ in range(6):  # a start outside the domain of H: widen the opening
@@ -312,6 +321,7 @@ def _newton(st, u1, u2, u3, t, angle, max_iter, tol, line_search=8):
             arr[bad] = val
         for arr, val in zip(sp, bsp, strict=True):
             arr[:, bad] = val
+    alphas = 0.5 ** np.arange(1, line_search + 1)
     todo = np.arange(M)
     for it in range(max_iter + 1):
         done = norm <= tol
@@ -325,6 +335,11 @@ def _newton(st, u1, u2, u3, t, angle, max_iter, tol, line_search=8):
                 arr[:, gi] = val[:, done]
         keep = ~done & np.isfinite(norm)
         if it == max_iter or not np.any(keep):
+            gi = todo[keep]
+            alive[gi] = True
+            for arr, val in zip(out_u, (u1, u2, u3), strict=True):
+                arr[gi] = val[keep]
+            out_t[gi] = t[keep]
             break
         if not np.all(keep):
             todo = todo[keep]
@@ -337,61 +352,53 @@ def _newton(st, u1, u2, u3, t, angle, max_iter, tol, line_search=8):
         du1, du2, du3, dt = _step(u1, u2, u3, R, J)
         iters[todo] += 1
         finite = np.isfinite(du1) & np.isfinite(du2) & np.isfinite(du3) & np.isfinite(dt)
-        alpha = np.where(finite, 1.0, 0.0)
         du1, du2, du3, dt = (np.where(finite, x, 0.0) for x in (du1, du2, du3, dt))
-        new_u = [u1.copy(), u2.copy(), u3.copy()]
-        new_t = t.copy()
-        new_norm = np.full(todo.size, np.inf)  # rejected: leaves the working set
-        new_R = [x.copy() for x in R]
-        new_J = [x.copy() for x in J]
-        new_sp = [x.copy() for x in sp]
-        pend = np.nonzero(finite)[0]
-        sub = st
-        sub_rows = np.arange(todo.size)
-        for _ls in range(line_search):
-            if pend.size == 0:
-                break
-            if pend.size < 0.5 * sub_rows.size:
-                sub, sub_rows = st.take(pend), pend
-            a_ = alpha[sub_rows]
-            v1 = u1[sub_rows] + a_ * du1[sub_rows]
-            v2 = u2[sub_rows] + a_ * du2[sub_rows]
-            v3 = u3[sub_rows] + a_ * du3[sub_rows]
-            ln = 1.0 / np.sqrt(v1 * v1 + v2 * v2 + v3 * v3)
-            v1, v2, v3 = v1 * ln, v2 * ln, v3 * ln
-            tt = t[sub_rows] + a_ * dt[sub_rows]
-            tn, tR, tsp, tJ = _evaluate(sub, v1, v2, v3, tt, angle)
-            if sub_rows.size != pend.size:  # evaluated on a superset of the pending stances
-                pick = np.searchsorted(sub_rows, pend)
-                v1, v2, v3, tt, tn, a_ = v1[pick], v2[pick], v3[pick], tt[pick], tn[pick], a_[pick]
-                tR = tuple(x_[pick] for x_ in tR)
-                tJ = tuple(x_[pick] for x_ in tJ)
-                tsp = tuple(x_[:, pick] for x_ in tsp)
-            good = tn <= (1.0 - 1e-4 * a_) * norm[pend]
-            gi = pend[good]
-            for arr, val in zip(new_u, (v1, v2, v3), strict=True):
-                arr[gi] = val[good]
-            new_t[gi] = tt[good]
-            new_norm[gi] = tn[good]
-            for arr, val in zip(new_R, tR, strict=True):
-                arr[gi] = val[good]
-            for arr, val in zip(new_J, tJ, strict=True):
-                arr[gi] = val[good]
-            for arr, val in zip(new_sp, tsp, strict=True):
-                arr[:, gi] = val[:, good]
-            alpha[pend[~good]] *= 0.5
-            pend = pend[~good]
+
+        # the full step for all, in place of the old iterate
+        state = ((u1, u2, u3), (du1, du2, du3), t, dt, norm, finite)
+        good, (n1, n2, n3, nt), nn, nR, nsp, nJ = _trial(st, state, slice(None), 1.0, angle)
+        nn = np.where(good, nn, np.inf)  # rejected: tried again below, else the stance stops
+        pend = np.nonzero(~good & finite)[0]
+        if pend.size:
+            L = alphas.size
+            rows = np.tile(pend, L)
+            a_ = np.repeat(alphas, pend.size)
+            ok, (v1, v2, v3, tt), tn, tR, tsp, tJ = _trial(st.take(rows), state, rows, a_, angle)
+            okm = ok.reshape(L, pend.size)
+            hit = np.any(okm, axis=0)
+            first = np.argmax(okm, axis=0)[hit] * pend.size + np.nonzero(hit)[0]
+            gi = pend[hit]
+            for arr, val in zip((n1, n2, n3, nt, nn), (v1, v2, v3, tt, tn), strict=True):
+                arr[gi] = val[first]
+            for arr, val in zip(nR + nJ, tR + tJ, strict=True):
+                arr[gi] = val[first]
+            for arr, val in zip(nsp, tsp, strict=True):
+                arr[:, gi] = val[:, first]
         # a stance whose line search failed keeps its last iterate as the output
-        failed = ~np.isfinite(new_norm)
+        failed = ~np.isfinite(nn)
         if np.any(failed):
             gi = todo[failed]
             for arr, val in zip(out_u, (u1, u2, u3), strict=True):
                 arr[gi] = val[failed]
             out_t[gi] = t[failed]
-        u1, u2, u3 = new_u
-        t, norm = new_t, new_norm
-        R, J, sp = tuple(new_R), tuple(new_J), tuple(new_sp)
-    return out_u, out_t, out_sp, conv, iters
+        u1, u2, u3, t, norm = n1, n2, n3, nt, nn
+        R, J, sp = nR, nJ, nsp
+    return out_u, out_t, out_sp, conv, alive, iters
+
+
+def _trial(sub, state, rows, alpha, angle):
+    """The Newton trial point u <- unit(u + alpha du), t <- t + alpha dt of the stances ``rows``
+    (``sub`` their constants): (accepted, (u1, u2, u3, t), |R|, R, support points, J)."""
+    (u1, u2, u3), (du1, du2, du3), t, dt, norm, finite = state
+    v1 = u1[rows] + alpha * du1[rows]
+    v2 = u2[rows] + alpha * du2[rows]
+    v3 = u3[rows] + alpha * du3[rows]
+    ln = 1.0 / np.sqrt(v1 * v1 + v2 * v2 + v3 * v3)
+    v1, v2, v3 = v1 * ln, v2 * ln, v3 * ln
+    tt = t[rows] + alpha * dt[rows]
+    tn, tR, tsp, tJ = _evaluate(sub, v1, v2, v3, tt, angle)
+    good = finite[rows] & (tn <= (1.0 - 1e-4 * alpha) * norm[rows])
+    return good, (v1, v2, v3, tt), tn, tR, tsp, tJ
 
 
 def _inactive_root(st, j, sign, t_start, angle, iterations=24, tol=1e-15):
@@ -627,7 +634,7 @@ def solve_vector(
     force,
     moment,
     opening: str = "angle",
-    max_iter: int = 24,
+    max_iter: int = 10,
     tol: float = 1e-13,
 ) -> VectorSolution:
     """Exact s*, forces and certificates of N three-contact stances (module docstring).
@@ -792,15 +799,7 @@ def _sets(s, x, y, h, e, p1, p2, det, d, npx, npy, bn, nrm, mu, P, f, mom, angle
             "d": d,
             "k": k,
             "P": P,
-            "nxx": npx * npx,
-            "nxy": npx * npy,
-            "nyy": npy * npy,
-            "xx": x * x,
-            "yy": y * y,
-            "xy2": 2.0 * x * y,
-            "c_sat": 1.0 + 1.0 / (mu * mu),
             "m2k": -2.0 * k,
-            "sin_phi": mu / np.sqrt(1.0 + mu * mu),
         },
         {"t_max": np.max(P, axis=0) * (1.0 - 1e-12)},
     )
@@ -998,10 +997,12 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
     try_inactive(rows, jf[rows], sf[rows])
     # -- 5. Newton
     u_last = np.stack([u1, u2, u3])
+    t_last = t0.copy()
+    still = np.zeros(M, dtype=bool)  # still improving when the iterations ran out
     rows = np.nonzero(~decided)[0]
     if rows.size:
         sub = st.take(rows)
-        (v1, v2, v3), tN, sp, conv, it = _newton(
+        (v1, v2, v3), tN, sp, conv, alive, it = _newton(
             sub,
             u1[rows],
             u2[rows],
@@ -1014,6 +1015,8 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
         )
         iters[work[rows]] = it
         u_last[:, rows] = np.stack([v1, v2, v3])
+        t_last[rows] = tN
+        still[rows] = alive
         ci = np.nonzero(conv)[0]
         if ci.size:
             cert = _certify(
@@ -1042,7 +1045,9 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
                 js.append(np.full(keep.sum(), jj))
                 signs.append(np.full(keep.sum(), sg))
         try_inactive(np.concatenate(rs), np.concatenate(js), np.concatenate(signs))
-    # -- 7. infeasible: a direction u with u . T > H(u) at the real cones (a separating wrench)
+    # -- 7. infeasible: a direction u with u . T > H(u) at the real cones (a separating wrench);
+    # the ascent from the best of them after step 8, on the stances still left
+    best_dir = np.full((3, M), np.nan)
     rows = np.nonzero(~decided & good)[0]
     if rows.size:
         sub, csub = st.take(rows), ct.take(rows)
@@ -1051,22 +1056,19 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
         cands += [np.stack([Gx[rows], Gy[rows], m[rows]]) / (sg * Tn) for sg in (1.0, -1.0)]
         cands += [u_last[:, rows], np.stack([u1[rows], u2[rows], u3[rows]])]
         cands += [np.broadcast_to(g, (rows.size, 3)).T for g in _GRID]
-        ok, y_sep, best = _separate(sub, csub, cands)
-        left = np.nonzero(~ok & np.isfinite(best[0]))[0]
-        if left.size:
-            ok_a, y_a = _ascent(sub.take(left), csub.take(left), best[:, left], angle)
-            ok[left] = ok_a
-            y_sep[:, left[ok_a]] = y_a[:, ok_a]
+        ok, y_sep, best_dir[:, rows] = _separate(sub, csub, cands)
         g = work[rows[ok]]
         status[g] = INFEASIBLE
         y_out[g] = y_sep[:, ok].T
         decided[rows[ok]] = True
-    # -- 8. Newton again from the best one-inactive root, moved off the kink L_j^T u = 0
+    # -- 8. Newton again: from the best one-inactive root, moved off the kink L_j^T u = 0
     # towards the outward normal of C_j at the force g_j it left outside (a nearly inactive
-    # contact: lambda_j small, u* close to that root)
+    # contact: lambda_j small, u* close to that root); and on from the last iterate where the
+    # first Newton was still improving when its iterations ran out
     for eps in _RESTART_OFFSETS:
-        rows = np.nonzero(~decided & np.isfinite(best_t))[0]
-        if rows.size == 0:
+        cont = np.nonzero(~decided & still)[0]
+        rows = np.nonzero(~decided & ~still & np.isfinite(best_t))[0]
+        if rows.size + cont.size == 0:
             break
         j = best_j[rows]
         gx_, gy_ = best_g[0, rows], best_g[1, rows]
@@ -1076,13 +1078,16 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
         nx_ = N_ * (gx_ - N_ * npx_) / rh_ - rh_ * npx_
         ny_ = N_ * (gy_ - N_ * npy_) / rh_ - rh_ * npy_
         ln_ = eps / np.sqrt(nx_ * nx_ + ny_ * ny_)
-        w1 = best_u[0, rows] + ln_ * nx_
-        w2 = best_u[1, rows] + ln_ * ny_
-        w3 = best_u[2, rows].copy()
+        w1 = np.concatenate([best_u[0, rows] + ln_ * nx_, u_last[0, cont]])
+        w2 = np.concatenate([best_u[1, rows] + ln_ * ny_, u_last[1, cont]])
+        w3 = np.concatenate([best_u[2, rows], u_last[2, cont]])
+        tw = np.concatenate([best_t[rows], t_last[cont]])
+        still[cont] = False  # continued once
+        rows = np.concatenate([rows, cont])
         lw = np.sqrt(w1 * w1 + w2 * w2 + w3 * w3)
         sub = st.take(rows)
-        (v1, v2, v3), tN, sp, conv, it = _newton(
-            sub, w1 / lw, w2 / lw, w3 / lw, best_t[rows], angle, _RESTART_ITER, tol_abs[rows]
+        (v1, v2, v3), tN, sp, conv, _alive, it = _newton(
+            sub, w1 / lw, w2 / lw, w3 / lw, tw, angle, _RESTART_ITER, tol_abs[rows]
         )
         iters[work[rows]] += it
         ci = np.nonzero(conv)[0]
@@ -1100,6 +1105,13 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
                 angle,
             )
             record(rows[ci], cert, np.full(ci.size, -1))
+    rows = np.nonzero(~decided & good & np.isfinite(best_dir[0]))[0]
+    if rows.size:
+        ok, y_sep = _ascent(st.take(rows), ct.take(rows), best_dir[:, rows], angle)
+        g = work[rows[ok]]
+        status[g] = INFEASIBLE
+        y_out[g] = y_sep[:, ok].T
+        decided[rows[ok]] = True
 
 
 def _inactive_u(st, j, sign):
@@ -1123,7 +1135,8 @@ def _separate(st, ct, cands):
     rows = np.tile(np.arange(M), C)
     sub = st.take(rows)
     u1, u2, u3 = np.concatenate(cands, axis=1)
-    c = sub.c_sat
+    mu = ct.mu[:, rows]
+    c = 1.0 + 1.0 / (mu * mu)
     vx = u1 - sub.y * u3
     vy = u2 + sub.x * u3
     _gx, _gy, kappa, _S, _nu, _A, valid = _support(sub, vx, vy, c)
@@ -1134,7 +1147,8 @@ def _separate(st, ct, cands):
     Tn = np.sqrt(sub.Gx**2 + sub.Gy**2 + sub.m**2)
     gap = u1 * sub.Gx + u2 * sub.Gy + u3 * sub.m - h.sum(0)
     try_ = valid & np.isfinite(gap) & (gap > 1e-13 * (1.0 + Tn))
-    sg = np.where(sub.b > sub.sin_phi, 1.0, np.where(sub.b < -sub.sin_phi, -1.0, 0.0))
+    sin_phi = mu / np.sqrt(1.0 + mu * mu)
+    sg = np.where(sub.b > sin_phi, 1.0, np.where(sub.b < -sin_phi, -1.0, 0.0))
     # the best candidate of each stance (largest finite gap): the ascent's start
     gm = np.where(valid & np.isfinite(gap), gap, -np.inf).reshape(C, M)
     pick = np.argmax(gm, axis=0)
@@ -1168,19 +1182,20 @@ def _ascent(st, ct, u, angle, max_iter=12):
     """Maximise the concave, positively homogeneous f(u) = u . T - H(u) (real cones) on the unit
     sphere from ``u`` (3, M) (:func:`forcedist.exact_dual._ascent`): grad f = T - sum_i L_i g_i
     = -R, Hess f = -K; the tangent-plane Newton step du = Q (Q^T K Q)^-1 Q^T grad f (the
-    projected gradient where it is not an ascent direction), halved up to 6 times until f
-    increases; after every step a stance with f > 1e-13 (1 + |T|) is tried by
-    :func:`_separate`, and a stance stops when f no longer increases. Returns (ok (M,),
-    y (6, M) in the units of the inputs)."""
+    projected gradient where it is not an ascent direction) with the best of the step lengths
+    1, 1/2, ..., 1/64 (one stacked evaluation), taken where f increases. After every step a
+    stance with f > 1e-13 (1 + |T|) is tried by :func:`_separate`; a stance stops when f no
+    longer increases, or increases by less than 1e-10 (1 + |f|) while f <= 0 (a maximum <= 0:
+    no separation, a feasible stance). Returns (ok (M,), y (6, M) in the units of the
+    inputs)."""
     M = st.size
     ok = np.zeros(M, dtype=bool)
     y = np.full((6, M), np.nan)
-    inf = np.full(M, np.inf)
     u1, u2, u3 = u.copy()
     todo = np.arange(M)
 
     def gap_of(s, v1, v2, v3):
-        norm, R, sp, J = _evaluate(s, v1, v2, v3, inf[: v1.size], angle, True, real=True)
+        norm, R, sp, J = _evaluate(s, v1, v2, v3, np.full(v1.size, np.inf), angle, True, real=True)
         g = v1 * s.Gx + v2 * s.Gy + v3 * s.m - (s.d * sp[2]).sum(0)
         return np.where(np.isfinite(norm), g, -np.inf), R, J
 
@@ -1228,29 +1243,27 @@ def _ascent(st, ct, u, angle, max_iter=12):
         d1 = np.where(bad, pg[0] * scale, d1)
         d2 = np.where(bad, pg[1] * scale, d2)
         d3 = np.where(bad, pg[2] * scale, d3)
-        alpha = np.ones(todo.size)
-        moved = np.zeros(todo.size, dtype=bool)
-        for _ls in range(7):
-            pend = np.nonzero(~moved)[0]
-            if pend.size == 0:
-                break
-            a_ = alpha[pend]
-            v1 = w1[pend] + a_ * d1[pend]
-            v2 = w2[pend] + a_ * d2[pend]
-            v3 = w3[pend] + a_ * d3[pend]
-            ln = 1.0 / np.sqrt(v1 * v1 + v2 * v2 + v3 * v3)
-            v1, v2, v3 = v1 * ln, v2 * ln, v3 * ln
-            gn, Rn, Jn = gap_of(s.take(pend), v1, v2, v3)
-            up = np.isfinite(gn) & (gn > g0[pend])
-            gi = todo[pend[up]]
-            u1[gi], u2[gi], u3[gi] = v1[up], v2[up], v3[up]
-            gap[gi] = gn[up]
-            for arr, val in zip(R, Rn, strict=True):
-                arr[gi] = val[up]
-            for arr, val in zip(J, Jn, strict=True):
-                arr[gi] = val[up]
-            moved[pend[up]] = True
-            alpha[pend[~up]] *= 0.5
+        # alpha = 1, 1/2, ..., 1/64 in one stacked call; the best increase is taken
+        L = 7
+        a_ = np.repeat(0.5 ** np.arange(L), todo.size)
+        rr = np.tile(np.arange(todo.size), L)
+        v1 = w1[rr] + a_ * d1[rr]
+        v2 = w2[rr] + a_ * d2[rr]
+        v3 = w3[rr] + a_ * d3[rr]
+        ln = 1.0 / np.sqrt(v1 * v1 + v2 * v2 + v3 * v3)
+        v1, v2, v3 = v1 * ln, v2 * ln, v3 * ln
+        gn, Rn, Jn = gap_of(s.take(rr), v1, v2, v3)
+        gm = np.where(np.isfinite(gn), gn, -np.inf).reshape(L, todo.size)
+        pick = np.argmax(gm, axis=0)
+        moved = gm[pick, np.arange(todo.size)] > g0
+        sel = pick[moved] * todo.size + np.nonzero(moved)[0]
+        gi = todo[moved]
+        u1[gi], u2[gi], u3[gi] = v1[sel], v2[sel], v3[sel]
+        gap[gi] = gn[sel]
+        for arr, val in zip(R, Rn, strict=True):
+            arr[gi] = val[sel]
+        for arr, val in zip(J, Jn, strict=True):
+            arr[gi] = val[sel]
         Tn = np.sqrt(s.Gx**2 + s.Gy**2 + s.m**2)
         cand = np.nonzero(moved & (gap[todo] > 1e-13 * (1.0 + Tn)))[0]
         if cand.size:
@@ -1260,7 +1273,9 @@ def _ascent(st, ct, u, angle, max_iter=12):
             )
             ok[ci[got]] = True
             y[:, ci[got]] = yc[:, got]
-        todo = todo[moved & ~ok[todo]]
+        # converged to a maximum <= 0 (no separation: a feasible stance): stop
+        stalled = gap[todo] - g0 <= 1e-10 * (1.0 + np.abs(g0))
+        todo = todo[moved & ~ok[todo] & ~(stalled & (gap[todo] <= 0.0))]
     return ok, y
 
 
