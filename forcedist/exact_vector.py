@@ -651,14 +651,7 @@ def solve_vector(
         :class:`VectorSolution`; ``UNDECIDED`` stances must be solved another way.
     """
     angle = opening == "angle"
-    pos = np.asarray(positions, dtype=float)
-    Nst = pos.shape[0]
-    X = np.ascontiguousarray(pos.transpose(2, 1, 0))  # (3 axes, 3 contacts, N)
-    nrm = np.ascontiguousarray(np.asarray(normals, dtype=float).transpose(2, 1, 0))
-    mu = np.ascontiguousarray(np.asarray(mu, dtype=float).T)
-    P = np.ascontiguousarray(np.asarray(priorities, dtype=float).T)
-    F0 = np.ascontiguousarray(np.asarray(force, dtype=float).T)
-    M0 = np.ascontiguousarray(np.asarray(moment, dtype=float).T)
+    Nst = np.shape(positions)[0]
     status = np.zeros(Nst, dtype=np.int8)
     s_out = np.full(Nst, np.nan)
     forces = np.full((Nst, 3, 3), np.nan)
@@ -668,59 +661,20 @@ def solve_vector(
     iters = np.zeros(Nst, dtype=int)
     inactive_out = np.full(Nst, -1)
     with np.errstate(all="ignore"):
-        # -- units: centre, spread, load
-        c = X.mean(axis=1)  # (3, N)
-        rel = X - c[:, None, :]
-        length = np.sqrt(np.max((rel * rel).sum(0), axis=0))
-        il = 1.0 / length
-        s = rel * il
-        Mc = M0 - _cross(c, F0)
-        load = _norm(F0) + _norm(Mc) * il
+        st, ct = _stances(positions, normals, mu, priorities, force, moment, angle)
+        load = ct.load
         zero_load = load == 0.0
         status[zero_load] = ZERO
         s_out[zero_load] = 0.0
         forces[zero_load] = 0.0
-        iF = 1.0 / load
-        f = F0 * iF
-        mom = Mc * (iF * il)
-        # -- plane frame (Eq. 5)
-        a = s[:, 1] - s[:, 0]
-        b = s[:, 2] - s[:, 0]
-        e = _cross(a, b)
-        e = e / _norm(e)
-        flip = (nrm.sum(1) * e).sum(0) < 0.0
-        e = np.where(flip, -e, e)
-        p1 = a / _norm(a)
-        p2 = _cross(e, p1)
-        x = (s * p1[:, None]).sum(0)  # (3 contacts, N)
-        y = (s * p2[:, None]).sum(0)
-        h = (s * e[:, None]).sum(0).mean(0)
-        Gx = -(p1 * f).sum(0)
-        Gy = -(p2 * f).sum(0)
-        m = -(e * mom).sum(0)
-        q0 = -(e * f).sum(0)
-        q1 = h * Gx + (p2 * mom).sum(0)
-        q2 = h * Gy - (p1 * mom).sum(0)
-        x1, x2, x3 = x
-        y1, y2, y3 = y
-        det = (x2 - x1) * (y3 - y1) - (x3 - x1) * (y2 - y1)
-        d = np.stack(
-            [
-                (q0 * (x2 * y3 - x3 * y2) + q1 * (y2 - y3) + q2 * (x3 - x2)) / det,
-                (q0 * (x3 * y1 - x1 * y3) + q1 * (y3 - y1) + q2 * (x1 - x3)) / det,
-                (q0 * (x1 * y2 - x2 * y1) + q1 * (y1 - y2) + q2 * (x2 - x1)) / det,
-            ]
-        )
-        npx = (nrm * p1[:, None]).sum(0)
-        npy = (nrm * p2[:, None]).sum(0)
-        bn = (nrm * e[:, None]).sum(0)
-        wn = np.sqrt((f * f).sum(0) + (mom * mom).sum(0))
         # -- 1. s* = 0: lambda_i = d_i / b_i
+        d, bn, x, y = st.d, st.b, st.x, st.y
         lz = d / bn
-        gxz, gyz = lz * npx, lz * npy
-        R0 = gxz.sum(0) - Gx
-        R1 = gyz.sum(0) - Gy
-        R2 = (x * gyz - y * gxz).sum(0) - m
+        gxz, gyz = lz * st.npx, lz * st.npy
+        R0 = gxz.sum(0) - st.Gx
+        R1 = gyz.sum(0) - st.Gy
+        R2 = (x * gyz - y * gxz).sum(0) - st.m
+        wn = ct.wn
         zero = (
             ~zero_load
             & np.all(np.abs(bn) > 1e-9, axis=0)
@@ -730,18 +684,10 @@ def solve_vector(
         gi = np.nonzero(zero)[0]
         status[gi] = ZERO
         s_out[gi] = 0.0
-        forces[gi] = (np.maximum(lz[:, gi], 0.0) * load[gi]).T[..., None] * nrm[:, :, gi].transpose(
-            2, 1, 0
-        )
-        st, ct = _sets(s, x, y, h, e, p1, p2, det, d, npx, npy, bn, nrm, mu, P, f, mom, angle)
-        st.add_stance(Gx=Gx, Gy=Gy, m=m)
-        ct.add_contact(ox=X[0], oy=X[1], oz=X[2])
-        ct.add_stance(
-            Fx0=F0[0], Fy0=F0[1], Fz0=F0[2], Mx0=M0[0], My0=M0[1], Mz0=M0[2], wn=wn, load=load
-        )
-        ct.add_stance(il=il, iF=iF, cx=c[0], cy=c[1], cz=c[2])
+        lam = (np.maximum(lz[:, gi], 0.0) * load[gi]).T  # (G, 3 contacts)
+        forces[gi] = lam[..., None] * np.stack([ct.nx, ct.ny, ct.nz], axis=-1)[:, gi].swapaxes(0, 1)
         # -- 2. an empty section (closed form)
-        sin_phi = mu / np.sqrt(1.0 + mu * mu)
+        sin_phi = ct.mu / np.sqrt(1.0 + ct.mu * ct.mu)
         sg = np.where(bn > sin_phi, 1.0, np.where(bn < -sin_phi, -1.0, 0.0))
         bad = sg * d < 0.0
         cand = np.nonzero(~zero_load & ~zero & np.any(bad, axis=0))[0]
@@ -764,6 +710,69 @@ def solve_vector(
                 (status, s_out, forces, lam_out, y_out, lower_out, iters, inactive_out),
             )
     return VectorSolution(status, s_out, forces, lam_out, y_out, lower_out, iters, inactive_out)
+
+
+def _stances(positions, normals, mu, priorities, force, moment, angle):
+    """Units, the plane frame and Eq. (5) of N stances (module docstring), as the Newton
+    constants ``st`` and the certificate constants ``ct`` (:class:`_Set`, scaled units; ``ct``
+    also holds the inputs and the units: ``load``, ``il`` = 1 / length, ``iF`` = 1 / load, the
+    centre ``cx, cy, cz``)."""
+    X = np.ascontiguousarray(np.asarray(positions, dtype=float).transpose(2, 1, 0))
+    nrm = np.ascontiguousarray(np.asarray(normals, dtype=float).transpose(2, 1, 0))
+    mu = np.ascontiguousarray(np.asarray(mu, dtype=float).T)
+    P = np.ascontiguousarray(np.asarray(priorities, dtype=float).T)
+    F0 = np.ascontiguousarray(np.asarray(force, dtype=float).T)
+    M0 = np.ascontiguousarray(np.asarray(moment, dtype=float).T)
+    # units: centre, spread, load
+    c = X.mean(axis=1)  # (3 axes, N)
+    rel = X - c[:, None, :]  # (3 axes, 3 contacts, N)
+    length = np.sqrt(np.max((rel * rel).sum(0), axis=0))
+    il = 1.0 / length
+    s = rel * il
+    Mc = M0 - _cross(c, F0)
+    load = _norm(F0) + _norm(Mc) * il
+    iF = 1.0 / load
+    f = F0 * iF
+    mom = Mc * (iF * il)
+    # plane frame (Eq. 5)
+    a = s[:, 1] - s[:, 0]
+    b = s[:, 2] - s[:, 0]
+    e = _cross(a, b)
+    e = e / _norm(e)
+    e = np.where((nrm.sum(1) * e).sum(0) < 0.0, -e, e)
+    p1 = a / _norm(a)
+    p2 = _cross(e, p1)
+    x = (s * p1[:, None]).sum(0)  # (3 contacts, N)
+    y = (s * p2[:, None]).sum(0)
+    h = (s * e[:, None]).sum(0).mean(0)
+    Gx = -(p1 * f).sum(0)
+    Gy = -(p2 * f).sum(0)
+    m = -(e * mom).sum(0)
+    q0 = -(e * f).sum(0)
+    q1 = h * Gx + (p2 * mom).sum(0)
+    q2 = h * Gy - (p1 * mom).sum(0)
+    x1, x2, x3 = x
+    y1, y2, y3 = y
+    det = (x2 - x1) * (y3 - y1) - (x3 - x1) * (y2 - y1)
+    d = np.stack(
+        [
+            (q0 * (x2 * y3 - x3 * y2) + q1 * (y2 - y3) + q2 * (x3 - x2)) / det,
+            (q0 * (x3 * y1 - x1 * y3) + q1 * (y3 - y1) + q2 * (x1 - x3)) / det,
+            (q0 * (x1 * y2 - x2 * y1) + q1 * (y1 - y2) + q2 * (x2 - x1)) / det,
+        ]
+    )
+    npx = (nrm * p1[:, None]).sum(0)
+    npy = (nrm * p2[:, None]).sum(0)
+    bn = (nrm * e[:, None]).sum(0)
+    wn = np.sqrt((f * f).sum(0) + (mom * mom).sum(0))
+    st, ct = _sets(s, x, y, h, e, p1, p2, det, d, npx, npy, bn, nrm, mu, P, f, mom, angle)
+    st.add_stance(Gx=Gx, Gy=Gy, m=m)
+    ct.add_contact(ox=X[0], oy=X[1], oz=X[2])
+    ct.add_stance(
+        Fx0=F0[0], Fy0=F0[1], Fz0=F0[2], Mx0=M0[0], My0=M0[1], Mz0=M0[2], wn=wn, load=load
+    )
+    ct.add_stance(il=il, iF=iF, cx=c[0], cy=c[1], cz=c[2])
+    return st, ct
 
 
 def _empty_section(st, ct, sg, bad):

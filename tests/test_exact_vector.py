@@ -220,3 +220,26 @@ def test_solve_batch_answers_three_contacts_through_it():
     both = decided & batch.feasible
     assert np.array_equal(batch.opening_scale[both], sol.opening_scale[both])
     assert np.all(batch.method[sol.status == ZERO] == "zero")
+
+
+def test_ascent_finds_a_separating_wrench_from_a_poor_start():
+    # the ascent of u . T - H(u) (step 7, the last resort of the infeasible stances) on its own:
+    # every stance separated by the directions of solve_vector, started instead from -T / |T|
+    # (u . T < 0 there: far from separating)
+    from forcedist.exact_vector import _ascent, _stances
+
+    arrays = random_stances(600, 23)
+    pos, nrm, mu, force, moment, P = arrays
+    sol = solve_vector(pos, nrm, mu, P, force, moment)
+    st, ct = _stances(pos, nrm, mu, P, force, moment, True)
+    rows = np.nonzero((sol.status == INFEASIBLE) & np.all(st.d > 0.0, axis=0))[0]
+    assert rows.size >= 10
+    st, ct = st.take(rows), ct.take(rows)
+    T = np.stack([st.Gx, st.Gy, st.m])
+    u0 = -T / np.linalg.norm(T, axis=0)
+    ok, y = _ascent(st, ct, u0, "angle")
+    assert np.sum(ok) >= 0.9 * rows.size
+    for k in np.nonzero(ok)[0]:
+        problem = _problem(arrays, rows[k])
+        assert float(y[:, k] @ problem.wrench) > 0.0
+        assert lower_bound(problem, y[:, k], None, "angle") == np.inf
