@@ -1,8 +1,10 @@
 """Benchmark of the force distribution solvers on the same random stances, one run.
 
-Prints a markdown table: per-stance latency (median and interquartile range) of the exact solver
+Prints markdown tables: per-stance latency (median and interquartile range) of the exact solver
 (single stance, fast path), the general conic path, the paper's incremental method, and a
-cvxpy + Clarabel bisection baseline; batch throughput of the exact solver for 3 and 4 contacts.
+cvxpy + Clarabel bisection baseline; batch throughput of the exact solver for 3 and 4 contacts
+(``solve_batch`` end to end, median of repeated runs), and of the vectorised and batch dual
+kernels on their own.
 Single-threaded (run via ``benchmarks/run_all.py``, which sets the BLAS thread counts to 1).
 
 Usage: ``python benchmarks/bench_forcedist.py [--quick]``
@@ -102,6 +104,16 @@ def cvxpy_bisection(k):
     return solve
 
 
+def repeated(fn, repeat):
+    """(last result, median seconds, (min, max) seconds) of ``repeat`` calls."""
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - start)
+    return out, float(np.median(times)), (min(times), max(times))
+
+
 def main(argv) -> int:
     quick = "--quick" in argv
     n_batch = 1000 if quick else 5000
@@ -112,12 +124,11 @@ def main(argv) -> int:
     s6 = random_stances(n_slow, 6, seed=3)
     rows = []
 
-    start = time.perf_counter()
-    b3 = solve_batch(*s3[:5], priorities=s3[5])
-    t3 = time.perf_counter() - start
-    start = time.perf_counter()
-    b4 = solve_batch(*s4[:5], priorities=s4[5])
-    t4 = time.perf_counter() - start
+    solve_batch(*(a[:20] for a in s3[:5]), priorities=s3[5][:20])  # imports, first calls
+    b3, t3, spread3 = repeated(lambda: solve_batch(*s3[:5], priorities=s3[5]), 5)
+    b4, t4, spread4 = repeated(lambda: solve_batch(*s4[:5], priorities=s4[5]), 1)
+    big = random_stances(4 * n_batch, 3, seed=4)
+    b3_big, t3_big, spread3_big = repeated(lambda: solve_batch(*big[:5], priorities=big[5]), 3)
     fast3 = np.isin(b3.method, ["zero", "newton"])
     feasible_fast = np.nonzero(fast3 & b3.feasible)[0]
 
@@ -178,13 +189,20 @@ def main(argv) -> int:
     for name, m, q1, q3, count in rows:
         print(f"| {name} | {m:,.0f} | {q1:,.0f} - {q3:,.0f} | {count} |")
     print()
-    print("| batch | stances | seconds | stances/s | fast path | fallbacks | feasible |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
-    for name, b, t in (("exact, 3 contacts", b3, t3), ("exact, 4 contacts", b4, t4)):
+    print(
+        "| batch (solve_batch, end to end) | stances | runs | median s | min - max s | "
+        "stances/s (median) | fast path | fallbacks | feasible |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, b, t, spread, runs in (
+        ("exact, 3 contacts", b3, t3, spread3, 5),
+        ("exact, 3 contacts", b3_big, t3_big, spread3_big, 3),
+        ("exact, 4 contacts", b4, t4, spread4, 1),
+    ):
         fast = int(np.sum(np.isin(b.method, ["zero", "newton"])))
         print(
-            f"| {name} | {len(b)} | {t:.2f} | {len(b) / t:,.0f} | {fast} | {b.fallbacks} | "
-            f"{int(np.sum(b.feasible))} |"
+            f"| {name} | {len(b)} | {runs} | {t:.3f} | {spread[0]:.3f} - {spread[1]:.3f} | "
+            f"{len(b) / t:,.0f} | {fast} | {b.fallbacks} | {int(np.sum(b.feasible))} |"
         )
     print()
     print("| margin_at_least (T = 0.2), same stances | stances | seconds | stances/s | agrees |")
@@ -200,24 +218,38 @@ def main(argv) -> int:
             f"{len(b) / t:,.0f} | {agree}/{len(b)} |"
         )
     from forcedist.exact_dual import solve_dual
+    from forcedist.exact_vector import INFEASIBLE, OPTIMAL, ZERO, solve_vector
 
-    start = time.perf_counter()
-    sol = solve_dual(s3[0], s3[1], s3[2], s3[5], s3[3], s3[4])
-    t_dual = time.perf_counter() - start
+    n3 = s3[1] / np.linalg.norm(s3[1], axis=-1, keepdims=True)
+    vec, t_vec, spread_vec = repeated(
+        lambda: solve_vector(s3[0], n3, s3[2], s3[5], s3[3], s3[4]), 5
+    )
+    n_opt = int(np.sum((vec.status == OPTIMAL) | (vec.status == ZERO)))
+    n_vinf = int(np.sum(vec.status == INFEASIBLE))
+    sol, t_dual, _spread = repeated(lambda: solve_dual(s3[0], s3[1], s3[2], s3[5], s3[3], s3[4]), 1)
     n_cert = int(np.sum(sol.certified))
     n_inf = int(np.sum(sol.infeasible))
     n_feas = int(np.sum(b3.feasible & (b3.method != "zero")))
     n_no = int(np.sum(~b3.feasible))
+    n_feas_all = int(np.sum(b3.feasible))
     print()
     print(
-        "| dual path (forcedist.exact_dual), 3 contacts | stances | certified optimal "
-        "(of feasible, s* > 0) | certified infeasible (of infeasible) | seconds | "
+        "| dual kernels, 3 contacts, whole batch | stances | certified optimal "
+        "(of feasible) | certified infeasible (of infeasible) | median s | "
         "stances/s (all tried) | median Newton iterations (certified) |"
     )
     print("|---|---:|---:|---:|---:|---:|---:|")
+    newton = vec.status == OPTIMAL
     print(
-        f"| solve_dual on the whole batch | {len(sol.s)} | {n_cert} of {n_feas} "
-        f"({100 * n_cert / max(n_feas, 1):.1f}%) | {n_inf} of {n_no} "
+        f"| forcedist.exact_vector.solve_vector (5 runs; min - max "
+        f"{spread_vec[0]:.3f} - {spread_vec[1]:.3f} s) | {len(vec.status)} | {n_opt} of "
+        f"{n_feas_all} ({100 * n_opt / max(n_feas_all, 1):.1f}%) | {n_vinf} of {n_no} "
+        f"({100 * n_vinf / max(n_no, 1):.1f}%) | {t_vec:.3f} | {len(vec.status) / t_vec:,.0f} | "
+        f"{np.median(vec.iterations[newton & (vec.inactive < 0)]):.0f} |"
+    )
+    print(
+        f"| forcedist.exact_dual.solve_dual (1 run; s* = 0 not tried) | {len(sol.s)} | "
+        f"{n_cert} of {n_feas} ({100 * n_cert / max(n_feas, 1):.1f}%) | {n_inf} of {n_no} "
         f"({100 * n_inf / max(n_no, 1):.1f}%) | {t_dual:.3f} | {len(sol.s) / t_dual:,.0f} | "
         f"{np.median(sol.iterations[sol.certified]):.0f} |"
     )
@@ -241,7 +273,7 @@ def main(argv) -> int:
     print(
         f"solve_batch: {int(np.sum(vd))} of {len(b3)} stances answered by the dual path "
         f"({n_inactive} with an inactive contact, {n_sat} with a saturated cone); "
-        f"{int(np.sum(b3.feasible & ~vd))} feasible stances left to the old path"
+        f"{int(np.sum(b3.feasible & ~vd))} feasible stances left to the other paths"
     )
     per_stance_batch = t3 / len(b3) * 1e6
     print()

@@ -672,8 +672,9 @@ def margin_at_least(
     for feasibility of the real cones (s_T = max P_i), T = 1 for s* = 0 (forces along the
     normals: :func:`forcedist.exact3.normal_only_solution`), T > 1 is always False. Stances the
     single test cannot decide (s* within round-off of s_T), and stances with a cable (mu = 0),
-    a ``max_force`` or k = 2 contacts, are decided by :func:`solve_batch` and its margins
-    (so the verdict equals solve_batch's up to ~1e-9 in s near the threshold).
+    a ``max_force``, k = 2 contacts or k = 3 contacts (whose full solve by
+    :mod:`forcedist.exact_vector` is faster than the test), are decided by :func:`solve_batch`
+    and its margins (so the verdict equals solve_batch's up to ~1e-9 in s near the threshold).
 
     Args: as :func:`solve_batch`, plus ``threshold`` T (dimensionless margin, 0..1).
     """
@@ -695,7 +696,8 @@ def margin_at_least(
     normals = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
     pos_s, F_s, M_s, w_s, _centre, _length, _load = _units(positions, force, moment)
     undecided = np.ones(Nst, dtype=bool)
-    simple = np.all(mu > 0, axis=-1) & np.all(~np.isfinite(caps), axis=-1) & (k >= 3)
+    # k = 3: the full solve (forcedist.exact_vector) is faster than the phase-one test
+    simple = np.all(mu > 0, axis=-1) & np.all(~np.isfinite(caps), axis=-1) & (k >= 4)
     idx = np.nonzero(simple)[0]
     if idx.size:
         ok0, _lam0 = normal_only_solution(pos_s[idx], normals[idx], w_s[idx])
