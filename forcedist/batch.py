@@ -5,6 +5,10 @@
 
 1. Units: positions are centred and scaled by the contact spread, forces by the load scale
    (the answer does not depend on them; it improves conditioning).
+   For k = 3 (no cable, no force limit) the vectorised dual Newton of
+   :mod:`forcedist.exact_vector` runs first and decides nearly every stance (s* = 0, the
+   optimum with its KKT certificate, or a separating wrench); the dual Newton of
+   :mod:`forcedist.exact_dual` takes what it leaves, then the steps below.
 2. s* = 0 exactly when the cones, closed to rays, already carry the load
    (:func:`forcedist.exact3.normal_only_solution`).
 3. The equilibrium forces are parametrised affinely, F_i = a_i + B_i p: for k = 3 by the paper's
@@ -77,9 +81,10 @@ class BatchForceDistribution:
         cone_multipliers: (N, k) lambda_i of the fast path's Lagrangian (NaN elsewhere).
         fallbacks: number of stances that went to the general path.
         opening: ``"angle"`` or ``"friction"``.
-        via_dual: (N,) bool, the ``"newton"`` stances certified by the dual (support-function)
-            Newton of :mod:`forcedist.exact_dual` (k = 3 only, tried first): optima, and
-            infeasible stances with its separating wrench (re-checked in the original units).
+        via_dual: (N,) bool, the stances certified by a dual (support-function) Newton,
+            :mod:`forcedist.exact_vector` or :mod:`forcedist.exact_dual` (k = 3 only, tried
+            first): optima, s* = 0, and infeasible stances with a separating wrench (re-checked
+            in the original units).
     """
 
     feasible: np.ndarray
@@ -182,8 +187,10 @@ def solve_batch(
         opening: ``"angle"`` (Eq. 15) or ``"friction"``.
         validate: check every stance like :class:`~forcedist.problem.ContactProblem` does
             (bad stances raise the same named errors).
-        use_dual: k = 3: try the dual Newton of :mod:`forcedist.exact_dual` first (stances it
-            certifies skip phase one and the interior point; the rest take the path above).
+        use_dual: k = 3: try the dual Newton of :mod:`forcedist.exact_vector`, then of
+            :mod:`forcedist.exact_dual`, first (stances they certify skip phase one and the
+            interior point; the rest take the path above). False: the path above only (the
+            tests' independent oracle).
     """
     opening = check_opening(opening)
     positions, normals, mu, force, moment, P, caps = _check_arrays(

@@ -37,7 +37,8 @@ Steps, each only on the stances the previous ones leave:
    u on the unit sphere: the step solves ``K Q z + (dR/dt) dt = -R`` with Q an orthonormal basis
    of the tangent plane at u (K = sum_i L_i Hess h_i L_i^T has K u = 0, h_i being positively
    homogeneous; this is the bordered 4 x 4 system of :mod:`forcedist.exact_scalar` with the
-   gauge row u . du = 0 eliminated), Cramer's rule, backtracking on |R| (up to 3 halvings,
+   gauge row u . du = 0 eliminated), Cramer's rule, the step shortened to |dt| <= t / 2 and
+   |du| <= 1/2, backtracking on |R| (up to 3 halvings,
    ``|R_new| <= (1 - 1e-4 alpha) |R|``; a stance whose line search fails leaves for step 7),
    u <- unit(u + alpha Q z).
 6. All six one-inactive candidates (j = 1..3, both signs) of the stances left, in one stacked
@@ -85,6 +86,8 @@ _GRID = [
     for k in (-1, 0, 1)
     if (i, j, k) != (0, 0, 0)
 ]
+_STEP_T = 0.5  # a Newton step changes t by at most this fraction of t (step 5)
+_STEP_U = 0.5  # and turns u by at most ~this angle (rad)
 _LINE_SEARCH = 3  # halvings of the first Newton's step (step 5)
 _RESTART_ITER = 12  # Newton iterations of a restart (step 8)
 _RESTART_OFFSETS = (1e-2, 1e-1)  # moves of u off the kink L_j^T u = 0 (step 8)
@@ -355,6 +358,14 @@ def _newton(st, u1, u2, u3, t, angle, max_iter, tol, line_search=3):
         du1, du2, du3, dt = (np.where(finite, x, 0.0) for x in (du1, du2, du3, dt))
 
         # the full step for all, in place of the old iterate
+        # the step shortened to |dt| <= 0.5 t and |du| <= 0.5 (it left the domain of H, where a
+        # section is unbounded in direction L_i^T u, on ~14% of the first steps)
+        lim = np.minimum(
+            _STEP_T * t / np.maximum(np.abs(dt), 1e-300),
+            _STEP_U / np.maximum(np.sqrt(du1 * du1 + du2 * du2 + du3 * du3), 1e-300),
+        )
+        a0 = np.minimum(1.0, lim)
+        du1, du2, du3, dt = du1 * a0, du2 * a0, du3 * a0, dt * a0
         state = ((u1, u2, u3), (du1, du2, du3), t, dt, norm, finite)
         good, (n1, n2, n3, nt), nn, nR, nsp, nJ = _trial(st, state, slice(None), 1.0, angle)
         nn = np.where(good, nn, np.inf)  # rejected: tried again below, else the stance stops
