@@ -25,7 +25,9 @@ Steps, each only on the stances the previous ones leave:
    real cone i has F . e >= 0, or the mirror case; separating wrench of
    :func:`forcedist.exact_dual._empty_section_certificate`, checked in the units of the inputs
    by the stricter test of :func:`forcedist.exact_scalar._empty_section`.
-   Stances with another d_i <= 0 are left undecided (``status = UNDECIDED``).
+   A plane below the apex of a cone (d_i < 0 with a non-empty section, one branch of a
+   hyperbola) takes the other root of the support point (S -> -S, as in
+   :func:`forcedist.exact_dual.support_points`); a stance with some d_i = 0 is left undecided.
 3. Start: the IRLS point in the paper's free parameters p = (F_C1a, F_C2b, F_C3g) (Section 3.2),
    exponents q = 1, 1, 2, 4; t0 its largest opening demand; u0 the least-squares dual of
    L_i^T u = lambda_i grad_g theta_i.
@@ -194,17 +196,29 @@ def _openings(st, t, angle):
 
 
 def _support(st, vx, vy, c):
-    """Closed-form support points (forcedist.exact_dual.support_points, d_i > 0) of the three
-    sections in directions v = (vx, vy) (3, M): (gx, gy, kappa, S, nu, valid)."""
+    """Closed-form support points (:func:`forcedist.exact_dual.support_points`) of the three
+    sections in directions v = (vx, vy) (3, M): (gx, gy, kappa, S, nu, A, valid). d_i > 0: the
+    root kappa = (-B - S) / A where q decreases; d_i < 0 (a hyperbola branch, A > 0): the other
+    root, with S replaced by -S in every formula (so that lambda = S / 2d stays > 0)."""
     a = st.npx * vx + st.npy * vy
     A = 1.0 - c * st.bb
     B = c * a * st.b
     C = vx * vx + vy * vy - c * a * a
     D = B * B - A * C
     S = np.sqrt(D)
-    kappa = np.where(B >= 0.0, (-B - S) / A, C / (S - B))
-    nu = a - kappa * st.b
-    valid = (D > 0.0) & (nu < 0.0) & np.isfinite(kappa)
+    if np.all(st.sgn_d > 0.0):  # the common case: every plane above the apex
+        kappa = np.where(B >= 0.0, (-B - S) / A, C / (S - B))
+        nu = a - kappa * st.b
+        valid = (D > 0.0) & (nu < 0.0) & np.isfinite(kappa)
+    else:
+        pos = st.sgn_d > 0.0
+        # the stable forms of (-B - S) / A (d > 0) and (-B + S) / A (d < 0)
+        up = B >= 0.0
+        q = -(B + np.where(up, S, -S))
+        kappa = np.where(up == pos, q / A, C / q)
+        S = S * st.sgn_d
+        nu = a - kappa * st.b
+        valid = (D > 0.0) & (nu < 0.0) & np.isfinite(kappa) & (pos | (A > 0.0))
     f = st.d / S
     cn = c * nu
     gx = f * (vx - cn * st.npx)
@@ -541,7 +555,7 @@ def _certify(st, ct, u1, u2, u3, t, sp, j, gj, angle):
     lower = _bound(st, ct, y, yn, angle)
     certified = (
         (t > 0.0)
-        & np.all(inactive | (S > 0.0), axis=0)
+        & np.all(inactive | (S * st.d > 0.0), axis=0)
         & np.all(theta <= ct.phi * (1.0 + 1e-12), axis=0)
         & np.all(~inactive | (theta < tau * (1.0 - 1e-9)), axis=0)
         & np.any(~inactive & ~sat, axis=0)
@@ -707,8 +721,8 @@ def solve_vector(
             gi = cand[ok]
             status[gi] = INFEASIBLE
             y_out[gi] = y_sep[:, ok].T
-        # -- the rest: every d_i > 0
-        work = np.nonzero((status == UNDECIDED) & np.all(d > 0.0, axis=0) & (load > 0.0))[0]
+        # -- the rest: every d_i != 0 (d_i < 0: a hyperbola branch on the far nappe)
+        work = np.nonzero((status == UNDECIDED) & np.all(d != 0.0, axis=0) & (load > 0.0))[0]
         work = work[np.isfinite(load[work])]
         if work.size:
             _solve_rest(
@@ -820,6 +834,7 @@ def _sets(s, x, y, h, e, p1, p2, det, d, npx, npy, bn, nrm, mu, P, f, mom, angle
             "k": k,
             "P": P,
             "m2k": -2.0 * k,
+            "sgn_d": np.sign(d),
         },
         {"t_max": np.max(P, axis=0) * (1.0 - 1e-12)},
     )
@@ -860,7 +875,7 @@ def _sets(s, x, y, h, e, p1, p2, det, d, npx, npy, bn, nrm, mu, P, f, mom, angle
 
 
 def _solve_rest(work, st, ct, angle, max_iter, tol, out):
-    """Steps 3-7 of the module docstring on the stances ``work`` (all d_i > 0)."""
+    """Steps 3-8 of the module docstring on the stances ``work`` (every d_i != 0)."""
     status, s_out, forces, lam_out, y_out, lower_out, iters, inactive_out = out
     M = work.size
     x, y, d, npx, npy, bn = st.x, st.y, st.d, st.npx, st.npy, st.b

@@ -243,3 +243,32 @@ def test_ascent_finds_a_separating_wrench_from_a_poor_start():
         problem = _problem(arrays, rows[k])
         assert float(y[:, k] @ problem.wrench) > 0.0
         assert lower_bound(problem, y[:, k], None, "angle") == np.inf
+
+
+def test_hyperbola_branches_on_the_far_nappe():
+    # steep normals (up to 1.2 rad) and wide cones: the contact plane cuts some cones below
+    # their apex (d_i < 0, a hyperbola branch; the other root of the support point, S -> -S)
+    from forcedist.exact_vector import _stances
+
+    arrays = _random_stances(1500, 3, 29, max_tilt=1.2, mu=(0.05, 3.0), priorities=(0.1, 1.0, 10.0))
+    pos, nrm, mu, force, moment, P = arrays
+    nrm = nrm / np.linalg.norm(nrm, axis=-1, keepdims=True)
+    arrays = (pos, nrm, mu, force, moment, P)
+    sol = solve_vector(pos, nrm, mu, P, force, moment)
+    st, _ct = _stances(pos, nrm, mu, P, force, moment, True)
+    far = np.nonzero((sol.status == OPTIMAL) & np.any(st.d < 0.0, axis=0))[0]
+    assert far.size >= 15
+    oracle = solve_batch(*(a[far] for a in (pos, nrm, mu, force, moment)), P[far], use_dual=False)
+    assert np.all(oracle.feasible)
+    ds = sol.opening_scale[far] - oracle.opening_scale
+    exact = oracle.method != "general"
+    assert np.all(np.abs(ds[exact]) <= 1e-8)
+    # the Clarabel bisection's answer is an upper bound: never below the certified optimum
+    assert np.all(ds[~exact] <= 1e-9)
+    for i in far:
+        problem = _problem(arrays, i)
+        F, s = sol.forces[i], sol.opening_scale[i]
+        assert np.max(np.abs(problem.residual(F))) <= 1e-9 * problem.load_scale
+        assert abs(upper_bound(problem, F, "angle") - s) <= 1e-12 * max(1.0, s)
+        y = sol.dual_wrench[i]
+        assert lower_bound(problem, y, None, "angle", strict=False) >= s - 1e-10 * max(1.0, s)
