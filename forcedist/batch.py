@@ -70,8 +70,10 @@ class BatchForceDistribution:
         mu_star: (N, k) intermediate friction coefficients at s* (real mu where infeasible).
         bounded: (N,) False where the optimum lies at infinite squeeze.
         certified: (N,) True where the fast path certified the answer (KKT conditions at the
-            optimum, or a phase-one value > 1 for infeasibility); False where the general conic
-            path decided (its own bracket certificate is in ``solve_general``'s extras).
+            optimum, or a phase-one value > 1 for infeasibility), or (k >= 4, method
+            ``"general"``) the KKT polish of the general path's answer
+            (:func:`forcedist.exact_k.polish_general`); False where the general conic path
+            decided alone (its own bracket certificate is in ``solve_general``'s extras).
         method: (N,) str array, ``"zero"`` (s* = 0 test), ``"newton"`` (fast path),
             ``"general"`` (conic fallback).
         dual_wrench: (N, 6) fast path only (NaN elsewhere): at an optimum the KKT multiplier y
@@ -357,6 +359,7 @@ def solve_batch(
     # 6. general fallback
     rest = np.nonzero(~certified)[0]
     if rest.size:
+        from forcedist.exact_k import polish_general
         from forcedist.general import solve_general
 
         for i in rest:
@@ -370,6 +373,14 @@ def solve_batch(
                 [None if not np.isfinite(c) else c for c in caps[i]],
             )
             result = solve_general(problem, opening)
+            if k >= 4 and simple[i]:
+                # s* to 1e-9 with a KKT certificate: the polish from the bracket's answer
+                polished = polish_general(problem, result, opening)
+                if polished is not None:
+                    result = polished
+                    certified[i] = True
+                    dual[i] = polished.extras["certificate"]["dual_wrench"]
+                    lam_out[i] = polished.extras["certificate"]["cone_multipliers"]
             if result.feasible:
                 feasible[i] = True
                 s_out[i] = result.opening_scale

@@ -9,9 +9,11 @@ formulation, :mod:`forcedist.exact3` and :mod:`forcedist.batch` for the fast pat
 
 and the margins follow from Eq. (24) at mu*_i = intermediate mu at s* (saturated cones: 0).
 
-Dispatch: stances without cables (mu = 0) and without force limits go to the fast path (s* = 0
-test, interior point + Newton on the KKT system, certified); everything else, and whatever the
-fast path does not certify, to the general conic path. Every result carries
+Dispatch: three contacts go to the plain-float kernel (:mod:`forcedist.exact_scalar`), then the
+batch fast path (s* = 0 test, interior point + Newton on the KKT system, certified); k >= 4
+contacts without cables (mu = 0) or force limits to the general conic path followed by the KKT
+polish of :func:`forcedist.exact_k.polish_general` (s* to 1e-9); everything else, and whatever
+these do not certify, to the general conic path alone. Every result carries
 ``extras["certificate"]`` (JSON-able), checked by :func:`verify_certificate`:
 
 * ``{"kind": "kkt", "dual_wrench": y, "cone_multipliers": lambda, ...}`` (fast path): the KKT
@@ -71,6 +73,18 @@ def solve_exact(
         # problem (DegenerateContactsError); two contacts are solved by the general path
         problem.require_contact_plane()
     simple = bool(np.all(problem.mu > 0) and np.all(~np.isfinite(problem.max_forces)))
+    if fast and simple and problem.num_contacts >= 4:
+        # one stance of k >= 4 contacts: the conic bisection (~30 ms) and the KKT polish from
+        # its answer (a few ms, s* to 1e-9) beat the batch fast path run on a single stance
+        # (phase one, interior point and exact_k: ~10x slower, and it certifies fewer)
+        from forcedist.exact_k import polish_general
+
+        zero = _zero_opening(problem, opening)
+        if zero is not None:
+            return zero
+        result = solve_general(problem, opening)
+        polished = polish_general(problem, result, opening)
+        return polished if polished is not None else result
     if fast and simple:
         from forcedist.batch import solve_batch
 
@@ -117,6 +131,27 @@ def has_margin(problem: ContactProblem, threshold: float, opening: str = "angle"
         validate=False,
     )
     return bool(verdict[0])
+
+
+def _zero_opening(problem: ContactProblem, opening: str) -> ForceDistribution | None:
+    """The s* = 0 result (forces along the normals carry the load,
+    :func:`forcedist.exact3.normal_only_solution` in scaled units), or None."""
+    from forcedist.batch import _units
+    from forcedist.exact3 import normal_only_solution
+
+    pos_s, _F, _M, w_s, _c, _l, load = _units(
+        problem.positions[None], problem.force[None], problem.moment[None]
+    )
+    with np.errstate(all="ignore"):
+        ok, lam = normal_only_solution(pos_s, problem.normals[None], w_s)
+    if not ok[0]:
+        return None
+    forces = lam[0][:, None] * problem.normals * load[0]
+    mu = problem.mu
+    mu_star = intermediate_mu(mu, problem.priorities, 0.0, opening)
+    margins = margins_from_mu_star(mu, mu_star)
+    extras = {"solver": "zero", "certificate": {"kind": "zero", "upper": 0.0, "lower": 0.0}}
+    return ForceDistribution(True, "exact", opening, 0.0, mu_star, forces, margins, True, extras)
 
 
 def _from_batch(problem: ContactProblem, batch, opening: str) -> ForceDistribution:

@@ -60,7 +60,7 @@ from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_st
 from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
 
-__all__ = ["ExactKResult", "solve_exact_k", "solve_k_batch"]
+__all__ = ["ExactKResult", "polish_general", "solve_exact_k", "solve_k_batch"]
 
 log = logging.getLogger(__name__)
 
@@ -525,23 +525,113 @@ def solve_exact_k(problem: ContactProblem, opening: str = "angle") -> ForceDistr
         return ForceDistribution(False, "exact", opening, None, mu.copy(), None, None, True, extras)
     if not res.certified[0]:
         return None
-    forces = res.forces[0] * load
     if res.zero[0]:
-        s_star = 0.0
-        certificate = {"kind": "zero", "upper": 0.0, "lower": 0.0}
-    else:
-        s_star = upper_bound(problem, forces, opening)
-        lb = lower_bound(problem, y, None, opening, strict=False)
-        if not s_star - lb <= 1e-9:
-            return None
-        certificate = {
-            "kind": "kkt",
-            "dual_wrench": y.tolist(),
-            "cone_multipliers": res.lam[0].tolist(),
-            "upper": s_star,
-            "lower": lb,
-        }
+        forces = res.forces[0] * load
+        extras = {"solver": "exact_k", "certificate": {"kind": "zero", "upper": 0.0, "lower": 0.0}}
+        mu_star = intermediate_mu(mu, problem.priorities, 0.0, opening)
+        margins = margins_from_mu_star(mu, mu_star)
+        return ForceDistribution(
+            True, "exact", opening, 0.0, mu_star, forces, margins, True, extras
+        )
+    return _kkt_result(problem, opening, res.forces[0] * load, res.lam[0], y, "exact_k")
+
+
+def _kkt_result(problem, opening, forces, lam, y, solver, extra=None):
+    """A ``"kkt"`` :class:`~forcedist.result.ForceDistribution` of ``problem`` (units of the
+    inputs), re-checked there: U(f) by :func:`forcedist.general.upper_bound`, the non-strict
+    Farkas bound L(y) by :func:`~forcedist.general.lower_bound`, U - L <= 1e-9; None
+    otherwise."""
+    s_star = upper_bound(problem, forces, opening)
+    lb = lower_bound(problem, y, None, opening, strict=False)
+    if not s_star - lb <= 1e-9:
+        return None
+    certificate = {
+        "kind": "kkt",
+        "dual_wrench": y.tolist(),
+        "cone_multipliers": lam.tolist(),
+        "upper": s_star,
+        "lower": lb,
+    }
+    mu = problem.mu
     mu_star = intermediate_mu(mu, problem.priorities, s_star, opening)
     margins = margins_from_mu_star(mu, mu_star)
-    extras = {"solver": "exact_k", "certificate": certificate}
+    extras = {"solver": solver, "certificate": certificate, **(extra or {})}
     return ForceDistribution(True, "exact", opening, s_star, mu_star, forces, margins, True, extras)
+
+
+def polish_general(
+    problem: ContactProblem, result: ForceDistribution, opening: str = "angle"
+) -> ForceDistribution | None:
+    """The KKT polish (module docstring, step 2) started from the general conic path's answer.
+
+    :func:`forcedist.general.solve_general` brackets s* to ~1e-8 (the conic solver's
+    tolerance); its forces and opening scale are an excellent start for the minimum-norm KKT
+    Newton: p0 = B^T (f - a) (B has orthonormal columns), s0 = its s*, the active set the
+    contacts whose opening demand is within 1e-6 of the largest, the unloaded set the forces
+    below 1e-6 of the largest, the multipliers by least squares on the active set. Returns the
+    polished optimum with the ``"kkt"`` certificate (U(f) - L(y) <= 1e-9, re-checked in the units
+    of the inputs; ``extras["general_bracket"]`` keeps the bracket it started from), or None
+    (not k >= 4 with every mu_i > 0 and no force limit, an unbounded or infeasible ``result``,
+    or the polish did not certify: keep ``result``).
+    """
+    from forcedist.batch import nullspace_parametrisation
+    from forcedist.general import cone_angles, opening_demands
+
+    opening = check_opening(opening)
+    k = problem.num_contacts
+    if (
+        k < 4
+        or not result.feasible
+        or not result.bounded
+        or result.forces is None
+        or np.any(problem.mu <= 0)
+        or np.any(np.isfinite(problem.max_forces))
+        or problem.load_scale <= 0
+    ):
+        return None
+    positions = problem.positions
+    centre = positions.mean(axis=0)
+    length = float(np.max(np.linalg.norm(positions - centre, axis=1)))
+    length = length if length > 0 else 1.0
+    load = problem.load_scale
+    pos = ((positions - centre) / length)[None]
+    n = problem.normals[None]
+    mu = problem.mu[None]
+    P = problem.priorities[None]
+    with np.errstate(all="ignore"):
+        a, B = nullspace_parametrisation(
+            pos,
+            (problem.force / load)[None],
+            ((problem.moment - np.cross(centre, problem.force)) / (load * length))[None],
+        )
+        F0 = (np.asarray(result.forces, dtype=float) / load)[None]
+        p0 = np.einsum("nkdm,nkd->nm", B, F0 - a)
+        s0 = np.array([float(result.opening_scale)])
+        Fmag = np.linalg.norm(F0, axis=-1)
+        zero = Fmag < 1e-6 * np.max(Fmag, axis=-1, keepdims=True)
+        sig = opening_demands(cone_angles(n, F0), mu, P, opening)
+        sig = np.where(np.isfinite(sig) & ~zero, sig, -np.inf)
+        top = np.max(sig, axis=-1, keepdims=True)
+        active = sig >= top - 1e-6 * np.maximum(1.0, np.abs(top))
+        lam0 = _multiplier_estimate(a, B, n, mu, P, opening, p0, s0, active)
+        p, _s, lam, nu, active, zero, _sat, conv = _polish(
+            a, B, n, mu, P, opening, p0.copy(), s0.copy(), lam0, active, zero
+        )
+        F = a + np.einsum("nkdm,nm->nkd", B, p)
+        F = np.where(zero[..., None], 0.0, F)
+        ys, U, L = _certify(F, lam, nu, zero, n, mu, P, opening, pos)
+    if not (
+        conv[0]
+        and np.isfinite(U[0])
+        and U[0] - L[0] <= 1e-9
+        and np.all(lam >= -1e-12)
+        and np.all(np.isfinite(F))
+    ):
+        return None
+    ys = ys[0]
+    y = np.concatenate([ys[:3] + np.cross(centre, ys[3:]) / length, ys[3:] / length]) / load
+    cert = result.extras.get("certificate", {})
+    extra = {"general_bracket": [cert.get("lower"), cert.get("upper")]}
+    return _kkt_result(
+        problem, opening, F[0] * load, np.maximum(lam[0], 0.0), y, "general+kkt", extra
+    )

@@ -117,3 +117,59 @@ def test_not_handled_cases_return_none():
     caps = [50.0, None, None, None]
     problem = ContactProblem.from_arrays(pos[0], nrm[0], mu[0], force[0], moment[0], None, caps)
     assert solve_exact_k(problem) is None
+
+
+@pytest.mark.parametrize(("k", "seed"), [(4, 31), (6, 32)])
+def test_polish_of_the_general_answer_is_certified_and_inside_its_bracket(k, seed):
+    from forcedist.exact import solve_exact
+    from forcedist.exact_k import polish_general
+
+    pos, nrm, mu, force, moment, P = stances(40, k, seed)
+    polished = tried = 0
+    for i in range(40):
+        problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
+        ref = solve_general(problem)
+        result = polish_general(problem, ref)
+        if not ref.feasible:
+            assert result is None
+            continue
+        tried += 1
+        if result is None:
+            continue
+        polished += 1
+        cert = result.extras["certificate"]
+        assert cert["kind"] == "kkt" and result.extras["solver"] == "general+kkt"
+        assert verify_certificate(problem, result, tol=1e-9)
+        s = result.opening_scale
+        assert cert["upper"] - cert["lower"] <= 1e-9
+        # the polished optimum lies in the bracket the conic path proved
+        lower, upper = result.extras["general_bracket"]
+        assert lower - 1e-9 <= s <= upper + 1e-9
+        assert np.max(np.abs(problem.residual(result.forces))) <= 1e-9 * problem.load_scale
+        tau = np.arctan(intermediate_mu(mu[i], P[i], s, "angle"))
+        assert np.all(cone_angles(problem.normals, result.forces) <= tau + 1e-9)
+        # solve_exact takes this route for k >= 4
+        direct = solve_exact(problem)
+        assert direct.extras["solver"] == "general+kkt"
+        assert abs(direct.opening_scale - s) <= 1e-12
+    # measured: 54 of 57 (k = 4) and 48 of 57 (k = 6) on stances like these
+    assert tried >= 30 and polished >= 0.75 * tried
+
+
+def test_polish_declines_what_it_does_not_cover():
+    from forcedist.exact_k import polish_general
+
+    pos, nrm, mu, force, moment, P = stances(5, 4, 33)
+    problem = ContactProblem.from_arrays(pos[0], nrm[0], mu[0], force[0], moment[0], P[0])
+    ref = solve_general(problem)
+    assert ref.feasible
+    # a cable (mu = 0) or a force limit: not the polished problem
+    cable = ContactProblem.from_arrays(pos[0], nrm[0], [0.0, *mu[0, 1:]], force[0], moment[0])
+    assert polish_general(cable, solve_general(cable)) is None
+    capped = ContactProblem.from_arrays(pos[0], nrm[0], mu[0], force[0], moment[0], P[0], [1e3] * 4)
+    assert polish_general(capped, solve_general(capped)) is None
+    # an infeasible stance (cones far too narrow)
+    narrow = ContactProblem.from_arrays(pos[0], nrm[0], 1e-3 * mu[0], 3 * force[0], moment[0])
+    infeasible = solve_general(narrow)
+    assert not infeasible.feasible
+    assert polish_general(narrow, infeasible) is None
