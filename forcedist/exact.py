@@ -109,14 +109,26 @@ def has_margin(problem: ContactProblem, threshold: float, opening: str = "angle"
 
     The min is over the contacts with mu_i > 0 of the margins (Eq. 24) of :func:`solve_exact`'s
     optimum (mu = 0 contacts have margin 0 by definition and are excluded); an infeasible stance
-    has no margin. Decided by one phase-one feasibility test at the opening scale s_T where the
-    margins reach the threshold (see :func:`forcedist.batch.margin_at_least`, which this wraps,
-    and :func:`forcedist.batch.threshold_scale`).
+    has no margin. Three contacts: from :func:`solve_exact` itself (its plain-float kernel is
+    the fastest decision); otherwise one phase-one feasibility test at the opening scale s_T
+    where the margins reach the threshold (see :func:`forcedist.batch.margin_at_least`, which
+    this wraps, and :func:`forcedist.batch.threshold_scale`).
     """
     from forcedist.batch import margin_at_least
 
     if problem.num_contacts == 3:
+        if not math.isfinite(float(threshold)):
+            from forcedist.errors import ParameterError
+
+            raise ParameterError(f"threshold must be a finite number, got {threshold!r}")
         problem.require_contact_plane()
+        result = solve_exact(problem, opening)
+        if not result.feasible:
+            return False
+        friction = problem.mu > 0
+        if not np.any(friction):
+            return True
+        return bool(np.min(np.asarray(result.margins)[friction]) >= float(threshold) - 1e-12)
     caps = problem.max_forces
     verdict = margin_at_least(
         problem.positions[None],
