@@ -47,9 +47,10 @@ Steps, each only on the stances the previous ones leave:
    call. Every root is a lower bound on s*; the largest one is kept with its u.
 7. Infeasible stances (``status = INFEASIBLE``): a direction u with
    ``u . T - H(u) > 1e-13 (1 + |T|)`` at the real cones among the six inactive directions,
-   +-T/|T|, u0, Newton's last iterate and 26 fixed directions, then the ascent of that concave
-   function on the sphere (tangent-plane Newton, the projected gradient where that fails) from
-   the best of them; y = the dual wrench of (u, kappa) with kappa moved into the polar cone by
+   +-T/|T|, u0, Newton's last iterate and 26 fixed directions; last of all (after step 8, on
+   the stances still undecided) the ascent of that concave function on the sphere
+   (tangent-plane Newton, the projected gradient where that fails) from the best of them.
+   y = the dual wrench of (u, kappa) with kappa moved into the polar cone by
    a relative 1e-12 .. 1e-6 (:func:`forcedist.exact_dual._separating_from_direction`),
    checked in the units of the inputs.
 8. Newton again (step 5, 12 iterations) from the largest one-inactive root of step 6, moved off
