@@ -484,32 +484,23 @@ def solve_exact_k(problem: ContactProblem, opening: str = "angle") -> ForceDistr
     units with :func:`forcedist.general.upper_bound` / :func:`~forcedist.general.lower_bound`
     (``"kkt"``: dual wrench, cone multipliers, upper, lower; infeasible: ``"separating_wrench"``).
     """
+    from forcedist.batch import _dual_to_original
+
     opening = check_opening(opening)
     k = problem.num_contacts
     if k < 4 or np.any(problem.mu <= 0) or np.any(np.isfinite(problem.max_forces)):
         return None
-    positions = problem.positions
-    centre = positions.mean(axis=0)
-    length = float(np.max(np.linalg.norm(positions - centre, axis=1)))
-    length = length if length > 0 else 1.0
-    load = problem.load_scale
-    if load <= 0:
+    if problem.load_scale <= 0:
         return None
-    F = problem.force / load
-    M = (problem.moment - np.cross(centre, problem.force)) / (load * length)
+    pos, F, M, centre, length, load = _scaled(problem)
     res = solve_k_batch(
-        ((positions - centre) / length)[None],
-        problem.normals[None],
-        problem.mu[None],
-        problem.priorities[None],
-        F[None],
-        M[None],
-        opening,
+        pos, problem.normals[None], problem.mu[None], problem.priorities[None], F, M, opening
     )
     mu = problem.mu
     if res.infeasible[0] or (res.certified[0] and not res.zero[0]):
-        ys = res.dual_wrench[0]
-        y = np.concatenate([ys[:3] + np.cross(centre, ys[3:]) / length, ys[3:] / length]) / load
+        y = _dual_to_original(res.dual_wrench, centre[None], np.array([length]), np.array([load]))[
+            0
+        ]
     if res.infeasible[0]:
         if lower_bound(problem, y, None, opening) != np.inf:
             return None
@@ -534,6 +525,20 @@ def solve_exact_k(problem: ContactProblem, opening: str = "angle") -> ForceDistr
             True, "exact", opening, 0.0, mu_star, forces, margins, True, extras
         )
     return _kkt_result(problem, opening, res.forces[0] * load, res.lam[0], y, "exact_k")
+
+
+def _scaled(problem: ContactProblem):
+    """One stance centred and scaled as :func:`forcedist.batch.solve_batch` does (contact spread
+    1 about the centre c, load scale 1): positions (1, k, 3), force and moment about c (1, 3),
+    and c, the spread and the load scale (load scale > 0 assumed)."""
+    positions = problem.positions
+    centre = positions.mean(axis=0)
+    length = float(np.max(np.linalg.norm(positions - centre, axis=1)))
+    length = length if length > 0 else 1.0
+    load = problem.load_scale
+    F = problem.force / load
+    M = (problem.moment - np.cross(centre, problem.force)) / (load * length)
+    return ((positions - centre) / length)[None], F[None], M[None], centre, length, load
 
 
 def _kkt_result(problem, opening, forces, lam, y, solver, extra=None):
@@ -574,7 +579,7 @@ def polish_general(
     (not k >= 4 with every mu_i > 0 and no force limit, an unbounded or infeasible ``result``,
     or the polish did not certify: keep ``result``).
     """
-    from forcedist.batch import nullspace_parametrisation
+    from forcedist.batch import _dual_to_original, nullspace_parametrisation
     from forcedist.general import cone_angles, opening_demands
 
     opening = check_opening(opening)
@@ -589,21 +594,12 @@ def polish_general(
         or problem.load_scale <= 0
     ):
         return None
-    positions = problem.positions
-    centre = positions.mean(axis=0)
-    length = float(np.max(np.linalg.norm(positions - centre, axis=1)))
-    length = length if length > 0 else 1.0
-    load = problem.load_scale
-    pos = ((positions - centre) / length)[None]
+    pos, F_s, M_s, centre, length, load = _scaled(problem)
     n = problem.normals[None]
     mu = problem.mu[None]
     P = problem.priorities[None]
     with np.errstate(all="ignore"):
-        a, B = nullspace_parametrisation(
-            pos,
-            (problem.force / load)[None],
-            ((problem.moment - np.cross(centre, problem.force)) / (load * length))[None],
-        )
+        a, B = nullspace_parametrisation(pos, F_s, M_s)
         F0 = (np.asarray(result.forces, dtype=float) / load)[None]
         p0 = np.einsum("nkdm,nkd->nm", B, F0 - a)
         s0 = np.array([float(result.opening_scale)])
@@ -628,8 +624,7 @@ def polish_general(
         and np.all(np.isfinite(F))
     ):
         return None
-    ys = ys[0]
-    y = np.concatenate([ys[:3] + np.cross(centre, ys[3:]) / length, ys[3:] / length]) / load
+    y = _dual_to_original(ys, centre[None], np.array([length]), np.array([load]))[0]
     cert = result.extras.get("certificate", {})
     extra = {"general_bracket": [cert.get("lower"), cert.get("upper")]}
     return _kkt_result(

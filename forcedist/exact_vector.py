@@ -996,6 +996,18 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
         lower_out[g] = lower[ok]
         inactive_out[g] = j[ok]
 
+    def certify_converged(rows, sub, v, t, sp, conv):
+        """The certificate of the stances ``rows`` whose Newton converged (no inactive
+        contact), recorded where it holds."""
+        ci = np.nonzero(conv)[0]
+        if ci.size == 0:
+            return
+        none = np.full(ci.size, -1)
+        spc = tuple(a_[:, ci] for a_ in sp)
+        v1, v2, v3 = (x[ci] for x in v)
+        cert = _certify(sub.take(ci), ct.take(rows[ci]), v1, v2, v3, t[ci], spc, none, None, angle)
+        record(rows[ci], cert, none)
+
     def try_inactive(rows, j, sign):
         if rows.size == 0:
             return
@@ -1053,21 +1065,7 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
         u_last[:, rows] = np.stack([v1, v2, v3])
         t_last[rows] = tN
         still[rows] = alive
-        ci = np.nonzero(conv)[0]
-        if ci.size:
-            cert = _certify(
-                sub.take(ci),
-                ct.take(rows[ci]),
-                v1[ci],
-                v2[ci],
-                v3[ci],
-                tN[ci],
-                tuple(a_[:, ci] for a_ in sp),
-                np.full(ci.size, -1),
-                None,
-                angle,
-            )
-            record(rows[ci], cert, np.full(ci.size, -1))
+        certify_converged(rows, sub, (v1, v2, v3), tN, sp, conv)
 
     # -- 6. all one-inactive candidates (contacts j, both signs), in one stacked call
     rows = np.nonzero(~decided & good)[0]
@@ -1126,21 +1124,7 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
             sub, w1 / lw, w2 / lw, w3 / lw, tw, angle, _RESTART_ITER, tol_abs[rows]
         )
         iters[work[rows]] += it
-        ci = np.nonzero(conv)[0]
-        if ci.size:
-            cert = _certify(
-                sub.take(ci),
-                ct.take(rows[ci]),
-                v1[ci],
-                v2[ci],
-                v3[ci],
-                tN[ci],
-                tuple(a_[:, ci] for a_ in sp),
-                np.full(ci.size, -1),
-                None,
-                angle,
-            )
-            record(rows[ci], cert, np.full(ci.size, -1))
+        certify_converged(rows, sub, (v1, v2, v3), tN, sp, conv)
     rows = np.nonzero(~decided & good & np.isfinite(best_dir[0]))[0]
     if rows.size:
         ok, y_sep = _ascent(st.take(rows), ct.take(rows), best_dir[:, rows], angle)
