@@ -19,15 +19,8 @@ from forcedist.batch import solve_batch
 from forcedist.exact import solve_exact
 from forcedist.exact_vector import INFEASIBLE, OPTIMAL, UNDECIDED, ZERO, solve_vector
 from forcedist.general import lower_bound, upper_bound
+from forcedist.paper_example import paper_problem
 from forcedist.problem import ContactProblem
-
-PAPER = dict(
-    positions=[[4.0, 4.0, -3.9], [-4.0, 4.1, -4.0], [0.0, -4.0, -4.1]],
-    normals=[[-0.577, -0.577, 0.577], [0.667, -0.333, 0.667], [0.0, 0.707, 0.707]],
-    mu=[0.2, 0.32, 0.15],
-    force=[0.0, 0.1, -8.0],
-    moment=[2.0, 0.1, 0.0],
-)
 
 
 def random_stances(N, seed):
@@ -161,7 +154,7 @@ def test_same_numbers_as_the_scalar_kernel(opening):
 
 @pytest.mark.parametrize("opening,s_star", [("friction", 0.595540), ("angle", 0.603544)])
 def test_paper_example(opening, s_star):
-    problem = ContactProblem.from_arrays(**PAPER)
+    problem = paper_problem()
     args = [problem.positions, problem.normals, problem.mu, problem.priorities]
     sol = solve_vector(*(a[None] for a in args), problem.force[None], problem.moment[None], opening)
     assert sol.status[0] == OPTIMAL
@@ -171,7 +164,7 @@ def test_paper_example(opening, s_star):
 
 def test_zero_opening_scale_and_zero_load():
     # forces along the normals balance the load: s* = 0 exactly
-    problem = ContactProblem.from_arrays(**PAPER)
+    problem = paper_problem()
     lam = np.array([2.0, 3.0, 4.5])
     F = lam[:, None] * problem.normals
     zero_F = -F.sum(axis=0)
