@@ -233,7 +233,6 @@ def solve_batch(
     if use_dual and k == 3:
         vi = np.nonzero(simple & ~zero_load)[0]
         if vi.size:
-            from forcedist.exact_dual import farkas_separates
             from forcedist.exact_vector import INFEASIBLE, OPTIMAL, ZERO, solve_vector
 
             vs = solve_vector(
@@ -248,15 +247,12 @@ def solve_batch(
             method[g] = np.where(vs.status[found] == ZERO, "zero", "newton")
             lam_out[g] = vs.cone_multipliers[found]
             dual[g] = vs.dual_wrench[found]
-            # infeasible: the separating wrench, re-checked by the test verify_certificate uses
-            bad = np.nonzero(vs.status == INFEASIBLE)[0]
-            y0 = vs.dual_wrench[bad]
-            w0 = np.concatenate([force[vi[bad]], moment[vi[bad]]], axis=-1)
-            keep = farkas_separates(positions[vi[bad]], normals[vi[bad]], mu[vi[bad]], w0, y0)
-            g_inf = vi[bad[keep]]
+            # infeasible: the separating wrench, checked by solve_vector in the units of the
+            # inputs by a test stricter than exact_dual.farkas_separates
+            g_inf = vi[vs.status == INFEASIBLE]
             certified[g_inf] = True
             method[g_inf] = "newton"
-            dual[g_inf] = y0[keep]
+            dual[g_inf] = vs.dual_wrench[vs.status == INFEASIBLE]
             decided = np.concatenate([g, g_inf])
             done[decided] = True
             via_dual[decided] = True

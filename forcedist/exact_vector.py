@@ -155,22 +155,6 @@ class _Set:
         for i, k in enumerate(self._sn):
             setattr(self, k, self._S[i])
 
-    def add_contact(self, **arrays):
-        """More per-contact fields (3, M)."""
-        M = self.size
-        extra = np.stack([np.broadcast_to(v, (3, M)) for v in arrays.values()])
-        self.__init__(
-            _packed=(self._cn + tuple(arrays), self._sn, np.concatenate([self._C, extra]), self._S)
-        )
-
-    def add_stance(self, **arrays):
-        """More per-stance fields (M,)."""
-        M = self.size
-        extra = np.stack([np.broadcast_to(v, (M,)) for v in arrays.values()])
-        self.__init__(
-            _packed=(self._cn, self._sn + tuple(arrays), self._C, np.concatenate([self._S, extra]))
-        )
-
     @property
     def size(self) -> int:
         return self._S.shape[-1]
@@ -440,7 +424,7 @@ def _inactive_root(st, j, sign, t_start, angle, iterations=24, tol=1e-15):
     u1, u2, u3 = rjy * ln, -rjx * ln, ln
     uT = u1 * st.Gx + u2 * st.Gy + u3 * st.m
 
-    def f(s, t, sel, points=False):
+    def f(s, t, sel):
         c, dc = _openings(s, t, angle)
         vx = u1[sel] - s.y * u3[sel]
         vy = u2[sel] + s.x * u3[sel]
@@ -645,11 +629,12 @@ def _bound(st, ct, y, yn, angle):
 
 
 def _to_original(y, ct):
-    """A scaled dual wrench y (6, M) in the units of the inputs."""
-    iml = ct.il * ct.iF
-    yF, yM = y[:3], y[3:]
-    c = np.stack([ct.cx, ct.cy, ct.cz])
-    return np.concatenate([(yF + _cross(c, yM) * ct.il) * ct.iF, yM * iml])
+    """A scaled dual wrench y (6, M) in the units of the inputs
+    (:func:`forcedist.batch._dual_to_original`)."""
+    from forcedist.batch import _dual_to_original
+
+    centre = np.stack([ct.cx, ct.cy, ct.cz], axis=-1)
+    return _dual_to_original(y.T, centre, ct.length, ct.load).T
 
 
 def solve_vector(
@@ -741,8 +726,7 @@ def solve_vector(
 def _stances(positions, normals, mu, priorities, force, moment, angle):
     """Units, the plane frame and Eq. (5) of N stances (module docstring), as the Newton
     constants ``st`` and the certificate constants ``ct`` (:class:`_Set`, scaled units; ``ct``
-    also holds the inputs and the units: ``load``, ``il`` = 1 / length, ``iF`` = 1 / load, the
-    centre ``cx, cy, cz``)."""
+    also holds the inputs and the units: ``load``, ``length`` and the centre ``cx, cy, cz``)."""
     X = np.ascontiguousarray(np.asarray(positions, dtype=float).transpose(2, 1, 0))
     nrm = np.ascontiguousarray(np.asarray(normals, dtype=float).transpose(2, 1, 0))
     mu = np.ascontiguousarray(np.asarray(mu, dtype=float).T)
@@ -790,33 +774,6 @@ def _stances(positions, normals, mu, priorities, force, moment, angle):
     npx = (nrm * p1[:, None]).sum(0)
     npy = (nrm * p2[:, None]).sum(0)
     bn = (nrm * e[:, None]).sum(0)
-    wn = np.sqrt((f * f).sum(0) + (mom * mom).sum(0))
-    st, ct = _sets(s, x, y, h, e, p1, p2, det, d, npx, npy, bn, nrm, mu, P, f, mom, angle)
-    st.add_stance(Gx=Gx, Gy=Gy, m=m)
-    ct.add_contact(ox=X[0], oy=X[1], oz=X[2])
-    ct.add_stance(
-        Fx0=F0[0], Fy0=F0[1], Fz0=F0[2], Mx0=M0[0], My0=M0[1], Mz0=M0[2], wn=wn, load=load
-    )
-    ct.add_stance(il=il, iF=iF, cx=c[0], cy=c[1], cz=c[2])
-    return st, ct
-
-
-def _empty_section(st, ct, sg, bad):
-    """Separating wrench of an empty section (:func:`forcedist.exact_scalar._empty_section`),
-    vectorised: kappa_i = s_i at the offending contacts, eps s_i elsewhere, u = 0; checked in
-    the units of the inputs by :func:`_separates`. Returns (ok (M,), y (6, M))."""
-    d = st.d
-    gain = np.where(bad, -sg * d, 0.0).sum(0)
-    cost = np.where(bad, 0.0, np.abs(d)).sum(0)
-    eps = np.minimum(1e-3, 0.25 * gain / np.maximum(cost, 1e-300))
-    kap = np.where(bad, sg, eps * sg)
-    zero = np.zeros(d.shape[1])
-    yo = _to_original(_dual_wrench(st, ct, zero, zero, zero, kap), ct)
-    return (-(kap * d).sum(0) > 0.0) & _separates(ct, yo), yo
-
-
-def _sets(s, x, y, h, e, p1, p2, det, d, npx, npy, bn, nrm, mu, P, f, mom, angle):
-    """The Newton constants (st) and the certificate constants (ct) of every stance."""
     phi = np.arctan(mu)
     k = phi / P if angle else mu / P
     # scaled equilibrium tolerance: spread and load of the scaled stance (both ~1)
@@ -837,7 +794,7 @@ def _sets(s, x, y, h, e, p1, p2, det, d, npx, npy, bn, nrm, mu, P, f, mom, angle
             "m2k": -2.0 * k,
             "sgn_d": np.sign(d),
         },
-        {"t_max": np.max(P, axis=0) * (1.0 - 1e-12)},
+        {"t_max": np.max(P, axis=0) * (1.0 - 1e-12), "Gx": Gx, "Gy": Gy, "m": m},
     )
     ct = _Set(
         {
@@ -849,6 +806,9 @@ def _sets(s, x, y, h, e, p1, p2, det, d, npx, npy, bn, nrm, mu, P, f, mom, angle
             "nz": nrm[2],
             "phi": phi,
             "mu": mu,
+            "ox": X[0],
+            "oy": X[1],
+            "oz": X[2],
         },
         {
             "ex": e[0],
@@ -870,9 +830,35 @@ def _sets(s, x, y, h, e, p1, p2, det, d, npx, npy, bn, nrm, mu, P, f, mom, angle
             "det": det,
             "spread": spread,
             "eq_tol": eq_tol,
+            "wn": np.sqrt((f * f).sum(0) + (mom * mom).sum(0)),
+            "Fx0": F0[0],
+            "Fy0": F0[1],
+            "Fz0": F0[2],
+            "Mx0": M0[0],
+            "My0": M0[1],
+            "Mz0": M0[2],
+            "load": load,
+            "length": length,
+            "cx": c[0],
+            "cy": c[1],
+            "cz": c[2],
         },
     )
     return st, ct
+
+
+def _empty_section(st, ct, sg, bad):
+    """Separating wrench of an empty section (:func:`forcedist.exact_scalar._empty_section`),
+    vectorised: kappa_i = s_i at the offending contacts, eps s_i elsewhere, u = 0; checked in
+    the units of the inputs by :func:`_separates`. Returns (ok (M,), y (6, M))."""
+    d = st.d
+    gain = np.where(bad, -sg * d, 0.0).sum(0)
+    cost = np.where(bad, 0.0, np.abs(d)).sum(0)
+    eps = np.minimum(1e-3, 0.25 * gain / np.maximum(cost, 1e-300))
+    kap = np.where(bad, sg, eps * sg)
+    zero = np.zeros(d.shape[1])
+    yo = _to_original(_dual_wrench(st, ct, zero, zero, zero, kap), ct)
+    return (-(kap * d).sum(0) > 0.0) & _separates(ct, yo), yo
 
 
 def _solve_rest(work, st, ct, angle, max_iter, tol, out):
