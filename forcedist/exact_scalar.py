@@ -21,10 +21,12 @@ M_c = M_O - c x F_O the moment about the centre c; the answer does not depend on
   g_i(v) = d (v - c nu n_p) / S of :func:`forcedist.exact_dual.support_points` (same Hessian and
   dg/dc).
 
-Newton: the 4 equations ``sum_i L_i g_i(L_i^T u; tau_i(t)) = T``, ``u . u_ref = 1`` in (u, t)
-(u_ref the current iterate, u renormalised after every step), 4 x 4 Gaussian elimination with
-partial pivoting, backtracking on the residual norm (step halved up to 8 times, a step is taken
-when ``|R_new| <= (1 - 1e-4 alpha) |R|`` and every support point exists). Start: the IRLS point
+Newton (:func:`_newton`): the 3 equations ``sum_i L_i g_i(L_i^T u; tau_i(t)) = T`` in (u, t)
+with the step tangent to the unit sphere (``u . du = 0``, u renormalised after every step);
+the rank-one Hessians of the support functions make J_u symmetric positive semidefinite with
+J_u u = 0, so the step is two solves with the SPD matrix J_u + tr(J_u) u u^T; backtracking on
+the residual norm (step halved up to 8 times, a step is taken when
+``|R_new| <= (1 - 1e-4 alpha) |R|`` and every support point exists). Start: the IRLS point
 of :func:`forcedist.exact3._initial_point` (weights (c_i / N_i)^2, then sharpened by the
 relative demands, exponents q = 1, 1, 2, 4), written in the plane coordinates: the paper's free
 parameters p = (F_C1a, F_C2b, F_C3g) (Section 3.2) give g_1 = S_g e_g + p_1 e_a - p_3 e_g,
@@ -121,101 +123,176 @@ def _fail(reason: str, iterations: int = 0, residual: float = _INF) -> ScalarSol
     return ScalarSolution(False, reason, iterations=iterations, residual=residual)
 
 
-def _support(vx, vy, npx, npy, b, d, c, deriv):
-    """Support point of C = {g : angle(d e + P g, n) <= tau} in direction v (c = 1/sin^2 tau).
+def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
+    """Newton on the dual optimality conditions ``R(u, t) = sum_i L_i g_i(L_i^T u; tau_i(t)) - T
+    = 0`` from (u, t), |u| = 1 (module docstring; support points inlined).
 
-    Returns None where h(v) = +inf (no real root, or the root is on the far nappe), else
-    ``(gx, gy, kappa, S)`` or, with ``deriv``, ``(gx, gy, kappa, S, h11, h12, h22, dgx, dgy)``
-    (Hessian of h and dg/dc; formulas of :mod:`forcedist.exact_dual`). The Newton loop of
-    :func:`solve_scalar` inlines the same formulas.
+    ``econs[i] = (rho_ix, rho_iy, n_px, n_py, b, d, k, b^2, P_i, c_sat, |n_p|^2, 1/d)``.
+
+    Step: h_i is homogeneous of degree one in v = L_i^T u, so its 2 x 2 Hessian is
+    ``H_i = sigma_i w w^T`` with w = (-v_y, v_x), sigma_i = tr H_i / |v|^2 (tr H_i from the
+    closed form of :func:`forcedist.exact_dual.support_points`), and J_u = sum_i L_i H_i L_i^T
+    is symmetric positive semidefinite with J_u u = 0. The Newton step (du, dt) solves
+    ``J_u du + J_t dt = -R``, ``u . du = 0``: with the SPD M = J_u + tr(J_u) u u^T,
+    ``a = M^-1 (-R)``, ``b = M^-1 J_t``, dt = (u . a) / (u . b), du = a - dt b (Cramer's rule on
+    the adjugate of M). u is renormalised after the step; backtracking halves the step (up to 8
+    times) until ``|R_new| <= (1 - 1e-4 alpha) |R|`` and every support point exists. A start
+    outside the domain of the support points is widened (t doubled, at most 0.9 t_max) up to 6
+    times.
+
+    Returns None (start outside the domain) or ``(converged, u1, u2, u3, t, sps, iterations,
+    |R|)`` with ``sps[i] = (g_x, g_y, kappa, S)`` at the last accepted iterate.
     """
-    a = npx * vx + npy * vy
-    A = 1.0 - c * b * b
-    B = c * a * b
-    C = vx * vx + vy * vy - c * a * a
-    D = B * B - A * C
-    if not D > 0.0:
-        return None
-    S = _sqrt(D)
-    if B >= 0.0:
-        if A == 0.0:
-            return None
-        kappa = (-B - S) / A
-    else:
-        kappa = C / (S - B)
-    nu = a - kappa * b
-    if not nu < 0.0 or not -_INF < kappa < _INF:
-        return None
-    f = d / S
-    cn = c * nu
-    gx = f * (vx - cn * npx)
-    gy = f * (vy - cn * npy)
-    if not deriv:
-        return gx, gy, kappa, S
-    cbS = c * b / S
-    AdS = A / (d * S)
-    fc = f * c
-    h11 = f - fc * npx * npx + 2.0 * cbS * npx * gx + AdS * gx * gx
-    h12 = -fc * npx * npy + cbS * (npx * gy + gx * npy) + AdS * gx * gy
-    h22 = f - fc * npy * npy + 2.0 * cbS * npy * gy + AdS * gy * gy
-    k_c = -nu * nu / (2.0 * S)
-    q1 = f * (c * b * k_c - nu)
-    q2 = (b * nu + A * k_c) / S
-    return gx, gy, kappa, S, h11, h12, h22, q1 * npx + gx * q2, q1 * npy + gy * q2
-
-
-def _solve4(r0, r1, r2, r3):
-    """x with J x = r for the rows ``r_i = (J_i0, J_i1, J_i2, J_i3, r_i)``: Gaussian elimination
-    with partial pivoting (unrolled), back substitution; None when singular or not finite."""
-    # column 0
-    rows = [r0, r1, r2, r3]
-    i, best = 0, abs(r0[0])
-    for j in (1, 2, 3):
-        x = abs(rows[j][0])
-        if x > best:
-            i, best = j, x
-    if not 0.0 < best < _INF:
-        return None
-    a0, a1, a2, a3, a4 = rows.pop(i)
-    inv = 1.0 / a0
-    red = []
-    for c0, c1, c2, c3, c4 in rows:
-        f = c0 * inv
-        red.append((c1 - f * a1, c2 - f * a2, c3 - f * a3, c4 - f * a4))
-    # column 1
-    s0, s1, s2 = red
-    i, best = 0, abs(s0[0])
-    x = abs(s1[0])
-    if x > best:
-        i, best = 1, x
-    x = abs(s2[0])
-    if x > best:
-        i, best = 2, x
-    if not 0.0 < best < _INF:
-        return None
-    b1, b2, b3, b4 = red.pop(i)
-    inv = 1.0 / b1
-    (c1, c2, c3, c4), (e1, e2, e3, e4) = red
-    f = c1 * inv
-    c2, c3, c4 = c2 - f * b2, c3 - f * b3, c4 - f * b4
-    f = e1 * inv
-    e2, e3, e4 = e2 - f * b2, e3 - f * b3, e4 - f * b4
-    # column 2
-    if abs(e2) > abs(c2):
-        c2, c3, c4, e2, e3, e4 = e2, e3, e4, c2, c3, c4
-    if not 0.0 < abs(c2) < _INF:
-        return None
-    f = e2 / c2
-    e3, e4 = e3 - f * c3, e4 - f * c4
-    if not abs(e3) > 0.0:
-        return None
-    x3 = e4 / e3
-    x2 = (c4 - c3 * x3) / c2
-    x1 = (b4 - b2 * x2 - b3 * x3) * inv
-    x0 = (a4 - a1 * x1 - a2 * x2 - a3 * x3) / a0
-    if not (-_INF < x0 < _INF and -_INF < x1 < _INF and -_INF < x2 < _INF and -_INF < x3 < _INF):
-        return None
-    return x0, x1, x2, x3
+    first = True
+    widen = 0
+    iters = 0
+    ls = 0
+    alpha = 1.0
+    norm = _INF
+    su1 = su2 = su3 = st = 0.0
+    v1, v2, v3, tt = u1, u2, u3, t
+    sps = None
+    while True:
+        ok = 0.0 < tt < t_max
+        if ok:
+            R0 = -Gx
+            R1 = -Gy
+            R2 = -m
+            J00 = J01 = J11 = J02 = J12 = J22 = J03 = J13 = J23 = 0.0
+            trial = []
+            for rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, nn, id_ in econs:
+                if tt >= P_i:
+                    c = c_sat
+                    dc = 0.0
+                elif angle:
+                    tau = k * tt
+                    s = _sin(tau)
+                    c = 1.0 / (s * s)
+                    dc = -2.0 * _cos(tau) * c / s * k
+                else:
+                    ms = k * tt
+                    c = 1.0 + 1.0 / (ms * ms)
+                    dc = -2.0 / (ms * ms * ms) * k
+                vx = v1 - ry * v3
+                vy = v2 + rx * v3
+                a = npx * vx + npy * vy
+                vv = vx * vx + vy * vy
+                A = 1.0 - c * bb
+                B = c * a * b
+                C = vv - c * a * a
+                D = B * B - A * C
+                if not D > 0.0:
+                    ok = False
+                    break
+                S = _sqrt(D)
+                if B >= 0.0:
+                    if A == 0.0:
+                        ok = False
+                        break
+                    kappa = (-B - S) / A
+                else:
+                    kappa = C / (S - B)
+                nu = a - kappa * b
+                if not nu < 0.0 or not -_INF < kappa < _INF:
+                    ok = False
+                    break
+                iS = 1.0 / S
+                f = d * iS
+                cn = c * nu
+                gx = f * (vx - cn * npx)
+                gy = f * (vy - cn * npy)
+                R0 += gx
+                R1 += gy
+                R2 += rx * gy - ry * gx
+                trial.append((gx, gy, kappa, S))
+                # tr H = 2 f - f c |n_p|^2 + 2 (c b / S) n_p . g + (A / (d S)) |g|^2
+                sig = (
+                    2.0 * f
+                    - f * c * nn
+                    + iS * (2.0 * c * b * (npx * gx + npy * gy) + A * id_ * (gx * gx + gy * gy))
+                ) / vv
+                lz = rx * vx + ry * vy  # L_i w = (-v_y, v_x, lz)
+                wy = sig * vy
+                wx = sig * vx
+                J00 += wy * vy
+                J01 -= wy * vx
+                J11 += wx * vx
+                J02 -= wy * lz
+                J12 += wx * lz
+                J22 += sig * lz * lz
+                # dg/dt = (dg/dc) dc/dt
+                k_c = -0.5 * nu * nu * iS
+                qa = f * (c * b * k_c - nu) * dc
+                qb = (b * nu + A * k_c) * iS * dc
+                dgx = qa * npx + gx * qb
+                dgy = qa * npy + gy * qb
+                J03 += dgx
+                J13 += dgy
+                J23 += rx * dgy - ry * dgx
+            if ok:
+                new_norm = _sqrt(R0 * R0 + R1 * R1 + R2 * R2)
+                ok = new_norm < _INF
+        if first:
+            if not ok:
+                if widen == 6:
+                    return None
+                widen += 1
+                tt = min(2.0 * tt, 0.9 * t_max)
+                continue
+            first = False
+        elif not (ok and new_norm <= (1.0 - 1e-4 * alpha) * norm):
+            ls += 1
+            if ls == 8:
+                return False, u1, u2, u3, t, sps, iters, norm
+            alpha *= 0.5
+            v1, v2, v3 = u1 + alpha * su1, u2 + alpha * su2, u3 + alpha * su3
+            ln = _sqrt(v1 * v1 + v2 * v2 + v3 * v3)
+            v1, v2, v3 = v1 / ln, v2 / ln, v3 / ln
+            tt = t + alpha * st
+            continue
+        u1, u2, u3, t, norm, sps = v1, v2, v3, tt, new_norm, trial
+        if norm <= tol_abs:
+            return True, u1, u2, u3, t, sps, iters, norm
+        if iters == max_iter:
+            return False, u1, u2, u3, t, sps, iters, norm
+        iters += 1
+        # the step on the adjugate of M = J_u + tr(J_u) u u^T
+        sc = J00 + J11 + J22
+        M00 = J00 + sc * u1 * u1
+        M11 = J11 + sc * u2 * u2
+        M22 = J22 + sc * u3 * u3
+        M01 = J01 + sc * u1 * u2
+        M02 = J02 + sc * u1 * u3
+        M12 = J12 + sc * u2 * u3
+        C00 = M11 * M22 - M12 * M12
+        C01 = M02 * M12 - M01 * M22
+        C02 = M01 * M12 - M02 * M11
+        C11 = M00 * M22 - M02 * M02
+        C12 = M01 * M02 - M00 * M12
+        C22 = M00 * M11 - M01 * M01
+        det = M00 * C00 + M01 * C01 + M02 * C02
+        a0 = -(C00 * R0 + C01 * R1 + C02 * R2)
+        a1 = -(C01 * R0 + C11 * R1 + C12 * R2)
+        a2 = -(C02 * R0 + C12 * R1 + C22 * R2)
+        b0 = C00 * J03 + C01 * J13 + C02 * J23
+        b1 = C01 * J03 + C11 * J13 + C12 * J23
+        b2 = C02 * J03 + C12 * J13 + C22 * J23
+        ub = u1 * b0 + u2 * b1 + u3 * b2
+        if not (det != 0.0 and ub != 0.0 and -_INF < ub < _INF and -_INF < det < _INF):
+            return False, u1, u2, u3, t, sps, iters, norm
+        st = (u1 * a0 + u2 * a1 + u3 * a2) / ub
+        idet = 1.0 / det
+        su1 = (a0 - st * b0) * idet
+        su2 = (a1 - st * b1) * idet
+        su3 = (a2 - st * b2) * idet
+        if not -_INF < st + su1 + su2 + su3 < _INF:
+            return False, u1, u2, u3, t, sps, iters, norm
+        alpha = 1.0
+        ls = 0
+        v1, v2, v3 = u1 + su1, u2 + su2, u3 + su3
+        ln = _sqrt(v1 * v1 + v2 * v2 + v3 * v3)
+        v1, v2, v3 = v1 / ln, v2 / ln, v3 / ln
+        tt = t + st
 
 
 def _solve3(M, r):
@@ -548,115 +625,11 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     u1, u2, u3 = u1 / lu, u2 / lu, u3 / lu
     t = max(t0, 1e-6)
 
-    # -- Newton on the dual optimality conditions (support points inlined, module docstring).
-    # Per-contact constants of the support-point formula hoisted out of the loop: the products
-    # of n_p and rho that the Hessian and its moment rows need.
+    # -- Newton on the dual optimality conditions (:func:`_newton`): the per-contact constants
     econs = tuple(
-        (
-            rx,
-            ry,
-            npx,
-            npy,
-            b,
-            d,
-            k,
-            bb,
-            P_i,
-            c_sat,
-            npx * npx,
-            npx * npy,
-            npy * npy,
-            rx * rx,
-            ry * ry,
-            2.0 * rx * ry,
-            1.0 / d,
-        )
+        (rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, npx * npx + npy * npy, 1.0 / d)
         for rx, ry, npx, npy, b, d, k, bb, _db, P_i, c_sat in cons
     )
-
-    def evaluate(u1, u2, u3, t):
-        """(|R|, J rows 0-2 with -R, support points) or None outside the domain of H."""
-        if not 0.0 < t < t_max:
-            return None
-        R0 = -Gx
-        R1 = -Gy
-        R2 = -m
-        J00 = J01 = J11 = J02 = J12 = J22 = J03 = J13 = J23 = 0.0
-        sps = []
-        for rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, nxx, nxy, nyy, rxx, ryy, rxy2, id_ in econs:
-            if t >= P_i:
-                c = c_sat
-                dc = 0.0
-            elif angle:
-                tau = k * t
-                s = _sin(tau)
-                c = 1.0 / (s * s)
-                dc = -2.0 * _cos(tau) * c / s * k
-            else:
-                ms = k * t
-                c = 1.0 + 1.0 / (ms * ms)
-                dc = -2.0 / (ms * ms * ms) * k
-            vx = u1 - ry * u3
-            vy = u2 + rx * u3
-            a = npx * vx + npy * vy
-            A = 1.0 - c * bb
-            B = c * a * b
-            C = vx * vx + vy * vy - c * a * a
-            D = B * B - A * C
-            if not D > 0.0:
-                return None
-            S = _sqrt(D)
-            if B >= 0.0:
-                if A == 0.0:
-                    return None
-                kappa = (-B - S) / A
-            else:
-                kappa = C / (S - B)
-            nu = a - kappa * b
-            if not nu < 0.0 or not -_INF < kappa < _INF:
-                return None
-            iS = 1.0 / S
-            f = d * iS
-            cn = c * nu
-            gx = f * (vx - cn * npx)
-            gy = f * (vy - cn * npy)
-            R0 += gx
-            R1 += gy
-            R2 += rx * gy - ry * gx
-            sps.append((gx, gy, kappa, S))
-            # H = f I - f c n_p n_p^T + (c b / S)(n_p g^T + g n_p^T) + (A / (d S)) g g^T
-            cbS = c * b * iS
-            hAdS = 0.5 * A * iS * id_
-            qx = cbS * npx + hAdS * gx
-            qy = cbS * npy + hAdS * gy
-            fc = f * c
-            h11 = f - fc * nxx + 2.0 * qx * gx
-            h12 = qx * gy + qy * gx - fc * nxy
-            h22 = f - fc * nyy + 2.0 * qy * gy
-            k_c = -0.5 * nu * nu * iS
-            qa = f * (c * b * k_c - nu) * dc
-            qb = (b * nu + A * k_c) * iS * dc
-            dgx = qa * npx + gx * qb
-            dgy = qa * npy + gy * qb
-            J00 += h11
-            J01 += h12
-            J11 += h22
-            J02 += rx * h12 - ry * h11
-            J12 += rx * h22 - ry * h12
-            J22 += ryy * h11 - rxy2 * h12 + rxx * h22
-            J03 += dgx
-            J13 += dgy
-            J23 += rx * dgy - ry * dgx
-        norm = _sqrt(R0 * R0 + R1 * R1 + R2 * R2)
-        if not norm < _INF:
-            return None
-        return (
-            norm,
-            (J00, J01, J02, J03, -R0),
-            (J01, J11, J12, J13, -R1),
-            (J02, J12, J22, J23, -R2),
-            sps,
-        )
 
     ctx = (
         cons,
@@ -691,46 +664,12 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     reason = "start outside the domain"
     iters = 0
     norm = _INF
-    ev = evaluate(u1, u2, u3, t)
-    for _ in range(6):  # a start outside the domain of H: widen the opening
-        if ev is not None:
-            break
-        t = min(2.0 * t, 0.9 * t_max)
-        ev = evaluate(u1, u2, u3, t)
-    if ev is not None:
-        tol_abs = tol * (1.0 + Tn)
-        converged = False
-        norm = ev[0]
-        for it in range(max_iter + 1):
-            if norm <= tol_abs:
-                converged = True
-                break
-            if it == max_iter:
-                break
-            step = _solve4(ev[1], ev[2], ev[3], (u1, u2, u3, 0.0, 0.0))
-            iters += 1
-            if step is None:
-                break
-            su1, su2, su3, st = step
-            alpha = 1.0
-            accepted = None
-            for _ls in range(8):
-                v1, v2, v3 = u1 + alpha * su1, u2 + alpha * su2, u3 + alpha * su3
-                ln = _sqrt(v1 * v1 + v2 * v2 + v3 * v3)
-                v1, v2, v3 = v1 / ln, v2 / ln, v3 / ln
-                tt = t + alpha * st
-                trial = evaluate(v1, v2, v3, tt)
-                if trial is not None and trial[0] <= (1.0 - 1e-4 * alpha) * norm:
-                    accepted = trial
-                    break
-                alpha *= 0.5
-            if accepted is None:
-                break
-            u1, u2, u3, t, ev = v1, v2, v3, tt, accepted
-            norm = ev[0]
+    out = _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol * (1.0 + Tn), max_iter)
+    if out is not None:
+        converged, u1, u2, u3, t, sps, iters, norm = out
         reason = "not converged"
         if converged:
-            sol = _certify(ctx, u1, u2, u3, t, ev[4], -1, 0.0, 0.0, iters, norm)
+            sol = _certify(ctx, u1, u2, u3, t, sps, -1, 0.0, 0.0, iters, norm)
             if sol.certified:
                 return sol
             reason = sol.reason
