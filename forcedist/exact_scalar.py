@@ -1,7 +1,7 @@
 """Exact three-contact optimum of ONE stance in plain Python floats: :func:`solve_scalar`.
 
 The algorithm is :mod:`forcedist.exact_dual` (read its docstring for the derivation) written for a
-single stance with the ``math`` module, tuples and hand-unrolled 2 x 2 / 3 x 3 / 4 x 4 algebra, so
+single stance with the ``math`` module, tuples and hand-unrolled 2 x 2 / 3 x 3 algebra, so
 that one stance costs tens of microseconds instead of the milliseconds of numpy's per-call
 overhead. Nothing of numpy is used until the result is packed (:func:`solve_exact_scalar`).
 
@@ -26,13 +26,15 @@ with the step tangent to the unit sphere (``u . du = 0``, u renormalised after e
 the rank-one Hessians of the support functions make J_u symmetric positive semidefinite with
 J_u u = 0, so the step is two solves with the SPD matrix J_u + tr(J_u) u u^T; backtracking on
 the residual norm (step halved up to 8 times, a step is taken when
-``|R_new| <= (1 - 1e-4 alpha) |R|`` and every support point exists). Start: the IRLS point
-of :func:`forcedist.exact3._initial_point` (weights (c_i / N_i)^2, then sharpened by the
-relative demands, exponents q = 1, 1, 2, 4), written in the plane coordinates: the paper's free
-parameters p = (F_C1a, F_C2b, F_C3g) (Section 3.2) give g_1 = S_g e_g + p_1 e_a - p_3 e_g,
-g_2 = S_a e_a - p_1 e_a + p_2 e_b, g_3 = S_b e_b - p_2 e_b + p_3 e_g (edge sums S of Eqs. 6-8
-from the in-plane moment about each contact point); t0 is its largest opening demand and u0 the
-least-squares dual of L_i^T u = lambda_i grad_g theta_i.
+``|R_new| <= (1 - 1e-4 alpha) |R|`` and every support point exists). Start: two
+reweighted least-squares steps of the IRLS of :func:`forcedist.exact3._initial_point` (weights
+c_i^2, then (c_i / N_i)^2 with the normal forces of the first step; the sharpening steps of that
+IRLS cost more Newton iterations here than they save), written in the plane coordinates: the
+paper's free parameters p = (F_C1a, F_C2b, F_C3g) (Section 3.2) give g_1 = S_g e_g + p_1 e_a -
+p_3 e_g, g_2 = S_a e_a - p_1 e_a + p_2 e_b, g_3 = S_b e_b - p_2 e_b + p_3 e_g (edge sums S of
+Eqs. 6-8 from the in-plane moment about each contact point); t0 is its largest opening demand
+and u0 the least-squares dual of L_i^T u = lambda_i grad_g theta_i, lambda_i ~ (demand_i /
+t0)^3 / k_i.
 
 Certificate (the ``"kkt"`` kind of :func:`forcedist.exact.verify_certificate`), checked in
 scaled units exactly as :func:`forcedist.exact_dual._certify` does: Newton converged
@@ -295,20 +297,39 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
         tt = t + st
 
 
-def _solve3(M, r):
-    """x with M x = r (3 x 3, Cramer's rule); None when singular."""
-    (a, b, c), (d, e, f), (g, h, i) = M
-    A = e * i - f * h
-    B = f * g - d * i
-    C = d * h - e * g
-    det = a * A + b * B + c * C
+def _weighted_point(q1, q2, q3, w1, w2, w3):
+    """One IRLS step: p = (p_a, p_b, p_g) minimising sum_i w_i Q_i(p) (Cramer's rule), or None.
+
+    ``q_i = (a_11, a_12, a_22, l_1, l_2, ...)``: Q_i = a_11 x^2 + 2 a_12 x y + a_22 y^2 + 2 (l_1 x +
+    l_2 y) + const in the two parameters (x, y) contact i depends on: (p_a, p_g), (p_a, p_b),
+    (p_b, p_g) for contacts 1, 2, 3 (:func:`_solve`)."""
+    a1_11, a1_12, a1_22, l1_1, l1_2 = q1[:5]
+    a2_11, a2_12, a2_22, l2_1, l2_2 = q2[:5]
+    a3_11, a3_12, a3_22, l3_1, l3_2 = q3[:5]
+    M00 = w1 * a1_11 + w2 * a2_11 + 1e-12
+    M11 = w2 * a2_22 + w3 * a3_11 + 1e-12
+    M22 = w1 * a1_22 + w3 * a3_22 + 1e-12
+    M01 = w2 * a2_12
+    M02 = w1 * a1_12
+    M12 = w3 * a3_12
+    r0 = -(w1 * l1_1 + w2 * l2_1)
+    r1 = -(w2 * l2_2 + w3 * l3_1)
+    r2 = -(w1 * l1_2 + w3 * l3_2)
+    C00 = M11 * M22 - M12 * M12
+    C01 = M02 * M12 - M01 * M22
+    C02 = M01 * M12 - M02 * M11
+    det = M00 * C00 + M01 * C01 + M02 * C02
     if det == 0.0 or not -_INF < det < _INF:
         return None
-    r0, r1, r2 = r
-    x0 = (r0 * A + r1 * (c * h - b * i) + r2 * (b * f - c * e)) / det
-    x1 = (r0 * B + r1 * (a * i - c * g) + r2 * (c * d - a * f)) / det
-    x2 = (r0 * C + r1 * (b * g - a * h) + r2 * (a * e - b * d)) / det
-    return x0, x1, x2
+    C11 = M00 * M22 - M02 * M02
+    C12 = M01 * M02 - M00 * M12
+    C22 = M00 * M11 - M01 * M01
+    idet = 1.0 / det
+    return (
+        (C00 * r0 + C01 * r1 + C02 * r2) * idet,
+        (C01 * r0 + C11 * r1 + C12 * r2) * idet,
+        (C02 * r0 + C12 * r1 + C22 * r2) * idet,
+    )
 
 
 def _unit2(x, y):
@@ -525,66 +546,49 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
                 vx * vx + vy * vy - sv * sv,
                 ux * lx + uy * ly,
                 vx * lx + vy * ly,
+                db + sg,
+                su,
+                sv,
             )
         )
-    (a1_11, a1_12, a1_22, l1_1, l1_2), (a2_11, a2_12, a2_22, l2_1, l2_2) = quad[0], quad[1]
-    a3_11, a3_12, a3_22, l3_1, l3_2 = quad[2]
+    q1, q2, q3 = quad
+    # pass 1: the normal forces all alike (weights c_i^2); pass 2: weights (c_i / N_i)^2 with
+    # the normal forces N_i of pass 1 (N_i = N0_i + su_i p_first + sv_i p_second)
+    wmax = max(cw1, cw2, cw3)
+    p = _weighted_point(q1, q2, q3, (cw1 / wmax) ** 2, (cw2 / wmax) ** 2, (cw3 / wmax) ** 2)
+    if p is None:
+        return _fail("start")
+    pa, pb, pg = p
     Nbar = max(_sqrt(fx * fx + fy * fy + fz * fz) / 3.0, 1e-12)
     floor = 0.05 * Nbar
-    N1 = N2 = N3 = Nbar
-    sig1 = sig2 = sig3 = 0.0
-    for q in (1, 1, 2, 4):
-        w1 = (cw1 / max(N1, floor)) ** 2
-        w2 = (cw2 / max(N2, floor)) ** 2
-        w3 = (cw3 / max(N3, floor)) ** 2
-        if q > 1:
-            smax = max(sig1, sig2, sig3)
-            if smax > 0.0:
-                e2 = 2 * (q - 1)
-                w1 *= (sig1 / smax) ** e2
-                w2 *= (sig2 / smax) ** e2
-                w3 *= (sig3 / smax) ** e2
-        wmax = max(w1, w2, w3)
-        if not 0.0 < wmax < _INF:
-            return _fail("start")
-        w1, w2, w3 = w1 / wmax, w2 / wmax, w3 / wmax
-        # contact 1 depends on (p0, p2), contact 2 on (p0, p1), contact 3 on (p1, p2)
-        M00 = w1 * a1_11 + w2 * a2_11 + 1e-12
-        M11 = w2 * a2_22 + w3 * a3_11 + 1e-12
-        M22 = w1 * a1_22 + w3 * a3_22 + 1e-12
-        M01 = w2 * a2_12
-        M02 = w1 * a1_12
-        M12 = w3 * a3_12
-        p = _solve3(
-            ((M00, M01, M02), (M01, M11, M12), (M02, M12, M22)),
-            (-(w1 * l1_1 + w2 * l2_1), -(w2 * l2_2 + w3 * l3_1), -(w1 * l1_2 + w3 * l3_2)),
-        )
-        if p is None:
-            return _fail("start")
-        pa, pb, pg = p
-        g1x = S_g * egx + pa * eax - pg * egx
-        g1y = S_g * egy + pa * eay - pg * egy
-        g2x = S_a * eax - pa * eax + pb * ebx
-        g2y = S_a * eay - pa * eay + pb * eby
-        g3x = S_b * ebx - pb * ebx + pg * egx
-        g3y = S_b * eby - pb * eby + pg * egy
-        N1 = d1 * b1 + np1x * g1x + np1y * g1y
-        N2 = d2 * b2 + np2x * g2x + np2y * g2y
-        N3 = d3 * b3 + np3x * g3x + np3y * g3y
-        t1 = d1 * d1 + g1x * g1x + g1y * g1y - N1 * N1
-        t2 = d2 * d2 + g2x * g2x + g2y * g2y - N2 * N2
-        t3 = d3 * d3 + g3x * g3x + g3y * g3y - N3 * N3
-        rh1 = _sqrt(t1) if t1 > 0.0 else 0.0
-        rh2 = _sqrt(t2) if t2 > 0.0 else 0.0
-        rh3 = _sqrt(t3) if t3 > 0.0 else 0.0
-        sig1 = cw1 * rh1 / max(N1, floor)
-        sig2 = cw2 * rh2 / max(N2, floor)
-        sig3 = cw3 * rh3 / max(N3, floor)
-    # (u0, t0): largest demand and the least-squares dual of L_i^T u = lam_i grad_g theta_i
-    A00 = A11 = 3.0
-    A02 = -(y1 + y2 + y3)
-    A12 = x1 + x2 + x3
-    A22 = x1 * x1 + y1 * y1 + x2 * x2 + y2 * y2 + x3 * x3 + y3 * y3
+    w1 = cw1 / max(q1[5] + q1[6] * pa + q1[7] * pg, floor)
+    w2 = cw2 / max(q2[5] + q2[6] * pa + q2[7] * pb, floor)
+    w3 = cw3 / max(q3[5] + q3[6] * pb + q3[7] * pg, floor)
+    wmax = max(w1, w2, w3)
+    if not 0.0 < wmax < _INF:
+        return _fail("start")
+    p = _weighted_point(q1, q2, q3, (w1 / wmax) ** 2, (w2 / wmax) ** 2, (w3 / wmax) ** 2)
+    if p is None:
+        return _fail("start")
+    pa, pb, pg = p
+    g1x = S_g * egx + pa * eax - pg * egx
+    g1y = S_g * egy + pa * eay - pg * egy
+    g2x = S_a * eax - pa * eax + pb * ebx
+    g2y = S_a * eay - pa * eay + pb * eby
+    g3x = S_b * ebx - pb * ebx + pg * egx
+    g3y = S_b * eby - pb * eby + pg * egy
+    N1 = d1 * b1 + np1x * g1x + np1y * g1y
+    N2 = d2 * b2 + np2x * g2x + np2y * g2y
+    N3 = d3 * b3 + np3x * g3x + np3y * g3y
+    t1 = d1 * d1 + g1x * g1x + g1y * g1y - N1 * N1
+    t2 = d2 * d2 + g2x * g2x + g2y * g2y - N2 * N2
+    t3 = d3 * d3 + g3x * g3x + g3y * g3y - N3 * N3
+    rh1 = _sqrt(t1) if t1 > 0.0 else 0.0
+    rh2 = _sqrt(t2) if t2 > 0.0 else 0.0
+    rh3 = _sqrt(t3) if t3 > 0.0 else 0.0
+    # (u0, t0): the largest demand and the least-squares dual of L_i^T u = lam_i grad_g theta_i
+    # with lam_i ~ (demand_i / t0)^3 / k_i; the rho_i are centred (sum_i rho_i = 0), so the
+    # normal matrix sum_i L_i L_i^T is diag(3, 3, sum_i |rho_i|^2)
     th1, th2, th3 = _atan2(rh1, N1), _atan2(rh2, N2), _atan2(rh3, N3)
     if angle:
         dem1, dem2, dem3 = cw1 * th1, cw2 * th2, cw3 * th3
@@ -592,14 +596,10 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         tn1, tn2, tn3 = _tan(min(th1, 1.5)), _tan(min(th2, 1.5)), _tan(min(th3, 1.5))
         dem1, dem2, dem3 = cw1 * tn1, cw2 * tn2, cw3 * tn3
     t0 = max(dem1, dem2, dem3)
-
     it0 = 1.0 / max(t0, 1e-300)
-    if angle:
-        l1, l2, l3 = (dem1 * it0) ** 7 * cw1, (dem2 * it0) ** 7 * cw2, (dem3 * it0) ** 7 * cw3
-    else:
-        l1 = (dem1 * it0) ** 7 * cw1 * (1.0 + tn1 * tn1)
-        l2 = (dem2 * it0) ** 7 * cw2 * (1.0 + tn2 * tn2)
-        l3 = (dem3 * it0) ** 7 * cw3 * (1.0 + tn3 * tn3)
+    l1, l2, l3 = (dem1 * it0) ** 3 * cw1, (dem2 * it0) ** 3 * cw2, (dem3 * it0) ** 3 * cw3
+    if not angle:
+        l1, l2, l3 = l1 * (1.0 + tn1 * tn1), l2 * (1.0 + tn2 * tn2), l3 * (1.0 + tn3 * tn3)
     lfl = 1e-3 * max(l1, l2, l3)
     R0 = R1 = R2 = 0.0
     for lam, N, rh, gx, gy, npx, npy, rx, ry in (
@@ -615,10 +615,8 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         R0 += sx
         R1 += sy
         R2 += rx * sy - ry * sx
-    u = _solve3(((A00, 0.0, A02), (0.0, A11, A12), (A02, A12, A22)), (R0, R1, R2))
-    if u is None:
-        return _fail("start")
-    u1, u2, u3 = u
+    A22 = x1 * x1 + y1 * y1 + x2 * x2 + y2 * y2 + x3 * x3 + y3 * y3
+    u1, u2, u3 = R0 / 3.0, R1 / 3.0, R2 / A22
     lu = _sqrt(u1 * u1 + u2 * u2 + u3 * u3)
     if not 0.0 < lu < _INF:
         return _fail("start")
