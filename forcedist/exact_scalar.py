@@ -781,19 +781,6 @@ def _try_inactive(ctx, cons, angle, Gx, Gy, m, j, sign, iters, norm, t_start=Non
 _SEPARATING = object()
 
 
-def _opening_c(k, P_i, c_sat, t, angle):
-    """(c_i, dc_i/dt) at opening scale t with saturation (t >= P_i: the real cone, dc/dt = 0)."""
-    if t >= P_i:
-        return c_sat, 0.0
-    if angle:
-        tau = k * t
-        s = _sin(tau)
-        c = 1.0 / (s * s)
-        return c, -2.0 * _cos(tau) * c / s * k
-    ms = k * t
-    return 1.0 + 1.0 / (ms * ms), -2.0 / (ms * ms * ms) * k
-
-
 def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations=24, tol=1e-15):
     """Contact j inactive: the root t of f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T with
     u = sign (rho_jy, -rho_jx, 1) / |.| (:func:`forcedist.exact_dual._inactive_root`).
@@ -801,9 +788,10 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
     f is non-decreasing in t (f' = sum_i d_i (dkappa_i/dc_i) dc_i/dt, dkappa/dc = -nu^2 / 2S),
     +inf where a section is unbounded in direction L_i^T u. Safeguarded Newton in the bracket
     (1e-6 max P, max P], started at ``t_start`` when it lies inside (the IRLS estimate of s*,
-    close to the root when contact j is the inactive one; f(t_start) < 0 also proves the sign
-    change, f being non-decreasing), else at the midpoint. Returns None (no root there, or not
-    converged), ``_SEPARATING`` when f(max P) < 0 (u separates T from the real cones), else
+    close to the root when contact j is the inactive one), else at the midpoint; the signs of f
+    at the ends of the bracket are evaluated only when a step leaves it and the bracket is
+    bisected. Returns None (no root there, or not converged), ``_SEPARATING`` when that
+    bisection finds f(max P) < 0 (u separates T from the real cones), else
     ``(t, u, sps, g_jx, g_jy)`` with the support points ``sps[i] = (g_x, g_y, kappa, S)``
     (i != j) and g_j the first two components of T - sum_{i != j} L_i g_i (the third is
     f(t) = 0).
@@ -814,12 +802,23 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
     uT = u1 * Gx + u2 * Gy + u3 * m
     others = [cons[i] for i in (0, 1, 2) if i != j]
 
-    def f(t, points=False):
+    def f(t):
         val = -uT
         dval = 0.0
         sps = []
         for rx, ry, npx, npy, b, d, k, bb, _db, P_i, c_sat in others:
-            c, dc = _opening_c(k, P_i, c_sat, t, angle)
+            if t >= P_i:
+                c = c_sat
+                dc = 0.0
+            elif angle:
+                tau = k * t
+                s = _sin(tau)
+                c = 1.0 / (s * s)
+                dc = -2.0 * _cos(tau) * c / s * k
+            else:
+                ms = k * t
+                c = 1.0 + 1.0 / (ms * ms)
+                dc = -2.0 / (ms * ms * ms) * k
             vx = u1 - ry * u3
             vy = u2 + rx * u3
             a = npx * vx + npy * vy
@@ -840,47 +839,41 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
             if not nu < 0.0 or not -_INF < kappa < _INF:
                 return _INF, 0.0, None
             val += d * kappa
-            dval += d * (-0.5 * nu * nu / S) * dc
-            if points:
-                fS = d / S
-                cn = c * nu
-                sps.append((fS * (vx - cn * npx), fS * (vy - cn * npy), kappa, S))
+            fS = d / S
+            dval += -0.5 * fS * nu * nu * dc
+            cn = c * nu
+            sps.append((fS * (vx - cn * npx), fS * (vy - cn * npy), kappa, S))
         return val, dval, sps
 
     scale = 1.0 + abs(uT)
-    f_hi = f(hi)[0]
-    if f_hi < 0.0:
-        return _SEPARATING
     lo = 1e-6 * hi
-    if t_start is not None and lo < t_start < hi:
-        t = t_start
-        ft = f(t)[0]
-        if ft < 0.0:
-            lo = t  # f(1e-6 max P) <= f(t_start) < 0: the sign change is proved
-        elif not f(lo)[0] < 0.0:
-            return None
-    elif not f(lo)[0] < 0.0:
-        return None  # no sign change in (1e-6 max P, max P) (the wrong sign of u, mostly)
-    else:
-        t = 0.5 * (lo + hi)
+    # f(lo) < 0 and f(hi) >= 0 are established only when a bisection needs them (a root is a
+    # root; f is non-decreasing, so f(t) >= 0 anywhere also proves f(hi) >= 0)
+    lo_known = hi_known = False
+    t = t_start if t_start is not None and lo < t_start < hi else 0.5 * (lo + hi)
     for _ in range(iterations):
-        ft, dft, _sp = f(t)
+        ft, dft, sps = f(t)
         if ft < _INF and abs(ft) <= tol * scale:
             break
         if ft > 0.0:
-            hi = t
+            hi, hi_known = t, True
         else:
-            lo = t
+            lo, lo_known = t, True
         tn = t - ft / dft if (dft > 0.0 and ft < _INF) else lo - 1.0
         if not lo < tn < hi:
+            if not hi_known:
+                if f(hi)[0] < 0.0:
+                    return _SEPARATING
+                hi_known = True
+            if not lo_known:
+                if not f(lo)[0] < 0.0:
+                    return None  # no sign change in (1e-6 max P, max P) (the wrong sign of u)
+                lo_known = True
             tn = 0.5 * (lo + hi)
         if not hi - lo > 1e-15 * hi:
             return None
         t = tn
     else:
-        return None
-    _ft, _dft, sps = f(t, True)
-    if sps is None:
         return None
     (gax, gay, _ka, _Sa), (gbx, gby, _kb, _Sb) = sps
     sps.insert(j, None)
