@@ -107,6 +107,9 @@ class ScalarSolution(NamedTuple):
             (original units; = s* to round-off).
         iterations: Newton iterations taken.
         residual: final |sum_i L_i g_i - T| (scaled units).
+        kind: ``"kkt"``, ``"zero"`` (s* = 0) or ``"separating"`` (infeasible).
+        components: the nine force components of Section 3.2 (:data:`_COMPONENT_ORDER`) of
+            ``forces`` (feasible results).
     """
 
     certified: bool
@@ -119,6 +122,7 @@ class ScalarSolution(NamedTuple):
     iterations: int = 0
     residual: float = _INF
     kind: str = "kkt"
+    components: tuple | None = None
 
 
 def _fail(reason: str, iterations: int = 0, residual: float = _INF) -> ScalarSolution:
@@ -416,7 +420,9 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     load = _sqrt(Fx * Fx + Fy * Fy + Fz * Fz) + _sqrt(Mcx * Mcx + Mcy * Mcy + Mcz * Mcz) * il
     if load == 0.0:  # zero load: s* = 0 with zero forces
         zero = (0.0, 0.0, 0.0)
-        return ScalarSolution(True, "", 0.0, (zero, zero, zero), kind="zero", residual=0.0)
+        return ScalarSolution(
+            True, "", 0.0, (zero, zero, zero), kind="zero", residual=0.0, components=(0.0,) * 9
+        )
     if not 0.0 < load < _INF:
         return _fail("load")
     iF = 1.0 / load
@@ -433,8 +439,10 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         return _fail("no contact plane")
     ex, ey, ez = ex / le, ey / le, ez / le
     (n1x, n1y, n1z), (n2x, n2y, n2z), (n3x, n3y, n3z) = nrm
+    sd = 1.0  # e = sd e_delta, e_delta = unit((r_2 - r_1) x (r_3 - r_1)) of Section 3.2
     if (n1x + n2x + n3x) * ex + (n1y + n2y + n3y) * ey + (n1z + n2z + n3z) * ez < 0.0:
         ex, ey, ez = -ex, -ey, -ez
+        sd = -1.0
     p1x, p1y, p1z = ax / la, ay / la, az / la
     p2x, p2y, p2z = ey * p1z - ez * p1y, ez * p1x - ex * p1z, ex * p1y - ey * p1x
     x1 = s1x * p1x + s1y * p1y + s1z * p1z
@@ -467,6 +475,11 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     b1 = n1x * ex + n1y * ey + n1z * ez
     b2 = n2x * ex + n2y * ey + n2z * ez
     b3 = n3x * ex + n3y * ey + n3z * ez
+    # the unit edges e_a, e_b, e_g of Section 3.2 in plane coordinates
+    eax, eay = _unit2(x2 - x1, y2 - y1)
+    ebx, eby = _unit2(x3 - x2, y3 - y2)
+    egx, egy = _unit2(x1 - x3, y1 - y3)
+    edges = (eax, eay, ebx, eby, egx, egy)
     # -- s* = 0 (forcedist.exact3.normal_only_solution): F_i = lambda_i n_i. Every equilibrium
     # solution has F_i . e = d_i (Eq. 5), so lambda_i = d_i / b_i is the only candidate; the
     # other three equations (sum_i L_i g_i = T with g_i = lambda_i n_p,i) decide it.
@@ -481,12 +494,22 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
             R1 = g1y + g2y + g3y - Gy
             R2 = x1 * g1y - y1 * g1x + x2 * g2y - y2 * g2x + x3 * g3y - y3 * g3x - m
             if _sqrt(R0 * R0 + R1 * R1 + R2 * R2) <= 1e-11 * wn:
-                l1, l2, l3 = max(l1, 0.0) * load, max(l2, 0.0) * load, max(l3, 0.0) * load
+                l1, l2, l3 = max(l1, 0.0), max(l2, 0.0), max(l3, 0.0)
+                comps = _plane_components(
+                    ((l1 * np1x, l1 * np1y), (l2 * np2x, l2 * np2y), (l3 * np3x, l3 * np3y)),
+                    (l1 * b1, l2 * b2, l3 * b3),
+                    edges,
+                    load,
+                    sd,
+                )
+                l1, l2, l3 = l1 * load, l2 * load, l3 * load
                 forces = tuple(
                     (lam * nx_, lam * ny_, lam * nz_)
                     for lam, (nx_, ny_, nz_) in zip((l1, l2, l3), nrm, strict=True)
                 )
-                return ScalarSolution(True, "", 0.0, forces, kind="zero", residual=0.0)
+                return ScalarSolution(
+                    True, "", 0.0, forces, kind="zero", residual=0.0, components=comps
+                )
     if not (d1 > 0.0 and d2 > 0.0 and d3 > 0.0):
         sep = _empty_section(
             (d1, d2, d3),
@@ -517,9 +540,6 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     )
 
     # -- start: IRLS in the paper's parameters p = (F_C1a, F_C2b, F_C3g), plane coordinates
-    eax, eay = _unit2(x2 - x1, y2 - y1)
-    ebx, eby = _unit2(x3 - x2, y3 - y2)
-    egx, egy = _unit2(x1 - x3, y1 - y3)
     S_b = (m - (x1 * Gy - y1 * Gx)) / ((x2 - x1) * eby - (y2 - y1) * ebx)
     S_g = (m - (x2 * Gy - y2 * Gx)) / ((x3 - x2) * egy - (y3 - y2) * egx)
     S_a = (m - (x3 * Gy - y3 * Gx)) / ((x1 - x3) * eay - (y1 - y3) * eax)
@@ -641,6 +661,8 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         (fx, fy, fz, mx, my, mz, wn),
         (load, il, iF, cx, cy, cz),
         _scaled_load(s1x, s1y, s1z, s2x, s2y, s2z, s3x, s3y, s3z, fx, fy, fz, mx, my, mz),
+        edges,
+        sd,
     )
     # The contact whose dual vector L_j^T u0 is the shortest is the likely inactive one (lambda_j
     # = 0 means L_j^T u* = 0); when it is clearly the shortest, its candidate goes first (saves
@@ -909,12 +931,13 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
     (tau_i' = 0) and get kappa_i + 1e-11 (|kappa_i| + |v_i|) (:func:`forcedist.exact_dual.
     _saturated_kappa`). Returns a certified :class:`ScalarSolution` (original units) or a
     failure with the reason."""
-    cons, nrm, spos, mu, Pr, phis, angle, frame, wrench, units, _eq = ctx
+    cons, nrm, spos, mu, Pr, phis, angle, frame, wrench, units, _eq, edges, sd = ctx
     ex, ey, ez, p1x, p1y, p1z, p2x, p2y, p2z, h, det = frame
     fx, fy, fz, mx, my, mz, wn = wrench
     if not t > 0.0:
         return _fail("t<=0", iters, norm)
     forces_s = []
+    planar = []
     upper = 0.0
     lam_raw = [0.0, 0.0, 0.0]
     dtaus = [0.0, 0.0, 0.0]
@@ -937,6 +960,7 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
         Fiy = d * ey + gx * p1y + gy * p2y
         Fiz = d * ez + gx * p1z + gy * p2z
         forces_s.append((Fix, Fiy, Fiz))
+        planar.append((gx, gy))
         sFx += Fix
         sFy += Fiy
         sFz += Fiz
@@ -1032,8 +1056,18 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
     # U(f) and L(y) are invariant under the change of units (the angles of F_i and of
     # A_i^T y = (A_i^T y)_scaled / load do not change): the scaled values are the original ones
     # up to round-off, and forcedist.general.upper_bound / lower_bound(strict=False) give them
+    ds = (cons[0][5], cons[1][5], cons[2][5])
     return ScalarSolution(
-        True, "", upper, forces, lam, (oFx, oFy, oFz, oMx, oMy, oMz), lower_s, iters, norm
+        True,
+        "",
+        upper,
+        forces,
+        lam,
+        (oFx, oFy, oFz, oMx, oMy, oMz),
+        lower_s,
+        iters,
+        norm,
+        components=_plane_components(planar, ds, edges, load, sd),
     )
 
 
@@ -1063,42 +1097,25 @@ def _bound(positions, nrm, mu, Pr, y, ynorm, angle):
     return out
 
 
-def _components(forces, positions):
-    """The nine force components of Section 3.2 (``ForceComponents.to_dict()``): each force
-    resolved in its basis of two edges and e_delta = unit((r2 - r1) x (r3 - r1)).
-
-    The in-plane part of F_i is resolved on its two edges (e1, e2) by the 2 x 2 Gram system
-    (both edges lie in the plane, orthogonal to e_delta); F_C.d = F_i . e_delta."""
-    (r1x, r1y, r1z), (r2x, r2y, r2z), (r3x, r3y, r3z) = positions
-    ux, uy, uz = r2x - r1x, r2y - r1y, r2z - r1z
-    vx, vy, vz = r3x - r1x, r3y - r1y, r3z - r1z
-    s = _sqrt(ux * ux + uy * uy + uz * uz)
-    ea = (ux / s, uy / s, uz / s)
-    bx, by, bz = r3x - r2x, r3y - r2y, r3z - r2z
-    s = _sqrt(bx * bx + by * by + bz * bz)
-    eb = (bx / s, by / s, bz / s)
-    gx, gy, gz = r1x - r3x, r1y - r3y, r1z - r3z
-    s = _sqrt(gx * gx + gy * gy + gz * gz)
-    eg = (gx / s, gy / s, gz / s)
-    dx, dy, dz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-    s = _sqrt(dx * dx + dy * dy + dz * dz)
-    dx, dy, dz = dx / s, dy / s, dz / s
+def _plane_components(planar, ds, edges, scale, sd):
+    """The nine force components of Section 3.2 (:data:`_COMPONENT_ORDER`) of the forces
+    F_i = scale (d_i e + P g_i), ``planar[i] = g_i``, ``ds[i] = d_i``: the in-plane part of F_i
+    resolved on its two edges (e_a, e_g), (e_a, e_b), (e_b, e_g) (``edges`` = the unit edges
+    e_a, e_b, e_g in plane coordinates; g = alpha e_1 + beta e_2 by 2 x 2 Cramer's rule) and
+    F_C.d = F_i . e_delta = sd scale d_i (e = sd e_delta)."""
+    eax, eay, ebx, eby, egx, egy = edges
     out = []
-    for (Fx, Fy, Fz), (e1x, e1y, e1z), (e2x, e2y, e2z) in (
-        (forces[0], ea, eg),
-        (forces[1], ea, eb),
-        (forces[2], eb, eg),
+    for (gx, gy), d, (e1x, e1y, e2x, e2y) in zip(
+        planar,
+        ds,
+        ((eax, eay, egx, egy), (eax, eay, ebx, eby), (ebx, eby, egx, egy)),
+        strict=True,
     ):
-        g11 = e1x * e1x + e1y * e1y + e1z * e1z
-        g12 = e1x * e2x + e1y * e2y + e1z * e2z
-        g22 = e2x * e2x + e2y * e2y + e2z * e2z
-        b1 = Fx * e1x + Fy * e1y + Fz * e1z
-        b2 = Fx * e2x + Fy * e2y + Fz * e2z
-        gdet = g11 * g22 - g12 * g12
-        out.append(float((b1 * g22 - b2 * g12) / gdet))
-        out.append(float((g11 * b2 - g12 * b1) / gdet))
-        out.append(float(Fx * dx + Fy * dy + Fz * dz))
-    return dict(zip(_COMPONENT_ORDER, out, strict=True))
+        f = scale / (e1x * e2y - e1y * e2x)
+        out.append((gx * e2y - gy * e2x) * f)
+        out.append((e1x * gy - e1y * gx) * f)
+        out.append(sd * scale * d)
+    return tuple(out)
 
 
 _COMPONENT_ORDER = (
@@ -1214,7 +1231,7 @@ def solve_exact_scalar(problem: ContactProblem, opening: str = "angle") -> Force
     extras = {
         "solver": solver,
         "certificate": certificate,
-        "components": _components(sol.forces, positions),
+        "components": dict(zip(_COMPONENT_ORDER, sol.components, strict=True)),
     }
     return ForceDistribution(
         True,

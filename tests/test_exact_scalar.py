@@ -250,6 +250,12 @@ def test_zero_opening_scale():
     assert np.allclose(result.forces, F, rtol=0, atol=1e-12 * np.max(np.abs(F)))
     assert np.all(result.margins == 1.0)
     assert verify_certificate(zero, result)
+    # the component form of Section 3.2 of these forces, as component_frame computes it
+    frame = component_frame(zero)
+    expected = frame.components(frame.parameters_from_forces(result.forces)).to_dict()
+    got = result.extras["components"]
+    assert list(got) == list(expected)
+    assert max(abs(got[k] - expected[k]) for k in got) <= 1e-9 * zero.load_scale
     batch = solve_batch(
         zero.positions[None],
         zero.normals[None],
@@ -292,6 +298,7 @@ def test_zero_load():
     result = solve_exact_scalar(zero)
     assert result is not None and result.opening_scale == 0.0
     assert np.all(result.forces == 0.0)
+    assert all(value == 0.0 for value in result.extras["components"].values())
     assert verify_certificate(zero, result)
     assert solve_exact(zero).opening_scale == 0.0
 
