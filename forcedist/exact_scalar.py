@@ -158,6 +158,8 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
     su1 = su2 = su3 = st = 0.0
     v1, v2, v3, tt = u1, u2, u3, t
     sps = None
+    jacobian = True
+    jac_floor = 1e6 * tol_abs
     while True:
         ok = 0.0 < tt < t_max
         if ok:
@@ -184,8 +186,9 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
                 a = npx * vx + npy * vy
                 vv = vx * vx + vy * vy
                 A = 1.0 - c * bb
-                B = c * a * b
-                C = vv - c * a * a
+                ca = c * a
+                B = ca * b
+                C = vv - ca * a
                 D = B * B - A * C
                 if not D > 0.0:
                     ok = False
@@ -211,11 +214,14 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
                 R1 += gy
                 R2 += rx * gy - ry * gx
                 trial.append((gx, gy, kappa, S))
+                if not jacobian:
+                    continue
                 # tr H = 2 f - f c |n_p|^2 + 2 (c b / S) n_p . g + (A / (d S)) |g|^2
+                cb = c * b
                 sig = (
                     2.0 * f
                     - f * c * nn
-                    + iS * (2.0 * c * b * (npx * gx + npy * gy) + A * id_ * (gx * gx + gy * gy))
+                    + iS * (2.0 * cb * (npx * gx + npy * gy) + A * id_ * (gx * gx + gy * gy))
                 ) / vv
                 lz = rx * vx + ry * vy  # L_i w = (-v_y, v_x, lz)
                 wy = sig * vy
@@ -228,7 +234,7 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
                 J22 += sig * lz * lz
                 # dg/dt = (dg/dc) dc/dt
                 k_c = -0.5 * nu * nu * iS
-                qa = f * (c * b * k_c - nu) * dc
+                qa = f * (cb * k_c - nu) * dc
                 qb = (b * nu + A * k_c) * iS * dc
                 dgx = qa * npx + gx * qb
                 dgy = qa * npy + gy * qb
@@ -261,6 +267,10 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
             return True, u1, u2, u3, t, sps, iters, norm
         if iters == max_iter:
             return False, u1, u2, u3, t, sps, iters, norm
+        if not jacobian:  # the step predicted to converge did not: evaluate J here
+            jacobian = True
+            first = True
+            continue
         iters += 1
         # the step on the adjugate of M = J_u + tr(J_u) u u^T
         sc = J00 + J11 + J22
@@ -295,6 +305,8 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
             return False, u1, u2, u3, t, sps, iters, norm
         alpha = 1.0
         ls = 0
+        # from |R| <= 1e6 tol_abs the quadratic step mostly lands within tol_abs: no J there
+        jacobian = norm > jac_floor
         v1, v2, v3 = u1 + su1, u2 + su2, u3 + su3
         ln = _sqrt(v1 * v1 + v2 * v2 + v3 * v3)
         v1, v2, v3 = v1 / ln, v2 / ln, v3 / ln
