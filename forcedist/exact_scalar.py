@@ -545,10 +545,12 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     # beyond max_i P_i every cone is saturated (the t-column of the Jacobian vanishes)
     t_max = max(P1, P2, P3) * (1.0 - 1e-12)
     # saturated cones (t >= P_i) stay at their real angle: c_i = 1 / sin^2 phi_i = 1 + 1/mu_i^2
+    cs1, cs2, cs3 = 1.0 + 1.0 / (mu1 * mu1), 1.0 + 1.0 / (mu2 * mu2), 1.0 + 1.0 / (mu3 * mu3)
+    bb1, bb2, bb3 = b1 * b1, b2 * b2, b3 * b3
     cons = (
-        (x1, y1, np1x, np1y, b1, d1, k1, b1 * b1, d1 * b1, P1, 1.0 + 1.0 / (mu1 * mu1)),
-        (x2, y2, np2x, np2y, b2, d2, k2, b2 * b2, d2 * b2, P2, 1.0 + 1.0 / (mu2 * mu2)),
-        (x3, y3, np3x, np3y, b3, d3, k3, b3 * b3, d3 * b3, P3, 1.0 + 1.0 / (mu3 * mu3)),
+        (x1, y1, np1x, np1y, b1, d1, k1, bb1, d1 * b1, P1, cs1),
+        (x2, y2, np2x, np2y, b2, d2, k2, bb2, d2 * b2, P2, cs2),
+        (x3, y3, np3x, np3y, b3, d3, k3, bb3, d3 * b3, P3, cs3),
     )
 
     # -- start: IRLS in the paper's parameters p = (F_C1a, F_C2b, F_C3g), plane coordinates
@@ -656,9 +658,10 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     t = max(t0, 1e-6)
 
     # -- Newton on the dual optimality conditions (:func:`_newton`): the per-contact constants
-    econs = tuple(
-        (rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, npx * npx + npy * npy, 1.0 / d)
-        for rx, ry, npx, npy, b, d, k, bb, _db, P_i, c_sat in cons
+    econs = (
+        (x1, y1, np1x, np1y, b1, d1, k1, bb1, P1, cs1, np1x * np1x + np1y * np1y, 1.0 / d1),
+        (x2, y2, np2x, np2y, b2, d2, k2, bb2, P2, cs2, np2x * np2x + np2y * np2y, 1.0 / d2),
+        (x3, y3, np3x, np3y, b3, d3, k3, bb3, P3, cs3, np3x * np3x + np3y * np3y, 1.0 / d3),
     )
 
     ctx = (
@@ -679,16 +682,17 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     # The contact whose dual vector L_j^T u0 is the shortest is the likely inactive one (lambda_j
     # = 0 means L_j^T u* = 0); when it is clearly the shortest, its candidate goes first (saves
     # a failing Newton), signed like u0.
-    vn1 = _sqrt((u1 - y1 * u3) ** 2 + (u2 + x1 * u3) ** 2)
-    vn2 = _sqrt((u1 - y2 * u3) ** 2 + (u2 + x2 * u3) ** 2)
-    vn3 = _sqrt((u1 - y3 * u3) ** 2 + (u2 + x3 * u3) ** 2)
-    order = sorted((0, 1, 2), key=(vn1, vn2, vn3).__getitem__)
-    jf = order[0]
+    q1x, q1y = u1 - y1 * u3, u2 + x1 * u3
+    q2x, q2y = u1 - y2 * u3, u2 + x2 * u3
+    q3x, q3y = u1 - y3 * u3, u2 + x3 * u3
+    (vq0, jf), (vq1, j1), (_vq2, j2) = sorted(
+        ((q1x * q1x + q1y * q1y, 0), (q2x * q2x + q2y * q2y, 1), (q3x * q3x + q3y * q3y, 2))
+    )
+    order = (jf, j1, j2)
     rjx, rjy = cons[jf][0], cons[jf][1]
     sf = 1.0 if u1 * rjy - u2 * rjx + u3 >= 0.0 else -1.0
-    vns = sorted((vn1, vn2, vn3))
     tried = None
-    if vns[0] < 0.55 * vns[1]:
+    if vq0 < 0.3025 * vq1:  # |L_j^T u0| < 0.55 |L_k^T u0|
         tried = (jf, sf)
         sol = _try_inactive(ctx, cons, angle, Gx, Gy, m, jf, sf, 0, _INF, t0)
         if sol is not None:
