@@ -805,13 +805,23 @@ def _try_inactive(ctx, cons, angle, Gx, Gy, m, j, sign, iters, norm, t_start=Non
     """The candidate with contact j inactive (:func:`_inactive_root`) through the certificate:
     the certified solution, a failure when u separates T from the real cones (infeasible, left
     to the caller), or None (not this candidate). ``t_start``: the first Newton iterate of
-    the root (the IRLS estimate of s*), when it lies inside the bracket."""
-    root = _inactive_root(cons, angle, Gx, Gy, m, j, sign, max(p[9] for p in cons), t_start)
+    the root (the IRLS estimate of s*), when it lies inside the bracket. A force F_j outside
+    its intermediate cone (N_j <= 0 or |F_j,t| > tan(tau_j) N_j in plane coordinates, which
+    :func:`_certify` would reject) ends the candidate before the certificate."""
+    P = ctx[4]
+    root = _inactive_root(cons, angle, Gx, Gy, m, j, sign, max(P), t_start)
     if root is None:
         return None
     if root is _SEPARATING:
         return _fail("separated", iters, norm)
     t_j, (v1, v2, v3), sps, gjx, gjy = root
+    _x, _y, npx, npy, b, d, k, _bb, _db, P_j, _cs = cons[j]
+    N = d * b + npx * gjx + npy * gjy
+    tt = d * d + gjx * gjx + gjy * gjy - N * N
+    tau = k * min(t_j, P_j)
+    tan_tau = _tan(tau) if angle else tau
+    if not (N > 0.0 and tt <= tan_tau * tan_tau * N * N):
+        return None
     sol = _certify(ctx, v1, v2, v3, t_j, sps, j, gjx, gjy, iters, 0.0)
     return sol if sol.certified else None
 
