@@ -426,6 +426,23 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     s1x, s1y, s1z = a1x * il, a1y * il, a1z * il
     s2x, s2y, s2z = a2x * il, a2y * il, a2z * il
     s3x, s3y, s3z = a3x * il, a3y * il, a3z * il
+    # -- plane frame (Eq. 5), and the test of ContactProblem.require_contact_plane in the clear
+    # cases (original units: edges longer than 2e-12 max(longest, 1), twice the area above
+    # 2e-12 longest^2, twice that method's thresholds); closer cases fail "no contact plane"
+    ax, ay, az = s2x - s1x, s2y - s1y, s2z - s1z
+    bx, by, bz = s3x - s1x, s3y - s1y, s3z - s1z
+    ex, ey, ez = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    le = _sqrt(ex * ex + ey * ey + ez * ez)
+    la = _sqrt(ax * ax + ay * ay + az * az)
+    lc = _sqrt(bx * bx + by * by + bz * bz)
+    gx, gy, gz = s3x - s2x, s3y - s2y, s3z - s2z
+    lb = _sqrt(gx * gx + gy * gy + gz * gz)
+    longest = length * max(la, lb, lc)
+    if not (
+        length * min(la, lb, lc) > 2e-12 * max(longest, 1.0)
+        and le * length * length > 2e-12 * longest * longest
+    ):
+        return _fail("no contact plane")
     Mcx = Mx - (cy * Fz - cz * Fy)
     Mcy = My - (cz * Fx - cx * Fz)
     Mcz = Mz - (cx * Fy - cy * Fx)
@@ -441,14 +458,6 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     iM = iF * il
     fx, fy, fz = Fx * iF, Fy * iF, Fz * iF
     mx, my, mz = Mcx * iM, Mcy * iM, Mcz * iM
-    # -- plane frame (Eq. 5)
-    ax, ay, az = s2x - s1x, s2y - s1y, s2z - s1z
-    bx, by, bz = s3x - s1x, s3y - s1y, s3z - s1z
-    ex, ey, ez = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-    le = _sqrt(ex * ex + ey * ey + ez * ez)
-    la = _sqrt(ax * ax + ay * ay + az * az)
-    if not (le > 0.0 and la > 0.0):
-        return _fail("no contact plane")
     ex, ey, ez = ex / le, ey / le, ez / le
     (n1x, n1y, n1z), (n2x, n2y, n2z), (n3x, n3y, n3z) = nrm
     sd = 1.0  # e = sd e_delta, e_delta = unit((r_2 - r_1) x (r_3 - r_1)) of Section 3.2
@@ -1157,26 +1166,6 @@ _COMPONENT_ORDER = (
 )
 
 
-def _require_plane(problem: ContactProblem, positions) -> None:
-    """:meth:`ContactProblem.require_contact_plane` without numpy for the clear cases: edges
-    longer than 2e-12 max(longest, 1) and twice the area above 2e-12 longest^2 (twice the
-    thresholds there); anything closer is decided (and raised) by the method itself."""
-    (r1x, r1y, r1z), (r2x, r2y, r2z), (r3x, r3y, r3z) = positions
-    ax, ay, az = r2x - r1x, r2y - r1y, r2z - r1z
-    bx, by, bz = r3x - r2x, r3y - r2y, r3z - r2z
-    cx, cy, cz = r1x - r3x, r1y - r3y, r1z - r3z
-    la = _sqrt(ax * ax + ay * ay + az * az)
-    lb = _sqrt(bx * bx + by * by + bz * bz)
-    lc = _sqrt(cx * cx + cy * cy + cz * cz)
-    longest = max(la, lb, lc)
-    # (r2 - r1) x (r3 - r1) = a x (-c)
-    nx, ny, nz = -(ay * cz - az * cy), -(az * cx - ax * cz), -(ax * cy - ay * cx)
-    area2 = _sqrt(nx * nx + ny * ny + nz * nz)
-    edge = 2e-12 * max(longest, 1.0)
-    if not (min(la, lb, lc) > edge and area2 > 2e-12 * longest * longest):
-        problem.require_contact_plane()
-
-
 def solve_exact_scalar(problem: ContactProblem, opening: str = "angle") -> ForceDistribution | None:
     """:func:`forcedist.exact.solve_exact`'s result for a 3-contact ``problem`` by the scalar
     kernel, or None when the kernel does not certify it (the caller takes its existing path).
@@ -1201,7 +1190,6 @@ def solve_exact_scalar(problem: ContactProblem, opening: str = "angle") -> Force
         mu.append(c.mu)
         Pr.append(c.priority)
     positions = [c.position.tolist() for c in contacts]
-    _require_plane(problem, positions)
     normals = [c.normal.tolist() for c in contacts]
     # Contact normals are unit already (forcedist.problem.Contact normalises them)
     sol = _solve(
@@ -1214,6 +1202,8 @@ def solve_exact_scalar(problem: ContactProblem, opening: str = "angle") -> Force
         opening == "angle",
     )
     if not sol.certified:
+        if sol.reason in ("no contact plane", "coincident contacts"):
+            problem.require_contact_plane()  # raises unless the plane is merely close
         return None
     if sol.kind == "separating":  # infeasible: the result solve_exact's numpy path returns
         extras = {
@@ -1238,10 +1228,13 @@ def solve_exact_scalar(problem: ContactProblem, opening: str = "angle") -> Force
             margins.append(0.0)
             continue
         frac = max(s / P_i, 0.0)
-        phi = _atan(mu_i)
-        ms = _tan(phi * frac) if angle else mu_i * frac
-        mu_star.append(ms)
-        margins.append(min(max(1.0 - _atan(ms) / phi, 0.0), 1.0))
+        if angle:  # phi*_i = phi_i frac (Eq. 15), so Eq. (24) gives 1 - frac
+            mu_star.append(_tan(_atan(mu_i) * frac))
+            margins.append(1.0 - frac)
+        else:
+            ms = mu_i * frac
+            mu_star.append(ms)
+            margins.append(min(max(1.0 - _atan(ms) / _atan(mu_i), 0.0), 1.0))
     if sol.kind == "zero":
         certificate = {"kind": "zero", "upper": 0.0, "lower": 0.0}
         solver = "zero"
