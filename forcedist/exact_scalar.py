@@ -1048,9 +1048,8 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
         return _fail("lambda<=0", iters, norm)
     gamma = 1.0 / gsum
     lam = (gamma * lam_raw[0], gamma * lam_raw[1], gamma * lam_raw[2])
-    for i in (0, 1, 2):
-        if i != j and not lam[i] > 0.0:
-            return _fail("lambda<=0", iters, norm)
+    if not ((j == 0 or lam[0] > 0.0) and (j == 1 or lam[1] > 0.0) and (j == 2 or lam[2] > 0.0)):
+        return _fail("lambda<=0", iters, norm)
     # dual wrench: kappa_i = k0 + k1 . rho_i (affine interpolant)
     ka, kb, kc = kap
     x1, y1 = cons[0][0], cons[0][1]
@@ -1082,7 +1081,12 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
 
     # -- back to the original units
     load, il, iF, cx, cy, cz = units
-    forces = tuple((load * x, load * y, load * z) for x, y, z in forces_s)
+    (F1x, F1y, F1z), (F2x, F2y, F2z), (F3x, F3y, F3z) = forces_s
+    forces = (
+        (load * F1x, load * F1y, load * F1z),
+        (load * F2x, load * F2y, load * F2z),
+        (load * F3x, load * F3y, load * F3z),
+    )
     iml = il * iF
     oMx, oMy, oMz = yMx * iml, yMy * iml, yMz * iml
     oFx = (yFx + (cy * yMz - cz * yMy) * il) * iF
@@ -1092,18 +1096,9 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
     # A_i^T y = (A_i^T y)_scaled / load do not change): the scaled values are the original ones
     # up to round-off, and forcedist.general.upper_bound / lower_bound(strict=False) give them
     ds = (cons[0][5], cons[1][5], cons[2][5])
-    return ScalarSolution(
-        True,
-        "",
-        upper,
-        forces,
-        lam,
-        (oFx, oFy, oFz, oMx, oMy, oMz),
-        lower_s,
-        iters,
-        norm,
-        components=_plane_components(planar, ds, edges, load, sd),
-    )
+    components = _plane_components(planar, ds, edges, load, sd)
+    y = (oFx, oFy, oFz, oMx, oMy, oMz)
+    return ScalarSolution(True, "", upper, forces, lam, y, lower_s, iters, norm, "kkt", components)
 
 
 def _bound(positions, nrm, mu, Pr, y, ynorm, angle):
@@ -1182,15 +1177,13 @@ def solve_exact_scalar(problem: ContactProblem, opening: str = "angle") -> Force
     contacts = problem.contacts
     if len(contacts) != 3:
         return None
-    mu = []
-    Pr = []
-    for c in contacts:
-        if c.max_force is not None or not c.mu > 0.0:
-            return None
-        mu.append(c.mu)
-        Pr.append(c.priority)
-    positions = [c.position.tolist() for c in contacts]
-    normals = [c.normal.tolist() for c in contacts]
+    c1, c2, c3 = contacts
+    if not (c1.max_force is None and c2.max_force is None and c3.max_force is None):
+        return None
+    mu = [c1.mu, c2.mu, c3.mu]  # mu_i = 0 (a cable): _solve declines
+    Pr = [c1.priority, c2.priority, c3.priority]
+    positions = [c1.position.tolist(), c2.position.tolist(), c3.position.tolist()]
+    normals = [c1.normal.tolist(), c2.normal.tolist(), c3.normal.tolist()]
     # Contact normals are unit already (forcedist.problem.Contact normalises them)
     sol = _solve(
         positions,
