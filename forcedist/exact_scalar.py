@@ -26,10 +26,11 @@ with the step tangent to the unit sphere (``u . du = 0``, u renormalised after e
 the rank-one Hessians of the support functions make J_u symmetric positive semidefinite with
 J_u u = 0, so the step is two solves with the SPD matrix J_u + tr(J_u) u u^T; backtracking on
 the residual norm (step halved up to 8 times, a step is taken when
-``|R_new| <= (1 - 1e-4 alpha) |R|`` and every support point exists). Start: two
-reweighted least-squares steps of the IRLS of :func:`forcedist.exact3._initial_point` (weights
-c_i^2, then (c_i / N_i)^2 with the normal forces of the first step; the sharpening steps of that
-IRLS cost more Newton iterations here than they save), written in the plane coordinates: the
+``|R_new| <= (1 - 1e-4 alpha) |R|`` and every support point exists). Start: one
+reweighted least-squares step of the IRLS of :func:`forcedist.exact3._initial_point`, weights
+(c_i / N_i)^2 with the normal forces N_i = d_i / b_i of the s* = 0 candidate F_i = N_i n_i
+(further steps and that IRLS's sharpening cost more Newton iterations here than they save,
+measured on the benchmark's stances), written in the plane coordinates: the
 paper's free parameters p = (F_C1a, F_C2b, F_C3g) (Section 3.2) give g_1 = S_g e_g + p_1 e_a -
 p_3 e_g, g_2 = S_a e_a - p_1 e_a + p_2 e_b, g_3 = S_b e_b - p_2 e_b + p_3 e_g (edge sums S of
 Eqs. 6-8 from the in-plane moment about each contact point); t0 is its largest opening demand
@@ -316,12 +317,12 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
 def _weighted_point(q1, q2, q3, w1, w2, w3):
     """One IRLS step: p = (p_a, p_b, p_g) minimising sum_i w_i Q_i(p) (Cramer's rule), or None.
 
-    ``q_i = (a_11, a_12, a_22, l_1, l_2, ...)``: Q_i = a_11 x^2 + 2 a_12 x y + a_22 y^2 + 2 (l_1 x +
+    ``q_i = (a_11, a_12, a_22, l_1, l_2)``: Q_i = a_11 x^2 + 2 a_12 x y + a_22 y^2 + 2 (l_1 x +
     l_2 y) + const in the two parameters (x, y) contact i depends on: (p_a, p_g), (p_a, p_b),
     (p_b, p_g) for contacts 1, 2, 3 (:func:`_solve`)."""
-    a1_11, a1_12, a1_22, l1_1, l1_2 = q1[:5]
-    a2_11, a2_12, a2_22, l2_1, l2_2 = q2[:5]
-    a3_11, a3_12, a3_22, l3_1, l3_2 = q3[:5]
+    a1_11, a1_12, a1_22, l1_1, l1_2 = q1
+    a2_11, a2_12, a2_22, l2_1, l2_2 = q2
+    a3_11, a3_12, a3_22, l3_1, l3_2 = q3
     M00 = w1 * a1_11 + w2 * a2_11 + 1e-12
     M11 = w2 * a2_22 + w3 * a3_11 + 1e-12
     M22 = w1 * a1_22 + w3 * a3_22 + 1e-12
@@ -589,24 +590,16 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
                 vx * vx + vy * vy - sv * sv,
                 ux * lx + uy * ly,
                 vx * lx + vy * ly,
-                db + sg,
-                su,
-                sv,
             )
         )
     q1, q2, q3 = quad
-    # pass 1: the normal forces all alike (weights c_i^2); pass 2: weights (c_i / N_i)^2 with
-    # the normal forces N_i of pass 1 (N_i = N0_i + su_i p_first + sv_i p_second)
-    wmax = max(cw1, cw2, cw3)
-    p = _weighted_point(q1, q2, q3, (cw1 / wmax) ** 2, (cw2 / wmax) ** 2, (cw3 / wmax) ** 2)
-    if p is None:
-        return _fail("start")
-    pa, pb, pg = p
+    # one reweighted step, weights (c_i / N_i)^2 with the normal forces N_i = d_i / b_i of the
+    # s* = 0 candidate F_i = N_i n_i (floored at 5% of the mean load)
     Nbar = max(_sqrt(fx * fx + fy * fy + fz * fz) / 3.0, 1e-12)
     floor = 0.05 * Nbar
-    w1 = cw1 / max(q1[5] + q1[6] * pa + q1[7] * pg, floor)
-    w2 = cw2 / max(q2[5] + q2[6] * pa + q2[7] * pb, floor)
-    w3 = cw3 / max(q3[5] + q3[6] * pb + q3[7] * pg, floor)
+    w1 = cw1 / max(d1 / b1 if b1 > 0.0 else 0.0, floor)
+    w2 = cw2 / max(d2 / b2 if b2 > 0.0 else 0.0, floor)
+    w3 = cw3 / max(d3 / b3 if b3 > 0.0 else 0.0, floor)
     wmax = max(w1, w2, w3)
     if not 0.0 < wmax < _INF:
         return _fail("start")
