@@ -1068,7 +1068,7 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
     yw = yFx * fx + yFy * fy + yFz * fz + yMx * mx + yMy * my + yMz * mz
     if not abs(yw) <= 1e-9 * yn * wn:
         return _fail("y.w", iters, norm)
-    lower_s = _bound(spos, nrm, mu, Pr, ys, yn, angle)
+    lower_s = _bound(spos, nrm, mu, Pr, phis, ys, yn, angle)
     if not lower_s >= upper - 1e-10 * max(1.0, upper):
         return _fail("farkas bound", iters, norm)
 
@@ -1094,22 +1094,25 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
     return ScalarSolution(True, "", upper, forces, lam, y, lower_s, iters, norm, "kkt", components)
 
 
-def _bound(positions, nrm, mu, Pr, y, ynorm, angle):
+def _bound(positions, nrm, mu, Pr, phis, y, ynorm, angle):
     """Non-strict Farkas bound L(y) of :func:`forcedist.general.lower_bound` (no caps; the
     y . w condition is checked by the caller): the largest s with every v_i = y_F + y_M x r_i
-    in the dual of the intermediate cone at s, i.e. angle(v_i, n_i) <= pi/2 - phi*_i(s)."""
+    in the dual of the intermediate cone at s, i.e. angle(v_i, n_i) <= pi/2 - phi*_i(s);
+    ``phis[i] = atan(mu_i)``."""
     yFx, yFy, yFz, yMx, yMy, yMz = y
     out = _INF
-    for (sx, sy, sz), (nx, ny, nz), mu_i, P_i in zip(positions, nrm, mu, Pr, strict=True):
+    vfloor = 1e-28 * max(1.0, ynorm * ynorm)
+    for (sx, sy, sz), (nx, ny, nz), mu_i, P_i, phi in zip(
+        positions, nrm, mu, Pr, phis, strict=True
+    ):
         vx = yFx + yMy * sz - yMz * sy
         vy = yFy + yMz * sx - yMx * sz
         vz = yFz + yMx * sy - yMy * sx
-        if _sqrt(vx * vx + vy * vy + vz * vz) <= 1e-14 * max(1.0, ynorm):
-            continue  # v_i = 0 lies in every dual cone
+        if vx * vx + vy * vy + vz * vz <= vfloor:
+            continue  # v_i = 0 (|v_i| <= 1e-14 max(1, |y|)) lies in every dual cone
         vn = vx * nx + vy * ny + vz * nz
         tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
         room = _HALF_PI - _atan2(_sqrt(tx * tx + ty * ty + tz * tz), vn)
-        phi = _atan(mu_i)
         if room < -1e-15:
             return -_INF
         if phi == 0.0 or room >= phi:
@@ -1127,18 +1130,23 @@ def _plane_components(planar, ds, edges, scale, sd):
     e_a, e_b, e_g in plane coordinates; g = alpha e_1 + beta e_2 by 2 x 2 Cramer's rule) and
     F_C.d = F_i . e_delta = sd scale d_i (e = sd e_delta)."""
     eax, eay, ebx, eby, egx, egy = edges
-    out = []
-    for (gx, gy), d, (e1x, e1y, e2x, e2y) in zip(
-        planar,
-        ds,
-        ((eax, eay, egx, egy), (eax, eay, ebx, eby), (ebx, eby, egx, egy)),
-        strict=True,
-    ):
-        f = scale / (e1x * e2y - e1y * e2x)
-        out.append((gx * e2y - gy * e2x) * f)
-        out.append((e1x * gy - e1y * gx) * f)
-        out.append(sd * scale * d)
-    return tuple(out)
+    (g1x, g1y), (g2x, g2y), (g3x, g3y) = planar
+    d1, d2, d3 = ds
+    f1 = scale / (eax * egy - eay * egx)
+    f2 = scale / (eax * eby - eay * ebx)
+    f3 = scale / (ebx * egy - eby * egx)
+    sds = sd * scale
+    return (
+        (g1x * egy - g1y * egx) * f1,
+        (eax * g1y - eay * g1x) * f1,
+        sds * d1,
+        (g2x * eby - g2y * ebx) * f2,
+        (eax * g2y - eay * g2x) * f2,
+        sds * d2,
+        (g3x * egy - g3y * egx) * f3,
+        (ebx * g3y - eby * g3x) * f3,
+        sds * d3,
+    )
 
 
 _COMPONENT_ORDER = (
