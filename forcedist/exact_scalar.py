@@ -677,7 +677,6 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         (ex, ey, ez, p1x, p1y, p1z, p2x, p2y, p2z, h, det),
         (fx, fy, fz, mx, my, mz, wn),
         (load, il, iF, cx, cy, cz),
-        _scaled_load(s1x, s1y, s1z, s2x, s2y, s2z, s3x, s3y, s3z, fx, fy, fz, mx, my, mz),
         edges,
         sd,
     )
@@ -930,27 +929,6 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
     return t, (u1, u2, u3), sps, Gx - gax - gbx, Gy - gay - gby
 
 
-def _scaled_load(s1x, s1y, s1z, s2x, s2y, s2z, s3x, s3y, s3z, fx, fy, fz, mx, my, mz):
-    """(spread, 1e-10 load_s) of the scaled stance for the equilibrium test of :func:`_certify`:
-    spread = max_i |s_i|, load_s = |f| + |m - c_s x f| / spread (c_s the mean of the s_i); both
-    are 1 up to round-off in scaled units."""
-    spread = _sqrt(
-        max(
-            s1x * s1x + s1y * s1y + s1z * s1z,
-            s2x * s2x + s2y * s2y + s2z * s2z,
-            s3x * s3x + s3y * s3y + s3z * s3z,
-        )
-    )
-    cmx = (s1x + s2x + s3x) / 3.0
-    cmy = (s1y + s2y + s3y) / 3.0
-    cmz = (s1z + s2z + s3z) / 3.0
-    rmx = mx - (cmy * fz - cmz * fy)
-    rmy = my - (cmz * fx - cmx * fz)
-    rmz = mz - (cmx * fy - cmy * fx)
-    load_s = _sqrt(fx * fx + fy * fy + fz * fz) + _sqrt(rmx * rmx + rmy * rmy + rmz * rmz) / spread
-    return spread, 1e-10 * max(load_s, 1e-300)
-
-
 def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
     """The closed-form certificate of :func:`forcedist.exact_dual._certify` at (u, t), scaled
     units: ``sps[i] = (g_x, g_y, kappa, S)`` the support points; contact ``j`` (-1: none) is
@@ -959,7 +937,7 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
     (tau_i' = 0) and get kappa_i + 1e-11 (|kappa_i| + |v_i|) (:func:`forcedist.exact_dual.
     _saturated_kappa`). Returns a certified :class:`ScalarSolution` (original units) or a
     failure with the reason."""
-    cons, nrm, spos, mu, Pr, phis, angle, frame, wrench, units, _eq, edges, sd = ctx
+    cons, nrm, spos, mu, Pr, phis, angle, frame, wrench, units, edges, sd = ctx
     ex, ey, ez, p1x, p1y, p1z, p2x, p2y, p2z, h, det = frame
     fx, fy, fz, mx, my, mz, wn = wrench
     if not t > 0.0:
@@ -1028,11 +1006,9 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
         lam_raw[i] = _sqrt((wx * wx + wy * wy + wz * wz) * (Fix * Fix + Fiy * Fiy + Fiz * Fiz))
     if not free:
         return _fail("all cones saturated", iters, norm)
-    # equilibrium residual relative to the load (scaled units: spread 1, load 1 up to round-off;
-    # spread and load_s of the scaled stance are computed once, :func:`_scaled_load`)
-    spread, eq_tol = _eq
-    eq = max(abs(sFx), abs(sFy), abs(sFz), max(abs(sMx), abs(sMy), abs(sMz)) / spread)
-    if not eq <= eq_tol:
+    # equilibrium residual <= 1e-10 of the load (scaled units: the spread max_i |s_i| and the
+    # load |f| + |m| are 1 up to round-off)
+    if not max(abs(sFx), abs(sFy), abs(sFz), abs(sMx), abs(sMy), abs(sMz)) <= 1e-10:
         return _fail("equilibrium", iters, norm)
     if not abs(upper - t) <= 1e-9 * max(1.0, t):
         return _fail("demand", iters, norm)
