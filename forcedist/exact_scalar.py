@@ -145,10 +145,11 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
     the adjugate of M). u is renormalised after the step; backtracking halves the step (up to 8
     times) until ``|R_new| <= (1 - 1e-4 alpha) |R|`` and every support point exists. A start
     outside the domain of the support points is widened (t doubled, at most 0.9 t_max) up to 6
-    times.
+    times. A trial after a step from |R| <= 1e6 tol_abs (expected to converge) is evaluated
+    without J and keeps its support points; a converged Jacobian evaluation is repeated that way.
 
     Returns None (start outside the domain) or ``(converged, u1, u2, u3, t, sps, iterations,
-    |R|)`` with ``sps[i] = (g_x, g_y, kappa, S)`` at the last accepted iterate.
+    |R|)`` with ``sps[i] = (g_x, g_y, kappa, S)`` at the converged iterate (else None).
     """
     first = True
     widen = 0
@@ -168,7 +169,7 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
             R1 = -Gy
             R2 = -m
             J00 = J01 = J11 = J02 = J12 = J22 = J03 = J13 = J23 = 0.0
-            trial = []
+            trial = None if jacobian else []
             for rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, nn, id_ in econs:
                 if tt >= P_i:
                     c = c_sat
@@ -214,8 +215,8 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
                 R0 += gx
                 R1 += gy
                 R2 += rx * gy - ry * gx
-                trial.append((gx, gy, kappa, S))
                 if not jacobian:
+                    trial.append((gx, gy, kappa, S))
                     continue
                 # tr H = 2 f - f c |n_p|^2 + 2 (c b / S) n_p . g + (A / (d S)) |g|^2
                 cb = c * b
@@ -265,7 +266,11 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
             continue
         u1, u2, u3, t, norm, sps = v1, v2, v3, tt, new_norm, trial
         if norm <= tol_abs:
-            return True, u1, u2, u3, t, sps, iters, norm
+            if sps is not None:
+                return True, u1, u2, u3, t, sps, iters, norm
+            jacobian = False  # converged at a Jacobian evaluation: the support points here
+            first = True
+            continue
         if iters == max_iter:
             return False, u1, u2, u3, t, sps, iters, norm
         if not jacobian:  # the step predicted to converge did not: evaluate J here
