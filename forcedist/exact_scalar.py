@@ -34,8 +34,8 @@ measured on the benchmark's stances), written in the plane coordinates: the
 paper's free parameters p = (F_C1a, F_C2b, F_C3g) (Section 3.2) give g_1 = S_g e_g + p_1 e_a -
 p_3 e_g, g_2 = S_a e_a - p_1 e_a + p_2 e_b, g_3 = S_b e_b - p_2 e_b + p_3 e_g (edge sums S of
 Eqs. 6-8 from the in-plane moment about each contact point); t0 is its largest opening demand
-and u0 the least-squares dual of L_i^T u = lambda_i grad_g theta_i, lambda_i ~ (demand_i /
-t0)^3 / k_i.
+and u0 the Lagrange multiplier of its equilibrium constraint (L_i^T u0 = w_i (g_i - N_i n_p,i),
+the gradient of the weighted squared tangential force).
 
 Certificate (the ``"kkt"`` kind of :func:`forcedist.exact.verify_certificate`), checked in
 scaled units exactly as :func:`forcedist.exact_dual._certify` does: Newton converged
@@ -608,7 +608,8 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     wmax = max(w1, w2, w3)
     if not 0.0 < wmax < _INF:
         return _fail("start")
-    p = _weighted_point(q1, q2, q3, (w1 / wmax) ** 2, (w2 / wmax) ** 2, (w3 / wmax) ** 2)
+    w1, w2, w3 = (w1 / wmax) ** 2, (w2 / wmax) ** 2, (w3 / wmax) ** 2
+    p = _weighted_point(q1, q2, q3, w1, w2, w3)
     if p is None:
         return _fail("start")
     pa, pb, pg = p
@@ -627,32 +628,23 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     rh1 = _sqrt(t1) if t1 > 0.0 else 0.0
     rh2 = _sqrt(t2) if t2 > 0.0 else 0.0
     rh3 = _sqrt(t3) if t3 > 0.0 else 0.0
-    # (u0, t0): the largest demand and the least-squares dual of L_i^T u = lam_i grad_g theta_i
-    # with lam_i ~ (demand_i / t0)^3 / k_i; the rho_i are centred (sum_i rho_i = 0), so the
-    # normal matrix sum_i L_i L_i^T is diag(3, 3, sum_i |rho_i|^2)
+    # t0: the largest opening demand of the start; u0: the Lagrange multiplier of its
+    # equilibrium constraint, L_i^T u0 = w_i (g_i - N_i n_p,i) (the gradient of w_i Q_i / 2), in
+    # least squares: the rho_i are centred (sum_i rho_i = 0), so sum_i L_i L_i^T is
+    # diag(3, 3, sum_i |rho_i|^2)
     th1, th2, th3 = _atan2(rh1, N1), _atan2(rh2, N2), _atan2(rh3, N3)
     if angle:
-        dem1, dem2, dem3 = cw1 * th1, cw2 * th2, cw3 * th3
+        t0 = max(cw1 * th1, cw2 * th2, cw3 * th3)
     else:
-        tn1, tn2, tn3 = _tan(min(th1, 1.5)), _tan(min(th2, 1.5)), _tan(min(th3, 1.5))
-        dem1, dem2, dem3 = cw1 * tn1, cw2 * tn2, cw3 * tn3
-    t0 = max(dem1, dem2, dem3)
-    it0 = 1.0 / max(t0, 1e-300)
-    l1, l2, l3 = (dem1 * it0) ** 3 * cw1, (dem2 * it0) ** 3 * cw2, (dem3 * it0) ** 3 * cw3
-    if not angle:
-        l1, l2, l3 = l1 * (1.0 + tn1 * tn1), l2 * (1.0 + tn2 * tn2), l3 * (1.0 + tn3 * tn3)
-    lfl = 1e-3 * max(l1, l2, l3)
+        t0 = max(cw1 * _tan(min(th1, 1.5)), cw2 * _tan(min(th2, 1.5)), cw3 * _tan(min(th3, 1.5)))
     R0 = R1 = R2 = 0.0
-    for lam, N, rh, gx, gy, npx, npy, rx, ry in (
-        (max(l1, lfl), N1, rh1, g1x, g1y, np1x, np1y, x1, y1),
-        (max(l2, lfl), N2, rh2, g2x, g2y, np2x, np2y, x2, y2),
-        (max(l3, lfl), N3, rh3, g3x, g3y, np3x, np3y, x3, y3),
+    for w, N, gx, gy, npx, npy, rx, ry in (
+        (w1, N1, g1x, g1y, np1x, np1y, x1, y1),
+        (w2, N2, g2x, g2y, np2x, np2y, x2, y2),
+        (w3, N3, g3x, g3y, np3x, np3y, x3, y3),
     ):
-        irh = 1.0 / max(rh, 1e-300)
-        nux = N * (gx - N * npx) * irh - rh * npx
-        nuy = N * (gy - N * npy) * irh - rh * npy
-        sc = lam / max(_sqrt(nux * nux + nuy * nuy), 1e-300)
-        sx, sy = sc * nux, sc * nuy
+        sx = w * (gx - N * npx)
+        sy = w * (gy - N * npy)
         R0 += sx
         R1 += sy
         R2 += rx * sy - ry * sx
