@@ -27,15 +27,12 @@ the rank-one Hessians of the support functions make J_u symmetric positive semid
 J_u u = 0, so the step is two solves with the SPD matrix J_u + tr(J_u) u u^T; backtracking on
 the residual norm (step halved up to 8 times, a step is taken when
 ``|R_new| <= (1 - 1e-4 alpha) |R|`` and every support point exists). Start: one
-reweighted least-squares step of the IRLS of :func:`forcedist.exact3._initial_point`, weights
-(c_i / N_i)^2 with the normal forces N_i = d_i / b_i of the s* = 0 candidate F_i = N_i n_i
-(further steps and that IRLS's sharpening cost more Newton iterations here than they save,
-measured on the benchmark's stances), written in the plane coordinates: the
-paper's free parameters p = (F_C1a, F_C2b, F_C3g) (Section 3.2) give g_1 = S_g e_g + p_1 e_a -
-p_3 e_g, g_2 = S_a e_a - p_1 e_a + p_2 e_b, g_3 = S_b e_b - p_2 e_b + p_3 e_g (edge sums S of
-Eqs. 6-8 from the in-plane moment about each contact point); t0 is its largest opening demand
-and u0 the Lagrange multiplier of its equilibrium constraint (L_i^T u0 = w_i (g_i - N_i n_p,i),
-the gradient of the weighted squared tangential force).
+reweighted least-squares step of the IRLS of :func:`forcedist.exact3._initial_point`, in its
+Lagrangian form: minimise sum_i w_i Q_i(g_i) over the equilibrium forces, Q_i the squared
+tangential force, weights w_i = (c_i / N_i)^2 with the normal forces N_i = d_i / b_i of the
+s* = 0 candidate F_i = N_i n_i (further steps and that IRLS's sharpening cost more Newton
+iterations here than they save, measured on the benchmark's stances). Its Lagrange multiplier
+mu (a 3 x 3 solve) is u0, and t0 is the largest opening demand of its forces.
 
 Certificate (the ``"kkt"`` kind of :func:`forcedist.exact.verify_certificate`), checked in
 scaled units exactly as :func:`forcedist.exact_dual._certify` does: Newton converged
@@ -319,41 +316,6 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
         tt = t + st
 
 
-def _weighted_point(q1, q2, q3, w1, w2, w3):
-    """One IRLS step: p = (p_a, p_b, p_g) minimising sum_i w_i Q_i(p) (Cramer's rule), or None.
-
-    ``q_i = (a_11, a_12, a_22, l_1, l_2)``: Q_i = a_11 x^2 + 2 a_12 x y + a_22 y^2 + 2 (l_1 x +
-    l_2 y) + const in the two parameters (x, y) contact i depends on: (p_a, p_g), (p_a, p_b),
-    (p_b, p_g) for contacts 1, 2, 3 (:func:`_solve`)."""
-    a1_11, a1_12, a1_22, l1_1, l1_2 = q1
-    a2_11, a2_12, a2_22, l2_1, l2_2 = q2
-    a3_11, a3_12, a3_22, l3_1, l3_2 = q3
-    M00 = w1 * a1_11 + w2 * a2_11 + 1e-12
-    M11 = w2 * a2_22 + w3 * a3_11 + 1e-12
-    M22 = w1 * a1_22 + w3 * a3_22 + 1e-12
-    M01 = w2 * a2_12
-    M02 = w1 * a1_12
-    M12 = w3 * a3_12
-    r0 = -(w1 * l1_1 + w2 * l2_1)
-    r1 = -(w2 * l2_2 + w3 * l3_1)
-    r2 = -(w1 * l1_2 + w3 * l3_2)
-    C00 = M11 * M22 - M12 * M12
-    C01 = M02 * M12 - M01 * M22
-    C02 = M01 * M12 - M02 * M11
-    det = M00 * C00 + M01 * C01 + M02 * C02
-    if det == 0.0 or not -_INF < det < _INF:
-        return None
-    C11 = M00 * M22 - M02 * M02
-    C12 = M01 * M02 - M00 * M12
-    C22 = M00 * M11 - M01 * M01
-    idet = 1.0 / det
-    return (
-        (C00 * r0 + C01 * r1 + C02 * r2) * idet,
-        (C01 * r0 + C11 * r1 + C12 * r2) * idet,
-        (C02 * r0 + C12 * r1 + C22 * r2) * idet,
-    )
-
-
 def _unit2(x, y):
     s = _sqrt(x * x + y * y)
     return x / s, y / s
@@ -568,38 +530,13 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         (x3, y3, np3x, np3y, b3, d3, k3, bb3, d3 * b3, P3, cs3),
     )
 
-    # -- start: IRLS in the paper's parameters p = (F_C1a, F_C2b, F_C3g), plane coordinates
-    S_b = (m - (x1 * Gy - y1 * Gx)) / ((x2 - x1) * eby - (y2 - y1) * ebx)
-    S_g = (m - (x2 * Gy - y2 * Gx)) / ((x3 - x2) * egy - (y3 - y2) * egx)
-    S_a = (m - (x3 * Gy - y3 * Gx)) / ((x1 - x3) * eay - (y1 - y3) * eax)
-    # g_1 = S_g e_g + p_0 e_a - p_2 e_g; g_2 = S_a e_a - p_0 e_a + p_1 e_b;
-    # g_3 = S_b e_b - p_1 e_b + p_2 e_g: (g0, first column, second column) per contact
-    irls = (
-        (S_g * egx, S_g * egy, eax, eay, -egx, -egy),
-        (S_a * eax, S_a * eay, -eax, -eay, ebx, eby),
-        (S_b * ebx, S_b * eby, -ebx, -eby, egx, egy),
-    )
-    quad = []
-    for (g0x, g0y, ux, uy, vx, vy), (_x, _y, npx, npy, _b, _d, _k, _bb, db, _P, _cs) in zip(
-        irls, cons, strict=True
-    ):
-        su = npx * ux + npy * uy
-        sv = npx * vx + npy * vy
-        sg = npx * g0x + npy * g0y
-        lx = g0x - sg * npx - db * npx
-        ly = g0y - sg * npy - db * npy
-        quad.append(
-            (
-                ux * ux + uy * uy - su * su,
-                ux * vx + uy * vy - su * sv,
-                vx * vx + vy * vy - sv * sv,
-                ux * lx + uy * ly,
-                vx * lx + vy * ly,
-            )
-        )
-    q1, q2, q3 = quad
-    # one reweighted step, weights (c_i / N_i)^2 with the normal forces N_i = d_i / b_i of the
-    # s* = 0 candidate F_i = N_i n_i (floored at 5% of the mean load)
+    # -- start: the weighted least-squares point of one IRLS step (weights w_i = (c_i / N_i)^2,
+    # N_i = l_i = d_i / b_i the normal forces of the s* = 0 candidate F_i = l_i n_i, floored at
+    # 5% of the mean load): minimise sum_i w_i Q_i(g_i) / 2 subject to sum_i L_i g_i = T, with
+    # Q_i(g) = |F_i|^2 - (F_i . n_i)^2 = g^T A_i g - 2 d_i b_i n_p . g + const the squared
+    # tangential force, A_i = I - n_p n_p^T (A_i^-1 = I + n_p n_p^T / b_i^2). Stationarity:
+    # w_i (A_i g_i - d_i b_i n_p) = L_i^T mu, so g_i = l_i n_p + A_i^-1 L_i^T mu / w_i and
+    # (sum_i L_i A_i^-1 L_i^T / w_i) mu = T - sum_i L_i l_i n_p (3 x 3); u0 = mu / |mu|.
     Nbar = max(_sqrt(fx * fx + fy * fy + fz * fz) / 3.0, 1e-12)
     floor = 0.05 * Nbar
     w1 = cw1 / max(d1 / b1 if b1 > 0.0 else 0.0, floor)
@@ -608,17 +545,52 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     wmax = max(w1, w2, w3)
     if not 0.0 < wmax < _INF:
         return _fail("start")
-    w1, w2, w3 = (w1 / wmax) ** 2, (w2 / wmax) ** 2, (w3 / wmax) ** 2
-    p = _weighted_point(q1, q2, q3, w1, w2, w3)
-    if p is None:
+    M00 = M01 = M11 = M02 = M12 = M22 = 0.0
+    r0, r1, r2 = Gx, Gy, m
+    start = []
+    for w, rx, ry, npx, npy, b, d in (
+        (w1, x1, y1, np1x, np1y, b1, d1),
+        (w2, x2, y2, np2x, np2y, b2, d2),
+        (w3, x3, y3, np3x, np3y, b3, d3),
+    ):
+        iw = (wmax / w) ** 2
+        beta = 1.0 / max(b * b, 1e-6)  # b_i -> 0 (a normal in the contact plane): regularised
+        e11 = 1.0 + npx * npx * beta
+        e12 = npx * npy * beta
+        e22 = 1.0 + npy * npy * beta
+        l0 = d * b * (1.0 + (npx * npx + npy * npy) * beta)  # A_i^-1 (d_i b_i n_p) = l0 n_p
+        g0x, g0y = l0 * npx, l0 * npy
+        r0 -= g0x
+        r1 -= g0y
+        r2 -= rx * g0y - ry * g0x
+        c1 = rx * e12 - ry * e11  # rows of L_i A_i^-1: (e11, e12), (e12, e22), (c1, c2)
+        c2 = rx * e22 - ry * e12
+        M00 += iw * e11
+        M01 += iw * e12
+        M11 += iw * e22
+        M02 += iw * c1
+        M12 += iw * c2
+        M22 += iw * (rx * c2 - ry * c1)
+        start.append((iw, rx, ry, e11, e12, e22, g0x, g0y))
+    C00 = M11 * M22 - M12 * M12
+    C01 = M02 * M12 - M01 * M22
+    C02 = M01 * M12 - M02 * M11
+    det3 = M00 * C00 + M01 * C01 + M02 * C02
+    if not (det3 > 0.0 and det3 < _INF):
         return _fail("start")
-    pa, pb, pg = p
-    g1x = S_g * egx + pa * eax - pg * egx
-    g1y = S_g * egy + pa * eay - pg * egy
-    g2x = S_a * eax - pa * eax + pb * ebx
-    g2y = S_a * eay - pa * eay + pb * eby
-    g3x = S_b * ebx - pb * ebx + pg * egx
-    g3y = S_b * eby - pb * eby + pg * egy
+    C11 = M00 * M22 - M02 * M02
+    C12 = M01 * M02 - M00 * M12
+    C22 = M00 * M11 - M01 * M01
+    im = 1.0 / det3
+    u1 = (C00 * r0 + C01 * r1 + C02 * r2) * im
+    u2 = (C01 * r0 + C11 * r1 + C12 * r2) * im
+    u3 = (C02 * r0 + C12 * r1 + C22 * r2) * im
+    gs = []
+    for iw, rx, ry, e11, e12, e22, g0x, g0y in start:
+        vx = u1 - ry * u3
+        vy = u2 + rx * u3
+        gs.append((g0x + iw * (e11 * vx + e12 * vy), g0y + iw * (e12 * vx + e22 * vy)))
+    (g1x, g1y), (g2x, g2y), (g3x, g3y) = gs
     N1 = d1 * b1 + np1x * g1x + np1y * g1y
     N2 = d2 * b2 + np2x * g2x + np2y * g2y
     N3 = d3 * b3 + np3x * g3x + np3y * g3y
@@ -628,28 +600,12 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     rh1 = _sqrt(t1) if t1 > 0.0 else 0.0
     rh2 = _sqrt(t2) if t2 > 0.0 else 0.0
     rh3 = _sqrt(t3) if t3 > 0.0 else 0.0
-    # t0: the largest opening demand of the start; u0: the Lagrange multiplier of its
-    # equilibrium constraint, L_i^T u0 = w_i (g_i - N_i n_p,i) (the gradient of w_i Q_i / 2), in
-    # least squares: the rho_i are centred (sum_i rho_i = 0), so sum_i L_i L_i^T is
-    # diag(3, 3, sum_i |rho_i|^2)
+    # t0: the largest opening demand of the start; u0 = mu / |mu|
     th1, th2, th3 = _atan2(rh1, N1), _atan2(rh2, N2), _atan2(rh3, N3)
     if angle:
         t0 = max(cw1 * th1, cw2 * th2, cw3 * th3)
     else:
         t0 = max(cw1 * _tan(min(th1, 1.5)), cw2 * _tan(min(th2, 1.5)), cw3 * _tan(min(th3, 1.5)))
-    R0 = R1 = R2 = 0.0
-    for w, N, gx, gy, npx, npy, rx, ry in (
-        (w1, N1, g1x, g1y, np1x, np1y, x1, y1),
-        (w2, N2, g2x, g2y, np2x, np2y, x2, y2),
-        (w3, N3, g3x, g3y, np3x, np3y, x3, y3),
-    ):
-        sx = w * (gx - N * npx)
-        sy = w * (gy - N * npy)
-        R0 += sx
-        R1 += sy
-        R2 += rx * sy - ry * sx
-    A22 = x1 * x1 + y1 * y1 + x2 * x2 + y2 * y2 + x3 * x3 + y3 * y3
-    u1, u2, u3 = R0 / 3.0, R1 / 3.0, R2 / A22
     lu = _sqrt(u1 * u1 + u2 * u2 + u3 * u3)
     if not 0.0 < lu < _INF:
         return _fail("start")
