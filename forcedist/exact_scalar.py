@@ -127,11 +127,11 @@ def _fail(reason: str, iterations: int = 0, residual: float = _INF) -> ScalarSol
     return ScalarSolution(False, reason, iterations=iterations, residual=residual)
 
 
-def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
+def _newton(cons, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
     """Newton on the dual optimality conditions ``R(u, t) = sum_i L_i g_i(L_i^T u; tau_i(t)) - T
     = 0`` from (u, t), |u| = 1 (module docstring; support points inlined).
 
-    ``econs[i] = (rho_ix, rho_iy, n_px, n_py, b, d, k, b^2, P_i, c_sat, |n_p|^2, 1/d)``.
+    ``cons[i] = (rho_ix, rho_iy, n_px, n_py, b, d, k, b^2, P_i, c_sat, |n_p|^2, 1/d)``.
 
     Step: h_i is homogeneous of degree one in v = L_i^T u, so its 2 x 2 Hessian is
     ``H_i = sigma_i w w^T`` with w = (-v_y, v_x), sigma_i = tr H_i / |v|^2 (tr H_i from the
@@ -167,7 +167,7 @@ def _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
             R2 = -m
             J00 = J01 = J11 = J02 = J12 = J22 = J03 = J13 = J23 = 0.0
             trial = None if jacobian else []
-            for rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, nn, id_ in econs:
+            for rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, nn, id_ in cons:
                 if tt >= P_i:
                     c = c_sat
                     dc = 0.0
@@ -524,10 +524,11 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     # saturated cones (t >= P_i) stay at their real angle: c_i = 1 / sin^2 phi_i = 1 + 1/mu_i^2
     cs1, cs2, cs3 = 1.0 + 1.0 / (mu1 * mu1), 1.0 + 1.0 / (mu2 * mu2), 1.0 + 1.0 / (mu3 * mu3)
     bb1, bb2, bb3 = b1 * b1, b2 * b2, b3 * b3
+    # per contact: (rho_x, rho_y, n_px, n_py, b, d, k, b^2, P, c_sat, |n_p|^2, 1/d)
     cons = (
-        (x1, y1, np1x, np1y, b1, d1, k1, bb1, d1 * b1, P1, cs1),
-        (x2, y2, np2x, np2y, b2, d2, k2, bb2, d2 * b2, P2, cs2),
-        (x3, y3, np3x, np3y, b3, d3, k3, bb3, d3 * b3, P3, cs3),
+        (x1, y1, np1x, np1y, b1, d1, k1, bb1, P1, cs1, np1x * np1x + np1y * np1y, 1.0 / d1),
+        (x2, y2, np2x, np2y, b2, d2, k2, bb2, P2, cs2, np2x * np2x + np2y * np2y, 1.0 / d2),
+        (x3, y3, np3x, np3y, b3, d3, k3, bb3, P3, cs3, np3x * np3x + np3y * np3y, 1.0 / d3),
     )
 
     # -- start: the weighted least-squares point of one IRLS step (weights w_i = (c_i / N_i)^2,
@@ -612,13 +613,6 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     u1, u2, u3 = u1 / lu, u2 / lu, u3 / lu
     t = max(t0, 1e-6)
 
-    # -- Newton on the dual optimality conditions (:func:`_newton`): the per-contact constants
-    econs = (
-        (x1, y1, np1x, np1y, b1, d1, k1, bb1, P1, cs1, np1x * np1x + np1y * np1y, 1.0 / d1),
-        (x2, y2, np2x, np2y, b2, d2, k2, bb2, P2, cs2, np2x * np2x + np2y * np2y, 1.0 / d2),
-        (x3, y3, np3x, np3y, b3, d3, k3, bb3, P3, cs3, np3x * np3x + np3y * np3y, 1.0 / d3),
-    )
-
     ctx = (
         cons,
         nrm,
@@ -654,7 +648,7 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     reason = "start outside the domain"
     iters = 0
     norm = _INF
-    out = _newton(econs, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol * (1.0 + Tn), max_iter)
+    out = _newton(cons, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol * (1.0 + Tn), max_iter)
     if out is not None:
         converged, u1, u2, u3, t, sps, iters, norm = out
         reason = "not converged"
@@ -769,7 +763,7 @@ def _try_inactive(ctx, cons, angle, Gx, Gy, m, j, sign, iters, norm, t_start=Non
     if root is _SEPARATING:
         return _fail("separated", iters, norm)
     t_j, (v1, v2, v3), sps, gjx, gjy = root
-    _x, _y, npx, npy, b, d, k, _bb, _db, P_j, _cs = cons[j]
+    _x, _y, npx, npy, b, d, k, _bb, P_j, _cs, _nn, _id = cons[j]
     N = d * b + npx * gjx + npy * gjy
     tt = d * d + gjx * gjx + gjy * gjy - N * N
     tau = k * min(t_j, P_j)
@@ -808,7 +802,7 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
         val = -uT
         dval = 0.0
         sps = []
-        for rx, ry, npx, npy, b, d, k, bb, _db, P_i, c_sat in others:
+        for rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, _nn, _id in others:
             if t >= P_i:
                 c = c_sat
                 dc = 0.0
@@ -905,7 +899,7 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
     sFx, sFy, sFz = fx, fy, fz
     sMx, sMy, sMz = mx, my, mz
     for i in (0, 1, 2):
-        rx, ry, _npx, _npy, _b, d, k, _bb, _db, P_i, _cs = cons[i]
+        rx, ry, _npx, _npy, _b, d, k, _bb, P_i, _cs, _nn, _id = cons[i]
         nx, ny, nz = nrm[i]
         sx, sy, sz = spos[i]
         phi = phis[i]
