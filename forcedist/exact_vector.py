@@ -28,9 +28,9 @@ Steps, each only on the stances the previous ones leave:
    A plane below the apex of a cone (d_i < 0 with a non-empty section, one branch of a
    hyperbola) takes the other root of the support point (S -> -S, as in
    :func:`forcedist.exact_dual.support_points`); a stance with some d_i = 0 is left undecided.
-3. Start: the IRLS point in the paper's free parameters p = (F_C1a, F_C2b, F_C3g) (Section 3.2),
-   exponents q = 1, 1, 2, 4; t0 its largest opening demand; u0 the least-squares dual of
-   L_i^T u = lambda_i grad_g theta_i.
+3. Start (as :mod:`forcedist.exact_scalar`): one weighted least-squares step in Lagrangian
+   form, weights (c_i / N_i)^2 with the normal forces N_i = d_i / b_i of the s* = 0 candidate;
+   t0 the largest opening demand of its forces, u0 its Lagrange multiplier (normalised).
 4. One inactive contact first where its dual vector |L_j^T u0| is clearly the shortest
    (< 0.55 of the next): u = +-(y_j, -x_j, 1) / |.|, the scalar root of
    ``f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T`` (f is non-decreasing: safeguarded
@@ -95,7 +95,6 @@ _LINE_SEARCH = 3  # halvings of the first Newton's step (step 5)
 _RESTART_ITER = 12  # Newton iterations of a restart (step 8)
 _RESTART_OFFSETS = (1e-2, 1e-1)  # moves of u off the kink L_j^T u = 0 (step 8)
 _CLEAR = 0.55  # |L_j^T u0| below this fraction of the next: contact j inactive first (step 4)
-_IRLS = (1, 1, 2, 4)  # exponents q of the start's reweighting (step 3)
 
 
 @dataclass(frozen=True)
@@ -869,89 +868,47 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
     Gx, Gy, m = st.Gx, st.Gy, st.m
     f = np.stack([ct.fx, ct.fy, ct.fz])
     cw = 1.0 / st.k
-    x1, x2, x3 = x
-    y1, y2, y3 = y
 
-    # -- 3. start: IRLS in the paper's parameters p = (F_C1a, F_C2b, F_C3g), plane coordinates
-    def unit2(ax, ay):
-        ln = np.sqrt(ax * ax + ay * ay)
-        return ax / ln, ay / ln
-
-    eax, eay = unit2(x2 - x1, y2 - y1)
-    ebx, eby = unit2(x3 - x2, y3 - y2)
-    egx, egy = unit2(x1 - x3, y1 - y3)
-    S_b = (m - (x1 * Gy - y1 * Gx)) / ((x2 - x1) * eby - (y2 - y1) * ebx)
-    S_g = (m - (x2 * Gy - y2 * Gx)) / ((x3 - x2) * egy - (y3 - y2) * egx)
-    S_a = (m - (x3 * Gy - y3 * Gx)) / ((x1 - x3) * eay - (y1 - y3) * eax)
-    g0x = np.stack([S_g * egx, S_a * eax, S_b * ebx])
-    g0y = np.stack([S_g * egy, S_a * eay, S_b * eby])
-    Ux = np.stack([eax, -eax, -ebx])
-    Uy = np.stack([eay, -eay, -eby])
-    Vx = np.stack([-egx, ebx, egx])
-    Vy = np.stack([-egy, eby, egy])
-    su = npx * Ux + npy * Uy
-    sv = npx * Vx + npy * Vy
-    sgn = npx * g0x + npy * g0y
-    db = d * bn
-    lx = g0x - sgn * npx - db * npx
-    ly = g0y - sgn * npy - db * npy
-    a11 = Ux * Ux + Uy * Uy - su * su
-    a12 = Ux * Vx + Uy * Vy - su * sv
-    a22 = Vx * Vx + Vy * Vy - sv * sv
-    l1 = Ux * lx + Uy * ly
-    l2 = Vx * lx + Vy * ly
+    # -- 3. start: one weighted least-squares step in Lagrangian form (exact_scalar's start):
+    # minimise sum_i w_i Q_i(g_i) / 2 over the equilibrium forces, Q_i the squared tangential
+    # force, w_i = (c_i / N_i)^2 with N_i = d_i / b_i (the s* = 0 candidate, floored at 5% of the
+    # mean load); g_i = l_i n_p + A_i^-1 L_i^T mu / w_i, A_i^-1 = I + n_p n_p^T / b_i^2, and
+    # (sum_i L_i A_i^-1 L_i^T / w_i) mu = T - sum_i L_i l_i n_p; u0 = mu / |mu|
     Nbar = np.maximum(_norm(f) / 3.0, 1e-12)
     floor = 0.05 * Nbar
-    N = np.broadcast_to(Nbar, (3, M))
-    sig = np.zeros((3, M))
-    good = np.ones(M, dtype=bool)
-    for q in _IRLS:
-        w = (cw / np.maximum(N, floor)) ** 2
-        if q > 1:
-            smax = np.max(sig, axis=0)
-            w = np.where(smax > 0.0, w * (sig / smax) ** (2 * (q - 1)), w)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = cw / np.maximum(np.where(bn > 0.0, d / bn, 0.0), floor)
         wmax = np.max(w, axis=0)
-        good &= (wmax > 0.0) & np.isfinite(wmax)
-        w1, w2, w3 = w / wmax
-        # contact 1 depends on (p0, p2), contact 2 on (p0, p1), contact 3 on (p1, p2)
-        A00 = w1 * a11[0] + w2 * a11[1] + 1e-12
-        A11 = w2 * a22[1] + w3 * a11[2] + 1e-12
-        A22 = w1 * a22[0] + w3 * a22[2] + 1e-12
-        A01 = w2 * a12[1]
-        A02 = w1 * a12[0]
-        A12 = w3 * a12[2]
-        r0 = -(w1 * l1[0] + w2 * l1[1])
-        r1 = -(w2 * l2[1] + w3 * l1[2])
-        r2 = -(w1 * l2[0] + w3 * l2[2])
-        pa, pb, pg = _solve3_sym(A00, A01, A02, A11, A12, A22, r0, r1, r2)
-        gx = g0x + np.stack([pa * eax - pg * egx, -pa * eax + pb * ebx, -pb * ebx + pg * egx])
-        gy = g0y + np.stack([pa * eay - pg * egy, -pa * eay + pb * eby, -pb * eby + pg * egy])
-        N = db + npx * gx + npy * gy
-        tq = d * d + gx * gx + gy * gy - N * N
-        rh = np.sqrt(np.maximum(tq, 0.0))
-        sig = cw * rh / np.maximum(N, floor)
+        good = (wmax > 0.0) & np.isfinite(wmax)
+        iw = (wmax / w) ** 2
+    beta = 1.0 / np.maximum(bn * bn, 1e-6)  # b_i -> 0 (a normal in the contact plane)
+    e11 = 1.0 + npx * npx * beta
+    e12 = npx * npy * beta
+    e22 = 1.0 + npy * npy * beta
+    l0 = d * bn * (1.0 + (npx * npx + npy * npy) * beta)  # A_i^-1 (d_i b_i n_p) = l0 n_p
+    g0x, g0y = l0 * npx, l0 * npy
+    c1 = x * e12 - y * e11  # rows of L_i A_i^-1: (e11, e12), (e12, e22), (c1, c2)
+    c2 = x * e22 - y * e12
+    u1, u2, u3 = _solve3_sym(
+        (iw * e11).sum(0),
+        (iw * e12).sum(0),
+        (iw * c1).sum(0),
+        (iw * e22).sum(0),
+        (iw * c2).sum(0),
+        (iw * (x * c2 - y * c1)).sum(0),
+        Gx - g0x.sum(0),
+        Gy - g0y.sum(0),
+        m - (x * g0y - y * g0x).sum(0),
+    )
+    vx = u1 - y * u3
+    vy = u2 + x * u3
+    gx = g0x + iw * (e11 * vx + e12 * vy)
+    gy = g0y + iw * (e12 * vx + e22 * vy)
+    N = d * bn + npx * gx + npy * gy
+    rh = np.sqrt(np.maximum(d * d + gx * gx + gy * gy - N * N, 0.0))
     th = np.arctan2(rh, N)
-    if angle:
-        dem = cw * th
-    else:
-        tn = np.tan(np.minimum(th, 1.5))
-        dem = cw * tn
+    dem = cw * th if angle else cw * np.tan(np.minimum(th, 1.5))
     t0 = np.max(dem, axis=0)
-    it0 = 1.0 / np.maximum(t0, 1e-300)
-    lam = (dem * it0) ** 7 * cw if angle else (dem * it0) ** 7 * cw * (1.0 + tn * tn)
-    lam = np.maximum(lam, 1e-3 * np.max(lam, axis=0))
-    irh = 1.0 / np.maximum(rh, 1e-300)
-    nux = N * (gx - N * npx) * irh - rh * npx
-    nuy = N * (gy - N * npy) * irh - rh * npy
-    sc = lam / np.maximum(np.sqrt(nux * nux + nuy * nuy), 1e-300)
-    sx_, sy_ = sc * nux, sc * nuy
-    B0 = sx_.sum(0)
-    B1 = sy_.sum(0)
-    B2 = (x * sy_ - y * sx_).sum(0)
-    C02 = -(y1 + y2 + y3)
-    C12 = x1 + x2 + x3
-    C22 = (x * x + y * y).sum(0)
-    u1, u2, u3 = _solve3_sym(3.0, 0.0, C02, 3.0, C12, C22, B0, B1, B2)
     lu = np.sqrt(u1 * u1 + u2 * u2 + u3 * u3)
     good &= np.isfinite(lu) & (lu > 0.0) & np.isfinite(t0)
     u1, u2, u3 = u1 / lu, u2 / lu, u3 / lu
