@@ -1,7 +1,9 @@
 """Benchmark of the force distribution solvers on the same random stances, one run.
 
-Prints markdown tables: per-stance latency (median and interquartile range) of the exact solver
-(single stance, fast path), the general conic path, the paper's incremental method, and a
+Prints markdown tables: per-stance latency (median and interquartile range; the 3-contact single
+stance rows over 7 passes through their stances, with the median of the pass medians and their
+range) of the exact solver (single stance, fast path), the general conic path, the paper's
+incremental method, and a
 cvxpy + Clarabel bisection baseline; batch throughput of the exact solver for 3 and 4 contacts
 (``solve_batch`` end to end, median of repeated runs), and of the vectorised and batch dual
 kernels on their own.
@@ -51,14 +53,27 @@ def problems_of(arrays, indices):
     ]
 
 
-def latency(fn, problems):
+def latency(fn, problems, passes=1):
+    """Per-stance latency in us over ``passes`` passes through ``problems`` (one call per stance
+    and pass, never the same stance twice in a row): (median of the pass medians, 25th and 75th
+    percentiles of all calls, (min, max) of the pass medians)."""
     times = []
-    for problem in problems:
-        start = time.perf_counter()
-        fn(problem)
-        times.append(time.perf_counter() - start)
+    medians = []
+    for _ in range(passes):
+        one = []
+        for problem in problems:
+            start = time.perf_counter()
+            fn(problem)
+            one.append(time.perf_counter() - start)
+        medians.append(np.median(one) * 1e6)
+        times.extend(one)
     t = np.array(times) * 1e6
-    return np.median(t), np.percentile(t, 25), np.percentile(t, 75)
+    return (
+        float(np.median(medians)),
+        np.percentile(t, 25),
+        np.percentile(t, 75),
+        (min(medians), max(medians)),
+    )
 
 
 def cvxpy_bisection(k):
@@ -134,60 +149,88 @@ def main(argv) -> int:
 
     single = problems_of(s3, feasible_fast[:n_single])
     solve_exact(single[0])
-    m, q1, q3 = latency(solve_exact, single)
+    passes = 3 if quick else 7
     rows.append(
-        ("exact, 3 contacts, single stance (solve_exact, fast path)", m, q1, q3, len(single))
+        (
+            "exact, 3 contacts, single stance (solve_exact, fast path)",
+            *latency(solve_exact, single, passes),
+            passes,
+            len(single),
+        )
     )
     from forcedist.exact_scalar import solve_exact_scalar
 
     scalar = [p for p in single if solve_exact_scalar(p) is not None]
     if scalar:
-        m, q1, q3 = latency(solve_exact, scalar)
         rows.append(
             (
                 f"exact, 3 contacts, single stance answered by the scalar kernel "
                 f"(forcedist.exact_scalar; {len(scalar)} of {len(single)})",
-                m,
-                q1,
-                q3,
+                *latency(solve_exact, scalar, passes),
+                passes,
                 len(scalar),
             )
         )
     infeasible = problems_of(s3, np.nonzero(fast3 & ~b3.feasible)[0][:n_single])
-    m, q1, q3 = latency(solve_exact, infeasible)
     rows.append(
         (
             "exact, 3 contacts, single infeasible stance (phase one, separating wrench)",
-            m,
-            q1,
-            q3,
+            *latency(solve_exact, infeasible, passes),
+            passes,
             len(infeasible),
         )
     )
     four = problems_of(s4, range(n_slow))
-    m, q1, q3 = latency(solve_exact, four)
     rows.append(
-        ("exact, 4 contacts, single stance (solve_exact, incl. fallbacks)", m, q1, q3, n_slow)
+        (
+            "exact, 4 contacts, single stance (solve_exact, incl. fallbacks)",
+            *latency(solve_exact, four),
+            1,
+            n_slow,
+        )
     )
-    m, q1, q3 = latency(solve_general, single[:n_slow])
-    rows.append(("general conic path (Clarabel bisection), 3 contacts", m, q1, q3, n_slow))
-    m, q1, q3 = latency(solve_general, problems_of(s6, range(n_slow)))
-    rows.append(("general conic path, 6 contacts", m, q1, q3, n_slow))
+    rows.append(
+        (
+            "general conic path (Clarabel bisection), 3 contacts",
+            *latency(solve_general, single[:n_slow]),
+            1,
+            n_slow,
+        )
+    )
+    rows.append(
+        (
+            "general conic path, 6 contacts",
+            *latency(solve_general, problems_of(s6, range(n_slow))),
+            1,
+            n_slow,
+        )
+    )
     try:
         from forcedist.incremental import solve_incremental
 
-        m, q1, q3 = latency(lambda p: solve_incremental(p, step=0.01), single[:n_slow])
-        rows.append(("paper's incremental method (step 0.01)", m, q1, q3, n_slow))
+        rows.append(
+            (
+                "paper's incremental method (step 0.01)",
+                *latency(lambda p: solve_incremental(p, step=0.01), single[:n_slow]),
+                1,
+                n_slow,
+            )
+        )
     except ImportError:
         pass
     baseline = cvxpy_bisection(3)
-    m_cvx, q1, q3 = latency(baseline, single[:n_slow])
-    rows.append(("cvxpy + Clarabel bisection baseline (to 1e-6)", m_cvx, q1, q3, n_slow))
+    cvx_row = ("cvxpy + Clarabel bisection baseline (to 1e-6)", *latency(baseline, single[:n_slow]))
+    rows.append((*cvx_row, 1, n_slow))
+    m_cvx = cvx_row[1]
 
-    print("| solver | median us/stance | IQR us | stances |")
-    print("|---|---:|---:|---:|")
-    for name, m, q1, q3, count in rows:
-        print(f"| {name} | {m:,.0f} | {q1:,.0f} - {q3:,.0f} | {count} |")
+    print(
+        "| solver | median us/stance | IQR us | passes | min - max of the pass medians us | "
+        "stances |"
+    )
+    print("|---|---:|---:|---:|---:|---:|")
+    for name, m, q1, q3, (lo, hi), n_passes, count in rows:
+        spread = f"{lo:,.0f} - {hi:,.0f}" if n_passes > 1 else "-"
+        print(f"| {name} | {m:,.0f} | {q1:,.0f} - {q3:,.0f} | {n_passes} | {spread} | {count} |")
     print()
     print(
         "| batch (solve_batch, end to end) | stances | runs | median s | min - max s | "
