@@ -168,18 +168,7 @@ def _newton(cons, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
             J00 = J01 = J11 = J02 = J12 = J22 = J03 = J13 = J23 = 0.0
             trial = None if jacobian else []
             for rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, nn, id_ in cons:
-                if tt >= P_i:
-                    c = c_sat
-                    dc = 0.0
-                elif angle:
-                    tau = k * tt
-                    s = _sin(tau)
-                    c = 1.0 / (s * s)
-                    dc = -2.0 * _cos(tau) * c / s * k
-                else:
-                    ms = k * tt
-                    c = 1.0 + 1.0 / (ms * ms)
-                    dc = -2.0 / (ms * ms * ms) * k
+                c, dc = _opening_c(k, P_i, c_sat, tt, angle)
                 vx = v1 - ry * v3
                 vy = v2 + rx * v3
                 a = npx * vx + npy * vy
@@ -283,13 +272,7 @@ def _newton(cons, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
         M01 = J01 + sc * u1 * u2
         M02 = J02 + sc * u1 * u3
         M12 = J12 + sc * u2 * u3
-        C00 = M11 * M22 - M12 * M12
-        C01 = M02 * M12 - M01 * M22
-        C02 = M01 * M12 - M02 * M11
-        C11 = M00 * M22 - M02 * M02
-        C12 = M01 * M02 - M00 * M12
-        C22 = M00 * M11 - M01 * M01
-        det = M00 * C00 + M01 * C01 + M02 * C02
+        C00, C01, C02, C11, C12, C22, det = _adjugate3(M00, M01, M02, M11, M12, M22)
         a0 = -(C00 * R0 + C01 * R1 + C02 * R2)
         a1 = -(C01 * R0 + C11 * R1 + C12 * R2)
         a2 = -(C02 * R0 + C12 * R1 + C22 * R2)
@@ -314,6 +297,34 @@ def _newton(cons, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
         ln = _sqrt(v1 * v1 + v2 * v2 + v3 * v3)
         v1, v2, v3 = v1 / ln, v2 / ln, v3 / ln
         tt = t + st
+
+
+def _adjugate3(m00, m01, m02, m11, m12, m22):
+    """(c00, c01, c02, c11, c12, c22, det): the adjugate and the determinant of the symmetric
+    3 x 3 matrix with upper triangle (m00, m01, m02, m11, m12, m22), so A^-1 = adj(A) / det
+    (Cramer's rule). Plain arithmetic: Python floats or numpy arrays alike."""
+    c00 = m11 * m22 - m12 * m12
+    c01 = m02 * m12 - m01 * m22
+    c02 = m01 * m12 - m02 * m11
+    c11 = m00 * m22 - m02 * m02
+    c12 = m01 * m02 - m00 * m12
+    c22 = m00 * m11 - m01 * m01
+    return c00, c01, c02, c11, c12, c22, m00 * c00 + m01 * c01 + m02 * c02
+
+
+def _opening_c(k, P_i, c_sat, t, angle):
+    """(c_i, dc_i/dt) at opening scale t with saturation (t >= P_i: the real cone, dc/dt = 0):
+    c = 1 / sin^2 tau_i, tau_i = k_i t (angle, k_i = phi_i / P_i) or atan(k_i t) (friction,
+    k_i = mu_i / P_i)."""
+    if t >= P_i:
+        return c_sat, 0.0
+    if angle:
+        tau = k * t
+        s = _sin(tau)
+        c = 1.0 / (s * s)
+        return c, -2.0 * _cos(tau) * c / s * k
+    ms = k * t
+    return 1.0 + 1.0 / (ms * ms), -2.0 / (ms * ms * ms) * k
 
 
 def _unit2(x, y):
@@ -573,15 +584,9 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
         M12 += iw * c2
         M22 += iw * (rx * c2 - ry * c1)
         start.append((iw, rx, ry, e11, e12, e22, g0x, g0y))
-    C00 = M11 * M22 - M12 * M12
-    C01 = M02 * M12 - M01 * M22
-    C02 = M01 * M12 - M02 * M11
-    det3 = M00 * C00 + M01 * C01 + M02 * C02
+    C00, C01, C02, C11, C12, C22, det3 = _adjugate3(M00, M01, M02, M11, M12, M22)
     if not (det3 > 0.0 and det3 < _INF):
         return _fail("start")
-    C11 = M00 * M22 - M02 * M02
-    C12 = M01 * M02 - M00 * M12
-    C22 = M00 * M11 - M01 * M01
     im = 1.0 / det3
     u1 = (C00 * r0 + C01 * r1 + C02 * r2) * im
     u2 = (C01 * r0 + C11 * r1 + C12 * r2) * im
@@ -803,18 +808,7 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
         dval = 0.0
         sps = []
         for rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, _nn, _id in others:
-            if t >= P_i:
-                c = c_sat
-                dc = 0.0
-            elif angle:
-                tau = k * t
-                s = _sin(tau)
-                c = 1.0 / (s * s)
-                dc = -2.0 * _cos(tau) * c / s * k
-            else:
-                ms = k * t
-                c = 1.0 + 1.0 / (ms * ms)
-                dc = -2.0 / (ms * ms * ms) * k
+            c, dc = _opening_c(k, P_i, c_sat, t, angle)
             vx = u1 - ry * u3
             vy = u2 + rx * u3
             a = npx * vx + npy * vy

@@ -73,6 +73,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from forcedist.exact_scalar import _adjugate3
+
 __all__ = ["INFEASIBLE", "OPTIMAL", "UNDECIDED", "ZERO", "VectorSolution", "solve_vector"]
 
 UNDECIDED = 0
@@ -1244,13 +1246,8 @@ def _ascent(st, ct, u, angle, max_iter=12):
 
 def _solve3_sym(a00, a01, a02, a11, a12, a22, r0, r1, r2):
     """x with A x = r for a symmetric 3 x 3 A given by its upper triangle (Cramer's rule)."""
-    c00 = a11 * a22 - a12 * a12
-    c01 = a12 * a02 - a01 * a22
-    c02 = a01 * a12 - a11 * a02
-    c11 = a00 * a22 - a02 * a02
-    c12 = a01 * a02 - a00 * a12
-    c22 = a00 * a11 - a01 * a01
-    idet = 1.0 / (a00 * c00 + a01 * c01 + a02 * c02)
+    c00, c01, c02, c11, c12, c22, det = _adjugate3(a00, a01, a02, a11, a12, a22)
+    idet = 1.0 / det
     return (
         (c00 * r0 + c01 * r1 + c02 * r2) * idet,
         (c01 * r0 + c11 * r1 + c12 * r2) * idet,
