@@ -168,7 +168,20 @@ def _newton(cons, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
             J00 = J01 = J11 = J02 = J12 = J22 = J03 = J13 = J23 = 0.0
             trial = None if jacobian else []
             for rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, nn, id_ in cons:
-                c, dc = _opening_c(k, P_i, c_sat, tt, angle)
+                # _opening_c inlined: this loop is the kernel's hot path (a call per contact
+                # and evaluation costs ~2% of a solve)
+                if tt >= P_i:
+                    c = c_sat
+                    dc = 0.0
+                elif angle:
+                    tau = k * tt
+                    s = _sin(tau)
+                    c = 1.0 / (s * s)
+                    dc = -2.0 * _cos(tau) * c / s * k
+                else:
+                    ms = k * tt
+                    c = 1.0 + 1.0 / (ms * ms)
+                    dc = -2.0 / (ms * ms * ms) * k
                 vx = v1 - ry * v3
                 vy = v2 + rx * v3
                 a = npx * vx + npy * vy
@@ -272,7 +285,14 @@ def _newton(cons, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
         M01 = J01 + sc * u1 * u2
         M02 = J02 + sc * u1 * u3
         M12 = J12 + sc * u2 * u3
-        C00, C01, C02, C11, C12, C22, det = _adjugate3(M00, M01, M02, M11, M12, M22)
+        # _adjugate3 inlined (the hot path, as above)
+        C00 = M11 * M22 - M12 * M12
+        C01 = M02 * M12 - M01 * M22
+        C02 = M01 * M12 - M02 * M11
+        C11 = M00 * M22 - M02 * M02
+        C12 = M01 * M02 - M00 * M12
+        C22 = M00 * M11 - M01 * M01
+        det = M00 * C00 + M01 * C01 + M02 * C02
         a0 = -(C00 * R0 + C01 * R1 + C02 * R2)
         a1 = -(C01 * R0 + C11 * R1 + C12 * R2)
         a2 = -(C02 * R0 + C12 * R1 + C22 * R2)
