@@ -32,7 +32,10 @@ Lagrangian form: minimise sum_i w_i Q_i(g_i) over the equilibrium forces, Q_i th
 tangential force, weights w_i = (c_i / N_i)^2 with the normal forces N_i = d_i / b_i of the
 s* = 0 candidate F_i = N_i n_i (further steps and that IRLS's sharpening cost more Newton
 iterations here than they save, measured on the benchmark's stances). Its Lagrange multiplier
-mu (a 3 x 3 solve) is u0, and t0 is the largest opening demand of its forces.
+mu (a 3 x 3 solve) is u0, and t0 is the largest opening demand of its forces. Where u0 lies
+outside the domain of a support function (a section unbounded in direction L_i^T u0, e.g. a
+normal near the contact plane), Newton starts from the least-squares fit of the sections'
+outward normals at the start forces instead (:func:`_gradient_dual`).
 
 Certificate (the ``"kkt"`` kind of :func:`forcedist.exact.verify_certificate`), checked in
 scaled units exactly as :func:`forcedist.exact_dual._certify` does: Newton converged
@@ -317,6 +320,33 @@ def _newton(cons, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter):
         ln = _sqrt(v1 * v1 + v2 * v2 + v3 * v3)
         v1, v2, v3 = v1 / ln, v2 / ln, v3 / ln
         tt = t + st
+
+
+def _gradient_dual(rows, t0):
+    """u0 from the outward normals of the sections at the start forces: the least-squares u
+    of L_i^T u = lambda_i grad_g theta_i / |grad_g theta_i|, lambda_i = (demand_i / t0)^3
+    (floored at 1e-3 of the largest), normalised; ``rows[i] = (N_i, |F_i,t|, g_ix, g_iy, n_pix,
+    n_piy, x_i, y_i, demand_i)``. The contact points (x_i, y_i) are centred, so
+    sum_i L_i L_i^T = diag(3, 3, sum_i (x_i^2 + y_i^2)). None when degenerate."""
+    it0 = 1.0 / max(t0, 1e-300)
+    lams = [(dem * it0) ** 3 for *_r, dem in rows]
+    lfl = 1e-3 * max(lams)
+    R0 = R1 = R2 = A22 = 0.0
+    for (N, rh, gx, gy, npx, npy, rx, ry, _dem), lam in zip(rows, lams, strict=True):
+        irh = 1.0 / max(rh, 1e-300)
+        nux = N * (gx - N * npx) * irh - rh * npx  # grad_g theta_i (up to a positive factor)
+        nuy = N * (gy - N * npy) * irh - rh * npy
+        sc = max(lam, lfl) / max(_sqrt(nux * nux + nuy * nuy), 1e-300)
+        sx, sy = sc * nux, sc * nuy
+        R0 += sx
+        R1 += sy
+        R2 += rx * sy - ry * sx
+        A22 += rx * rx + ry * ry
+    u1, u2, u3 = R0 / 3.0, R1 / 3.0, R2 / A22
+    lu = _sqrt(u1 * u1 + u2 * u2 + u3 * u3)
+    if not 0.0 < lu < _INF:
+        return None
+    return u1 / lu, u2 / lu, u3 / lu
 
 
 def _adjugate3(m00, m01, m02, m11, m12, m22):
@@ -629,9 +659,14 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     # t0: the largest opening demand of the start; u0 = mu / |mu|
     th1, th2, th3 = _atan2(rh1, N1), _atan2(rh2, N2), _atan2(rh3, N3)
     if angle:
-        t0 = max(cw1 * th1, cw2 * th2, cw3 * th3)
+        dem1, dem2, dem3 = cw1 * th1, cw2 * th2, cw3 * th3
     else:
-        t0 = max(cw1 * _tan(min(th1, 1.5)), cw2 * _tan(min(th2, 1.5)), cw3 * _tan(min(th3, 1.5)))
+        dem1, dem2, dem3 = (
+            cw1 * _tan(min(th1, 1.5)),
+            cw2 * _tan(min(th2, 1.5)),
+            cw3 * _tan(min(th3, 1.5)),
+        )
+    t0 = max(dem1, dem2, dem3)
     lu = _sqrt(u1 * u1 + u2 * u2 + u3 * u3)
     if not 0.0 < lu < _INF:
         return _fail("start")
@@ -673,7 +708,23 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     reason = "start outside the domain"
     iters = 0
     norm = _INF
-    out = _newton(cons, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol * (1.0 + Tn), max_iter)
+    tol_abs = tol * (1.0 + Tn)
+    out = _newton(cons, angle, Gx, Gy, m, u1, u2, u3, t, t_max, tol_abs, max_iter)
+    if out is None:
+        # u0 outside the domain of some support function (a section unbounded in direction
+        # L_i^T u0, e.g. a normal near the contact plane): the least-squares dual of
+        # L_i^T u = lambda_i grad theta_i / |grad theta_i| at the start forces instead, whose
+        # directions are outward normals of the sections there (:func:`_gradient_dual`)
+        w = _gradient_dual(
+            (
+                (N1, rh1, g1x, g1y, np1x, np1y, x1, y1, dem1),
+                (N2, rh2, g2x, g2y, np2x, np2y, x2, y2, dem2),
+                (N3, rh3, g3x, g3y, np3x, np3y, x3, y3, dem3),
+            ),
+            t0,
+        )
+        if w is not None:
+            out = _newton(cons, angle, Gx, Gy, m, *w, t, t_max, tol_abs, max_iter)
     if out is not None:
         converged, u1, u2, u3, t, sps, iters, norm = out
         reason = "not converged"

@@ -223,6 +223,52 @@ def test_saturated_and_inactive_cases_agree_with_solve_batch(opening):
     assert seen["saturated"] >= 10 and seen["inactive"] >= 20
 
 
+@pytest.mark.parametrize("opening", ["angle", "friction"])
+def test_normals_near_the_contact_plane(opening):
+    # one foot on a wall: its normal almost in the plane of the feet (b_i = n_i . e down to
+    # 1e-5), so its section is unbounded in many directions and the least-squares start can
+    # leave the domain of its support function (the kernel then starts from the sections'
+    # outward normals). Every answer agrees with the independent path, and the kernel answers
+    # most feasible stances itself (2 of 35 were left to the numpy path when this was written)
+    rng = np.random.default_rng(41 if opening == "angle" else 42)
+    feasible = answered = compared = 0
+    for _ in range(120):
+        pos = np.array([[0.5, 0.0, 0.0], [-0.3, 0.45, 0.0], [-0.3, -0.45, 0.0]])
+        pos += 0.05 * rng.standard_normal((3, 3))
+        tilt = rng.uniform(0.0, 0.4, 3)
+        tilt[0] = 0.5 * np.pi - 10.0 ** rng.uniform(-5.0, -1.0)
+        az = rng.uniform(0.0, 2.0 * np.pi, 3)
+        nrm = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], 1)
+        mu = rng.uniform(0.5, 1.2, 3)
+        P = rng.choice([0.5, 1.0, 2.0], 3)
+        force = np.array([*(0.2 * rng.standard_normal(2)), -10.0])
+        moment = np.cross(0.05 * rng.standard_normal(3), force)
+        problem = ContactProblem.from_arrays(pos, nrm, mu, force, moment, P)
+        batch = solve_batch(
+            pos[None],
+            nrm[None],
+            mu[None],
+            force[None],
+            moment[None],
+            P[None],
+            opening=opening,
+            use_dual=False,
+        )
+        feasible += int(batch.feasible[0])
+        result = solve_exact_scalar(problem, opening)
+        if result is None:
+            continue
+        assert result.feasible == bool(batch.feasible[0])
+        assert verify_certificate(problem, result, tol=1e-10)
+        answered += int(result.feasible)
+        if result.feasible and batch.method[0] == "newton":
+            s = result.opening_scale
+            assert abs(s - batch.opening_scale[0]) <= 1e-9 * max(1.0, s)
+            compared += 1
+    assert feasible >= 30
+    assert answered >= 0.85 * feasible and compared >= 20
+
+
 def test_saturated_paper_example():
     # contact 1 opens fastest (P = 0.2) and reaches its real cone before s*
     problem = ContactProblem.from_arrays(**PAPER, priorities=[0.2, 1.0, 1.0])
