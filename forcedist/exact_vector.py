@@ -296,10 +296,12 @@ def _step(u1, u2, u3, R, J):
     return zq * qx + zw * wx, zq * qy + zw * wy, zq * qz + zw * wz, dt
 
 
-def _newton(st, u1, u2, u3, t, angle, max_iter, tol, line_search=3):
+def _newton(st, u1, u2, u3, t, angle, max_iter, tol, line_search=3, alternative=None):
     """Damped Newton (module docstring, step 5) from (u, t). The full step is tried on every
     stance in one call; the stances it does not improve try ``alpha = 1/2 .. 1/2^line_search``
-    in one stacked call (the first that passes is taken); a stance none passes stops.
+    in one stacked call (the first that passes is taken); a stance none passes stops. A start
+    outside the domain of the support functions takes ``alternative`` (3 arrays: another u
+    per stance) where given, then has its opening widened.
 
     Returns the final iterate (u, t), the support points there, converged (M,), alive (M,: not
     converged but still improving when ``max_iter`` ran out) and the iteration counts."""
@@ -311,19 +313,31 @@ def _newton(st, u1, u2, u3, t, angle, max_iter, tol, line_search=3):
     alive = np.zeros(M, dtype=bool)
     iters = np.zeros(M, dtype=int)
     norm, R, sp, J = _evaluate(st, u1, u2, u3, t, angle)
-    for _ in range(6):  # a start outside the domain of H: widen the opening
-        bad = np.nonzero(~np.isfinite(norm))[0]
-        if bad.size == 0:
-            break
-        t = t.copy()
-        t[bad] = np.minimum(2.0 * t[bad], 0.9 * st.t_max[bad])
+
+    def reevaluate(bad):
+        """Evaluate again the stances ``bad`` (their u or t changed), in place."""
         bn, bR, bsp, bJ = _evaluate(st.take(bad), u1[bad], u2[bad], u3[bad], t[bad], angle)
-        norm = norm.copy()
         norm[bad] = bn
         for arr, val in zip(R + J, bR + bJ, strict=True):
             arr[bad] = val
         for arr, val in zip(sp, bsp, strict=True):
             arr[:, bad] = val
+
+    norm = norm.copy()
+    t = t.copy()
+    bad = np.nonzero(~np.isfinite(norm))[0]
+    if alternative is not None and bad.size:
+        u1, u2, u3 = (
+            np.where(np.isfinite(norm), u, a)
+            for u, a in zip((u1, u2, u3), alternative, strict=True)
+        )
+        reevaluate(bad)
+    for _ in range(6):  # a start outside the domain of H: widen the opening
+        bad = np.nonzero(~np.isfinite(norm))[0]
+        if bad.size == 0:
+            break
+        t[bad] = np.minimum(2.0 * t[bad], 0.9 * st.t_max[bad])
+        reevaluate(bad)
     alphas = 0.5 ** np.arange(1, line_search + 1)
     todo = np.arange(M)
     for it in range(max_iter + 1):
@@ -914,6 +928,21 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
     lu = np.sqrt(u1 * u1 + u2 * u2 + u3 * u3)
     good &= np.isfinite(lu) & (lu > 0.0) & np.isfinite(t0)
     u1, u2, u3 = u1 / lu, u2 / lu, u3 / lu
+    # the fallback start where u0 leaves a support function's domain (a section unbounded in
+    # direction L_i^T u0, e.g. a normal near the contact plane): the least-squares fit of the
+    # sections' outward normals grad theta_i at the start forces, lambda_i = (demand_i / t0)^3
+    # (:func:`forcedist.exact_scalar._gradient_dual`)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        lam = (dem / np.maximum(t0, 1e-300)) ** 3
+        lam = np.maximum(lam, 1e-3 * np.max(lam, axis=0))
+        irh = 1.0 / np.maximum(rh, 1e-300)
+        nux = N * (gx - N * npx) * irh - rh * npx
+        nuy = N * (gy - N * npy) * irh - rh * npy
+        sc = lam / np.maximum(np.sqrt(nux * nux + nuy * nuy), 1e-300)
+        a1, a2 = (sc * nux).sum(0) / 3.0, (sc * nuy).sum(0) / 3.0
+        a3 = (x * sc * nuy - y * sc * nux).sum(0) / (x * x + y * y).sum(0)
+        la = np.sqrt(a1 * a1 + a2 * a2 + a3 * a3)
+        alt = (a1 / la, a2 / la, a3 / la)
     t0 = np.maximum(t0, 1e-6)
     # the likely inactive contact: the shortest dual vector L_j^T u0, signed like u0
     vn = np.sqrt((u1 - y * u3) ** 2 + (u2 + x * u3) ** 2)
@@ -1005,6 +1034,7 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
             max_iter,
             tol_abs[rows],
             _LINE_SEARCH,
+            (alt[0][rows], alt[1][rows], alt[2][rows]),
         )
         iters[work[rows]] = it
         u_last[:, rows] = np.stack([v1, v2, v3])

@@ -265,3 +265,33 @@ def test_hyperbola_branches_on_the_far_nappe():
         assert abs(upper_bound(problem, F, "angle") - s) <= 1e-12 * max(1.0, s)
         y = sol.dual_wrench[i]
         assert lower_bound(problem, y, None, "angle", strict=False) >= s - 1e-10 * max(1.0, s)
+
+
+@pytest.mark.parametrize("opening", ["angle", "friction"])
+def test_feet_on_walls(opening):
+    # one normal almost in the plane of the feet (a foot on a wall): its section is unbounded
+    # in many directions and the least-squares start can leave its support function's domain
+    # (the kernel then starts from the sections' outward normals). Nearly every stance is
+    # decided (383 and 396 of 400 when this was written) and every decision agrees with the
+    # oracle.
+    rng = np.random.default_rng(51 if opening == "angle" else 52)
+    N = 400
+    pos = np.array([[0.5, 0.0, 0.0], [-0.3, 0.45, 0.0], [-0.3, -0.45, 0.0]])
+    pos = pos + 0.05 * rng.standard_normal((N, 3, 3))
+    tilt = rng.uniform(0.0, 0.4, (N, 3))
+    tilt[:, 0] = 0.5 * np.pi - 10.0 ** rng.uniform(-5.0, -0.5, N)
+    az = rng.uniform(0.0, 2.0 * np.pi, (N, 3))
+    nrm = np.stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)], -1)
+    mu = rng.uniform(0.5, 1.2, (N, 3))
+    P = rng.choice([0.5, 1.0, 2.0], (N, 3))
+    force = np.concatenate([0.2 * rng.standard_normal((N, 2)), np.full((N, 1), -10.0)], 1)
+    moment = np.cross(0.05 * rng.standard_normal((N, 3)), force)
+    sol = solve_vector(pos, nrm, mu, P, force, moment, opening)
+    oracle = solve_batch(pos, nrm, mu, force, moment, P, opening=opening, use_dual=False)
+    decided = sol.status != UNDECIDED
+    assert np.sum(decided) >= 0.94 * N
+    feasible = (sol.status == OPTIMAL) | (sol.status == ZERO)
+    assert np.array_equal(feasible[decided], oracle.feasible[decided])
+    assert np.sum(feasible) >= 0.2 * N
+    exact = feasible & (oracle.method != "general")
+    assert np.max(np.abs(sol.opening_scale - oracle.opening_scale)[exact]) <= 1e-8
