@@ -119,6 +119,20 @@ def cvxpy_bisection(k):
     return solve
 
 
+def machine_speed():
+    """Milliseconds (min of 5) of a fixed pure-Python loop of 10^6 float additions: this
+    machine's speed drifts by up to ~25% within minutes, and the single-stance rows scale with
+    it (plain Python floats)."""
+    times = []
+    for _ in range(5):
+        start = time.perf_counter()
+        x = 0.0
+        for i in range(1_000_000):
+            x += i * 0.5
+        times.append(time.perf_counter() - start)
+    return min(times) * 1e3
+
+
 def repeated(fn, repeat):
     """(last result, median seconds, (min, max) seconds) of ``repeat`` calls."""
     times = []
@@ -138,6 +152,7 @@ def main(argv) -> int:
     s4 = random_stances(n_batch // 5, 4, seed=2)
     s6 = random_stances(n_slow, 6, seed=3)
     rows = []
+    speed_before = machine_speed()
 
     solve_batch(*(a[:20] for a in s3[:5]), priorities=s3[5][:20])  # imports, first calls
     b3, t3, spread3 = repeated(lambda: solve_batch(*s3[:5], priorities=s3[5]), 5)
@@ -319,6 +334,10 @@ def main(argv) -> int:
         f"{int(np.sum(b3.feasible & ~vd))} feasible stances left to the other paths"
     )
     per_stance_batch = t3 / len(b3) * 1e6
+    print(
+        f"machine speed: a fixed loop of 10^6 Python float additions took "
+        f"{speed_before:.0f} ms before these tables and {machine_speed():.0f} ms after"
+    )
     print()
     print(
         f"batch 3-contact: {per_stance_batch:.0f} us/stance; cvxpy baseline / batch = "
