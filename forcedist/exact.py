@@ -11,9 +11,10 @@ and the margins follow from Eq. (24) at mu*_i = intermediate mu at s* (saturated
 
 Dispatch: three contacts go to the plain-float kernel (:mod:`forcedist.exact_scalar`), then the
 batch fast path (s* = 0 test, interior point + Newton on the KKT system, certified); k >= 4
-contacts without cables (mu = 0) or force limits to the general conic path followed by the KKT
-polish of :func:`forcedist.exact_k.polish_general` (s* to 1e-9); everything else, and whatever
-these do not certify, to the general conic path alone. Every result carries
+contacts without cables (mu = 0) or force limits to the general conic path (to a coarse bracket)
+followed by the KKT polish of :func:`forcedist.exact_k.polish_general` (s* to 1e-9,
+:func:`forcedist.exact_k.bisect_and_polish`); everything else, and whatever these do not
+certify, to the general conic path alone. Every result carries
 ``extras["certificate"]`` (JSON-able), checked by :func:`verify_certificate`:
 
 * ``{"kind": "kkt", "dual_wrench": y, "cone_multipliers": lambda, ...}`` (fast path): the KKT
@@ -74,17 +75,16 @@ def solve_exact(
         problem.require_contact_plane()
     simple = bool(np.all(problem.mu > 0) and np.all(~np.isfinite(problem.max_forces)))
     if fast and simple and problem.num_contacts >= 4:
-        # one stance of k >= 4 contacts: the conic bisection (~30 ms) and the KKT polish from
-        # its answer (a few ms, s* to 1e-9) beat the batch fast path run on a single stance
-        # (phase one, interior point and exact_k: ~10x slower, and it certifies fewer)
-        from forcedist.exact_k import polish_general
+        # one stance of k >= 4 contacts: the conic bisection to a coarse bracket and the KKT
+        # polish from its answer (~15 ms, s* to 1e-9; the full bracket where the polish does
+        # not certify) beat the batch fast path run on a single stance (phase one, interior
+        # point and exact_k: ~10x slower, and it certifies fewer)
+        from forcedist.exact_k import bisect_and_polish
 
         zero = _zero_opening(problem, opening)
         if zero is not None:
             return zero
-        result = solve_general(problem, opening)
-        polished = polish_general(problem, result, opening)
-        return polished if polished is not None else result
+        return bisect_and_polish(problem, opening)[0]
     if fast and simple:
         from forcedist.batch import solve_batch
 

@@ -156,6 +156,41 @@ def test_polish_of_the_general_answer_is_certified_and_inside_its_bracket(k, see
     assert tried >= 30 and polished >= 0.75 * tried
 
 
+@pytest.mark.parametrize("k,seed", [(4, 41), (6, 42)])
+def test_bisect_and_polish_from_a_coarse_bracket(k, seed):
+    # the polish from a 1e-4 bracket gives the optimum the full bracket's polish gives, and
+    # where it does not certify, the answer is the full bracket's (the fallback branch)
+    from forcedist.exact_k import COARSE_BRACKET, bisect_and_polish, polish_general
+
+    assert COARSE_BRACKET >= 1e-6  # coarser than the full bisection, or there is no point
+    pos, nrm, mu, force, moment, P = stances(30, k, seed)
+    branches = {"polished": 0, "bracket": 0}
+    for i in range(30):
+        problem = ContactProblem.from_arrays(pos[i], nrm[i], mu[i], force[i], moment[i], P[i])
+        result, certified = bisect_and_polish(problem)
+        full = solve_general(problem)
+        assert result.feasible == full.feasible
+        if not full.feasible:
+            continue
+        if certified:
+            branches["polished"] += 1
+            assert result.extras["certificate"]["kind"] == "kkt"
+            assert verify_certificate(problem, result, tol=1e-9)
+            lower, upper = full.extras["certificate"]["lower"], full.opening_scale
+            assert lower - 1e-9 <= result.opening_scale <= upper + 1e-9
+            reference = polish_general(problem, full)
+            if reference is not None:
+                assert abs(result.opening_scale - reference.opening_scale) <= 1e-10
+        else:
+            branches["bracket"] += 1
+            assert polish_general(problem, full) is None
+            assert result.opening_scale == full.opening_scale
+            assert np.array_equal(result.forces, full.forces)
+    assert branches["polished"] >= 15
+    if k == 6:  # the polish declines some six-contact stances: the fallback branch runs
+        assert branches["bracket"] >= 1
+
+
 def test_polish_declines_what_it_does_not_cover():
     from forcedist.exact_k import polish_general
 
