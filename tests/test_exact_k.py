@@ -158,11 +158,11 @@ def test_polish_of_the_general_answer_is_certified_and_inside_its_bracket(k, see
 
 @pytest.mark.parametrize("k,seed", [(4, 41), (6, 42)])
 def test_bisect_and_polish_from_a_coarse_bracket(k, seed):
-    # the polish from a 1e-4 bracket gives the optimum the full bracket's polish gives, and
+    # the polish from the coarse bracket gives the optimum the full bracket's polish gives, and
     # where it does not certify, the answer is the full bracket's (the fallback branch)
     from forcedist.exact_k import COARSE_BRACKET, bisect_and_polish, polish_general
 
-    assert COARSE_BRACKET >= 1e-6  # coarser than the full bisection, or there is no point
+    assert COARSE_BRACKET > 1e-11  # coarser than the full bisection, or there is no point
     pos, nrm, mu, force, moment, P = stances(30, k, seed)
     branches = {"polished": 0, "bracket": 0}
     for i in range(30):
@@ -189,6 +189,37 @@ def test_bisect_and_polish_from_a_coarse_bracket(k, seed):
     assert branches["polished"] >= 15
     if k == 6:  # the polish declines some six-contact stances: the fallback branch runs
         assert branches["bracket"] >= 1
+
+
+@pytest.mark.parametrize("opening", ["angle", "friction"])
+def test_bisect_and_polish_on_an_incline(opening):
+    # a four-foot stance of the incline scenario (solo12, rounded to 1e-6): vertical forces on
+    # every foot are optimal, a one-parameter family of load splits, and the polish takes as
+    # active the demands within 1e-6 of the largest. It is certified from the coarse bracket
+    # (from a bracket of 1e-4 it was not: every such stance fell back to the full bisection)
+    from forcedist.exact_k import bisect_and_polish
+
+    problem = ContactProblem.from_arrays(
+        [
+            [0.238369, 0.178119, -0.131492],
+            [0.238369, -0.159702, -0.131492],
+            [-0.137569, 0.178119, -0.283381],
+            [-0.137569, -0.159702, -0.283381],
+        ],
+        np.tile([-0.374607, 0.0, 0.927184], (4, 1)),
+        np.full(4, 0.65),
+        [0.0, 0.0, -24.525027],
+        [-0.023824, 0.081378, 0.0],
+    )
+    result, certified = bisect_and_polish(problem, opening)
+    assert certified and result.extras["certificate"]["kind"] == "kkt"
+    slope = math.atan2(0.374607, 0.927184)
+    expected = slope / math.atan(0.65) if opening == "angle" else math.tan(slope) / 0.65
+    assert abs(result.opening_scale - expected) <= 1e-9
+    assert verify_certificate(problem, result)
+    lower, upper = result.extras["general_bracket"]
+    # polished from the coarse bracket (width ~7.6e-8), not the full one (~5.9e-9)
+    assert 2e-8 <= upper - lower <= 2e-7
 
 
 def test_polish_declines_what_it_does_not_cover():
