@@ -355,7 +355,7 @@ def solve_batch(
     # 6. general fallback
     rest = np.nonzero(~certified)[0]
     if rest.size:
-        from forcedist.exact_k import bisect_and_polish
+        from forcedist.exact_k import polish_general
         from forcedist.general import solve_general
 
         for i in rest:
@@ -368,15 +368,17 @@ def solve_batch(
                 P[i],
                 [None if not np.isfinite(c) else c for c in caps[i]],
             )
+            result = solve_general(problem, opening)
             if k >= 4 and simple[i]:
-                # s* to 1e-9 with a KKT certificate: the polish from the bracket's answer
-                result, polished = bisect_and_polish(problem, opening)
-                if polished:
+                # s* to 1e-9 with a KKT certificate: the polish from the bracket's answer (the
+                # full bracket: on the stances the fast path leaves, the polish declines often
+                # enough that exact_k.bisect_and_polish's coarse bracket first costs ~8% more)
+                polished = polish_general(problem, result, opening)
+                if polished is not None:
+                    result = polished
                     certified[i] = True
-                    dual[i] = result.extras["certificate"]["dual_wrench"]
-                    lam_out[i] = result.extras["certificate"]["cone_multipliers"]
-            else:
-                result = solve_general(problem, opening)
+                    dual[i] = polished.extras["certificate"]["dual_wrench"]
+                    lam_out[i] = polished.extras["certificate"]["cone_multipliers"]
             if result.feasible:
                 feasible[i] = True
                 s_out[i] = result.opening_scale
