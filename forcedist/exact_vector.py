@@ -300,8 +300,8 @@ def _newton(st, u1, u2, u3, t, angle, max_iter, tol, line_search=3, alternative=
     """Damped Newton (module docstring, step 5) from (u, t). The full step is tried on every
     stance in one call; the stances it does not improve try ``alpha = 1/2 .. 1/2^line_search``
     in one stacked call (the first that passes is taken); a stance none passes stops. A start
-    outside the domain of the support functions takes ``alternative`` (3 arrays: another u
-    per stance) where given, then has its opening widened.
+    outside the domain of the support functions takes ``alternative(rows)`` (another u, 3
+    arrays, for those stances) where given, then has its opening widened.
 
     Returns the final iterate (u, t), the support points there, converged (M,), alive (M,: not
     converged but still improving when ``max_iter`` ran out) and the iteration counts."""
@@ -327,10 +327,8 @@ def _newton(st, u1, u2, u3, t, angle, max_iter, tol, line_search=3, alternative=
     t = t.copy()
     bad = np.nonzero(~np.isfinite(norm))[0]
     if alternative is not None and bad.size:
-        u1, u2, u3 = (
-            np.where(np.isfinite(norm), u, a)
-            for u, a in zip((u1, u2, u3), alternative, strict=True)
-        )
+        u1, u2, u3 = u1.copy(), u2.copy(), u3.copy()
+        u1[bad], u2[bad], u3[bad] = alternative(bad)
         reevaluate(bad)
     for _ in range(6):  # a start outside the domain of H: widen the opening
         bad = np.nonzero(~np.isfinite(norm))[0]
@@ -928,21 +926,34 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
     lu = np.sqrt(u1 * u1 + u2 * u2 + u3 * u3)
     good &= np.isfinite(lu) & (lu > 0.0) & np.isfinite(t0)
     u1, u2, u3 = u1 / lu, u2 / lu, u3 / lu
-    # the fallback start where u0 leaves a support function's domain (a section unbounded in
-    # direction L_i^T u0, e.g. a normal near the contact plane): the least-squares fit of the
-    # sections' outward normals grad theta_i at the start forces, lambda_i = (demand_i / t0)^3
-    # (:func:`forcedist.exact_scalar._gradient_dual`)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        lam = (dem / np.maximum(t0, 1e-300)) ** 3
-        lam = np.maximum(lam, 1e-3 * np.max(lam, axis=0))
-        irh = 1.0 / np.maximum(rh, 1e-300)
-        nux = N * (gx - N * npx) * irh - rh * npx
-        nuy = N * (gy - N * npy) * irh - rh * npy
-        sc = lam / np.maximum(np.sqrt(nux * nux + nuy * nuy), 1e-300)
-        a1, a2 = (sc * nux).sum(0) / 3.0, (sc * nuy).sum(0) / 3.0
-        a3 = (x * sc * nuy - y * sc * nux).sum(0) / (x * x + y * y).sum(0)
-        la = np.sqrt(a1 * a1 + a2 * a2 + a3 * a3)
-        alt = (a1 / la, a2 / la, a3 / la)
+    it0 = 1.0 / np.maximum(t0, 1e-300)
+
+    def outward_start(rows):
+        """The fallback start of the stances ``rows`` where u0 leaves a support function's
+        domain (a section unbounded in direction L_i^T u0, e.g. a normal near the contact
+        plane): the least-squares fit of the sections' outward normals grad theta_i at the
+        start forces, lambda_i = (demand_i / t0)^3
+        (:func:`forcedist.exact_scalar._gradient_dual`)."""
+        Nr, rr, npxr, npyr, xr, yr = (
+            N[:, rows],
+            rh[:, rows],
+            npx[:, rows],
+            npy[:, rows],
+            x[:, rows],
+            y[:, rows],
+        )
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            lam = (dem[:, rows] * it0[rows]) ** 3
+            lam = np.maximum(lam, 1e-3 * np.max(lam, axis=0))
+            irh = 1.0 / np.maximum(rr, 1e-300)
+            nux = Nr * (gx[:, rows] - Nr * npxr) * irh - rr * npxr
+            nuy = Nr * (gy[:, rows] - Nr * npyr) * irh - rr * npyr
+            sc = lam / np.maximum(np.sqrt(nux * nux + nuy * nuy), 1e-300)
+            a1, a2 = (sc * nux).sum(0) / 3.0, (sc * nuy).sum(0) / 3.0
+            a3 = (xr * sc * nuy - yr * sc * nux).sum(0) / (xr * xr + yr * yr).sum(0)
+            la = np.sqrt(a1 * a1 + a2 * a2 + a3 * a3)
+            return a1 / la, a2 / la, a3 / la
+
     t0 = np.maximum(t0, 1e-6)
     # the likely inactive contact: the shortest dual vector L_j^T u0, signed like u0
     vn = np.sqrt((u1 - y * u3) ** 2 + (u2 + x * u3) ** 2)
@@ -1034,7 +1045,7 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
             max_iter,
             tol_abs[rows],
             _LINE_SEARCH,
-            (alt[0][rows], alt[1][rows], alt[2][rows]),
+            lambda bad: outward_start(rows[bad]),
         )
         iters[work[rows]] = it
         u_last[:, rows] = np.stack([v1, v2, v3])
