@@ -629,6 +629,19 @@ def solve_problems(
 # -- threshold test for planners ---------------------------------------------------------------
 
 
+def check_threshold(threshold) -> float:
+    """``threshold`` (a margin T) as a float, else :class:`ParameterError` naming it."""
+    from forcedist.errors import ParameterError
+
+    try:
+        T = float(threshold)
+    except (TypeError, ValueError) as e:
+        raise ParameterError(f"threshold must be a finite number, got {threshold!r}") from e
+    if not np.isfinite(T):
+        raise ParameterError(f"threshold must be a finite number, got {threshold!r}")
+    return T
+
+
 def threshold_scale(mu, priorities, threshold: float, opening: str = "angle") -> np.ndarray:
     """s_T (N,): the largest opening scale at which every contact with mu_i > 0 keeps margin >= T.
 
@@ -695,11 +708,7 @@ def margin_at_least(
     Args: as :func:`solve_batch`, plus ``threshold`` T (dimensionless margin, 0..1).
     """
     opening = check_opening(opening)
-    T = float(threshold)
-    if not np.isfinite(T):
-        from forcedist.errors import ParameterError
-
-        raise ParameterError(f"threshold must be a finite number, got {threshold!r}")
+    T = check_threshold(threshold)
     positions, normals, mu, force, moment, P, caps = _check_arrays(
         positions, normals, mu, force, moment, priorities, max_force
     )

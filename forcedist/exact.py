@@ -114,13 +114,10 @@ def has_margin(problem: ContactProblem, threshold: float, opening: str = "angle"
     where the margins reach the threshold (see :func:`forcedist.batch.margin_at_least`, which
     this wraps, and :func:`forcedist.batch.threshold_scale`).
     """
-    from forcedist.batch import margin_at_least
+    from forcedist.batch import check_threshold, margin_at_least
 
     if problem.num_contacts == 3:
-        if not math.isfinite(float(threshold)):
-            from forcedist.errors import ParameterError
-
-            raise ParameterError(f"threshold must be a finite number, got {threshold!r}")
+        T = check_threshold(threshold)
         problem.require_contact_plane()
         result = solve_exact(problem, opening)
         if not result.feasible:
@@ -128,7 +125,7 @@ def has_margin(problem: ContactProblem, threshold: float, opening: str = "angle"
         friction = problem.mu > 0
         if not np.any(friction):
             return True
-        return bool(np.min(np.asarray(result.margins)[friction]) >= float(threshold) - 1e-12)
+        return bool(np.min(np.asarray(result.margins)[friction]) >= T - 1e-12)
     caps = problem.max_forces
     verdict = margin_at_least(
         problem.positions[None],
