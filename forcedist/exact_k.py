@@ -528,17 +528,15 @@ def solve_exact_k(problem: ContactProblem, opening: str = "angle") -> ForceDistr
 
 
 def _scaled(problem: ContactProblem):
-    """One stance centred and scaled as :func:`forcedist.batch.solve_batch` does (contact spread
-    1 about the centre c, load scale 1): positions (1, k, 3), force and moment about c (1, 3),
-    and c, the spread and the load scale (load scale > 0 assumed)."""
-    positions = problem.positions
-    centre = positions.mean(axis=0)
-    length = float(np.max(np.linalg.norm(positions - centre, axis=1)))
-    length = length if length > 0 else 1.0
-    load = problem.load_scale
-    F = problem.force / load
-    M = (problem.moment - np.cross(centre, problem.force)) / (load * length)
-    return ((positions - centre) / length)[None], F[None], M[None], centre, length, load
+    """One stance centred and scaled by :func:`forcedist.batch._units` (as
+    :func:`forcedist.batch.solve_batch` does): positions (1, k, 3), force and moment about the
+    centre c (1, 3), and c (3,), the spread and the load scale (floats)."""
+    from forcedist.batch import _units
+
+    pos, F, M, _w, centre, length, load = _units(
+        problem.positions[None], problem.force[None], problem.moment[None]
+    )
+    return pos, F, M, centre[0], float(length[0]), float(load[0])
 
 
 def _kkt_result(problem, opening, forces, lam, y, solver, extra=None):
