@@ -630,16 +630,15 @@ def solve_problems(
 
 
 def check_threshold(threshold) -> float:
-    """``threshold`` (a margin T) as a float, else :class:`ParameterError` naming it."""
-    from forcedist.errors import ParameterError
+    """``threshold`` (a margin T) as a finite float (parsed like every number of a
+    :class:`~forcedist.problem.ContactProblem`), else :class:`ParameterError` naming it."""
+    from forcedist.errors import NonFiniteError, ParameterError, ShapeError
+    from forcedist.problem import _scalar
 
     try:
-        T = float(threshold)
-    except (TypeError, ValueError) as e:
+        return _scalar(threshold, "threshold")
+    except (ShapeError, NonFiniteError) as e:
         raise ParameterError(f"threshold must be a finite number, got {threshold!r}") from e
-    if not np.isfinite(T):
-        raise ParameterError(f"threshold must be a finite number, got {threshold!r}")
-    return T
 
 
 def threshold_scale(mu, priorities, threshold: float, opening: str = "angle") -> np.ndarray:
