@@ -35,6 +35,8 @@ with ``u . n = 1`` (height h above the plane of the feet in every case) and k = 
 ramps (n . e_z >= 0.7: the base directly *above* the point it is above on flat ground, so that
 the centre of mass stays over the support instead of sliding downhill by h tan(slope)), k
 falling linearly to 0 at n . e_z = 0.3 (walls: the base at height h along the wall's normal).
+The search may scale k down (``over_support``) where the legs do not reach: the in-plane shift
+``h (e_z / (n . e_z) - n)`` is h tan(slope), 0.22 m for anymal_c (h = 0.54 m) on 22 degrees.
 
 **Nominal footholds** (:meth:`BodyModel.nominal_feet`): the start's foot pattern, carried by a
 support frame: ``c + R (R_0^T (p_i0 - c_0))``.
@@ -232,10 +234,12 @@ class BodyModel:
         n_a = _slerp_axis(E_Z, frame.normal, self.alignment)
         return aligned_axes(n_a, heading)
 
-    def position(self, frame: SupportFrame) -> np.ndarray:
-        """Base position (3,) on a support frame: ``c + R o + h u``."""
+    def position(self, frame: SupportFrame, over_support: float = 1.0) -> np.ndarray:
+        """Base position (3,) on a support frame: ``c + R o + h u``, with k scaled by
+        ``over_support`` in [0, 1] (1: the base straight above its flat-ground point, 0: along
+        the plane's normal; a tall robot on a ramp reaches with its hind legs only in between)."""
         c, n, R = frame
-        k = _vertical_share(n)
+        k = _vertical_share(n) * float(over_support)
         u = n + k * (E_Z / float(n @ E_Z) - n) if k > 0.0 else n
         return c + R @ self.offset_in_plane + self.height * u
 

@@ -35,6 +35,13 @@ how far the centre of mass can move horizontally before the contacts have no for
 actuated leg joints); top level ``"min_com_margin"`` (m, the threshold every state meets) and
 ``"effort_limits"`` (``{joint: tau_max in N m}``, the actuator limits the plan was made under) and
 ``"max_normal_force"`` (N, the optional normal-force cap, ``null`` when none).
+
+Search keys of ``"summary"`` (issue 13): ``"failure"`` (``null`` for a plan that reaches its goal,
+else ``{"stage": "start" | "frontier" | "budget" | "backstop", "check": the first failing check,
+"message": one line}``, :class:`planner.search.PlanFailure`), ``"expansions"`` and
+``"evaluations"`` (the search's deterministic counts) with their budget ``"max_expansions"`` and
+``"max_evaluations"``, ``"time_limit"`` (the wall-clock backstop, s), ``"pruned"`` (nodes dropped
+by the bounded backtracking) and ``"body_alignment"``.
 """
 
 from __future__ import annotations

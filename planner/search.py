@@ -146,6 +146,8 @@ class SearchSettings:
         betas: body lean fractions toward the support feet's centroid tried per candidate.
         heading_betas: then lean fractions of that lean's component along the heading (a
             chimney's front-foot lift needs the body ~12 cm back).
+        over_support: how far the lift pose's base is shifted over its support on a slope
+            (``planner.body_pose.BodyModel.position``), tried in order until the legs reach.
         lift_frames: 1: the lift pose is the free-body pose on the feet after the step; 2: when
             none of those is valid, also on the feet before the step (the body stays back while
             the foot is lifted, e.g. a hind shin just behind a riser).
@@ -182,6 +184,7 @@ class SearchSettings:
     good_margin: float = 0.5
     betas: tuple[float, ...] = (0.45, 0.7, 0.95)
     heading_betas: tuple[float, ...] = (1.0, 1.5, 2.0)
+    over_support: tuple[float, ...] = (1.0, 0.5, 0.0)
     lift_frames: int = 2
     children: int = 3
     sibling_penalty: float = 2.0
@@ -506,13 +509,15 @@ class _Search:
         lean_to=None,
         beta: float = 0.0,
         along_heading: bool = False,
+        over_support: float = 1.0,
     ):
         """The free-body pose (7,) on ``feet`` (module docstring), leaning by ``beta`` toward the
         point ``lean_to`` within the support plane (``along_heading``: only the lean's component
-        along the body's heading, the frame's x axis)."""
+        along the body's heading, the frame's x axis); ``over_support`` scales the base's shift
+        over its support on a slope (:meth:`planner.body_pose.BodyModel.position`)."""
         frame = self.frame(node, feet)
         R = self.body.orientation(frame, _rotation(node.x)[:, 0])
-        p = self.body.position(frame)
+        p = self.body.position(frame, over_support)
         if lean_to is not None and beta:
             shift = np.asarray(lean_to, dtype=float) - frame.centroid
             shift = shift - frame.normal * float(frame.normal @ shift)
@@ -833,8 +838,14 @@ class _Search:
                 for mode, beta in leans:
                     if best is not None and mode != best[5]:
                         break  # keep to the lean family that worked
-                    xb = self.body_pose(node, frame_feet, centroid, beta, mode == "heading")
-                    q_leg = self.leg_on(xb, leg, node.feet[leg])
+                    for over in self.s.over_support:  # the legs' reach (IK only, no evaluation)
+                        xb = self.body_pose(node, frame_feet, centroid, beta, mode == "heading",
+                                            over)  # fmt: skip
+                        q_leg = self.leg_on(xb, leg, node.feet[leg])
+                        if q_leg is not None and all(
+                            self.leg_on(xb, other, f) is not None for other, f in support.items()
+                        ):
+                            break
                     if q_leg is None:
                         why = why or f"lift: leg {leg} cannot keep its foothold"
                         continue
