@@ -23,7 +23,9 @@ Per state (contacts i = 1..k, base origin o, world frame, gravity g = (0, 0, -9.
    names none); F_i acts at the contact point, fixed on the foot sphere, so J_i is its Jacobian
    ``J_lin + r [n_i]x J_ang`` (LOCAL_WORLD_ALIGNED rows of the foot frame Jacobian), the torques
    the planner computes (:mod:`planner.stance`, :func:`robots.joint_torques`). Written
-   ``torques`` and ``torque_ratio`` must equal the recomputed ones.
+   ``torques`` and ``torque_ratio`` must equal the recomputed ones, and the plan's
+   ``effort_limits`` may not exceed the model's (a plan cannot raise its own limits: verify a
+   robot with other actuators with its own ``model``).
    **CoM margin** (:mod:`planner.com_margin`): recomputed from the state's contacts, wrench,
    the model's weight m g, the plan's normal-force cap and (for a plan made under actuator
    limits, ``effort_limits``) the torque-limit rows of every contact leg at q, ``[J^T; -J^T] F
@@ -387,6 +389,26 @@ def _check_state(
     )
 
 
+def _limit_claims(m: _Model, plan: Plan, tol: Tolerances) -> list[str]:
+    """The plan's ``effort_limits`` may not exceed the robot model's (a plan cannot raise its
+    own limits; a robot with other actuators is verified with its own ``model``)."""
+    failures = []
+    if not plan.effort_limits:
+        return failures
+    model_limits = {
+        name: float(m.model.effortLimit[index]) for index, name in m.v_names.items() if index >= 6
+    }
+    for joint, claimed in plan.effort_limits.items():
+        if joint not in model_limits:
+            failures.append(f"the plan names actuator limits of joint {joint}, not in the model")
+        elif claimed > model_limits[joint] * (1.0 + tol.torque):
+            failures.append(
+                f"the plan's actuator limit of joint {joint} ({claimed:g} N m) exceeds the "
+                f"robot model's ({model_limits[joint]:g} N m)"
+            )
+    return failures
+
+
 def _written_torques(
     m: _Model, state: PlanState, tau_joints: np.ndarray, ratio: float, tol: Tolerances
 ) -> list[str]:
@@ -588,6 +610,7 @@ def verify_plan(
         )
     reports = tuple(reports)
     sequence, max_step = _check_sequence(plan, tol, legs)
+    sequence.extend(_limit_claims(m, plan, tol))
     if not plan.states:
         sequence.append("the plan has no states")
     distance = plan.distance_to_goal()

@@ -191,6 +191,7 @@ def _limit_torques(d):
         (_scale_torques, "written torques of leg"),
         (_set_state(3, "torque_ratio", 0.9), "written torque ratio"),
         (_limit_torques, "beyond the limit 0.50"),
+        (lambda d: d["effort_limits"].__setitem__("FL_KFE", 9.0), "exceeds the robot model's"),
     ],
 )  # fmt: skip
 def test_wrong_com_margins_and_torques_fail(physics, edit, message):
