@@ -89,9 +89,7 @@ def hard(N: int, k: int, seed: int = 0) -> Stances:
     W = rng.uniform(5, 20, N)
     lateral = rng.uniform(0.0, 0.2, N)
     heading = rng.uniform(0, 2 * np.pi, N)
-    force = np.stack(
-        [lateral * W * np.cos(heading), lateral * W * np.sin(heading), -W], -1
-    )
+    force = np.stack([lateral * W * np.cos(heading), lateral * W * np.sin(heading), -W], -1)
     # the CoM on the support polygon's boundary (an edge between consecutive feet on the
     # ring), scaled about the centre of the feet by 0.5 .. 1.3
     edge = rng.integers(0, k, N)
