@@ -3,7 +3,14 @@
 - stanceplan's user cache (simplified robot meshes, :mod:`planner.mesh_cache`) points to a
   temporary folder for the whole session, also for the command-line subprocesses (they inherit
   ``os.environ``), so the suite never reads or writes the user's ``~/.cache/stanceplan``.
-- ``shipped_plan(name)``: the plan of a shipped scenario, computed once per session.
+- ``planned(name, seed=0, robot=None, displacement=None)``: ``(scenario, result)`` (a
+  :class:`PlannedScenario`, also ``.scenario`` / ``.result``), the
+  :class:`planner.search.SearchResult` of ``stanceplan plan NAME`` with that seed, catalog robot
+  and goal displacement (``None``: the scenario's own goal), planned at most once per session
+  (planning is the suite's most expensive step: every test that needs a plan shares these).
+  Treat the result as read-only (plans are frozen dataclasses; do not mutate the summary dict).
+- ``shipped_plan(name)``: ``planned(name).result``, the plan of a shipped scenario with its own
+  settings (every shipped scenario's seed is 0).
 - ``dask_cluster``: one real ``distributed.LocalCluster`` (2 worker processes, one thread each,
   no dashboard) for the whole session, started by the first test that asks for it and closed
   at the end; the sweep and terrain-map tests run their tasks on it.
