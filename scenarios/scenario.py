@@ -28,7 +28,7 @@ import math
 import os
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -41,6 +41,7 @@ from scenarios.errors import (
     EmptyTerrainError,
     EmptyTerrainFileError,
     FootholdError,
+    FootholdNotAllowedError,
     FootNotOnSurfaceError,
     InvalidValueError,
     MeshFileNotFoundError,
@@ -51,6 +52,7 @@ from scenarios.errors import (
     ScenarioFileError,
     StartStanceError,
     TerrainError,
+    TetherError,
     TomlSyntaxError,
     UnknownKeyError,
     UnknownScenarioError,
@@ -100,6 +102,7 @@ SHIPPED_SCENARIOS: tuple[str, ...] = (
     "chimney",
     "rough",
     "mixed-friction",
+    "tethered-slope",
 )
 
 #: The scenario ``stanceplan plan`` uses when given none.
@@ -295,6 +298,9 @@ class Scenario:
         settings: the :class:`PlannerSettings`.
         payload: optional ``robots.Payload`` (external wrench on the base, world frame, moment
             about the base origin), added to gravity by ``robots.body_wrench``.
+        tethers: the :class:`scenarios.tether.Tether` cables holding the robot (``[[tethers]]``),
+            in file order; each is a contact of every stance (a cable: mu = 0, pulling toward its
+            anchor with at most its ``max_tension``).
     """
 
     name: str
@@ -308,6 +314,7 @@ class Scenario:
     goal: Goal
     settings: PlannerSettings
     payload: Any = None
+    tethers: tuple[Any, ...] = ()
 
     @property
     def leg_names(self) -> tuple[str, ...]:
@@ -328,6 +335,7 @@ class Scenario:
                     "mu": surf.mu,
                     "faces": len(surf.mesh.faces),
                     "area": surf.area,
+                    "foothold": surf.foothold,
                 }
                 for surf in self.terrain.surfaces
             ],
@@ -360,6 +368,7 @@ class Scenario:
                 "force": np.asarray(self.payload.force_in_world).tolist(),
                 "moment": np.asarray(self.payload.moment_about_base_in_world).tolist(),
             },
+            "tethers": [t.to_dict() for t in self.tethers],
         }
 
 
@@ -625,7 +634,7 @@ def _in_table(key: str) -> str:
 
 # -- surfaces ---------------------------------------------------------------------------------
 
-_COMMON_SURFACE_KEYS = ("name", "type", "mu")
+_COMMON_SURFACE_KEYS = ("name", "type", "mu", "foothold")
 _SURFACE_KEYS: dict[str, tuple[str, ...]] = {
     "plane": ("size", "center", "rpy_deg", "holes"),
     "box": ("size", "center", "rpy_deg", "bottom"),
@@ -657,6 +666,14 @@ def _yaw(r: _Reader, table: dict, key: str) -> float:
 
 
 def _surface(r: _Reader, raw: Any, index: int) -> Surface:
+    """One ``[[surfaces]]`` table: its primitive, with ``foothold = false`` making it an
+    obstacle only (:attr:`Surface.foothold`)."""
+    surface = _surface_shape(r, raw, index)
+    foothold = r.optional(raw, f"surfaces[{index}]", "foothold", r.boolean, True)
+    return surface if foothold else replace(surface, foothold=False)
+
+
+def _surface_shape(r: _Reader, raw: Any, index: int) -> Surface:
     key = f"surfaces[{index}]"
     if not isinstance(raw, Mapping):
         raise r.fail(WrongTypeError, key, f"must be a table, got {_type_name(raw)} {raw!r}")
@@ -954,6 +971,13 @@ def _start(r: _Reader, raw: Any, robot: Any, terrain: Terrain) -> StartStance:
                 f"{ON_SURFACE_TOLERANCE} m)",
             )
         surface = terrain.surfaces[int(closest.surface_index[i])]
+        if not surface.foothold:
+            raise r.fail(
+                FootholdNotAllowedError,
+                f"start.footholds.{leg}",
+                f"start foothold {points[i].tolist()} of leg {leg} is on surface "
+                f"{surface.name!r}, which has foothold = false (an obstacle, not a foothold)",
+            )
         footholds[leg] = Foothold(points[i], closest.normal[i], surface.mu, surface.name)
     q = _stance_ik(r, robot, base_pose, footholds, "start.footholds")
     return StartStance(base_pose, q, footholds, "explicit")
@@ -1034,6 +1058,15 @@ def settle_on_terrain(
             raise SettleError(
                 legs[i],
                 f"no terrain below the foot of leg {legs[i]} at {centres[i, :2].round(3).tolist()}",
+                False,
+            )
+        allowed = terrain.foothold[hits.surface_index]
+        if not np.all(allowed):
+            i = int(np.argmin(allowed))
+            name = terrain.surfaces[int(hits.surface_index[i])].name
+            raise SettleError(
+                legs[i],
+                f"the terrain under leg {legs[i]} is surface {name!r}, which has foothold = false",
                 False,
             )
         rate = hits.normal[:, 2]
@@ -1182,7 +1215,57 @@ def _payload(r: _Reader, raw: Any) -> Any:
     return robots.Payload(force, moment)
 
 
-_TOP_KEYS = ("name", "description", "robot", "surfaces", "start", "goal", "planner", "payload")
+_TOP_KEYS = (
+    "name",
+    "description",
+    "robot",
+    "surfaces",
+    "tethers",
+    "start",
+    "goal",
+    "planner",
+    "payload",
+)
+
+_TETHER_KEYS = ("name", "anchor", "frame", "offset", "max_tension", "max_length")
+
+
+def _tethers(r: _Reader, raw: Any, robot: Any) -> tuple[Any, ...]:
+    """The ``[[tethers]]`` tables (:class:`scenarios.tether.Tether`, module docstring there)."""
+    from scenarios.tether import make_tether
+
+    if not isinstance(raw, list):
+        raise r.fail(
+            WrongTypeError,
+            "tethers",
+            f"must be an array of tables ([[tethers]]), got {_type_name(raw)}",
+        )
+    out = []
+    for i, item in enumerate(raw):
+        key = f"tethers[{i}]"
+        table = r.table(item, key, _TETHER_KEYS, ("anchor", "max_tension"))
+        name = r.optional(table, key, "name", r.string, f"tether{i}")
+        if not name:
+            raise r.fail(InvalidValueError, f"{key}.name", "must not be empty")
+        if name in [t.name for t in out]:
+            raise r.fail(InvalidValueError, f"{key}.name", f"tether name {name!r} is used twice")
+        if name in tuple(robot.leg_names):
+            raise r.fail(
+                InvalidValueError,
+                f"{key}.name",
+                f"tether name {name!r} is a leg of {robot.name} (legs: "
+                f"{', '.join(robot.leg_names)}); a tether needs a name of its own",
+            )
+        anchor = r.vector(table["anchor"], f"{key}.anchor")
+        tension = r.number(table["max_tension"], f"{key}.max_tension", 0.0, strict_minimum=True)
+        length = r.optional(table, key, "max_length", r.number, None, 0.0, None, True)
+        offset = r.optional(table, key, "offset", r.vector, np.zeros(3))
+        frame = r.optional(table, key, "frame", r.string, None)
+        try:
+            out.append(make_tether(robot, name, anchor, tension, frame, offset, length))
+        except TetherError as e:  # the frame: unknown, or not on the base body
+            raise r.fail(InvalidValueError, f"{key}.frame", str(e)) from e
+    return tuple(out)
 
 
 def parse_scenario(
@@ -1234,6 +1317,7 @@ def parse_scenario(
     settings = _settings(r, table.get("planner", {}), legs, robot_obj)
     goal = _goal(r, table["goal"])
     payload = _payload(r, table["payload"]) if "payload" in table else None
+    tethers = _tethers(r, table["tethers"], robot_obj) if "tethers" in table else ()
     start = _start(r, table["start"], robot_obj, terrain)
     logger.info("loaded scenario %s (%s, %d surfaces)", name, spec.name, len(terrain))
     return Scenario(
@@ -1248,6 +1332,7 @@ def parse_scenario(
         goal=goal,
         settings=settings,
         payload=payload,
+        tethers=tethers,
     )
 
 
@@ -1291,6 +1376,7 @@ def stance_problem(
     settings: PlannerSettings | None = None,
     payload: Any = None,
     torque_limits: bool = True,
+    tethers: Sequence[Any] = (),
 ) -> Any:
     """The :class:`forcedist.ContactProblem` of a stance (legs in ``footholds`` in contact).
 
@@ -1300,7 +1386,9 @@ def stance_problem(
     that equilibrium is ``sum F_i + F_O = 0``, ``sum r_i x F_i + M_O = 0``. Normals and mu are
     the surfaces'; priorities come from ``settings``; each contact's ``max_force`` is
     ``settings.max_normal_force`` (optional) and, with ``torque_limits``, its force limits are
-    the leg's actuator limits (:func:`torque_limit_rows`).
+    the leg's actuator limits (:func:`torque_limit_rows`). Each of ``tethers``
+    (:class:`scenarios.tether.Tether`) adds a cable after the feet: at its attachment point a,
+    ``normal = (anchor - a) / |anchor - a|``, ``mu = 0``, ``max_force = max_tension``.
     """
     import robots
     from forcedist import Contact, ContactProblem
@@ -1327,6 +1415,17 @@ def stance_problem(
                 limit_bounds=bound,
             )
         )
+    for tether in tethers:
+        cable = tether.cable(base_pose)
+        contacts.append(
+            Contact(
+                position=cable.attachment_in_world - origin,
+                normal=cable.direction_in_world,
+                mu=0.0,
+                max_force=tether.max_tension,
+                name=tether.name,
+            )
+        )
     return ContactProblem(
         tuple(contacts),
         np.asarray(wrench.force_in_world, dtype=float),
@@ -1335,7 +1434,8 @@ def stance_problem(
 
 
 def start_stance_problem(scenario: Scenario, torque_limits: bool = True) -> Any:
-    """:func:`stance_problem` of the scenario's start stance, all legs in contact."""
+    """:func:`stance_problem` of the scenario's start stance, all legs in contact, with the
+    scenario's tethers."""
     start = scenario.start
     return stance_problem(
         scenario.robot,
@@ -1345,6 +1445,7 @@ def start_stance_problem(scenario: Scenario, torque_limits: bool = True) -> Any:
         scenario.settings,
         scenario.payload,
         torque_limits,
+        scenario.tethers,
     )
 
 
@@ -1355,11 +1456,19 @@ def solve_margin(problem: Any, opening: str = "angle") -> Any:
     return solve_exact(problem, opening=opening)
 
 
-def min_margin(distribution: Any) -> float | None:
-    """``min_i N_i`` (Eq. 24) of a ``forcedist.ForceDistribution``; ``None`` when infeasible."""
+def min_margin(distribution: Any, mu: Any = None) -> float | None:
+    """``min_i N_i`` (Eq. 24) of a ``forcedist.ForceDistribution``; ``None`` when infeasible.
+
+    With the contacts' friction coefficients ``mu`` (k,), the min is over the contacts with
+    mu_i > 0: a cable or tether (mu = 0) has no cone to slip out of (forcedist gives it the
+    margin 0 and leaves it out of the min).
+    """
     if not distribution.feasible or distribution.margins is None:
         return None
-    return float(np.min(distribution.margins))
+    margins = np.asarray(distribution.margins, dtype=float)
+    if mu is not None:
+        margins = margins[np.asarray(mu, dtype=float) > 0.0]
+    return float(np.min(margins)) if margins.size else None
 
 
 def start_force_distribution(scenario: Scenario) -> Any:
@@ -1368,5 +1477,7 @@ def start_force_distribution(scenario: Scenario) -> Any:
 
 
 def start_min_margin(scenario: Scenario) -> float | None:
-    """Exact optimal margin of the start stance, min over contacts (Eq. 24); ``None`` if none."""
-    return min_margin(start_force_distribution(scenario))
+    """Exact optimal margin of the start stance, min over its feet (Eq. 24; the tethers'
+    cables have none); ``None`` if the stance has no force solution."""
+    problem = start_stance_problem(scenario)
+    return min_margin(solve_margin(problem, scenario.settings.opening), problem.mu)
