@@ -103,7 +103,7 @@ import numpy as np
 from forcedist.errors import StanceplanError
 from planner.body_pose import BodyModel, SupportFrame, rotation_to_quaternion
 from planner.errors import PlannerError, SearchSettingsError
-from planner.plan import Plan, PlanContact, PlanState
+from planner.plan import Plan, PlanState
 from planner.support_phase import PhaseSettings, plan_support_phase
 
 __all__ = [
@@ -592,18 +592,7 @@ class _Search:
 
     def state(self, ev, phase: str, stance: int, swing: str | None) -> PlanState:
         self._edge_com = min(self._edge_com, self.com_term(ev))
-        robot = self.robot
-        contacts = tuple(
-            PlanContact(
-                leg=leg,
-                frame=robot.leg(leg).foot_frame,
-                position=ev.contact_points_in_world[i],
-                normal=ev.normals[i],
-                mu=float(ev.mu[i]),
-                priority=float(ev.priorities[i]),
-            )
-            for i, leg in enumerate(ev.legs)
-        )
+        contacts, forces, margins = self.evaluator.plan_contacts(ev)  # feet, then tethers
         q = np.asarray(ev.q, dtype=float)
         return PlanState(
             base_position=q[:3],
@@ -612,8 +601,8 @@ class _Search:
             contacts=contacts,
             wrench_force=ev.wrench_force_in_world,
             wrench_moment=ev.wrench_moment_about_base_in_world,
-            forces=ev.forces_in_world,
-            margins=ev.margins,
+            forces=forces,
+            margins=margins,
             opening_scale=ev.opening_scale,
             swing_leg=swing,
             phase=phase,

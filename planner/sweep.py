@@ -51,6 +51,7 @@ import time
 import tomllib
 import traceback
 import uuid
+import warnings
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -317,7 +318,12 @@ def _run_point(point: GridPoint, html: bool, base: dict, start: float) -> PointO
     html_bytes = None
     with tempfile.TemporaryDirectory(prefix="stanceplan-sweep-") as tmp:
         plan_path = write_plan(plan, Path(tmp) / "plan.json")
-        check = verify_plan(plan_path, model=scenario.robot.model, require_goal=result.success)
+        check = verify_plan(
+            plan_path,
+            model=scenario.robot.model,
+            require_goal=result.success,
+            terrain=scenario.terrain,
+        )
         plan_text = plan_path.read_text(encoding="utf-8")
         if html and plan.states:
             from planner.scene import write_plan_html
@@ -631,14 +637,16 @@ def sweep_cluster(
     if n_workers < 1:
         raise SweepError(f"--workers must be >= 1, got {n_workers}")
     with contextlib.ExitStack() as stack:
-        cluster = stack.enter_context(
-            LocalCluster(
-                n_workers=n_workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=dashboard_address if has_bokeh else None,
+        with warnings.catch_warnings():  # a taken port: Dask picks another, the link says which
+            warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
+            cluster = stack.enter_context(
+                LocalCluster(
+                    n_workers=n_workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=dashboard_address if has_bokeh else None,
+                )
             )
-        )
         client = stack.enter_context(Client(cluster))
         link = cluster.dashboard_link if has_bokeh and dashboard_address is not None else None
         yield SweepCluster(client, cluster.scheduler_address, link, n_workers, True, note)

@@ -14,7 +14,8 @@ Per state (contacts i = 1..k, base origin o, world frame, gravity g = (0, 0, -9.
    ``F_O = m g + F_payload``, ``M_O = (c - o) x m g + M_payload``.
 4. **Equilibrium** (paper Eqs. 1-4): ``sum F_i + F_O = 0`` and ``sum (p_i - o) x F_i + M_O = 0``.
 5. **Cones with the claimed margins** (Eqs. 12, 24): the angle between F_i and n_i is at most
-   ``phi*_i = (1 - N_i) atan(mu_i)``, ``n_i . F_i > 0``, and ``N_i >= threshold``; with an
+   ``phi*_i = (1 - N_i) atan(mu_i)``, ``n_i . F_i > 0`` (an unloaded foot, |F_i| below the
+   equilibrium tolerance, is inside every cone), and ``N_i >= threshold``; with an
    opening scale s*, the margins are those of the opening (Eq. 15):
    ``N_i = 1 - atan(mu*_i(s*)) / atan(mu_i)``.
 6. **Torques**: ``tau = g(q) - sum_i J_i(q)^T F_i`` within the actuator limits on every
@@ -22,13 +23,33 @@ Per state (contacts i = 1..k, base origin o, world frame, gravity g = (0, 0, -9.
    names none); F_i acts at the contact point, fixed on the foot sphere, so J_i is its Jacobian
    ``J_lin + r [n_i]x J_ang`` (LOCAL_WORLD_ALIGNED rows of the foot frame Jacobian), the torques
    the planner computes (:mod:`planner.stance`, :func:`robots.joint_torques`). Written
-   ``torques`` and ``torque_ratio`` must equal the recomputed ones.
+   ``torques`` and ``torque_ratio`` must equal the recomputed ones, and the plan's
+   ``effort_limits`` may not exceed the model's (a plan cannot raise its own limits: verify a
+   robot with other actuators with its own ``model``).
    **CoM margin** (:mod:`planner.com_margin`): recomputed from the state's contacts, wrench,
-   the model's weight m g and the plan's normal-force cap; the written ``com_margin`` must be
-   within ``Tolerances.com_margin`` of it, and both at least the plan's ``min_com_margin``.
+   the model's weight m g, the plan's normal-force cap and (for a plan made under actuator
+   limits, ``effort_limits``) the torque-limit rows of every contact leg at q, ``[J^T; -J^T] F
+   <= [tau_max + g; tau_max - g]`` with g(q) and the contact-point Jacobians from Pinocchio;
+   the written ``com_margin`` must be within ``Tolerances.com_margin`` of it, and both at least
+   the plan's ``min_com_margin``.
 7. Optionally **collisions** (with a ``collision_check`` callable) and **optimality** (with a
    ``resolve`` callable re-solving the force distribution: its optimal min margin must equal the
    written one).
+8. Optionally **footholds on the terrain** (with a ``terrain``, the scenario's
+   :class:`scenarios.Terrain`): every contact point p_i lies on a surface, ``|c - p_i| <=
+   Tolerances.foothold`` with c the terrain point closest to the probe ``p_i + delta n_i``
+   (delta = ``Tolerances.foothold_probe``, so a point on an edge is matched to the face the
+   written normal belongs to), the written normal n_i is that face's outward normal (angle at
+   most ``Tolerances.foothold_normal``), and the written mu_i is that surface's mu.
+
+**Tethers** (contacts of ``kind == "tether"``, issue 14): the attachment point is the frame's
+placement applied to the written ``offset`` (check 2, ``fk``), the written direction is the unit
+vector from it to the ``anchor`` (``cone_angle``), the force pulls along it (angle to d at most
+``cone_angle``, ``d . F >= 0``; a slack cable carries nothing), its tension ``d . F`` is at most
+``max_tension`` (relative ``torque`` slack; a written ``tension`` must equal d . F, which
+:meth:`planner.plan.PlanState.from_dict` checks on reading). It enters equilibrium (check 4),
+the torques through the Jacobian of its attachment point, and the CoM margin as a cable (mu 0,
+capped at ``max_tension``); it has no cone to slip out of, so the margin checks skip it.
 
 Along the sequence: consecutive states change at most one contact (a foot in contact in both
 states stays on the same point), the base moves at most ``max_base_step`` (2 cm) between
@@ -43,6 +64,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -50,7 +72,7 @@ import pinocchio as pin
 from forcedist.opening import intermediate_mu, margins_from_mu_star
 from planner.com_margin import com_margins
 from planner.errors import PlanVerificationError
-from planner.plan import Plan, PlanState, read_plan
+from planner.plan import Plan, PlanContact, PlanState, read_plan
 from robots.kinematics import contact_point_jacobian
 
 __all__ = [
@@ -81,6 +103,10 @@ class Tolerances:
         max_base_step: largest base motion between consecutive states (m).
         contact_fixed: largest motion of a contact kept between consecutive states (m).
         optimality: largest |resolved min margin - written min margin|.
+        foothold: largest distance of a contact point from the terrain (m, check 8).
+        foothold_probe: offset delta of the probe point along the written normal (m, check 8).
+        foothold_normal: largest angle between a written normal and the surface's (rad).
+        foothold_mu: largest |written mu - the surface's mu|.
     """
 
     fk: float = 1e-3
@@ -96,6 +122,10 @@ class Tolerances:
     max_base_step: float = 0.02
     contact_fixed: float = 1e-9
     optimality: float = 2e-3
+    foothold: float = 1e-4
+    foothold_probe: float = 1e-3
+    foothold_normal: float = 1e-4
+    foothold_mu: float = 1e-9
 
 
 @dataclass(frozen=True)
@@ -266,6 +296,10 @@ def _check_state(
     # 2. kinematics
     fk_error = 0.0
     for c in state.contacts:
+        if c.is_tether:
+            err = _tether_geometry(m, c, failures, tol)
+            fk_error = max(fk_error, err)
+            continue
         radius = plan.foot_radius.get(c.leg)
         if radius is None:
             failures.append(f"no foot radius for leg {c.leg}")
@@ -306,7 +340,12 @@ def _check_state(
         mu = np.array([c.mu for c in state.contacts])
         priorities = np.array([c.priority for c in state.contacts])
         for i, c in enumerate(state.contacts):
+            if c.is_tether:
+                failures.extend(_tether_force(c, forces[i], m.weight, tol))
+                continue
             n_dot_f = float(np.dot(c.normal, forces[i]))
+            if float(np.linalg.norm(forces[i])) <= tol.equilibrium * m.weight:
+                continue  # an unloaded foot: F = 0 lies inside every cone (it just touches)
             if n_dot_f <= 0.0:
                 failures.append(f"contact {c.leg} force does not push (n . F = {n_dot_f:.3g} N)")
                 continue
@@ -322,10 +361,11 @@ def _check_state(
             failures.append(
                 f"margin {state.min_margin:.4f} below threshold {plan.margin_threshold:.4f}"
             )
-        if state.opening_scale is not None:
-            mu_star = intermediate_mu(mu, priorities, state.opening_scale, plan.opening)
-            expected = margins_from_mu_star(mu, mu_star)
-            gap = float(np.max(np.abs(expected - state.margins)))
+        feet = np.array([not c.is_tether for c in state.contacts])
+        if state.opening_scale is not None and feet.any():
+            mu_star = intermediate_mu(mu[feet], priorities[feet], state.opening_scale, plan.opening)
+            expected = margins_from_mu_star(mu[feet], mu_star)
+            gap = float(np.max(np.abs(expected - state.margins[feet])))
             if gap > tol.margin:
                 failures.append(
                     f"margins differ from those of opening scale {state.opening_scale:.6g} "
@@ -340,8 +380,12 @@ def _check_state(
             J = pin.getFrameJacobian(
                 model, data, m.frame_id(c.frame), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
             )
-            radius = plan.foot_radius.get(c.leg, 0.0)  # a missing radius is a failure above
-            Jc = contact_point_jacobian(J[:3], J[3:], radius, c.normal)
+            if c.is_tether:  # the attachment point a = frame origin + w: J_lin - [w]x J_ang
+                w = c.position - np.asarray(data.oMf[m.frame_id(c.frame)].translation)
+                Jc = J[:3] - np.cross(w, J[3:].T).T
+            else:
+                radius = plan.foot_radius.get(c.leg, 0.0)  # a missing radius fails above
+                Jc = contact_point_jacobian(J[:3], J[3:], radius, c.normal)
             tau = tau - Jc.T @ state.forces[i]
         tau_joints = tau[6:]
         limits = m.limits(plan)
@@ -379,6 +423,26 @@ def _check_state(
         min_margin=state.min_margin,
         torque_ratio=torque_ratio,
     )
+
+
+def _limit_claims(m: _Model, plan: Plan, tol: Tolerances) -> list[str]:
+    """The plan's ``effort_limits`` may not exceed the robot model's (a plan cannot raise its
+    own limits; a robot with other actuators is verified with its own ``model``)."""
+    failures = []
+    if not plan.effort_limits:
+        return failures
+    model_limits = {
+        name: float(m.model.effortLimit[index]) for index, name in m.v_names.items() if index >= 6
+    }
+    for joint, claimed in plan.effort_limits.items():
+        if joint not in model_limits:
+            failures.append(f"the plan names actuator limits of joint {joint}, not in the model")
+        elif claimed > model_limits[joint] * (1.0 + tol.torque):
+            failures.append(
+                f"the plan's actuator limit of joint {joint} ({claimed:g} N m) exceeds the "
+                f"robot model's ({model_limits[joint]:g} N m)"
+            )
+    return failures
 
 
 def _written_torques(
@@ -421,9 +485,22 @@ def _com_margins(m: _Model, plan: Plan) -> np.ndarray:
     weight = m.mass * m.gravity
     for k, rows in groups.items():
         states = [plan.states[i] for i in rows]
-        caps = None
-        if plan.max_normal_force is not None:
-            caps = np.full((len(states), k), float(plan.max_normal_force))
+        foot_cap = math.inf if plan.max_normal_force is None else float(plan.max_normal_force)
+        caps = np.array(
+            [[c.max_tension if c.is_tether else foot_cap for c in s.contacts] for s in states]
+        )
+        if not np.any(np.isfinite(caps)):
+            caps = None
+        limits: dict = {}
+        if plan.effort_limits:
+            per_state = [_torque_rows(m, plan, s) for s in states]
+            size = max(a.shape[1] for a, _ in per_state)
+            A = np.zeros((len(states), k, size, 3))
+            b = np.zeros((len(states), k, size))
+            for j, (a, bound) in enumerate(per_state):
+                A[j, :, : a.shape[1]] = a
+                b[j, :, : a.shape[1]] = bound
+            limits = {"limit_matrices": A, "limit_bounds": b}
         result = com_margins(
             np.array([[c.position - s.base_position for c in s.contacts] for s in states]),
             np.array([[c.normal for c in s.contacts] for s in states]),
@@ -432,9 +509,74 @@ def _com_margins(m: _Model, plan: Plan) -> np.ndarray:
             np.array([s.wrench_moment for s in states]),
             weight,
             max_force=caps,
+            **limits,
         )
         out[rows] = result.distance
     return out
+
+
+def _torque_rows(m: _Model, plan: Plan, state: PlanState) -> tuple[np.ndarray, np.ndarray]:
+    """(k, m, 3) and (k, m) torque-limit rows of the state's contacts from q (Pinocchio) and
+    the plan's actuator limits (see the module docstring, check 6)."""
+    from planner.stance import torque_limit_rows
+
+    model, data = m.model, m.data
+    q = np.asarray(state.q, dtype=float)
+    gravity = np.array(pin.computeGeneralizedGravity(model, data, q))
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    jacobians = []
+    for c in state.contacts:
+        J = pin.getFrameJacobian(
+            model, data, m.frame_id(c.frame), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        jacobians.append(
+            contact_point_jacobian(J[:3], J[3:], plan.foot_radius.get(c.leg, 0.0), c.normal)
+        )
+    limits = m.limits(plan)
+    columns = [m.leg_joints.get(c.leg, np.zeros(0, dtype=int)) for c in state.contacts]
+    return torque_limit_rows(
+        gravity, np.array(jacobians), columns, [limits[cols - 6] for cols in columns]
+    )
+
+
+def _tether_geometry(m: _Model, c, failures: list[str], tol: Tolerances) -> float:
+    """Check 2 of a tether: its attachment point from the frame and offset, its direction from
+    the attachment to the anchor. Returns the attachment error (m)."""
+    frame = m.data.oMf[m.frame_id(c.frame)]
+    attachment = np.asarray(frame.act(np.asarray(c.offset, dtype=float)))
+    err = float(np.linalg.norm(attachment - c.position))
+    if err > tol.fk:
+        failures.append(f"tether {c.leg} is {err * 1000:.2f} mm from its attachment point")
+    span = np.asarray(c.anchor, dtype=float) - c.position
+    if float(np.linalg.norm(span)) <= 1e-9:
+        failures.append(f"tether {c.leg}: the attachment is at the anchor")
+    elif _angle(span, c.normal) > tol.cone_angle:
+        failures.append(
+            f"tether {c.leg} direction is {math.degrees(_angle(span, c.normal)):.4f} deg off "
+            "the line to its anchor"
+        )
+    return err
+
+
+def _tether_force(c, force: np.ndarray, weight: float, tol: Tolerances) -> list[str]:
+    """Check 5 of a tether: its force pulls along the cable, within its largest tension."""
+    failures = []
+    magnitude = float(np.linalg.norm(force))
+    tension = float(np.dot(c.normal, force))
+    if magnitude <= tol.equilibrium * weight:
+        return failures  # slack: no force
+    if tension <= 0.0:
+        failures.append(f"tether {c.leg} pushes (d . F = {tension:.3g} N): a cable only pulls")
+    elif _angle(force, c.normal) > tol.cone_angle:
+        failures.append(
+            f"tether {c.leg} force is {math.degrees(_angle(force, c.normal)):.4f} deg off its cable"
+        )
+    if tension > c.max_tension * (1.0 + tol.torque):
+        failures.append(
+            f"tether {c.leg} tension {tension:.3f} N beyond its largest {c.max_tension:.3f} N"
+        )
+    return failures
 
 
 def _com_failures(
@@ -462,6 +604,52 @@ def _com_failures(
             f"CoM margin {worst * 1000:.2f} mm below the threshold {threshold * 1000:.2f} mm"
         )
     return failures
+
+
+def _foothold_failures(plan: Plan, terrain: Any, tol: Tolerances) -> dict[int, list[str]]:
+    """Check 8 (module docstring): state index -> failures of its contacts against the
+    terrain; one closest-point query for every distinct contact of the plan."""
+    rows: dict[tuple, list[int]] = {}
+    contacts: list[PlanContact] = []
+    for i, state in enumerate(plan.states):
+        for c in state.contacts:
+            key = (c.leg, *c.position.tolist(), *c.normal.tolist(), c.mu)
+            if key not in rows:
+                rows[key] = []
+                contacts.append(c)
+            rows[key].append(i)
+    out: dict[int, list[str]] = {}
+    if not contacts:
+        return out
+    points = np.array([c.position for c in contacts])
+    normals = np.array([c.normal for c in contacts])
+    hits = terrain.closest_points(points + tol.foothold_probe * normals)
+    names = tuple(terrain.names)
+    mu = np.asarray(terrain.mu, dtype=float)
+    for j, (c, states) in enumerate(zip(contacts, rows.values(), strict=True)):
+        surface = int(hits.surface_index[j])
+        failures = []
+        off = float(np.linalg.norm(hits.position[j] - points[j]))
+        if off > tol.foothold:
+            failures.append(
+                f"contact {c.leg} is {off * 1000:.2f} mm off the terrain (nearest surface "
+                f"{names[surface]})"
+            )
+        else:
+            angle = _angle(normals[j], hits.normal[j])
+            if angle > tol.foothold_normal:
+                failures.append(
+                    f"contact {c.leg} normal is {math.degrees(angle):.3f} deg from the normal "
+                    f"of surface {names[surface]}"
+                )
+            if abs(c.mu - mu[surface]) > tol.foothold_mu:
+                failures.append(
+                    f"contact {c.leg} mu {c.mu:g} differs from surface {names[surface]}'s mu "
+                    f"{mu[surface]:g}"
+                )
+        for i in states:
+            out.setdefault(i, []).extend(failures)
+    return out
 
 
 def _check_sequence(plan: Plan, tol: Tolerances, legs: Sequence[str]) -> tuple[list[str], float]:
@@ -505,6 +693,7 @@ def verify_plan(
     require_goal: bool = True,
     collision_check: Callable[[np.ndarray, tuple[str, ...]], Sequence] | None = None,
     resolve: Callable[[PlanState], float] | None = None,
+    terrain: Any = None,
 ) -> PlanVerification:
     """Re-verify every state of ``plan`` (a :class:`Plan` or a ``plan.json`` path).
 
@@ -519,6 +708,8 @@ def verify_plan(
             the terrain unloaded; ``None`` skips the check.
         resolve: ``f(state) -> optimal min margin`` of the state's force problem solved anew;
             ``None`` skips the optimality check.
+        terrain: the scenario's :class:`scenarios.Terrain`: every contact must lie on it with
+            its surface's normal and mu (check 8); ``None`` skips the check.
 
     Returns:
         :class:`PlanVerification` (``ok``, ``failures``; ``raise_if_failed()``).
@@ -537,15 +728,16 @@ def verify_plan(
     m = _Model(model)
     m.leg_joints = m.leg_v_indices(plan)
     margins = _com_margins(m, plan)
+    footholds = {} if terrain is None else _foothold_failures(plan, terrain, tol)
     reports = []
     for i, s in enumerate(plan.states):
         report = _check_state(m, plan, i, s, tol, collision_check, resolve)
         com = _com_failures(s, float(margins[i]), plan.com_margin_threshold, tol)
-        reports.append(
-            dataclasses.replace(report, failures=(*report.failures, *com), com_margin=margins[i])
-        )
+        failures = (*report.failures, *com, *footholds.get(i, ()))
+        reports.append(dataclasses.replace(report, failures=failures, com_margin=margins[i]))
     reports = tuple(reports)
     sequence, max_step = _check_sequence(plan, tol, legs)
+    sequence.extend(_limit_claims(m, plan, tol))
     if not plan.states:
         sequence.append("the plan has no states")
     distance = plan.distance_to_goal()

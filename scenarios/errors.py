@@ -18,16 +18,19 @@ __all__ = [
     "EmptyTerrainFileError",
     "FootNotOnSurfaceError",
     "FootholdError",
+    "FootholdNotAllowedError",
     "InvalidValueError",
     "MeshFileNotFoundError",
     "MeshLoadError",
     "MissingKeyError",
     "NegativeFrictionError",
+    "PathNotAllowedError",
     "PrimitiveError",
     "ScenarioError",
     "ScenarioFileError",
     "StartStanceError",
     "TerrainError",
+    "TetherError",
     "TomlSyntaxError",
     "UnknownKeyError",
     "UnknownScenarioError",
@@ -53,6 +56,11 @@ class PrimitiveError(TerrainError):
 
 class MeshLoadError(TerrainError):
     """A mesh or image file could not be read."""
+
+
+class TetherError(ScenarioError, ValueError):
+    """A tether is malformed: unknown frame, a frame off the base body, bad anchor or tension,
+    or its attachment at its anchor."""
 
 
 class FootholdError(ScenarioError, ValueError):
@@ -109,6 +117,11 @@ class MeshFileNotFoundError(ScenarioFileError, FileNotFoundError):
     """A mesh or image path (relative to the scenario file) does not exist."""
 
 
+class PathNotAllowedError(ScenarioFileError, PermissionError):
+    """A path in a scenario file resolves outside the file's folder tree (and outside every
+    folder the user allowed with ``--allow-paths`` / ``STANCEPLAN_ALLOW_PATHS``)."""
+
+
 class StartStanceError(ScenarioFileError):
     """The start stance cannot be built (a leg cannot reach its foothold, no terrain below)."""
 
@@ -119,3 +132,7 @@ class EmptyTerrainFileError(ScenarioFileError, EmptyTerrainError):
 
 class FootNotOnSurfaceError(StartStanceError):
     """A start foothold is not on any terrain surface (farther than the tolerance)."""
+
+
+class FootholdNotAllowedError(StartStanceError):
+    """A start foothold lies on a surface with ``foothold = false`` (an obstacle only)."""

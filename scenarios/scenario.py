@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -40,15 +41,18 @@ from scenarios.errors import (
     EmptyTerrainError,
     EmptyTerrainFileError,
     FootholdError,
+    FootholdNotAllowedError,
     FootNotOnSurfaceError,
     InvalidValueError,
     MeshFileNotFoundError,
     MissingKeyError,
     NegativeFrictionError,
+    PathNotAllowedError,
     ScenarioError,
     ScenarioFileError,
     StartStanceError,
     TerrainError,
+    TetherError,
     TomlSyntaxError,
     UnknownKeyError,
     UnknownScenarioError,
@@ -57,6 +61,7 @@ from scenarios.errors import (
 from scenarios.terrain import Surface, Terrain
 
 __all__ = [
+    "ALLOW_PATHS_ENV",
     "DEFAULT_SCENARIO",
     "SHIPPED_SCENARIOS",
     "Foothold",
@@ -66,6 +71,7 @@ __all__ = [
     "Scenario",
     "SettleError",
     "StartStance",
+    "allowed_paths",
     "default_min_com_margin",
     "list_scenarios",
     "load_scenario",
@@ -78,8 +84,12 @@ __all__ = [
     "start_force_distribution",
     "start_min_margin",
     "start_stance_problem",
-    "torque_normal_force_limits",
+    "torque_limit_rows",
 ]
+
+#: Environment variable of the folders a scenario file's paths may name besides its own folder
+#: tree (``os.pathsep``-separated), set by ``stanceplan ... --allow-paths DIR``.
+ALLOW_PATHS_ENV = "STANCEPLAN_ALLOW_PATHS"
 
 logger = logging.getLogger(__name__)
 
@@ -92,6 +102,7 @@ SHIPPED_SCENARIOS: tuple[str, ...] = (
     "chimney",
     "rough",
     "mixed-friction",
+    "tethered-slope",
 )
 
 #: The scenario ``stanceplan plan`` uses when given none.
@@ -217,8 +228,8 @@ class PlannerSettings:
         foothold_spacing: spacing of the candidate foothold grid on the terrain, m.
         step_length: largest horizontal distance a foot moves in one step, m.
         base_step: largest base translation between consecutive plan states, m.
-        max_normal_force: optional cap on each contact's normal force, N (``None``: only the one
-            implied by the torque limits); bounds the internal squeeze between opposing contacts.
+        max_normal_force: optional cap on each contact's normal force, N (``None``: none; the
+            actuator limits bound every foot's force anyway, inside the force distribution).
         opening: cone opening of the margin, ``"angle"`` (Eq. 15) or ``"friction"``.
         min_com_margin: smallest CoM margin (m) of every state (``planner.com_margin``: how far
             the centre of mass can move horizontally before no force solution exists); ``None``
@@ -246,7 +257,11 @@ class PlannerSettings:
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """How the file names its robot: a catalog ``name``, or a ``urdf`` with its foot frames."""
+    """How the file names its robot: a catalog ``name``, or a ``urdf`` with its foot frames.
+
+    ``actuator_limits``: (joint name or shell pattern, N m) pairs replacing the robot's joint
+    torque limits (``[robot] actuator_limits``; :func:`robots.robot.resolve_effort_limits`).
+    """
 
     name: str
     urdf: Path | None = None
@@ -254,14 +269,18 @@ class RobotSpec:
     srdf: Path | None = None
     package_dirs: tuple[Path, ...] = ()
     foot_radius: float = 0.02
+    actuator_limits: tuple[tuple[str, float], ...] = ()
 
     def load(self) -> Any:
         """The ``robots.Robot`` (catalog robots are cached by :mod:`robots`)."""
         import robots
+        from robots.robot import with_effort_limits
 
+        limits = dict(self.actuator_limits)
         if self.urdf is None:
-            return robots.load_robot(self.name)
-        return _load_urdf_cached(self)
+            return robots.load_robot(self.name, actuator_limits=limits or None)
+        robot = _load_urdf_cached(self)
+        return with_effort_limits(robot, limits) if limits else robot
 
 
 _URDF_CACHE: dict[tuple, Any] = {}  # (spec fields, sorted foot frames) -> Robot
@@ -303,6 +322,9 @@ class Scenario:
         settings: the :class:`PlannerSettings`.
         payload: optional ``robots.Payload`` (external wrench on the base, world frame, moment
             about the base origin), added to gravity by ``robots.body_wrench``.
+        tethers: the :class:`scenarios.tether.Tether` cables holding the robot (``[[tethers]]``),
+            in file order; each is a contact of every stance (a cable: mu = 0, pulling toward its
+            anchor with at most its ``max_tension``).
     """
 
     name: str
@@ -316,6 +338,7 @@ class Scenario:
     goal: Goal
     settings: PlannerSettings
     payload: Any = None
+    tethers: tuple[Any, ...] = ()
 
     @property
     def leg_names(self) -> tuple[str, ...]:
@@ -380,6 +403,7 @@ class Scenario:
                     "mu": surf.mu,
                     "faces": len(surf.mesh.faces),
                     "area": surf.area,
+                    "foothold": surf.foothold,
                 }
                 for surf in self.terrain.surfaces
             ],
@@ -414,6 +438,7 @@ class Scenario:
                 "force": np.asarray(self.payload.force_in_world).tolist(),
                 "moment": np.asarray(self.payload.moment_about_base_in_world).tolist(),
             },
+            "tethers": [t.to_dict() for t in self.tethers],
         }
 
 
@@ -454,17 +479,34 @@ def scenario_path(name_or_path: str | Path) -> Path:
     )
 
 
-def load_scenario(name_or_path: str | Path, robot: str | None = None) -> Scenario:
+def allowed_paths() -> tuple[Path, ...]:
+    """Folders outside a scenario file's own folder tree that its paths may name: the entries
+    of the :data:`ALLOW_PATHS_ENV` environment variable (``os.pathsep``-separated; set by
+    ``stanceplan ... --allow-paths DIR``)."""
+    value = os.environ.get(ALLOW_PATHS_ENV, "")
+    return tuple(Path(p) for p in value.split(os.pathsep) if p.strip())
+
+
+def load_scenario(
+    name_or_path: str | Path,
+    robot: str | None = None,
+    allow_paths: Sequence[str | Path] = (),
+) -> Scenario:
     """Load and validate a shipped scenario (by name) or the user's TOML file (by path).
 
     Args:
         name_or_path: a shipped name (:func:`list_scenarios`) or a path to a ``.toml`` file.
         robot: optional catalog robot name replacing the file's robot (the start stance is then
             rebuilt for it: explicit footholds must be reachable by it).
+        allow_paths: folders outside the file's folder tree that its mesh, image, URDF, SRDF
+            and package paths may name (besides :func:`allowed_paths`). By default a scenario
+            file may name files only inside its own folder tree, so that a scenario from
+            someone else cannot make stanceplan read any file the user can.
 
     Raises:
         UnknownScenarioError: neither a file nor a shipped name.
-        ScenarioFileError: (subclasses) the file is invalid; the message names file and key.
+        ScenarioFileError: (subclasses) the file is invalid; the message names file and key;
+            :class:`PathNotAllowedError` for a path outside the allowed folders.
     """
     path = scenario_path(name_or_path)
     try:
@@ -475,18 +517,36 @@ def load_scenario(name_or_path: str | Path, robot: str | None = None) -> Scenari
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise TomlSyntaxError(path, "", f"invalid TOML: {e}") from e
-    return parse_scenario(data, path=path, robot=robot)
+    return parse_scenario(data, path=path, robot=robot, allow_paths=allow_paths)
 
 
 # -- validation helpers -----------------------------------------------------------------------
 
 
 class _Reader:
-    """Typed access to the TOML tables; every error names the file and the key."""
+    """Typed access to the TOML tables; every error names the file and the key.
 
-    def __init__(self, path: Path | None, base_dir: Path) -> None:
+    Paths the file names are confined to ``base_dir``'s folder tree and the ``allowed`` folders
+    (:func:`allowed_paths`), after resolving ``..`` and symbolic links.
+    """
+
+    def __init__(self, path: Path | None, base_dir: Path, allowed: tuple[Path, ...] = ()) -> None:
         self.path = path
         self.base_dir = base_dir
+        self.roots = (base_dir.resolve(), *(Path(a).resolve() for a in allowed))
+
+    def confine(self, path: Path, key: str, what: str, text: str) -> Path:
+        """``path`` if it resolves inside one of ``self.roots``, else PathNotAllowedError."""
+        resolved = path.resolve()
+        if any(resolved.is_relative_to(root) for root in self.roots):
+            return path
+        raise self.fail(
+            PathNotAllowedError,
+            key,
+            f"{what} {text!r} resolves to {resolved}, outside the scenario's folder "
+            f"{self.roots[0]}: a scenario file may name files only inside its own folder tree; "
+            f"to allow another folder, pass --allow-paths DIR (or set {ALLOW_PATHS_ENV})",
+        )
 
     def fail(self, cls: type[ScenarioFileError], key: str, detail: str) -> ScenarioFileError:
         return cls(self.path, key, detail)
@@ -616,6 +676,7 @@ class _Reader:
         path = Path(text)
         if not path.is_absolute():
             path = self.base_dir / path
+        path = self.confine(path, key, what, text)
         if not path.is_file():
             raise self.fail(
                 MeshFileNotFoundError,
@@ -643,7 +704,7 @@ def _in_table(key: str) -> str:
 
 # -- surfaces ---------------------------------------------------------------------------------
 
-_COMMON_SURFACE_KEYS = ("name", "type", "mu")
+_COMMON_SURFACE_KEYS = ("name", "type", "mu", "foothold")
 _SURFACE_KEYS: dict[str, tuple[str, ...]] = {
     "plane": ("size", "center", "rpy_deg", "holes"),
     "box": ("size", "center", "rpy_deg", "bottom"),
@@ -675,6 +736,14 @@ def _yaw(r: _Reader, table: dict, key: str) -> float:
 
 
 def _surface(r: _Reader, raw: Any, index: int) -> Surface:
+    """One ``[[surfaces]]`` table: its primitive, with ``foothold = false`` making it an
+    obstacle only (:attr:`Surface.foothold`)."""
+    surface = _surface_shape(r, raw, index)
+    foothold = r.optional(raw, f"surfaces[{index}]", "foothold", r.boolean, True)
+    return surface if foothold else replace(surface, foothold=False)
+
+
+def _surface_shape(r: _Reader, raw: Any, index: int) -> Surface:
     key = f"surfaces[{index}]"
     if not isinstance(raw, Mapping):
         raise r.fail(WrongTypeError, key, f"must be a table, got {_type_name(raw)} {raw!r}")
@@ -850,10 +919,31 @@ def _terrain(r: _Reader, raw: Any) -> Terrain:
 # -- robot ------------------------------------------------------------------------------------
 
 
+def _actuator_limits(r: _Reader, table: Mapping[str, Any]) -> tuple[tuple[str, float], ...]:
+    """``[robot] actuator_limits = { "*_KFE" = 2.0, FL_HFE = 2.5 }``: joint name or shell
+    pattern -> torque limit (N m, > 0); which joints they name is checked when the robot loads."""
+    if "actuator_limits" not in table:
+        return ()
+    value = table["actuator_limits"]
+    if not isinstance(value, Mapping) or not value:
+        raise r.fail(
+            WrongTypeError,
+            "robot.actuator_limits",
+            'must be a table joint name or pattern -> N m, e.g. { "*_KFE" = 2.0 }',
+        )
+    return tuple(
+        (str(joint), r.number(limit, f"robot.actuator_limits.{joint}", 0.0, None, True))
+        for joint, limit in value.items()
+    )
+
+
 def _robot_spec(r: _Reader, raw: Any) -> RobotSpec:
     table = r.table(
-        raw, "robot", ("name", "urdf", "foot_frames", "srdf", "package_dirs", "foot_radius")
+        raw,
+        "robot",
+        ("name", "urdf", "foot_frames", "srdf", "package_dirs", "foot_radius", "actuator_limits"),
     )
+    limits = _actuator_limits(r, table)
     if "urdf" not in table:
         if "name" not in table:
             raise r.fail(
@@ -867,7 +957,7 @@ def _robot_spec(r: _Reader, raw: Any) -> RobotSpec:
                 raise r.fail(
                     InvalidValueError, f"robot.{extra}", "only allowed with 'urdf' (a user robot)"
                 )
-        return RobotSpec(name=r.string(table["name"], "robot.name"))
+        return RobotSpec(name=r.string(table["name"], "robot.name"), actuator_limits=limits)
     urdf = r.file(table["urdf"], "robot.urdf", "URDF file")
     if "foot_frames" not in table:
         raise r.fail(MissingKeyError, "robot.foot_frames", "a URDF robot needs its foot frames")
@@ -886,11 +976,12 @@ def _robot_spec(r: _Reader, raw: Any) -> RobotSpec:
         if not isinstance(value, list):
             raise r.fail(WrongTypeError, "robot.package_dirs", "must be a list of folder paths")
         for i, item in enumerate(value):
-            p = Path(r.string(item, f"robot.package_dirs[{i}]"))
-            dirs.append(p if p.is_absolute() else r.base_dir / p)
+            text = r.string(item, f"robot.package_dirs[{i}]")
+            p = Path(text) if Path(text).is_absolute() else r.base_dir / text
+            dirs.append(r.confine(p, f"robot.package_dirs[{i}]", "package folder", text))
     radius = r.optional(table, "robot", "foot_radius", r.number, 0.02, 0.0)
     name = r.optional(table, "robot", "name", r.string, urdf.stem)
-    return RobotSpec(name, urdf, frames, srdf, tuple(dirs), radius)
+    return RobotSpec(name, urdf, frames, srdf, tuple(dirs), radius, limits)
 
 
 # -- start, goal, planner, payload -------------------------------------------------------------
@@ -950,6 +1041,13 @@ def _start(r: _Reader, raw: Any, robot: Any, terrain: Terrain) -> StartStance:
                 f"{ON_SURFACE_TOLERANCE} m)",
             )
         surface = terrain.surfaces[int(closest.surface_index[i])]
+        if not surface.foothold:
+            raise r.fail(
+                FootholdNotAllowedError,
+                f"start.footholds.{leg}",
+                f"start foothold {points[i].tolist()} of leg {leg} is on surface "
+                f"{surface.name!r}, which has foothold = false (an obstacle, not a foothold)",
+            )
         footholds[leg] = Foothold(points[i], closest.normal[i], surface.mu, surface.name)
     q = _stance_ik(r, robot, base_pose, footholds, "start.footholds")
     return StartStance(base_pose, q, footholds, "explicit")
@@ -1030,6 +1128,15 @@ def settle_on_terrain(
             raise SettleError(
                 legs[i],
                 f"no terrain below the foot of leg {legs[i]} at {centres[i, :2].round(3).tolist()}",
+                False,
+            )
+        allowed = terrain.foothold[hits.surface_index]
+        if not np.all(allowed):
+            i = int(np.argmin(allowed))
+            name = terrain.surfaces[int(hits.surface_index[i])].name
+            raise SettleError(
+                legs[i],
+                f"the terrain under leg {legs[i]} is surface {name!r}, which has foothold = false",
                 False,
             )
         rate = hits.normal[:, 2]
@@ -1219,7 +1326,57 @@ def _payload(r: _Reader, raw: Any) -> Any:
     return robots.Payload(force, moment)
 
 
-_TOP_KEYS = ("name", "description", "robot", "surfaces", "start", "goal", "planner", "payload")
+_TOP_KEYS = (
+    "name",
+    "description",
+    "robot",
+    "surfaces",
+    "tethers",
+    "start",
+    "goal",
+    "planner",
+    "payload",
+)
+
+_TETHER_KEYS = ("name", "anchor", "frame", "offset", "max_tension", "max_length")
+
+
+def _tethers(r: _Reader, raw: Any, robot: Any) -> tuple[Any, ...]:
+    """The ``[[tethers]]`` tables (:class:`scenarios.tether.Tether`, module docstring there)."""
+    from scenarios.tether import make_tether
+
+    if not isinstance(raw, list):
+        raise r.fail(
+            WrongTypeError,
+            "tethers",
+            f"must be an array of tables ([[tethers]]), got {_type_name(raw)}",
+        )
+    out = []
+    for i, item in enumerate(raw):
+        key = f"tethers[{i}]"
+        table = r.table(item, key, _TETHER_KEYS, ("anchor", "max_tension"))
+        name = r.optional(table, key, "name", r.string, f"tether{i}")
+        if not name:
+            raise r.fail(InvalidValueError, f"{key}.name", "must not be empty")
+        if name in [t.name for t in out]:
+            raise r.fail(InvalidValueError, f"{key}.name", f"tether name {name!r} is used twice")
+        if name in tuple(robot.leg_names):
+            raise r.fail(
+                InvalidValueError,
+                f"{key}.name",
+                f"tether name {name!r} is a leg of {robot.name} (legs: "
+                f"{', '.join(robot.leg_names)}); a tether needs a name of its own",
+            )
+        anchor = r.vector(table["anchor"], f"{key}.anchor")
+        tension = r.number(table["max_tension"], f"{key}.max_tension", 0.0, strict_minimum=True)
+        length = r.optional(table, key, "max_length", r.number, None, 0.0, None, True)
+        offset = r.optional(table, key, "offset", r.vector, np.zeros(3))
+        frame = r.optional(table, key, "frame", r.string, None)
+        try:
+            out.append(make_tether(robot, name, anchor, tension, frame, offset, length))
+        except TetherError as e:  # the frame: unknown, or not on the base body
+            raise r.fail(InvalidValueError, f"{key}.frame", str(e)) from e
+    return tuple(out)
 
 
 def parse_scenario(
@@ -1227,6 +1384,7 @@ def parse_scenario(
     path: str | Path | None = None,
     robot: str | None = None,
     base_dir: str | Path | None = None,
+    allow_paths: Sequence[str | Path] = (),
 ) -> Scenario:
     """Validate a scenario given as the mapping ``tomllib`` returns and build it.
 
@@ -1234,17 +1392,25 @@ def parse_scenario(
         data: the parsed TOML document.
         path: the file it came from (for messages, the default name and relative paths).
         robot: optional catalog robot name replacing ``[robot]``.
-        base_dir: folder relative paths resolve in (default: the file's folder, else cwd).
+        base_dir: folder relative paths resolve in (default: the file's folder, else cwd);
+            every path must resolve inside its tree or an allowed folder (:func:`load_scenario`).
+        allow_paths: more allowed folders (besides :func:`allowed_paths`).
     """
     path = None if path is None else Path(path)
     if base_dir is None:
         base_dir = path.parent if path is not None else Path.cwd()
-    r = _Reader(path, Path(base_dir))
+    r = _Reader(path, Path(base_dir), (*allowed_paths(), *(Path(p) for p in allow_paths)))
     table = r.table(data, "", _TOP_KEYS, ("robot", "surfaces", "start", "goal"))
     name = r.optional(table, "", "name", r.string, path.stem if path else "scenario")
     description = r.optional(table, "", "description", r.string, "")
     spec = _robot_spec(r, table["robot"])
     if robot is not None:
+        if spec.actuator_limits:
+            logger.warning(
+                "--robot %s: the file's [robot] actuator_limits (for %s) are not applied",
+                robot,
+                spec.name,
+            )
         spec = RobotSpec(name=robot)
     terrain = _terrain(r, table["surfaces"])
     try:
@@ -1252,12 +1418,17 @@ def parse_scenario(
     except ScenarioError:
         raise
     except StanceplanError as e:  # robots errors: unknown name, bad URDF, missing foot frame
+        from robots.errors import ActuatorLimitError
+
         key = "robot.urdf" if spec.urdf is not None else "robot.name"
+        if isinstance(e, ActuatorLimitError):
+            key = "robot.actuator_limits"
         raise r.fail(InvalidValueError, key, str(e)) from e
     legs = tuple(robot_obj.leg_names)
     settings = _settings(r, table.get("planner", {}), legs, robot_obj)
     goal_table = _goal(r, table["goal"])
     payload = _payload(r, table["payload"]) if "payload" in table else None
+    tethers = _tethers(r, table["tethers"], robot_obj) if "tethers" in table else ()
     start = _start(r, table["start"], robot_obj, terrain)
     goal = _resolve_goal(*goal_table, start)
     logger.info("loaded scenario %s (%s, %d surfaces)", name, spec.name, len(terrain))
@@ -1273,47 +1444,40 @@ def parse_scenario(
         goal=goal,
         settings=settings,
         payload=payload,
+        tethers=tethers,
     )
 
 
 # -- the start stance as a force distribution problem ------------------------------------------
 
 
-def torque_normal_force_limits(
+def torque_limit_rows(
     robot: Any, base_pose: Any, q: Any, footholds: Mapping[str, Foothold]
-) -> dict[str, float]:
-    """Largest normal force per contact leg that keeps its joint torques within the limits.
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per contact leg, its actuator limits as linear limits on its foot's force (API.md A).
 
-    For a force ``f = N n`` along the surface normal at the contact point (its moment about the
-    foot centre is zero, so the foot-centre Jacobian J applies) the quasistatic leg torques are
-    ``tau = g - N J^T n`` (robots.joint_torques' convention). With ``a = J^T n`` and effort limits
-    L, ``|tau_j| <= L_j`` for all N in [0, N_max] with
-    ``N_max = min_j ((g_j + L_j) / a_j if a_j > 0 else (L_j - g_j) / -a_j)`` over joints with
-    ``|a_j| > 1e-12``. A tangential (friction) component changes the torques too: this is a cap
-    on the squeeze, and the planner re-checks the full torques of its forces.
+    With ``f`` the ground force at the contact point, the leg's quasistatic torques are
+    ``tau = g - J_c^T f`` (:func:`robots.torques.leg_statics`: the leg rows of g(q) and the
+    contact-point Jacobian ``J_c`` of the leg joints, world axes), so ``|tau_j| <= tau_max_j`` is
+    ``[J_c^T; -J_c^T] f <= [tau_max + g; tau_max - g]`` (joints without a finite positive limit
+    give no rows). Returns leg -> (matrix (2n, 3), bounds (2n,)).
     """
     import robots
 
     q = np.asarray(q, dtype=float)
-    limits: dict[str, float] = {}
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for leg_name, foothold in footholds.items():
         leg = robot.leg(leg_name)
         statics = robots.leg_statics(robot, leg, base_pose, q[leg.q_indices])
-        a = np.asarray(statics.jacobian_in_world).T @ foothold.normal
+        J = np.asarray(statics.contact_jacobian(foothold.normal), dtype=float)  # (3, n)
         g = np.asarray(statics.gravity_torque, dtype=float)
-        effort = np.asarray(leg.effort_limits, dtype=float)
-        bounds = []
-        for aj, gj, lj in zip(a, g, effort, strict=True):
-            if aj > 1e-12:
-                bounds.append((gj + lj) / aj)
-            elif aj < -1e-12:
-                bounds.append((lj - gj) / -aj)
-        value = min(bounds) if bounds else math.inf
-        if value <= 0.0:
-            logger.warning("leg %s exceeds a torque limit under gravity alone", leg_name)
-            value = 1e-9
-        limits[leg_name] = float(value)
-    return limits
+        limits = np.asarray(leg.effort_limits, dtype=float)
+        keep = np.isfinite(limits) & (limits > 0.0)
+        if not keep.any():
+            continue
+        J, g, limits = J[:, keep], g[keep], limits[keep]
+        out[leg_name] = (np.vstack([J.T, -J.T]), np.concatenate([limits + g, limits - g]))
+    return out
 
 
 def stance_problem(
@@ -1324,6 +1488,7 @@ def stance_problem(
     settings: PlannerSettings | None = None,
     payload: Any = None,
     torque_limits: bool = True,
+    tethers: Sequence[Any] = (),
 ) -> Any:
     """The :class:`forcedist.ContactProblem` of a stance (legs in ``footholds`` in contact).
 
@@ -1331,9 +1496,11 @@ def stance_problem(
     ``r_i = p_i - o`` and the wrench ``(F_O, M_O) = robots.body_wrench(robot, q, payload)``
     (gravity m g at the whole-body CoM plus the payload, moment about o, world coordinates), so
     that equilibrium is ``sum F_i + F_O = 0``, ``sum r_i x F_i + M_O = 0``. Normals and mu are
-    the surfaces'; priorities come from ``settings``; each contact's ``max_force`` is the smaller
-    of ``settings.max_normal_force`` and (if ``torque_limits``) the torque-limit bound of
-    :func:`torque_normal_force_limits`.
+    the surfaces'; priorities come from ``settings``; each contact's ``max_force`` is
+    ``settings.max_normal_force`` (optional) and, with ``torque_limits``, its force limits are
+    the leg's actuator limits (:func:`torque_limit_rows`). Each of ``tethers``
+    (:class:`scenarios.tether.Tether`) adds a cable after the feet: at its attachment point a,
+    ``normal = (anchor - a) / |anchor - a|``, ``mu = 0``, ``max_force = max_tension``.
     """
     import robots
     from forcedist import Contact, ContactProblem
@@ -1341,21 +1508,34 @@ def stance_problem(
     settings = settings or PlannerSettings()
     origin = np.asarray(base_pose.position, dtype=float)
     wrench = robots.body_wrench(robot, q, payload)
-    caps = torque_normal_force_limits(robot, base_pose, q, footholds) if torque_limits else {}
+    rows = torque_limit_rows(robot, base_pose, q, footholds) if torque_limits else {}
     contacts = []
     for leg in robot.leg_names:
         if leg not in footholds:
             continue
         foothold = footholds[leg]
-        cap = min(caps.get(leg, math.inf), settings.max_normal_force or math.inf)
+        matrix, bound = rows.get(leg, (None, None))
         contacts.append(
             Contact(
                 position=foothold.position - origin,
                 normal=foothold.normal,
                 mu=foothold.mu,
                 priority=settings.priorities.get(leg, 1.0),
-                max_force=None if math.isinf(cap) else cap,
+                max_force=settings.max_normal_force,
                 name=leg,
+                limit_matrix=matrix,
+                limit_bounds=bound,
+            )
+        )
+    for tether in tethers:
+        cable = tether.cable(base_pose)
+        contacts.append(
+            Contact(
+                position=cable.attachment_in_world - origin,
+                normal=cable.direction_in_world,
+                mu=0.0,
+                max_force=tether.max_tension,
+                name=tether.name,
             )
         )
     return ContactProblem(
@@ -1366,7 +1546,8 @@ def stance_problem(
 
 
 def start_stance_problem(scenario: Scenario, torque_limits: bool = True) -> Any:
-    """:func:`stance_problem` of the scenario's start stance, all legs in contact."""
+    """:func:`stance_problem` of the scenario's start stance, all legs in contact, with the
+    scenario's tethers."""
     start = scenario.start
     return stance_problem(
         scenario.robot,
@@ -1376,6 +1557,7 @@ def start_stance_problem(scenario: Scenario, torque_limits: bool = True) -> Any:
         scenario.settings,
         scenario.payload,
         torque_limits,
+        scenario.tethers,
     )
 
 
@@ -1386,11 +1568,19 @@ def solve_margin(problem: Any, opening: str = "angle") -> Any:
     return solve_exact(problem, opening=opening)
 
 
-def min_margin(distribution: Any) -> float | None:
-    """``min_i N_i`` (Eq. 24) of a ``forcedist.ForceDistribution``; ``None`` when infeasible."""
+def min_margin(distribution: Any, mu: Any = None) -> float | None:
+    """``min_i N_i`` (Eq. 24) of a ``forcedist.ForceDistribution``; ``None`` when infeasible.
+
+    With the contacts' friction coefficients ``mu`` (k,), the min is over the contacts with
+    mu_i > 0: a cable or tether (mu = 0) has no cone to slip out of (forcedist gives it the
+    margin 0 and leaves it out of the min).
+    """
     if not distribution.feasible or distribution.margins is None:
         return None
-    return float(np.min(distribution.margins))
+    margins = np.asarray(distribution.margins, dtype=float)
+    if mu is not None:
+        margins = margins[np.asarray(mu, dtype=float) > 0.0]
+    return float(np.min(margins)) if margins.size else None
 
 
 def start_force_distribution(scenario: Scenario) -> Any:
@@ -1399,5 +1589,7 @@ def start_force_distribution(scenario: Scenario) -> Any:
 
 
 def start_min_margin(scenario: Scenario) -> float | None:
-    """Exact optimal margin of the start stance, min over contacts (Eq. 24); ``None`` if none."""
-    return min_margin(start_force_distribution(scenario))
+    """Exact optimal margin of the start stance, min over its feet (Eq. 24; the tethers'
+    cables have none); ``None`` if the stance has no force solution."""
+    problem = start_stance_problem(scenario)
+    return min_margin(solve_margin(problem, scenario.settings.opening), problem.mu)

@@ -96,10 +96,12 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys, content, needle):
     _exits_2_with_one_line(tmp_path, capsys, content, needle)
 
 
-def _exits_2_with_one_line(tmp_path, capsys, content: str, needle: str) -> str:
-    """``solve`` of ``content``: exit 2, nothing on stdout, one stderr line with ``needle``."""
-    path = tmp_path / "bad.json"
-    path.write_text(content)
+def _exits_2_with_one_line(tmp_path, capsys, content: str | None, needle: str, path=None) -> str:
+    """``solve`` of ``content`` (or of the file ``path``): exit 2, nothing on stdout, one stderr
+    line with ``needle``."""
+    if path is None:
+        path = tmp_path / "bad.json"
+        path.write_text(content)
     assert main(["solve", str(path)]) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
@@ -412,6 +414,31 @@ def test_batch_exit_codes_and_stdin(tmp_path, capsys, monkeypatch):
     assert out[0]["feasible"] is True and "invalid JSON" in out[1]["error"]
 
 
+def test_solve_reads_one_problem_from_stdin(problem_file, capsys, monkeypatch):
+    """``stanceplan solve -``: the problem from stdin gives exactly the file's answer; bad
+    JSON on stdin is exit 2 naming stdin's content."""
+    import io
+
+    assert main(["solve", str(problem_file)]) == 0
+    from_file = json.loads(capsys.readouterr().out)
+
+    class Stdin:
+        buffer = io.BytesIO(problem_file.read_bytes())
+
+    monkeypatch.setattr(sys, "stdin", Stdin)
+    assert main(["solve", "-"]) == 0
+    assert json.loads(capsys.readouterr().out) == from_file
+    assert from_file["feasible"] and len(from_file["forces"]) == 3
+
+    class Broken:
+        buffer = io.BytesIO(b'{"contacts": [')
+
+    monkeypatch.setattr(sys, "stdin", Broken)
+    assert main(["solve", "-"]) == 2
+    err = capsys.readouterr().err
+    assert "invalid JSON" in err and len(err.strip().splitlines()) == 1
+
+
 def test_help_documents_exit_codes(capsys):
     with pytest.raises(SystemExit):
         main(["solve", "--help"])
@@ -468,3 +495,32 @@ def test_thousand_contacts_is_one_line_or_an_answer(tmp_path):
         assert np.abs(residual).max() < 1e-6
     else:
         assert run.returncode == 1 and len(run.stderr.strip().splitlines()) == 1, run.stderr
+
+
+def test_problem_file_bom_size_and_encoding(tmp_path, capsys, monkeypatch):
+    path = tmp_path / "bom.json"
+    path.write_bytes(b"\xef\xbb\xbf" + json.dumps(_good()).encode())
+    assert main(["solve", str(path)]) == 0
+    assert _strict_loads(capsys.readouterr().out)["feasible"] is True
+    path.write_bytes(json.dumps(_good()).encode().replace(b'"mu"', b'"\xe9mu"', 1))
+    _exits_2_with_one_line(tmp_path, capsys, None, "is not UTF-8 text", path=path)
+    monkeypatch.setattr(forcedist_cli, "MAX_PROBLEM_BYTES", 100)
+    path.write_text(json.dumps(_good()))
+    line = _exits_2_with_one_line(tmp_path, capsys, None, "is larger than", path=path)
+    assert "10,000 contacts" in line
+
+
+def test_single_solve_from_stdin(capsys, monkeypatch):
+    import io
+
+    class Stdin:
+        buffer = io.BytesIO(json.dumps(_good()).encode())
+
+    monkeypatch.setattr(sys, "stdin", Stdin)
+    assert main(["solve", "-"]) == 0
+    assert _strict_loads(capsys.readouterr().out)["feasible"] is True
+    Stdin.buffer = io.BytesIO(b'{"contacts": [}')
+    assert main(["solve", "-"]) == 2
+    assert (
+        capsys.readouterr().err.strip().startswith("stanceplan solve: error: stdin: invalid JSON")
+    )

@@ -56,6 +56,36 @@ def test_plan_without_arguments_plans_flat_into_stanceplan_out(tmp_path):
     assert not list((tmp_path / "stanceplan-out").glob(".*"))  # no temporary file left
 
 
+def test_plan_options_robot_seed_no_html_quiet_verbose(tmp_path):
+    """``-v plan flat --robot go1 --seed 1 --no-html --quiet``: go1's plan (its nq, its feet
+    on the terrain, re-verified from the file with go1's model), seed 1 written, no plan.html,
+    nothing on stdout, INFO log lines on stderr."""
+    from robots import load_robot
+    from scenarios import load_scenario
+
+    args = ("--robot", "go1", "--seed", "1", "--no-html", "--quiet", "--out", "out")
+    out = stanceplan("-v", "plan", "flat", *args, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == ""
+    assert "INFO scenarios.scenario: loaded scenario flat (go1" in out.stderr
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["plan.json"]
+    plan_path = tmp_path / "out" / "plan.json"
+    plan = read_plan(plan_path)
+    assert (plan.robot, plan.seed, plan.scenario) == ("go1", 1, "flat")
+    robot = load_robot("go1")
+    assert {len(s.q) for s in plan.states} == {robot.model.nq}
+    assert {c.frame for s in plan.states for c in s.contacts} == {
+        leg.foot_frame for leg in robot.legs
+    }
+    report = verify_plan(plan_path, terrain=load_scenario("flat", robot="go1").terrain)
+    assert report.ok, report.failures[:3]
+    # -v alone makes the difference: the same failing command with and without it
+    for verbose in (True, False):
+        run = stanceplan(*(["-v"] if verbose else []), "plan", "nowhere", "--quiet", cwd=tmp_path)
+        assert run.returncode == 2 and "unknown scenario 'nowhere'" in run.stderr
+        assert ("INFO stanceplan.progress: loading scenario nowhere" in run.stderr) == verbose
+
+
 def test_unreachable_goal_exits_1_with_how_far_it_got(tmp_path):
     out = stanceplan(
         "plan", "flat", "--goal-displacement", "0.3,0,0.4", "--max-expansions", "6",
@@ -110,12 +140,10 @@ def test_bad_scenario_is_exit_2(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def flat_plan(tmp_path_factory) -> Path:
+def flat_plan(shipped_plan, tmp_path_factory) -> Path:
     from planner.plan import write_plan
-    from planner.search import plan_scenario
 
-    result = plan_scenario("flat")
-    return write_plan(result.plan, tmp_path_factory.mktemp("view") / "plan.json")
+    return write_plan(shipped_plan("flat").plan, tmp_path_factory.mktemp("view") / "plan.json")
 
 
 def test_view_serves_the_scene_and_stops(flat_plan, tmp_path):
@@ -123,6 +151,32 @@ def test_view_serves_the_scene_and_stops(flat_plan, tmp_path):
     assert out.returncode == 0, out.stderr
     match = re.search(r"http://127\.0\.0\.1:\d+/static/", out.stdout)
     assert match, out.stdout
+
+
+def test_view_stops_on_ctrl_c_with_status_0(flat_plan, tmp_path):
+    """For ``view`` Ctrl-C is the normal way to stop the server: exit 0, no traceback (the
+    interrupt watchdog of the other commands stands down)."""
+    import signal
+    import time
+
+    path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "planner", "view", str(flat_plan)],
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=dict(os.environ, PYTHONPATH=path),
+    )  # fmt: skip
+    try:
+        line = proc.stdout.readline()
+        assert "http://127.0.0.1:" in line, line + proc.stderr.read()
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err and "interrupted" not in err, err
+    assert "stopping the server" in err
 
 
 def test_view_bad_file_is_exit_2(tmp_path):

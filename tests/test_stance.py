@@ -14,6 +14,7 @@ import pinocchio as pin
 import pytest
 
 import robots
+from forcedist import ContactProblem
 from forcedist.exact import solve_exact
 from planner.errors import UnknownLegError
 from planner.stance import Stance, StanceEvaluator
@@ -185,18 +186,88 @@ def test_unreachable_leg_is_the_first_reason(flat):
     assert ev.forces_in_world is None and ev.min_margin == -math.inf
 
 
-def test_torque_limit_reason_under_a_heavy_payload(flat):
+def test_torque_limit_reason_when_checked_after_the_forces(flat):
     robot = flat.robot
-    # a load far beyond the effort limits (solo12's URDF: 1000 N m per joint)
-    limit = max(float(np.max(leg.effort_limits)) for leg in robot.legs)
-    payload = robots.Payload(np.array([0.0, 0.0, -40.0 * limit]), np.zeros(3))
-    evaluator = StanceEvaluator.from_scenario(flat, payload=payload)
-    ev = evaluator.evaluate(_start_stance(flat))
-    assert ev.feasible
-    assert not ev.ok
+    # solo12's real limit is 2.7 N m: 150 N of payload overloads a knee (~5 N m)
+    payload = robots.Payload(np.array([0.0, 0.0, -150.0]), np.zeros(3))
+    after = StanceEvaluator.from_scenario(flat, payload=payload, torque_limits=False)
+    ev = after.evaluate(_start_stance(flat))
+    assert ev.feasible and not ev.ok
     assert ev.reason.startswith("torque limit at joint ")
     assert not ev.torques.within_limits
     assert ev.torques.worst_joint in ev.reason
+    # with the limits inside the force distribution no force solution exists at all
+    inside = StanceEvaluator.from_scenario(flat, payload=payload)
+    ev = inside.evaluate(_start_stance(flat))
+    assert not ev.feasible and ev.reason == "no force solution"
+    assert max(float(np.max(leg.effort_limits)) for leg in robot.legs) == pytest.approx(2.7)
+
+
+def _cvxpy_opening_scale(robot, ev, tau_max, tol=1e-7):
+    """s* of the stance by bisection over cvxpy + Clarabel feasibility problems: equilibrium,
+    the cones opened to phi_i min(1, s) (Eq. 15, equal priorities) and |g_l - J_l^T F_i| <=
+    tau_max on every joint of each contact leg, with g_l and J_l from robots.leg_statics."""
+    cp = pytest.importorskip("cvxpy")
+    k = len(ev.legs)
+    o = ev.base_position_in_world
+    pose = robots.BasePose.from_q(ev.q)
+    F = cp.Variable((k, 3))
+    slack = cp.Variable()
+    tan = cp.Parameter(k, nonneg=True)
+    constraints = [cp.sum(F, axis=0) + ev.wrench_force_in_world == 0, slack <= 1.0]
+    moment = ev.wrench_moment_about_base_in_world
+    for i, leg in enumerate(ev.legs):
+        r = ev.contact_points_in_world[i] - o
+        n = ev.normals[i]
+        moment = moment + np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]]) @ F[i]
+        normal = n @ F[i]
+        constraints.append(cp.norm(F[i] - normal * n) + slack <= tan[i] * normal)
+        spec = robot.leg(leg)
+        statics = robots.leg_statics(robot, spec, pose, ev.q[spec.q_indices])
+        J = statics.contact_jacobian(n)
+        constraints.append(cp.abs(statics.gravity_torque - J.T @ F[i]) <= tau_max)
+    constraints.append(moment == 0)
+    # the largest uniform slack of the opened cones: a solution exists at s iff it is >= 0
+    problem = cp.Problem(cp.Maximize(slack), constraints)
+    phi = np.arctan(ev.mu)
+
+    def feasible(s: float) -> bool:
+        tan.value = np.tan(phi * min(1.0, s))
+        problem.solve(solver=cp.CLARABEL)
+        return problem.status in ("optimal", "optimal_inaccurate") and slack.value >= -1e-9
+
+    lo, hi = 0.0, 1.0
+    assert feasible(hi)
+    if feasible(lo):
+        return 0.0
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
+    return hi
+
+
+def test_torque_limits_bind_and_change_the_optimum(flat):
+    """80 N of payload on solo12's start stance: the margin-optimal vertical forces (s* = 0)
+    need 3.0 N m at a knee; inside the 2.7 N m limits the optimum opens the cones (s* > 0), the
+    knee at its limit, and s* equals an independent cvxpy + Clarabel bisection with the torque
+    constraints written as |g - J^T F| <= tau_max."""
+    robot = flat.robot
+    payload = robots.Payload(np.array([0.0, 0.0, -80.0]), np.zeros(3))
+    stance = _start_stance(flat)
+    free = StanceEvaluator.from_scenario(flat, payload=payload, torque_limits=False)
+    unlimited = free.evaluate(stance)
+    assert unlimited.opening_scale == pytest.approx(0.0, abs=1e-9)
+    assert unlimited.reason.startswith("torque limit at joint")
+    limited = StanceEvaluator.from_scenario(flat, payload=payload).evaluate(stance)
+    assert limited.ok, limited.reason
+    tau = np.abs(limited.torques.tau)
+    assert np.all(tau <= 2.7 * (1 + 1e-6))
+    assert np.max(tau) == pytest.approx(2.7, rel=1e-6)  # the limit binds
+    assert limited.opening_scale > 0.05
+    residual = limited.problem().residual(limited.forces_in_world)
+    assert np.max(np.abs(residual)) < 1e-6 * 104.5  # equilibrium with the payload (N, N m)
+    oracle = _cvxpy_opening_scale(robot, limited, 2.7)
+    assert limited.opening_scale == pytest.approx(oracle, abs=1e-5)
 
 
 def test_margin_threshold_reason(incline):
@@ -319,3 +390,216 @@ def test_com_margin_settings_are_checked(flat):
     assert StanceEvaluator.from_scenario(flat).min_com_margin == pytest.approx(
         flat.settings.min_com_margin
     )
+
+
+@pytest.fixture(scope="module")
+def rough():
+    return load_scenario("rough")
+
+
+@pytest.mark.parametrize("drop", [(), ("LF",)], ids=["four legs", "LF lifted"])
+def test_rough_priorities_set_the_optimum(rough, drop):
+    """rough weights the hind legs 1.2 and the front legs 1.0 (its TOML): the evaluator solves
+    with exactly those priorities -- its optimum is forcedist's exact one on the same contacts,
+    the margins are Eq. (15)'s at s*, N_i = 1 - min(1, s*/P_i) -- and the priorities matter
+    here: equal priorities give another optimum."""
+    # (the start base over three feet stands, 0.1 mm inside its CoM region: no CoM threshold)
+    evaluator = StanceEvaluator.from_scenario(rough, check_collisions=False, min_com_margin=0.0)
+    ev = evaluator.evaluate(_start_stance(rough, drop))
+    assert ev.ok, ev.reason
+    P = np.array([rough.settings.priorities[leg] for leg in ev.legs])
+    assert sorted(set(P)) == [1.0, 1.2]
+    np.testing.assert_array_equal(ev.priorities, P)
+    # the 5 N payload of the scenario is part of the wrench
+    mass = pin.computeTotalMass(rough.robot.model)
+    np.testing.assert_allclose(ev.wrench_force_in_world, [0.0, 0.0, -9.81 * mass - 5.0], atol=1e-9)
+    s = ev.opening_scale
+    assert 0.01 < s < 1.0
+    np.testing.assert_allclose(ev.margins, 1.0 - np.minimum(1.0, s / P), atol=1e-9)
+
+    def solve(priorities):
+        problem = ContactProblem.from_arrays(
+            positions=ev.contact_points_in_world - ev.q[:3],
+            normals=ev.normals,
+            mu=ev.mu,
+            priorities=priorities,
+            force=ev.wrench_force_in_world,
+            moment=ev.wrench_moment_about_base_in_world,
+        )
+        return solve_exact(problem, opening=rough.settings.opening)
+
+    exact = solve(P)
+    assert exact.feasible
+    assert s == pytest.approx(exact.opening_scale, abs=1e-7)
+    np.testing.assert_allclose(ev.margins, exact.margins, atol=1e-7)
+    # the evaluator's forces balance the wrench inside the cones of their margins
+    F = ev.forces_in_world
+    r = ev.contact_points_in_world - ev.q[:3]
+    weight = 9.81 * mass
+    np.testing.assert_allclose(F.sum(axis=0) + ev.wrench_force_in_world, 0.0, atol=1e-7 * weight)
+    np.testing.assert_allclose(
+        np.cross(r, F).sum(axis=0) + ev.wrench_moment_about_base_in_world, 0.0, atol=1e-7 * weight
+    )
+    for i in range(len(P)):
+        angle = math.atan2(np.linalg.norm(np.cross(F[i], ev.normals[i])), F[i] @ ev.normals[i])
+        assert angle <= (1.0 - ev.margins[i]) * math.atan(ev.mu[i]) + 1e-7
+    equal = solve(np.ones(len(P)))
+    assert abs(equal.opening_scale - s) > 5e-3
+
+
+# -- tethers (issue 14): a cable contact in every stance ------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def slope():
+    return load_scenario("tethered-slope")
+
+
+def _slope_stances(scenario):
+    """The start stance and two lift stances (a front and a hind leg up) of the slope."""
+    start = scenario.start
+    out = {"six feet": _start_stance(scenario)}
+    for lifted in ("LF", "RH"):
+        q_free = {lifted: np.array([0.0, 0.9, -1.9])}  # the lifted foot well off the slab
+        contacts = {leg: f for leg, f in start.footholds.items() if leg != lifted}
+        out[f"{lifted} lifted"] = Stance(start.base_pose, contacts, q_free)
+    return out
+
+
+def _cvxpy_opening(robot, ev, cable: bool = True) -> float:
+    """s* of a stance by bisection over an independent cvxpy + Clarabel program (inf when even
+    the real cones admit no solution): feet inside cones opened by angle (Eq. 15, P_i = 1:
+    half-angle s atan(mu_i)), the cable as a ray F = T d with 0 <= T <= T_max, every foot's
+    leg torques ``|g(q) - J^T F| <= tau_max`` (g and J from Pinocchio, robots' contact Jacobian),
+    equilibrium about the base origin."""
+    import cvxpy as cp
+
+    from robots.kinematics import contact_jacobian_in_world
+
+    q = ev.q
+    o = q[:3]
+    g = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), q)
+    legs, k = ev.legs, len(ev.legs)
+
+    def feasible(s: float) -> bool:
+        F = cp.Variable((k, 3))
+        total = ev.wrench_force_in_world + cp.sum(F, axis=0)
+        moment = ev.wrench_moment_about_base_in_world
+        cons = []
+        for i, leg in enumerate(legs):
+            n, mu = ev.normals[i], ev.mu[i]
+            fn = F[i] @ n
+            cons.append(cp.norm(F[i] - fn * n) <= math.tan(s * math.atan(mu)) * fn)
+            moment = moment + np.cross(np.eye(3), ev.contact_points_in_world[i] - o).T @ F[i]
+            spec = robot.leg(leg)
+            J = contact_jacobian_in_world(robot, q, leg, n)[:, spec.v_indices]
+            tau = g[spec.v_indices] - J.T @ F[i]
+            cons += [tau <= spec.effort_limits, -tau <= spec.effort_limits]
+        if cable:
+            for j in range(len(ev.tether_names)):
+                pull = cp.Variable(nonneg=True)
+                d = ev.tether_directions[j]
+                total = total + pull * d
+                moment = moment + np.cross(ev.tether_points_in_world[j] - o, d) * pull
+                cons.append(pull <= ev.tether_max_tensions[j])
+        problem = cp.Problem(cp.Minimize(0), [*cons, total == 0, moment == 0])
+        problem.solve(solver=cp.CLARABEL)
+        return problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+
+    if not feasible(1.0):
+        return math.inf
+    lo, hi = 0.0, 1.0
+    if feasible(0.0):
+        return 0.0
+    for _ in range(22):  # bracket width 2.4e-7
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
+    return hi
+
+
+@pytest.mark.parametrize("which", ["six feet", "LF lifted", "RH lifted"])
+def test_tether_stance_against_cvxpy_with_the_cable_as_a_ray(slope, which):
+    """The slope's stances with its rope (16 N at most): the evaluator's optimal opening (min
+    margin 1 - s*, Eq. 24 with P = 1) equals an independent cvxpy + Clarabel bisection with the
+    cable as a ray and the XM430-W350 torque limits; the returned cable force pulls along the
+    cable within its limit, the whole force set balances the wrench with it, and the torques'
+    base rows vanish (the cable's generalized force is on the base rows)."""
+    robot = slope.robot
+    evaluator = StanceEvaluator.from_scenario(slope)
+    assert evaluator.tether_names == ("rope",)
+    ev = evaluator.evaluate(_slope_stances(slope)[which])
+    assert ev.feasible, ev.reason
+    s_star = _cvxpy_opening(robot, ev)
+    assert 0.0 < s_star < 1.0  # the rope's 16 N cannot take the whole 21.2 N downhill pull
+    assert 1.0 - ev.min_margin == pytest.approx(s_star, abs=2e-5)
+    (tension,) = ev.tether_tensions
+    (force,) = ev.tether_forces_in_world
+    (d,) = ev.tether_directions
+    assert 0.0 < tension <= 16.0 * (1 + 1e-9)
+    np.testing.assert_allclose(force, tension * d, atol=1e-7 * tension)  # along the cable
+    (point,) = ev.tether_points_in_world
+    o = ev.q[:3]
+    forces = ev.all_forces_in_world
+    points = np.vstack([ev.contact_points_in_world, point])
+    residual = np.concatenate(
+        [
+            forces.sum(axis=0) + ev.wrench_force_in_world,
+            np.cross(points - o, forces).sum(axis=0) + ev.wrench_moment_about_base_in_world,
+        ]
+    )
+    assert np.linalg.norm(residual) < 1e-6 * robot.mass * 9.81
+    assert np.max(np.abs(ev.torques.base_residual)) < 1e-6 * robot.mass * 9.81
+    assert ev.torques.within_limits
+    # the same stance's CoM margin counts the rope too (none without it: no force solution)
+    assert ev.com_margin is not None and ev.com_margin > slope.settings.min_com_margin
+
+
+def test_slope_stance_stands_only_with_its_rope(slope):
+    """The shipped slope's start stance (tests/test_hexapod.py has the theory: feet alone need
+    mu >= tan 65 deg): the evaluator without the rope finds no force solution, and neither does
+    the cvxpy program; with it, both find one. Between 13.6 N and 21.2 N the rope's limit decides
+    how much friction the feet need (the margin grows with the allowance)."""
+    from dataclasses import replace
+
+    robot = slope.robot
+    stance = _start_stance(slope)
+    untethered = StanceEvaluator.from_scenario(slope, tethers=()).evaluate(stance)
+    assert not untethered.feasible and untethered.reason.startswith("no force solution")
+    assert _cvxpy_opening(robot, untethered, cable=False) == math.inf
+    held = StanceEvaluator.from_scenario(slope).evaluate(stance)
+    assert held.ok, held.reason
+    rope = slope.tethers[0]
+    margins = []
+    for tension in (14.0, 16.0, 18.0, 25.0):
+        evaluator = StanceEvaluator.from_scenario(
+            slope, tethers=(replace(rope, max_tension=tension),)
+        )
+        margins.append(evaluator.evaluate(stance).min_margin)
+    assert margins == sorted(margins) and margins[0] > 0.0
+    assert margins[-1] == pytest.approx(1.0, abs=1e-6)  # 25 N > W sin 65 deg: no friction needed
+    assert 0.1 < margins[1] < 0.5  # the shipped 16 N: friction matters
+
+
+def test_tether_too_long_and_evaluator_checks(slope):
+    from dataclasses import replace
+
+    rope = slope.tethers[0]
+    stance = _start_stance(slope)
+    short = replace(rope, max_length=1.0)  # the anchor is 1.4 m away
+    ev = StanceEvaluator.from_scenario(slope, tethers=(short,)).evaluate(stance)
+    assert not ev.ok and ev.reason.startswith("tether rope cannot reach: 1.40")
+    with pytest.raises(Exception, match="tethers need unique names"):
+        StanceEvaluator.from_scenario(slope, tethers=(rope, rope))
+    with pytest.raises(Exception, match="tethers need unique names"):
+        StanceEvaluator.from_scenario(slope, tethers=(replace(rope, name="LF"),))
+
+
+def test_evaluate_many_agrees_with_evaluate_with_a_tether(slope):
+    evaluator = StanceEvaluator.from_scenario(slope, com_margin="off", min_com_margin=0.0)
+    stances = list(_slope_stances(slope).values())
+    many = evaluator.evaluate_many(stances)
+    for stance, batch in zip(stances, many, strict=True):
+        one = evaluator.evaluate(stance)
+        assert batch.ok == one.ok and batch.feasible
+        assert batch.min_margin == pytest.approx(one.min_margin, abs=1e-5)
+        np.testing.assert_allclose(batch.tether_tensions, one.tether_tensions, atol=1e-3)

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from _plan_helpers import standing_plan, with_physics
 
-from planner.plan import Plan, write_plan
+from planner.plan import Plan, read_plan, write_plan
 from planner.verify import PlanVerificationError, Tolerances, verify_plan
+from scenarios import list_scenarios
 
 
 @pytest.fixture(scope="module")
@@ -190,9 +191,283 @@ def _limit_torques(d):
         (_scale_torques, "written torques of leg"),
         (_set_state(3, "torque_ratio", 0.9), "written torque ratio"),
         (_limit_torques, "beyond the limit 0.50"),
+        (lambda d: d["effort_limits"].__setitem__("FL_KFE", 9.0), "exceeds the robot model's"),
     ],
 )  # fmt: skip
 def test_wrong_com_margins_and_torques_fail(physics, edit, message):
     report = verify_plan(_edited(physics, edit))
+    assert not report.ok
+    assert any(message in f for f in report.failures), report.failures
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("name", list_scenarios())
+def test_shipped_plans_keep_the_com_margin_and_real_torque_limits(planned, name, seed, tmp_path):
+    """Every shipped scenario and seed plans; every state of the plan keeps its CoM margin
+    threshold and the robot's real actuator limits, re-checked from plan.json alone
+    (verify_plan: the CoM margin recomputed from the state's numbers, the torques from q and the
+    forces with Pinocchio)."""
+    from robots import load_robot
+
+    scenario, result = planned(name, seed)
+    assert result.success, result.message
+    plan = read_plan(write_plan(result.plan, tmp_path / "plan.json"))
+    report = verify_plan(plan)
+    assert report.ok, report.failures[:5]
+    robot = load_robot(plan.robot)
+    real = {
+        joint: float(limit)
+        for leg in robot.legs
+        for joint, limit in zip(leg.joint_names, leg.effort_limits, strict=True)
+    }
+    assert plan.effort_limits == pytest.approx(real)  # the catalog's limits, not raised
+    assert plan.com_margin_threshold == pytest.approx(scenario.settings.min_com_margin)
+    assert plan.com_margin_threshold > 0.0
+    for state, checked in zip(plan.states, report.states, strict=True):
+        # the written value is the lower end of a bracket at most 1e-4 m wide around the truth
+        assert state.com_margin >= plan.com_margin_threshold - 1e-4
+        assert checked.com_margin >= plan.com_margin_threshold - 1e-4
+        assert checked.torque_ratio <= 1.0 + 1e-6
+        for leg, tau in state.torques.items():
+            assert np.all(np.abs(tau) <= robot.leg(leg).effort_limits * (1 + 1e-6))
+    assert plan.summary["min_com_margin"] == pytest.approx(plan.smallest_com_margin)
+    assert plan.summary["max_torque_ratio"] == pytest.approx(plan.largest_torque_ratio)
+
+
+def test_an_unloaded_foot_is_inside_its_cone(data):
+    """A foot that touches without load (F = 0, e.g. just placed) passes: the state's weight is
+    carried by the other three feet (vertical forces balancing it exactly); a pulling foot
+    fails."""
+    from _plan_helpers import vertical_forces
+
+    plan = Plan.from_dict(data)
+    state = plan.states[1]
+    points = np.array([c.position for c in state.contacts])
+    com_moment = state.wrench_moment  # M_O = (c - o) x m g: recover c - o (horizontal part)
+    weight = -state.wrench_force[2]
+    com = state.base_position + np.array([com_moment[1], -com_moment[0], 0.0]) / weight
+    for foot in range(len(points)):  # a foot whose three others carry the CoM pushing
+        rest = [i for i in range(len(points)) if i != foot]
+        forces = np.zeros_like(state.forces)
+        forces[rest] = vertical_forces(points[rest], state.base_position, com, weight)
+        if np.all(forces[rest, 2] > 0.0):
+            break
+    assert np.all(forces[rest, 2] > 0.0) and np.all(forces[foot] == 0.0)
+
+    def unload(d):
+        d["states"][1]["forces"] = forces.tolist()
+
+    report = verify_plan(_edited(data, unload))
+    assert report.ok, report.failures
+    pulled = verify_plan(_edited(data, lambda d: d["states"][1]["forces"][0].__setitem__(2, -1.0)))
+    assert any("does not push" in f for f in pulled.failures)
+
+
+# -- real plans: every phase, the footholds against the terrain ---------------------------------
+
+
+@pytest.fixture(scope="module")
+def incline(planned):
+    """The shared incline plan (margins 0.33 < 1, opening scale > 0: real cones) as plan.json
+    data, and its scenario."""
+    scenario, result = planned("incline")
+    assert result.success, result.message
+    return scenario, result.plan.to_dict()
+
+
+def _first_state(data: dict, phase: str) -> dict:
+    """A one-state plan: the first state of ``phase`` of the plan ``data`` (a lift or swing
+    state has 3 contacts, a place state 4 with the new foothold)."""
+    index = next(i for i, s in enumerate(data["states"]) if s["phase"] == phase)
+    one = json.loads(json.dumps(data))
+    one["states"] = [one["states"][index]]
+    return one
+
+
+def _squeeze(d):
+    """An internal force along the line between contacts 0 and 1: equilibrium holds, the two
+    forces leave every cone (the squeeze is twice the larger force)."""
+    s = d["states"][0]
+    p = np.array([c["position"] for c in s["contacts"]])
+    edge = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
+    t = 2.0 * max(np.linalg.norm(f) for f in s["forces"])
+    s["forces"][0] = (np.array(s["forces"][0]) - t * edge).tolist()
+    s["forces"][1] = (np.array(s["forces"][1]) + t * edge).tolist()
+
+
+def _claim_larger_margins(d):
+    """Claim margins 0.05 larger than the optimum's: the optimal forces lie on the boundary of
+    the cones of the true margins, so they leave the narrower claimed cones."""
+    s = d["states"][0]
+    s["margins"] = [m + 0.05 for m in s["margins"]]
+
+
+def _unbalance(d):
+    s = d["states"][0]
+    s["forces"][0][2] += 0.05 * abs(s["wrench"]["force"][2])
+
+
+def _pull(d):
+    s = d["states"][0]
+    i = int(np.argmax([np.linalg.norm(f) for f in s["forces"]]))  # a loaded foot
+    s["forces"][i] = [-x for x in s["forces"][i]]
+
+
+def _raise_contact(d):
+    d["states"][0]["contacts"][0]["position"][2] += 0.005
+
+
+def _tilt_normal(d):
+    c = d["states"][0]["contacts"][0]
+    n = np.array(c["normal"])
+    axis = np.cross(n, [0.0, 1.0, 0.0] if abs(n[1]) < 0.9 else [1.0, 0.0, 0.0])
+    axis /= np.linalg.norm(axis)
+    angle = np.radians(5.0)
+    c["normal"] = (n * np.cos(angle) + np.cross(axis, n) * np.sin(angle)).tolist()
+
+
+def _wrong_swing_leg(d):
+    s = d["states"][0]
+    s["swing_leg"] = next(c["leg"] for c in s["contacts"])
+
+
+PHASE_EDITS = [
+    (_unbalance, "do not balance"),
+    (_squeeze, "outside its cone of margin"),
+    (_claim_larger_margins, "outside its cone of margin"),
+    (_pull, "does not push"),
+    (lambda d: d.__setitem__("margin_threshold", d["states"][0]["margins"][0] + 0.01),
+     "below threshold"),
+    (lambda d: d["states"][0].__setitem__("opening_scale", 0.5 * d["states"][0]["opening_scale"]),
+     "opening scale"),
+    (lambda d: d["states"][0]["q"].__setitem__(8, d["states"][0]["q"][8] + 0.2),
+     "mm from its contact point"),
+    (lambda d: d["states"][0]["wrench"]["moment"].__setitem__(1, 0.5), "wrench differs"),
+    (lambda d: d["states"][0]["q"].__setitem__(1, d["states"][0]["q"][1] + 0.01),
+     "differs from the base position"),
+    (lambda d: d.__setitem__("effort_limits", dict.fromkeys(d["effort_limits"], 0.05)),
+     "beyond the limit 0.05"),
+    (lambda d: d["states"][0].__setitem__("com_margin", d["states"][0]["com_margin"] + 0.003),
+     "differs from the recomputed"),
+    (_raise_contact, "mm off the terrain"),
+    (_tilt_normal, "deg from the normal of surface"),
+    (lambda d: d["states"][0]["contacts"][1].__setitem__("mu", 1.5), "differs from surface"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("phase", ["lift", "swing", "place"])
+def test_states_of_every_phase_pass(incline, phase):
+    scenario, data = incline
+    one = _first_state(data, phase)
+    assert len(one["states"][0]["contacts"]) == (4 if phase == "place" else 3)
+    report = verify_plan(Plan.from_dict(one), require_goal=False, terrain=scenario.terrain)
+    assert report.ok, report.failures
+
+
+@pytest.mark.parametrize("phase", ["lift", "swing", "place"])
+@pytest.mark.parametrize(
+    ("edit", "message"), PHASE_EDITS, ids=[message for _, message in PHASE_EDITS]
+)
+def test_bad_states_of_every_phase_fail(incline, phase, edit, message):
+    """Each kind of wrong state is caught in a lift, a swing (3 contacts) and a place state,
+    and the failure names that state."""
+    scenario, data = incline
+    report = verify_plan(
+        _edited(_first_state(data, phase), edit), require_goal=False, terrain=scenario.terrain
+    )
+    assert any(f.startswith("state 0: ") and message in f for f in report.failures), report.failures
+
+
+@pytest.mark.parametrize("phase", ["lift", "swing"])
+def test_a_lifted_leg_must_be_the_swing_leg(incline, phase):
+    report = verify_plan(
+        _edited(_first_state(incline[1], phase), _wrong_swing_leg), require_goal=False
+    )
+    assert any("is off the ground but swing_leg is" in f for f in report.failures), report.failures
+
+
+def test_the_whole_plan_lies_on_the_terrain(incline):
+    """Every state of the shared incline plan passes, footholds included; the check needs the
+    terrain: without it a floating foot is only caught by kinematics."""
+    scenario, data = incline
+    plan = Plan.from_dict(data)
+    report = verify_plan(plan, terrain=scenario.terrain)
+    assert report.ok, report.failures[:5]
+    moved = _edited(_first_state(data, "support"), _raise_contact)
+    assert not any("off the terrain" in f for f in verify_plan(moved, require_goal=False).failures)
+
+
+# -- tethers (issue 14) -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def tethered():
+    from _plan_helpers import tethered_plan
+
+    return tethered_plan().to_dict()
+
+
+def test_tethered_plan_verifies_from_file(tethered, tmp_path):
+    """The slope's states with the rope as a contact pass every check from plan.json alone:
+    the rope's attachment from the frame and offset, its force along the cable within 16 N,
+    equilibrium with every contact, torques with the cable on the base rows, the CoM margin
+    recomputed with the cable."""
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(tethered))
+    report = verify_plan(path, require_goal=False)
+    assert report.ok, report.failures
+    plan = read_plan(path)
+    for state, checked in zip(plan.states, report.states, strict=True):
+        (rope,) = state.tethers
+        assert rope.kind == "tether" and rope.leg == "rope" and rope.mu == 0.0
+        assert rope.max_tension == 16.0
+        assert 0.0 < state.tether_tensions["rope"] <= 16.0 * (1 + 1e-12)
+        assert "rope" not in state.legs and state.min_margin < 1.0  # the feet's margins
+        assert checked.com_margin >= plan.com_margin_threshold - 1e-4
+
+
+def _tether(d: dict, state: int = 0) -> int:
+    return next(i for i, c in enumerate(d["states"][state]["contacts"]) if c["kind"] == "tether")
+
+
+def _push(d):
+    i = _tether(d)
+    d["states"][0]["forces"][i] = (-np.array(d["states"][0]["forces"][i])).tolist()
+    d["states"][0]["contacts"][i].pop("tension")
+
+
+def _overload(d):
+    d["states"][0]["contacts"][_tether(d)]["max_tension"] = 10.0
+
+
+def _skew(d):
+    i = _tether(d)
+    f = np.array(d["states"][0]["forces"][i])
+    d["states"][0]["forces"][i] = (f + np.array([0.0, 0.05 * np.linalg.norm(f), 0.0])).tolist()
+    d["states"][0]["contacts"][i].pop("tension")
+
+
+def _redirect(d):
+    d["states"][0]["contacts"][_tether(d)]["anchor"] = [0.9, 0.3, 1.5]
+
+
+def _detach(d):
+    d["states"][0]["contacts"][_tether(d)]["offset"] = [0.0, 0.0, 0.05]
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (_push, "tether rope pushes"),
+        (_overload, "tether rope tension 16.000 N beyond its largest 10.000 N"),
+        (_skew, "deg off its cable"),
+        (_redirect, "deg off the line to its anchor"),
+        (_detach, "tether rope is 20.00 mm from its attachment point"),
+    ],
+    ids=["pushing", "over its limit", "off the cable", "wrong anchor", "wrong attachment"],
+)
+def test_wrong_tethers_fail(tethered, edit, message):
+    report = verify_plan(_edited(tethered, edit), require_goal=False)
     assert not report.ok
     assert any(message in f for f in report.failures), report.failures
