@@ -24,8 +24,12 @@ import json
 import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+# measure the checkout this file is in, not whatever `planner` the environment installed
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner.search import plan_scenario
 from scenarios import load_scenario

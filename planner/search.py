@@ -57,9 +57,9 @@ are tried when L gives no child):
    clear of risers and walls, sorted by distance to the target at full, 2/3 and 1/3 step.
 3. *Lift pose* B per candidate h: the free-body pose on the feet after the step, leaning by beta
    toward the centroid of the support feet (in the support plane), or by a longer lean along the
-   heading only (``heading_betas``: in a chimney the walls hold the body sideways and a front
-   foot lifts only with the body far back); when none is valid, the same on the feet before the
-   step (the body stays back while the foot is lifted).
+   heading only (``heading_betas``: the walls of a chimney hold the body sideways), or not
+   leaning at all (a chimney at the real torque limits); when none is valid, the same on the
+   feet before the step (the body stays back while the foot is lifted).
 4. *Pre-score* (stance evaluator, exact optimal margin of the lift stance at B, the cheap test):
    candidates are taken nearest-first until ``prescore_pool`` have a valid lift (per candidate the
    smallest lean beta whose min(N, C) reaches ``good_margin``, else the best), then ranked; the
@@ -144,8 +144,9 @@ class SearchSettings:
         prescore_pool: candidates whose lift stance is valid kept for ranking.
         good_margin: a lift margin this high stops leaning the body further.
         betas: body lean fractions toward the support feet's centroid tried per candidate.
-        heading_betas: then lean fractions of that lean's component along the heading (a
-            chimney's front-foot lift needs the body ~12 cm back).
+        heading_betas: then lean fractions of that lean's component along the heading (with a
+            20 N normal-force cap a chimney's front-foot lift needed the body ~12 cm back); last
+            no lean at all (``_Search._lean_order``).
         over_support: how far the lift pose's base is shifted over its support on a slope
             (``planner.body_pose.BodyModel.position``), tried in order until the legs reach.
         lift_frames: 1: the lift pose is the free-body pose on the feet after the step; 2: when
@@ -791,16 +792,21 @@ class _Search:
 
     def _lean_order(self, leg: str) -> list[tuple[str, float]]:
         """The lift leans to try: ``("support", beta)`` toward the support feet's centroid, then
-        ``("heading", beta)`` along the heading only (a chimney: the walls hold the body
-        sideways, the pitching moment needs a long lean fore or aft); the family that last
-        worked for this leg first."""
+        ``("heading", beta)`` along the heading only (the walls hold the body sideways, the
+        pitching moment needs a long lean fore or aft), then ``("upright", 0)``: no lean (in a
+        chimney at the real torque limits every lean loads the knees of the support feet beyond
+        2.7 N m: the lift stands best, margin 0.28, with the body where it was); the family that
+        last worked for this leg first."""
         families = {
             "support": [("support", float(b)) for b in self.s.betas],
             "heading": [("heading", float(b)) for b in self.s.heading_betas],
+            "upright": [("upright", 0.0)],
         }
-        order = ["support", "heading"]
-        if self._lean_used.get(leg) == "heading":
-            order.reverse()
+        order = ["support", "heading", "upright"]
+        used = self._lean_used.get(leg)
+        if used in order:
+            order.remove(used)
+            order.insert(0, used)
         return [lean for name in order for lean in families[name]]
 
     def _prescore(self, node: _Node, leg: str) -> list:

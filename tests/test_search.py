@@ -16,6 +16,7 @@ the body.
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import time
 
@@ -217,11 +218,32 @@ def test_backstop_stops_the_search_and_says_so(monkeypatch):
     assert report.ok, report.failures[:3]
 
 
-def test_flat_plan_is_deterministic_and_valid(planned):
+#: plan.json summary keys that measure the run (wall clock, the backstop setting), not the plan
+_CLOCK_KEYS = ("seconds", "time_limit", "message")
+
+
+def _plan_json_without_clock(plan, path) -> dict:
+    """The plan.json object written to ``path`` and read back, without the clock's summary
+    keys (the message quotes the seconds)."""
+    data = json.loads(write_plan(plan, path).read_text())
+    for key in _CLOCK_KEYS:
+        data["summary"].pop(key)
+    return data
+
+
+def test_flat_plan_is_deterministic_and_valid(planned, tmp_path):
+    """The same seed gives the same plan.json with a different wall-clock backstop (600 s in the
+    scenario, 250 s here; neither is reached): byte for byte, apart from the summary's clock
+    keys."""
     _, a = planned("flat")
-    b = plan_scenario("flat")
+    b = plan_scenario("flat", time_limit=250.0)
     assert a.success and b.success
+    assert a.plan.summary["time_limit"] == 600.0 and b.plan.summary["time_limit"] == 250.0
+    assert max(a.seconds, b.seconds) < 250.0  # the backstop was not reached
     _same_states(a, b)
+    assert _plan_json_without_clock(a.plan, tmp_path / "a.json") == _plan_json_without_clock(
+        b.plan, tmp_path / "b.json"
+    )
     report = verify_plan(a.plan)
     assert report.ok, report.failures[:3]
     summary = a.plan.summary
