@@ -33,6 +33,7 @@ verdict; ``extras["uncertified_reason"]`` where it fails):
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any
 
@@ -40,7 +41,7 @@ import numpy as np
 
 from forcedist.bounds import dual_wrench_per_contact, lower_bound, upper_bound
 from forcedist.exact_scalar import solve_exact_scalar
-from forcedist.general import reselect_within_limits, solve_general
+from forcedist.general import SolverFailureError, reselect_within_limits, solve_general
 from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
 from forcedist.polish import solve_general_polished
 from forcedist.problem import ContactProblem
@@ -48,6 +49,8 @@ from forcedist.result import ForceDistribution
 from forcedist.units import normalised
 
 __all__ = ["has_margin", "solve_exact", "verify_certificate"]
+
+log = logging.getLogger(__name__)
 
 
 def solve_exact(
@@ -65,8 +68,13 @@ def solve_exact(
         :class:`~forcedist.result.ForceDistribution` with ``opening_scale = s*`` (the largest
         opening demand of the returned forces, so every force lies inside its intermediate cone
         at s*), ``bounded`` (False: optimum at infinite squeeze, see :mod:`forcedist.general`)
-        and ``extras["certificate"]``, ``extras["solver"]`` (``"zero"``, ``"newton"`` or
-        ``"general"``).
+        and ``extras["certificate"]``, ``extras["solver"]`` (``"zero"``, ``"newton"``,
+        ``"interior"``, ``"general"`` or ``"general+kkt"``), ``extras["certified"]``. A feasible
+        result always has a finite s* and finite forces.
+
+    Raises:
+        SolverFailureError: no solver produced forces inside the cones for a stance they call
+            feasible (never observed; it replaces the silent ``s* = inf`` of a defect).
     """
     opening = check_opening(opening)
     scaled, load_factor, priority_factor = normalised(problem)
@@ -75,7 +83,30 @@ def solve_exact(
         result = _rescaled(problem, result, load_factor, priority_factor)
     else:
         result = _solve(problem, opening, fast)
+    if result.feasible and not _finite_scale(result):
+        # a feasible answer always has finite forces inside the real cones, so a finite U(f):
+        # an infinite s* is a solver defect, never an answer. The plain general path once more
+        # (no polish, no fast path), else a named error.
+        log.warning(
+            "solve_exact: feasible result with s* = %s from %s; re-solving by the general path",
+            result.opening_scale,
+            result.extras.get("solver"),
+        )
+        result = solve_general(problem, opening)
+        if result.feasible and not _finite_scale(result):
+            raise SolverFailureError(
+                "no solver found forces inside the cones although the stance is feasible "
+                f"(s* = {result.opening_scale}); please report this stance"
+            )
     return _with_verdict(problem, result)
+
+
+def _finite_scale(result: ForceDistribution) -> bool:
+    """s* is a finite number and the forces are finite (a feasible result must have both)."""
+    s = result.opening_scale
+    if s is None or not math.isfinite(float(s)):
+        return False
+    return result.forces is not None and bool(np.all(np.isfinite(result.forces)))
 
 
 def _rescaled(

@@ -78,8 +78,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: The conic subproblems tighten every limit row by this (scaled units), so that their forces
-#: satisfy the real limits after the projection onto exact equilibrium.
+#: The conic subproblems tighten every limit row and normal-force cap by this (relative, scaled
+#: units), so that their forces satisfy the real limits after the projection onto exact
+#: equilibrium (whose corrections reach ~1e-9 of the load where a cable's tension is at its cap).
 LIMIT_MARGIN = 1e-10
 
 #: Artificial normal-force caps (multiples of the load scale) used to detect unbounded squeeze.
@@ -362,8 +363,19 @@ def _solve_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
     return _Solve("failed", forces, y, np.maximum(z_caps, 0.0), zeta_t)
 
 
-def _project_equilibrium(data: _Scaled, forces: np.ndarray) -> np.ndarray:
-    """The nearest forces (least squares) in exact equilibrium with the scaled wrench."""
+def _project_equilibrium(
+    data: _Scaled, forces: np.ndarray, caps: np.ndarray | None = None
+) -> np.ndarray:
+    """The nearest forces (least squares) in exact equilibrium with the scaled wrench.
+
+    A ray contact (mu_i = 0: cable, frictionless support) stays a ray: its force is first put
+    on its normal (F_i = max(n_i . F_i, 0) n_i) and corrected along n_i only, so that the
+    correction cannot give it a tangential part (which would put it outside its cone, U = inf).
+    Limits the solver's forces meet with equality or exceed (normal-force caps ``caps`` and the
+    linear rows, within 1e-9 of their bound) are kept: the correction c satisfies
+    g . c = max(g . F - b, 0) on them, so a cable at its largest tension is not pushed past it.
+    Where these rows and equilibrium cannot all hold, equilibrium alone.
+    """
     k = forces.shape[0]
     A = np.zeros((6, 3 * k))
     for i in range(k):
@@ -373,13 +385,48 @@ def _project_equilibrium(data: _Scaled, forces: np.ndarray) -> np.ndarray:
     # contacts the solver left (numerically) unloaded are set to exactly zero, so that the
     # correction cannot give them a random direction
     forces = np.array(forces, dtype=float)
+    ray = data.mu == 0.0
+    along = np.maximum(np.sum(forces * data.normals, axis=1), 0.0)
+    forces[ray] = along[ray, None] * data.normals[ray]
     tiny = np.linalg.norm(forces, axis=1) <= 1e-8
     forces[tiny] = 0.0
+    # the free directions of the correction: three per loaded friction contact, n_i per ray
+    basis = np.zeros((3 * k, 3 * k))
+    for i in range(k):
+        basis[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = (
+            np.outer(data.normals[i], data.normals[i]) if ray[i] else np.eye(3)
+        )
     columns = np.repeat(~tiny, 3)
     f = forces.reshape(-1)
     residual = A @ f + data.wrench
+    # the limit rows at or past their bound: (row over all 3k components, required g . c)
+    held: list[tuple[np.ndarray, float]] = []
+    limits = [
+        (i, data.normals[i][None], np.array([c]))
+        for i, c in enumerate(data.caps if caps is None else caps)
+        if np.isfinite(c)
+    ]
+    for i, G, b in limits + data.limit_rows():
+        if tiny[i]:
+            continue
+        value = G @ forces[i]
+        for j in np.nonzero(value >= b - 1e-9 * (1.0 + np.abs(b)))[0]:
+            row = np.zeros(3 * k)
+            row[3 * i : 3 * i + 3] = G[j]
+            held.append((row, max(float(value[j] - b[j]), 0.0)))
+    Bc = basis[np.ix_(columns, columns)]
     correction = np.zeros_like(f)
-    correction[columns] = np.linalg.lstsq(A[:, columns], residual, rcond=None)[0]
+    if held:
+        H = np.array([h[0] for h in held])[:, columns] @ Bc
+        M = np.vstack([A[:, columns] @ Bc, H])
+        rhs = np.concatenate([residual, [h[1] for h in held]])
+        x = np.linalg.lstsq(M, rhs, rcond=None)[0]
+        correction[columns] = Bc @ x
+        if np.max(np.abs(A @ (f - correction) + data.wrench)) <= 1e-12 * (
+            1.0 + np.max(np.abs(data.wrench))
+        ):
+            return (f - correction).reshape(k, 3)
+    correction[columns] = Bc @ np.linalg.lstsq(A[:, columns] @ Bc, residual, rcond=None)[0]
     return (f - correction).reshape(k, 3)
 
 
@@ -415,7 +462,7 @@ def _bisect(
         return intermediate_mu(mu, priorities, s, opening) * (1.0 - 1e-8)
 
     def feasible_upper(forces: np.ndarray) -> tuple[np.ndarray, float]:
-        f = _project_equilibrium(data, forces)
+        f = _project_equilibrium(data, forces, caps)
         return f, upper_bound(scaled_problem, f, opening)
 
     # s = 0: every cone a ray (an LP)

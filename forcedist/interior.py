@@ -82,6 +82,9 @@ REFINE = 0
 BRACKET = 1e-6
 #: The outer search stops at this relative bracket and hands over to the KKT polish.
 POLISH_FROM = 1e-4
+#: Thresholds of "unloaded" (|F_i| relative to the largest) of the polish's active-set guesses,
+#: tried in turn on the stances the previous guess left uncertified.
+ZERO_RELS = (1e-4, 1e-3, 1e-2)
 
 
 class InteriorSolution(NamedTuple):
@@ -1020,67 +1023,34 @@ def _finish(
     """The KKT polish from the best feasible point, certified by U(f) and the non-strict
     Farkas bound of its multipliers; where it fails, the IPM's strict bracket if it closed."""
     status, out_s, out_lower, out_F, out_y, out_zeta, out_lam, exact = out
+    near_u, near_y, near_zeta, near_t, _near_d = near
+    # the active-set guess is tried with growing thresholds of "unloaded" (a contact whose force
+    # is dying at the optimum may still carry ~1e-4 of the load at the point nearest the root,
+    # typical of cables and limit rows that bind): each guess's polished point is certified
+    # independently below, so a wrong guess costs time, never a wrong answer
+    todo = np.ones(idx.size, dtype=bool)
+    for zero_rel in ZERO_RELS:
+        ti = np.nonzero(todo)[0]
+        if ti.size == 0:
+            break
+        sub = idx[ti]
+        g = geo.take(sub)
+        ok, u, U, L, y, lam, zeta = _polish_guess(
+            g, near_u[sub], near_t[sub], near_y[sub], near_zeta[sub], zero_rel, angle
+        )
+        gi = sub[ok]
+        status[gi] = OPTIMAL
+        exact[gi] = True
+        ld = load[gi]
+        out_F[gi] = np.einsum("nkda,nka->nkd", g.R[ok], u[ok]) * ld[:, None, None]
+        out_s[gi] = U[ok]
+        out_lower[gi] = L[ok]
+        out_y[gi] = _to_original(y[ok], centre[gi], length[gi], ld)
+        out_zeta[gi] = np.maximum(zeta[ok][..., :m_user], 0.0) / ld[:, None, None]
+        out_lam[gi] = np.maximum(lam[ok], 0.0)
+        todo[ti[ok]] = False
+    ok = ~todo
     g = geo.take(idx)
-    near_u, near_y, near_zeta, near_t, near_d = near
-    u0 = near_u[idx]
-    t0 = near_t[idx]
-    # the active set at the point nearest the root: unloaded contacts (|F_i| ~ 0), cones whose
-    # dual vector v_i = B_i^T y + G_i^T zeta_i is not ~0 (v_i = 0 for an inactive cone at the
-    # optimum) with a demand near the largest, limit rows with ~0 slack
-    mag = np.linalg.norm(u0, axis=-1)
-    zero = mag <= 1e-4 * np.max(mag, axis=-1, keepdims=True)
-    N = u0[..., 0]
-    T = np.sqrt(u0[..., 1] ** 2 + u0[..., 2] ** 2)
-    theta = np.arctan2(T, N)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sigma = g.P * theta / g.phi if angle else g.P * (T / N) / g.mu
-    sigma = np.where(
-        g.friction & ~zero, np.minimum(sigma, np.where(np.isfinite(sigma), sigma, 0)), -np.inf
-    )
-    top = np.max(sigma, axis=-1)
-    zh = near_zeta[idx].copy()
-    zh[..., -1] = 0.0
-    v = np.einsum("nkra,nr->nka", g.B, near_y[idx]) + np.einsum("nkma,nkm->nka", g.G, zh)
-    vmag = np.linalg.norm(v, axis=-1)
-    dual_on = vmag >= 1e-3 * np.max(np.where(zero, 0.0, vmag), axis=-1, keepdims=True)
-    # (the dual vector is the sharp test; the demand only has to be near the largest: a cone
-    # that opens slowly, a large P_i, has a large slack in demand for a small one in delta)
-    tol_act = np.maximum(1e3 * np.minimum(near_d[idx], 1.0), 1e-3) * np.maximum(1.0, top)
-    near_top = sigma >= (top - np.minimum(tol_act, 0.05 * np.maximum(1.0, top)))[:, None]
-    sat = (t0[:, None] > g.P) & (theta >= g.phi * (1 - 1e-5))
-    # (complementarity: a loaded contact whose dual vector is not ~0 is on its cone's boundary)
-    cone = g.friction & ~zero & dual_on
-    del near_top, sat
-    slack = g.b[..., :-1] - np.einsum("nkma,nka->nkm", g.G[..., :-1, :], u0)
-    rows_dual = zh[..., :-1] * np.linalg.norm(g.G[..., :-1, :], axis=-1)
-    vmax = np.max(np.where(zero, 0.0, vmag), axis=-1)[:, None, None]
-    rows = (slack <= 1e-2 * (1.0 + np.abs(g.b[..., :-1]))) & (rows_dual >= 1e-3 * vmax)
-    conv, u, _t, y, lam, zeta = _polish(
-        g, u0, t0, near_y[idx], near_zeta[idx][..., :-1], cone, zero, rows, angle
-    )
-    # certificate of the polished point
-    u = _project(g, u)
-    U = _demand(g, u, angle)
-    zfull = np.concatenate([zeta, np.zeros((*zeta.shape[:2], 1))], axis=2)
-    L = _farkas(g, y, zfull, angle, strict=False)
-    viol = np.max(
-        np.einsum("nkma,nka->nkm", g.G[..., :-1, :], u) - g.b[..., :-1],
-        axis=(1, 2),
-        initial=-np.inf,
-    )
-    ok = conv & np.isfinite(U) & (1e-9 * np.maximum(1.0, U) >= U - L) & (viol <= 1e-11)
-    ok &= np.all(lam >= -1e-12, axis=-1) & np.all(zeta >= -1e-12, axis=(1, 2))
-    ok &= np.max(u[..., 0], axis=-1) <= 0.1 * SQUEEZE_CAP
-    gi = idx[ok]
-    status[gi] = OPTIMAL
-    exact[gi] = True
-    ld = load[gi]
-    out_F[gi] = np.einsum("nkda,nka->nkd", g.R[ok], u[ok]) * ld[:, None, None]
-    out_s[gi] = U[ok]
-    out_lower[gi] = L[ok]
-    out_y[gi] = _to_original(y[ok], centre[gi], length[gi], ld)
-    out_zeta[gi] = np.maximum(zeta[ok][..., :m_user], 0.0) / ld[:, None, None]
-    out_lam[gi] = np.maximum(lam[ok], 0.0)
     # the rest: the IPM's strict bracket where it closed
     rest = ~ok & have_lo[idx]
     if np.any(rest):
@@ -1106,6 +1076,46 @@ def _finish(
         out_zeta[gj] = zeta_lo[gj][..., :m_user] / ld[:, None, None]
         v = np.einsum("nkra,nr->nka", gr.B[good], y_lo[gj])
         out_lam[gj] = np.linalg.norm(v, axis=-1) * np.linalg.norm(ur[good], axis=-1)
+
+
+def _polish_guess(g, u0, t0, y0, zeta0, zero_rel, angle):
+    """One active-set guess at the point (u0, t0, y0, zeta0) nearest the root,
+    polished by :func:`_polish` and certified: U(f) of the projected forces against the
+    non-strict Farkas bound L of the polished multipliers (U - L <= 1e-9 max(1, U)), limits to
+    1e-11, multipliers >= 0, no force near the squeeze cap. Unloaded: |F_i| <= zero_rel
+    max_j |F_j|. Returns ok (M,), forces u (local, scaled), U, L, y, lambda, zeta (with the
+    cap row's zero multiplier)."""
+    # the active set: unloaded contacts, cones whose dual vector v_i = B_i^T y + G_i^T zeta_i is
+    # not ~0 (v_i = 0 for an inactive cone at the optimum), limit rows with ~0 slack and a
+    # multiplier that is not ~0
+    mag = np.linalg.norm(u0, axis=-1)
+    zero = mag <= zero_rel * np.max(mag, axis=-1, keepdims=True)
+    zh = zeta0.copy()
+    zh[..., -1] = 0.0
+    v = np.einsum("nkra,nr->nka", g.B, y0) + np.einsum("nkma,nkm->nka", g.G, zh)
+    vmag = np.linalg.norm(v, axis=-1)
+    dual_on = vmag >= 1e-3 * np.max(np.where(zero, 0.0, vmag), axis=-1, keepdims=True)
+    # (complementarity: a loaded contact whose dual vector is not ~0 is on its cone's boundary)
+    cone = g.friction & ~zero & dual_on
+    slack = g.b[..., :-1] - np.einsum("nkma,nka->nkm", g.G[..., :-1, :], u0)
+    rows_dual = zh[..., :-1] * np.linalg.norm(g.G[..., :-1, :], axis=-1)
+    vmax = np.max(np.where(zero, 0.0, vmag), axis=-1)[:, None, None]
+    rows = (slack <= 1e-2 * (1.0 + np.abs(g.b[..., :-1]))) & (rows_dual >= 1e-3 * vmax)
+    conv, u, _t, y, lam, zeta = _polish(g, u0, t0, y0, zeta0[..., :-1], cone, zero, rows, angle)
+    # certificate of the polished point
+    u = _project(g, u)
+    U = _demand(g, u, angle)
+    zfull = np.concatenate([zeta, np.zeros((*zeta.shape[:2], 1))], axis=2)
+    L = _farkas(g, y, zfull, angle, strict=False)
+    viol = np.max(
+        np.einsum("nkma,nka->nkm", g.G[..., :-1, :], u) - g.b[..., :-1],
+        axis=(1, 2),
+        initial=-np.inf,
+    )
+    ok = conv & np.isfinite(U) & (1e-9 * np.maximum(1.0, U) >= U - L) & (viol <= 1e-11)
+    ok &= np.all(lam >= -1e-12, axis=-1) & np.all(zeta >= -1e-12, axis=(1, 2))
+    ok &= np.max(u[..., 0], axis=-1) <= 0.1 * SQUEEZE_CAP
+    return ok, u, U, L, y, lam, zfull
 
 
 # -- the exact finish: Newton on the KKT system of the opening problem ---------------------------

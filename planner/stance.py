@@ -66,6 +66,7 @@ import pinocchio as pin
 import robots
 from forcedist.errors import DegenerateContactsError, ShapeError
 from forcedist.exact import solve_exact
+from forcedist.general import SolverFailureError
 from forcedist.opening import check_opening
 from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
@@ -1626,12 +1627,26 @@ class StanceEvaluator:
                     extras={"certificate": {"kind": "edge_moment", "edge": [a, b]}},
                 )
                 return tipped, _tipping_reason(legs, edge)
+        problem = every.problem(force, moment)
         try:
-            return solve_exact(every.problem(force, moment), opening=self.opening), None
+            result = solve_exact(problem, opening=self.opening)
+            if result.bounded and result.extras.get("certified") is False:
+                # an answer that fails its own certificate is not a stance to plan with: once
+                # more by the general conic path alone, else rejected with the solver's reason
+                # (an unbounded squeeze is never certified by design; it stays accepted)
+                first = result.extras.get("uncertified_reason", "certificate check failed")
+                logger.warning("uncertified stance result (%s): the general path once more", first)
+                result = solve_exact(problem, opening=self.opening, fast=False)
+                if result.extras.get("certified") is False:
+                    why = result.extras.get("uncertified_reason", first)
+                    return None, f"no certified force solution ({why})"
+            return result, None
         except DegenerateContactsError as e:
             return None, f"no force solution (degenerate contacts: {e})"
         except ShapeError as e:
             return None, f"no force solution ({e})"
+        except SolverFailureError as e:
+            return None, f"no certified force solution ({e})"
 
 
 def _is_tether(contact: Any) -> bool:

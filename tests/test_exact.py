@@ -17,6 +17,7 @@ from forcedist.conics import ConicKind, contact_conics
 from forcedist.exact import solve_exact, verify_certificate
 from forcedist.general import solve_general
 from forcedist.problem import Contact, ContactProblem
+from forcedist.result import ForceDistribution
 
 PAPER = dict(
     positions=[[4.0, 4.0, -3.9], [-4.0, 4.1, -4.0], [0.0, -4.0, -4.1]],
@@ -248,3 +249,25 @@ def test_chimney_unbounded_squeeze_and_force_limit():
     assert limited.bounded
     expected = math.atan(W / 2 / U) / math.atan(mu)  # t = W/2 per wall at the force limit
     assert abs(limited.opening_scale - expected) <= 1e-6
+
+
+def test_a_feasible_answer_never_has_an_infinite_opening_scale(monkeypatch):
+    """A defect that returns feasible with s* = inf (as the tethered slope once did) is caught:
+    the general path solves again, and when it too has no finite answer, a named error."""
+    import forcedist.exact as exact
+    from forcedist.general import SolverFailureError
+    from forcedist.paper_example import paper_problem
+
+    problem = paper_problem()
+    good = solve_exact(problem)
+    broken = ForceDistribution(
+        True, "exact", "angle", math.inf, good.mu_star, good.forces, good.margins, True, {}
+    )
+    monkeypatch.setattr(exact, "_solve", lambda *_a: broken)
+    result = solve_exact(problem)  # re-solved by the general path
+    assert result.feasible and math.isfinite(result.opening_scale)
+    assert abs(result.opening_scale - good.opening_scale) <= 1e-7
+    assert result.extras["certified"] is True
+    monkeypatch.setattr(exact, "solve_general", lambda *_a, **_k: broken)
+    with pytest.raises(SolverFailureError, match="no solver found forces inside the cones"):
+        solve_exact(problem)

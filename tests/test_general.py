@@ -74,3 +74,23 @@ def test_force_limit_is_honoured():
     assert np.all(normal <= 5.8 * (1 + 1e-9))
     assert result.opening_scale >= free.opening_scale - 1e-7
     assert verify_certificate(problem, result)
+
+
+def test_the_general_path_keeps_a_cable_a_ray_and_its_cap():
+    """The tethered-slope stance (five feet with torque rows, a 16 N cable) by the conic path
+    alone: the projection onto equilibrium used to give the cable a tangential part (s* = inf);
+    now the cable pulls along its direction, within its cap, and the bracket certifies s*."""
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).parent / "problem_files" / "tethered_slope_lf_lifted.json"
+    problem = ContactProblem.from_dict(json.loads(path.read_text()))
+    result = solve_general(problem)
+    cert = result.extras["certificate"]
+    assert result.feasible and math.isfinite(result.opening_scale)
+    assert verify_certificate(problem, result)
+    assert cert["lower"] <= 0.7191705683501585 + 1e-9 <= cert["upper"] + 2e-9  # the oracle's
+    assert cert["upper"] - cert["lower"] <= 1e-6
+    cable = result.forces[5]
+    assert np.linalg.norm(np.cross(cable, problem.normals[5])) <= 1e-12 * problem.load_scale
+    assert problem.limit_violation(result.forces) <= 1e-9 * problem.load_scale

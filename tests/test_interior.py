@@ -175,3 +175,109 @@ def test_infeasible_stances_get_a_separating_wrench():
         assert np.isinf(batch.lower[i])
         result = solve_interior_one(problem)
         assert result is not None and not result.feasible and verify_certificate(problem, result)
+
+
+def _tethered_slope() -> ContactProblem:
+    """The tethered-slope stance with the front-left foot lifted (planner, issue 14): five
+    hexapod feet, mu 0.7, six torque-limit rows each, and the tether as a cable (mu = 0,
+    max_force 16 N)."""
+    path = Path(__file__).parent / "problem_files" / "tethered_slope_lf_lifted.json"
+    return ContactProblem.from_dict(json.loads(path.read_text()))
+
+
+def test_the_tethered_slope_stance_is_certified_and_finite():
+    # was feasible with s* = inf and an uncertified bracket [0.71917, inf] (the polish took two
+    # nearly unloaded feet for loaded ones; the general path's projection gave the cable a
+    # tangential part)
+    problem = _tethered_slope()
+    oracle = oracle_s_star(problem, tol=1e-10)
+    for result in (solve_exact(problem), solve_interior_one(problem)):
+        assert result is not None and result.feasible and result.bounded
+        assert result.extras["certified"] is True
+        assert verify_certificate(problem, result)
+        assert abs(result.opening_scale - oracle) <= 1e-7, (result.opening_scale, oracle)
+        assert problem.limit_violation(result.forces) <= 1e-9 * problem.load_scale
+        cable = result.forces[5]
+        assert np.linalg.norm(np.cross(cable, problem.normals[5])) <= 1e-9 * problem.load_scale
+    assert solve_exact(problem).extras["solver"] == "interior"
+
+
+def _tethered_stance(rng, k: int) -> ContactProblem:
+    """A random tethered climb (what the planner's tethered scenarios ask): k feet on a plane
+    tilted 15-70 deg about a horizontal axis (normals perturbed, mu 0.4-0.9), the weight
+    10-30 N at a CoM near the origin above the feet, each foot with torque-like rows
+    +-J_i F <= tau_max +- g (J_i ~ 0.1 m random, tau_max 1-6 N m, g ~ 0.3 N m), and 1-2 cables
+    (mu = 0) from near the CoM up the slope with a tension cap of 0.2-1.5 x the weight."""
+    alpha = rng.uniform(np.radians(15), np.radians(70))
+    axis = rng.standard_normal(3)
+    axis[2] = 0.0
+    axis /= np.linalg.norm(axis)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    R = np.eye(3) + np.sin(alpha) * K + (1 - np.cos(alpha)) * K @ K  # Rodrigues
+    if rng.random() < 0.5:
+        angle = np.sort(rng.uniform(0, 2 * np.pi, k))
+    else:
+        angle = np.linspace(0, 2 * np.pi, k, endpoint=False) + rng.normal(0, 0.2, k)
+    radius = rng.uniform(0.15, 0.3, k)
+    local = np.stack(
+        [radius * np.cos(angle), radius * np.sin(angle), rng.normal(0, 0.01, k) - 0.12], -1
+    )
+    normals = np.tile(R[:, 2], (k, 1)) + rng.normal(0, 0.05, (k, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    positions, normals, mu = list(local @ R.T), list(normals), list(rng.uniform(0.4, 0.9, k))
+    weight = rng.uniform(10, 30)
+    force = np.array([0.0, 0.0, -weight])
+    moment = np.cross(rng.normal(0, 0.03, 3), force)
+    caps: list = [None] * k
+    for _cable in range(int(rng.integers(1, 3))):
+        d = R @ np.array([rng.uniform(0.3, 1), rng.normal(0, 0.4), rng.uniform(0.1, 0.6)])
+        d /= np.linalg.norm(d)
+        d[2] = abs(d[2])
+        positions.append(rng.normal(0, 0.05, 3))
+        normals.append(d)
+        mu.append(0.0)
+        caps.append(weight * rng.uniform(0.2, 1.5))
+    mats: list = [None] * len(mu)
+    bounds: list = [None] * len(mu)
+    for i in range(k):
+        J = rng.standard_normal((3, 3)) * 0.1
+        g = rng.normal(0, 0.3, 3)
+        tau = rng.uniform(1.0, 6.0)
+        mats[i], bounds[i] = np.vstack([J, -J]), np.concatenate([tau + g, tau - g])
+    return ContactProblem.from_arrays(
+        np.array(positions),
+        np.array(normals),
+        np.array(mu),
+        force,
+        moment,
+        np.ones(len(mu)),
+        max_forces=caps,
+        limit_matrices=mats,
+        limit_bounds=bounds,
+    )
+
+
+def test_tethered_stances_are_finite_and_certified():
+    """Property (fixed seed, 90 random tethered climbs, k = 4-6 feet + 1-2 capped cables + torque
+    rows): every answer is certified, every feasible one has a finite s* and finite forces
+    inside the limits with the cables along their directions; the first feasible ones against
+    the oracle. (Before the fix, stance 88 of this seed came back uncertified from the general
+    path.)"""
+    rng = np.random.default_rng(2)
+    feasible = 0
+    for case in range(90):
+        problem = _tethered_stance(rng, (4, 5, 6)[case % 3])
+        result = solve_exact(problem)
+        assert result.extras["certified"] is True, (case, result.extras.get("uncertified_reason"))
+        assert verify_certificate(problem, result), case
+        if not result.feasible:
+            continue
+        feasible += 1
+        assert np.isfinite(result.opening_scale) and np.all(np.isfinite(result.forces))
+        assert problem.limit_violation(result.forces) <= 1e-9 * problem.load_scale
+        cables = problem.mu == 0.0
+        sideways = np.cross(result.forces[cables], problem.normals[cables])
+        assert np.max(np.abs(sideways)) <= 1e-9 * problem.load_scale
+        if feasible <= 6:
+            _check(problem, result)
+    assert feasible >= 20

@@ -603,3 +603,37 @@ def test_evaluate_many_agrees_with_evaluate_with_a_tether(slope):
         assert batch.ok == one.ok and batch.feasible
         assert batch.min_margin == pytest.approx(one.min_margin, abs=1e-5)
         np.testing.assert_allclose(batch.tether_tensions, one.tether_tensions, atol=1e-3)
+
+
+def test_an_uncertified_solver_answer_is_never_a_stance(slope, monkeypatch):
+    """The evaluator does not plan with a force distribution that fails its own certificate:
+    it solves once more by the general path and takes that answer when it is certified, and
+    rejects the stance with the solver's reason when it is not."""
+    import dataclasses
+
+    import planner.stance as stance_module
+
+    real = stance_module.solve_exact
+    calls = []
+
+    def uncertified(result):
+        extras = {**result.extras, "certified": False, "uncertified_reason": "bracket too wide"}
+        return dataclasses.replace(result, extras=extras)
+
+    def first_uncertified(problem, opening="angle", fast=True):
+        calls.append(fast)
+        result = real(problem, opening=opening, fast=fast)
+        return uncertified(result) if fast else result
+
+    evaluator = StanceEvaluator.from_scenario(slope)
+    stance = _slope_stances(slope)["six feet"]
+    monkeypatch.setattr(stance_module, "solve_exact", first_uncertified)
+    ev = evaluator.evaluate(stance)
+    assert calls == [True, False] and ev.feasible, ev.reason  # the general path's answer
+    calls.clear()
+    monkeypatch.setattr(
+        stance_module, "solve_exact", lambda p, opening="angle", fast=True: uncertified(real(p))
+    )
+    ev = evaluator.evaluate(stance)
+    assert not ev.feasible and not ev.ok
+    assert ev.reason == "no certified force solution (bracket too wide)"
