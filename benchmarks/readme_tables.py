@@ -14,14 +14,22 @@ content of every marked block of README.md:
     print fixed-width tables)
     <!-- /bench -->
 
+    <!-- bench:NAME:code:K -->
+    (the K-th fenced block of benchmarks/results/NAME.txt, fences included: a command's output
+    as bench_commands.py prints it)
+    <!-- /bench -->
+
     <!-- bench:machine -->
     (one line naming the machine, the date and the command)
     <!-- /bench -->
 
 ``NAME`` is the benchmark's name (``bench_NAME.py``); a markdown table is a run of lines that
 start with ``|``. ``--check`` changes nothing and exits 1 when a block differs from the stored
-output (``tests/test_readme_tables.py`` runs the same check), or when a table whose header
-names a time unit sits outside every block (a timing that did not come from the run).
+output (``tests/test_readme_tables.py`` runs the same check), when a table whose header names a
+time unit sits outside every block, or when a fenced block outside every block shows a duration
+or a rate (``12.3 s``, ``5 ms``, ``4,000 stances/s``): a timing that did not come from the run.
+A fence that must show one all the same (an illustration of a format) is preceded by a line
+``<!-- not measured: WHY -->``.
 
 Usage: ``python benchmarks/readme_tables.py [--check] [--readme PATH] [--results DIR]``
 """
@@ -39,10 +47,13 @@ HERE = Path(__file__).resolve().parent
 README = HERE.parent / "README.md"
 RESULTS = HERE / "results"
 
-_BEGIN = re.compile(r"^<!-- bench:(?P<key>[A-Za-z0-9_.-]+(?::(?:\d+|all))?) -->\s*$")
+_BEGIN = re.compile(r"^<!-- bench:(?P<key>[A-Za-z0-9_.-]+(?::(?:\d+|all|code:\d+))?) -->\s*$")
 _END = "<!-- /bench -->"
 #: a table header naming a time unit or a rate: its numbers are timings
 _TIMING_HEADER = re.compile(r"\b(s|ms|us|µs|seconds?|time)\b|/s\b", re.IGNORECASE)
+#: a duration or a rate written out in a fenced block
+_TIMING_TEXT = re.compile(r"\b\d[\d,]*(?:\.\d+)?\s?(?:s|ms|us|µs)\b|\d\s?\w+/s\b")
+_EXEMPT = re.compile(r"^<!-- not measured: .+ -->\s*$")
 
 
 class ReadmeTableError(ValueError):
@@ -59,16 +70,37 @@ class Block:
 
 
 def tables(text: str) -> list[str]:
-    """The markdown tables of ``text``: maximal runs of lines starting with ``|``."""
+    """The markdown tables of ``text``: maximal runs of lines starting with ``|`` (outside
+    fenced blocks)."""
     found, current = [], []
+    fenced = False
     for line in text.splitlines():
-        if line.startswith("|"):
+        if line.startswith("```"):
+            fenced = not fenced
+        if line.startswith("|") and not fenced:
             current.append(line.rstrip())
         elif current:
             found.append("\n".join(current))
             current = []
     if current:
         found.append("\n".join(current))
+    return found
+
+
+def fences(text: str) -> list[str]:
+    """The fenced blocks of ``text`` (from a line opening with three backquotes to the next
+    such line), fences included."""
+    found, current = [], None
+    for line in text.splitlines():
+        if line.startswith("```"):
+            if current is None:
+                current = [line.rstrip()]
+            else:
+                current.append(line.rstrip())
+                found.append("\n".join(current))
+                current = None
+        elif current is not None:
+            current.append(line.rstrip())
     return found
 
 
@@ -93,18 +125,37 @@ def blocks(lines: list[str]) -> list[Block]:
 
 
 def machine_line(results: Path) -> str:
-    """The sentence naming the machine of ``results/machine.json``."""
+    """The sentence naming the machine of ``results/machine.json`` and, per benchmark, when it
+    ran, on which commit and the load average around it (``run_all.py --save`` records)."""
     path = results / "machine.json"
     try:
         m = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as e:
         raise ReadmeTableError(f"cannot read {path}: {e}") from e
     memory = f", {m['memory_gb']} GB" if m.get("memory_gb") else ""
+    runs = m.get("runs") or {}
+    if runs:
+        dates = sorted({str(r["started_utc"])[:10] for r in runs.values()})
+        commits = sorted({str(r["commit"]) for r in runs.values()})
+        per = "; ".join(
+            f"{name} {r['started_utc'][11:]} UTC, load {r['load_before']:g} -> {r['load_after']:g}"
+            for name, r in sorted(runs.items(), key=lambda item: item[1]["started_utc"])
+        )
+        when = (
+            f"on {', '.join(dates)} (commit {', '.join(commits)}); each benchmark's start and "
+            f"the 1-minute load average before -> after it: {per}. The machine is shared: a "
+            "load above the 2 cores means other people's jobs were running, and wall times "
+            "are inflated by about load / cores"
+        )
+    else:  # a record of the first format
+        when = (
+            f"on {m['date']} (load average {m['load_average_at_start']} at the start; the "
+            "machine was shared)"
+        )
     return (
         f"Measured on {m['cpu']} ({m['cores']} cores{memory}), {m['os']}, Python {m['python']}, "
-        f"on {m['date']} (load average {m['load_average_at_start']} at the start; the machine "
-        "was shared), in one run of `python benchmarks/run_all.py --save`; the tables are "
-        "copied by `python benchmarks/readme_tables.py`."
+        f"{when}; by `python benchmarks/run_all.py --save`, the tables copied by "
+        "`python benchmarks/readme_tables.py`."
     )
 
 
@@ -120,6 +171,14 @@ def content(key: str, results: Path) -> str:
         raise ReadmeTableError(f"block {key!r}: no stored output {path} ({e.strerror})") from e
     if index == "all":
         return "```text\n" + text.rstrip("\n") + "\n```"
+    if index.startswith("code:"):
+        found = fences(text)
+        k = int(index.removeprefix("code:"))
+        if not 1 <= k <= len(found):
+            raise ReadmeTableError(
+                f"block {key!r}: {path} has {len(found)} fenced blocks, not block {k}"
+            )
+        return found[k - 1]
     found = tables(text)
     k = int(index or 1)
     if not 1 <= k <= len(found):
@@ -158,7 +217,26 @@ def problems(text: str, results: Path) -> list[str]:
                     break
             else:
                 found.append(f"block {block.key}: {len(have)} lines, stored output has {len(want)}")
+    fence_start = None
     for i, line in enumerate(lines):
+        if line.startswith("```"):
+            if fence_start is None:
+                fence_start = i
+            else:
+                exempt = fence_start > 0 and _EXEMPT.match(lines[fence_start - 1])
+                if fence_start not in marked and not exempt:
+                    for j in range(fence_start + 1, i):
+                        match = _TIMING_TEXT.search(lines[j])
+                        if match:
+                            found.append(
+                                f"README line {j + 1}: a timing ({match.group(0)!r}) in a "
+                                "fenced block outside every bench block"
+                            )
+                            break
+                fence_start = None
+            continue
+        if fence_start is not None:
+            continue
         starts_table = line.startswith("|") and (i == 0 or not lines[i - 1].startswith("|"))
         if starts_table and i not in marked and _TIMING_HEADER.search(line):
             found.append(f"README line {i + 1}: a timing table outside every bench block: {line}")

@@ -3,8 +3,11 @@
 Each ``benchmarks/bench_*.py`` is a script that prints its own tables (median, spread, what was
 compared, on which input). They run one after another in fresh interpreters, single-threaded
 BLAS. With ``--save`` each script's output is also written to ``benchmarks/results/<name>.txt``
-and the machine to ``benchmarks/results/machine.json``; ``benchmarks/readme_tables.py`` then
-copies the tables into the README (the README's numbers all come from one such run).
+and the machine to ``benchmarks/results/machine.json``, with one record per benchmark: when it
+ran (UTC), on which commit, for how long, and the machine's load average (1 min) before and
+after it (the machine may be shared: a run at load 3 on 2 cores is not a quiet run). Saving a
+subset keeps the other benchmarks' stored outputs and records. ``benchmarks/readme_tables.py``
+then copies the tables into the README and names the machine and the loads.
 
 Usage: ``python benchmarks/run_all.py [NAME ...] [--save] [--list]`` (names without ``bench_``
 and ``.py``; default: all). Needs the ``bench`` extra (``pip install -e ".[bench]"``).
@@ -32,7 +35,7 @@ def benchmark_names() -> list[str]:
 
 
 def machine() -> dict[str, object]:
-    """What the numbers were measured on: CPU model, cores, memory, OS, Python, date, load."""
+    """What the numbers were measured on: CPU model, cores, memory, OS, Python."""
     model = platform.processor() or "unknown CPU"
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -49,16 +52,50 @@ def machine() -> dict[str, object]:
                 break
     except OSError:
         pass
-    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     return {
         "cpu": model,
         "cores": os.cpu_count(),
         "memory_gb": memory,
         "os": f"{platform.system()} {platform.release()}",
         "python": platform.python_version(),
-        "date": datetime.date.today().isoformat(),
-        "load_average_at_start": round(load[0], 2),
     }
+
+
+def commit() -> str:
+    """The checkout's commit (short hash, ``+dirty`` with uncommitted changes), or "unknown"."""
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(HERE.parent), "rev-parse", "--short", "HEAD"],
+            capture_output=True, text=True, check=True,
+        ).stdout.strip()  # fmt: skip
+        dirty = subprocess.run(
+            ["git", "-C", str(HERE.parent), "status", "--porcelain", "--untracked-files=no",
+             "--", ".", ":!benchmarks/results"],
+            capture_output=True, text=True, check=True,
+        ).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("+dirty" if dirty else "")
+
+
+def _load() -> float:
+    return round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else float("nan")
+
+
+def _save_record(name: str, record: dict[str, object]) -> None:
+    """Store the machine (fields of ``machine()``) and ``record`` as ``runs[name]``, keeping
+    the records of the benchmarks not run this time."""
+    path = RESULTS / "machine.json"
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        stored = {}
+    runs = stored.get("runs", {}) if isinstance(stored.get("runs"), dict) else {}
+    runs[name] = record
+    data = {**machine(), "runs": dict(sorted(runs.items()))}
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(tmp, path)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -102,11 +139,13 @@ def main(argv: list[str] | None = None) -> int:
     env.setdefault("STANCEPLAN_PROGRESS", "off")
     if args.save:
         RESULTS.mkdir(exist_ok=True)
-        (RESULTS / "machine.json").write_text(json.dumps(machine(), indent=1) + "\n")
+    revision = commit()
     status = 0
     for name in wanted:
         script = HERE / f"bench_{name}.py"
-        print(f"\n=== {script.name} ===", flush=True)
+        load_before = _load()
+        started = datetime.datetime.now(datetime.UTC)
+        print(f"\n=== {script.name} (load average {load_before}) ===", flush=True)
         start = time.perf_counter()
         lines = []
         with subprocess.Popen(
@@ -117,9 +156,24 @@ def main(argv: list[str] | None = None) -> int:
                 sys.stdout.flush()
                 lines.append(line)
         seconds = time.perf_counter() - start
-        print(f"--- {script.name}: {seconds:.1f} s, exit {proc.returncode}", flush=True)
+        load_after = _load()
+        print(
+            f"--- {script.name}: {seconds:.1f} s, exit {proc.returncode}, load average "
+            f"{load_before} -> {load_after}",
+            flush=True,
+        )
         if args.save and proc.returncode == 0:
             (RESULTS / f"{name}.txt").write_text("".join(lines))
+            _save_record(
+                name,
+                {
+                    "started_utc": started.strftime("%Y-%m-%d %H:%M"),
+                    "commit": revision,
+                    "seconds": round(seconds, 1),
+                    "load_before": load_before,
+                    "load_after": load_after,
+                },
+            )
         status = status or proc.returncode
     return status
 

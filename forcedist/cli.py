@@ -323,7 +323,7 @@ def run_example(args: argparse.Namespace) -> int:
         paper_solution,
     )
 
-    console = Console(width=max(100, Console().width), highlight=False)
+    console = Console(width=max(100, Console().width), highlight=False, soft_wrap=True)
     problem = paper_problem()
     solution = paper_solution(problem)
     rows = compare_with_paper(problem, solution)

@@ -29,11 +29,12 @@ def test_every_marked_readme_table_is_the_stored_benchmark_output():
     blocks = readme_tables.blocks(text.splitlines())
     assert any(b.key.startswith("startup") for b in blocks)
     assert any(b.key == "machine" for b in blocks)
-    found = [
-        p
-        for p in readme_tables.problems(text, ROOT / "benchmarks" / "results")
-        if "outside every bench block" not in p  # tables of the other benchmarks: see below
-    ]
+    found = readme_tables.problems(text, ROOT / "benchmarks" / "results")
+    # the Benchmarks section's tables of forcedist, solve --batch, sweep and planning are put in
+    # blocks by the full run of all benchmarks (firsthour, late 2026-12-17); until then only
+    # timings before that section must come from a block
+    benchmarks = text[: text.index("\n## Benchmarks\n")].count("\n") + 1
+    found = [p for p in found if int(p.split()[2].rstrip(":")) < benchmarks]
     assert found == []
 
 
@@ -41,7 +42,9 @@ def test_every_marked_readme_table_is_the_stored_benchmark_output():
 def results(tmp_path):
     (tmp_path / "demo.txt").write_text(
         "Some text.\n\n| case | median s |\n|---|---:|\n| a | 1.25 |\n\nmore\n"
-        "| rate | stances/s |\n|---|---:|\n| b | 70,000 |\n"
+        "| rate | stances/s |\n|---|---:|\n| b | 70,000 |\n\n"
+        "```console\n$ stanceplan plan\n| planning time | 1.5 s |\n```\n\n"
+        "```console\n$ stanceplan robots\nsolo12 2.500\n```\n"
     )
     (tmp_path / "machine.json").write_text(
         json.dumps(
@@ -51,8 +54,15 @@ def results(tmp_path):
                 "memory_gb": 8.0,
                 "os": "Linux 6",
                 "python": "3.11.7",
-                "date": "2026-12-17",
-                "load_average_at_start": 0.5,
+                "runs": {
+                    "demo": {
+                        "started_utc": "2026-12-17 23:40",
+                        "commit": "abc1234",
+                        "seconds": 3.0,
+                        "load_before": 0.5,
+                        "load_after": 1.25,
+                    }
+                },
             }
         )
     )
@@ -76,7 +86,8 @@ old
 def test_update_writes_the_stored_tables_and_check_catches_a_changed_number(results):
     new = readme_tables.update(README, results)
     assert "| b | 70,000 |" in new and "| b | 1 |" not in new
-    assert "Test CPU (2 cores, 8.0 GB)" in new and "on 2026-12-17" in new
+    assert "Test CPU (2 cores, 8.0 GB)" in new and "on 2026-12-17 (commit abc1234)" in new
+    assert "demo 23:40 UTC, load 0.5 -> 1.25" in new
     assert readme_tables.problems(new, results) == []
     tampered = new.replace("70,000", "70,001")
     (problem,) = readme_tables.problems(tampered, results)
@@ -92,6 +103,30 @@ def test_timing_tables_outside_the_blocks_are_reported(results):
     assert "timing table outside every bench block" in problem
     plain = readme_tables.update(README, results) + "\n| command | meaning |\n|---|---|\n"
     assert readme_tables.problems(plain, results) == []
+
+
+def test_timings_in_fences_outside_the_blocks_are_reported_unless_marked(results):
+    base = readme_tables.update(README, results)
+    console = base + "\n```console\n$ stanceplan plan\nplanning time 0.9 s\n```\n"
+    (problem,) = readme_tables.problems(console, results)
+    assert "'0.9 s'" in problem and "fenced block outside every bench block" in problem
+    rate = base + "\n```text\nstanceplan: solving: 53,550 stances/s\n```\n"
+    assert len(readme_tables.problems(rate, results)) == 1
+    marked = base + "\n<!-- not measured: the format of a line -->\n```text\nx: 6.5 s\n```\n"
+    assert readme_tables.problems(marked, results) == []
+    sizes = base + "\n```console\n$ ls\nplan.html 1.46 MB, 7 steps, 3 stones\n```\n"
+    assert readme_tables.problems(sizes, results) == []
+
+
+def test_a_fenced_command_output_is_copied_fences_included(results):
+    text = readme_tables.update("<!-- bench:demo:code:2 -->\nold\n<!-- /bench -->\n", results)
+    assert text == (
+        "<!-- bench:demo:code:2 -->\n```console\n$ stanceplan robots\nsolo12 2.500\n```\n"
+        "<!-- /bench -->\n"
+    )
+    assert readme_tables.problems(text, results) == []
+    with pytest.raises(readme_tables.ReadmeTableError, match="has 2 fenced blocks, not block 3"):
+        readme_tables.update("<!-- bench:demo:code:3 -->\n<!-- /bench -->\n", results)
 
 
 def test_a_whole_output_goes_in_a_text_fence(results):
