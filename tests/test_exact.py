@@ -248,3 +248,95 @@ def test_chimney_unbounded_squeeze_and_force_limit():
     assert limited.bounded
     expected = math.atan(W / 2 / U) / math.atan(mu)  # t = W/2 per wall at the force limit
     assert abs(limited.opening_scale - expected) <= 1e-6
+
+
+def _equilibrium_null_space(problem):
+    """Columns spanning {dF : sum dF_i = 0, sum r_i x dF_i = 0} (3k - 6 of them)."""
+    k = problem.num_contacts
+    base = problem.residual(np.zeros((k, 3)))
+    A = np.column_stack(
+        [problem.residual(np.eye(3 * k)[j].reshape(k, 3)) - base for j in range(3 * k)]
+    )
+    _, sv, vt = np.linalg.svd(A)
+    return vt[int(np.sum(sv > 1e-12 * sv[0])) :].T
+
+
+@pytest.mark.parametrize("opening", ["angle", "friction"])
+def test_verify_certificate_rejects_broken_certificates(opening):
+    """Each part of a certificate is checked (verify_certificate's docstring): breaking any one
+    of them -- the forces' equilibrium, U(f) = s*, the cone and cap multipliers' signs, the dual
+    wrench -- makes the answer False."""
+    from dataclasses import replace
+
+    from forcedist.bounds import upper_bound
+
+    problem = paper()
+    good = solve_exact(problem, opening)
+    cert = good.extras["certificate"]
+    assert cert["kind"] == "kkt" and verify_certificate(problem, good)
+    y = np.asarray(cert["dual_wrench"], dtype=float)
+    lam = np.asarray(cert["cone_multipliers"], dtype=float)
+    assert np.all(lam >= 0) and np.any(lam > 0)
+
+    def with_cert(**changes):
+        return replace(good, extras={**good.extras, "certificate": {**cert, **changes}})
+
+    # forces moved inside the equilibrium set: still balanced and in the real cones, but
+    # suboptimal; claimed at their own U(f') > s*, the dual bound L(y) = s* refutes the claim
+    null = _equilibrium_null_space(problem)
+    assert null.shape == (9, 3)  # 3k - 6 internal force directions
+    s_star = good.opening_scale
+    tries = [(j, step) for j in range(3) for step in (1e-2, -1e-2, 3e-2, -3e-2)]
+    for j, step in tries:
+        moved = good.forces + step * problem.load_scale * null[:, j].reshape(3, 3)
+        worse = upper_bound(problem, moved, opening)
+        if s_star + 1e-4 < worse < 1.0:
+            break
+    else:  # pragma: no cover - the paper example has such a direction
+        pytest.fail("no suboptimal equilibrium forces found")
+    assert np.max(np.abs(problem.residual(moved))) <= 1e-9 * problem.load_scale
+    broken = {
+        "no certificate": replace(
+            good, extras={k: v for k, v in good.extras.items() if k != "certificate"}
+        ),
+        "forces off equilibrium": replace(good, forces=good.forces * (1 + 1e-6)),
+        "s* claimed below U(f)": replace(good, opening_scale=s_star - 1e-4),
+        "s* claimed above U(f)": replace(good, opening_scale=s_star + 1e-4),
+        "suboptimal forces at their own U(f)": replace(good, forces=moved, opening_scale=worse),
+        "a negative cone multiplier": with_cert(cone_multipliers=[-1e-3, *lam[1:]]),
+        "a negative cap multiplier": with_cert(cap_multipliers=[-1.0, 0.0, 0.0]),
+        "the dual wrench reversed": with_cert(dual_wrench=-y),
+        "the dual wrench of the mirrored load": with_cert(dual_wrench=y * [1, -1, 1, -1, 1, -1]),
+    }
+    for name, result in broken.items():
+        assert not verify_certificate(problem, result), name
+
+
+def test_verify_certificate_rejects_broken_separating_wrenches():
+    """An infeasible answer stands only on its separating wrench (L(y) = +inf): a missing,
+    zero, reversed or perturbed one, or a negative cap multiplier, is rejected."""
+    from dataclasses import replace
+
+    problem = paper(mu=[0.02, 0.02, 0.02])
+    bad = solve_exact(problem, "angle")
+    assert not bad.feasible
+    cert = bad.extras["certificate"]
+    y = np.asarray(cert["dual_wrench"], dtype=float)
+    assert verify_certificate(problem, bad)
+
+    def with_cert(**changes):
+        return replace(bad, extras={**bad.extras, "certificate": {**cert, **changes}})
+
+    rng = np.random.default_rng(5)
+    broken = {
+        "no certificate": replace(bad, extras={}),
+        "no dual wrench": with_cert(dual_wrench=None),
+        "a zero wrench": with_cert(dual_wrench=np.zeros(6)),
+        "the wrench reversed": with_cert(dual_wrench=-y),
+        "a random wrench": with_cert(dual_wrench=rng.standard_normal(6) * np.linalg.norm(y)),
+        "a negative cap multiplier": with_cert(cap_multipliers=[-1.0, 0.0, 0.0]),
+    }
+    for name, result in broken.items():
+        assert not verify_certificate(problem, result), name
+    # the same wrench does not separate a feasible load (the paper's real mu)
+    assert not verify_certificate(paper(), replace(bad, extras=bad.extras))

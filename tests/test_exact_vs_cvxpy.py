@@ -122,3 +122,74 @@ def test_agrees_with_cvxpy(k, count):
             tangential <= _tan_open(mu, P, s) * normal * (1 + 1e-9) + 1e-12 * problem.load_scale
         )
     assert verdicts["feasible"] >= count // 3 and verdicts["infeasible"] >= 1
+
+
+def _capped(rng, k):
+    """A random stance, feasible without caps, whose first contact is capped at 90 % of the
+    normal force the uncapped optimum puts on it (the cap binds, or makes the stance
+    infeasible), the others at twice theirs (slack)."""
+    while True:
+        free = random_stance(rng, k)
+        result = solve_exact(free, "angle")
+        if result.feasible:
+            break
+    normal = np.sum(result.forces * free.normals, axis=1)
+    caps = np.where(np.arange(k) == 0, 0.9, 2.0) * np.maximum(normal, 1e-3 * free.load_scale)
+    return ContactProblem.from_arrays(
+        free.positions, free.normals, free.mu, free.force, free.moment, free.priorities, caps
+    )
+
+
+def _cable(rng, k):
+    """A random stance whose last contact is a cable (mu = 0: a pull along its direction)."""
+    p = random_stance(rng, k)
+    mu = p.mu.copy()
+    mu[-1] = 0.0
+    return ContactProblem.from_arrays(p.positions, p.normals, mu, p.force, p.moment, p.priorities)
+
+
+@pytest.mark.parametrize("k", [3, 4])
+@pytest.mark.parametrize("variant", ["friction opening", "max_force caps", "cable"])
+def test_caps_cables_and_friction_opening_agree_with_cvxpy(variant, k):
+    """solve_exact against the independent oracle of ``tests/_conic_oracle.py`` (cvxpy +
+    Clarabel bisection to 1e-9 with its own frames, cones, caps n_i . F_i <= cap_i and cables as
+    rays) beyond the angle opening: the friction opening (mu*_i = mu_i min(1, s / P_i)),
+    binding normal-force caps, and a cable. Same verdict; s* within 1e-6 (relative to
+    max(1, s*)); the answer certified (verify_certificate), balanced to 1e-9 of the load and
+    inside its caps."""
+    from _conic_oracle import oracle_s_star
+
+    from forcedist.exact import verify_certificate
+
+    rng = np.random.default_rng(
+        {"friction opening": 10, "max_force caps": 20, "cable": 30}[variant] + k
+    )
+    opening = "friction" if variant == "friction opening" else "angle"
+    make = {"friction opening": random_stance, "max_force caps": _capped, "cable": _cable}[variant]
+    feasible = capped_above_free = 0
+    for case in range(8):
+        problem = make(rng, k)
+        result = solve_exact(problem, opening)
+        oracle = oracle_s_star(problem, opening, tol=1e-9)
+        where = (variant, k, case)
+        assert result.feasible == (oracle is not None), (*where, result.opening_scale, oracle)
+        assert verify_certificate(problem, result), (*where, result.extras.get("certificate"))
+        if oracle is None:
+            continue
+        feasible += 1
+        s = result.opening_scale
+        assert abs(s - oracle) <= 1e-6 * max(1.0, s), (*where, s, oracle)
+        forces = result.forces
+        assert np.max(np.abs(problem.residual(forces))) <= 1e-9 * problem.load_scale, where
+        normal = np.sum(forces * problem.normals, axis=1)
+        caps = np.array([np.inf if c is None else c for c in problem.max_forces], dtype=float)
+        assert np.all(normal <= caps * (1 + 1e-9) + 1e-12 * problem.load_scale), where
+        if variant == "max_force caps":
+            free = ContactProblem.from_arrays(
+                problem.positions, problem.normals, problem.mu, problem.force, problem.moment,
+                problem.priorities,
+            )  # fmt: skip
+            capped_above_free += s > solve_exact(free, opening).opening_scale + 1e-6
+    assert feasible >= 3, where  # enough feasible stances (else the test proves little)
+    if variant == "max_force caps":
+        assert capped_above_free >= 2  # the caps bind: they change the optimum

@@ -176,6 +176,7 @@ def test_markers_sit_on_their_candidates_in_data_coordinates(fixture, request, t
     reported pixel of each candidate is where the axes put its (x, y)."""
     from matplotlib.collections import PathCollection
     from matplotlib.figure import Figure
+    from matplotlib.markers import MarkerStyle
 
     scenario, fmap = request.getfixturevalue(fixture)
     figures = []
@@ -192,13 +193,23 @@ def test_markers_sit_on_their_candidates_in_data_coordinates(fixture, request, t
     assert len(image.view_axes) == 1 and np.allclose(image.view_axes[0], [0, 0, 1])
     ax = fig.axes[0]
     norm = Normalize(image.vmin, image.vmax)
-    # candidates are the scatter layers of size 70 (discs) and 40 (crosses); the stars, the
-    # base cross and the lifted-foot triangle have other sizes
+    # candidates are the scatter layers of size 70 (discs, marker "o") and 40 (crosses, marker
+    # "x"); the stars, the base cross, the CoM dot and the lifted-foot triangle differ in size
+    # or marker
     discs, crosses = {}, {}
+    marker_paths = {
+        name: MarkerStyle(name).get_path().transformed(MarkerStyle(name).get_transform())
+        for name in ("o", "x")
+    }
     for coll in ax.collections:
         if not isinstance(coll, PathCollection) or len(coll.get_sizes()) != 1:
             continue
-        layer = {70.0: discs, 40.0: crosses}.get(float(coll.get_sizes()[0]))
+        size = float(coll.get_sizes()[0])
+        name = {70.0: "o", 40.0: "x"}.get(size)
+        if name is None or not np.array_equal(coll.get_paths()[0].vertices,
+                                               marker_paths[name].vertices):  # fmt: skip
+            continue
+        layer = {70.0: discs, 40.0: crosses}[size]
         if layer is None:
             continue
         colours = coll.get_facecolors()

@@ -43,3 +43,24 @@ def test_paper_solution_is_the_s_06_grid_point():
     solution = paper_solution()
     assert solution.opening_scale == pytest.approx(0.6)
     assert solution.extras["steps"] == 6
+
+
+@pytest.mark.parametrize("opening,s_star", [("friction", 0.595540), ("angle", 0.603544)])
+def test_exact_optimum_is_confirmed_by_an_independent_cvxpy_program(opening, s_star):
+    """The exact optimum of the paper's example (friction opening 0.595540, angle opening
+    0.603544; the paper's incremental grid stops at 0.6): solve_exact's s* to 5e-7 and its
+    certificate, confirmed by the cvxpy + Clarabel bisection of ``tests/_conic_oracle.py`` (its
+    own frames, cones and equilibrium matrix; none of forcedist's solvers, not forcedist.general)
+    to 1e-7, both openings."""
+    from _conic_oracle import oracle_s_star
+
+    from forcedist.exact import solve_exact, verify_certificate
+
+    problem = paper_problem()
+    result = solve_exact(problem, opening)
+    assert result.feasible and result.extras["certified"]
+    assert abs(result.opening_scale - s_star) <= 5e-7
+    assert verify_certificate(problem, result, tol=1e-10)
+    oracle = oracle_s_star(problem, opening, tol=1e-10)
+    assert oracle is not None and abs(oracle - s_star) <= 5e-7
+    assert abs(oracle - result.opening_scale) <= 1e-7

@@ -3,6 +3,7 @@
     python tools/mutate.py planner/verify.py                    # every mutant of one module
     python tools/mutate.py planner/*.py --sample 30 --seed 0    # an estimate for a package
     python tools/mutate.py robots/torques.py --list             # the mutants, nothing run
+    python tools/mutate.py --breaks                             # the hand-written breaks
 
 How it works (one module at a time; run it at low priority on a shared machine, ``--nice 10``):
 
@@ -29,6 +30,13 @@ How it works (one module at a time; run it at low priority on a shared machine, 
    *timeout*), *survived* when they all pass, *not covered* when no test executes its lines
    (a survivor that was not run). A mutant on a line executed only at import time (module
    constants, class bodies, defaults) runs every test of the module's set.
+
+**Hand-written breaks** (``--breaks``): wrong answers a reviewer would try that no operator
+produces (a marker drawn at another candidate's position, a check skipped for 3-contact states,
+the loosest joint limit used for every joint), kept in ``pyproject.toml`` as
+``[[tool.stanceplan.mutate.breaks]]`` tables (``name``, ``path``, ``old``: a text found exactly
+once in the module, ``new``: its replacement) and run like mutants; each must be killed. A break
+whose text no longer occurs once stops the run with its name (the module changed: update it).
 
 The tests of a module are ``[tool.stanceplan.mutate.tests]`` in ``pyproject.toml`` (module path
 -> test files); a module not listed there gets ``tests/test_<stem>.py`` plus every test file that
@@ -97,11 +105,14 @@ class Mutant:
     end: int
     original: str
     replacement: str
+    name: str = ""
 
     def apply(self, source: str) -> str:
         return source[: self.start] + self.replacement + source[self.end :]
 
     def describe(self) -> str:
+        if self.name:
+            return f"{self.path}:{self.lineno} [{self.operator}] {self.name}"
         before = " ".join(self.original.split())
         after = " ".join(self.replacement.split())
         if len(before) > 70:
@@ -371,6 +382,31 @@ def mutants(source: str, path: str) -> list[Mutant]:
     return [Mutant(**{**asdict(m), "index": i}) for i, m in enumerate(out)]
 
 
+def breaks(source: str, path: str, config: dict) -> list[Mutant]:
+    """The hand-written breaks of ``path`` (``[[tool.stanceplan.mutate.breaks]]``: ``name``,
+    ``path``, ``old`` = a text found exactly once in the module, ``new`` = its replacement),
+    as mutants of operator ``"break"``. A break whose ``old`` text is missing or not unique
+    raises ``SystemExit`` naming it (the module changed: update the break)."""
+    out = []
+    for entry in config.get("breaks", []):
+        if entry.get("path") != path:
+            continue
+        old, new, name = entry["old"], entry["new"], entry["name"]
+        count = source.count(old)
+        if count != 1:
+            raise SystemExit(
+                f"mutate: break {name!r}: its old text occurs {count} times in {path} "
+                "(must be exactly once; update the break in pyproject.toml)"
+            )
+        start = source.index(old)
+        end = start + len(old)
+        lineno = source.count("\n", 0, start) + 1
+        end_lineno = source.count("\n", 0, end) + 1
+        compile(source[:start] + new + source[end:], path, "exec")
+        out.append(Mutant(path, len(out), "break", lineno, end_lineno, start, end, old, new, name))
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # coverage: a pytest plugin (loaded with ``-p mutate`` in the coverage run)
 
@@ -513,14 +549,17 @@ class Outcome:
     extra: dict = field(default_factory=dict)
 
 
-def coverage(workdir: Path, targets: list[str], tests: list[str], marker: str) -> dict:
-    """One traced run of ``tests`` (module docstring, step 3)."""
+def coverage(
+    workdir: Path, targets: list[str], tests: list[str], marker: str, deselect: list[str]
+) -> dict:
+    """One traced run of ``tests`` (module docstring, step 3); ``deselect``: test ids left
+    out (a test already failing on the unmutated code, say)."""
     out = workdir / ".mutate-coverage.json"
     env = _environment(workdir)
     env[TRACE_TARGETS_ENV] = os.pathsep.join(str(workdir / t) for t in targets)
     env[TRACE_OUT_ENV] = str(out)
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "mutate", "-p", "no:cacheprovider"]
-    cmd += ["-m", marker, *tests]
+    cmd += ["-m", marker, *(f"--deselect={d}" for d in deselect), *tests]
     run = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True)
     if run.returncode not in (0, 1) or not out.exists():
         sys.stderr.write(run.stdout[-4000:] + run.stderr[-4000:])
@@ -625,7 +664,7 @@ def run_module(
     args: argparse.Namespace,
 ) -> Iterator[Outcome]:
     source = (workdir / path).read_text()
-    found = mutants(source, path)
+    found = breaks(source, path, config) if args.breaks else mutants(source, path)
     if args.sample and len(found) > args.sample:
         rng = random.Random(f"{args.seed}:{path}")
         found = sorted(rng.sample(found, args.sample), key=lambda m: m.index)
@@ -642,7 +681,7 @@ def run_module(
             yield Outcome(m, "not covered")
         return
     started = time.perf_counter()
-    cov = coverage(workdir, [path], tests, marker)
+    cov = coverage(workdir, [path], tests, marker, args.deselect or [])
     target = str(workdir / path)
     baseline = sum(cov["durations"].values())
     print(
@@ -798,9 +837,12 @@ def main(argv: list[str] | None = None) -> int:
         prog="python tools/mutate.py",
         description="Mutation testing of stanceplan modules (see the module docstring).",
     )
-    parser.add_argument("modules", nargs="+", help="module paths, e.g. planner/verify.py")
+    parser.add_argument("modules", nargs="*", help="module paths, e.g. planner/verify.py")
     parser.add_argument("--tests", nargs="+", help="test files/ids (default: pyproject config)")
     parser.add_argument("-m", "--marker", help="pytest -m expression for the tests")
+    parser.add_argument(
+        "--deselect", action="append", metavar="TEST_ID", help="leave this test out (repeatable)"
+    )
     parser.add_argument("--sample", type=int, default=0, help="at most N mutants per module")
     parser.add_argument("--seed", type=int, default=0, help="seed of --sample")
     parser.add_argument("--only", help="comma-separated mutant indices to run")
@@ -808,14 +850,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workdir", type=Path, help="copy the repository here (default: tmp)")
     parser.add_argument("--report", type=Path, help="write every outcome to this JSON file")
     parser.add_argument("--nice", type=int, default=10, help="niceness (default 10)")
+    parser.add_argument(
+        "--breaks",
+        action="store_true",
+        help="run the hand-written breaks of pyproject.toml (of the modules given, else all)",
+    )
     args = parser.parse_args(argv)
     modules = [str(Path(m)) for m in args.modules]
+    if args.breaks and not modules:
+        modules = list(dict.fromkeys(b["path"] for b in _config().get("breaks", [])))
+    if not modules:
+        parser.error("name at least one module (or --breaks)")
     for m in modules:
         if not (ROOT / m).is_file() or not m.endswith(".py"):
             parser.error(f"not a module of the repository: {m}")
     if args.list:
         for m in modules:
-            found = mutants((ROOT / m).read_text(), m)
+            source = (ROOT / m).read_text()
+            found = breaks(source, m, _config()) if args.breaks else mutants(source, m)
             for mutant in found:
                 print(f"#{mutant.index} {mutant.describe()}")
             print(f"{m}: {len(found)} mutants")
