@@ -17,6 +17,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import robots
@@ -85,7 +86,24 @@ def test_shipped_scenario_start_stance_stands(name):
     wrench = robots.body_wrench(robot, start.q, scenario.payload)
     np.testing.assert_allclose(problem.force, wrench.force_in_world, atol=1e-12)
     origin = start.base_pose.position
-    np.testing.assert_allclose(problem.positions, claimed - origin, atol=1e-12)
+    # contacts: the feet in leg order, then one cable per tether (API.md D.3)
+    n_feet = len(legs)
+    assert len(problem.contacts) == n_feet + len(scenario.tethers)
+    np.testing.assert_allclose(problem.positions[:n_feet], claimed - origin, atol=1e-12)
+    if scenario.tethers:
+        pin.framesForwardKinematics(robot.model, robot.data, start.q)
+    for j, tether in enumerate(scenario.tethers):
+        # the cable: attachment a = (Pinocchio placement of its frame) * offset, unit normal
+        # toward the anchor, no friction, capped at the largest tension
+        frame = robot.data.oMf[robot.model.getFrameId(tether.frame)]
+        attachment = np.asarray(frame.act(np.asarray(tether.offset_in_frame)))
+        direction = (tether.anchor_in_world - attachment) / np.linalg.norm(
+            tether.anchor_in_world - attachment
+        )
+        np.testing.assert_allclose(problem.positions[n_feet + j], attachment - origin, atol=1e-12)
+        np.testing.assert_allclose(problem.normals[n_feet + j], direction, atol=1e-12)
+        assert problem.mu[n_feet + j] == 0.0
+        assert problem.contacts[n_feet + j].max_force == tether.max_tension
     gravity = robot.mass * robots.GRAVITY
     payload = (
         np.zeros(3) if scenario.payload is None else np.asarray(scenario.payload.force_in_world)
@@ -105,15 +123,23 @@ def test_shipped_scenario_start_stance_stands(name):
     np.testing.assert_allclose(
         margins_from_mu_star(problem.mu, result.mu_star), result.margins, atol=1e-9
     )
-    assert np.min(result.margins) > 0.0
-    assert np.min(result.margins) >= scenario.settings.margin_threshold
+    # each cable pulls along itself toward its anchor with 0 <= T <= T_max (a ray, no friction)
+    for j, tether in enumerate(scenario.tethers):
+        force = forces[n_feet + j]
+        tension = float(force @ problem.normals[n_feet + j])
+        assert -1e-9 * scale <= tension <= tether.max_tension * (1.0 + 1e-9)
+        np.testing.assert_allclose(force, tension * problem.normals[n_feet + j], atol=1e-6 * scale)
+    # the margin (Eq. 24) is over the feet; a cable has no cone and forcedist gives it 0
+    foot_margins = result.margins[:n_feet]
+    assert np.min(foot_margins) > 0.0
+    assert np.min(foot_margins) >= scenario.settings.margin_threshold
     # torques within the robot's real actuator limits for these forces (at the contact points,
     # where the problem's limit rows put them; the solver's tolerance 1e-6 relative)
     torques = robots.joint_torques(
         robot,
         start.q,
-        dict(zip(legs, forces, strict=True)),
-        dict(zip(legs, problem.normals, strict=True)),
+        dict(zip(legs, forces[:n_feet], strict=True)),
+        dict(zip(legs, problem.normals[:n_feet], strict=True)),
     )
     assert np.all(np.abs(torques.tau) <= torques.effort_limits * (1.0 + 1e-6))
     # the goal is modest (stairs: over three steps onto the landing, 1.2 m) and not reached yet;
@@ -316,8 +342,8 @@ def test_parse_from_mapping_and_payload_and_settings():
 @pytest.mark.parametrize("name", SHIPPED_SCENARIOS)
 def test_every_leg_can_be_lifted_from_the_start(name):
     """Plannable by one-foot-at-a-time steps: for each leg there is a nearby base shift (toward
-    the centroid of the other three feet) whose three-contact stance is reachable and in
-    equilibrium with an exact margin above the scenario's threshold."""
+    the centroid of the other feet) whose stance on the other feet (and the scenario's tethers)
+    is reachable and in equilibrium with an exact margin above the scenario's threshold."""
     scenario = load_scenario(name)
     start = scenario.start
     legs = scenario.robot.leg_names
@@ -336,10 +362,13 @@ def test_every_leg_can_be_lifted_from_the_start(name):
             )
             if not ik.success:
                 continue
-            problem = stance_problem(scenario.robot, pose, ik.q, support, scenario.settings)
+            problem = stance_problem(
+                scenario.robot, pose, ik.q, support, scenario.settings, tethers=scenario.tethers
+            )
             result = solve_margin(problem, scenario.settings.opening)
             if result.feasible:
-                best = max(best, float(np.min(result.margins)))
+                # Eq. 24 over the feet: a tether's cable (mu 0) has no cone, forcedist gives it 0
+                best = max(best, float(np.min(result.margins[: len(support)])))
         assert best >= scenario.settings.margin_threshold, (name, lifted, best)
 
 
