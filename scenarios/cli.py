@@ -166,9 +166,9 @@ def _print_table(rows: list[dict[str, Any]]) -> None:
         )
         for row in rows
     ]
-    widths = [
-        max(len(h), *(len(r[i]) for r in table)) if table else len(h) for i, h in enumerate(headers)
-    ]
+    widths = [max([len(h), *(len(r[i]) for r in table)]) for i, h in enumerate(headers)]
+    # the last column is not padded: the long reason of a row that cannot run does not widen it
+    widths[-1] = max([len(headers[-1]), *(len(r[-1]) for r in table if r[2] == "ok")])
     print("  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True)).rstrip())
     print("  ".join("-" * w for w in widths))
     for r in table:
