@@ -1022,7 +1022,7 @@ def _finish(
 ):
     """The KKT polish from the best feasible point, certified by U(f) and the non-strict
     Farkas bound of its multipliers; where it fails, the IPM's strict bracket if it closed."""
-    status, out_s, out_lower, out_F, out_y, out_zeta, out_lam, exact = out
+    exact = out[-1]
     near_u, near_y, near_zeta, near_t, _near_d = near
     # the active-set guess is tried with growing thresholds of "unloaded" (a contact whose force
     # is dying at the optimum may still carry ~1e-4 of the load at the point nearest the root,
@@ -1038,16 +1038,9 @@ def _finish(
         ok, u, U, L, y, lam, zeta = _polish_guess(
             g, near_u[sub], near_t[sub], near_y[sub], near_zeta[sub], zero_rel, angle
         )
-        gi = sub[ok]
-        status[gi] = OPTIMAL
-        exact[gi] = True
-        ld = load[gi]
-        out_F[gi] = np.einsum("nkda,nka->nkd", g.R[ok], u[ok]) * ld[:, None, None]
-        out_s[gi] = U[ok]
-        out_lower[gi] = L[ok]
-        out_y[gi] = _to_original(y[ok], centre[gi], length[gi], ld)
-        out_zeta[gi] = np.maximum(zeta[ok][..., :m_user], 0.0) / ld[:, None, None]
-        out_lam[gi] = np.maximum(lam[ok], 0.0)
+        exact[sub[ok]] = True
+        found = (U[ok], L[ok], u[ok], y[ok], zeta[ok], np.maximum(lam[ok], 0.0))
+        _store(out, sub[ok], g.R[ok], found, centre, length, load, m_user)
         todo[ti[ok]] = False
     ok = ~todo
     g = geo.take(idx)
@@ -1067,15 +1060,26 @@ def _finish(
         good = np.isfinite(Ur) & (Ur - Lr <= BRACKET * np.maximum(1.0, Ur)) & (vr <= 1e-11)
         good &= np.max(ur[..., 0], axis=-1) <= 0.1 * SQUEEZE_CAP
         gj = ri[good]
-        status[gj] = OPTIMAL
-        ld = load[gj]
-        out_F[gj] = np.einsum("nkda,nka->nkd", gr.R[good], ur[good]) * ld[:, None, None]
-        out_s[gj] = Ur[good]
-        out_lower[gj] = Lr[good]
-        out_y[gj] = _to_original(y_lo[gj], centre[gj], length[gj], ld)
-        out_zeta[gj] = zeta_lo[gj][..., :m_user] / ld[:, None, None]
         v = np.einsum("nkra,nr->nka", gr.B[good], y_lo[gj])
-        out_lam[gj] = np.linalg.norm(v, axis=-1) * np.linalg.norm(ur[good], axis=-1)
+        lam_r = np.linalg.norm(v, axis=-1) * np.linalg.norm(ur[good], axis=-1)
+        found = (Ur[good], Lr[good], ur[good], y_lo[gj], zeta_lo[gj], lam_r)
+        _store(out, gj, gr.R[good], found, centre, length, load, m_user)
+
+
+def _store(out, rows, R, found, centre, length, load, m_user):
+    """Write OPTIMAL stances ``rows`` into :func:`solve_interior`'s outputs ``out`` from scaled,
+    local-frame results ``found = (U, L, u, y, zeta, lambda)`` (R: their contact frames): forces
+    R u x load, the dual wrench and limit multipliers (>= 0) back in the problem's units."""
+    status, out_s, out_lower, out_F, out_y, out_zeta, out_lam, _exact = out
+    U, L, u, y, zeta, lam = found
+    ld = load[rows]
+    status[rows] = OPTIMAL
+    out_F[rows] = np.einsum("nkda,nka->nkd", R, u) * ld[:, None, None]
+    out_s[rows] = U
+    out_lower[rows] = L
+    out_y[rows] = _to_original(y, centre[rows], length[rows], ld)
+    out_zeta[rows] = np.maximum(zeta[..., :m_user], 0.0) / ld[:, None, None]
+    out_lam[rows] = lam
 
 
 def _polish_guess(g, u0, t0, y0, zeta0, zero_rel, angle):
