@@ -1,6 +1,8 @@
 """plan.html in headless Chromium: what a reviewer sees, read from the page's three.js scene.
 
-- the robot and terrain meshes exist and the picture is not blank;
+- the robot and terrain meshes exist, the picture is not blank, and once the page is ready
+  (``window.stanceplanReady``, no fixed wait) the readout shows state 0 of the plan (each
+  contact's own |F_i| and N_i) and the key the margin colours and the symbols;
 - for every shipped scenario (plans shared per session, ``shipped_plan`` in conftest): at several
   states the robot is in view (the screen box of its projected mesh vertices lies in the window
   and is not tiny), the visible friction cones are exactly the state's contacts, and the readout
@@ -24,7 +26,7 @@ import pytest
 from _plan_helpers import standing_plan
 
 from planner.plan import read_plan, write_plan
-from planner.scene import write_plan_html
+from planner.scene import MARGIN_BINS, margin_color, write_plan_html
 from robots import load_robot
 from scenarios import list_scenarios
 
@@ -96,6 +98,8 @@ VIEW_JS = """() => {
     torque_ratio: text('sp-torque-ratio'),
     contacts: Array.from(document.querySelectorAll('#sp-contacts tr[data-leg]'))
       .map(r => r.dataset.leg),
+    contact_cells: Array.from(document.querySelectorAll('#sp-contacts tr[data-leg]'))
+      .map(r => Array.from(r.cells).map(c => c.textContent)),
     heading: text('sp-heading'), sub: text('sp-sub'),
     playing: stanceplan.isPlaying(),
   };
@@ -149,16 +153,50 @@ def check_robot_meshes(counts: dict, robot_name: str = "solo12") -> None:
 
 @pytest.mark.browser
 def test_plan_html_renders_robot_and_terrain(tmp_path, browser):
+    from dataclasses import replace
+
     plan = standing_plan(n_states=4)
+    # the page shows the plan's numbers as written: give each contact its own |F_i| and N_i so
+    # that a readout row showing another contact's numbers is seen
+    first = plan.states[0]
+    first = replace(
+        first,
+        forces=first.forces * np.array([0.5, 1.0, 1.5, 2.0])[:, None],
+        margins=np.array([0.2, 0.4, 0.6, 0.8]),
+    )
+    plan = replace(plan, states=(first, *plan.states[1:]))
     html = write_plan_html(
         plan, tmp_path / "plan.html", model=load_robot("solo12").model,
         terrain_meshes=[GROUND], terrain_mu=[0.8],
     )  # fmt: skip
     page, errors = open_page(browser, html.path, viewport={"width": 640, "height": 480})
     counts = page.evaluate(MESHES_JS)
+    seen = page.evaluate(VIEW_JS)
+    legend = page.evaluate(
+        """() => ({
+          bins: Array.from(document.querySelectorAll('#sp-bins span'))
+            .map(s => getComputedStyle(s).backgroundColor),
+          text: document.getElementById('sp-legend').innerText,
+          tether_key: getComputedStyle(document.getElementById('sp-tether-key')).display,
+        })"""
+    )
     image = _image(page.screenshot())
     page.close()
     assert not errors, errors
+    # once ready, the readout shows state 0 of plan.json and the key shows the margin colours
+    state = plan.states[0]
+    assert seen["state"] == 0 and seen["phase"] == state.phase
+    assert seen["contacts"] == list(state.legs)
+    for j, cells in enumerate(seen["contact_cells"]):
+        force = float(np.linalg.norm(state.forces[j]))
+        assert _read_number(cells[1]) == pytest.approx(force, abs=0.051), j
+        assert _read_number(cells[2]) == pytest.approx(state.margins[j], abs=5e-4), j
+    assert _read_number(seen["min_margin"]) == pytest.approx(state.min_margin, abs=5e-4)
+    expected_bins = [margin_color((b + 0.5) / MARGIN_BINS) for b in range(MARGIN_BINS)]
+    assert legend["bins"] == [f"rgb({c >> 16}, {(c >> 8) & 255}, {c & 255})" for c in expected_bins]
+    for words in ("contact force", "friction cone", "unloaded"):
+        assert words in legend["text"], words
+    assert legend["tether_key"] == "none"  # no tethers in this plan
     assert counts["terrain"] == 1
     check_robot_meshes(counts)
     assert counts["cones"] == 4 and counts["forces"] > 0
@@ -233,6 +271,12 @@ def test_shipped_scenario_page_frames_the_robot_and_reads_out_plan_json(
             assert seen["phase"] == raw_state["phase"], where
             assert seen["step"] == sum(s["phase"] == "lift" for s in raw["states"][: k + 1])
             assert seen["contacts"] == [c["leg"] for c in raw_state["contacts"]], where
+            # each contact's row: its own |F_i| (N, 1 decimal) and N_i (3 decimals)
+            for j, cells in enumerate(seen["contact_cells"]):
+                force = float(np.linalg.norm(raw_state["contacts"][j]["force"]))
+                assert _read_number(cells[1]) == pytest.approx(force, abs=0.051), (where, j)
+                margin_j = raw_state["margins"][j]
+                assert _read_number(cells[2]) == pytest.approx(margin_j, abs=5e-4), (where, j)
             margin = _read_number(seen["min_margin"])
             assert margin == pytest.approx(min(raw_state["margins"]), abs=5e-4), where
             for key, digits in (("com_margin", 3), ("torque_ratio", 3)):

@@ -136,7 +136,7 @@ def _exact_feasible(stance, delta) -> bool:
 def _cvxpy_rays(stance, directions) -> np.ndarray:
     """t(d) = max {t : the CoM displaced by t d has a force solution}, one conic program per
     direction (cvxpy + Clarabel, the direction a parameter)."""
-    cp = pytest.importorskip("cvxpy")
+    import cvxpy as cp  # a test dependency: missing fails, never skips
     k = len(stance["mu"])
     F = cp.Variable((k, 3))
     t = cp.Variable()

@@ -104,16 +104,19 @@ def test_start_stance_of_flat_stands(flat):
 
 def test_three_leg_stances_on_incline(incline):
     evaluator = StanceEvaluator.from_scenario(incline)
+    compared = 0
     for swing in incline.robot.leg_names:
         ev = evaluator.evaluate(_start_stance(incline, drop=(swing,)))
         assert len(ev.legs) == 3 and swing not in ev.legs
         _independent_checks(incline.robot, ev)
         if ev.feasible:
+            compared += 1
             # same answer as forcedist on the evaluation's own problem (base origin, world axes)
             direct = solve_exact(ev.problem(), opening="angle")
             assert direct.feasible
             np.testing.assert_allclose(direct.margins, ev.margins, atol=1e-6)
             assert ev.opening_scale == pytest.approx(direct.opening_scale, abs=1e-6)
+    assert compared >= 2  # lifting a hind leg on the ramp leaves a stance that stands
 
 
 def test_flat_three_leg_feasible_iff_com_inside_triangle(flat):
@@ -207,7 +210,8 @@ def _cvxpy_opening_scale(robot, ev, tau_max, tol=1e-7):
     """s* of the stance by bisection over cvxpy + Clarabel feasibility problems: equilibrium,
     the cones opened to phi_i min(1, s) (Eq. 15, equal priorities) and |g_l - J_l^T F_i| <=
     tau_max on every joint of each contact leg, with g_l and J_l from robots.leg_statics."""
-    cp = pytest.importorskip("cvxpy")
+    import cvxpy as cp  # a test dependency: missing fails, never skips
+
     k = len(ev.legs)
     o = ev.base_position_in_world
     pose = robots.BasePose.from_q(ev.q)
@@ -289,7 +293,7 @@ def test_collision_is_reported(flat):
         if ev.reachable:
             break
     else:
-        pytest.skip("no low base pose is reachable for this robot")
+        pytest.fail("no low base pose is reachable: the collision check is not exercised")
     assert ev.collision_pairs, "a base this low must touch the ground"
     assert ev.reason.startswith("collision between ")
     unchecked = StanceEvaluator.from_scenario(flat, check_collisions=False).evaluate(
@@ -603,3 +607,41 @@ def test_evaluate_many_agrees_with_evaluate_with_a_tether(slope):
         assert batch.ok == one.ok and batch.feasible
         assert batch.min_margin == pytest.approx(one.min_margin, abs=1e-5)
         np.testing.assert_allclose(batch.tether_tensions, one.tether_tensions, atol=1e-3)
+
+
+def test_torque_limit_rows_are_the_joint_limits_of_each_leg():
+    """planner.stance.torque_limit_rows against the definition, joint by joint: contact i's leg
+    joints j (limits tau_max_j > 0 and finite; others give no rows) hold F_i with
+    tau_j = g_j - J_j . F_i, and the rows accept F_i iff |tau_j| <= tau_max_j for every
+    limited joint, each joint with its OWN limit (unequal limits: one joint's 0.4 N m binds
+    where its neighbour's 3 N m would not). Padding rows are zero with bound 0."""
+    from planner.stance import torque_limit_rows
+
+    rng = np.random.default_rng(17)
+    nv = 12
+    gravity = rng.normal(0.0, 0.5, nv)
+    jacobians = rng.normal(0.0, 0.2, (2, 3, nv))
+    v_indices = [np.array([6, 7, 8]), np.array([9, 10, 11])]
+    limits = [np.array([0.4, 3.0, 1.5]), np.array([2.0, np.inf, 0.0])]  # leg 2: one limited joint
+    A, b = torque_limit_rows(gravity, jacobians, v_indices, limits)
+    assert A.shape == (2, 6, 3) and b.shape == (2, 6)
+    assert np.all(A[1, 2:] == 0.0) and np.all(b[1, 2:] == 0.0)  # padding
+    for i in range(2):
+        cols, tau_max = v_indices[i], limits[i]
+        limited = np.isfinite(tau_max) & (tau_max > 0)
+        seen = set()
+        for _ in range(400):
+            F = rng.normal(0.0, 8.0, 3)
+            tau = gravity[cols] - jacobians[i][:, cols].T @ F
+            inside = bool(np.all(np.abs(tau[limited]) <= tau_max[limited]))
+            assert bool(np.all(A[i] @ F <= b[i] + 1e-12)) == inside, (i, F)
+            seen.add(inside)
+        assert seen == {True, False}  # forces inside and outside the limits were tried
+        # the hand-written rows of the first limited joint
+        j = int(np.flatnonzero(limited)[0])
+        Jj = jacobians[i][:, cols[j]]
+        np.testing.assert_allclose(A[i, 0], Jj, rtol=0, atol=1e-15)
+        assert b[i, 0] == pytest.approx(tau_max[j] + gravity[cols[j]], abs=1e-15)
+        m = int(limited.sum())
+        np.testing.assert_allclose(A[i, m], -Jj, rtol=0, atol=1e-15)
+        assert b[i, m] == pytest.approx(tau_max[j] - gravity[cols[j]], abs=1e-15)
