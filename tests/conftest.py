@@ -14,12 +14,6 @@
 - ``dask_cluster``: one real ``distributed.LocalCluster`` (2 worker processes, one thread each,
   no dashboard) for the whole session, started by the first test that asks for it and closed
   at the end; the sweep and terrain-map tests run their tasks on it.
-- ``planned(name, seed=0, robot=None, displacement=None)``: ``(scenario, result)`` (a
-  :class:`PlannedScenario`, also ``.scenario`` / ``.result``), the
-  :class:`planner.search.SearchResult` of ``stanceplan plan NAME`` with that seed, catalog robot
-  and goal displacement (``None``: the scenario's own goal), planned at most once per session
-  (planning is the suite's most expensive step; search's and physics' tests share the plans).
-  Treat the result as read-only (plans are frozen dataclasses; do not mutate the summary dict).
 """
 
 from __future__ import annotations

@@ -103,6 +103,15 @@ def test_low_friction_shrinks_nothing_on_flat_but_caps_and_payload_matter():
     # two feet would carry 12.25 N each
     capped = com_margin(**_flat(RECTANGLE, com), max_force=np.full(4, 8.0))
     assert capped.distance < slippery.distance - 0.02
+    # the same caps as linear force limits (a row n . F <= 8 N per foot, and a row
+    # F_x <= 50 N that never binds): the same region, hence the same margin (within the two
+    # 1e-4 m brackets)
+    rows = np.zeros((4, 2, 3))
+    rows[:, 0] = UP
+    rows[:, 1] = [1.0, 0.0, 0.0]  # |F_x| <= 50 N: never binds here
+    rows_bound = np.tile([8.0, 50.0], (4, 1))
+    limited = com_margin(**_flat(RECTANGLE, com), limit_matrices=rows, limit_bounds=rows_bound)
+    assert limited.distance == pytest.approx(capped.distance, abs=2e-4)
 
 
 def _wall_stance():
@@ -137,6 +146,7 @@ def _cvxpy_rays(stance, directions) -> np.ndarray:
     """t(d) = max {t : the CoM displaced by t d has a force solution}, one conic program per
     direction (cvxpy + Clarabel, the direction a parameter)."""
     import cvxpy as cp  # a test dependency: missing fails, never skips
+
     k = len(stance["mu"])
     F = cp.Variable((k, 3))
     t = cp.Variable()

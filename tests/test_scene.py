@@ -346,3 +346,40 @@ def test_tether_contact_draws_its_cable_and_tension(tmp_path, solo):
     (row,) = [c for c in frame_readouts(plan, [0], 0.01)[0]["contacts"] if c["leg"] == "T"]
     assert row["kind"] == "tether" and row["max_tension"] == 40.0
     assert row["force"] == pytest.approx(10.0)
+
+
+def test_each_arrow_points_along_its_own_force_in_its_own_margin_colour(tmp_path, solo):
+    """Frame 0 of the animation, leg by leg: the arrow node's rotation takes the arrow's axis
+    (local +y) to F_i / |F_i| of THAT contact (forces tilted differently per leg), and the one
+    visible colour bin is that contact's own margin bin floor(N_i * MARGIN_BINS) (margins
+    0.1, 0.3, 0.55, 0.9: four different bins)."""
+    from dataclasses import replace
+
+    plan = standing_plan(n_states=3)
+    s0 = plan.states[0]
+    tilt = np.array([[0.3, 0.0, 0.0], [0.0, 0.4, 0.0], [-0.2, 0.1, 0.0], [0.1, -0.3, 0.0]])
+    forces = s0.forces + tilt * np.abs(s0.forces[:, 2:3])
+    margins = np.array([0.1, 0.3, 0.55, 0.9])
+    plan = replace(plan, states=(replace(s0, forces=forces, margins=margins), *plan.states[1:]))
+    html = write_plan_html(
+        plan, tmp_path / "plan.html", model=solo.model, terrain_meshes=[GROUND], terrain_mu=[0.8]
+    ).path.read_text()
+    (animation,) = [c for c in _commands(html) if c["type"] == "set_animation"]
+    clips = {a["path"]: a["clip"] for a in animation["animations"]}
+
+    def at_frame_0(path: str, name: str):
+        (track,) = [t for t in clips[path]["tracks"] if t["name"] == name]
+        return next(k["value"] for k in track["keys"] if k["time"] == 0)
+
+    bins = []
+    for i, c in enumerate(s0.contacts):
+        x, y, z, w = at_frame_0(f"/meshcat/forces/{c.leg}", ".quaternion")
+        R = pin.Quaternion(w, x, y, z).toRotationMatrix()
+        direction = forces[i] / np.linalg.norm(forces[i])
+        np.testing.assert_allclose(R @ [0.0, 1.0, 0.0], direction, atol=1e-6, err_msg=c.leg)
+        shown = [
+            b for b in range(MARGIN_BINS) if at_frame_0(f"/meshcat/forces/{c.leg}/m{b}", ".visible")
+        ]
+        assert shown == [int(margins[i] * MARGIN_BINS)], c.leg
+        bins.append(shown[0])
+    assert len(set(bins)) == 4

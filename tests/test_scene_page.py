@@ -86,3 +86,25 @@ def test_page_embeds_data_safely_and_loads_nothing():
     assert json.loads(data)["title"]["scenario"] == "</script><b>x"
     assert not re.search(r"<(script|link|img)[^>]+(src|href)=", page)
     assert "http://" not in page and "https://" not in page
+
+
+def test_each_contact_reads_its_own_force_and_margin():
+    """Contact rows carry the leg's own |F_i|, N_i and unloaded flag (forces and margins that
+    differ per contact, one foot unloaded), in the state's contact order, for every frame kept."""
+    plan = standing_plan(n_states=3)
+    s0 = plan.states[0]
+    forces = s0.forces * np.array([0.0, 1.0, 1.5, 2.0])[:, None]  # LF unloaded
+    margins = np.array([0.15, 0.35, 0.65, 0.95])
+    plan = replace(plan, states=(replace(s0, forces=forces, margins=margins), *plan.states[1:]))
+    frames = frame_readouts(plan, [0, 2], unloaded_below=0.01)
+    assert [f["state"] for f in frames] == [0, 2]
+    for f in frames:
+        s = plan.states[f["state"]]
+        assert [c["leg"] for c in f["contacts"]] == list(s.legs)
+        assert [c["margin"] for c in f["contacts"]] == pytest.approx(s.margins, abs=1e-4)
+        assert [c["force"] for c in f["contacts"]] == pytest.approx(
+            np.linalg.norm(s.forces, axis=1), abs=1e-3
+        )
+        unloaded = np.linalg.norm(s.forces, axis=1) < 0.01
+        assert [c["unloaded"] for c in f["contacts"]] == unloaded.tolist()
+    assert [c["unloaded"] for c in frames[0]["contacts"]] == [True, False, False, False]
