@@ -6,13 +6,16 @@ A case is a shipped scenario name, optionally with a goal displacement (``inclin
 incline with its goal 0.6 m up the ramp: displacement (0.6, 0, 0.6 tan 22 deg); ``chimney@0.48``
 0.48 m up; ``flat@2.4`` 2.4 m ahead), optionally for another catalog robot (``flat:go1``).
 Default: every shipped scenario, then the distance series (incline 0.3 / 0.6 / 1.2 m, chimney
-0.12 / 0.24 / 0.48 m, flat 0.3 / 1.2 / 2.4 m).
+0.12 / 0.24 / 0.48 m, flat 0.3 / 1.2 / 2.4 m; the shortest is the shipped goal), then go1, a1,
+anymal_c and hyq on flat and incline. About 30 min on the 2-core machine at a load of 5 (the
+chimney, whose every stance binds the knees' torque limits, takes most of it).
 
 Columns: success, steps, states, node expansions and stance evaluations (the deterministic budget
 counts: the same on any machine, the measure to compare), planning time (s, wall clock: depends on
 the machine's load), the last base's distance to the goal (m), the last base pitch (deg), the
 smallest margin against slip, the smallest CoM margin (m) and the largest torque ratio
 |tau| / tau_max of the plan (when the plan's states carry them: ``com_margin``/``torque_ratio``),
+the 1-minute load average when the case ended (a load above the 2 cores inflates the times),
 and for each distance series the ratios (distance, expansions, time) to its shortest goal:
 linear scaling means the time ratio is at most the distance ratio.
 """
@@ -22,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -35,11 +39,16 @@ from planner.search import plan_scenario
 from scenarios import load_scenario
 
 SHIPPED = ("flat", "incline", "stepping-stones", "stairs", "chimney", "rough", "mixed-friction")
+#: the distance series; the first of each is the shipped scenario (its goal is 0.3 m up the ramp,
+#: 0.12 m up the chimney, 0.3 m ahead), the row the ratios are taken to
 SERIES = {
-    "incline": ("incline@0.3", "incline@0.6", "incline@1.2"),
-    "chimney": ("chimney@0.12", "chimney@0.24", "chimney@0.48"),
-    "flat": ("flat@0.3", "flat@1.2", "flat@2.4"),
+    "incline": ("incline", "incline@0.6", "incline@1.2"),
+    "chimney": ("chimney", "chimney@0.24", "chimney@0.48"),
+    "flat": ("flat", "flat@1.2", "flat@2.4"),
 }
+#: other catalog robots on the shipped goals (relative to each robot's settled start)
+ROBOTS = tuple(f"{name}:{robot}" for robot in ("go1", "a1", "anymal_c", "hyq")
+               for name in ("flat", "incline"))  # fmt: skip
 RAMP = math.radians(22.0)
 
 
@@ -89,6 +98,7 @@ def run_case(case: str) -> dict:
         "min_com_margin": min(com) if com else plan.summary.get("min_com_margin"),
         "max_torque_ratio": max(torque) if torque else plan.summary.get("max_torque_ratio"),
         "failure": None if result.failure is None else result.failure.message,
+        "load": os.getloadavg()[0],
     }
 
 
@@ -101,18 +111,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("cases", nargs="*", help="cases (default: shipped + distance series)")
     parser.add_argument("--shipped", action="store_true", help="only the shipped scenarios")
     parser.add_argument("--distance", action="store_true", help="only the distance series")
+    parser.add_argument("--robots", action="store_true", help="only the other robots")
     parser.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     args = parser.parse_args(argv)
     cases = list(args.cases)
     if not cases:
-        if not args.distance:
+        every = not (args.shipped or args.distance or args.robots)
+        if every or args.shipped:
             cases += list(SHIPPED)
-        if not args.shipped:
-            cases += [c for series in SERIES.values() for c in series]
+        if every or args.distance:
+            cases += [c for series in SERIES.values() for c in series if c not in cases]
+        if every or args.robots:
+            cases += list(ROBOTS)
     header = (
         f"{'case':22} {'ok':>3} {'travel m':>8} {'steps':>5} {'states':>6} {'expand':>6} "
         f"{'evals':>6} {'time s':>7} {'to goal m':>9} {'pitch':>6} {'margin':>6} "
-        f"{'CoM m':>6} {'torque':>6}"
+        f"{'CoM m':>6} {'torque':>6} {'load':>5}"
     )
     print(header)
     print("-" * len(header))
@@ -125,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{row['steps']:>5} {row['states']:>6} {row['expansions']:>6} "
             f"{row['evaluations']:>6} {row['seconds']:>7.1f} {row['distance_to_goal']:>9.4f} "
             f"{_fmt(row['last_pitch_deg'], '6.1f')} {_fmt(row['min_margin'], '6.3f')} "
-            f"{_fmt(row['min_com_margin'], '6.3f')} {_fmt(row['max_torque_ratio'], '6.2f')}",
+            f"{_fmt(row['min_com_margin'], '6.3f')} {_fmt(row['max_torque_ratio'], '6.2f')} "
+            f"{row['load']:>5.1f}",
             flush=True,
         )
         if not row["success"]:

@@ -745,10 +745,15 @@ class _Search:
         return out
 
     def leg_on(self, x: np.ndarray, leg: str, foothold: Any) -> np.ndarray | None:
-        """Joints of ``leg`` holding its foot on ``foothold`` from base x (IK), or None."""
+        """Joints of ``leg`` holding its foot on ``foothold`` from base x (IK), or None. Only
+        success matters here: an unreachable target is not refined to its closest approach
+        (``refine=False``; that refinement was 70% of the search's time for a1 on the incline,
+        where many lean poses are out of reach)."""
         from robots import solve_leg_ik
 
-        ik = solve_leg_ik(self.robot, leg, self.pose(x), foothold.position, foothold.normal)
+        ik = solve_leg_ik(
+            self.robot, leg, self.pose(x), foothold.position, foothold.normal, refine=False
+        )
         return np.asarray(ik.q_leg, dtype=float) if ik.success else None
 
     def successors(self, node: _Node, stance_index: Callable[[], int]):

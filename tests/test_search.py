@@ -328,7 +328,7 @@ def _along(name: str, distance: float) -> list[float]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "distance"), [("incline", 1.2), ("flat", 2.4)])
+@pytest.mark.parametrize(("name", "distance"), [("incline", 1.2), ("flat", 2.4), ("chimney", 0.24)])
 def test_longer_goals_plan_verify_and_arrive(name, distance, tmp_path, planned):
     scenario, result = planned(name, displacement=_along(name, distance))
     _check(scenario, result, tmp_path, resolve_every=25)
