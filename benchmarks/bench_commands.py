@@ -45,6 +45,8 @@ class Command:
     #: show only the first and the last lines of its output (head, tail), saying how many
     #: lines were left out; None = all of it
     abbreviate: tuple[int, int] | None = None
+    #: exit status the README promises for it (a failed plan is exit 1)
+    expect: int = 0
 
 
 COMMANDS = (
@@ -57,6 +59,18 @@ COMMANDS = (
     Command(
         "stanceplan score incline --swing LF --out score-incline/",
         ("score", "incline", "--swing", "LF", "--out", "score-incline"),
+    ),
+    Command(
+        "stanceplan plan strict-incline.toml --out strict/",
+        ("plan", "strict-incline.toml", "--out", "strict"),
+        "the incline with margin_threshold = 0.5",
+        expect=1,
+    ),
+    Command(
+        "stanceplan plan --goal-displacement 0.3,0,0.4 --max-expansions 12 --out budget/",
+        ("plan", "--goal-displacement", "0.3,0,0.4", "--max-expansions", "12", "--out", "budget"),
+        "flat, a goal 0.4 m up in the air",
+        expect=1,
     ),
     Command(
         "stanceplan plan --robot go1 --out go1/",
@@ -151,6 +165,12 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="stanceplan-commands-") as tmp:
         folder = Path(tmp) / "work"
         folder.mkdir()
+        # a user's own scenario file: the shipped incline with a margin threshold above its
+        # start stance's margin (0.334), so the plan fails at the start (exit 1)
+        incline = (ROOT / "scenarios" / "data" / "incline.toml").read_text()
+        (folder / "strict-incline.toml").write_text(
+            re.sub(r"(?m)^margin_threshold = .*$", "margin_threshold = 0.5", incline)
+        )
         env = dict(
             os.environ,
             PYTHONPATH=os.pathsep.join(
@@ -174,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{', '.join(files) or '-'} | {outcome.load:.1f} |"
             )
             outputs.append((command, outcome))
-            if outcome.status != 0:
+            if outcome.status != command.expect:
                 failed = True
     load = os.getloadavg()[0]
     print(

@@ -766,13 +766,15 @@ def _run_plan(args: argparse.Namespace) -> int:
                     terrain_meshes=scenario.terrain.meshes(),
                     terrain_mu=[s.mu for s in scenario.terrain.surfaces],
                 )
-        with _task("checking the plan from plan.json"):
-            check = verify_plan(
-                staged_plan,
-                model=scenario.robot.model,
-                require_goal=result.success,
-                terrain=scenario.terrain,
-            )
+        check = None  # a plan without states (the start failed) has nothing to check
+        if plan.states:
+            with _task("checking the plan from plan.json"):
+                check = verify_plan(
+                    staged_plan,
+                    model=scenario.robot.model,
+                    require_goal=result.success,
+                    terrain=scenario.terrain,
+                )
         _committed(staged)
     plan_path = out / "plan.json"
     min_margin = plan.min_margin
@@ -784,7 +786,14 @@ def _run_plan(args: argparse.Namespace) -> int:
         ("min margin", f"{min_margin:.3f}" if plan.states else "-"),
         ("threshold", f"{plan.margin_threshold:.3f}"),
         ("distance to goal", f"{result.distance_to_goal:.3f} m"),
-        ("self-check", "ok" if check.ok else f"FAILED ({len(check.failures)})"),
+        (
+            "self-check",
+            "- (no states)"
+            if check is None
+            else "ok"
+            if check.ok
+            else f"FAILED ({len(check.failures)})",
+        ),
         ("planning time", f"{result.seconds:.1f} s"),
         ("total time", f"{time.perf_counter() - t0:.1f} s"),
         ("plan.json", str(plan_path)),
@@ -805,7 +814,7 @@ def _run_plan(args: argparse.Namespace) -> int:
         print(f"stanceplan plan: {_failure_reason(result)}", file=sys.stderr)
         print(f"stanceplan plan: partial plan saved to {plan_path}", file=sys.stderr)
         status = EXIT_NEGATIVE
-    if not check.ok:
+    if check is not None and not check.ok:
         print(f"stanceplan plan: self-check failed: {check.failures[0]}", file=sys.stderr)
         status = EXIT_NEGATIVE
     return status

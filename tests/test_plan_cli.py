@@ -111,8 +111,11 @@ def test_infeasible_start_says_why_on_stderr(tmp_path):
     scenario.write_text(text)
     out = stanceplan("plan", str(scenario), "--out", "o", "--no-html", cwd=tmp_path)
     assert out.returncode == 1, out.stdout + out.stderr
-    first = _message_lines(out.stderr)[0]
-    assert first.startswith("stanceplan plan: no plan: start stance infeasible: margin 0.334")
+    lines = _message_lines(out.stderr)
+    assert lines[0].startswith("stanceplan plan: no plan: start stance infeasible: margin 0.334")
+    # no states: nothing to self-check, and no "self-check failed" line about it
+    assert not any("self-check" in line for line in lines), lines
+    assert "- (no states)" in out.stdout
     assert read_plan(tmp_path / "o" / "plan.json").summary["failure"]["stage"] == "start"
 
 
