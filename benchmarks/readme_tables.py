@@ -138,7 +138,8 @@ def machine_line(results: Path) -> str:
         dates = sorted({str(r["started_utc"])[:10] for r in runs.values()})
         commits = sorted({str(r["commit"]) for r in runs.values()})
         per = "; ".join(
-            f"{name} {r['started_utc'][11:]} UTC, load {r['load_before']:g} -> {r['load_after']:g}"
+            f"{name}{f' ({a})' if (a := r.get('arguments')) else ''} {r['started_utc'][11:]} UTC, "
+            f"load {r['load_before']:g} -> {r['load_after']:g}"
             for name, r in sorted(runs.items(), key=lambda item: item[1]["started_utc"])
         )
         when = (

@@ -9,8 +9,10 @@ after it (the machine may be shared: a run at load 3 on 2 cores is not a quiet r
 subset keeps the other benchmarks' stored outputs and records. ``benchmarks/readme_tables.py``
 then copies the tables into the README and names the machine and the loads.
 
-Usage: ``python benchmarks/run_all.py [NAME ...] [--save] [--list]`` (names without ``bench_``
-and ``.py``; default: all). Needs the ``bench`` extra (``pip install -e ".[bench]"``).
+Usage: ``python benchmarks/run_all.py [NAME ...] [--save] [--args NAME=ARGUMENTS] [--list]``
+(names without ``bench_`` and ``.py``; default: all; ``--args 'plan=--shipped'`` passes
+arguments to one benchmark, recorded with its output). Needs the ``bench`` extra
+(``pip install -e ".[bench]"``).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import datetime
 import json
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import time
@@ -117,6 +120,14 @@ def _parser() -> argparse.ArgumentParser:
         help=f"also write each output to {RESULTS.relative_to(HERE.parent)}/<name>.txt and the "
         "machine to machine.json (for benchmarks/readme_tables.py)",
     )
+    parser.add_argument(
+        "--args",
+        action="append",
+        default=[],
+        metavar="NAME=ARGUMENTS",
+        help="arguments for one benchmark, e.g. --args 'plan=--shipped' (repeatable; stored "
+        "with its record and named in the README's machine line)",
+    )
     parser.add_argument("--list", action="store_true", help="list the benchmarks and stop")
     return parser
 
@@ -132,6 +143,14 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [n for n in wanted if n not in names]
     if unknown:
         parser.error(f"unknown benchmark(s): {', '.join(unknown)}; known: {', '.join(names)}")
+    extra: dict[str, list[str]] = {}
+    for item in args.args:
+        name, sep, arguments = item.partition("=")
+        name = name.removeprefix("bench_").removesuffix(".py")
+        if not sep or name not in names:
+            parser.error(f"--args takes NAME=ARGUMENTS with NAME one of {', '.join(names)}; "
+                         f"got {item!r}")  # fmt: skip
+        extra[name] = shlex.split(arguments)
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
     env["PYTHONPATH"] = os.pathsep.join(
         p for p in (str(HERE.parent), os.environ.get("PYTHONPATH", "")) if p
@@ -145,11 +164,15 @@ def main(argv: list[str] | None = None) -> int:
         script = HERE / f"bench_{name}.py"
         load_before = _load()
         started = datetime.datetime.now(datetime.UTC)
-        print(f"\n=== {script.name} (load average {load_before}) ===", flush=True)
+        shown = shlex.join([script.name, *extra.get(name, [])])
+        print(f"\n=== {shown} (load average {load_before}) ===", flush=True)
         start = time.perf_counter()
         lines = []
         with subprocess.Popen(
-            [sys.executable, str(script)], env=env, stdout=subprocess.PIPE, text=True
+            [sys.executable, str(script), *extra.get(name, [])],
+            env=env,
+            stdout=subprocess.PIPE,
+            text=True,
         ) as proc:
             for line in proc.stdout:  # shown as it comes, kept for --save
                 sys.stdout.write(line)
@@ -170,6 +193,7 @@ def main(argv: list[str] | None = None) -> int:
                     "started_utc": started.strftime("%Y-%m-%d %H:%M"),
                     "commit": revision,
                     "seconds": round(seconds, 1),
+                    "arguments": shlex.join(extra.get(name, [])),
                     "load_before": load_before,
                     "load_after": load_after,
                 },

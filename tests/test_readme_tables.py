@@ -149,3 +149,36 @@ def test_missing_outputs_and_tables_are_errors(results):
         "| case | median s |",
         "| rate | stances/s |",
     ]
+
+
+def _run_all():
+    spec = importlib.util.spec_from_file_location("run_all", ROOT / "benchmarks" / "run_all.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_run_all_save_stores_output_and_a_record_and_keeps_the_others(tmp_path, monkeypatch):
+    run_all = _run_all()
+    (tmp_path / "bench_demo.py").write_text(
+        "import sys\nprint('| case | median s |')\nprint('|---|---:|')\n"
+        "print('| args ' + ' '.join(sys.argv[1:]) + ' | 1.5 |')\n"
+    )
+    results = tmp_path / "results"
+    results.mkdir()
+    earlier = {"started_utc": "2026-12-17 20:00", "commit": "old", "seconds": 1.0,
+               "load_before": 9.0, "load_after": 9.5}  # fmt: skip
+    (results / "machine.json").write_text(json.dumps({"runs": {"other": earlier}}))
+    monkeypatch.setattr(run_all, "HERE", tmp_path)
+    monkeypatch.setattr(run_all, "RESULTS", results)
+    assert run_all.main(["--save", "demo", "--args", "demo=--fast --n 3"]) == 0
+    assert (results / "demo.txt").read_text().splitlines()[-1] == "| args --fast --n 3 | 1.5 |"
+    stored = json.loads((results / "machine.json").read_text())
+    assert stored["cores"] >= 1 and stored["runs"]["other"] == earlier
+    record = stored["runs"]["demo"]
+    assert record["arguments"] == "--fast --n 3" and record["seconds"] >= 0
+    assert {"started_utc", "commit", "load_before", "load_after"} <= set(record)
+    line = readme_tables.machine_line(results)
+    assert "demo (--fast --n 3) " in line and "other 20:00 UTC, load 9 -> 9.5" in line
+    with pytest.raises(SystemExit):  # an unknown name in --args is a usage error
+        run_all.main(["demo", "--args", "nothing=--x"])
