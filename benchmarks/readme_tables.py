@@ -28,8 +28,8 @@ start with ``|``. ``--check`` changes nothing and exits 1 when a block differs f
 output (``tests/test_readme_tables.py`` runs the same check), when a table whose header names a
 time unit sits outside every block, or when a fenced block outside every block shows a duration
 or a rate (``12.3 s``, ``5 ms``, ``4,000 stances/s``): a timing that did not come from the run.
-A fence that must show one all the same (an illustration of a format) is preceded by a line
-``<!-- not measured: WHY -->``.
+A fence or table that must show one all the same (an illustration of a format, an earlier run
+whose date and load the text gives) is preceded by a line ``<!-- not measured: WHY -->``.
 
 Usage: ``python benchmarks/readme_tables.py [--check] [--readme PATH] [--results DIR]``
 """
@@ -239,7 +239,8 @@ def problems(text: str, results: Path) -> list[str]:
         if fence_start is not None:
             continue
         starts_table = line.startswith("|") and (i == 0 or not lines[i - 1].startswith("|"))
-        if starts_table and i not in marked and _TIMING_HEADER.search(line):
+        exempt = i > 0 and _EXEMPT.match(lines[i - 1])
+        if starts_table and i not in marked and not exempt and _TIMING_HEADER.search(line):
             found.append(f"README line {i + 1}: a timing table outside every bench block: {line}")
     return found
 

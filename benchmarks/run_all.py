@@ -158,11 +158,11 @@ def main(argv: list[str] | None = None) -> int:
     env.setdefault("STANCEPLAN_PROGRESS", "off")
     if args.save:
         RESULTS.mkdir(exist_ok=True)
-    revision = commit()
     status = 0
     for name in wanted:
         script = HERE / f"bench_{name}.py"
         load_before = _load()
+        revision = commit()  # per benchmark: the checkout may move between them
         started = datetime.datetime.now(datetime.UTC)
         shown = shlex.join([script.name, *extra.get(name, [])])
         print(f"\n=== {shown} (load average {load_before}) ===", flush=True)
@@ -174,10 +174,16 @@ def main(argv: list[str] | None = None) -> int:
             stdout=subprocess.PIPE,
             text=True,
         ) as proc:
-            for line in proc.stdout:  # shown as it comes, kept for --save
-                sys.stdout.write(line)
-                sys.stdout.flush()
-                lines.append(line)
+            try:
+                for line in proc.stdout:  # shown as it comes, kept for --save
+                    sys.stdout.write(line)
+                    sys.stdout.flush()
+                    lines.append(line)
+            except KeyboardInterrupt:  # Ctrl-C: the benchmark gets it too; nothing is saved
+                proc.wait()
+                print(f"run_all.py: interrupted during {script.name}; its output not saved",
+                      file=sys.stderr)  # fmt: skip
+                return 130
         seconds = time.perf_counter() - start
         load_after = _load()
         print(

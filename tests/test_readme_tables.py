@@ -103,6 +103,9 @@ def test_timing_tables_outside_the_blocks_are_reported(results):
     assert "timing table outside every bench block" in problem
     plain = readme_tables.update(README, results) + "\n| command | meaning |\n|---|---|\n"
     assert readme_tables.problems(plain, results) == []
+    note = "\n<!-- not measured: an earlier run -->\n| scenario |"
+    earlier = text.replace("\n| scenario |", note)
+    assert readme_tables.problems(earlier, results) == []
 
 
 def test_timings_in_fences_outside_the_blocks_are_reported_unless_marked(results):
