@@ -343,40 +343,67 @@ LIMIT_TOL = 1e-9
 def _solve_limited(problem: ContactProblem, opening: str) -> ForceDistribution:
     """A problem with force limits (``max_force``, linear limits G_i F_i <= b_i).
 
-    Its relaxation without limits has s*_free <= s* (a smaller feasible set cannot open less),
-    and it is solved by the fast path first:
+    Its relaxation without limits has s*_free <= s* (a smaller feasible set cannot open less).
+    The cheap cases first, then the kernel that takes the limits natively:
 
-    1. relaxation infeasible: so is the problem, with the same separating wrench (zero limit
+    1. three contacts: the relaxation by the plain-float kernel (:mod:`forcedist.exact_scalar`,
+       ~100 us). Infeasible: so is the problem, with the same separating wrench (zero limit
        multipliers satisfy the Farkas conditions of :func:`forcedist.bounds.lower_bound`);
-    2. the relaxation's optimal forces satisfy the limits: they are the optimum here too
-       (upper bound U(f) = s*_free, the relaxation's dual bound below);
-    3. the optimum is not unique (typical of four feet and more): one conic solve at s*_free
-       (:func:`forcedist.general.forces_at`, the least-squeeze forces inside the limits) finds
-       optimal forces that satisfy the limits; the relaxation's dual bound still applies;
-    4. otherwise the limits bind: the general conic path with the limit rows and the KKT
-       polish from its answer (:func:`forcedist.polish.solve_general_polished`: a ``"kkt"``
-       certificate with the limit multipliers, or the bracket's where the polish declines).
+       its optimal forces satisfy the limits: they are the optimum here too (U(f) = s*_free,
+       the relaxation's dual bound below);
+    2. the conic interior point kernel with the limit rows (:mod:`forcedist.interior`, any k):
+       the planner's stances, whose torque rows often bind (a chimney's squeeze is bounded
+       only by them);
+    3. what the kernel leaves undecided, four contacts and more: the relaxation by the
+       kernel (the cases of 1) and, where its optimum is not unique, one conic solve at
+       s*_free (:func:`forcedist.general.forces_at`, the least-squeeze forces inside the
+       limits);
+    4. else the general conic path with the limit rows and its KKT polish
+       (:func:`forcedist.polish.solve_general_polished`). (A relaxation the fast kernels do
+       not decide, e.g. an unbounded squeeze, is not solved: it would cost the general path
+       twice.)
 
     ``extras["limits"]`` says which case answered: ``"relaxation infeasible"``, ``"inactive"``,
-    ``"reselected"`` or ``"binding"``.
+    ``"interior"``, ``"reselected"`` or ``"binding"``.
     """
-    if problem.num_contacts >= 4:
-        result = solve_interior_one(problem, opening)
-        if result is not None:
-            return _tagged(result, "interior")
-    relaxed = solve_exact(problem.without_limits(), opening)
-    cert = relaxed.extras.get("certificate", {})
     tol = LIMIT_TOL * max(problem.load_scale, 1e-300)
+    free = problem.without_limits()
+    if problem.num_contacts == 3:
+        relaxed = solve_exact_scalar(free, opening)
+        if relaxed is not None:
+            answer = _relaxation_answers(problem, relaxed, tol)
+            if answer is not None:
+                return answer
+    result = solve_interior_one(problem, opening)
+    if result is not None:
+        return _tagged(result, "interior")
+    relaxed = solve_interior_one(free, opening) if problem.num_contacts >= 4 else None
+    if relaxed is not None:
+        answer = _relaxation_answers(problem, relaxed, tol)
+        if answer is not None:
+            return answer
+        cert = relaxed.extras.get("certificate", {})
+        if relaxed.feasible and relaxed.bounded and cert.get("kind") in ("zero", "kkt", "bracket"):
+            found = reselect_within_limits(problem, float(relaxed.opening_scale), opening)
+            if found is not None:
+                return _reselected(problem, relaxed, found[0], found[1], opening)
+    return _tagged(solve_general_polished(problem, opening), "binding")
+
+
+def _relaxation_answers(
+    problem: ContactProblem, relaxed: ForceDistribution, tol: float
+) -> ForceDistribution | None:
+    """Case 1 of :func:`_solve_limited`: the relaxation's answer when it is the problem's
+    (infeasible with a checked separating wrench, or optimal forces inside the limits)."""
+    cert = relaxed.extras.get("certificate", {})
     if not relaxed.feasible:
         if cert.get("verified", False) or verify_certificate(problem, relaxed):
             return _tagged(relaxed, "relaxation infeasible")
-    elif relaxed.bounded and cert.get("kind") in ("zero", "kkt", "bracket"):
-        if problem.limit_violation(relaxed.forces) <= tol:
-            return _tagged(relaxed, "inactive")
-        found = reselect_within_limits(problem, float(relaxed.opening_scale), opening)
-        if found is not None:
-            return _reselected(problem, relaxed, found[0], found[1], opening)
-    return _tagged(solve_general_polished(problem, opening), "binding")
+        return None
+    inside = relaxed.bounded and cert.get("kind") in ("zero", "kkt", "bracket")
+    if inside and problem.limit_violation(relaxed.forces) <= tol:
+        return _tagged(relaxed, "inactive")
+    return None
 
 
 def _tagged(result: ForceDistribution, how: str) -> ForceDistribution:

@@ -84,7 +84,11 @@ BRACKET = 1e-6
 POLISH_FROM = 1e-4
 #: Thresholds of "unloaded" (|F_i| relative to the largest) of the polish's active-set guesses,
 #: tried in turn on the stances the previous guess left uncertified.
-ZERO_RELS = (1e-4, 1e-3, 1e-2)
+ZERO_RELS = (1e-4, 1e-3, 1e-2, 3e-2, 1e-1)
+#: Levenberg-Marquardt damping of the polish's force block (the Jacobian only, not the
+#: residual: the root is the KKT point's). Four feet and more often have a non-unique optimum
+#: (internal forces): the undamped KKT matrix is then singular and Newton diverges.
+POLISH_REG = 1e-8
 
 
 class InteriorSolution(NamedTuple):
@@ -633,6 +637,7 @@ def solve_interior(
     tol: float = 1e-9,
     max_solves: int = 16,
     max_iter: int = 20,
+    polish: bool = True,
 ) -> InteriorSolution:
     """s*, forces and certificates of N stances of k >= 2 contacts (module docstring).
 
@@ -644,6 +649,12 @@ def solve_interior(
         opening: ``"angle"`` or ``"friction"``.
         tol: interior point tolerance (scaled units); max_solves: values of t at most;
         max_iter: interior point iterations per solve at most.
+        polish: hand over to the KKT polish near the root (step 2 stops at a 1e-4 bracket);
+            the stances it leaves undecided (a degenerate optimum: non-unique multipliers, e.g.
+            mirror-symmetric feet with their torque rows binding) are solved once more with
+            ``polish=False``: the outer search then steps across the root on purpose
+            (Newton's point moved past it by a tenth of the step, at least a quarter of the
+            bracket) until the strict bracket is :data:`BRACKET` wide.
     """
     opening = check_opening(opening)
     angle = opening == "angle"
@@ -675,6 +686,7 @@ def solve_interior(
     y_lo = np.full((Nst, 6), np.nan)
     zeta_lo = np.full(G.shape[:3], np.nan)
     have_lo = np.zeros(Nst, dtype=bool)
+    retried = np.zeros(Nst, dtype=bool)
 
     t = t_max.copy()
     c0 = np.where(friction, _opening(t, phi, mu, P, angle)[0], 1.0)
@@ -743,9 +755,15 @@ def solve_interior(
             # close to the root: step just past it, so that the next solve certifies the other
             # side of the bracket
             eps = 0.25 * BRACKET * np.maximum(1.0, np.abs(t_new))
-            near = np.abs(t_new - t[active]) <= 4.0 * eps
-            t_new = np.where(near & (p.delta >= 0), t_new - eps, t_new)
-            t_new = np.where(near & (p.delta < 0), t_new + eps, t_new)
+            if polish:
+                near = np.abs(t_new - t[active]) <= 4.0 * eps
+                t_new = np.where(near & (p.delta >= 0), t_new - eps, t_new)
+                t_new = np.where(near & (p.delta < 0), t_new + eps, t_new)
+            else:
+                # land on the other side of the root: Newton's error is O(step^2), so a tenth
+                # of the step past it crosses the root while the bracket shrinks tenfold
+                past_by = np.maximum(eps, 0.1 * np.abs(t_new - t[active]))
+                t_new = np.where(p.delta >= 0, t_new - past_by, t_new + past_by)
             inside = np.isfinite(t_new) & (t_new > lo_a) & (t_new < hi_a)
             # a Newton point at or beyond the best upper bound: the root is just below it
             below = hi_a - 2.0 * 0.25 * BRACKET * np.maximum(1.0, hi_a)
@@ -778,16 +796,24 @@ def solve_interior(
                     "hi",
                     hi_a[:3],
                 )
-            closed = np.isfinite(width) & (width <= POLISH_FROM * np.maximum(1.0, hi_a))
+            closing = POLISH_FROM if polish else BRACKET
+            closed = np.isfinite(width) & (width <= closing * np.maximum(1.0, hi_a))
             # near the root (Newton's correction below POLISH_FROM): the polish takes over from
             # this point; a solve closer to the root would only fight the conditioning
             newton = t[active] - p.delta / np.where(slope > 0, slope, np.nan)
-            closed |= (
-                conv
-                & np.isfinite(newton)
-                & (np.abs(newton - t[active]) <= POLISH_FROM * np.maximum(1.0, t[active]))
-            )
-            stop = closed | ~conv | (status[active] != UNDECIDED)
+            if polish:
+                closed |= (
+                    conv
+                    & np.isfinite(newton)
+                    & (np.abs(newton - t[active]) <= POLISH_FROM * np.maximum(1.0, t[active]))
+                )
+            # a solve that did not converge is tried once more from a cold start at the same t
+            # (a warm start near a saturation or near the root can lose its centrality)
+            retry = ~conv & ~retried[active] & (status[active] == UNDECIDED) & ~closed
+            retry &= not polish
+            retried[active] = retry  # (one retry per failed solve: a converged one resets it)
+            t_new = np.where(retry, t[active], t_new)
+            stop = closed | (~conv & ~retry) | (status[active] != UNDECIDED)
             # warm start at t_new: shift delta so that the primal point stays inside the cones
             keep = active[~stop]
             if keep.size:
@@ -821,14 +847,16 @@ def solve_interior(
                 st_ = pt.s[keep]
                 pt.s[keep] = np.maximum(st_, 1e-3 * np.mean(st_, axis=(1, 2), keepdims=True))
                 # near the root a warm start has lost its centrality: start afresh there
-                fresh = np.abs(p.delta[~stop]) < COLD_BELOW
-                if not WARM:
+                fresh = (np.abs(p.delta[~stop]) < COLD_BELOW) | retry[~stop]
+                if not WARM or not polish:  # (the bracket mode: robust cold starts)
                     fresh[:] = True
                 if np.any(fresh):
                     rows = keep[fresh]
                     cold = _start(gk.take(fresh), tk[fresh], cn[fresh])
                     for a_, b_ in zip(pt, cold, strict=True):
                         a_[rows] = b_
+                    again = retry[~stop][fresh]
+                    kappa[rows[again]] = cn[fresh][again] / k
                 t[keep] = tk
             active = keep
     exact = np.zeros(Nst, dtype=bool)
@@ -872,6 +900,7 @@ def solve_interior(
                 m_user,
                 angle,
                 out,
+                polish,
             )
     # s* ~ 0: forces along the normals alone (every contact a ray: one solve without cones)
     tiny = np.nonzero((status == UNDECIDED) & (hi <= 1e-4))[0]
@@ -899,6 +928,34 @@ def solve_interior(
         exact[zi] = True
         iters[tiny] += rays.iterations
         solves[tiny] += rays.solves
+    # the polish declined (degenerate optimum): the strict bracket, crossing the root on purpose
+    squeezed = np.nanmax(u_hi[..., 0], axis=-1, initial=-np.inf) > 0.1 * SQUEEZE_CAP
+    again = np.nonzero((status == UNDECIDED) & np.isfinite(hi) & ~squeezed)[0] if polish else []
+    if len(again):
+        sub = solve_interior(
+            positions[again],
+            normals[again],
+            mu[again],
+            P[again],
+            force[again],
+            moment[again],
+            opening,
+            None if limit_matrices is None else np.asarray(limit_matrices)[again],
+            None if limit_bounds is None else np.asarray(limit_bounds)[again],
+            tol,
+            max_solves,
+            max_iter,
+            polish=False,
+        )
+        iters[again] += sub.iterations
+        solves[again] += sub.solves
+        done = sub.status != UNDECIDED
+        for mine, theirs in zip(
+            (status, out_s, out_lower, out_F, out_y, out_zeta, out_lam, exact),
+            (sub.status, *sub[1:7], sub.exact),
+            strict=True,
+        ):
+            mine[again[done]] = theirs[done]
     return InteriorSolution(
         status, out_s, out_lower, out_F, out_y, out_zeta, out_lam, iters, solves, exact
     )
@@ -1018,18 +1075,33 @@ def _project(g: _Geometry, u):
 
 
 def _finish(
-    idx, geo, u_hi, near, y_lo, zeta_lo, lo, hi, have_lo, centre, length, load, m_user, angle, out
+    idx,
+    geo,
+    u_hi,
+    near,
+    y_lo,
+    zeta_lo,
+    lo,
+    hi,
+    have_lo,
+    centre,
+    length,
+    load,
+    m_user,
+    angle,
+    out,
+    polish=True,
 ):
     """The KKT polish from the best feasible point, certified by U(f) and the non-strict
     Farkas bound of its multipliers; where it fails, the IPM's strict bracket if it closed."""
     exact = out[-1]
     near_u, near_y, near_zeta, near_t, _near_d = near
     # the active-set guess is tried with growing thresholds of "unloaded" (a contact whose force
-    # is dying at the optimum may still carry ~1e-4 of the load at the point nearest the root,
-    # typical of cables and limit rows that bind): each guess's polished point is certified
+    # is dying at the optimum may still carry 1e-4 .. 1e-1 of the load at the point nearest the
+    # root, typical of cables and limit rows that bind): each guess's polished point is certified
     # independently below, so a wrong guess costs time, never a wrong answer
     todo = np.ones(idx.size, dtype=bool)
-    for zero_rel in ZERO_RELS:
+    for zero_rel in ZERO_RELS if polish else ():
         ti = np.nonzero(todo)[0]
         if ti.size == 0:
             break
@@ -1105,6 +1177,8 @@ def _polish_guess(g, u0, t0, y0, zeta0, zero_rel, angle):
     rows_dual = zh[..., :-1] * np.linalg.norm(g.G[..., :-1, :], axis=-1)
     vmax = np.max(np.where(zero, 0.0, vmag), axis=-1)[:, None, None]
     rows = (slack <= 1e-2 * (1.0 + np.abs(g.b[..., :-1]))) & (rows_dual >= 1e-3 * vmax)
+    # (a start at t_max = max P_i, the first solve, has every tau_i'(t) = 0 there: just below)
+    t0 = np.minimum(t0, g.t_max * (1.0 - 1e-7))
     conv, u, _t, y, lam, zeta = _polish(g, u0, t0, y0, zeta0[..., :-1], cone, zero, rows, angle)
     # certificate of the polished point
     u = _project(g, u)
@@ -1180,8 +1254,9 @@ def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
         G_ij u_i - b_ij = 0 (active row) else zeta_ij = 0,
         sum_i lambda_i tau_i'(t) = 1,
 
-    a square system of 4k + 7 + k m unknowns per stance; a tiny proximal term on the forces
-    regularises a non-unique optimum. Returns converged (M,), u, t, y, lambda, zeta."""
+    a square system of 4k + 7 + k m unknowns per stance; a damping of the force block in the
+    Jacobian (:data:`POLISH_REG`) regularises a non-unique optimum. Returns converged (M,),
+    u, t, y, lambda, zeta."""
     M, k = g.mu.shape
     G = g.G[..., :-1, :]
     b = g.b[..., :-1]
@@ -1209,7 +1284,7 @@ def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
     x = np.concatenate([u.reshape(M, -1), t[:, None], y, lam, zeta.reshape(M, -1)], axis=-1)
     eye3 = np.eye(3)
     converged = np.zeros(M, dtype=bool)
-    reg = 1e-12
+    reg = POLISH_REG
 
     def residual_and_jacobian(x, jac=True):
         uu = x[:, iu:it_].reshape(M, k, 3)

@@ -281,3 +281,19 @@ def test_tethered_stances_are_finite_and_certified():
         if feasible <= 6:
             _check(problem, result)
     assert feasible >= 20
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["chimney_lift_torque_rows", "incline_four_feet_torque_rows", "tethered_slope_lf_lifted"],
+)
+def test_planner_stances_with_torque_rows_are_decided_by_the_kernel(name):
+    """Stances the planner evaluated (chimney: three feet on two walls, the squeeze bounded only
+    by the XM430/solo torque rows, s* ~ 0.99 near saturation; incline: four feet whose optimum
+    is not unique; tethered slope) are decided by the interior kernel with a checked
+    certificate (they went to the general conic path, 1-3 s each), and agree with the oracle."""
+    path = Path(__file__).parent / "problem_files" / f"{name}.json"
+    problem = ContactProblem.from_dict(json.loads(path.read_text()))
+    result = solve_exact(problem)
+    assert result.extras["solver"] == "interior" and result.extras["certified"] is True
+    _check(problem, result)
