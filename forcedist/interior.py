@@ -884,24 +884,8 @@ def solve_interior(
         out = (status, out_s, out_lower, out_F, out_y, out_zeta, out_lam, exact)
         with np.errstate(all="ignore"):
             near = (near_u, near_y, near_zeta, near_t, near_d)
-            _finish(
-                oi,
-                geo,
-                u_hi,
-                near,
-                y_lo,
-                zeta_lo,
-                lo,
-                hi,
-                have_lo,
-                centre,
-                length,
-                load,
-                m_user,
-                angle,
-                out,
-                polish,
-            )
+            state = (u_hi, near, y_lo, zeta_lo, have_lo)
+            _finish(oi, geo, state, (centre, length, load, m_user), angle, out, polish)
     # s* ~ 0: forces along the normals alone (every contact a ray: one solve without cones)
     tiny = np.nonzero((status == UNDECIDED) & (hi <= 1e-4))[0]
     if tiny.size and np.any(friction[tiny]):
@@ -1074,26 +1058,13 @@ def _project(g: _Geometry, u):
     return u - corr.reshape(M, k, 3)
 
 
-def _finish(
-    idx,
-    geo,
-    u_hi,
-    near,
-    y_lo,
-    zeta_lo,
-    lo,
-    hi,
-    have_lo,
-    centre,
-    length,
-    load,
-    m_user,
-    angle,
-    out,
-    polish=True,
-):
+def _finish(idx, geo, state, units, angle, out, polish=True):
     """The KKT polish from the best feasible point, certified by U(f) and the non-strict
-    Farkas bound of its multipliers; where it fails, the IPM's strict bracket if it closed."""
+    Farkas bound of its multipliers; where it fails, the IPM's strict bracket if it closed.
+    ``state``: the outer search's (u_hi, near point, y_lo, zeta_lo, have_lo); ``units``:
+    (centre, length, load, m_user) of :func:`_setup`."""
+    u_hi, near, y_lo, zeta_lo, have_lo = state
+    centre, length, load, m_user = units
     exact = out[-1]
     near_u, near_y, near_zeta, near_t, _near_d = near
     # the active-set guess is tried with growing thresholds of "unloaded" (a contact whose force
