@@ -142,3 +142,39 @@ def test_sweep_errors(tmp_path):
     path = tmp_path / "results.jsonl"
     path.write_text(json.dumps(good) + '\n{"key": "b", "scen')
     assert list(read_results(path)) == ["a"]
+
+
+@pytest.mark.parametrize(
+    ("limits", "match"),
+    [
+        ([("FL_KFE", 2.0)], "must be a mapping"),
+        ({"FL_KFE": "strong"}, r"'FL_KFE' must be a number of N m, got 'strong'"),
+        ({"FL_KFE": True}, r"'FL_KFE' must be a number of N m, got True"),
+        ({"*_KFE": 0.0}, r"'\*_KFE' must be > 0 N m, got 0.0"),
+        ({"FL_KFE": float("nan")}, r"'FL_KFE' must be > 0 N m, got nan"),
+        ({"*_ELBOW": 3.0}, r"'\*_ELBOW' matches no leg joint of solo12; joints: FL_HAA"),
+    ],
+)
+def test_actuator_limit_error(limits, match):
+    from robots.errors import ActuatorLimitError
+
+    _raises(
+        ActuatorLimitError, RobotError, match, lambda: load_robot("solo12", actuator_limits=limits)
+    )
+
+
+def test_settle_error_names_the_leg_without_terrain_below():
+    """settle_on_terrain over the edge of the flat scenario's ground: the first leg whose foot has
+    no terrain below is named, and ``reached_terrain`` is False."""
+    from scenarios import load_scenario, settle_on_terrain
+    from scenarios.errors import ScenarioError
+    from scenarios.scenario import SettleError
+
+    scenario = load_scenario("flat")
+    far = [float(scenario.terrain.bounds[1, 0]) + 5.0, 0.0]  # 5 m beyond the ground's edge
+    error = _raises(
+        SettleError, ScenarioError, "no terrain below the foot of leg",
+        lambda: settle_on_terrain(scenario.robot, scenario.terrain, far),
+    )  # fmt: skip
+    assert error.leg in scenario.robot.leg_names and not error.reached_terrain
+    assert f"leg {error.leg}" in str(error)
