@@ -97,6 +97,42 @@ def test_payload_changes_the_expected_wrench(data):
     assert any("wrench differs" in f for f in report.failures)
 
 
+def test_payload_moment_enters_the_expected_wrench(data):
+    """A payload's moment about the base is part of the wrench verify expects (gravity on the CoM
+    plus the payload): states that carry it verify it (no wrench failure, +M_p), states that
+    leave it out fail."""
+    moment = [0.05, -0.02, 0.0]
+
+    def with_payload(d, written: bool):
+        d["payload"] = {"force": [0.0, 0.0, 0.0], "moment": moment}
+        if written:
+            for state in d["states"]:
+                state["wrench"]["moment"] = (np.add(state["wrench"]["moment"], moment)).tolist()
+
+    carried = verify_plan(_edited(data, lambda d: with_payload(d, True)))
+    assert not any("wrench differs" in f for f in carried.failures), carried.failures
+    assert any("do not balance" in f for f in carried.failures)  # the forces were not redone
+    missing = verify_plan(_edited(data, lambda d: with_payload(d, False)))
+    assert any("wrench differs" in f for f in missing.failures)
+
+
+def test_base_quaternion_must_match_q(data):
+    """The base orientation written beside q must be q[3:7] (up to the sign of a quaternion)."""
+    import math
+
+    def turn(d):
+        half = 0.5 * math.radians(3.0)
+        d["states"][1]["base"]["quaternion"] = [0.0, 0.0, math.sin(half), math.cos(half)]
+
+    report = verify_plan(_edited(data, turn))
+    assert any(f == "state 1: q[3:7] differs from the base quaternion" for f in report.failures)
+
+    def flip(d):  # -q is the same rotation
+        d["states"][1]["base"]["quaternion"] = [-x for x in d["states"][1]["base"]["quaternion"]]
+
+    assert verify_plan(_edited(data, flip)).ok
+
+
 def test_torque_limit_is_checked(data):
     # a 1000 N m limit (solo12 URDF) is far; a tight tolerance model shows the check acts
     from robots import load_robot
