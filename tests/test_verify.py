@@ -116,6 +116,17 @@ def test_payload_moment_enters_the_expected_wrench(data):
     assert any("wrench differs" in f for f in missing.failures)
 
 
+def test_worst_values_are_the_worst_state(data):
+    """``report.worst`` is the largest error over the states (one state's knee set to 1 rad,
+    its foot off its contact point: that state's FK error, not the others' round-off)."""
+    report = verify_plan(_edited(data, lambda d: d["states"][2]["q"].__setitem__(8, 1.0)))
+    errors = [r.fk_error for r in report.states]
+    assert errors[2] > 1e-3 and max(errors[:2] + errors[3:]) < 1e-9
+    assert report.worst["fk_error"] == max(errors)
+    assert report.worst["torque_ratio"] == max(r.torque_ratio for r in report.states)
+    assert report.worst["wrench_error"] == max(r.wrench_error for r in report.states)
+
+
 def test_base_quaternion_must_match_q(data):
     """The base orientation written beside q must be q[3:7] (up to the sign of a quaternion)."""
     import math
@@ -389,6 +400,8 @@ PHASE_EDITS = [
     (_raise_contact, "mm off the terrain"),
     (_tilt_normal, "deg from the normal of surface"),
     (lambda d: d["states"][0]["contacts"][1].__setitem__("mu", 1.5), "differs from surface"),
+    (lambda d: d["states"][0]["contacts"][1].__setitem__(
+        "mu", 0.5 * d["states"][0]["contacts"][1]["mu"]), "differs from surface"),  # lower mu too
 ]  # fmt: skip
 
 
