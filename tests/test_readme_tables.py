@@ -29,13 +29,7 @@ def test_every_marked_readme_table_is_the_stored_benchmark_output():
     blocks = readme_tables.blocks(text.splitlines())
     assert any(b.key.startswith("startup") for b in blocks)
     assert any(b.key == "machine" for b in blocks)
-    found = readme_tables.problems(text, ROOT / "benchmarks" / "results")
-    # the Benchmarks section's tables of forcedist, solve --batch, sweep and planning are put in
-    # blocks by the full run of all benchmarks (firsthour, late 2026-12-17); until then only
-    # timings before that section must come from a block
-    benchmarks = text[: text.index("\n## Benchmarks\n")].count("\n") + 1
-    found = [p for p in found if int(p.split()[2].rstrip(":")) < benchmarks]
-    assert found == []
+    assert readme_tables.problems(text, ROOT / "benchmarks" / "results") == []
 
 
 @pytest.fixture()
