@@ -117,14 +117,24 @@ def test_payload_moment_enters_the_expected_wrench(data):
 
 
 def test_worst_values_are_the_worst_state(data):
-    """``report.worst`` is the largest error over the states (one state's knee set to 1 rad,
-    its foot off its contact point: that state's FK error, not the others' round-off)."""
-    report = verify_plan(_edited(data, lambda d: d["states"][2]["q"].__setitem__(8, 1.0)))
-    errors = [r.fk_error for r in report.states]
-    assert errors[2] > 1e-3 and max(errors[:2] + errors[3:]) < 1e-9
-    assert report.worst["fk_error"] == max(errors)
-    assert report.worst["torque_ratio"] == max(r.torque_ratio for r in report.states)
-    assert report.worst["wrench_error"] == max(r.wrench_error for r in report.states)
+    """``report.worst`` holds the largest error of each kind over the states (the smallest CoM
+    margin): one state's knee set to 1 rad (its foot off its contact point), another state's
+    forces unbalanced; each worst value is that state's, not the others' round-off."""
+
+    def edit(d):
+        d["states"][2]["q"][8] = 1.0
+        d["states"][1]["forces"][0][2] += 3.0
+
+    report = verify_plan(_edited(data, edit))
+    states = report.states
+    for key, bad in (("fk_error", 2), ("equilibrium_residual", 1)):
+        values = [getattr(r, key) for r in states]
+        assert values[bad] > 1e-3 and max(v for i, v in enumerate(values) if i != bad) < 1e-9
+        assert report.worst[key] == values[bad], key
+    for key in ("wrench_error", "cone_violation", "torque_ratio"):
+        assert report.worst[key] == max(getattr(r, key) for r in states), key
+    com = [r.com_margin for r in states if np.isfinite(r.com_margin)]
+    assert len(set(com)) > 1 and report.worst["com_margin"] == min(com)
 
 
 def test_base_quaternion_must_match_q(data):
