@@ -271,3 +271,40 @@ def test_bad_input_is_a_named_error():
         com_margin_at_least(**stance, threshold=float("nan"))
     with pytest.raises(ComMarginError, match="together"):
         com_margin(**stance, limit_matrices=np.zeros((3, 1, 3)))
+    with pytest.raises(ComMarginError, match="k >= 2 contacts"):
+        com_margin(**{**stance, "positions": stance["positions"][:1],
+                      "normals": stance["normals"][:1], "mu": stance["mu"][:1]})  # fmt: skip
+    one_zero = stance["normals"].copy()
+    one_zero[1] = 0.0  # one bad normal among good ones
+    with pytest.raises(ComMarginError, match="every contact normal must be non-zero"):
+        com_margin(**{**stance, "normals": one_zero})
+    with pytest.raises(ComMarginError, match=r"mu must be >= 0, got -0.1"):
+        com_margin(**{**stance, "mu": np.array([0.8, -0.1, 0.8])})
+
+
+def test_two_contacts_are_a_stance_too():
+    """k = 2 is allowed: two feet on level ground hold the weight only with the CoM above the
+    segment between them (a region of zero width: margin 0), and not beside it (-inf)."""
+    feet = [(-0.15, 0.0), (0.15, 0.0)]
+    on_line = com_margin(**_flat(feet, (0.02, 0.0)))
+    assert on_line.distance == pytest.approx(0.0, abs=1e-4)
+    beside = com_margin(**_flat(feet, (0.0, 0.05)))
+    assert beside.distance == -math.inf
+
+
+def test_linear_certificate_with_friction_forces_is_a_lower_bound():
+    """The linear certificate on a stance whose forces have tangential parts (the wall stance:
+    the wall foot's friction holds the weight): rho finite, >= 0 and at most the exact margin."""
+    stance = _wall_stance()
+    exact = com_margin(**stance)
+    problem = ContactProblem.from_arrays(
+        stance["positions"], stance["normals"], stance["mu"], stance["force"], stance["moment"]
+    )
+    forces = solve_exact(problem).forces
+    tangential = forces - np.sum(forces * stance["normals"], axis=1)[:, None] * stance["normals"]
+    assert np.max(np.linalg.norm(tangential, axis=1)) > 0.5  # newtons of friction
+    rho = linear_com_margin_bound(
+        stance["positions"][None], stance["normals"][None], stance["mu"][None], forces[None],
+        stance["weight"],
+    )[0]  # fmt: skip
+    assert math.isfinite(rho) and 0.0 <= rho <= exact.distance + 1e-9
