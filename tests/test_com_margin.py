@@ -308,3 +308,19 @@ def test_linear_certificate_with_friction_forces_is_a_lower_bound():
         stance["weight"],
     )[0]  # fmt: skip
     assert math.isfinite(rho) and 0.0 <= rho <= exact.distance + 1e-9
+
+
+def test_support_point_hull_is_counter_clockwise():
+    """The inner polygon's hull (planner.com_margin._hull, monotone chain) lists its vertices
+    counter-clockwise (positive signed area) without repeats, for 3 points given clockwise and
+    for a square with an interior point and a duplicate."""
+    from planner.com_margin import _hull
+
+    def area(poly):
+        x, y = poly[:, 0], poly[:, 1]
+        return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+    triangle = _hull(np.array([[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]]))  # clockwise as given
+    assert len(triangle) == 3 and area(triangle) == pytest.approx(0.5)
+    square = _hull(np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5], [1, 1]], dtype=float))
+    assert len(square) == 4 and area(square) == pytest.approx(1.0)
