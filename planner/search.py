@@ -5,7 +5,7 @@ Design (see the README section "planner: stanceplan plan")::
     stance graph (weighted A*, bounded backtracking)  one edge = one step of leg L to foothold h
     ------------------------------------------------  --------------------------------------------
     node = footholds + base pose B (SE(3)) + q        support  all contacts, base A -> B  (OMPL)
-    edge = one foot moved (gait order first)          lift     the others at B          (k -> k-1)
+    edge = one foot moved (leg: a choice, ranked)     lift     the others at B          (k -> k-1)
     f    = g + w_h h                                  swing    the others at B, foot up-over-down
     g    = sum_edges (1 + w_m (1 - N) + w_c (1 - C))  place    all contacts at B        (k-1 -> k)
     h    = steps still needed: per leg 1 (smoothly) once outside the arrival slack, + 1 per step
@@ -45,9 +45,20 @@ expansion costs a bounded number of stance evaluations (candidates within one st
 found with a k-d tree, pre-scored by the cheap lift test; one short support phase per child), so
 the planning time grows linearly with the distance to the goal.
 
-Expansion of a node (feet F, base A), leg L next in the gait (LH, LF, RH, RF for quadrupeds, else
-the robot's leg order; legs already within their arrival slack of the goal last; the other legs
-are tried when L gives no child):
+**Leg choice** (``leg_order``). The search is non-gaited by default (``"free"``): which foot moves
+next is a choice of the search, any support set that balances is allowed. The legs of a node are
+ranked by how far each foot can gain toward its target this step, ``min(|t_L - p_L|, step)`` (the
+foot left farthest behind first; the legs already within their arrival slack of the goal last;
+gains within ``GAIN_TIE`` = 1/4 step of each other are ties, kept in the crawl cycle's order from
+the last moved leg: LH, LF, RH, RF for quadrupeds, else the robot's leg order), and the node's
+children are spread over the legs: the best step of each leg in rank order, then each leg's second
+best, ... (lazily: a leg is pre-scored only when its turn comes; a child of the leg ranked r costs
+0.5 r more). On a steady walk the ranking reproduces the crawl (every foot a full step behind:
+all tied); where the crawl's next leg cannot step, or steps badly, another leg does. ``"gait"``
+is the fixed crawl cycle (the other legs only when the cycle's leg gives no child), ``"cycle"``
+the crawl strictly (only the cycle's next leg: the classical fixed gait).
+
+Expansion of a node (feet F, base A) for a leg L (in the order above):
 
 1. *Target*: the support frame of F (centroid, plane normal, heading) translated by
    ``clip(goal - A, step_length)``; L's target foothold is its nominal foothold on that frame,
@@ -107,7 +118,9 @@ from planner.plan import Plan, PlanState
 from planner.support_phase import PhaseSettings, plan_support_phase
 
 __all__ = [
+    "CONTACT_MODES",
     "FAILURE_STAGES",
+    "LEG_ORDERS",
     "PlanFailure",
     "SearchProgress",
     "SearchResult",
@@ -118,6 +131,16 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 QUADRUPED_GAIT = ("LH", "LF", "RH", "RF")
+
+#: How the next foot to move is chosen (:class:`SearchSettings` ``leg_order``).
+LEG_ORDERS: tuple[str, ...] = ("free", "gait", "cycle")
+
+#: Contact modes (:class:`SearchSettings` ``contact_mode``).
+CONTACT_MODES: tuple[str, ...] = ("all", "three")
+
+#: Free leg order: gains (m) toward the target closer than this fraction of a step are ties
+#: (broken by the crawl cycle from the last moved leg).
+GAIN_TIE = 0.25
 
 #: Where a failed search stopped (:class:`PlanFailure`).
 FAILURE_STAGES: tuple[str, ...] = ("start", "frontier", "budget", "backstop")
@@ -133,7 +156,18 @@ class SearchSettings:
         max_evaluations: budget: distinct stance evaluations.
         seed: seed of every OMPL call.
         step_length: largest foot displacement of one step (m).
-        gait: leg order of the steps.
+        gait: the crawl cycle (default LH, LF, RH, RF for quadrupeds, else the robot's leg
+            order): the step order of ``leg_order="gait"``/``"cycle"`` and the tie-break of
+            ``"free"``.
+        leg_order: how the search picks the next foot to move (module docstring, "Leg
+            choice"): ``"free"`` (non-gaited: every leg is a choice of the search, ranked by the
+            distance its foot can gain toward the goal, children spread over the legs),
+            ``"gait"`` (the crawl cycle from the last moved leg; the other legs only when it gives
+            no child) or ``"cycle"`` (the crawl cycle strictly: only the next leg).
+        contact_mode: ``"all"`` (the body moves with every foot down; a step lifts one foot,
+            swings and places it) or ``"three"`` (Hong & Cipra's three-contact mode, module
+            docstring: the body moves only while exactly three feet are in contact; a step
+            places a free limb and lifts another). Default ``"all"`` for every robot.
         candidates: candidate footholds considered per step (nearest the target first).
         step_fractions: the target foothold is approached by these fractions of the full step,
             ``candidates / len(step_fractions)`` candidates nearest each.
@@ -174,6 +208,8 @@ class SearchSettings:
     seed: int | None = None
     step_length: float | None = None
     gait: tuple[str, ...] | None = None
+    leg_order: str = "free"
+    contact_mode: str = "all"
     candidates: int = 12
     step_fractions: tuple[float, ...] = (1.0, 0.65, 0.35)
     probe_height: float = 0.05
@@ -288,6 +324,14 @@ class _Node:
     phase: Any = None  # the SupportPath of the edge's support phase (None at the root)
     rejections: collections.Counter = field(default_factory=collections.Counter)
     examples: dict = field(default_factory=dict)  # rejection kind -> first full reason
+    # contact_mode "three": legs held in the air -> their joints (the leg's joint order); their
+    # entry in ``feet`` is the foothold they left (where the heuristic counts them from)
+    air: dict = field(default_factory=dict)
+
+    @property
+    def contacts(self) -> dict[str, Any]:
+        """The legs in contact -> footholds (``feet`` without the legs in the air)."""
+        return {leg: f for leg, f in self.feet.items() if leg not in self.air}
 
     def plan_states(self) -> list[PlanState]:
         chain = []
@@ -318,6 +362,12 @@ def _rotation(x: np.ndarray) -> np.ndarray:
             [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)],
         ]
     )
+
+
+def _held_leg(air: Mapping[str, Any]) -> str | None:
+    """The ``swing_leg`` of a support state with the legs ``air`` held up (three-contact mode):
+    the first of them (verify_plan names the leg off the ground), ``None`` when all are down."""
+    return min(air) if air else None
 
 
 def _positive_int(value: Any, name: str) -> int:
@@ -368,6 +418,22 @@ class _Search:
         if sorted(gait) != sorted(legs):
             raise PlannerError(f"gait {list(gait)} must order the legs {list(legs)}")
         self.gait = gait
+        if settings.leg_order not in LEG_ORDERS:
+            raise SearchSettingsError(
+                f"leg_order must be one of {', '.join(LEG_ORDERS)}, got {settings.leg_order!r}"
+            )
+        self.leg_order = settings.leg_order
+        if settings.contact_mode not in CONTACT_MODES:
+            raise SearchSettingsError(
+                f"contact_mode must be one of {', '.join(CONTACT_MODES)}, got "
+                f"{settings.contact_mode!r}"
+            )
+        if settings.contact_mode == "three" and len(legs) < 4:
+            raise SearchSettingsError(
+                f"contact_mode 'three' needs a robot with at least 4 legs (a free limb), "
+                f"{self.robot.name} has {len(legs)}"
+            )
+        self.contact_mode = settings.contact_mode
         self.phase = replace(
             settings.phase, max_step=min(settings.phase.max_step, float(sc.base_step))
         )
@@ -612,9 +678,10 @@ class _Search:
 
     # -- support phase --------------------------------------------------------------------------
 
-    def support_phase(self, a: np.ndarray, b: np.ndarray, feet: Mapping[str, Any]):
-        """OMPL's plan of the base motion a -> b (poses) with the contacts ``feet``
-        (:class:`planner.support_phase.SupportPath`; its ``states`` are dense), or None."""
+    def support_phase(self, a: np.ndarray, b: np.ndarray, feet: Mapping[str, Any], q_free=None):
+        """OMPL's plan of the base motion a -> b (poses) with the contacts ``feet`` (and the
+        legs ``q_free`` held in the air at these joints; :class:`planner.support_phase.
+        SupportPath`; its ``states`` are dense), or None."""
         margin = np.array([0.08, 0.08, 0.05])
         lo = np.minimum(a[:3], b[:3]) - margin
         hi = np.maximum(a[:3], b[:3]) + margin
@@ -626,10 +693,10 @@ class _Search:
         path = plan_support_phase(
             a,
             b,
-            lambda x: self.evaluate(x, feet).ok,
+            lambda x: self.evaluate(x, feet, q_free).ok,
             lo,
             hi,
-            margin=lambda x: self.evaluate(x, feet).min_margin,
+            margin=lambda x: self.evaluate(x, feet, q_free).min_margin,
             seed=self.seed * 100003 + self.ompl_calls,
             settings=phase,
             space="pose",
@@ -704,20 +771,30 @@ class _Search:
 
     # -- expansion ------------------------------------------------------------------------------
 
-    def candidates(self, node: _Node, leg: str) -> list[int]:
-        """Candidate foothold indices for ``leg`` from ``node``, best first."""
-        base = node.x[:3]
-        to_goal = self.goal - base
+    def step_targets(self, node: _Node) -> dict[str, np.ndarray]:
+        """leg -> where its next step aims (module docstring, step 1): its nominal foothold on
+        the node's support frame translated by ``clip(goal - base, step_length)``, at most one
+        step from its current foothold."""
+        to_goal = self.goal - node.x[:3]
         dist = float(np.linalg.norm(to_goal))
         advance = to_goal if dist <= self.step else to_goal * (self.step / dist)
         frame = self.frame(node)
         moved = SupportFrame(frame.centroid + advance, frame.normal, frame.rotation)
-        target = self.body.nominal_feet(moved)[leg]
+        nominal = self.body.nominal_feet(moved)
+        targets = {}
+        for leg, f in node.feet.items():
+            current = np.asarray(f.position, dtype=float)
+            move = nominal[leg] - current
+            length = float(np.linalg.norm(move))
+            # the foot goes toward its nominal foothold, one step at most
+            targets[leg] = current + move * (self.step / length) if length > self.step else (
+                nominal[leg])  # fmt: skip
+        return targets
+
+    def candidates(self, node: _Node, leg: str) -> list[int]:
+        """Candidate foothold indices for ``leg`` from ``node``, best first."""
+        target = self.step_targets(node)[leg]
         current = np.asarray(node.feet[leg].position, dtype=float)
-        move = target - current
-        length = float(np.linalg.norm(move))
-        if length > self.step:  # the foot goes toward its nominal foothold, one step at most
-            target = current + move * (self.step / length)
         if self._tree is None:
             return []
         near = np.asarray(self._tree.query_ball_point(current, self.step + 1e-9), dtype=int)
@@ -750,44 +827,106 @@ class _Search:
         ik = solve_leg_ik(self.robot, leg, self.pose(x), foothold.position, foothold.normal)
         return np.asarray(ik.q_leg, dtype=float) if ik.success else None
 
-    def successors(self, node: _Node, stance_index: Callable[[], int]):
-        """Children of ``node``, generated lazily one at a time (best first): the next gait leg's
-        candidates, then the other legs' (with a cost penalty)."""
-        legs_order = [
-            self.gait[(node.last_leg + 1 + i) % len(self.gait)] for i in range(len(self.gait))
-        ]
-        # legs already within their arrival slack of the goal go last (a step of theirs brings
-        # the robot no closer): gait order among the others
+    def leg_ranking(self, node: _Node) -> list[str]:
+        """The legs whose step the search tries from ``node``, in order (module docstring, "Leg
+        choice"). The crawl cycle from the last moved leg, with the legs already within their
+        arrival slack of the goal last (a step of theirs brings the robot no closer);
+        ``"cycle"``: its first leg only; ``"free"``: ranked by the gain
+        ``min(|t_L - p_L|, step)`` of each foot's step toward its target t_L (the foot left
+        farthest behind first), gains within ``GAIN_TIE`` steps of each other tied and kept in
+        the crawl cycle's order."""
+        n = len(self.gait)
+        cycle = [self.gait[(node.last_leg + 1 + i) % n] for i in range(n)]
         nominal = self.goal_nominal(node)
         slack = self.s.arrival * self.step
         done = {
             leg
-            for leg in legs_order
+            for leg in cycle
             if np.linalg.norm(np.asarray(node.feet[leg].position) - nominal[leg]) <= slack
         }
-        legs_order = [leg for leg in legs_order if leg not in done] + [
-            leg for leg in legs_order if leg in done
-        ]
+        if self.leg_order == "cycle":
+            return cycle[:1]
+        if self.leg_order == "gait":
+            return [leg for leg in cycle if leg not in done] + [leg for leg in cycle if leg in done]
+        return self._free_ranking(node, cycle, done)
+
+    def _free_ranking(self, node: _Node, cycle=None, done=None) -> list[str]:
+        """Every leg, ranked as ``leg_order="free"`` ranks them (:meth:`leg_ranking`)."""
+        if cycle is None:
+            n = len(self.gait)
+            cycle = [self.gait[(node.last_leg + 1 + i) % n] for i in range(n)]
+        if done is None:
+            nominal = self.goal_nominal(node)
+            slack = self.s.arrival * self.step
+            done = {
+                leg
+                for leg in cycle
+                if np.linalg.norm(np.asarray(node.feet[leg].position) - nominal[leg]) <= slack
+            }
+        targets = self.step_targets(node)
+        gain = {
+            leg: min(self.step, float(np.linalg.norm(targets[leg] - node.feet[leg].position)))
+            for leg in cycle
+        }
+        return sorted(
+            cycle,
+            key=lambda leg: (
+                leg in done,
+                -round(gain[leg] / (GAIN_TIE * self.step)),
+                cycle.index(leg),
+            ),
+        )
+
+    def successors(self, node: _Node, stance_index: Callable[[], int]):
+        """Children of ``node``, generated lazily one at a time (best first), at most
+        ``children``. ``"gait"``/``"cycle"``: the first ranked leg that gives a child gives them
+        all; ``"free"``: the children are spread over the ranked legs, round by round (the best
+        step of each leg in rank order, then each one's second best, ...). A child of the leg
+        ranked r (among those tried) costs ``0.5 r`` more."""
+        if self.contact_mode == "three":
+            yield from self._three_successors(node, stance_index)
+            return
+        legs = self.leg_ranking(node)
         made = 0
-        for attempt, leg in enumerate(legs_order):
-            if attempt and made:
-                return
-            for item in self._prescore(node, leg):
-                if made >= self.s.children:
+        if self.leg_order != "free":
+            for attempt, leg in enumerate(legs):
+                if attempt and made:
                     return
-                _margin, _beta, xb, h, new_feet = item
-                key = tuple(sorted((lg, _foothold_key(f)) for lg, f in new_feet.items()))
-                if key in self._seen_feet:
-                    node.reject("these footholds were already reached by another path")
-                    continue
-                self._why = ""
-                child = self._transition(node, leg, xb, h, new_feet, stance_index, 0.5 * attempt)
+                for child in self._leg_children(node, leg, stance_index, 0.5 * attempt):
+                    made += 1
+                    yield child
+                    if made >= self.s.children:
+                        return
+            return
+        streams = [
+            self._leg_children(node, leg, stance_index, 0.5 * rank) for rank, leg in enumerate(legs)
+        ]
+        while streams:
+            for stream in list(streams):
+                child = next(stream, None)
                 if child is None:
-                    node.reject(self._why or "transition failed")
+                    streams.remove(stream)
                     continue
-                self._seen_feet.add(key)
                 made += 1
                 yield child
+                if made >= self.s.children:
+                    return
+
+    def _leg_children(self, node: _Node, leg: str, stance_index, penalty: float):
+        """The children of ``node`` that step ``leg`` (best lift first), lazily."""
+        for item in self._prescore(node, leg):
+            _margin, _beta, xb, h, new_feet = item
+            key = tuple(sorted((lg, _foothold_key(f)) for lg, f in new_feet.items()))
+            if key in self._seen_feet:
+                node.reject("these footholds were already reached by another path")
+                continue
+            self._why = ""
+            child = self._transition(node, leg, xb, h, new_feet, stance_index, penalty)
+            if child is None:
+                node.reject(self._why or "transition failed")
+                continue
+            self._seen_feet.add(key)
+            yield child
 
     def _lean_order(self, leg: str) -> list[tuple[str, float]]:
         """The lift leans to try: ``("support", beta)`` toward the support feet's centroid, then
@@ -917,6 +1056,316 @@ class _Search:
         child.h = self.heuristic(child)
         return child
 
+    # -- three-contact mode ---------------------------------------------------------------------
+
+    def _gain_order(self, node: _Node, legs: list[str]) -> list[str]:
+        """``legs`` ranked as in ``leg_order="free"`` (:meth:`leg_ranking`)."""
+        ranking = self._free_ranking(node)
+        return [leg for leg in ranking if leg in legs]
+
+    def _lift_order(self, node: _Node, free: str, new_feet, legs: list[str]) -> list[str]:
+        """Three-contact mode: the contact legs to lift after placing ``free``, in order:
+        ``"free"``: ranked on the feet after the step (:meth:`leg_ranking`); ``"gait"``: the
+        crawl cycle after ``free`` (LH placed -> LF lifted, LF -> RH, ...); ``"cycle"``: its
+        first only."""
+        if self.leg_order == "free":
+            return self._gain_order(replace(node, feet=new_feet), legs)
+        n = len(self.gait)
+        start = self.gait.index(free)
+        cycle = [self.gait[(start + 1 + i) % n] for i in range(n)]
+        order = [leg for leg in cycle if leg in legs]
+        return order[:1] if self.leg_order == "cycle" else order
+
+    def _air_key(self, feet: Mapping[str, Any], air: Mapping[str, Any]) -> tuple:
+        return (
+            tuple(sorted((lg, _foothold_key(f)) for lg, f in feet.items())),
+            tuple(sorted(air)),
+        )
+
+    def _three_successors(self, node: _Node, stance_index):
+        """Children in the three-contact mode (module docstring, "Three-contact mode"): while
+        more than three feet are down, a child lifts one of them into the air (the body moves
+        on all of them first); with three down, a child moves the body on those three, places a
+        free limb and lifts another contact. Spread over the ranked legs as in ``"free"``."""
+        contacts = node.contacts
+        if len(contacts) > 3:
+            legs = self._gain_order(node, list(contacts))
+            streams = [
+                self._raise_children(node, leg, stance_index, 0.5 * rank)
+                for rank, leg in enumerate(legs)
+            ]
+        else:
+            legs = self._gain_order(node, list(node.air))
+            streams = [
+                self._place_children(node, leg, stance_index, 0.5 * rank)
+                for rank, leg in enumerate(legs)
+            ]
+        made = 0
+        while streams:
+            for stream in list(streams):
+                child = next(stream, None)
+                if child is None:
+                    streams.remove(stream)
+                    continue
+                made += 1
+                yield child
+                if made >= self.s.children:
+                    return
+
+    def _lift_pose(self, node, feet, support, leg, q_hold, lean_to=None, also=None):
+        """The best lift pose for lifting ``leg`` (on its foothold in ``feet``) with ``support``
+        down and the legs ``q_hold`` held: (score, pose (7,), q_leg) or None (``_prescore``'s
+        leans, toward ``lean_to`` (default the support's centroid), and shifts over the support;
+        the frame of the body is that of ``feet``). ``also``: (contacts, held legs) of a stance
+        that must be valid at the pose too."""
+        centroid = (
+            np.mean([np.asarray(f.position, float) for f in support.values()], axis=0)
+            if lean_to is None
+            else np.asarray(lean_to, dtype=float)
+        )
+        best, why = None, None
+        for mode, beta in self._lean_order(leg):
+            if best is not None and mode != best[3]:
+                break
+            q_leg = None
+            for over in self.s.over_support:
+                xb = self.body_pose(node, feet, centroid, beta, mode == "heading", over)
+                q_leg = self.leg_on(xb, leg, feet[leg])
+                if q_leg is not None and all(
+                    self.leg_on(xb, other, f) is not None for other, f in support.items()
+                ):
+                    break
+                q_leg = None
+            if q_leg is None:
+                why = why or f"lift: leg {leg} cannot keep its foothold"
+                continue
+            lift = self.evaluate(xb, support, q_free={**q_hold, leg: q_leg}, touching=(leg,))
+            if not lift.ok:
+                why = why or f"lift: {lift.reason}"
+                continue
+            score = min(lift.min_margin, self.com_term(lift))
+            if also is not None:
+                other = self.evaluate(xb, *also)
+                if not other.ok:
+                    why = why or f"before the step at the lift pose: {other.reason}"
+                    continue
+                score = min(score, other.min_margin, self.com_term(other))
+            if best is None or score > best[0] + 1e-9:
+                best = (score, xb, q_leg, mode)
+            if score >= self.s.good_margin:
+                break
+        if best is None:
+            node.reject(why or f"lift of {leg}: no pose")
+            return None
+        self._lean_used[leg] = best[3]
+        return best[:3]
+
+    def _leg_path(self, x, contacts, held, leg, points, normals, q_leg, stance):
+        """Swing states of ``leg`` through the contact points ``points`` (IK from ``q_leg``) at
+        base x with ``contacts`` down and the legs ``held`` in the air: (states, q_leg) or None."""
+        from robots import solve_leg_ik
+
+        pose = self.pose(x)
+        states = []
+        for p, n in zip(points, normals, strict=True):
+            ik = solve_leg_ik(self.robot, leg, pose, p, n, q_leg_init=q_leg)
+            if not ik.success:
+                self._why = f"swing of {leg}: {ik.reason}"
+                return None
+            q_leg = np.asarray(ik.q_leg, dtype=float)
+            ev = self.evaluate(x, contacts, q_free={**held, leg: q_leg})
+            if not ev.ok:
+                self._why = f"swing of {leg}: {ev.reason}"
+                return None
+            states.append(self.state(ev, "swing", stance, leg))
+        return states, q_leg
+
+    def _raise(self, x, contacts, held, leg, foothold, q_leg, stance):
+        """Lift ``leg`` off ``foothold`` into the air along its normal (the first clearance that
+        is free): (states, q_leg held) or None."""
+        p, n = np.asarray(foothold.position, float), np.asarray(foothold.normal, float)
+        for clearance in self.s.clearances:
+            points = [p + clearance * n * t for t in (0.5, 1.0)]
+            path = self._leg_path(x, contacts, held, leg, points, [n, n], q_leg, stance)
+            if path is not None:
+                return path
+        return None
+
+    def _edge_cost(self, node, states, penalty) -> tuple[float, float]:
+        margins = [st.min_margin for st in states]
+        edge_margin = min(margins) if margins else 1.0
+        g = (
+            node.g
+            + 1.0
+            + penalty
+            + self.s.margin_weight * (1.0 - edge_margin)
+            + self.s.com_weight * (1.0 - self._edge_com)
+        )
+        return g, edge_margin
+
+    def _raise_children(self, node: _Node, leg: str, stance_index, penalty: float):
+        """Three-contact mode, more than three feet down: move the body on them to a pose where
+        ``leg`` lifts, lift it and hold it in the air (at most one child)."""
+        contacts = node.contacts
+        key = self._air_key(node.feet, {**node.air, leg: None})
+        if key in self._seen_feet:
+            return
+        support = {lg: f for lg, f in contacts.items() if lg != leg}
+        found = self._lift_pose(node, node.feet, support, leg, node.air)
+        if found is None:
+            return
+        _score, xb, q_leg = found
+        self._why = ""
+        if not self.evaluate(xb, contacts, node.air).ok:
+            node.reject("lift pose with every foot down: not valid")
+            return
+        phase = self.support_phase(node.x, xb, contacts, node.air)
+        if phase is None:
+            node.reject(self._why or "support phase failed")
+            return
+        k = stance_index()
+        self._edge_com = 1.0
+        states = [
+            self.state(self.evaluate(x, contacts, node.air), "support", k, _held_leg(node.air))
+            for x in phase.states[1:]
+        ]
+        lift = self.evaluate(xb, support, q_free={**node.air, leg: q_leg}, touching=(leg,))
+        states.append(self.state(lift, "lift", k, leg))
+        raised = self._raise(xb, support, node.air, leg, node.feet[leg], q_leg, k)
+        if raised is None:
+            node.reject(self._why or "raise failed")
+            return
+        states.extend(raised[0])
+        g, edge_margin = self._edge_cost(node, states, penalty)
+        child = _Node(
+            feet=dict(node.feet), x=np.asarray(xb, dtype=float),
+            q=np.asarray(states[-1].q, dtype=float), states=states, parent=node, g=g,
+            last_leg=self.gait.index(leg), depth=node.depth + 1,
+            min_margin=min(edge_margin, node.min_margin), phase=phase,
+            air={**node.air, leg: raised[1]},
+        )  # fmt: skip
+        child.h = self.heuristic(child)
+        self._seen_feet.add(key)
+        yield child
+
+    def _place_children(self, node: _Node, free: str, stance_index, penalty: float):
+        """Three-contact mode, three feet down: the body moves on them to B, the free limb
+        ``free`` is placed on a candidate foothold h, and the contact leg left farthest behind
+        that can lift at B is lifted and held in the air (best lift first)."""
+        contacts = node.contacts
+        held = {lg: q for lg, q in node.air.items() if lg != free}
+        scored = []
+        candidates = self.candidates(node, free)
+        if not candidates:
+            node.reject(f"leg {free}: no candidate foothold within one step")
+        for i in candidates:
+            if len(scored) >= self.s.prescore_pool:
+                break
+            h = self.footholds.foothold(i)
+            new_feet = dict(node.feet)
+            new_feet[free] = h
+            four = {**contacts, free: h}
+            for lifted in self._lift_order(node, free, new_feet, [lg for lg in four if lg != free]):
+                if self._air_key(new_feet, {**held, lifted: None}) in self._seen_feet:
+                    continue
+                rest = {lg: f for lg, f in four.items() if lg != lifted}
+                # the body must stand on the three feet before the step and on the three after
+                # it: lean toward the middle of the two triangles (they share two feet)
+                shared = [np.asarray(f.position, float) for lg, f in contacts.items()
+                          if lg != lifted]  # fmt: skip
+                middle = 0.5 * (np.asarray(h.position, float) + contacts[lifted].position)
+                lean_to = np.mean([*shared, middle], axis=0)
+                found = self._lift_pose(node, new_feet, rest, lifted, held, lean_to,
+                                        (contacts, node.air))  # fmt: skip
+                if found is not None and self.leg_on(found[1], free, h) is not None:
+                    scored.append((found[0], found[1], h, new_feet, lifted, found[2]))
+                    break
+        scored.sort(key=lambda item: -round(item[0], 9))
+        for _score, xb, h, new_feet, lifted, q_lifted in scored:
+            key = self._air_key(new_feet, {**held, lifted: None})
+            if key in self._seen_feet:
+                node.reject("these footholds were already reached by another path")
+                continue
+            self._why = ""
+            child = self._place_transition(node, free, held, xb, h, new_feet, lifted, q_lifted,
+                                           stance_index, penalty)  # fmt: skip
+            if child is None:
+                node.reject(self._why or "transition failed")
+                continue
+            self._seen_feet.add(key)
+            yield child
+
+    def _place_transition(self, node, free, held, xb, h, new_feet, lifted, q_lifted,
+                          stance_index, penalty):  # fmt: skip
+        import robots
+
+        contacts = node.contacts
+        four = {**contacts, free: h}
+        rest = {lg: f for lg, f in four.items() if lg != lifted}
+        at_b = self.evaluate(xb, contacts, node.air)
+        if not at_b.ok:
+            self._why = f"three feet at the new pose: {at_b.reason}"
+            return None
+        for feet, q_free, what in ((four, held, "after placing"),):
+            ev = self.evaluate(xb, feet, q_free)
+            if not ev.ok:
+                self._why = f"four feet at the new pose ({what}): {ev.reason}"
+                return None
+        phase = self.support_phase(node.x, xb, contacts, node.air)
+        if phase is None:
+            return None
+        k = stance_index()
+        self._edge_com = 1.0
+        states = [
+            self.state(self.evaluate(x, contacts, node.air), "support", k, free)
+            for x in phase.states[1:]
+        ]
+        # the free limb: from where it is held, over the foothold, down onto it
+        i = self.robot.leg_names.index(free)
+        n1, p1 = np.asarray(h.normal, float), np.asarray(h.position, float)
+        foot = robots.foot_positions_in_world(self.robot, at_b.q)[i]
+        p0 = foot - float(self.robot.legs[i].foot_radius) * n1
+        up = np.array([0.0, 0.0, 1.0])
+        path = None
+        for clearance in self.s.clearances:
+            above = p1 + clearance * n1 + max(0.0, float((p0 - p1) @ up)) * up
+            n_mid = max(1, int(self.s.swing_states) - 2)
+            points = [p0 + (above - p0) * (j / n_mid) for j in range(1, n_mid + 1)]
+            points.append(above + (p1 - above) * 0.5)  # then down onto h: the place state
+            q_free_leg = np.asarray(node.air[free], dtype=float)
+            path = self._leg_path(xb, contacts, held, free, points, [n1] * len(points),
+                                  q_free_leg, k)  # fmt: skip
+            if path is not None:
+                break
+        if path is None:
+            return None
+        states.extend(path[0])
+        place = self.evaluate(xb, four, held)
+        if not place.ok:
+            self._why = f"place: {place.reason}"
+            return None
+        states.append(self.state(place, "place", k, free))
+        q_lift = np.asarray(place.q)[self.robot.leg(lifted).q_indices]
+        lift = self.evaluate(xb, rest, q_free={**held, lifted: q_lift}, touching=(lifted,))
+        if not lift.ok:
+            self._why = f"lift of {lifted}: {lift.reason}"
+            return None
+        states.append(self.state(lift, "lift", k, lifted))
+        raised = self._raise(xb, rest, held, lifted, four[lifted], q_lift, k)
+        if raised is None:
+            return None
+        states.extend(raised[0])
+        g, edge_margin = self._edge_cost(node, states, penalty)
+        child = _Node(
+            feet=dict(new_feet), x=np.asarray(xb, dtype=float),
+            q=np.asarray(states[-1].q, dtype=float), states=states, parent=node, g=g,
+            last_leg=self.gait.index(free), depth=node.depth + 1,
+            min_margin=min(edge_margin, node.min_margin), phase=phase,
+            air={**held, lifted: raised[1]},
+        )  # fmt: skip
+        child.h = self.heuristic(child)
+        return child
+
     def final_approach(self, node: _Node, stance_index) -> _Node | None:
         """A support phase from the node's base onto the goal position (same contacts), the body
         oriented on the node's feet."""
@@ -926,20 +1375,23 @@ class _Search:
         if self.feet_to_goal(node) > self.s.arrival * self.step:
             return None
         xg = np.concatenate([self.goal, self.body_pose(node, node.feet)[3:]])
-        goal_ev = self.evaluate(xg, node.feet)
+        contacts, air = node.contacts, node.air
+        goal_ev = self.evaluate(xg, contacts, air)
         if not goal_ev.ok:
             node.reject(f"final approach: the goal pose: {goal_ev.reason}")
             return None
         self._why = ""
-        phase = self.support_phase(node.x, xg, node.feet)
+        phase = self.support_phase(node.x, xg, contacts, air)
         if phase is None:
             node.reject(f"final approach: {self._why}")
             return None
         k = stance_index()
         states = [
-            self.state(self.evaluate(x, node.feet), "support", k, None) for x in phase.states[1:]
+            self.state(self.evaluate(x, contacts, air), "support", k, _held_leg(air))
+            for x in phase.states[1:]
         ]
         final = _Node(
+            air=dict(air),
             feet=dict(node.feet), x=xg, q=np.asarray(states[-1].q) if states else node.q,
             states=states, parent=node, g=node.g + 0.5, last_leg=node.last_leg,
             depth=node.depth,
@@ -1180,6 +1632,8 @@ class _Search:
             "distance_to_goal": plan_distance,
             "start_distance": start_distance,
             "gait": list(self.gait),
+            "leg_order": self.leg_order,
+            "contact_mode": self.contact_mode,
             "step_length": self.step,
             "body_alignment": float(self.s.body_alignment),
             "candidate_footholds": len(self.footholds),

@@ -325,3 +325,142 @@ def test_other_robots_plan_at_their_own_height(name, robot, tmp_path, planned):
     last = result.plan.states[-1].base_position
     start = scenario.start.base_pose.position
     assert last[2] - start[2] == pytest.approx(scenario.goal.displacement[2], abs=0.02)
+
+
+# -- leg choice (issue 14 item 2) ---------------------------------------------------------------
+
+MUD_ISLAND = """name = "mud-island"
+description = "LH stands on the only hold in a patch of mud; walk 0.09 m forward."
+
+[robot]
+name = "solo12"
+
+[[surfaces]]
+name = "mud"
+type = "box"
+mu = 0.8
+size = [0.48, 0.45, 0.1]
+center = [-0.21, 0.225, -0.05]
+foothold = false
+
+[[surfaces]]
+name = "ground_front"
+type = "plane"
+mu = 0.8
+size = [0.97, 1.0]
+center = [0.515, 0.0, 0.0]
+
+[[surfaces]]
+name = "ground_right"
+type = "plane"
+mu = 0.8
+size = [0.48, 0.5]
+center = [-0.21, -0.25, 0.0]
+
+[[surfaces]]
+name = "pad"
+type = "box"
+mu = 0.8
+size = [0.04, 0.04, 0.01]
+center = [-0.1446, 0.1689, 0.005]
+
+[start]
+position = [0.0, 0.0, 0.2319]
+[start.footholds]
+LF = [0.1946, 0.1689, 0.0]
+RF = [0.1946, -0.1689, 0.0]
+LH = [-0.1446, 0.1689, 0.01]
+RH = [-0.1946, -0.1689, 0.0]
+
+[goal]
+displacement = [0.09, 0.0, 0.0]
+tolerance = 0.02
+
+[planner]
+margin_threshold = 0.1
+time_limit = 600
+max_expansions = 40
+seed = 0
+foothold_spacing = 0.03
+"""
+
+
+def _placed_legs(plan) -> list[str]:
+    return [s.swing_leg for s in plan.states if s.phase == "place"]
+
+
+def test_non_gaited_search_steps_another_leg_where_the_crawl_fails(tmp_path):
+    """Solo-12's left hind foot stands on the only hold in a patch of mud (no foothold within a
+    step) and needs no step: the strict crawl (LH first) has no child; the non-gaited search
+    ranks LH last (within its arrival slack), steps the three others and arrives, every state
+    re-verified from plan.json."""
+    path = tmp_path / "mud-island.toml"
+    path.write_text(MUD_ISLAND)
+    scenario = load_scenario(path)
+    crawl = plan_scenario(scenario, leg_order="cycle")
+    assert not crawl.success
+    assert crawl.failure.stage == "frontier"
+    assert crawl.failure.check == "leg LH: no candidate foothold within one step"
+    free = plan_scenario(scenario)
+    assert free.plan.summary["leg_order"] == "free"
+    assert free.success, free.message
+    placed = _placed_legs(free.plan)
+    assert "LH" not in placed and {"LF", "RF", "RH"} <= set(placed)
+    report = verify_plan(write_plan(free.plan, tmp_path / "plan.json"), terrain=scenario.terrain)
+    assert report.ok, report.failures[:5]
+    assert report.reached_goal
+    lh = [s for s in free.plan.states if "LH" in s.legs]
+    assert len(lh) == len(free.plan.states)  # LH never leaves its pad
+    points = np.array([c.position for s in free.plan.states for c in s.contacts])
+    nearest = scenario.terrain.closest_points(points)
+    names = {scenario.terrain.names[k] for k in nearest.surface_index}
+    assert names <= {"ground_front", "ground_right", "pad"}  # no foot in the mud
+
+
+def test_free_leg_order_walks_the_crawl_on_level_ground(planned):
+    """Where every foot is a full step behind, all legs tie and the free ranking keeps the
+    crawl cycle: the default (non-gaited) plan on flat steps LH, LF, RH, RF, LH, ..."""
+    _scenario, result = planned("flat")
+    assert result.success and result.plan.summary["leg_order"] == "free"
+    placed = _placed_legs(result.plan)
+    crawl = ("LH", "LF", "RH", "RF")
+    assert placed == [crawl[i % 4] for i in range(len(placed))]
+
+
+def test_three_contact_mode_moves_the_body_on_three_feet_only(tmp_path):
+    """contact_mode "three" (Hong & Cipra Section 3.1): after the start (all feet down) lifts
+    one foot, the body moves only while exactly three feet are in contact; each step places the
+    free limb and lifts another at the same body pose. Re-verified from plan.json."""
+    scenario = load_scenario("flat").with_goal(displacement=[0.12, 0.0, 0.0])
+    result = plan_scenario(scenario, contact_mode="three", max_expansions=40)
+    assert result.success, result.message
+    plan = result.plan
+    assert plan.summary["contact_mode"] == "three"
+    report = verify_plan(write_plan(plan, tmp_path / "plan.json"), terrain=scenario.terrain)
+    assert report.ok, report.failures[:5]
+    states = plan.states
+    first_lift = next(i for i, s in enumerate(states) if s.phase == "lift")
+    moving = [
+        i
+        for i in range(first_lift + 1, len(states))
+        if np.linalg.norm(states[i].base_position - states[i - 1].base_position) > 1e-9
+        or rotation_angle(states[i].base_quaternion, states[i - 1].base_quaternion) > 1e-6
+    ]
+    assert moving, "the body moved"
+    for i in moving:
+        assert len(states[i].contacts) == 3 and len(states[i - 1].contacts) == 3, i
+    # every place is followed by a lift at the same base pose (place the free limb, lift
+    # another): the robot never has four feet down while its body moves
+    for i, s in enumerate(states):
+        if s.phase == "place":
+            nxt = states[i + 1]
+            assert nxt.phase == "lift" and nxt.swing_leg != s.swing_leg
+            np.testing.assert_allclose(nxt.base_position, s.base_position, atol=1e-12)
+    assert len(set(_placed_legs(plan))) == 4  # every foot stepped
+
+
+def test_leg_order_and_contact_mode_are_checked():
+    with pytest.raises(SearchSettingsError, match="leg_order must be one of free, gait, cycle"):
+        plan_scenario("flat", leg_order="wave")
+    with pytest.raises(SearchSettingsError, match="contact_mode must be one of all, three"):
+        plan_scenario("flat", contact_mode="two")
