@@ -116,6 +116,7 @@ from planner.body_pose import BodyModel, SupportFrame, rotation_to_quaternion
 from planner.errors import PlannerError, SearchSettingsError
 from planner.plan import Plan, PlanState
 from planner.support_phase import PhaseSettings, plan_support_phase
+from scenarios.scenario import CANDIDATE_FILTER_KEYS
 
 __all__ = [
     "CONTACT_MODES",
@@ -172,7 +173,9 @@ class SearchSettings:
         step_fractions: the target foothold is approached by these fractions of the full step,
             ``candidates / len(step_fractions)`` candidates nearest each.
         probe_height, edge_clearance, edge_radius: which footholds are candidates (flat and
-            free around the foot, see ``_Search._edge_clearance``).
+            free around the foot, see ``_Search._edge_clearance``); a scenario's ``[planner]``
+            keys of the same names (and ``shin_clearance``) replace the defaults here unless
+            the settings passed set another value.
         shin_clearance: a candidate foothold of a leg is kept only when its lower leg, held as in
             the start stance, stays clear of the terrain (``_Search._shin_clear``; 0: off).
         prescore_pool: candidates whose lift stance is valid kept for ranking.
@@ -407,6 +410,17 @@ class _Search:
             settings.step_length if settings.step_length is not None else sc.step_length
         )
         self.threshold = float(sc.margin_threshold)
+        # the scenario's candidate filters ([planner] keys) unless set here
+        defaults = SearchSettings()
+        settings = replace(
+            settings,
+            **{
+                key: float(getattr(sc, key))
+                for key in CANDIDATE_FILTER_KEYS
+                if getattr(sc, key, None) is not None
+                and getattr(settings, key) == getattr(defaults, key)
+            },
+        )
         self.s = settings
         legs = tuple(self.robot.leg_names)
         if settings.gait is not None:

@@ -613,6 +613,8 @@ def _foothold_failures(plan: Plan, terrain: Any, tol: Tolerances) -> dict[int, l
     contacts: list[PlanContact] = []
     for i, state in enumerate(plan.states):
         for c in state.contacts:
+            if c.is_tether:
+                continue  # a cable's point is on the robot (its anchor is checked in check 2)
             key = (c.leg, *c.position.tolist(), *c.normal.tolist(), c.mu)
             if key not in rows:
                 rows[key] = []

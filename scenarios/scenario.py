@@ -235,6 +235,11 @@ class PlannerSettings:
             the centre of mass can move horizontally before no force solution exists); ``None``
             in a mapping built by hand means the robot's default
             (:func:`default_min_com_margin`), which :func:`parse_scenario` fills in.
+        probe_height, edge_clearance, edge_radius, shin_clearance: the search's candidate
+            foothold filters (m; ``planner.search.SearchSettings``, same names), ``None`` for
+            the search's defaults. Small holds need small values: a foot 8 mm from the front
+            edge of a 3 cm deep hold next to a wall passes only ``edge_radius <= 0.007`` and
+            ``edge_clearance`` below its distance to the wall.
     """
 
     margin_threshold: float = 0.05
@@ -249,6 +254,10 @@ class PlannerSettings:
     max_normal_force: float | None = None
     opening: str = "angle"
     min_com_margin: float | None = None
+    probe_height: float | None = None
+    edge_clearance: float | None = None
+    edge_radius: float | None = None
+    shin_clearance: float | None = None
 
     def priority_array(self, legs: Any) -> np.ndarray:
         """Priorities of ``legs`` (names) in that order."""
@@ -431,6 +440,11 @@ class Scenario:
                 "max_normal_force": s.max_normal_force,
                 "opening": s.opening,
                 "min_com_margin": s.min_com_margin,
+                **{
+                    key: getattr(s, key)
+                    for key in CANDIDATE_FILTER_KEYS
+                    if getattr(s, key) is not None
+                },
             },
             "payload": None
             if self.payload is None
@@ -1238,7 +1252,14 @@ _PLANNER_KEYS = (
     "max_normal_force",
     "opening",
     "min_com_margin",
+    "probe_height",
+    "edge_clearance",
+    "edge_radius",
+    "shin_clearance",
 )
+
+#: ``[planner]`` keys of the search's candidate foothold filters (:class:`PlannerSettings`).
+CANDIDATE_FILTER_KEYS = ("probe_height", "edge_clearance", "edge_radius", "shin_clearance")
 
 #: The default CoM margin threshold is this fraction of the standing CoM height
 #: (:func:`default_min_com_margin`).
@@ -1314,6 +1335,7 @@ def _settings(r: _Reader, raw: Any, legs: tuple[str, ...], robot: Any) -> Planne
             table, "planner", "opening", r.string, defaults.opening, ("angle", "friction")
         ),
         min_com_margin=float(min_com),
+        **{key: num(key, None, 0.0, False) for key in CANDIDATE_FILTER_KEYS},
     )
 
 

@@ -553,3 +553,35 @@ def test_the_cli_allow_paths_option(tmp_path, monkeypatch, capsys):
     assert main(["scenarios", "show", str(path), "--allow-paths", str(tmp_path / "shared")]) == 0
     assert "slab" in capsys.readouterr().out
     assert "STANCEPLAN_ALLOW_PATHS" not in os.environ  # main restores the environment
+
+
+def test_candidate_filter_keys_reach_the_search():
+    """``[planner] probe_height / edge_clearance / edge_radius / shin_clearance`` (small holds
+    need small ones) are read, written back by to_dict, checked, and become the search's
+    settings unless the caller sets another value."""
+    from planner.search import SearchSettings, _Search
+
+    data = {
+        "robot": {"name": "solo12"},
+        "surfaces": [{"type": "plane", "mu": 0.6, "size": [2.0, 2.0]}],
+        "start": {"position": [0.0, 0.0], "footholds": "auto"},
+        "goal": {"position": [0.3, 0.0, 0.23], "tolerance": 0.05},
+        "planner": {"edge_radius": 0.005, "edge_clearance": 0.015, "shin_clearance": 0.0},
+    }
+    scenario = parse_scenario(data)
+    s = scenario.settings
+    assert (s.edge_radius, s.edge_clearance, s.shin_clearance, s.probe_height) == (
+        0.005, 0.015, 0.0, None
+    )  # fmt: skip
+    planner_dict = scenario.to_dict()["planner"]
+    assert planner_dict["edge_radius"] == 0.005 and "probe_height" not in planner_dict
+    search = _Search(scenario, SearchSettings())
+    defaults = SearchSettings()
+    assert (search.s.edge_radius, search.s.edge_clearance, search.s.shin_clearance) == (
+        0.005, 0.015, 0.0
+    )  # fmt: skip
+    assert search.s.probe_height == defaults.probe_height
+    assert _Search(scenario, SearchSettings(edge_radius=0.01)).s.edge_radius == 0.01
+    data["planner"] = {"edge_radius": -0.01}
+    with pytest.raises(errors.ScenarioFileError, match="edge_radius"):
+        parse_scenario(data)

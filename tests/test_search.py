@@ -464,3 +464,51 @@ def test_leg_order_and_contact_mode_are_checked():
         plan_scenario("flat", leg_order="wave")
     with pytest.raises(SearchSettingsError, match="contact_mode must be one of all, three"):
         plan_scenario("flat", contact_mode="two")
+
+
+# -- climbing (issue 14 items 3-5) ---------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_tethered_slope_is_climbed_on_its_rope(planned, tmp_path):
+    """The hexapod climbs the 65 deg slab (mu 0.7) held by its 16 N rope: the plan arrives, and
+    from plan.json alone (verify_plan: equilibrium with every contact, the cable's force along
+    the line to its anchor and within its tension, torques within the XM430's real limits, the
+    CoM margin recomputed) every state holds; every state carries the rope, and without it (the
+    same feet, forces re-solved by forcedist) no state of the climb has a force solution."""
+    from robots import load_robot
+
+    scenario, result = planned("tethered-slope")
+    assert result.success, result.message
+    plan = read_plan(write_plan(result.plan, tmp_path / "plan.json"))
+    report = verify_plan(plan, terrain=scenario.terrain)
+    assert report.ok, report.failures[:5]
+    assert report.reached_goal
+    robot = load_robot("hexapod")
+    (tether,) = scenario.tethers
+    assert plan.min_margin >= scenario.settings.margin_threshold
+    for i, state in enumerate(plan.states):
+        (rope,) = state.tethers
+        assert rope.leg == "rope" and rope.max_tension == tether.max_tension
+        np.testing.assert_allclose(rope.anchor, tether.anchor_in_world, atol=1e-12)
+        tension = state.tether_tensions["rope"]
+        assert 0.0 <= tension <= tether.max_tension * (1 + 1e-6), (i, tension)
+        assert state.com_margin >= plan.com_margin_threshold - 1e-4
+        for leg, tau in state.torques.items():
+            assert np.all(np.abs(tau) <= robot.leg(leg).effort_limits * (1 + 1e-6)), (i, leg)
+    # the rope carries most of the downhill pull W sin 65 = 21.2 N in every state
+    tensions = np.array([s.tether_tensions["rope"] for s in plan.states])
+    assert np.all(tensions >= 0.5 * tether.max_tension)
+    # the feet alone cannot hold any state of the climb: drop the cable, re-solve exactly
+    for state in plan.states[:: max(1, len(plan.states) // 8)]:
+        # (no torque rows either: a relaxation, so infeasible here is infeasible with them)
+        feet = [c for c in state.contacts if not c.is_tether]
+        problem = ContactProblem(
+            tuple(
+                Contact(position=c.position - state.base_position, normal=c.normal, mu=c.mu)
+                for c in feet
+            ),
+            state.wrench_force,
+            state.wrench_moment,
+        )
+        assert not solve_exact(problem).feasible

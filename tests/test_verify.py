@@ -417,6 +417,12 @@ def test_tethered_plan_verifies_from_file(tethered, tmp_path):
     path.write_text(json.dumps(tethered))
     report = verify_plan(path, require_goal=False)
     assert report.ok, report.failures
+    # the feet against the terrain (check 8); the rope's point is on the robot, not a foothold
+    from scenarios import load_scenario
+
+    terrain = load_scenario("tethered-slope").terrain
+    on_terrain = verify_plan(path, require_goal=False, terrain=terrain)
+    assert on_terrain.ok, on_terrain.failures
     plan = read_plan(path)
     for state, checked in zip(plan.states, report.states, strict=True):
         (rope,) = state.tethers
