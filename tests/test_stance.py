@@ -272,6 +272,16 @@ def test_torque_limits_bind_and_change_the_optimum(flat):
     assert np.max(np.abs(residual)) < 1e-6 * 104.5  # equilibrium with the payload (N, N m)
     oracle = _cvxpy_opening_scale(robot, limited, 2.7)
     assert limited.opening_scale == pytest.approx(oracle, abs=1e-5)
+    # the batched path (evaluate_many: foothold maps, the search) keeps the same binding rows,
+    # also beside a stance whose legs have other rows (three legs: the fourth lifted)
+    evaluator = StanceEvaluator.from_scenario(flat, payload=payload)
+    three = _start_stance(flat, drop=(robot.leg_names[0],))
+    batch = evaluator.evaluate_many([stance, three, stance])
+    for one in (batch[0], batch[2]):
+        assert one.ok and one.opening_scale == pytest.approx(limited.opening_scale, abs=1e-7)
+        assert np.max(np.abs(one.torques.tau)) == pytest.approx(2.7, rel=1e-6)
+    alone = evaluator.evaluate(three)
+    assert batch[1].feasible == alone.feasible and batch[1].reason == alone.reason
 
 
 def test_margin_threshold_reason(incline):
@@ -391,6 +401,9 @@ def test_com_margin_settings_are_checked(flat):
         StanceEvaluator.from_scenario(flat, com_margin="fast")
     with pytest.raises(StanceFormatError, match="cannot check"):
         StanceEvaluator.from_scenario(flat, com_margin="off", min_com_margin=0.01)
+    for bad in (0.0, -5.0, float("nan"), float("inf")):
+        with pytest.raises(StanceFormatError, match="max_normal_force must be > 0 N, got"):
+            StanceEvaluator.from_scenario(flat, max_normal_force=bad)
     assert StanceEvaluator.from_scenario(flat).min_com_margin == pytest.approx(
         flat.settings.min_com_margin
     )
