@@ -25,7 +25,8 @@ The machine's speed (10^6 Python float additions) and its load average are print
 after: the machine is shared, compare rows of the same run. Single-threaded BLAS when run via
 ``benchmarks/run_all.py``.
 
-Usage: ``python benchmarks/bench_forcedist.py [--quick]`` (--quick: smaller samples).
+Usage: ``python benchmarks/bench_forcedist.py [--quick] [--all]`` (--quick: smaller samples;
+--all: also the rows of :data:`SLOW_ROWS`).
 """
 
 from __future__ import annotations
@@ -53,6 +54,10 @@ PLAN = [
     (100, 2, 8, 1, 1),
     (1000, 1, 1, 1, 1),
 ]
+#: rows left out by default (--all runs them): the hard family's 1000-contact stances fall to
+#: the general conic path (its phase one at the real cones has a huge squeeze slack that the
+#: interior kernel does not converge on), ~3 min per stance on this machine
+SLOW_ROWS = {("hard", 1000)}
 
 
 def machine_speed() -> float:
@@ -186,8 +191,12 @@ def main(argv) -> int:
     )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     started = time.perf_counter()
+    skipped = []
     for family_name, family in FAMILIES.items():
         for k, n_single, n_batch, runs, n_cvx in plan:
+            if (family_name, k) in SLOW_ROWS and "--all" not in argv:
+                skipped.append(f"{family_name} k={k}")
+                continue
             stances = family(max(n_batch, n_single), k, seed=100 + k)
             probs = problems(stances, range(n_single))
             times, results = single_stance(probs, 2 if n_single > 1 else 1)
@@ -235,6 +244,8 @@ def main(argv) -> int:
         f"{', '.join(f'k={k}: {b}' for k, _n, b, *_ in plan)}. "
         f"Total {time.perf_counter() - started:.0f} s."
     )
+    if skipped:
+        print(f"Not run (slow, --all runs them): {', '.join(skipped)}.")
     print(
         "The k = 3 `solve --batch` target (>= 1,000x, 100,000 lines < 30 s, < 300 MB) is measured "
         "by benchmarks/bench_cli_batch.py."

@@ -89,6 +89,8 @@ ZERO_RELS = (1e-4, 1e-3, 1e-2, 3e-2, 1e-1)
 #: residual: the root is the KKT point's). Four feet and more often have a non-unique optimum
 #: (internal forces): the undamped KKT matrix is then singular and Newton diverges.
 POLISH_REG = 1e-8
+#: More contacts than this skip the polish (dense KKT matrix) for the strict bracket.
+POLISH_MAX_K = 24
 
 
 class InteriorSolution(NamedTuple):
@@ -648,7 +650,7 @@ def solve_interior(
         the row n_i^T; padding rows all zero with a bound >= 0), or None.
         opening: ``"angle"`` or ``"friction"``.
         tol: interior point tolerance (scaled units); max_solves: values of t at most;
-        max_iter: interior point iterations per solve at most.
+        max_iter: interior point iterations per solve at most (at least 20 + 2 sqrt(k)).
         polish: hand over to the KKT polish near the root (step 2 stops at a 1e-4 bracket);
             the stances it leaves undecided (a degenerate optimum: non-unique multipliers, e.g.
             mirror-symmetric feet with their torque rows binding) are solved once more with
@@ -662,6 +664,10 @@ def solve_interior(
         positions, normals, mu, priorities, force, moment, limit_matrices, limit_bounds
     )
     Nst, k = geo.mu.shape
+    # the polish's KKT matrix is dense, (4k + 7 + k m)^2: many contacts take the bracket
+    polish = polish and k <= POLISH_MAX_K
+    # interior point iterations grow with the number of cone blocks (~ sqrt(k))
+    max_iter = max(max_iter, int(20 + 2 * np.sqrt(k)))
     G = geo.G
     phi, mu, P, friction, t_max = geo.phi, geo.mu, geo.P, geo.friction, geo.t_max
     status = np.zeros(Nst, dtype=int)
@@ -1072,7 +1078,7 @@ def _finish(idx, geo, state, units, angle, out, polish=True):
     # root, typical of cables and limit rows that bind): each guess's polished point is certified
     # independently below, so a wrong guess costs time, never a wrong answer
     todo = np.ones(idx.size, dtype=bool)
-    for zero_rel in ZERO_RELS if polish else ():
+    for zero_rel in ZERO_RELS if geo.mu.shape[1] <= POLISH_MAX_K else ():
         ti = np.nonzero(todo)[0]
         if ti.size == 0:
             break
