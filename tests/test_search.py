@@ -534,3 +534,22 @@ def test_tethered_slope_is_climbed_on_its_rope(planned, tmp_path):
             state.wrench_moment,
         )
         assert not solve_exact(problem).feasible
+
+
+@pytest.mark.slow
+def test_hexapod_walks_on_flat_ground(planned, tmp_path):
+    """The six-legged robot plans the shipped flat scenario (its goal is relative to the start,
+    so the hexapod walks 0.3 m at its own height): re-verified from plan.json, every foot
+    stepped, five or six feet down in every state (contact_mode "all"), torques within the
+    XM430's 4.1 N m."""
+    scenario, result = planned("flat", robot="hexapod")
+    assert result.success, result.message
+    plan = read_plan(write_plan(result.plan, tmp_path / "plan.json"))
+    assert plan.robot == "hexapod"
+    report = verify_plan(plan, terrain=scenario.terrain)
+    assert report.ok, report.failures[:5]
+    assert report.reached_goal
+    assert {len(s.contacts) for s in plan.states} == {5, 6}
+    assert set(_placed_legs(plan)) == set(scenario.robot.leg_names)
+    assert plan.summary["max_torque_ratio"] <= 1.0 + 1e-6
+    assert plan.min_margin >= scenario.settings.margin_threshold
