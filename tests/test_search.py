@@ -328,7 +328,7 @@ def _along(name: str, distance: float) -> list[float]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "distance"), [("incline", 1.2), ("flat", 2.4)])
+@pytest.mark.parametrize(("name", "distance"), [("incline", 1.2), ("flat", 2.4), ("chimney", 0.24)])
 def test_longer_goals_plan_verify_and_arrive(name, distance, tmp_path, planned):
     scenario, result = planned(name, displacement=_along(name, distance))
     _check(scenario, result, tmp_path, resolve_every=25)
@@ -347,3 +347,209 @@ def test_other_robots_plan_at_their_own_height(name, robot, tmp_path, planned):
     last = result.plan.states[-1].base_position
     start = scenario.start.base_pose.position
     assert last[2] - start[2] == pytest.approx(scenario.goal.displacement[2], abs=0.02)
+
+
+# -- leg choice (issue 14 item 2) ---------------------------------------------------------------
+
+MUD_ISLAND = """name = "mud-island"
+description = "LH stands on the only hold in a patch of mud; walk 0.09 m forward."
+
+[robot]
+name = "solo12"
+
+[[surfaces]]
+name = "mud"
+type = "box"
+mu = 0.8
+size = [0.48, 0.45, 0.1]
+center = [-0.21, 0.225, -0.05]
+foothold = false
+
+[[surfaces]]
+name = "ground_front"
+type = "plane"
+mu = 0.8
+size = [0.97, 1.0]
+center = [0.515, 0.0, 0.0]
+
+[[surfaces]]
+name = "ground_right"
+type = "plane"
+mu = 0.8
+size = [0.48, 0.5]
+center = [-0.21, -0.25, 0.0]
+
+[[surfaces]]
+name = "pad"
+type = "box"
+mu = 0.8
+size = [0.04, 0.04, 0.01]
+center = [-0.1446, 0.1689, 0.005]
+
+[start]
+position = [0.0, 0.0, 0.2319]
+[start.footholds]
+LF = [0.1946, 0.1689, 0.0]
+RF = [0.1946, -0.1689, 0.0]
+LH = [-0.1446, 0.1689, 0.01]
+RH = [-0.1946, -0.1689, 0.0]
+
+[goal]
+displacement = [0.09, 0.0, 0.0]
+tolerance = 0.02
+
+[planner]
+margin_threshold = 0.1
+time_limit = 600
+max_expansions = 40
+seed = 0
+foothold_spacing = 0.03
+"""
+
+
+def _placed_legs(plan) -> list[str]:
+    return [s.swing_leg for s in plan.states if s.phase == "place"]
+
+
+def test_non_gaited_search_steps_another_leg_where_the_crawl_fails(tmp_path):
+    """Solo-12's left hind foot stands on the only hold in a patch of mud (no foothold within a
+    step) and needs no step: the strict crawl (LH first) has no child; the non-gaited search
+    ranks LH last (within its arrival slack), steps the three others and arrives, every state
+    re-verified from plan.json."""
+    path = tmp_path / "mud-island.toml"
+    path.write_text(MUD_ISLAND)
+    scenario = load_scenario(path)
+    crawl = plan_scenario(scenario, leg_order="cycle")
+    assert not crawl.success
+    assert crawl.failure.stage == "frontier"
+    assert crawl.failure.check == "leg LH: no candidate foothold within one step"
+    free = plan_scenario(scenario)
+    assert free.plan.summary["leg_order"] == "free"
+    assert free.success, free.message
+    placed = _placed_legs(free.plan)
+    assert "LH" not in placed and {"LF", "RF", "RH"} <= set(placed)
+    report = verify_plan(write_plan(free.plan, tmp_path / "plan.json"), terrain=scenario.terrain)
+    assert report.ok, report.failures[:5]
+    assert report.reached_goal
+    lh = [s for s in free.plan.states if "LH" in s.legs]
+    assert len(lh) == len(free.plan.states)  # LH never leaves its pad
+    points = np.array([c.position for s in free.plan.states for c in s.contacts])
+    nearest = scenario.terrain.closest_points(points)
+    names = {scenario.terrain.names[k] for k in nearest.surface_index}
+    assert names <= {"ground_front", "ground_right", "pad"}  # no foot in the mud
+
+
+def test_free_leg_order_walks_the_crawl_on_level_ground(planned):
+    """Where every foot is a full step behind, all legs tie and the free ranking keeps the
+    crawl cycle: the default (non-gaited) plan on flat steps LH, LF, RH, RF, LH, ..."""
+    _scenario, result = planned("flat")
+    assert result.success and result.plan.summary["leg_order"] == "free"
+    placed = _placed_legs(result.plan)
+    crawl = ("LH", "LF", "RH", "RF")
+    assert placed == [crawl[i % 4] for i in range(len(placed))]
+
+
+def test_three_contact_mode_moves_the_body_on_three_feet_only(tmp_path):
+    """contact_mode "three" (Hong & Cipra Section 3.1): after the start (all feet down) lifts
+    one foot, the body moves only while exactly three feet are in contact; each step places the
+    free limb and lifts another at the same body pose. Re-verified from plan.json."""
+    scenario = load_scenario("flat").with_goal(displacement=[0.12, 0.0, 0.0])
+    result = plan_scenario(scenario, contact_mode="three", max_expansions=40)
+    assert result.success, result.message
+    plan = result.plan
+    assert plan.summary["contact_mode"] == "three"
+    report = verify_plan(write_plan(plan, tmp_path / "plan.json"), terrain=scenario.terrain)
+    assert report.ok, report.failures[:5]
+    states = plan.states
+    first_lift = next(i for i, s in enumerate(states) if s.phase == "lift")
+    moving = [
+        i
+        for i in range(first_lift + 1, len(states))
+        if np.linalg.norm(states[i].base_position - states[i - 1].base_position) > 1e-9
+        or rotation_angle(states[i].base_quaternion, states[i - 1].base_quaternion) > 1e-6
+    ]
+    assert moving, "the body moved"
+    for i in moving:
+        assert len(states[i].contacts) == 3 and len(states[i - 1].contacts) == 3, i
+    # every place is followed by a lift at the same base pose (place the free limb, lift
+    # another): the robot never has four feet down while its body moves
+    for i, s in enumerate(states):
+        if s.phase == "place":
+            nxt = states[i + 1]
+            assert nxt.phase == "lift" and nxt.swing_leg != s.swing_leg
+            np.testing.assert_allclose(nxt.base_position, s.base_position, atol=1e-12)
+    assert len(set(_placed_legs(plan))) == 4  # every foot stepped
+
+
+def test_leg_order_and_contact_mode_are_checked():
+    with pytest.raises(SearchSettingsError, match="leg_order must be one of free, gait, cycle"):
+        plan_scenario("flat", leg_order="wave")
+    with pytest.raises(SearchSettingsError, match="contact_mode must be one of all, three"):
+        plan_scenario("flat", contact_mode="two")
+
+
+# -- climbing (issue 14 items 3-5) ---------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_tethered_slope_is_climbed_on_its_rope(planned, tmp_path):
+    """The hexapod climbs the 65 deg slab (mu 0.7) held by its 16 N rope: the plan arrives, and
+    from plan.json alone (verify_plan: equilibrium with every contact, the cable's force along
+    the line to its anchor and within its tension, torques within the XM430's real limits, the
+    CoM margin recomputed) every state holds; every state carries the rope, and without it (the
+    same feet, forces re-solved by forcedist) no state of the climb has a force solution."""
+    from robots import load_robot
+
+    scenario, result = planned("tethered-slope")
+    assert result.success, result.message
+    plan = read_plan(write_plan(result.plan, tmp_path / "plan.json"))
+    report = verify_plan(plan, terrain=scenario.terrain)
+    assert report.ok, report.failures[:5]
+    assert report.reached_goal
+    robot = load_robot("hexapod")
+    (tether,) = scenario.tethers
+    assert plan.min_margin >= scenario.settings.margin_threshold
+    for i, state in enumerate(plan.states):
+        (rope,) = state.tethers
+        assert rope.leg == "rope" and rope.max_tension == tether.max_tension
+        np.testing.assert_allclose(rope.anchor, tether.anchor_in_world, atol=1e-12)
+        tension = state.tether_tensions["rope"]
+        assert 0.0 <= tension <= tether.max_tension * (1 + 1e-6), (i, tension)
+        assert state.com_margin >= plan.com_margin_threshold - 1e-4
+        for leg, tau in state.torques.items():
+            assert np.all(np.abs(tau) <= robot.leg(leg).effort_limits * (1 + 1e-6)), (i, leg)
+    # the rope carries most of the downhill pull W sin 65 = 21.2 N in every state
+    tensions = np.array([s.tether_tensions["rope"] for s in plan.states])
+    assert np.all(tensions >= 0.5 * tether.max_tension)
+    # the feet alone cannot hold any state of the climb: drop the cable, re-solve exactly
+    for state in plan.states[:: max(1, len(plan.states) // 8)]:
+        # (no torque rows either: a relaxation, so infeasible here is infeasible with them)
+        feet = [c for c in state.contacts if not c.is_tether]
+        problem = ContactProblem(
+            tuple(
+                Contact(position=c.position - state.base_position, normal=c.normal, mu=c.mu)
+                for c in feet
+            ),
+            state.wrench_force,
+            state.wrench_moment,
+        )
+        assert not solve_exact(problem).feasible
+
+
+@pytest.mark.slow
+def test_hexapod_walks_on_flat_ground(planned, tmp_path):
+    """The six-legged robot plans the shipped flat scenario (its goal is relative to the start,
+    so the hexapod walks 0.3 m at its own height): re-verified from plan.json, every foot
+    stepped, five or six feet down in every state (contact_mode "all"), torques within the
+    XM430's 4.1 N m."""
+    scenario, result = planned("flat", robot="hexapod")
+    assert result.success, result.message
+    plan = read_plan(write_plan(result.plan, tmp_path / "plan.json"))
+    assert plan.robot == "hexapod"
+    report = verify_plan(plan, terrain=scenario.terrain)
+    assert report.ok, report.failures[:5]
+    assert report.reached_goal
+    assert {len(s.contacts) for s in plan.states} == {5, 6}
+    assert set(_placed_legs(plan)) == set(scenario.robot.leg_names)
+    assert plan.summary["max_torque_ratio"] <= 1.0 + 1e-6
+    assert plan.min_margin >= scenario.settings.margin_threshold
