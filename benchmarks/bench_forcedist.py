@@ -51,7 +51,7 @@ PLAN = [
     (4, 40, 2000, 2, 8),
     (6, 20, 500, 1, 6),
     (20, 6, 60, 1, 3),
-    (100, 2, 8, 1, 1),
+    (100, 2, 4, 1, 1),
     (1000, 1, 1, 1, 1),
 ]
 #: rows left out by default (--all runs them): the hard family's 1000-contact stances fall to
@@ -69,16 +69,28 @@ def machine_speed() -> float:
     return (time.perf_counter() - start) * 1e3
 
 
+#: Above this many contacts the cvxpy baseline is built with constants for every bisection step:
+#: the parametrised (DPP) form of a 1000-contact problem needs tens of GB to compile.
+CVXPY_PARAMETER_MAX_K = 100
+
+
 def cvxpy_bisection(k: int):
-    """A cvxpy + Clarabel bisection on s (to 1e-6) for k-contact stances, compiled once."""
+    """A cvxpy + Clarabel bisection on s (to 1e-6) for k-contact stances, compiled once (with
+    cvxpy Parameters; beyond :data:`CVXPY_PARAMETER_MAX_K` contacts one program per step)."""
     import cvxpy as cp
 
-    G = cp.Parameter((6, 3 * k))
-    w = cp.Parameter(6)
-    c = cp.Parameter(k, nonneg=True)
+    params = k <= CVXPY_PARAMETER_MAX_K
+    G = cp.Parameter((6, 3 * k)) if params else None
+    w = cp.Parameter(6) if params else None
+    c = cp.Parameter(k, nonneg=True) if params else None
     g = cp.Variable(3 * k)
-    cons = [G @ g + w == 0] + [cp.SOC(c[i] * g[3 * i + 2], g[3 * i : 3 * i + 2]) for i in range(k)]
-    program = cp.Problem(cp.Minimize(0), cons)
+
+    def program_of(G, w, c):
+        cons = [G @ g + w == 0]
+        cons += [cp.SOC(c[i] * g[3 * i + 2], g[3 * i : 3 * i + 2]) for i in range(k)]
+        return cp.Problem(cp.Minimize(0), cons)
+
+    program = program_of(G, w, c) if params else None
 
     def solve(problem) -> float:
         Gv = np.zeros((6, 3 * k))
@@ -91,16 +103,22 @@ def cvxpy_bisection(k: int):
             cross = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
             Gv[:3, 3 * i : 3 * i + 3] = R
             Gv[3:, 3 * i : 3 * i + 3] = cross @ R
-        G.value, w.value = Gv, problem.wrench
+        if params:
+            G.value, w.value = Gv, problem.wrench
         mu, P = problem.mu, problem.priorities
 
         def feasible(s: float) -> bool:
-            c.value = np.tan(np.arctan(mu) * np.clip(s / P, 0, 1))
+            opening = np.tan(np.arctan(mu) * np.clip(s / P, 0, 1))
+            if params:
+                c.value = opening
+                prog = program
+            else:
+                prog = program_of(Gv, problem.wrench, opening)
             try:
-                program.solve(solver=cp.CLARABEL)
+                prog.solve(solver=cp.CLARABEL)
             except cp.SolverError:
                 return False
-            return program.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+            return prog.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
 
         lo, hi = 0.0, float(P.max())
         if not feasible(hi):
