@@ -273,7 +273,7 @@ def test_shipped_scenario_page_frames_the_robot_and_reads_out_plan_json(
             assert seen["contacts"] == [c["leg"] for c in raw_state["contacts"]], where
             # each contact's row: its own |F_i| (N, 1 decimal) and N_i (3 decimals)
             for j, cells in enumerate(seen["contact_cells"]):
-                force = float(np.linalg.norm(raw_state["contacts"][j]["force"]))
+                force = float(np.linalg.norm(raw_state["forces"][j]))
                 assert _read_number(cells[1]) == pytest.approx(force, abs=0.051), (where, j)
                 margin_j = raw_state["margins"][j]
                 assert _read_number(cells[2]) == pytest.approx(margin_j, abs=5e-4), (where, j)
