@@ -25,7 +25,8 @@ The machine's speed (10^6 Python float additions) and its load average are print
 after: the machine is shared, compare rows of the same run. Single-threaded BLAS when run via
 ``benchmarks/run_all.py``.
 
-Usage: ``python benchmarks/bench_forcedist.py [--quick]`` (--quick: smaller samples).
+Usage: ``python benchmarks/bench_forcedist.py [--quick] [--all]`` (--quick: smaller samples;
+--all: also the rows of :data:`SLOW_ROWS`).
 """
 
 from __future__ import annotations
@@ -50,9 +51,13 @@ PLAN = [
     (4, 40, 2000, 2, 8),
     (6, 20, 500, 1, 6),
     (20, 6, 60, 1, 3),
-    (100, 2, 8, 1, 1),
+    (100, 2, 4, 1, 1),
     (1000, 1, 1, 1, 1),
 ]
+#: rows left out by default (--all runs them): the hard family's 1000-contact stances fall to
+#: the general conic path (its phase one at the real cones has a huge squeeze slack that the
+#: interior kernel does not converge on), ~3 min per stance on this machine
+SLOW_ROWS = {("hard", 1000)}
 
 
 def machine_speed() -> float:
@@ -64,16 +69,28 @@ def machine_speed() -> float:
     return (time.perf_counter() - start) * 1e3
 
 
+#: Above this many contacts the cvxpy baseline is built with constants for every bisection step:
+#: the parametrised (DPP) form of a 1000-contact problem needs tens of GB to compile.
+CVXPY_PARAMETER_MAX_K = 100
+
+
 def cvxpy_bisection(k: int):
-    """A cvxpy + Clarabel bisection on s (to 1e-6) for k-contact stances, compiled once."""
+    """A cvxpy + Clarabel bisection on s (to 1e-6) for k-contact stances, compiled once (with
+    cvxpy Parameters; beyond :data:`CVXPY_PARAMETER_MAX_K` contacts one program per step)."""
     import cvxpy as cp
 
-    G = cp.Parameter((6, 3 * k))
-    w = cp.Parameter(6)
-    c = cp.Parameter(k, nonneg=True)
+    params = k <= CVXPY_PARAMETER_MAX_K
+    G = cp.Parameter((6, 3 * k)) if params else None
+    w = cp.Parameter(6) if params else None
+    c = cp.Parameter(k, nonneg=True) if params else None
     g = cp.Variable(3 * k)
-    cons = [G @ g + w == 0] + [cp.SOC(c[i] * g[3 * i + 2], g[3 * i : 3 * i + 2]) for i in range(k)]
-    program = cp.Problem(cp.Minimize(0), cons)
+
+    def program_of(G, w, c):
+        cons = [G @ g + w == 0]
+        cons += [cp.SOC(c[i] * g[3 * i + 2], g[3 * i : 3 * i + 2]) for i in range(k)]
+        return cp.Problem(cp.Minimize(0), cons)
+
+    program = program_of(G, w, c) if params else None
 
     def solve(problem) -> float:
         Gv = np.zeros((6, 3 * k))
@@ -86,16 +103,22 @@ def cvxpy_bisection(k: int):
             cross = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
             Gv[:3, 3 * i : 3 * i + 3] = R
             Gv[3:, 3 * i : 3 * i + 3] = cross @ R
-        G.value, w.value = Gv, problem.wrench
+        if params:
+            G.value, w.value = Gv, problem.wrench
         mu, P = problem.mu, problem.priorities
 
         def feasible(s: float) -> bool:
-            c.value = np.tan(np.arctan(mu) * np.clip(s / P, 0, 1))
+            opening = np.tan(np.arctan(mu) * np.clip(s / P, 0, 1))
+            if params:
+                c.value = opening
+                prog = program
+            else:
+                prog = program_of(Gv, problem.wrench, opening)
             try:
-                program.solve(solver=cp.CLARABEL)
+                prog.solve(solver=cp.CLARABEL)
             except cp.SolverError:
                 return False
-            return program.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+            return prog.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
 
         lo, hi = 0.0, float(P.max())
         if not feasible(hi):
@@ -186,8 +209,12 @@ def main(argv) -> int:
     )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     started = time.perf_counter()
+    skipped = []
     for family_name, family in FAMILIES.items():
         for k, n_single, n_batch, runs, n_cvx in plan:
+            if (family_name, k) in SLOW_ROWS and "--all" not in argv:
+                skipped.append(f"{family_name} k={k}")
+                continue
             stances = family(max(n_batch, n_single), k, seed=100 + k)
             probs = problems(stances, range(n_single))
             times, results = single_stance(probs, 2 if n_single > 1 else 1)
@@ -235,6 +262,8 @@ def main(argv) -> int:
         f"{', '.join(f'k={k}: {b}' for k, _n, b, *_ in plan)}. "
         f"Total {time.perf_counter() - started:.0f} s."
     )
+    if skipped:
+        print(f"Not run (slow, --all runs them): {', '.join(skipped)}.")
     print(
         "The k = 3 `solve --batch` target (>= 1,000x, 100,000 lines < 30 s, < 300 MB) is measured "
         "by benchmarks/bench_cli_batch.py."
