@@ -342,8 +342,8 @@ def test_longer_goals_plan_verify_and_arrive(name, distance, tmp_path, planned):
 def test_other_robots_plan_at_their_own_height(name, robot, tmp_path, planned):
     """The goal is relative to each robot's settled start: go1 arrives at its standing height
     (0.274 m) instead of crouching to solo12's 0.232 m, anymal_c walks at its 0.54 m.
-    (incline with anymal_c planned with the crawl order of 55749a2; with the free leg order of
-    e60d73d it reaches 0.044 m of the goal and runs into the backstop: API.md S.3.)"""
+    (incline with anymal_c: on main 965992a it reaches 0.044 m of the goal after 8 steps and
+    runs into the backstop, with the free leg order and with the gait order alike: API.md S.3.)"""
     scenario, result = planned(name, robot=robot)
     _check(scenario, result, tmp_path, resolve_every=25)
     last = result.plan.states[-1].base_position
