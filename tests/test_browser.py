@@ -253,8 +253,13 @@ def test_shipped_scenario_page_frames_the_robot_and_reads_out_plan_json(
         assert name in first["heading"] and plan.robot in first["heading"]
         assert ("plan found" if plan.summary.get("success") else "no plan") in first["heading"]
         assert f"{plan.summary.get('steps', 0)} steps, {len(plan.states)} states" in first["sub"]
-        for k in _states_to_check(plan):
-            page.evaluate(f"stanceplan.showState({k})")
+        # long plans are drawn with a subset of their states (planner.scene max_frames): a
+        # state that is not drawn shows the last drawn state before it
+        drawn = page.evaluate("stanceplan.frames.map((f) => f.state)")
+        assert drawn[0] == 0 and drawn[-1] == len(plan.states) - 1 and drawn == sorted(drawn)
+        for want in _states_to_check(plan):
+            k = max(s for s in drawn if s <= want)
+            page.evaluate(f"stanceplan.showState({want})")
             seen = page.evaluate(VIEW_JS)
             state, raw_state = plan.states[k], raw["states"][k]
             where = f"{name} state {k} ({state.phase})"
