@@ -51,7 +51,7 @@ def test_grid_is_the_product_in_order_and_keys_are_unique():
 def test_overrides_are_split_into_scenario_and_search_settings():
     spec = parse_sweep_spec(
         _spec(
-            planner={"time_limit": 20, "max_expansions": 50},
+            planner={"time_limit": 20, "max_expansions": 50, "children": 5},
             settings=[
                 {"name": "a"},
                 {"name": "b", "time_limit": 5, "phase": {"first_evaluations": 10}},
@@ -59,11 +59,12 @@ def test_overrides_are_split_into_scenario_and_search_settings():
         )
     )
     a, b = spec.settings
-    assert a.planner == {"time_limit": 20} and a.search == {"max_expansions": 50}
+    # max_expansions is a scenario [planner] key (the search budget), children a search setting
+    assert a.planner == {"time_limit": 20, "max_expansions": 50} and a.search == {"children": 5}
     # the variant's own value wins over the common [planner] table
-    assert b.planner == {"time_limit": 5}
+    assert b.planner == {"time_limit": 5, "max_expansions": 50}
     kwargs = search_settings_from(b.search)
-    assert kwargs["max_expansions"] == 50
+    assert kwargs["children"] == 5
     assert kwargs["phase"].first_evaluations == 10
     assert kwargs["phase"].max_step == SearchSettings().phase.max_step
 
@@ -135,7 +136,7 @@ def test_fingerprint_changes_with_the_grid_only():
         ({"grid": {"scenarios": ["flat"], "colour": 1}}, "grid.colour: unknown key"),
         ({"planner": {"speed": 3}}, "planner.speed: unknown planner setting"),
         ({"planner": {"seed": 3}}, "planner.seed: the seed is a grid axis"),
-        ({"planner": {"max_expansions": "many"}}, "max_expansions must be a number"),
+        ({"planner": {"children": "many"}}, "children must be a number"),
         ({"settings": [{"name": "a"}, {"name": "a"}]}, "variant names must be unique"),
         ({"settings": [{"name": "a"}, {"time_limit": 2}]}, "settings[1].name"),
         ({"report": {"metrics": ["speed"]}}, "report.metrics[0]: unknown metric 'speed'"),
