@@ -70,7 +70,6 @@ ZERO = 3
 #: at the optimum means unbounded squeeze (the stance is left undecided).
 SQUEEZE_CAP = 1e4
 _E0 = np.array([1.0, 0.0, 0.0])
-_TRACE = False
 _DEBUG: dict = {}
 WARM = True
 COLD_BELOW = 1e-5
@@ -510,14 +509,6 @@ def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa):
                 - rc
             )
             ec = np.where(cab[..., None], ec * _E0, ec)
-            if _TRACE:
-                print(
-                    "  refine",
-                    np.abs(e1_).max(),
-                    np.abs(e3_).max(),
-                    np.abs(ed_).max(),
-                    np.abs(ec).max(),
-                )
             fix = solve(-ec, np.zeros_like(rsc), e1_, e3_, np.zeros_like(rs_eq), ed_)
             step = tuple(a + f for a, f in zip(step, fix, strict=True))
         return step
@@ -783,25 +774,6 @@ def solve_interior(
             )
             t_new = np.where(inside, t_new, np.where(past, below, middle))
             width = hi_a - lo_a
-            if _TRACE:
-                print(
-                    "solve",
-                    solve,
-                    "t",
-                    t[active][:3],
-                    "delta",
-                    p.delta[:3],
-                    "conv",
-                    conv[:3],
-                    "it",
-                    it[:3],
-                    "slope",
-                    slope[:3],
-                    "lo",
-                    lo_a[:3],
-                    "hi",
-                    hi_a[:3],
-                )
             closing = POLISH_FROM if polish else BRACKET
             closed = np.isfinite(width) & (width <= closing * np.maximum(1.0, hi_a))
             # near the root (Newton's correction below POLISH_FROM): the polish takes over from
