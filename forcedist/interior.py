@@ -70,7 +70,6 @@ ZERO = 3
 #: at the optimum means unbounded squeeze (the stance is left undecided).
 SQUEEZE_CAP = 1e4
 _E0 = np.array([1.0, 0.0, 0.0])
-_DEBUG: dict = {}
 WARM = True
 COLD_BELOW = 1e-5
 #: A solve whose previous delta was below this runs in extended precision.
@@ -546,7 +545,6 @@ def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa):
             for a, b_ in zip((du, dd, dy, dx, dz, ds, dzeta), alt, strict=True)
         )
         alpha = np.where(use, a_alt, alpha)
-    _DEBUG["alpha"] = alpha
     failed = ~np.isfinite(alpha) | (alpha < 1e-12)
     failed |= ~(np.all(np.isfinite(du), axis=(1, 2)) & np.all(np.isfinite(dy), axis=-1))
     alpha = np.where(failed | converged, 0.0, alpha)
