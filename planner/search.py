@@ -380,6 +380,23 @@ def _positive_int(value: Any, name: str) -> int:
     return int(value)
 
 
+def _round_robin(streams: list, limit: int):
+    """At most ``limit`` items of the iterators ``streams``, one of each in turn (each leg's
+    best child, then each leg's second best, ...); an exhausted stream drops out."""
+    streams = list(streams)
+    made = 0
+    while streams:
+        for stream in list(streams):
+            item = next(stream, None)
+            if item is None:
+                streams.remove(stream)
+                continue
+            made += 1
+            yield item
+            if made >= limit:
+                return
+
+
 class _Search:
     def __init__(self, scenario: Any, settings: SearchSettings) -> None:
         from scipy.spatial import cKDTree
@@ -921,16 +938,7 @@ class _Search:
         streams = [
             self._leg_children(node, leg, stance_index, 0.5 * rank) for rank, leg in enumerate(legs)
         ]
-        while streams:
-            for stream in list(streams):
-                child = next(stream, None)
-                if child is None:
-                    streams.remove(stream)
-                    continue
-                made += 1
-                yield child
-                if made >= self.s.children:
-                    return
+        yield from _round_robin(streams, self.s.children)
 
     def _leg_children(self, node: _Node, leg: str, stance_index, penalty: float):
         """The children of ``node`` that step ``leg`` (best lift first), lazily."""
@@ -1125,17 +1133,7 @@ class _Search:
                 self._place_children(node, leg, stance_index, 0.5 * rank)
                 for rank, leg in enumerate(legs)
             ]
-        made = 0
-        while streams:
-            for stream in list(streams):
-                child = next(stream, None)
-                if child is None:
-                    streams.remove(stream)
-                    continue
-                made += 1
-                yield child
-                if made >= self.s.children:
-                    return
+        yield from _round_robin(streams, self.s.children)
 
     def _lift_pose(self, node, feet, support, leg, q_hold, lean_to=None, also=None):
         """The best lift pose for lifting ``leg`` (on its foothold in ``feet``) with ``support``
