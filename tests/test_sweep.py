@@ -2,8 +2,9 @@
 worker killed mid-sweep loses no row, --resume computes only the missing points, a baseline with
 a regression makes the command fail and names it.
 
-The grid is kept light: the cheapest scenario (flat, Solo-12, ~1.5 s a plan) with two seeds and
-two settings variants, and a broken scenario file whose points are error rows.
+The grid is kept light: the cheapest scenario (flat, Solo-12, ~20 s of CPU a plan on main
+4392b80) with two seeds and two settings variants, and a broken scenario file whose points are
+error rows.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ scenarios = ["flat", "broken.toml"]
 robots = ["solo12"]
 seeds = [0, 1]
 [planner]
-time_limit = 120
+time_limit = 900
 [[settings]]
 name = "default"
 [[settings]]
@@ -81,7 +82,7 @@ def reference(spec, client, folder):
     return run_sweep(spec, folder / "reference", client, html=True)
 
 
-def _wait_idle(client, timeout=120.0):
+def _wait_idle(client, timeout=600.0):
     """Until no task is processing (a cancelled task may still run to its end)."""
     deadline = time.monotonic() + timeout
     while any(client.processing().values()):
@@ -101,7 +102,12 @@ def _same(a: SweepRow, b: SweepRow) -> bool:
     return x == y
 
 
-def test_rows_equal_the_same_plans_run_one_by_one(spec, reference, tmp_path):
+def test_rows_equal_the_same_plans_run_one_by_one(spec, reference, tmp_path, planned):
+    """Each row equals the plan of its point run one by one, without the sweep: the default
+    variant is ``stanceplan plan flat --seed S`` (the suite's shared ``planned("flat", S)``: the
+    sweep's time_limit 900 s and the scenario's 600 s are backstops neither run reaches, and a
+    plan does not depend on them, tests/test_search.py), the strict variant the scenario file
+    with its margin_threshold overridden, planned here."""
     rows = {r.key: r for r in reference.rows}
     assert [r.key for r in reference.rows] == [p.key for p in spec.points()]
     assert read_results(reference.results_path) == rows  # the file holds exactly these rows
@@ -119,15 +125,16 @@ def test_rows_equal_the_same_plans_run_one_by_one(spec, reference, tmp_path):
             assert "surfaces[1].mu" in row.failure_reason
             continue
         # one by one, without the sweep: the override written into a copy of the scenario file
-        text = scenario_path("flat").read_text()
         if point.settings.name == "strict":
+            text = scenario_path("flat").read_text()
             text = text.replace("margin_threshold = 0.1", f"margin_threshold = {STRICT}")
             assert f"margin_threshold = {STRICT}" in text
-        text = text.replace("time_limit = 60", "time_limit = 120")
-        own = tmp_path / f"flat-{point.settings.name}.toml"
-        own.write_text(text)
-        scenario = load_scenario(own, robot="solo12")
-        direct = plan_scenario(scenario, seed=point.seed)
+            own = tmp_path / f"flat-{point.settings.name}.toml"
+            own.write_text(text)
+            direct = plan_scenario(load_scenario(own, robot="solo12"), seed=point.seed)
+        else:
+            assert point.settings.name == "default"
+            direct = planned("flat", point.seed).result
         assert row.success == direct.success is True
         assert row.status == "success" and row.verified and row.plan_found
         assert row.steps == direct.plan.summary["steps"]

@@ -558,8 +558,9 @@ def coverage(
     env = _environment(workdir)
     env[TRACE_TARGETS_ENV] = os.pathsep.join(str(workdir / t) for t in targets)
     env[TRACE_OUT_ENV] = str(out)
-    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "mutate", "-p", "no:cacheprovider"]
-    cmd += ["-m", marker, *(f"--deselect={d}" for d in deselect), *tests]
+    # -n 0: in this process (the tracing plugin sees every test; pyproject's addopts ask xdist)
+    cmd = [sys.executable, "-m", "pytest", "-q", "-n", "0", "-p", "mutate"]
+    cmd += ["-p", "no:cacheprovider", "-m", marker, *(f"--deselect={d}" for d in deselect), *tests]
     run = subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True)
     if run.returncode not in (0, 1) or not out.exists():
         sys.stderr.write(run.stdout[-4000:] + run.stderr[-4000:])
@@ -728,7 +729,7 @@ def _serve(path, source, found, workdir, target, cov, tests, logs) -> Iterator[O
             log = logs / f"{Path(path).stem}-{m.index}.log"
             status, seconds = _run_child(
                 workdir,
-                ["-x", "-q", "-p", "no:cacheprovider", *selected],
+                ["-x", "-q", "-n", "0", "-p", "no:cacheprovider", *selected],
                 log,
                 timeout=3.0 * budget + 60.0,
             )
