@@ -11,6 +11,9 @@ A sweep file is TOML (unknown keys are errors; paths are relative to the file)::
     robots = ["solo12", "go1"]            # catalog robots; "scenario": the robot the file names
     seeds = [0, 1, 2]                     # or { start = 0, count = 3 }
 
+    [grid.robots_for]                     # optional: scenarios planned with other robots than
+    tethered-slope = ["hexapod"]          # grid.robots (a scenario written for one robot)
+
     [planner]                             # overrides applied to every point
     time_limit = 30
 
@@ -118,7 +121,7 @@ DEFAULT_METRICS: tuple[str, ...] = (
 )
 
 _TOP_KEYS = ("name", "description", "grid", "planner", "settings", "output", "report", "tolerances")
-_GRID_KEYS = ("scenarios", "robots", "seeds")
+_GRID_KEYS = ("scenarios", "robots", "robots_for", "seeds")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
@@ -203,6 +206,7 @@ class SweepSpec:
         path: the file (``None`` when parsed from a mapping).
         scenarios: ``(as written, load reference)`` pairs, ``*`` expanded.
         robots: robot names (or :data:`SCENARIO_ROBOT`).
+        robots_for: scenario (as written) -> its robots, replacing ``robots`` for it.
         seeds: the seeds.
         settings: the variants (one ``"default"`` variant without overrides when the file has
             none), each with the file's ``[planner]`` overrides merged under its own.
@@ -223,13 +227,18 @@ class SweepSpec:
     html: bool = True
     metrics: tuple[str, ...] = DEFAULT_METRICS
     tolerances: Mapping[str, Tolerance] = field(default_factory=dict)
+    robots_for: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+
+    def robots_of(self, scenario: str) -> tuple[str, ...]:
+        """The robots ``scenario`` (as written) is planned with: ``robots_for`` or ``robots``."""
+        return self.robots_for.get(scenario, self.robots)
 
     def points(self) -> tuple[GridPoint, ...]:
         """The grid in order: scenario, robot, settings, seed (the last varies fastest)."""
         return tuple(
             GridPoint(scenario, ref, robot, seed, variant)
             for scenario, ref in self.scenarios
-            for robot in self.robots
+            for robot in self.robots_of(scenario)
             for variant in self.settings
             for seed in self.seeds
         )
@@ -246,6 +255,7 @@ class SweepSpec:
             "path": None if self.path is None else str(self.path),
             "scenarios": [s for s, _ in self.scenarios],
             "robots": list(self.robots),
+            "robots_for": {k: list(v) for k, v in self.robots_for.items()},
             "seeds": list(self.seeds),
             "settings": [v.to_dict() for v in self.settings],
             "html": self.html,
@@ -400,19 +410,34 @@ def _scenarios(r: _Reader, value: Any, base_dir: Path) -> tuple[tuple[str, str],
     return tuple(unique)
 
 
-def _robots(r: _Reader, value: Any) -> tuple[str, ...]:
+def _robots(r: _Reader, value: Any, key: str = "grid.robots") -> tuple[str, ...]:
     from robots import list_robots
 
-    names = r.string_list(value, "grid.robots")
+    names = r.string_list(value, key)
     catalog = list_robots()
     for i, name in enumerate(names):
         if name != SCENARIO_ROBOT and name not in catalog:
             raise r.fail(
-                f"grid.robots[{i}]",
+                f"{key}[{i}]",
                 f"unknown robot {name!r}; catalog: {', '.join(catalog)} "
                 f"(or {SCENARIO_ROBOT!r} for the scenario's own robot)",
             )
     return tuple(names)
+
+
+def _robots_for(
+    r: _Reader, value: Any, scenarios: Sequence[tuple[str, str]]
+) -> dict[str, tuple[str, ...]]:
+    if not isinstance(value, Mapping):
+        raise r.fail("grid.robots_for", f"must be a table scenario -> robots, got {_type(value)}")
+    names = [s for s, _ in scenarios]
+    out = {}
+    for scenario, robots in value.items():
+        key = f"grid.robots_for.{scenario}"
+        if scenario not in names:
+            raise r.fail(key, f"not a scenario of grid.scenarios; those are: {', '.join(names)}")
+        out[scenario] = _robots(r, robots, key)
+    return out
 
 
 def _tolerances(r: _Reader, value: Any) -> dict[str, Tolerance]:
@@ -460,6 +485,7 @@ def parse_sweep_spec(
         raise r.fail("grid.scenarios", 'missing: shipped names, paths, or "*" for all')
     scenarios = _scenarios(r, grid["scenarios"], base)
     robots = _robots(r, grid.get("robots", [SCENARIO_ROBOT]))
+    robots_for = _robots_for(r, grid.get("robots_for", {}), scenarios)
     seeds = _seeds(r, grid.get("seeds", [0]))
 
     common = top.get("planner", {})
@@ -509,6 +535,7 @@ def parse_sweep_spec(
         html=html,
         metrics=metrics,
         tolerances=tolerances,
+        robots_for=robots_for,
     )
 
 
@@ -527,5 +554,6 @@ def load_sweep_spec(path: str | Path) -> SweepSpec:
 
 
 def example_sweep_path() -> Path:
-    """The shipped example sweep (package data): every shipped scenario x 2 robots x 3 seeds."""
+    """The shipped example sweep (package data): every shipped scenario x 2 robots (one where
+    only one catalog robot can run it, ``grid.robots_for``) x 3 seeds."""
     return Path(str(resources.files("planner") / "data" / "example-sweep.toml"))

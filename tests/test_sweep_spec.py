@@ -105,10 +105,49 @@ def test_example_covers_every_shipped_scenario_two_robots_three_seeds():
     assert [s for s, _ in spec.scenarios] == list(list_scenarios())
     assert len(spec.robots) == 2 and set(spec.robots) <= set(list_robots())
     assert len(spec.seeds) == 3
-    assert len(spec.points()) == len(list_scenarios()) * 2 * 3
+    # two robots per scenario except those only one catalog robot can run (robots_for)
+    assert set(spec.robots_for) == {"chimney", "tethered-slope"}
+    expected = sum(len(spec.robots_of(s)) for s, _ in spec.scenarios) * 3
+    assert len(spec.points()) == expected == (len(list_scenarios()) * 2 - 2) * 3
     assert set(spec.metrics) <= set(DEFAULT_METRICS) | {"max_torque_ratio"}
     assert spec.tolerances["min_margin"] == Tolerance(0.01, 0.0)
     validate_overrides(spec)
+
+
+@pytest.mark.slow
+def test_every_example_point_loads_for_its_robot():
+    """No point of the example sweep is an error row: each scenario loads for each of its robots
+    (start stance reachable, legs and tether frames present)."""
+    spec = load_sweep_spec(example_sweep_path())
+    pairs = {(p.scenario, p.robot): p for p in spec.points()}
+    for (scenario, robot), point in pairs.items():
+        loaded = load_point_scenario(point)
+        assert loaded.robot_name == robot, (scenario, robot)
+
+
+def test_robots_for_replaces_the_grid_robots_for_its_scenario():
+    spec = parse_sweep_spec(
+        _spec(
+            grid={
+                "scenarios": ["flat", "tethered-slope"],
+                "robots": ["solo12", "go1"],
+                "robots_for": {"tethered-slope": ["hexapod"]},
+                "seeds": [0],
+            }
+        )
+    )
+    assert [p.key for p in spec.points()] == [
+        "flat|solo12|default|0",
+        "flat|go1|default|0",
+        "tethered-slope|hexapod|default|0",
+    ]
+    assert spec.robots_of("flat") == ("solo12", "go1")
+    assert spec.to_dict()["robots_for"] == {"tethered-slope": ["hexapod"]}
+    # the grid's shape is part of the fingerprint a resumed sweep must match
+    other = parse_sweep_spec(
+        _spec(grid={"scenarios": ["flat", "tethered-slope"], "robots": ["solo12", "go1"]})
+    )
+    assert spec.fingerprint() != other.fingerprint()
 
 
 def test_tolerance_allowed_worsening():
@@ -143,6 +182,19 @@ def test_fingerprint_changes_with_the_grid_only():
         ({"tolerances": {"min_margin": -0.1}}, "absolute must be >= 0"),
         ({"tolerances": {"colour": 1}}, "tolerances.colour: unknown key"),
         ({"output": {"html": "yes"}}, "output.html: must be true or false"),
+        (
+            {"grid": {"scenarios": ["flat"], "robots_for": {"incline": ["go1"]}}},
+            "grid.robots_for.incline: not a scenario of grid.scenarios; those are: flat",
+        ),
+        (
+            {"grid": {"scenarios": ["flat"], "robots_for": {"flat": ["robbie"]}}},
+            "grid.robots_for.flat[0]: unknown robot 'robbie'",
+        ),
+        (
+            {"grid": {"scenarios": ["flat"], "robots_for": {"flat": []}}},
+            "grid.robots_for.flat: must be a non-empty list",
+        ),
+        ({"grid": {"scenarios": ["flat"], "robots_for": ["go1"]}}, "grid.robots_for: must be a"),
     ],
 )
 def test_bad_sweep_files_name_the_key(tables, message):
