@@ -182,7 +182,7 @@ def _nt_scaling(x, z):
 def _jordan(a, b):
     """a o b = (a . b, a0 b1 + b0 a1)."""
     out = a[..., 0:1] * b + b[..., 0:1] * a
-    out[..., 0] = np.sum(a * b, axis=-1)
+    out[..., 0] = (a * b).sum(axis=-1)
     return out
 
 
@@ -190,33 +190,41 @@ def _arrow_solve(lam, r):
     """d with lam o d = r."""
     l0 = lam[..., 0]
     l1 = lam[..., 1:]
-    det = np.maximum(l0 * l0 - np.sum(l1 * l1, axis=-1), 1e-300)
-    d0 = (l0 * r[..., 0] - np.sum(l1 * r[..., 1:], axis=-1)) / det
-    d1 = (r[..., 1:] - l1 * d0[..., None]) / l0[..., None]
-    return np.concatenate([d0[..., None], d1], axis=-1)
+    det = np.maximum(l0 * l0 - (l1 * l1).sum(axis=-1), 1e-300)
+    d = np.empty(r.shape, dtype=np.result_type(lam, r))
+    d0 = (l0 * r[..., 0] - (l1 * r[..., 1:]).sum(axis=-1)) / det
+    d[..., 0] = d0
+    d[..., 1:] = (r[..., 1:] - l1 * d0[..., None]) / l0[..., None]
+    return d
 
 
 def _cone_step(x, dx):
-    """Largest alpha (<= 1e30) with x + alpha dx in Q^3, per block."""
-    a = dx[..., 0] ** 2 - dx[..., 1] ** 2 - dx[..., 2] ** 2
-    b = 2.0 * (x[..., 0] * dx[..., 0] - x[..., 1] * dx[..., 1] - x[..., 2] * dx[..., 2])
-    c = x[..., 0] ** 2 - x[..., 1] ** 2 - x[..., 2] ** 2
+    """Largest alpha (<= 1e30) with x + alpha dx in Q^3, per block (the roots of
+    |x0 + a dx0|^2 = |x1 + a dx1|^2: a alpha^2 + b alpha + c = 0, and the apex x0 + alpha dx0 = 0).
+    Called under the caller's ``np.errstate(all="ignore")`` (divisions by zero give inf/NaN,
+    replaced by 1e30)."""
+    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
+    d0, d1, d2 = dx[..., 0], dx[..., 1], dx[..., 2]
+    a = d0 * d0 - d1 * d1 - d2 * d2
+    b = 2.0 * (x0 * d0 - x1 * d1 - x2 * d2)
+    c = x0 * x0 - x1 * x1 - x2 * x2
     disc = b * b - 4.0 * a * c
     sq = np.sqrt(np.maximum(disc, 0.0))
     big = 1e30
-    with np.errstate(divide="ignore", invalid="ignore"):
-        roots = np.stack([(-b - sq) / (2.0 * a), (-b + sq) / (2.0 * a)], -1)
-        lin = np.where(b < 0, -c / b, big)
-        apex = np.where(dx[..., 0] < 0, -x[..., 0] / dx[..., 0], big)
-    roots = np.where(roots > 0, roots, big)
-    alpha = np.where(np.abs(a) > 1e-300, np.min(roots, axis=-1), lin)
+    two_a = 2.0 * a
+    r_minus = (-b - sq) / two_a
+    r_plus = (-b + sq) / two_a
+    lin = np.where(b < 0, -c / b, big)
+    apex = np.where(d0 < 0, -x0 / d0, big)
+    roots = np.minimum(np.where(r_minus > 0, r_minus, big), np.where(r_plus > 0, r_plus, big))
+    alpha = np.where(np.abs(a) > 1e-300, roots, lin)
     alpha = np.where((disc < 0) | ~np.isfinite(alpha), big, alpha)
     return np.minimum(alpha, apex)
 
 
 def _pos_step(s, ds):
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(ds < 0, -s / ds, 1e30)
+    """Largest alpha (<= 1e30) with s + alpha ds >= 0 (under the caller's ``np.errstate``)."""
+    return np.where(ds < 0, -s / ds, 1e30)
 
 
 def _Bt(Bf, y):
@@ -293,8 +301,15 @@ def _sym3_inverse(H):
     E = b * c - a * e
     F = a * d - b * b
     det = a * A + b * B + c * C
-    inv = np.stack([np.stack([A, B, C], -1), np.stack([B, D, E], -1), np.stack([C, E, F], -1)], -2)
-    return inv / det[..., None, None]
+    inv = np.empty(H.shape, dtype=H.dtype)
+    inv[..., 0, 0] = A
+    inv[..., 0, 1] = inv[..., 1, 0] = B
+    inv[..., 0, 2] = inv[..., 2, 0] = C
+    inv[..., 1, 1] = D
+    inv[..., 1, 2] = inv[..., 2, 1] = E
+    inv[..., 2, 2] = F
+    inv /= det[..., None, None]
+    return inv
 
 
 # -- the stances ----------------------------------------------------------------------------------
@@ -420,43 +435,48 @@ def _inner_split(geo, t, pt, angle, tol, max_iter, kappa, ext):
     return out, conv, iters
 
 
+def _no_cables(v, cab, any_cab):
+    """v with the tangential components of cable blocks (cab) zeroed; v itself without cables."""
+    return np.where(cab[..., None], v * _E0, v) if any_cab else v
+
+
 def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa):
-    """One Mehrotra predictor-corrector step; returns (point, converged before it, failed)."""
+    """One Mehrotra predictor-corrector step; returns (point, converged before it, failed).
+    (Written for small k: few numpy calls per step, the array methods rather than the
+    module-level reductions; called under ``np.errstate(all="ignore")``.)"""
     M, k = c.shape
     u, delta, y, z, s, zeta = p
     G, b, rho, B = g.G, g.b, g.rho, g.B
+    any_cab = bool(cab.any())
     x = _cone_x(u, delta, c, cab, kappa)
-    zc = np.where(cab[..., None], z * _E0, z)
+    zc = _no_cables(z, cab, any_cab)
     D = np.ones((M, k, 3))
     D[..., 0] = c
     # residuals
     v = _Bt(g.Bf, y) + _Gt(G, zeta)
-    r1 = v - D * zc
-    r1 = np.where(cab[..., None], r1 * _E0, r1)
+    r1 = _no_cables(v - D * zc, cab, any_cab)
     r3 = _Bsum(g.Bf, u) + g.w
     rs_eq = s + _Gu(G, u) + rho * delta[:, None, None] - b
-    rd = np.sum(kappa * zc[..., 0], axis=-1) + np.sum(rho * zeta, axis=(1, 2)) - 1.0
-    gap = np.sum(np.sum(x * zc, axis=-1), axis=-1) + np.sum(s * zeta, axis=(1, 2))
+    rd = (kappa * zc[..., 0]).sum(axis=-1) + (rho * zeta).sum(axis=(1, 2)) - 1.0
+    gap = (x * zc).sum(axis=-1).sum(axis=-1) + (s * zeta).sum(axis=(1, 2))
     n_blocks = k + G.shape[1] * G.shape[2]
     mu_c = gap / n_blocks
-    size = 1.0 + np.max(np.abs(y), axis=-1)
-    res = np.maximum.reduce(
-        [
-            np.max(np.abs(r1), axis=(1, 2)) / size,
-            np.max(np.abs(r3), axis=-1),
-            np.max(np.abs(rs_eq), axis=(1, 2)),
-            np.abs(rd),
-        ]
-    )
+    size = 1.0 + np.abs(y).max(axis=-1)
+    r1_max = np.abs(r1).max(axis=(1, 2)) / size
+    r3_max = np.abs(r3).max(axis=-1)
+    rs_max = np.abs(rs_eq).max(axis=(1, 2))
+    rd_abs = np.abs(rd)
+    primal_res = np.maximum(r3_max, rs_max)
+    dual_res = np.maximum(r1_max, rd_abs)
+    res = np.maximum(primal_res, dual_res)
     converged = (res <= 0.1 * tol) & (gap <= tol)
     # a verdict at t is enough where delta is known to 20%: the primal point is feasible with
     # delta > 0, or the dual point has a positive Farkas margin (the caller checks both)
-    primal_res = np.maximum(np.max(np.abs(r3), axis=-1), np.max(np.abs(rs_eq), axis=(1, 2)))
-    dual_res = np.maximum(np.max(np.abs(r1), axis=(1, 2)) / size, np.abs(rd))
-    margin = np.sum(y * g.w, axis=-1) - np.sum(zeta * b, axis=(1, 2))
-    sharp = gap <= 0.2 * np.abs(delta)
-    converged |= sharp & (primal_res <= 1e-3 * np.abs(delta)) & (delta > 0)
-    converged |= sharp & (dual_res <= 1e-3 * np.abs(delta)) & (margin > 0) & (delta < 0)
+    margin = (y * g.w).sum(axis=-1) - (zeta * b).sum(axis=(1, 2))
+    abs_delta = np.abs(delta)
+    sharp = gap <= 0.2 * abs_delta
+    converged |= sharp & (primal_res <= 1e-3 * abs_delta) & (delta > 0)
+    converged |= sharp & (dual_res <= 1e-3 * abs_delta) & (margin > 0) & (delta < 0)
     W, Winv, lam = _nt_scaling(x, zc)
     W2 = W @ W
     ratio = zeta / s
@@ -466,11 +486,11 @@ def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa):
     else:
         H += np.swapaxes(G * ratio[..., None], -1, -2) @ G
     Hinv = _sym3_inverse(H)
-    Hinv_cab = np.zeros_like(Hinv)
-    Hinv_cab[..., 0, 0] = 1.0 / H[..., 0, 0]
-    Hinv = np.where(cab[..., None, None], Hinv_cab, Hinv)
-    q = -kappa[..., None] * D * W2[..., :, 0] + _Gt(G, ratio * rho)
-    q = np.where(cab[..., None], q * _E0, q)
+    if any_cab:
+        Hinv_cab = np.zeros_like(Hinv)
+        Hinv_cab[..., 0, 0] = 1.0 / H[..., 0, 0]
+        Hinv = np.where(cab[..., None, None], Hinv_cab, Hinv)
+    q = _no_cables(-kappa[..., None] * D * W2[..., :, 0] + _Gt(G, ratio * rho), cab, any_cab)
     BH = B @ Hinv
     # q = -H D^-1 e0 + G^T a with a = (zeta / s)(g0 + rho), g0 = G D^-1 e0, hence
     # H^-1 q = -D^-1 e0 + H^-1 G^T a and q^T H^-1 q - W2_00 - rho^2 zeta / s
@@ -482,14 +502,14 @@ def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa):
     HGa = np.einsum("nkab,nkb->nka", Hinv, Ga)
     Hq = HGa.copy()
     Hq[..., 0] -= kappa / c
-    Hq = np.where(cab[..., None], Hq * _E0, Hq)
-    K = np.empty((M, 7, 7))
+    Hq = _no_cables(Hq, cab, any_cab)
+    K = np.empty((M, 7, 7), dtype=Hinv.dtype)
     BHf = np.swapaxes(BH, 1, 2).reshape(M, 6, 3 * k)
     K[:, :6, :6] = BHf @ np.swapaxes(g.Bf, -1, -2)
     K[:, :6, 6] = _Bsum(g.Bf, Hq)
     K[:, 6, :6] = K[:, :6, 6]
-    K[:, 6, 6] = np.sum(Ga * HGa, axis=(1, 2)) - np.sum(ratio * (g0 + rho) ** 2, axis=(1, 2))
-    ctx = (g.Bf, G, rho, D, W, W2, lam, Hinv, q, Hq, K, zeta, s, cab, kappa)
+    K[:, 6, 6] = (Ga * HGa).sum(axis=(1, 2)) - (ratio * (g0 + rho) ** 2).sum(axis=(1, 2))
+    ctx = (g.Bf, G, rho, D, W, W2, lam, Hinv, q, Hq, K, zeta, s, cab, kappa, any_cab)
 
     def solve(rc, rsc, r1_, r3_, rs_eq_, rd_):
         return _solve_direction(ctx, rc, rsc, r1_, r3_, rs_eq_, rd_)
@@ -507,37 +527,42 @@ def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa):
                 )
                 - rc
             )
-            ec = np.where(cab[..., None], ec * _E0, ec)
+            ec = _no_cables(ec, cab, any_cab)
             fix = solve(-ec, np.zeros_like(rsc), e1_, e3_, np.zeros_like(rs_eq), ed_)
             step = tuple(a + f for a, f in zip(step, fix, strict=True))
         return step
 
+    # the step to the boundary of every cone block (x and z side by side) and every row slack
+    # and multiplier (s and zeta side by side): one call each per direction
+    xz = np.concatenate([x, zc], axis=1)
+    sz = np.concatenate([s, zeta], axis=2)
+
     def max_step(dx, dz, ds, dzeta):
-        a = np.minimum(np.min(_cone_step(x, dx), axis=-1), np.min(_cone_step(zc, dz), axis=-1))
-        a = np.minimum(a, np.min(_pos_step(s, ds), axis=(1, 2)))
-        return np.minimum(a, np.min(_pos_step(zeta, dzeta), axis=(1, 2)))
+        a = _cone_step(xz, np.concatenate([dx, dz], axis=1)).min(axis=-1)
+        return np.minimum(a, _pos_step(sz, np.concatenate([ds, dzeta], axis=2)).min(axis=(1, 2)))
 
     # predictor (affine scaling)
-    du, dd, dy, dx, dz, ds, dzeta = direction(-_jordan(lam, lam), -s * zeta)
+    lam_lam = _jordan(lam, lam)
+    du, dd, dy, dx, dz, ds, dzeta = direction(-lam_lam, -s * zeta)
     a_aff = np.minimum(1.0, max_step(dx, dz, ds, dzeta))
     aa = a_aff[:, None, None]
-    gap_aff = np.sum((x + aa * dx) * (zc + aa * dz), axis=(1, 2)) + np.sum(
-        (s + aa * ds) * (zeta + aa * dzeta), axis=(1, 2)
-    )
+    gap_aff = ((x + aa * dx) * (zc + aa * dz)).sum(axis=(1, 2)) + (
+        (s + aa * ds) * (zeta + aa * dzeta)
+    ).sum(axis=(1, 2))
     sigma = np.clip((np.maximum(gap_aff, 0.0) / np.maximum(gap, 1e-300)) ** 3, 0.0, 1.0)
     # corrector with the second-order term, in the scaled space
     Wdx = np.einsum("...ij,...j->...i", W, dx)
     Wdz = np.einsum("...ij,...j->...i", Winv, dz)
     target = (sigma * mu_c)[:, None, None] * _E0
-    rc = target - _jordan(lam, lam) - _jordan(Wdz, Wdx)
+    rc = target - lam_lam - _jordan(Wdz, Wdx)
     rsc = (sigma * mu_c)[:, None, None] - s * zeta - ds * dzeta
     du, dd, dy, dx, dz, ds, dzeta = direction(rc, rsc)
     alpha = np.minimum(1.0, 0.99 * max_step(dx, dz, ds, dzeta))
     # a short step (lost centrality): a centring step instead (sigma = 0.5, no corrector)
     short = alpha < 0.2
-    if np.any(short):
+    if short.any():
         target = (0.5 * mu_c)[:, None, None] * _E0
-        alt = direction(target - _jordan(lam, lam), (0.5 * mu_c)[:, None, None] - s * zeta)
+        alt = direction(target - lam_lam, (0.5 * mu_c)[:, None, None] - s * zeta)
         a_alt = np.minimum(1.0, 0.99 * max_step(*alt[3:]))
         use = short & (a_alt > alpha)
         du, dd, dy, dx, dz, ds, dzeta = (
@@ -546,8 +571,9 @@ def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa):
         )
         alpha = np.where(use, a_alt, alpha)
     failed = ~np.isfinite(alpha) | (alpha < 1e-12)
-    failed |= ~(np.all(np.isfinite(du), axis=(1, 2)) & np.all(np.isfinite(dy), axis=-1))
-    alpha = np.where(failed | converged, 0.0, alpha)
+    failed |= ~(np.isfinite(du).all(axis=(1, 2)) & np.isfinite(dy).all(axis=-1))
+    stay = failed | converged  # (NaN steps must not reach the point)
+    alpha = np.where(stay, 0.0, alpha)
     a3 = alpha[:, None, None]
     moved = _Point(
         u + a3 * du,
@@ -557,58 +583,54 @@ def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa):
         s + a3 * ds,
         zeta + a3 * dzeta,
     )
-    stay = failed | converged  # (NaN steps must not reach the point)
-    new = _Point(
-        *(
-            np.where(stay.reshape((-1,) + (1,) * (a.ndim - 1)), a, b_)
-            for a, b_ in zip(p, moved, strict=True)
+    if stay.any():
+        moved = _Point(
+            *(
+                np.where(stay.reshape((-1,) + (1,) * (a.ndim - 1)), a, b_)
+                for a, b_ in zip(p, moved, strict=True)
+            )
         )
-    )
-    return new, converged, failed & ~converged
+    return moved, converged, failed & ~converged
 
 
 def _solve_direction(ctx, rc, rsc, r1, r3, rs_eq, rd):
     """The reduced (dy, d delta) solve and back-substitution for the right-hand sides."""
-    B, G, rho, D, W, _W2, lam, Hinv, _q, Hq, K, zeta, s, cab, kappa = ctx
+    B, G, rho, D, W, _W2, lam, Hinv, _q, Hq, K, zeta, s, cab, kappa, any_cab = ctx
     dcomp = _arrow_solve(lam, rc)
     Wd = np.einsum("...ij,...j->...i", W, dcomp)
-    gv = -r1 + D * Wd - _Gt(G, (rsc + zeta * rs_eq) / s)
-    gv = np.where(cab[..., None], gv * _E0, gv)
+    rs_scaled = (rsc + zeta * rs_eq) / s
+    gv = _no_cables(-r1 + D * Wd - _Gt(G, rs_scaled), cab, any_cab)
     Hg = np.einsum("nkab,nkb->nka", Hinv, gv)
-    rhs = np.empty(K.shape[:2])
+    rhs = np.empty(K.shape[:2], dtype=K.dtype)
     rhs[:, :6] = _Bsum(B, Hg) + r3
     rhs_d = (
-        -rd
-        - np.sum(kappa * Wd[..., 0], axis=-1)
-        - np.sum(rho * (rsc + zeta * rs_eq) / s, axis=(1, 2))
+        -rd - (kappa * Wd[..., 0]).sum(axis=-1) - (rho * (rsc + zeta * rs_eq) / s).sum(axis=(1, 2))
     )
-    rhs[:, 6] = np.sum(Hq * gv, axis=(1, 2)) - rhs_d
+    rhs[:, 6] = (Hq * gv).sum(axis=(1, 2)) - rhs_d
     sol = _solve_small(K, rhs)
     dy, dd = sol[:, :6], sol[:, 6]
-    du = Hg - Hq * dd[:, None, None] - np.einsum("nkab,nkb->nka", Hinv, _Bt(B, dy))
-    du = np.where(cab[..., None], du * _E0, du)
+    du = _no_cables(
+        Hg - Hq * dd[:, None, None] - np.einsum("nkab,nkb->nka", Hinv, _Bt(B, dy)), cab, any_cab
+    )
     dx = D * du
     dx[..., 0] -= dd[:, None] * kappa
-    dx = np.where(cab[..., None], dx * _E0, dx)
+    dx = _no_cables(dx, cab, any_cab)
     ds = -rs_eq - _Gu(G, du) - rho * dd[:, None, None]
     dzeta = (rsc - zeta * ds) / s
     # the cone multipliers' step from the (linear) stationarity in F, not from W^2 dx: near the
     # optimum W^2 spans many decades and would amplify the rounding of dx
-    dz = _Bt(B, dy) + _Gt(G, dzeta) + r1
-    dz = dz / D
-    dz = np.where(cab[..., None], dz * _E0, dz)
+    dz = _no_cables((_Bt(B, dy) + _Gt(G, dzeta) + r1) / D, cab, any_cab)
     return du, dd, dy, dx, dz, ds, dzeta
 
 
 def _linear_residuals(ctx, step, r1, r3, rd):
     """Residuals of the linearised equilibrium, stationarity in F and in delta."""
     B, G, rho, D, *_rest = ctx
-    cab, kappa = ctx[-2], ctx[-1]
+    cab, kappa, any_cab = ctx[-3], ctx[-2], ctx[-1]
     du, _dd, dy, _dx, dz, _ds, dzeta = step
     e3 = _Bsum(B, du) + r3
-    e1 = _Bt(B, dy) + _Gt(G, dzeta) - D * dz + r1
-    e1 = np.where(cab[..., None], e1 * _E0, e1)
-    ed = np.sum(kappa * dz[..., 0], axis=-1) + np.sum(rho * dzeta, axis=(1, 2)) + rd
+    e1 = _no_cables(_Bt(B, dy) + _Gt(G, dzeta) - D * dz + r1, cab, any_cab)
+    ed = (kappa * dz[..., 0]).sum(axis=-1) + (rho * dzeta).sum(axis=(1, 2)) + rd
     return e1, e3, ed
 
 
