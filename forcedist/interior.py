@@ -79,7 +79,11 @@ REFINE = 0
 #: optimal (the README's promise is 1e-7).
 BRACKET = 1e-6
 #: The outer search stops at this relative bracket and hands over to the KKT polish.
-POLISH_FROM = 1e-4
+POLISH_FROM = 1e-3
+#: Interior point iterations at most of the solves after the first in the polish mode: each
+#: stance still searched then has a converged solve to polish from, and a solve near the root
+#: that needs more (the conditioning near delta* = 0) ends the search without improving it.
+LATER_ITER = 12
 #: Thresholds of "unloaded" (|F_i| relative to the largest) of the polish's active-set guesses,
 #: tried in turn on the stances the previous guess left uncertified.
 ZERO_RELS = (1e-4, 1e-3, 1e-2, 3e-2, 1e-1)
@@ -718,9 +722,10 @@ def solve_interior(
                 break
             g = geo.take(active)
             ext = np.abs(pt.delta[active]) < EXTENDED_BELOW if solve else None
-            p, conv, it = _inner(
-                g, t[active], pt.take(active), angle, tol, max_iter, kappa[active], ext
-            )
+            # (after the first solve every active stance has a converged point for the polish:
+            # a later solve that does not converge quickly would only stop the search)
+            cap = max_iter if solve == 0 or not polish else min(max_iter, LATER_ITER)
+            p, conv, it = _inner(g, t[active], pt.take(active), angle, tol, cap, kappa[active], ext)
             iters[active] += it
             solves[active] += 1
             for a, b_ in zip(pt, p, strict=True):
