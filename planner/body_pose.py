@@ -37,6 +37,9 @@ the centre of mass stays over the support instead of sliding downhill by h tan(s
 falling linearly to 0 at n . e_z = 0.3 (walls: the base at height h along the wall's normal).
 The search may scale k down (``over_support``) where the legs do not reach: the in-plane shift
 ``h (e_z / (n . e_z) - n)`` is h tan(slope), 0.22 m for anymal_c (h = 0.54 m) on 22 degrees.
+A start settled with a tilted body has no placement worth keeping in its offset (its feet
+were projected straight down from a rotated standing pose): there ``o`` is the robot's offset
+when it stands level on flat ground (:func:`standing_offset`).
 
 **Nominal footholds** (:meth:`BodyModel.nominal_feet`): the start's foot pattern, carried by a
 support frame: ``c + R (R_0^T (p_i0 - c_0))``.
@@ -58,6 +61,7 @@ __all__ = [
     "SupportFrame",
     "aligned_axes",
     "rotation_to_quaternion",
+    "standing_offset",
     "support_normal",
 ]
 
@@ -191,9 +195,13 @@ class BodyModel:
         feet_in_world: Mapping[str, Any],
         alignment: float = 1.0,
         normals_in_world: Mapping[str, Any] | None = None,
+        offset_in_plane: Any = None,
     ) -> BodyModel:
         """The model of a start stance: base position (3,), rotation (3, 3), contact points and
-        (optional) their surface normals."""
+        (optional) their surface normals. ``offset_in_plane``: the in-plane offset o (x, y in the
+        support frame, m) to keep instead of the start's own (:func:`standing_offset` for a
+        start that was settled with a tilted body, whose own offset is the settling's artefact,
+        module docstring)."""
         if not (0.0 <= float(alignment) <= 1.0):
             raise SearchSettingsError(f"body alignment must be in [0, 1], got {alignment}")
         legs = tuple(feet_in_world)
@@ -210,6 +218,13 @@ class BodyModel:
         u = n + k * (E_Z / float(n @ E_Z) - n) if k > 0.0 else n
         in_plane = d - height * u
         offset = R.T @ in_plane
+        if offset_in_plane is not None:
+            given = np.asarray(offset_in_plane, dtype=float).reshape(-1)
+            if given.size not in (2, 3) or not np.all(np.isfinite(given)):
+                raise SearchSettingsError(
+                    f"offset_in_plane must be a finite (x, y) offset in m, got {offset_in_plane!r}"
+                )
+            offset = np.array([given[0], given[1], 0.0])
         offset[2] = 0.0
         pattern = {leg: R.T @ (points[i] - c) for i, leg in enumerate(legs)}
         return cls(legs, pattern, offset, height, float(alignment), n.copy())
@@ -252,6 +267,25 @@ class BodyModel:
         """leg -> nominal contact point of the start's foot pattern carried by ``frame``."""
         c, _, R = frame
         return {leg: c + R @ p for leg, p in self.pattern_in_frame.items()}
+
+
+def standing_offset(base_position: Any, base_rotation: Any, contact_points: Any) -> np.ndarray:
+    """In-plane offset o (3,) of a robot standing level on flat ground (support frame = base
+    frame, m): ``o = (R^T (p - c))_xy``, z component 0, for the base position p, rotation R and
+    the feet's contact points (k, 3) with centroid c.
+
+    A start settled with a tilted body (an "auto" start pitched on a ramp: the standing
+    configuration rotated, then its feet projected straight down) has its feet displaced along
+    the slope by about H sin(pitch) from under the hips (H the standing height), so its own
+    offset puts the base that far downhill of the feet's centroid: 0.14 m for anymal_c
+    (H = 0.54 m) pitched 15 degrees, where no hind foot can lift. The search carries this
+    offset instead (:meth:`BodyModel.from_start`): the base over its feet as on flat ground.
+    """
+    R = np.asarray(base_rotation, dtype=float).reshape(3, 3)
+    points = np.asarray(contact_points, dtype=float).reshape(-1, 3)
+    offset = R.T @ (np.asarray(base_position, dtype=float).reshape(3) - points.mean(axis=0))
+    offset[2] = 0.0
+    return offset
 
 
 def _vertical_share(n: np.ndarray) -> float:

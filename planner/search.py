@@ -15,7 +15,9 @@ its z axis is the normal of the least-squares plane of the feet after the step (
 of the way from the vertical), its heading the previous body's x axis projected onto that plane,
 and its position the start's placement relative to the feet carried onto that plane (the height
 above it, the in-plane offset; on floors and ramps directly above the point it stands over on flat
-ground, so the centre of mass stays over the support). On the 22 degree ramp the body pitches 22
+ground, so the centre of mass stays over the support; a start settled with a pitched body keeps the
+robot's level standing offset instead, ``planner.body_pose.standing_offset``). On the 22 degree
+ramp the body pitches 22
 degrees with it, on stairs it pitches with the treads under its feet, in the chimney it stays
 level. Support phases are planned by OMPL in the base's full pose (``SE3StateSpace``, R^3 x
 SO(3)): the body rotates as it moves.
@@ -112,7 +114,12 @@ from typing import Any
 import numpy as np
 
 from forcedist.errors import StanceplanError
-from planner.body_pose import BodyModel, SupportFrame, rotation_to_quaternion
+from planner.body_pose import (
+    BodyModel,
+    SupportFrame,
+    rotation_to_quaternion,
+    standing_offset,
+)
 from planner.errors import PlannerError, SearchSettingsError
 from planner.plan import Plan, PlanState
 from planner.support_phase import PhaseSettings, plan_support_phase
@@ -485,6 +492,7 @@ class _Search:
             {leg: start.footholds[leg].position for leg in legs},
             settings.body_alignment,
             {leg: start.footholds[leg].normal for leg in legs},
+            self._standing_offset() if self._settled_tilted(start) else None,
         )
         self.goal = np.asarray(scenario.goal.position, dtype=float)
         self.tolerance = float(scenario.goal.tolerance)
@@ -513,6 +521,25 @@ class _Search:
         self._lean_used: dict[str, str] = {}
 
     # -- geometry -------------------------------------------------------------------------------
+
+    @staticmethod
+    def _settled_tilted(start: Any) -> bool:
+        """Whether the start was settled (``footholds = "auto"``) with a tilted body: its own
+        in-plane offset is the settling's artefact (:func:`planner.body_pose.standing_offset`)."""
+        z_axis = np.asarray(start.base_pose.rotation, dtype=float)[:, 2]
+        return getattr(start, "mode", "explicit") == "auto" and float(z_axis[2]) < 1.0 - 1e-9
+
+    def _standing_offset(self) -> np.ndarray:
+        """The robot's in-plane base offset standing level on flat ground (``q_standing``;
+        contact points ``foot centre - r e_z``), :func:`planner.body_pose.standing_offset`."""
+        import robots
+
+        q = np.asarray(self.robot.q_standing, dtype=float)
+        centres = np.asarray(robots.foot_positions_in_world(self.robot, q), dtype=float)
+        radii = np.array([float(leg.foot_radius) for leg in self.robot.legs])
+        contacts = centres - radii[:, None] * np.array([0.0, 0.0, 1.0])
+        rotation = np.asarray(self.robot.standing_base_pose.rotation, dtype=float)
+        return standing_offset(q[:3], rotation, contacts)
 
     def _edge_clearance(self, terrain) -> np.ndarray:
         """Mask of the sampled footholds with a flat, free neighbourhood.

@@ -13,6 +13,7 @@ from planner.body_pose import (
     SupportFrame,
     aligned_axes,
     rotation_to_quaternion,
+    standing_offset,
     support_normal,
 )
 from planner.errors import SearchSettingsError
@@ -137,6 +138,40 @@ def test_the_start_is_a_fixed_point_of_the_model(name):
     normals = np.array([start.footholds[leg].normal for leg in legs])
     frame = model.frame(points, R0[:, 0], R0[:, 2], normals)
     np.testing.assert_allclose(model.position(frame), start.base_pose.position, atol=1e-9)
+
+
+def test_standing_offset_is_the_base_over_the_feet_centroid_in_the_base_frame():
+    """Hand computation: a base 3 cm behind and 1 cm left of its feet's centroid, yawed 90 deg:
+    in its own frame the offset is (-0.03, 0.01, 0) (the height drops out)."""
+    yaw = pin.rpy.rpyToMatrix(0.0, 0.0, math.pi / 2)
+    feet_in_base = np.column_stack([FEET_XY, np.full(4, -0.25)])
+    centroid_in_base = feet_in_base.mean(axis=0)
+    base = np.array([0.5, -0.2, 0.25])
+    feet = base + (feet_in_base - centroid_in_base + [0.03, -0.01, 0.0]) @ yaw.T
+    np.testing.assert_allclose(standing_offset(base, yaw, feet), [-0.03, 0.01, 0.0], atol=1e-12)
+
+
+def test_given_offset_replaces_the_starts_own():
+    """``offset_in_plane``: the base sits at c + R o + h u with the given o (x, y in the support
+    frame), the height above the plane of the feet is still the start's."""
+    feet = _on_ramp(FEET_XY + np.array([0.5, 0.0]))
+    frame = SupportFrame.of(feet, [1, 0, 0])
+    base = frame.centroid + np.array([-0.14, 0.0, 0.6])
+    own = _model(base, np.eye(3), feet)
+    legs = ("LF", "RF", "LH", "RH")
+    given = BodyModel.from_start(
+        base, np.eye(3), dict(zip(legs, feet, strict=True)), offset_in_plane=[0.0, 0.02],
+    )  # fmt: skip
+    assert own.offset_in_plane[0] < -0.1
+    np.testing.assert_allclose(given.offset_in_plane, [0.0, 0.02, 0.0], atol=1e-12)
+    assert given.height == pytest.approx(own.height, abs=1e-12)
+    R = frame.rotation
+    expected = frame.centroid + 0.02 * R[:, 1] + given.height * np.array([0, 0, 1]) / RAMP_NORMAL[2]
+    np.testing.assert_allclose(given.position(frame), expected, atol=1e-12)
+    with pytest.raises(SearchSettingsError, match="offset_in_plane"):
+        BodyModel.from_start(
+            [0, 0, 0.2], np.eye(3), dict(zip(legs, feet, strict=True)), offset_in_plane=[np.nan, 0]
+        )
 
 
 def test_bad_alignment_is_an_error():

@@ -338,17 +338,50 @@ def test_longer_goals_plan_verify_and_arrive(name, distance, tmp_path, planned):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "robot"), [("flat", "go1"), ("flat", "anymal_c")])
+@pytest.mark.parametrize(("name", "robot"), [("flat", "go1"), ("incline", "anymal_c")])
 def test_other_robots_plan_at_their_own_height(name, robot, tmp_path, planned):
     """The goal is relative to each robot's settled start: go1 arrives at its standing height
-    (0.274 m) instead of crouching to solo12's 0.232 m, anymal_c walks at its 0.54 m.
-    (incline with anymal_c: on main 965992a it reaches 0.044 m of the goal after 8 steps and
-    runs into the backstop, with the free leg order and with the gait order alike: API.md S.3.)"""
+    (0.274 m) instead of crouching to solo12's 0.232 m, anymal_c climbs the ramp at its 0.54 m.
+    (incline with anymal_c failed while the body kept the settled start's in-plane offset: the
+    start pitched 15 degrees puts anymal_c's base 0.14 m behind its feet, and no hind foot could
+    lift: "tips over the edge RH-LF"; :func:`planner.body_pose.standing_offset`.)"""
     scenario, result = planned(name, robot=robot)
     _check(scenario, result, tmp_path, resolve_every=25)
     last = result.plan.states[-1].base_position
     start = scenario.start.base_pose.position
     assert last[2] - start[2] == pytest.approx(scenario.goal.displacement[2], abs=0.02)
+
+
+def test_a_tall_robot_on_the_ramp_stands_over_its_feet_and_lifts_a_hind_foot():
+    """The incline's start is settled pitched 15 degrees: anymal_c's feet land H sin(15 deg) ~
+    0.14 m ahead of its hips, so the start's own in-plane offset puts the base that far behind
+    the feet's centroid. The search's body carries the robot's level standing offset instead
+    (``planner.body_pose.standing_offset``), and from there the left hind foot lifts at the
+    first step with the CoM margin above the threshold (before, every lean tipped over RH-LF)."""
+    from planner.body_pose import BodyModel
+    from planner.search import SearchSettings, _Node, _Search
+
+    scenario = load_scenario("incline", robot="anymal_c")
+    start = scenario.start
+    legs = scenario.leg_names
+    own = BodyModel.from_start(
+        start.base_pose.position, start.base_pose.rotation,
+        {leg: start.footholds[leg].position for leg in legs},
+    )  # fmt: skip
+    assert own.offset_in_plane[0] < -0.12  # the settling's artefact
+    search = _Search(scenario, SearchSettings(prescore_pool=1))
+    np.testing.assert_allclose(search.body.offset_in_plane, search._standing_offset(), atol=1e-12)
+    assert abs(search.body.offset_in_plane[0]) < 0.01
+    ev = search.evaluate(search.x0, start.footholds)
+    root = _Node(feet=dict(start.footholds), x=search.x0.copy(), q=np.asarray(ev.q), states=[],
+                 parent=None, g=0.0, last_leg=-1, depth=0, min_margin=ev.min_margin)  # fmt: skip
+    scored = search._prescore(root, "LH")
+    assert scored, dict(root.rejections)
+    _score, _beta, xb, _h, _feet = scored[0]
+    support = {leg: f for leg, f in start.footholds.items() if leg != "LH"}
+    q_lh = search.leg_on(xb, "LH", start.footholds["LH"])
+    lift = search.evaluate(xb, support, q_free={"LH": q_lh}, touching=("LH",))
+    assert lift.ok and lift.min_margin >= scenario.settings.margin_threshold
 
 
 # -- leg choice (issue 14 item 2) ---------------------------------------------------------------
