@@ -144,3 +144,150 @@ def test_assembled_from_leg_statics_equals_joint_torques(name):
             robot.model, data, q, leg.foot_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         )
         np.testing.assert_allclose(st.jacobian_in_world, J[:3, leg.v_indices], atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["solo12", "anymal_b"])
+def test_leg_and_trunk_statics_are_pinocchio_subtree_masses_and_coms(name):
+    """Each leg's mass and CoM equal Pinocchio's subtree mass and CoM at the leg's first joint
+    (``centerOfMass(..., compute_subtree_coms=True)``: ``data.com[j]`` in joint j's frame), the
+    trunk is the rest: ``m_trunk = M - sum m_leg`` and ``m_trunk c_trunk = M c - sum m_leg
+    c_leg`` (world); the foot position is the frame placement; at a tilted, moved base."""
+    from robots.torques import trunk_statics
+
+    robot = load_robot(name)
+    rng = np.random.default_rng(34)
+    pose = BasePose.from_xyz_rpy([0.3, -0.2, robot.standing_height], [0.1, -0.2, 0.3])
+    legs = {
+        leg.name: robot.q_standing[leg.q_indices] + rng.normal(scale=0.2, size=leg.n_joints)
+        for leg in robot.legs
+    }
+    q = robot.q_with(pose, **legs)
+    model, data = robot.model, robot.model.createData()
+    total_com = np.array(pin.centerOfMass(model, data, q, True))
+    pin.framesForwardKinematics(model, data, q)
+    total_mass = data.mass[0]
+    mass_sum, moment_sum = 0.0, np.zeros(3)
+    for leg in robot.legs:
+        # another leg's joints last: the shared pin.Data holds that configuration
+        st = leg_statics(robot, leg.name, pose, legs[leg.name])
+        first = leg.joint_ids[0]
+        assert st.mass == pytest.approx(data.mass[first], rel=1e-12)
+        assert st.mass < 0.5 * total_mass
+        com = data.oMi[first].act(data.com[first])
+        np.testing.assert_allclose(st.com_in_world, com, atol=1e-12)
+        np.testing.assert_allclose(
+            st.foot_position_in_world, data.oMf[leg.foot_frame_id].translation, atol=1e-12
+        )
+        np.testing.assert_allclose(st.q_leg, legs[leg.name], atol=0)
+        mass_sum += st.mass
+        moment_sum += st.mass * st.com_in_world
+    trunk = trunk_statics(robot, pose)
+    assert trunk.mass == pytest.approx(total_mass - mass_sum, rel=1e-12)
+    assert trunk.mass > 0.1 * total_mass
+    np.testing.assert_allclose(
+        trunk.com_in_world, (total_mass * total_com - moment_sum) / trunk.mass, atol=1e-12
+    )
+
+
+def test_an_empty_body_set_has_no_mass_and_the_fallback_com():
+    from robots.torques import _mass_and_com
+
+    robot = load_robot("solo12")
+    fallback = np.array([0.1, 0.2, 0.3])
+    mass, com = _mass_and_com(robot.model, robot.model.createData(), [], fallback)
+    assert mass == 0.0
+    np.testing.assert_array_equal(com, fallback)
+
+
+def test_margins_at_zero_small_and_exactly_reached_limits():
+    """``margin_j = 1 - |tau_j| / L_j``: a joint with limit 0 allows no torque (margin -inf,
+    also at tau = 0), a limit below 1 N m is a limit like any other, |tau| = L is within it."""
+    from robots import JointTorques
+
+    names = ("a", "b", "c", "d")
+    result = JointTorques.from_tau(
+        names, np.array([0.0, 0.4, -2.0, 1.0]), np.array([0.0, 0.5, 2.0, 4.0]), np.zeros(6)
+    )
+    assert result.margin[0] == -np.inf
+    np.testing.assert_allclose(result.margin[1:], [0.2, 0.0, 0.75], atol=1e-15)
+    assert not result.within_limits and result.worst_joint == "a"
+    reached = JointTorques.from_tau(
+        names[1:], np.array([0.4, -2.0, 1.0]), np.array([0.5, 2.0, 4.0]), np.zeros(6)
+    )
+    assert reached.within_limits  # |tau| = L on joint c: at the limit, not beyond
+    assert reached.worst_joint == "c"
+    assert reached.by_joint() == {"b": 0.4, "c": -2.0, "d": 1.0}
+
+
+def test_bad_forces_normals_and_statics_are_named_errors():
+    robot = load_robot("solo12")
+    q = robot.q_standing
+    for bad in ("abc", [0.0, np.nan, 1.0], [np.inf, 0.0, 1.0], [[0.0, 0.0, 1.0]] * 2):
+        with pytest.raises(ConfigurationSizeError, match="force of leg LF must be 3"):
+            joint_torques(robot, q, {"LF": bad})
+    pose = BasePose(q[:3], q[3:7])
+    statics = {leg.name: leg_statics(robot, leg.name, pose, q[leg.q_indices]) for leg in robot.legs}
+    del statics["RH"]
+    with pytest.raises(ConfigurationSizeError, match="leg_statics is missing leg RH of solo12"):
+        joint_torques_from_statics(robot, statics, {"LF": [0.0, 0.0, 5.0]})
+
+
+def test_statics_torques_have_no_base_rows_and_accept_any_normal_length():
+    """``joint_torques_from_statics``: 6 NaN base rows (not available from leg statics); a
+    contact Jacobian does not depend on the length of the normal it is given."""
+    robot = load_robot("go1")
+    q = robot.q_standing
+    pose = BasePose(q[:3], q[3:7])
+    statics = {leg.name: leg_statics(robot, leg.name, pose, q[leg.q_indices]) for leg in robot.legs}
+    result = joint_torques_from_statics(robot, statics, {"LF": [1.0, 2.0, 60.0]}, {"LF": [0, 0, 1]})
+    assert result.base_residual.shape == (6,) and np.all(np.isnan(result.base_residual))
+    st = statics["LF"]
+    normal = np.array([0.2, -0.1, 1.0])
+    unit = normal / np.linalg.norm(normal)
+    np.testing.assert_allclose(
+        st.contact_jacobian(3.0 * normal), st.contact_jacobian(unit), atol=1e-14
+    )
+    assert not np.allclose(st.contact_jacobian(unit), st.contact_jacobian(None))
+    f = np.array([3.0, -2.0, 40.0])
+    np.testing.assert_allclose(
+        st.joint_torque(f, 3.0 * normal), st.gravity_torque - st.contact_jacobian(unit).T @ f
+    )
+
+
+def test_joint_torques_recompute_the_kinematics_of_each_configuration():
+    """Two configurations in turn on the robot's shared pin.Data: each call equals the same call
+    on a fresh robot model's data (nothing stale from the previous configuration)."""
+    robot = load_robot("solo12")
+    rng = np.random.default_rng(35)
+    forces = {leg.name: rng.normal(size=3) * 5 + [0, 0, 10] for leg in robot.legs}
+    normals = {leg.name: [0.0, 0.1, 1.0] for leg in robot.legs}
+    configurations = []
+    for shift in (0.0, 0.3):
+        legs = {
+            leg.name: robot.q_standing[leg.q_indices] + shift + rng.normal(scale=0.1, size=3)
+            for leg in robot.legs
+        }
+        pose = BasePose.from_xyz_rpy([shift, 0.0, 0.25], [0.0, shift, 0.0])
+        configurations.append(robot.q_with(pose, **legs))
+    expected = []
+    for q in configurations:  # the oracle: J_c^T f with a fresh Data for every configuration
+        model, data = robot.model, robot.model.createData()
+        g = pin.computeGeneralizedGravity(model, data, q)
+        tau = np.array(g)
+        for leg in robot.legs:
+            J = pin.computeFrameJacobian(
+                model, data, q, leg.foot_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )
+            n = np.array(normals[leg.name]) / np.linalg.norm(normals[leg.name])
+            # contact point p - r n: its velocity is v - r (w x n) = v + r [n]x w
+            skew = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
+            Jc = J[:3] + leg.foot_radius * skew @ J[3:]
+            tau -= Jc.T @ forces[leg.name]
+        expected.append(tau)
+    for _ in range(2):
+        for q, tau in zip(configurations, expected, strict=True):
+            result = joint_torques(robot, q, forces, normals)
+            np.testing.assert_allclose(result.base_residual, tau[:6], atol=1e-10)
+            for leg in robot.legs:
+                got = [result.by_joint()[j] for j in leg.joint_names]
+                np.testing.assert_allclose(got, tau[leg.v_indices], atol=1e-10)
