@@ -174,10 +174,14 @@ class SearchSettings:
             ``candidates / len(step_fractions)`` candidates nearest each.
         probe_height, edge_clearance, edge_radius: which footholds are candidates (flat and
             free around the foot, see ``_Search._edge_clearance``); a scenario's ``[planner]``
-            keys of the same names (and ``shin_clearance``) replace the defaults here unless
+            keys of the same names (and ``shin_clearance``, ``max_foothold_tilt_deg``,
+            ``swing_retreat``) replace the defaults here unless
             the settings passed set another value.
         shin_clearance: a candidate foothold of a leg is kept only when its lower leg, held as in
             the start stance, stays clear of the terrain (``_Search._shin_clear``; 0: off).
+        max_foothold_tilt_deg: a candidate foothold's normal is at most this angle (degrees)
+            from the world's up (``_Search._upright_enough``; 180: every normal, 90: no
+            overhanging face such as a hold's underside).
         prescore_pool: candidates whose lift stance is valid kept for ranking.
         good_margin: a lift margin this high stops leaning the body further.
         betas: body lean fractions toward the support feet's centroid tried per candidate.
@@ -192,6 +196,12 @@ class SearchSettings:
         children: children generated per node at most (lazily, best first).
         sibling_penalty: added to a node's priority each time one of its children is made.
         clearances: swing clearances tried (m).
+        swing_retreat: r (m): 0 (default) is the floor swing (the foot goes up along its
+            normal by the clearance c, plus the height it gains or loses, over, and down); r > 0
+            is the wall swing: the foot goes off along its normal by c and backs off to at least
+            r along the base's z axis u (away from the wall the body faces), over at that
+            distance, in and down onto the new hold (``_Search.swing``). A scenario's
+            ``[planner] swing_retreat`` replaces the default.
         swing_states: intermediate swing states.
         margin_weight: w_m in the edge cost.
         com_weight: w_c in the edge cost (the CoM margin score, when the evaluator gives one).
@@ -220,6 +230,7 @@ class SearchSettings:
     edge_clearance: float = 0.05
     edge_radius: float = 0.025
     shin_clearance: float = 0.5
+    max_foothold_tilt_deg: float = 180.0
     prescore_pool: int = 4
     good_margin: float = 0.5
     betas: tuple[float, ...] = (0.45, 0.7, 0.95)
@@ -229,6 +240,7 @@ class SearchSettings:
     children: int = 3
     sibling_penalty: float = 2.0
     clearances: tuple[float, ...] = (0.04, 0.07)
+    swing_retreat: float = 0.0
     swing_states: int = 7
     margin_weight: float = 0.5
     com_weight: float = 0.5
@@ -495,7 +507,7 @@ class _Search:
         self.footholds = sample_footholds(
             scenario.terrain, float(sc.foothold_spacing), region=np.array([lo, hi])
         )
-        self.clear = self._edge_clearance(scenario.terrain)
+        self.clear = self._edge_clearance(scenario.terrain) & self._upright_enough()
         self._clear_index = np.flatnonzero(self.clear)
         positions = np.asarray(self.footholds.position, dtype=float)
         self._tree = cKDTree(positions[self._clear_index]) if self._clear_index.size else None
@@ -546,6 +558,16 @@ class _Search:
                 dist = np.where(hits.hit, np.asarray(hits.distance, dtype=float), np.inf)
                 keep &= np.abs(dist - h) <= 0.01
         return keep
+
+    def _upright_enough(self) -> np.ndarray:
+        """Mask of the sampled footholds whose normal n is at most ``max_foothold_tilt_deg``
+        from the world's up z: n . z >= cos(tilt) (180, the default: every foothold; 90 on a
+        wall with holds: hold tops and fronts, never a hold's underside)."""
+        tilt = float(self.s.max_foothold_tilt_deg)
+        N = np.asarray(self.footholds.normal, dtype=float).reshape(-1, 3)
+        if tilt >= 180.0:
+            return np.ones(len(N), dtype=bool)
+        return N[:, 2] >= math.cos(math.radians(tilt)) - 1e-9
 
     def _shins(self, pose0: Any, legs: tuple[str, ...]) -> dict[str, np.ndarray]:
         """leg -> the lower leg in the start stance, base frame: the vector from the foot's
@@ -754,19 +776,36 @@ class _Search:
 
     def swing(self, x: np.ndarray, support: Mapping[str, Any], leg: str, old: Any, new: Any,
               q_leg_start: np.ndarray, stance: int):  # fmt: skip
-        """Swing states of ``leg`` from ``old`` to ``new`` at base x, or None."""
+        """Swing states of ``leg`` from ``old`` (p0, normal n0) to ``new`` (p1, n1) at base x, or
+        None. The foot moves on straight segments p0 -> a -> b -> p1 through ``swing_states``
+        points, tried per clearance c of ``clearances`` (the first whose every state stands,
+        reaches and is collision-free):
+
+        - floor swing (``swing_retreat`` r = 0): a = p0 + c n0 + max(0, (p1 - p0) . z) z,
+          b = p1 + c n1 + max(0, (p0 - p1) . z) z (z the world's up: over the higher foothold);
+        - wall swing (r > 0): a = p0 + c n0 + max(0, r - c n0 . u) u, b likewise from p1, n1
+          (u the base's z axis in the world; on a wall, facing it: away from the wall), so the
+          foot is at least r farther from the wall at a and b than on its hold and passes the
+          holds between at that distance before it comes in onto the new one.
+        """
         from robots import solve_leg_ik
 
         pose = self.pose(x)
         p0, n0 = np.asarray(old.position, float), np.asarray(old.normal, float)
         p1, n1 = np.asarray(new.position, float), np.asarray(new.normal, float)
         up = np.array([0.0, 0.0, 1.0])
+        retreat = float(self.s.swing_retreat)
+        away = _rotation(x)[:, 2]
         k = max(3, int(self.s.swing_states))
         n_up, n_down = 2, 2
         n_mid = k - n_up - n_down
         for clearance in self.s.clearances:
-            a = p0 + clearance * n0 + max(0.0, float((p1 - p0) @ up)) * up
-            b = p1 + clearance * n1 + max(0.0, float((p0 - p1) @ up)) * up
+            if retreat > 0.0:
+                a = p0 + clearance * n0 + max(0.0, retreat - clearance * float(n0 @ away)) * away
+                b = p1 + clearance * n1 + max(0.0, retreat - clearance * float(n1 @ away)) * away
+            else:
+                a = p0 + clearance * n0 + max(0.0, float((p1 - p0) @ up)) * up
+                b = p1 + clearance * n1 + max(0.0, float((p0 - p1) @ up)) * up
             points, normals = [], []
             for i in range(1, n_up + 1):
                 t = i / (n_up + 0.0)
@@ -776,7 +815,9 @@ class _Search:
                 t = i / (n_mid + 1.0)
                 points.append(a + (b - a) * t)
                 nn = n0 * (1 - t) + n1 * t
-                normals.append(nn / np.linalg.norm(nn))
+                length = float(np.linalg.norm(nn))
+                # opposite normals (a hold's top to another's underside): the base's z axis
+                normals.append(nn / length if length > 1e-6 else away)
             for i in range(n_down):
                 t = i / (n_down + 0.0)
                 points.append(b + (p1 - b) * t)

@@ -240,6 +240,13 @@ class PlannerSettings:
             the search's defaults. Small holds need small values: a foot 8 mm from the front
             edge of a 3 cm deep hold next to a wall passes only ``edge_radius <= 0.007`` and
             ``edge_clearance`` below its distance to the wall.
+        max_foothold_tilt_deg: largest angle (degrees) of a candidate foothold's normal from
+            the world's up, ``None`` for the search's default 180 (every face; 90 keeps a
+            hold's top and front, never its underside).
+        swing_retreat: how far (m) a swinging foot backs away from the terrain the body faces
+            (along the base's z axis) between lifting and placing (``planner.search``), ``None``
+            for the search's default 0 (the floor swing); a robot climbing a wall on holds
+            needs it to pass the hold above its foot.
     """
 
     margin_threshold: float = 0.05
@@ -258,6 +265,8 @@ class PlannerSettings:
     edge_clearance: float | None = None
     edge_radius: float | None = None
     shin_clearance: float | None = None
+    max_foothold_tilt_deg: float | None = None
+    swing_retreat: float | None = None
 
     def priority_array(self, legs: Any) -> np.ndarray:
         """Priorities of ``legs`` (names) in that order."""
@@ -1239,6 +1248,17 @@ def _resolve_goal(
     return Goal(position, float(tolerance), displacement)
 
 
+#: ``[planner]`` keys that set the search's settings of the same names (its candidate foothold
+#: filters and the swing retreat; :class:`PlannerSettings`, ``planner.search.SearchSettings``).
+CANDIDATE_FILTER_KEYS = (
+    "probe_height",
+    "edge_clearance",
+    "edge_radius",
+    "shin_clearance",
+    "max_foothold_tilt_deg",
+    "swing_retreat",
+)
+
 _PLANNER_KEYS = (
     "margin_threshold",
     "priorities",
@@ -1252,14 +1272,8 @@ _PLANNER_KEYS = (
     "max_normal_force",
     "opening",
     "min_com_margin",
-    "probe_height",
-    "edge_clearance",
-    "edge_radius",
-    "shin_clearance",
+    *CANDIDATE_FILTER_KEYS,
 )
-
-#: ``[planner]`` keys of the search's candidate foothold filters (:class:`PlannerSettings`).
-CANDIDATE_FILTER_KEYS = ("probe_height", "edge_clearance", "edge_radius", "shin_clearance")
 
 #: The default CoM margin threshold is this fraction of the standing CoM height
 #: (:func:`default_min_com_margin`).

@@ -557,8 +557,9 @@ def test_the_cli_allow_paths_option(tmp_path, monkeypatch, capsys):
 
 def test_candidate_filter_keys_reach_the_search():
     """``[planner] probe_height / edge_clearance / edge_radius / shin_clearance`` (small holds
-    need small ones) are read, written back by to_dict, checked, and become the search's
-    settings unless the caller sets another value."""
+    need small ones) and the wall's ``max_foothold_tilt_deg / swing_retreat`` are read, written
+    back by to_dict, checked, and become the search's settings unless the caller sets another
+    value."""
     from planner.search import SearchSettings, _Search
 
     data = {
@@ -585,3 +586,14 @@ def test_candidate_filter_keys_reach_the_search():
     data["planner"] = {"edge_radius": -0.01}
     with pytest.raises(errors.ScenarioFileError, match="edge_radius"):
         parse_scenario(data)
+    # the wall keys: overhangs excluded, the swing backing off the wall
+    data["planner"] = {"max_foothold_tilt_deg": 90.0, "swing_retreat": 0.03}
+    scenario = parse_scenario(data)
+    assert scenario.to_dict()["planner"]["swing_retreat"] == 0.03
+    search = _Search(scenario, SearchSettings())
+    assert (search.s.max_foothold_tilt_deg, search.s.swing_retreat) == (90.0, 0.03)
+    assert defaults.max_foothold_tilt_deg == 180.0 and defaults.swing_retreat == 0.0
+    for key in ("max_foothold_tilt_deg", "swing_retreat"):
+        data["planner"] = {key: -1.0}
+        with pytest.raises(errors.ScenarioFileError, match=key):
+            parse_scenario(data)
