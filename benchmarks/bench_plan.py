@@ -7,7 +7,8 @@ incline with its goal 0.6 m up the ramp: displacement (0.6, 0, 0.6 tan 22 deg); 
 0.48 m up; ``flat@2.4`` 2.4 m ahead), optionally for another catalog robot (``flat:go1``).
 Default: every shipped scenario, then the distance series (incline 0.3 / 0.6 / 1.2 m, chimney
 0.12 / 0.24 / 0.48 m, flat 0.3 / 1.2 / 2.4 m; the shortest is the shipped goal), then go1, a1,
-anymal_c and hyq on flat and incline. About 30 min on the 2-core machine at a load of 5 (the
+anymal_c and hyq on flat and incline, then the climbing cases (``--climbing``: tethered-slope,
+wall-holds, the hexapod on flat and stairs). About 30 min on the 2-core machine at a load of 5 (the
 chimney, whose every stance binds the knees' torque limits, takes most of it).
 
 Columns: success, steps, states, node expansions and stance evaluations (the deterministic budget
@@ -49,6 +50,9 @@ SERIES = {
 #: other catalog robots on the shipped goals (relative to each robot's settled start)
 ROBOTS = tuple(f"{name}:{robot}" for robot in ("go1", "a1", "anymal_c", "hyq")
                for name in ("flat", "incline"))  # fmt: skip
+#: climbing (issue 14): the hexapod's own scenarios (the tethered slab, the wall with holds) and
+#: the hexapod on flat ground and the stairs
+CLIMBING = ("tethered-slope", "wall-holds", "flat:hexapod", "stairs:hexapod")
 RAMP = math.radians(22.0)
 
 
@@ -112,17 +116,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--shipped", action="store_true", help="only the shipped scenarios")
     parser.add_argument("--distance", action="store_true", help="only the distance series")
     parser.add_argument("--robots", action="store_true", help="only the other robots")
+    parser.add_argument("--climbing", action="store_true", help="only the climbing cases")
     parser.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     args = parser.parse_args(argv)
     cases = list(args.cases)
     if not cases:
-        every = not (args.shipped or args.distance or args.robots)
+        every = not (args.shipped or args.distance or args.robots or args.climbing)
         if every or args.shipped:
             cases += list(SHIPPED)
         if every or args.distance:
             cases += [c for series in SERIES.values() for c in series if c not in cases]
         if every or args.robots:
             cases += list(ROBOTS)
+        if every or args.climbing:
+            cases += [c for c in CLIMBING if c not in cases]
     header = (
         f"{'case':22} {'ok':>3} {'travel m':>8} {'steps':>5} {'states':>6} {'expand':>6} "
         f"{'evals':>6} {'time s':>7} {'to goal m':>9} {'pitch':>6} {'margin':>6} "

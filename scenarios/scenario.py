@@ -103,6 +103,7 @@ SHIPPED_SCENARIOS: tuple[str, ...] = (
     "rough",
     "mixed-friction",
     "tethered-slope",
+    "wall-holds",
 )
 
 #: The scenario ``stanceplan plan`` uses when given none.

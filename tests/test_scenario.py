@@ -597,3 +597,70 @@ def test_candidate_filter_keys_reach_the_search():
         data["planner"] = {key: -1.0}
         with pytest.raises(errors.ScenarioFileError, match=key):
             parse_scenario(data)
+
+
+def _cvxpy_stands(problem) -> bool:
+    """Independent oracle: is there a force per contact inside its friction cone
+    ``|F - (n . F) n| <= mu n . F`` that balances the body wrench (sum F + F_O = 0,
+    sum r x F + M_O = 0)? cvxpy + Clarabel, no torque rows (a relaxation of the planner's
+    problem: infeasible here is infeasible with them)."""
+    import cvxpy as cp  # a test dependency: missing fails, never skips
+
+    contacts = problem.contacts
+    F = cp.Variable((len(contacts), 3))
+    total = np.asarray(problem.force, dtype=float) + cp.sum(F, axis=0)
+    moment = np.asarray(problem.moment, dtype=float)
+    cons = []
+    for i, c in enumerate(contacts):
+        r, n = np.asarray(c.position, dtype=float), np.asarray(c.normal, dtype=float)
+        cross = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        moment = moment + cross @ F[i]  # r x F_i
+        fn = F[i] @ n
+        cons.append(cp.norm(F[i] - fn * n) <= float(c.mu) * fn)
+    program = cp.Problem(cp.Minimize(0), [*cons, total == 0, moment == 0])
+    program.solve(solver=cp.CLARABEL)
+    return program.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+
+
+def _with_friction(problem, factor: float, torque_rows: bool = True):
+    """The same stance with every contact's mu multiplied by ``factor`` (and, unless
+    ``torque_rows``, without the legs' torque limit rows)."""
+    import dataclasses
+
+    contacts = tuple(
+        dataclasses.replace(
+            c,
+            mu=float(c.mu) * factor,
+            **({} if torque_rows else {"limit_matrix": None, "limit_bounds": None}),
+        )
+        for c in problem.contacts
+    )
+    return dataclasses.replace(problem, contacts=contacts)
+
+
+def test_wall_holds_start_needs_the_holds_friction():
+    """The wall-holds start (the hexapod facing the vertical wall, front and middle feet on hold
+    tops, hind feet on hold fronts, all mu 0.8) stands at the declared friction with the real
+    XM430 torque rows, and needs that friction: on frictionless holds there is no force solution
+    (the centre of mass hangs off the wall: the upper feet must pull toward it by friction), and
+    the least friction that holds it (cones alone), found by bisection with forcedist, lies well
+    inside (0, 0.8); cvxpy + Clarabel agrees on both sides of it."""
+    scenario = load_scenario("wall-holds")
+    assert {s.name for s in scenario.terrain.surfaces if not s.foothold} == {"wall"}
+    problem = start_stance_problem(scenario)
+    assert problem.has_limits
+    assert [float(c.mu) for c in problem.contacts] == [0.8] * 6
+    declared = solve_exact(problem)
+    assert declared.feasible and declared.opening_scale < 0.5  # margins >= 0.5
+    assert not solve_exact(_with_friction(problem, 0.0, torque_rows=False)).feasible
+    lo, hi = 0.0, 1.0  # friction factor: infeasible at lo, feasible at hi
+    for _ in range(14):
+        mid = 0.5 * (lo + hi)
+        if solve_exact(_with_friction(problem, mid, torque_rows=False)).feasible:
+            hi = mid
+        else:
+            lo = mid
+    least_mu = 0.8 * hi
+    assert 0.1 < least_mu < 0.4, least_mu
+    assert _cvxpy_stands(_with_friction(problem, 1.05 * hi, torque_rows=False))
+    assert not _cvxpy_stands(_with_friction(problem, 0.95 * lo, torque_rows=False))

@@ -555,3 +555,73 @@ def test_hexapod_walks_on_flat_ground(planned, tmp_path):
     assert set(_placed_legs(plan)) == set(scenario.robot.leg_names)
     assert plan.summary["max_torque_ratio"] <= 1.0 + 1e-6
     assert plan.min_margin >= scenario.settings.margin_threshold
+
+
+@pytest.mark.slow
+def test_wall_with_holds_is_climbed_facing_the_wall(planned, tmp_path):
+    """The hexapod climbs the vertical wall on its 3 cm holds, body facing the wall: the plan
+    arrives and every state holds from plan.json alone (verify_plan with the terrain: equilibrium,
+    cones, every contact on the surface it names with that surface's normal and mu, torques within
+    the XM430's real 4.1 N m, the CoM margin recomputed). Every contact is on a hold (a top,
+    front or side face; never the wall, never an underside: ``max_foothold_tilt_deg = 90``);
+    the body faces the wall (base z within 10 deg of the wall's normal) in every state; each
+    swing backs its foot off the wall by at least the scenario's ``swing_retreat`` beyond the
+    hold it left; and every
+    sampled state needs the holds' friction: with frictionless holds (the same feet, forces
+    re-solved without torque rows, a relaxation) none has a force solution."""
+    from robots import load_robot
+
+    scenario, result = planned("wall-holds")
+    assert result.success, result.message
+    plan = read_plan(write_plan(result.plan, tmp_path / "plan.json"))
+    report = verify_plan(plan, terrain=scenario.terrain)
+    assert report.ok, report.failures[:5]
+    assert report.reached_goal
+    assert result.plan.summary["steps"] >= 3
+    robot = load_robot("hexapod")
+    holds = {s.name for s in scenario.terrain.surfaces if s.name.startswith("hold_")}
+    assert len(holds) == 52
+    wall_normal = np.array([1.0, 0.0, 0.0])
+    retreat = float(scenario.settings.swing_retreat)
+    assert retreat > 0.0
+    data = robot.model.createData()
+    for i, state in enumerate(plan.states):
+        R = pin.Quaternion(np.array(state.base_quaternion, dtype=float)).toRotationMatrix()
+        assert R[:, 2] @ wall_normal >= math.cos(math.radians(10.0)), i
+        points = np.array([c.position for c in state.contacts])
+        normals = np.array([c.normal for c in state.contacts])
+        named = scenario.terrain.closest_points(points + 1e-3 * normals)
+        for j, c in enumerate(state.contacts):
+            surface = scenario.terrain.surfaces[int(named.surface_index[j])].name
+            assert surface in holds, (i, c.leg, surface)
+            assert c.normal[2] >= -1e-9, (i, c.leg, c.normal)  # max_foothold_tilt_deg 90
+        assert state.com_margin >= plan.com_margin_threshold - 1e-4
+        for leg, tau in state.torques.items():
+            assert np.all(np.abs(tau) <= robot.leg(leg).effort_limits * (1 + 1e-6)), (i, leg)
+    # the wall swing: the swinging foot backs off the wall by >= swing_retreat (u = base z is
+    # within 10 deg of the wall's normal) beyond the contact point it left
+    left_at: dict[str, float] = {}
+    farthest: dict[tuple[int, str], tuple[float, float]] = {}
+    for state in plan.states:
+        if state.phase == "swing":
+            pin.framesForwardKinematics(robot.model, data, np.asarray(state.q, dtype=float))
+            leg = state.swing_leg
+            x = float(data.oMf[robot.leg(leg).foot_frame_id].translation[0])
+            key = (state.stance, leg)
+            farthest[key] = (left_at[leg], max(x, farthest.get(key, (0.0, -np.inf))[1]))
+        for c in state.contacts:
+            left_at[c.leg] = float(c.position[0])
+    assert farthest
+    for key, (x0, x) in farthest.items():
+        assert x - x0 >= retreat * math.cos(math.radians(10.0)) - 1e-6, (key, x0, x)
+    # friction is needed: frictionless holds hold no state of the climb
+    for state in plan.states[:: max(1, len(plan.states) // 8)]:
+        problem = ContactProblem(
+            tuple(
+                Contact(position=c.position - state.base_position, normal=c.normal, mu=0.0)
+                for c in state.contacts
+            ),
+            state.wrench_force,
+            state.wrench_moment,
+        )
+        assert not solve_exact(problem).feasible

@@ -106,9 +106,9 @@ def test_example_covers_every_shipped_scenario_two_robots_three_seeds():
     assert len(spec.robots) == 2 and set(spec.robots) <= set(list_robots())
     assert len(spec.seeds) == 3
     # two robots per scenario except those only one catalog robot can run (robots_for)
-    assert set(spec.robots_for) == {"chimney", "tethered-slope"}
+    assert set(spec.robots_for) == {"chimney", "tethered-slope", "wall-holds"}
     expected = sum(len(spec.robots_of(s)) for s, _ in spec.scenarios) * 3
-    assert len(spec.points()) == expected == (len(list_scenarios()) * 2 - 2) * 3
+    assert len(spec.points()) == expected == (len(list_scenarios()) * 2 - 3) * 3
     assert set(spec.metrics) <= set(DEFAULT_METRICS) | {"max_torque_ratio"}
     assert spec.tolerances["min_margin"] == Tolerance(0.01, 0.0)
     validate_overrides(spec)
