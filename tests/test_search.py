@@ -493,6 +493,18 @@ def test_leg_order_and_contact_mode_are_checked():
 # -- climbing (issue 14 items 3-5) ---------------------------------------------------------------
 
 
+def _arrived_and_verified(planned, name: str, tmp_path):
+    """(scenario, result, plan read back from plan.json) of the shipped ``name`` (seed 0): the
+    plan arrives and verify_plan with the terrain passes."""
+    scenario, result = planned(name)
+    assert result.success, result.message
+    plan = read_plan(write_plan(result.plan, tmp_path / "plan.json"))
+    report = verify_plan(plan, terrain=scenario.terrain)
+    assert report.ok, report.failures[:5]
+    assert report.reached_goal
+    return scenario, result, plan
+
+
 @pytest.mark.slow
 def test_tethered_slope_is_climbed_on_its_rope(planned, tmp_path):
     """The hexapod climbs the 65 deg slab (mu 0.7) held by its 16 N rope: the plan arrives, and
@@ -502,12 +514,7 @@ def test_tethered_slope_is_climbed_on_its_rope(planned, tmp_path):
     same feet, forces re-solved by forcedist) no state of the climb has a force solution."""
     from robots import load_robot
 
-    scenario, result = planned("tethered-slope")
-    assert result.success, result.message
-    plan = read_plan(write_plan(result.plan, tmp_path / "plan.json"))
-    report = verify_plan(plan, terrain=scenario.terrain)
-    assert report.ok, report.failures[:5]
-    assert report.reached_goal
+    scenario, _, plan = _arrived_and_verified(planned, "tethered-slope", tmp_path)
     robot = load_robot("hexapod")
     (tether,) = scenario.tethers
     assert plan.min_margin >= scenario.settings.margin_threshold
@@ -571,12 +578,7 @@ def test_wall_with_holds_is_climbed_facing_the_wall(planned, tmp_path):
     re-solved without torque rows, a relaxation) none has a force solution."""
     from robots import load_robot
 
-    scenario, result = planned("wall-holds")
-    assert result.success, result.message
-    plan = read_plan(write_plan(result.plan, tmp_path / "plan.json"))
-    report = verify_plan(plan, terrain=scenario.terrain)
-    assert report.ok, report.failures[:5]
-    assert report.reached_goal
+    scenario, result, plan = _arrived_and_verified(planned, "wall-holds", tmp_path)
     assert result.plan.summary["steps"] >= 3
     robot = load_robot("hexapod")
     holds = {s.name for s in scenario.terrain.surfaces if s.name.startswith("hold_")}
