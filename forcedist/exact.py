@@ -350,7 +350,12 @@ def _solve_limited(problem: ContactProblem, opening: str) -> ForceDistribution:
        ~100 us). Infeasible: so is the problem, with the same separating wrench (zero limit
        multipliers satisfy the Farkas conditions of :func:`forcedist.bounds.lower_bound`);
        its optimal forces satisfy the limits: they are the optimum here too (U(f) = s*_free,
-       the relaxation's dual bound below);
+       the relaxation's dual bound below); four contacts and more: the relaxation's s* = 0
+       answer when there is one (forces along the normals carry the load,
+       :func:`_zero_opening`, ~0.1 ms) and its forces satisfy the limits: s* = 0 is the
+       smallest opening there is, so they are the optimum (a level stance of a quadruped on
+       stairs: without this, ~0.6 s in the interior kernel, whose polish struggles with the
+       non-unique s* = 0 optimum);
     2. the conic interior point kernel with the limit rows (:mod:`forcedist.interior`, any k):
        the planner's stances, whose torque rows often bind (a chimney's squeeze is bounded
        only by them);
@@ -372,6 +377,12 @@ def _solve_limited(problem: ContactProblem, opening: str) -> ForceDistribution:
         relaxed = solve_exact_scalar(free, opening)
         if relaxed is not None:
             answer = _relaxation_answers(problem, relaxed, tol)
+            if answer is not None:
+                return answer
+    elif bool(np.all(free.mu > 0)):
+        zero = _zero_opening(free, opening)
+        if zero is not None:
+            answer = _relaxation_answers(problem, zero, tol)
             if answer is not None:
                 return answer
     result = solve_interior_one(problem, opening)

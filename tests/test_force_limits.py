@@ -180,6 +180,51 @@ def test_inactive_limits_keep_the_free_optimum_and_its_certificate():
     assert verify_certificate(problem, result)
 
 
+def _level_four(rows_bound: float) -> ContactProblem:
+    """Four feet on level ground (mu 0.8), 20 N weight over (0.02, -0.01): forces along the
+    normals carry it (s* = 0). Each foot's limit rows +-J_i F_i <= b (J_i a fixed "leg
+    Jacobian") with b = ``rows_bound`` N."""
+    pos = [[0.2, 0.15, 0.0], [0.2, -0.15, 0.0], [-0.2, 0.15, 0.0], [-0.2, -0.15, 0.0]]
+    nrm = [[0.0, 0.0, 1.0]] * 4
+    force = np.array([0.0, 0.0, -20.0])
+    moment = np.cross([0.02, -0.01, 0.0], force)
+    J = np.array([[0.3, 0.0, 0.1], [0.0, 0.2, 0.0], [0.1, 0.0, 0.25]])
+    return ContactProblem.from_arrays(
+        pos, nrm, [0.8] * 4, force, moment, [1.0] * 4,
+        limit_matrices=[np.vstack([J, -J])] * 4, limit_bounds=[np.full(6, rows_bound)] * 4,
+    )  # fmt: skip
+
+
+def test_four_feet_whose_normal_forces_fit_the_limits_are_optimal_at_zero_opening():
+    """s* = 0 (the smallest opening there is) with the relaxation's normal-only forces inside
+    the limits: the optimum, certified, as the cvxpy oracle says (margin 1 on every foot)."""
+    problem = _level_four(10.0)
+    result = solve_exact(problem)
+    assert result.extras["limits"] == "inactive"
+    assert result.extras["certificate"]["kind"] == "zero"
+    assert result.opening_scale == 0.0
+    np.testing.assert_allclose(result.margins, 1.0, atol=1e-12)
+    assert problem.limit_violation(result.forces) <= 1e-9
+    assert verify_certificate(problem, result)
+    assert LimitOracle(problem).s_star() == pytest.approx(0.0, abs=TOL)  # bisection to 1e-8
+
+
+def test_four_feet_whose_normal_forces_break_the_limits_take_the_limited_path():
+    """Rows tighter than the normal-only forces need (each foot ~5 N, J's rows up to 0.35 x
+    that): not answered at zero opening; the answer agrees with the oracle."""
+    problem = _level_four(1.5)
+    free = solve_exact(problem.without_limits())
+    assert free.opening_scale == 0.0 and problem.limit_violation(free.forces) > 0
+    result = solve_exact(problem)
+    assert result.extras["limits"] != "inactive"
+    expected = LimitOracle(problem).s_star()
+    if expected is None:
+        assert not result.feasible
+    else:
+        assert result.feasible and verify_certificate(problem, result)
+        assert result.opening_scale == pytest.approx(expected, abs=TOL * max(1.0, expected))
+
+
 def test_verify_certificate_rejects_forces_outside_the_limits():
     rng = np.random.default_rng(11)
     problem = _limited(rng, 4, 0.5)
