@@ -579,12 +579,19 @@ def test_tethered_slope_is_climbed_on_its_rope(planned, tmp_path):
 
 
 @pytest.mark.slow
-def test_hexapod_walks_on_flat_ground(planned, tmp_path):
+@pytest.mark.parametrize(
+    ("name", "displacement", "levels"),
+    [("flat", None, {0.0}), ("stairs", (0.4, 0.0, 0.05), {0.0, 0.05, 0.1})],
+    ids=["flat", "stairs-0.4"],
+)
+def test_hexapod_walks_flat_and_climbs_stairs(planned, tmp_path, name, displacement, levels):
     """The six-legged robot plans the shipped flat scenario (its goal is relative to the start,
-    so the hexapod walks 0.3 m at its own height): re-verified from plan.json, every foot
-    stepped, five or six feet down in every state (contact_mode "all"), torques within the
-    XM430's 4.1 N m."""
-    scenario, result = planned("flat", robot="hexapod")
+    so the hexapod walks 0.3 m at its own height) and the stairs up onto the second tread (0.4 m
+    ahead, 5 cm up; the whole 1.2 m climb onto the landing plans too, 59 steps, but takes ~5 min:
+    benchmarks/bench_plan.py --climbing): re-verified from plan.json, every foot stepped, feet on
+    every level on the way (ground, first and second tread), five or six feet down in every state
+    (contact_mode "all"), torques within the XM430's 4.1 N m."""
+    scenario, result = planned(name, robot="hexapod", displacement=displacement)
     assert result.success, result.message
     plan = read_plan(write_plan(result.plan, tmp_path / "plan.json"))
     assert plan.robot == "hexapod"
@@ -593,6 +600,8 @@ def test_hexapod_walks_on_flat_ground(planned, tmp_path):
     assert report.reached_goal
     assert {len(s.contacts) for s in plan.states} == {5, 6}
     assert set(_placed_legs(plan)) == set(scenario.robot.leg_names)
+    heights = {round(float(c.position[2]), 6) for s in plan.states for c in s.contacts}
+    assert heights == levels
     assert plan.summary["max_torque_ratio"] <= 1.0 + 1e-6
     assert plan.min_margin >= scenario.settings.margin_threshold
 
