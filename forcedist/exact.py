@@ -11,7 +11,7 @@ formulation):
 and the margins follow from Eq. (24) at mu*_i = intermediate mu at s* (saturated cones: 0).
 
 Dispatch (the units first: :mod:`forcedist.units`): three contacts go to the plain-float
-kernel (:mod:`forcedist.exact_scalar`), then the batch path on one stance
+kernel (:mod:`forcedist.exact_scalar`), then the vectorised dual Newton on one stance
 (:mod:`forcedist.exact_vector`); k >= 4 contacts, cables (mu = 0) and linear force limits to
 the conic interior point kernel (:mod:`forcedist.interior`, after the s* = 0 test of
 :mod:`forcedist.zero_opening`); whatever these leave to the general conic path and its KKT
@@ -213,21 +213,13 @@ def _solve(problem: ContactProblem, opening: str, fast: bool) -> ForceDistributi
             return result
         return solve_general_polished(problem, opening)
     if fast and simple:
-        from forcedist.batch import solve_batch
-
-        batch = solve_batch(
-            problem.positions[None],
-            problem.normals[None],
-            problem.mu[None],
-            problem.force[None],
-            problem.moment[None],
-            problem.priorities[None],
-            None,
-            opening,
-            validate=False,
-        )
-        if batch.certified[0] and batch.method[0] in ("zero", "newton"):
-            return _from_batch(problem, batch, opening)
+        # the three-contact stances the scalar kernel declined: the vectorised dual Newton
+        # (forcedist.exact_vector) on this one stance, then the s* = 0 test; what they leave
+        # goes once to the interior kernel below (forcedist.batch.solve_batch would run its own
+        # interior and general stages first, and their answers were then solved again here)
+        result = _vector_one(problem, opening)
+        if result is not None:
+            return result
     result = solve_interior_one(problem, opening) if fast else None
     if result is not None:
         return result
@@ -499,11 +491,54 @@ def _zero_opening(problem: ContactProblem, opening: str) -> ForceDistribution | 
     return ForceDistribution(True, "exact", opening, 0.0, mu_star, forces, margins, True, extras)
 
 
-def _from_batch(problem: ContactProblem, batch, opening: str) -> ForceDistribution:
+def _vector_one(problem: ContactProblem, opening: str) -> ForceDistribution | None:
+    """A stance without cables and limits: three contacts by the vectorised dual Newton
+    (:func:`forcedist.exact_vector.solve_vector`, N = 1; its KKT or separating-wrench
+    certificate is checked there), else (and two contacts) by the s* = 0 test
+    (:func:`_zero_opening`); None where both leave it undecided."""
+    from forcedist.exact_vector import INFEASIBLE, OPTIMAL, ZERO, solve_vector
+
+    loaded = np.any(problem.force != 0) or np.any(problem.moment != 0)
+    if problem.num_contacts == 3 and loaded:
+        vs = solve_vector(
+            problem.positions[None],
+            problem.normals[None],
+            problem.mu[None],
+            problem.priorities[None],
+            problem.force[None],
+            problem.moment[None],
+            opening,
+        )
+        status = int(vs.status[0])
+        if status in (OPTIMAL, ZERO, INFEASIBLE):
+            solver = "zero" if status == ZERO else "newton"
+            return _from_kernel(
+                problem,
+                opening,
+                solver,
+                status != INFEASIBLE,
+                vs.forces[0],
+                float(vs.opening_scale[0]),
+                vs.dual_wrench[0],
+                vs.cone_multipliers[0],
+            )
+    return _zero_opening(problem, opening)
+
+
+def _from_kernel(
+    problem: ContactProblem,
+    opening: str,
+    solver: str,
+    feasible: bool,
+    forces: np.ndarray,
+    s_star: float,
+    y: np.ndarray,
+    lam: np.ndarray,
+) -> ForceDistribution:
+    """The result of a three-contact kernel's certified answer (``solver`` ``"newton"``: KKT
+    multipliers ``y``, ``lam`` or a separating wrench ``y``; ``"zero"``: s* = 0)."""
     mu = problem.mu
-    solver = str(batch.method[0])
-    if not batch.feasible[0]:
-        y = batch.dual_wrench[0]
+    if not feasible:
         finite = bool(np.all(np.isfinite(y)))
         verified = finite and lower_bound(problem, y, None, opening) == math.inf
         if not verified:  # pragma: no cover - the fast path checks the same conditions
@@ -519,12 +554,8 @@ def _from_batch(problem: ContactProblem, batch, opening: str) -> ForceDistributi
             "certified": True,  # checked above
         }
         return ForceDistribution(False, "exact", opening, None, mu.copy(), None, None, True, extras)
-    forces = batch.forces[0]
-    s_star = float(batch.opening_scale[0])
     if solver == "newton":
         s_star = upper_bound(problem, forces, opening)
-        y = batch.dual_wrench[0]
-        lam = batch.cone_multipliers[0]
         certificate = {
             "kind": "kkt",
             "dual_wrench": y.tolist(),
@@ -536,7 +567,7 @@ def _from_batch(problem: ContactProblem, batch, opening: str) -> ForceDistributi
         certificate = {"kind": "zero", "upper": 0.0, "lower": 0.0}
     mu_star = intermediate_mu(mu, problem.priorities, s_star, opening)
     margins = margins_from_mu_star(mu, mu_star)
-    # (certified: the batch path checked this certificate, solve_batch's ``certified``)
+    # (certified: the kernel checked this certificate)
     extras = {"solver": solver, "certificate": certificate, "certified": True}
     if problem.num_contacts == 3:
         try:

@@ -314,10 +314,10 @@ def test_zero_opening_scale():
         use_dual=False,
     )
     assert batch.method[0] == "zero" and batch.opening_scale[0] == 0.0
-    # the same result as solve_exact's numpy s* = 0 path
-    from forcedist.exact import _from_batch
+    # the same result as solve_exact's numpy path (the vectorised kernel, then s* = 0)
+    from forcedist.exact import _vector_one
 
-    reference = _from_batch(zero, batch, "angle")
+    reference = _vector_one(zero, "angle")
     assert set(result.to_dict()) == set(reference.to_dict())
     assert result.extras["certificate"] == reference.extras["certificate"]
     assert np.allclose(result.forces, reference.forces, rtol=0, atol=1e-12 * np.max(np.abs(F)))
@@ -368,7 +368,7 @@ def test_infeasible_exit_agrees_with_solve_batch(opening):
     # the closed-form empty-section exit: same verdict as solve_batch on every stance it
     # answers, a separating wrench that verify_certificate (general.lower_bound = +inf) accepts,
     # the result structure of solve_exact's numpy path, and y . w > 0 recomputed here
-    from forcedist.exact import _from_batch
+    from forcedist.exact import _vector_one
 
     N = 320
     pos, nrm, mu, force, moment, P = _infeasible_stances(N, 41 if opening == "angle" else 42)
@@ -394,9 +394,8 @@ def test_infeasible_exit_agrees_with_solve_batch(opening):
         vt = np.linalg.norm(v - vn[:, None] * problem.normals, axis=1)
         small = np.linalg.norm(v, axis=1) <= 1e-14 * max(1.0, np.linalg.norm(y))
         assert np.all(small | (vt <= vn / problem.mu + 1e-12 * np.linalg.norm(v, axis=1)))
-        one = [a[i : i + 1] for a in (pos, nrm, mu, force, moment, P)]
-        ref_batch = solve_batch(*one[:5], priorities=one[5], opening=opening, validate=False)
-        reference = _from_batch(problem, ref_batch, opening)
+        reference = _vector_one(problem, opening)
+        assert not reference.feasible
         assert result.to_dict().keys() == reference.to_dict().keys()
         assert cert.keys() == reference.extras["certificate"].keys()
         assert result.extras.keys() == reference.extras.keys()
