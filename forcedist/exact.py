@@ -241,12 +241,7 @@ def solve_interior_one(problem: ContactProblem, opening: str = "angle") -> Force
     rows = G.shape[1] > 0
     with np.errstate(all="ignore"):
         sol = solve_interior(
-            problem.positions[None],
-            problem.normals[None],
-            problem.mu[None],
-            problem.priorities[None],
-            problem.force[None],
-            problem.moment[None],
+            *_one_stance(problem),
             opening,
             G[None] if rows else None,
             b[None] if rows else None,
@@ -320,6 +315,13 @@ def solve_interior_one(problem: ContactProblem, opening: str = "angle") -> Force
         extras,
     )
     return _certified(result) if verify_certificate(problem, result) else None
+
+
+def _one_stance(problem: ContactProblem) -> tuple[np.ndarray, ...]:
+    """``problem`` as a batch of one for the vectorised kernels: positions, normals, mu,
+    priorities, force, moment, each with a leading axis of length 1."""
+    arrays = (problem.positions, problem.normals, problem.mu, problem.priorities)
+    return tuple(a[None] for a in (*arrays, problem.force, problem.moment))
 
 
 def _certified(result: ForceDistribution) -> ForceDistribution:
@@ -511,15 +513,7 @@ def _vector_one(problem: ContactProblem, opening: str) -> ForceDistribution | No
 
     loaded = np.any(problem.force != 0) or np.any(problem.moment != 0)
     if problem.num_contacts == 3 and loaded:
-        vs = solve_vector(
-            problem.positions[None],
-            problem.normals[None],
-            problem.mu[None],
-            problem.priorities[None],
-            problem.force[None],
-            problem.moment[None],
-            opening,
-        )
+        vs = solve_vector(*_one_stance(problem), opening)
         status = int(vs.status[0])
         if status in (OPTIMAL, ZERO, INFEASIBLE):
             solver = "zero" if status == ZERO else "newton"
