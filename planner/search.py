@@ -100,6 +100,7 @@ edge LF-RH)").
 from __future__ import annotations
 
 import collections
+import gc
 import heapq
 import itertools
 import logging
@@ -1778,4 +1779,9 @@ def plan_scenario(
 
         scenario = load_scenario(scenario)
     settings = replace(settings or SearchSettings(), **overrides)
-    return _Search(scenario, settings).run(progress)
+    try:
+        return _Search(scenario, settings).run(progress)
+    finally:
+        # one full collection for the whole search: the OMPL objects of its support phases
+        # that outlived their phase's young-generation collection (planner.support_phase)
+        gc.collect()

@@ -83,7 +83,10 @@ the same path on a fast or a busy machine. The wall clock (``time_limit``) is a 
 is reached the phase stops and fails with ``backstop = True`` (the search then stops as a whole
 rather than continue with a different path; it never changes a successful result). All OMPL
 objects live inside :func:`plan_support_phase` and are released before it returns (then
-``gc.collect()``), so nanobind has nothing to report as leaked at interpreter exit.
+``gc.collect(1)``: the young generations, where the phase's objects are; a full collection
+traverses every live object of the process and, once per phase, made a long search quadratic:
+30% of a stairs plan), so nanobind has nothing to report as leaked at interpreter exit; a search
+of many phases collects fully once at its end (:func:`planner.search.plan_scenario`).
 """
 
 from __future__ import annotations
@@ -572,7 +575,7 @@ def plan_support_phase(
         weights = np.array([1.0 if i < n_positions else s.angle_weight for i in range(d)])
         geometry = _VectorGeometry(lower, upper, weights, s)
     out = _ompl_solve(start, goal, geometry, cache, margin, seed, s)
-    gc.collect()  # release the OMPL objects of this phase now (see the module docstring)
+    gc.collect(1)  # release the OMPL objects of this phase now (see the module docstring)
     if cache.error is not None:
         _raise(cache)
     if out["waypoints"] is None:

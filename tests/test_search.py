@@ -338,10 +338,15 @@ def test_longer_goals_plan_verify_and_arrive(name, distance, tmp_path, planned):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "robot"), [("flat", "go1"), ("incline", "anymal_c")])
+@pytest.mark.parametrize(
+    ("name", "robot"),
+    [("stairs", "go1"), ("incline", "a1"), ("incline", "anymal_c"), ("flat", "hyq")],
+)
 def test_other_robots_plan_at_their_own_height(name, robot, tmp_path, planned):
-    """The goal is relative to each robot's settled start: go1 arrives at its standing height
-    (0.274 m) instead of crouching to solo12's 0.232 m, anymal_c climbs the ramp at its 0.54 m.
+    """One case per catalog robot (every robot x flat, incline, stairs plans: status-search.md,
+    session 3). The goal is relative to each robot's settled start: go1 climbs the stairs to
+    the landing at its standing height (0.274 m above it) instead of crouching to solo12's
+    0.232 m, anymal_c climbs the ramp at its 0.54 m, hyq walks at its own height.
     (incline with anymal_c failed while the body kept the settled start's in-plane offset: the
     start pitched 15 degrees puts anymal_c's base 0.14 m behind its feet, and no hind foot could
     lift: "tips over the edge RH-LF"; :func:`planner.body_pose.standing_offset`.)"""
@@ -350,6 +355,10 @@ def test_other_robots_plan_at_their_own_height(name, robot, tmp_path, planned):
     last = result.plan.states[-1].base_position
     start = scenario.start.base_pose.position
     assert last[2] - start[2] == pytest.approx(scenario.goal.displacement[2], abs=0.02)
+    if name == "stairs":  # every foot on the landing (z = 0.15, x >= 0.7)
+        for c in result.plan.states[-1].contacts:
+            assert c.position[2] == pytest.approx(0.15, abs=1e-6), c.leg
+            assert c.position[0] >= 0.7 + 0.02, c.leg
 
 
 def test_a_tall_robot_on_the_ramp_stands_over_its_feet_and_lifts_a_hind_foot():
