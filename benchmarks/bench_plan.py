@@ -7,9 +7,9 @@ incline with its goal 0.6 m up the ramp: displacement (0.6, 0, 0.6 tan 22 deg); 
 0.48 m up; ``flat@2.4`` 2.4 m ahead), optionally for another catalog robot (``flat:go1``).
 Default: every shipped scenario, then the distance series (incline 0.3 / 0.6 / 1.2 m, chimney
 0.12 / 0.24 / 0.48 m, flat 0.3 / 1.2 / 2.4 m; the shortest is the shipped goal), then go1, a1,
-anymal_c and hyq on flat and incline, then the climbing cases (``--climbing``: tethered-slope,
-wall-holds, the hexapod on flat and stairs). About 30 min on the 2-core machine at a load of 5 (the
-chimney, whose every stance binds the knees' torque limits, takes most of it).
+anymal_c and hyq on flat, incline and stairs, then the climbing cases (``--climbing``:
+tethered-slope, wall-holds, the hexapod on flat and stairs). About 30 min on the 2-core machine at
+a load of 5 (the chimney, whose every stance binds the knees' torque limits, takes most of it).
 
 Columns: success, steps, states, node expansions and stance evaluations (the deterministic budget
 counts: the same on any machine, the measure to compare), planning time (s, wall clock: depends on
@@ -49,7 +49,7 @@ SERIES = {
 }
 #: other catalog robots on the shipped goals (relative to each robot's settled start)
 ROBOTS = tuple(f"{name}:{robot}" for robot in ("go1", "a1", "anymal_c", "hyq")
-               for name in ("flat", "incline"))  # fmt: skip
+               for name in ("flat", "incline", "stairs"))  # fmt: skip
 #: climbing (issue 14): the hexapod's own scenarios (the tethered slab, the wall with holds) and
 #: the hexapod on flat ground and the stairs
 CLIMBING = ("tethered-slope", "wall-holds", "flat:hexapod", "stairs:hexapod")
