@@ -590,7 +590,7 @@ class _Search:
     def _upright_enough(self) -> np.ndarray:
         """Mask of the sampled footholds whose normal n is at most ``max_foothold_tilt_deg``
         from the world's up z: n . z >= cos(tilt) (180, the default: every foothold; 90 on a
-        wall with holds: hold tops and fronts, never a hold's underside)."""
+        wall with holds: hold tops, fronts and sides, never a hold's underside)."""
         tilt = float(self.s.max_foothold_tilt_deg)
         N = np.asarray(self.footholds.normal, dtype=float).reshape(-1, 3)
         if tilt >= 180.0:
