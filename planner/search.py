@@ -1343,7 +1343,10 @@ class _Search:
     def _place_children(self, node: _Node, free: str, stance_index, penalty: float):
         """Three-contact mode, three feet down: the body moves on them to B, the free limb
         ``free`` is placed on a candidate foothold h, and the contact leg left farthest behind
-        that can lift at B is lifted and held in the air (best lift first)."""
+        that can lift at B is lifted and held in the air. Children lifting a leg that still
+        needs a step (outside its arrival slack, :meth:`excess` > 0) come first, then the best
+        lift: the next step places the lifted leg, so lifting an arrived one wastes it (on flat
+        solo12 ranked by score alone the search shuffled the left legs and never moved RH)."""
         contacts = node.contacts
         held = {lg: q for lg, q in node.air.items() if lg != free}
         scored = []
@@ -1370,10 +1373,12 @@ class _Search:
                 found = self._lift_pose(node, new_feet, rest, lifted, held, lean_to,
                                         (contacts, node.air))  # fmt: skip
                 if found is not None and self.leg_on(found[1], free, h) is not None:
-                    scored.append((found[0], found[1], h, new_feet, lifted, found[2]))
+                    arrived = self.excess(replace(node, feet=new_feet))[lifted] <= 0.0
+                    scored.append((arrived, found[0], found[1], h, new_feet, lifted, found[2]))
                     break
-        scored.sort(key=lambda item: -round(item[0], 9))
-        for _score, xb, h, new_feet, lifted, q_lifted in scored:
+        # lifting a leg that still needs a step first (the next step places it), then by score
+        scored.sort(key=lambda item: (item[0], -round(item[1], 9)))
+        for _arrived, _score, xb, h, new_feet, lifted, q_lifted in scored:
             key = self._air_key(new_feet, {**held, lifted: None})
             if key in self._seen_feet:
                 node.reject("these footholds were already reached by another path")
@@ -1506,6 +1511,17 @@ class _Search:
     def distance(self, node: _Node) -> float:
         return float(np.linalg.norm(node.x[:3] - self.goal))
 
+    def excess(self, node: _Node) -> dict[str, float]:
+        """leg -> e = d - a: distance d of its foot (of a leg held in the air: the foothold it
+        left) to its nominal foothold at the goal, less the arrival slack a = ``arrival * step``
+        (m; e <= 0: the foot has arrived)."""
+        nominal = self.goal_nominal(node)
+        slack = self.s.arrival * self.step
+        return {
+            leg: float(np.linalg.norm(np.asarray(f.position) - nominal[leg])) - slack
+            for leg, f in node.feet.items()
+        }
+
     def heuristic(self, node: _Node) -> float:
         """Steps still needed. A foot at distance d from its nominal foothold at the goal needs
         no step within the arrival slack a = ``arrival * step`` and at least
@@ -1514,16 +1530,14 @@ class _Search:
         once the foot is a step length outside the slack, half of one just outside it, so that a
         short step toward the goal lowers h too); plus the final approach (1/2) while the base is
         not at the goal. A full step of one foot lowers h by about one."""
-        nominal = self.goal_nominal(node)
-        slack = self.s.arrival * self.step
+        excess = self.excess(node)
         steps = 0.0
-        for leg, f in node.feet.items():
-            excess = float(np.linalg.norm(np.asarray(f.position) - nominal[leg])) - slack
-            if excess > 0.0:
+        for e in excess.values():
+            if e > 0.0:
                 steps += (
-                    0.5 * min(1.0, excess / 0.02)
-                    + 0.5 * min(excess, self.step) / self.step
-                    + max(0.0, excess - self.step) / self.step
+                    0.5 * min(1.0, e / 0.02)
+                    + 0.5 * min(e, self.step) / self.step
+                    + max(0.0, e - self.step) / self.step
                 )
         approach = 0.5 if self.distance(node) > self.tolerance else 0.0
         return steps + approach

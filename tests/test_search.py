@@ -504,7 +504,14 @@ def test_three_contact_mode_moves_the_body_on_three_feet_only(tmp_path):
     assert plan.summary["contact_mode"] == "three"
     report = verify_plan(write_plan(plan, tmp_path / "plan.json"), terrain=scenario.terrain)
     assert report.ok, report.failures[:5]
-    states = plan.states
+    _assert_body_moves_on_three_feet_only(plan.states)
+    assert len(set(_placed_legs(plan))) == 4  # every foot stepped
+
+
+def _assert_body_moves_on_three_feet_only(states) -> None:
+    """After the first lift the base moves (1e-9 m, 1e-6 rad) only between two states with
+    exactly three contacts, and every place is followed by a lift of another leg at the same
+    base pose (place the free limb, lift another): never four feet down while the body moves."""
     first_lift = next(i for i, s in enumerate(states) if s.phase == "lift")
     moving = [
         i
@@ -515,14 +522,30 @@ def test_three_contact_mode_moves_the_body_on_three_feet_only(tmp_path):
     assert moving, "the body moved"
     for i in moving:
         assert len(states[i].contacts) == 3 and len(states[i - 1].contacts) == 3, i
-    # every place is followed by a lift at the same base pose (place the free limb, lift
-    # another): the robot never has four feet down while its body moves
     for i, s in enumerate(states):
         if s.phase == "place":
             nxt = states[i + 1]
             assert nxt.phase == "lift" and nxt.swing_leg != s.swing_leg
             np.testing.assert_allclose(nxt.base_position, s.base_position, atol=1e-12)
-    assert len(set(_placed_legs(plan))) == 4  # every foot stepped
+
+
+def test_three_contact_mode_reaches_the_flat_scenarios_own_goal(tmp_path):
+    """contact_mode "three" walks the flat scenario's own 0.3 m: each step places the leg held
+    in the air, so the search lifts legs that still need a step (a lift of an arrived leg wastes
+    the next step; before that fix it shuffled the left legs and stopped 0.091 m short at 80
+    expansions with RH never moved). The plan arrives within the 2 cm goal tolerance, every foot
+    steps, and plan.json re-verifies with the terrain."""
+    scenario = load_scenario("flat")
+    result = plan_scenario(scenario, contact_mode="three", max_expansions=80)
+    assert result.success, result.message
+    path = write_plan(result.plan, tmp_path / "plan.json")
+    plan = read_plan(path)
+    last = plan.states[-1].base_position
+    assert np.linalg.norm(last - scenario.goal.position) <= 0.02 + 1e-12
+    report = verify_plan(path, terrain=scenario.terrain)
+    assert report.ok, report.failures[:5]
+    _assert_body_moves_on_three_feet_only(plan.states)
+    assert len(set(_placed_legs(plan))) == 4
 
 
 def test_leg_order_and_contact_mode_are_checked():
