@@ -529,6 +529,7 @@ def _assert_body_moves_on_three_feet_only(states) -> None:
             np.testing.assert_allclose(nxt.base_position, s.base_position, atol=1e-12)
 
 
+@pytest.mark.slow  # ~20 s on a busy machine (26 expansions, 1,096 evaluations)
 def test_three_contact_mode_reaches_the_flat_scenarios_own_goal(tmp_path):
     """contact_mode "three" walks the flat scenario's own 0.3 m: each step places the leg held
     in the air, so the search lifts legs that still need a step (a lift of an arrived leg wastes
