@@ -108,10 +108,11 @@ def main(argv: list[str] | None = None) -> int:
             if not args.all_seeds:
                 spec = dataclasses.replace(spec, seeds=spec.seeds[:1])
             n = len(spec.points())
+            pairs = sum(len(spec.robots_of(s)) for s, _ in spec.scenarios)
             print(
-                f"\nsweep {spec.name!r}: {n} grid points ({len(spec.scenarios)} scenarios x "
-                f"{len(spec.robots)} robots x {len(spec.seeds)} seeds x {len(spec.settings)} "
-                f"settings), html {'on' if args.html else 'off'}"
+                f"\nsweep {spec.name!r}: {n} grid points ({len(spec.scenarios)} scenarios, "
+                f"{pairs} scenario-robot pairs x {len(spec.seeds)} seeds x "
+                f"{len(spec.settings)} settings), html {'on' if args.html else 'off'}"
             )
             header = (
                 f"{'workers':>7} {'cluster start s':>15} {'sweep wall s':>12} {'speed-up':>8} "
