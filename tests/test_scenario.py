@@ -390,6 +390,115 @@ def test_min_margin_is_the_smallest_eq24_margin():
     assert min_margin(result) == pytest.approx(float(np.min(expected)), abs=1e-9)
 
 
+def test_min_margin_takes_the_smallest_of_unequal_margins_and_skips_cables():
+    """The paper's example with priorities 2:1:3 (Eq. 15: the cones open at different rates, so
+    the three Eq. (24) margins differ): the min is the smallest one (not the largest, not the
+    first); a cable's margin (mu = 0) is left out of the min."""
+    from forcedist.paper_example import paper_problem
+    from forcedist.problem import ContactProblem
+
+    paper = paper_problem()
+    problem = ContactProblem.from_arrays(
+        positions=paper.positions,
+        normals=paper.normals,
+        mu=paper.mu,
+        force=paper.force,
+        moment=paper.moment,
+        priorities=[2.0, 1.0, 3.0],
+    )
+    result = solve_exact(problem)
+    margins = np.asarray(result.margins, dtype=float)
+    assert np.ptp(margins) > 1e-3 and np.argmin(margins) == 1  # they differ; the 2nd is least
+    assert min_margin(result) == pytest.approx(float(margins.min()), abs=1e-12)
+    assert min_margin(result, problem.mu) == pytest.approx(float(margins.min()), abs=1e-12)
+    # with the smallest-margin contact declared a cable (mu = 0), the min is over the others
+    weakest = int(np.argmin(margins))
+    mu = np.array(problem.mu, dtype=float)
+    mu[weakest] = 0.0
+    others = np.delete(margins, weakest)
+    assert min_margin(result, mu) == pytest.approx(float(others.min()), abs=1e-12)
+
+
+def test_a_frictionless_surface_is_allowed_and_negative_friction_is_not():
+    """mu = 0 (ice, a greased plate) is a valid surface: only mu < 0 is refused."""
+    data = {
+        "robot": {"name": "solo12"},
+        "surfaces": [
+            {"type": "plane", "mu": 0.6, "size": [2.0, 2.0]},
+            {"type": "plane", "mu": 0.0, "size": [0.2, 0.2], "center": [1.5, 0.0, 0.0]},
+        ],
+        "start": {"position": [0.0, 0.0], "footholds": "auto"},
+        "goal": {"position": [0.3, 0.0, 0.23], "tolerance": 0.05},
+    }
+    scenario = parse_scenario(data)
+    assert [surface.mu for surface in scenario.terrain.surfaces] == [0.6, 0.0]
+    data["surfaces"][1]["mu"] = -0.1
+    with pytest.raises(errors.NegativeFrictionError, match=r"surfaces\[1\]\.mu"):
+        parse_scenario(data)
+
+
+@pytest.mark.parametrize(
+    ("surface", "planner", "key", "message"),
+    [
+        (
+            {
+                "type": "stepping_stones",
+                "mu": 0.6,
+                "size": [0.1, 0.1],
+                "height": 0.0,
+                "centers": [[0.0, 0.0], 0.3],
+            },
+            {},
+            r"surfaces\[0\]\.centers\[1\]",
+            "must be a list of numbers, got 0.3",
+        ),
+        (
+            {"type": "plane", "mu": 0.6, "size": [2.0, 2.0]},
+            {"priorities": [1.0, 2.0]},
+            r"planner\.priorities",
+            "must be a table leg -> priority, got list",
+        ),
+    ],
+)
+def test_a_matrix_row_and_the_priorities_of_the_wrong_type_are_named(
+    surface, planner, key, message
+):
+    data = {
+        "robot": {"name": "solo12"},
+        "surfaces": [surface],
+        "start": {"position": [0.0, 0.0], "footholds": "auto"},
+        "goal": {"position": [0.3, 0.0, 0.23], "tolerance": 0.05},
+        "planner": planner,
+    }
+    with pytest.raises(errors.WrongTypeError, match=key) as info:
+        parse_scenario(data)
+    assert message in str(info.value)
+
+
+def test_actuator_limits_of_a_catalog_robot_replace_its_torque_limits():
+    """``[robot] actuator_limits`` reaches the loaded model of a catalog robot: the knees get the
+    declared limit, the other joints keep the catalog's."""
+    data = {
+        "robot": {"name": "solo12", "actuator_limits": {"*_KFE": 1.25}},
+        "surfaces": [{"type": "plane", "mu": 0.6, "size": [2.0, 2.0]}],
+        "start": {"position": [0.0, 0.0], "footholds": "auto"},
+        "goal": {"position": [0.3, 0.0, 0.23], "tolerance": 0.05},
+    }
+    model = parse_scenario(data).robot.model
+    catalog = robots.load_robot("solo12").model
+    for joint_id in range(1, model.njoints):
+        name = model.names[joint_id]
+        idx = model.joints[joint_id].idx_v
+        nv = model.joints[joint_id].nv
+        got = model.effortLimit[idx : idx + nv]
+        if name.endswith("_KFE"):
+            np.testing.assert_allclose(got, 1.25, rtol=0, atol=1e-12)
+        else:
+            np.testing.assert_allclose(got, catalog.effortLimit[idx : idx + nv], atol=1e-12)
+    knees = [n for n in model.names if n.endswith("_KFE")]
+    assert len(knees) == 4
+
+
 @pytest.mark.parametrize("robot", ["solo12", "go1", "anymal_c"])
 def test_goal_displacement_is_relative_to_each_robots_settled_start(robot):
     """flat's goal is 0.3 m ahead of the settled start at the robot's own standing height (the
