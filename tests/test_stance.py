@@ -337,18 +337,23 @@ def test_priorities_come_from_the_scenario(incline):
     np.testing.assert_allclose(ev.priorities, expected)
 
 
+def _leaning_three_leg_stance(scenario):
+    """The start without its first leg, the base shifted towards the support triangle (0.6 of
+    the way from the four feet's centre to the three's) so the three-leg stance stands."""
+    feet = dict(scenario.start.footholds)
+    support = {leg: feet[leg] for leg in scenario.robot.leg_names[1:]}
+    start = scenario.start.base_pose
+    centre = np.mean([f.position for f in support.values()], axis=0)
+    shift = 0.6 * (centre - np.mean([f.position for f in feet.values()], axis=0))
+    pose = robots.BasePose(start.position + shift * np.array([1.0, 1.0, 0.0]), start.quaternion)
+    return Stance(pose, support)
+
+
 def test_com_margin_threshold_verdict(flat):
     """The CoM margin threshold: exact and threshold modes give the same verdict on either
     side of a stance's CoM margin, with the reason naming it."""
     robot = flat.robot
-    feet = dict(flat.start.footholds)
-    support = {leg: feet[leg] for leg in robot.leg_names[1:]}
-    start = flat.start.base_pose
-    # lean towards the support triangle so the three-leg stance stands
-    centre = np.mean([f.position for f in support.values()], axis=0)
-    shift = 0.6 * (centre - np.mean([f.position for f in feet.values()], axis=0))
-    pose = robots.BasePose(start.position + shift * np.array([1.0, 1.0, 0.0]), start.quaternion)
-    stance = Stance(pose, support)
+    stance = _leaning_three_leg_stance(flat)
     exact = StanceEvaluator.from_scenario(flat, check_collisions=False, min_com_margin=0.0)
     ev = exact.evaluate(stance)
     assert ev.ok and ev.com_margin > 0.01
@@ -390,6 +395,25 @@ def test_com_margin_threshold_verdict(flat):
     assert fields["torque_ratio"] == pytest.approx(
         float(np.max(np.abs(tau.tau) / tau.effort_limits))
     )
+
+
+def test_capped_com_margins_fill_every_contact_count_group(flat):
+    """com_margins batches stances by contact count; a group whose stances all clear the cap by
+    the closed-form bound (no solver) must not end the loop: the next group gets its margins
+    too, each a certified lower bound: cap <= capped <= exact."""
+    three = _leaning_three_leg_stance(flat)
+    four = _start_stance(flat)
+    evaluator = StanceEvaluator.from_scenario(flat, check_collisions=False, min_com_margin=0.0)
+    evals = evaluator.evaluate_many([three, four])
+    assert all(e.feasible for e in evals)
+    exact = evaluator.com_margins(evals)
+    assert all(m is not None and m.distance > 0.01 for m in exact)
+    # a cap below the three-leg stance's bound: its group is done without a solve
+    cap = 1e-6
+    capped = evaluator.com_margins(evals, cap=cap)
+    assert [m is not None for m in capped] == [True, True]
+    for c, e in zip(capped, exact, strict=True):
+        assert c.distance >= cap and c.distance <= e.distance + 1e-9
 
 
 def test_com_margin_settings_are_checked(flat):
