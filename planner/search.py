@@ -540,7 +540,7 @@ class _Search:
         """Whether the start was settled (``footholds = "auto"``) with a tilted body: its own
         in-plane offset is the settling's artefact (:func:`planner.body_pose.standing_offset`)."""
         z_axis = np.asarray(start.base_pose.rotation, dtype=float)[:, 2]
-        return getattr(start, "mode", "explicit") == "auto" and float(z_axis[2]) < 1.0 - 1e-9
+        return start.mode == "auto" and float(z_axis[2]) < 1.0 - 1e-9
 
     def _standing_offset(self) -> np.ndarray:
         """The robot's in-plane base offset standing level on flat ground (``q_standing``;
@@ -548,9 +548,7 @@ class _Search:
         import robots
 
         q = np.asarray(self.robot.q_standing, dtype=float)
-        centres = np.asarray(robots.foot_positions_in_world(self.robot, q), dtype=float)
-        radii = np.array([float(leg.foot_radius) for leg in self.robot.legs])
-        contacts = centres - radii[:, None] * np.array([0.0, 0.0, 1.0])
+        contacts = robots.contact_points_in_world(self.robot, q)
         rotation = np.asarray(self.robot.standing_base_pose.rotation, dtype=float)
         return standing_offset(q[:3], rotation, contacts)
 
