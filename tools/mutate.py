@@ -48,7 +48,28 @@ file and per package, then each survivor with its line and change.
 The survival rate is ``(survived + not covered) / (killed + timeout + survived + not covered)``
 (mutants that do not compile are left out). A surviving mutant is either a missing test or an
 *equivalent* mutant (one that changes no observable behaviour, e.g. ``<`` -> ``<=`` on a value
-that is never equal); say which in the note that reports the run.
+that is never equal).
+
+**Reviewed equivalent mutants** are kept in ``pyproject.toml`` as
+``[[tool.stanceplan.mutate.equivalent]]`` tables, matched by text (not by mutant number, which
+shifts when the module is edited):
+
+- ``path``: the module, e.g. ``"planner/verify.py"``;
+- ``original``, ``replacement``: the mutated source text and its replacement exactly as
+  ``--list`` prints them (whitespace runs count as one space), e.g. ``"na <= 0"`` and
+  ``"(na < 0)"``;
+- ``line`` (optional, needed when the same change occurs more than once in the module): a text
+  found in the mutant's source line(s), e.g. ``"if na <= 0:"``;
+- ``reason``: why no observable behaviour changes (the proof a reviewer checks).
+
+Each entry must match exactly one mutant of its module: one that matches none (the code changed)
+or several (add or sharpen ``line``) stops the run before anything is copied, naming the entry.
+The report gives two rates per file and package: the *raw* survival rate above, and the rate
+*net* of reviewed equivalents, ``(survived + not covered - equivalent) / counted`` where
+``equivalent`` counts the surviving or not-covered mutants that match an entry; then it lists the
+unexplained survivors, each reviewed equivalent with its reason, and any entry whose mutant was
+*killed* (the entry is wrong: a test sees the change; remove it). ``--list`` marks the
+reviewed equivalents. Hand-written breaks are never equivalent.
 """
 
 from __future__ import annotations
@@ -70,6 +91,7 @@ import tomllib
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
@@ -407,6 +429,90 @@ def breaks(source: str, path: str, config: dict) -> list[Mutant]:
     return out
 
 
+@dataclass(frozen=True)
+class Equivalent:
+    """A reviewed equivalent mutant (``[[tool.stanceplan.mutate.equivalent]]``, module docstring).
+
+    Attributes:
+        path: the module, relative to the repository root.
+        original: the mutated source text, as ``--list`` prints it.
+        replacement: its replacement, as ``--list`` prints it.
+        reason: why the change is not observable.
+        line: a text of the mutant's source line(s), to tell equal changes apart ("" = any).
+    """
+
+    path: str
+    original: str
+    replacement: str
+    reason: str
+    line: str = ""
+
+    def describe(self) -> str:
+        where = f" (line with {self.line!r})" if self.line else ""
+        return f"{self.path}: {self.original!r} -> {self.replacement!r}{where}"
+
+
+def _squash(text: str) -> str:
+    return " ".join(text.split())
+
+
+def equivalent_entries(config: dict) -> list[Equivalent]:
+    """The ``[[tool.stanceplan.mutate.equivalent]]`` tables; an entry without ``path``,
+    ``original``, ``replacement`` and a non-empty ``reason``, or with an unknown key, raises
+    ``SystemExit`` naming it."""
+    out = []
+    allowed = {"path", "original", "replacement", "reason", "line"}
+    for number, entry in enumerate(config.get("equivalent", []), start=1):
+        missing = [k for k in ("path", "original", "replacement", "reason") if not entry.get(k)]
+        unknown = sorted(set(entry) - allowed)
+        if missing or unknown:
+            raise SystemExit(
+                f"mutate: equivalent entry {number} ({entry.get('path', '?')}: "
+                f"{entry.get('original', '?')!r}): missing {missing}, unknown keys {unknown} "
+                f"(allowed: {sorted(allowed)}; update pyproject.toml)"
+            )
+        out.append(Equivalent(**{k: str(v) for k, v in entry.items()}))
+    return out
+
+
+def match_equivalents(
+    found: list[Mutant], source: str, path: str, entries: list[Equivalent]
+) -> dict[int, Equivalent]:
+    """Mutant index -> its reviewed entry, for the entries of ``path``; ``found`` must be every
+    mutant of the module (not a sample), so that a stale entry is noticed. An entry matching no
+    mutant or more than one raises ``SystemExit`` naming it (module docstring)."""
+    lines = source.splitlines()
+    out: dict[int, Equivalent] = {}
+    for entry in entries:
+        if entry.path != path:
+            continue
+        hits = [
+            m
+            for m in found
+            if _squash(m.original) == _squash(entry.original)
+            and _squash(m.replacement) == _squash(entry.replacement)
+            and _squash(entry.line) in _squash(" ".join(lines[m.lineno - 1 : m.end_lineno]))
+        ]
+        if len(hits) != 1:
+            where = ", ".join(f"#{m.index} line {m.lineno}" for m in hits)
+            hint = (
+                "the module changed: update or remove the entry"
+                if not hits
+                else f"{where}: add a `line` text that only one of them has"
+            )
+            raise SystemExit(
+                f"mutate: equivalent entry {entry.describe()} matches {len(hits)} mutants "
+                f"({hint}; pyproject.toml)"
+            )
+        if hits[0].index in out:
+            raise SystemExit(
+                f"mutate: equivalent entries {out[hits[0].index].describe()} and "
+                f"{entry.describe()} name the same mutant #{hits[0].index}"
+            )
+        out[hits[0].index] = entry
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # coverage: a pytest plugin (loaded with ``-p mutate`` in the coverage run)
 
@@ -547,6 +653,7 @@ class Outcome:
     seconds: float = 0.0
     killer: str = ""
     extra: dict = field(default_factory=dict)
+    equivalent: str = ""  # the reason of its reviewed-equivalent entry, if it has one
 
 
 def coverage(
@@ -666,6 +773,9 @@ def run_module(
 ) -> Iterator[Outcome]:
     source = (workdir / path).read_text()
     found = breaks(source, path, config) if args.breaks else mutants(source, path)
+    reviewed = (
+        {} if args.breaks else match_equivalents(found, source, path, equivalent_entries(config))
+    )
     if args.sample and len(found) > args.sample:
         rng = random.Random(f"{args.seed}:{path}")
         found = sorted(rng.sample(found, args.sample), key=lambda m: m.index)
@@ -679,7 +789,7 @@ def run_module(
         return
     if not tests:
         for m in found:
-            yield Outcome(m, "not covered")
+            yield Outcome(m, "not covered", equivalent=_reason(reviewed, m))
         return
     started = time.perf_counter()
     cov = coverage(workdir, [path], tests, marker, args.deselect or [])
@@ -714,7 +824,13 @@ def run_module(
         raise SystemExit(f"mutate: the mutation run of {path} failed")
     for row in json.loads(results.read_text()):
         mutant = Mutant(**row.pop("mutant"))
+        row["equivalent"] = _reason(reviewed, mutant)
         yield Outcome(mutant, **row)
+
+
+def _reason(reviewed: dict[int, Equivalent], mutant: Mutant) -> str:
+    entry = reviewed.get(mutant.index)
+    return entry.reason if entry is not None else ""
 
 
 def _serve(path, source, found, workdir, target, cov, tests, logs) -> Iterator[Outcome]:
@@ -795,15 +911,47 @@ def _preimport_project(workdir: Path, target: str) -> None:
         del sys.modules[name]
 
 
-def _rate(outcomes: list[Outcome]) -> tuple[int, int, float]:
+ALIVE = ("survived", "not covered")
+
+
+class Rates(NamedTuple):
+    """Counts of one group of outcomes (module docstring).
+
+    Attributes:
+        counted: mutants that compiled (errors left out).
+        alive: survived + not covered.
+        equivalent: alive mutants that match a reviewed-equivalent entry.
+        raw: ``alive / counted`` (0 for an empty group).
+        net: ``(alive - equivalent) / counted``.
+    """
+
+    counted: int
+    alive: int
+    equivalent: int
+    raw: float
+    net: float
+
+
+def rates(outcomes: list[Outcome]) -> Rates:
     counted = [o for o in outcomes if not o.status.startswith("error")]
-    alive = sum(o.status in ("survived", "not covered") for o in counted)
-    return alive, len(counted), (alive / len(counted) if counted else 0.0)
+    alive = sum(o.status in ALIVE for o in counted)
+    equivalent = sum(o.status in ALIVE and bool(o.equivalent) for o in counted)
+    n = len(counted)
+    return Rates(
+        n, alive, equivalent, alive / n if n else 0.0, (alive - equivalent) / n if n else 0.0
+    )
 
 
 def report(outcomes: list[Outcome]) -> str:
-    lines = ["", "| file | mutants | killed | timeout | survived | not covered | survival |"]
-    lines.append("|---|---|---|---|---|---|---|")
+    """The terminal report (module docstring): a table per file (and per package when there are
+    several), the unexplained survivors, the reviewed equivalents with their reasons, and the
+    entries whose mutant was killed."""
+    lines = [
+        "",
+        "| file | mutants | killed | timeout | survived | not covered | equivalent "
+        "| raw survival | net survival |",
+    ]
+    lines.append("|---|---|---|---|---|---|---|---|---|")
     by_file: dict[str, list[Outcome]] = {}
     for o in outcomes:
         by_file.setdefault(o.mutant.path, []).append(o)
@@ -811,22 +959,44 @@ def report(outcomes: list[Outcome]) -> str:
     for path, group in by_file.items():
         by_package.setdefault(path.split("/")[0], []).extend(group)
         count = {s: sum(o.status == s for o in group) for s in ("killed", "timeout", "survived")}
-        alive, total, rate = _rate(group)
+        r = rates(group)
         lines.append(
-            f"| {path} | {total} | {count['killed']} | {count['timeout']} | "
-            f"{count['survived']} | {alive - count['survived']} | {rate:.1%} |"
+            f"| {path} | {r.counted} | {count['killed']} | {count['timeout']} | "
+            f"{count['survived']} | {r.alive - count['survived']} | {r.equivalent} | "
+            f"{r.raw:.1%} | {r.net:.1%} |"
         )
     if len(by_package) > 1 or len(by_file) > 1:
-        lines += ["", "| package | mutants | surviving | survival |", "|---|---|---|---|"]
+        lines += [
+            "",
+            "| package | mutants | surviving | equivalent | raw survival | net survival |",
+            "|---|---|---|---|---|---|",
+        ]
         for package, group in by_package.items():
-            alive, total, rate = _rate(group)
-            lines.append(f"| {package} | {total} | {alive} | {rate:.1%} |")
-    survivors = [o for o in outcomes if o.status in ("survived", "not covered")]
+            r = rates(group)
+            lines.append(
+                f"| {package} | {r.counted} | {r.alive} | {r.equivalent} | "
+                f"{r.raw:.1%} | {r.net:.1%} |"
+            )
+
+    def tag(o: Outcome) -> str:
+        return "not covered" if o.status == "not covered" else f"{o.tests} tests"
+
+    survivors = [o for o in outcomes if o.status in ALIVE and not o.equivalent]
     if survivors:
-        lines += ["", "surviving mutants:"]
+        lines += ["", "surviving mutants (not reviewed: a missing test, or review them):"]
         for o in survivors:
-            tag = "not covered" if o.status == "not covered" else f"{o.tests} tests"
-            lines.append(f"  #{o.mutant.index} {o.mutant.describe()}  ({tag})")
+            lines.append(f"  #{o.mutant.index} {o.mutant.describe()}  ({tag(o)})")
+    reviewed = [o for o in outcomes if o.status in ALIVE and o.equivalent]
+    if reviewed:
+        lines += ["", "reviewed equivalent mutants (pyproject.toml):"]
+        for o in reviewed:
+            lines.append(f"  #{o.mutant.index} {o.mutant.describe()}  ({tag(o)})")
+            lines.append(f"      why: {_squash(o.equivalent)}")
+    wrong = [o for o in outcomes if o.status in ("killed", "timeout") and o.equivalent]
+    if wrong:
+        lines += ["", "listed as equivalent but KILLED (the entry is wrong: remove it):"]
+        for o in wrong:
+            lines.append(f"  #{o.mutant.index} {o.mutant.describe()}  (by {o.killer or o.status})")
     errors = [o for o in outcomes if o.status.startswith("error")]
     for o in errors:
         lines.append(f"  #{o.mutant.index} {o.mutant.describe()}  ({o.status})")
@@ -865,13 +1035,20 @@ def main(argv: list[str] | None = None) -> int:
     for m in modules:
         if not (ROOT / m).is_file() or not m.endswith(".py"):
             parser.error(f"not a module of the repository: {m}")
+    entries = equivalent_entries(_config())
+    reviewed_by_module = {}
+    for m in modules:  # a stale or ambiguous entry stops the run before anything is copied
+        source = (ROOT / m).read_text()
+        found = breaks(source, m, _config()) if args.breaks else mutants(source, m)
+        reviewed = {} if args.breaks else match_equivalents(found, source, m, entries)
+        reviewed_by_module[m] = (found, reviewed)
     if args.list:
         for m in modules:
-            source = (ROOT / m).read_text()
-            found = breaks(source, m, _config()) if args.breaks else mutants(source, m)
+            found, reviewed = reviewed_by_module[m]
             for mutant in found:
-                print(f"#{mutant.index} {mutant.describe()}")
-            print(f"{m}: {len(found)} mutants")
+                mark = "  [reviewed equivalent]" if mutant.index in reviewed else ""
+                print(f"#{mutant.index} {mutant.describe()}{mark}")
+            print(f"{m}: {len(found)} mutants, {len(reviewed)} reviewed equivalent")
         return 0
     if args.nice:
         os.nice(args.nice)

@@ -1,0 +1,201 @@
+"""tools/mutate.py: the mutants it makes, the reviewed-equivalent registry, the report's rates.
+
+The tool is a script (``tools/`` is not a package), loaded here from its file. Nothing below runs
+a mutation run (that copies the repository and runs tests: minutes); the mutants, the registry
+matching and the report are pure functions of their inputs, checked against hand counts.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _load_tool():
+    spec = importlib.util.spec_from_file_location("_stanceplan_mutate", ROOT / "tools/mutate.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses resolve their module by name
+    spec.loader.exec_module(module)
+    return module
+
+
+mutate = _load_tool()
+
+SOURCE = '''"""A module."""
+
+
+def clamp(x, limit):
+    """Docstring: never mutated."""
+    if x <= 0:
+        raise ValueError(f"bad {x}")
+    y = (x *
+         2)
+    if limit <= 0:
+        return y
+    return min(y, limit)
+'''
+
+
+def _changes(found):
+    return [(m.operator, m.original, m.replacement) for m in found]
+
+
+def test_mutants_of_a_small_module_are_the_documented_operators():
+    found = mutate.mutants(SOURCE, "pkg/mod.py")
+    # by hand: each `if` test negated (`<=` is not a negating comparison, so no other operator
+    # yields `not test`), each `<=` -> `<` and its literal 0 -> 1, the raise deleted, `*` -> `/`
+    # (its text spans two lines) and 2 -> 3, `min` -> `max`. Never mutated: the docstrings and
+    # the f-string error message.
+    assert sorted(_changes(found)) == sorted(
+        [
+            ("condition", "x <= 0", "not (x <= 0)"),
+            ("compare", "x <= 0", "(x < 0)"),
+            ("number", "0", "1"),
+            ("statement", 'raise ValueError(f"bad {x}")', "pass"),
+            ("binop", "x *\n         2", "(x / 2)"),
+            ("number", "2", "3"),
+            ("condition", "limit <= 0", "not (limit <= 0)"),
+            ("compare", "limit <= 0", "(limit < 0)"),
+            ("number", "0", "1"),
+            ("call", "min", "max"),
+        ]
+    )
+    assert [m.index for m in found] == list(range(len(found)))
+    for m in found:  # each changes exactly its own span, and compiles
+        mutated = m.apply(SOURCE)
+        assert mutated[: m.start] == SOURCE[: m.start]
+        assert mutated[m.start + len(m.replacement) :] == SOURCE[m.end :]
+        compile(mutated, "pkg/mod.py", "exec")
+
+
+def _entry(**kw):
+    base = {"path": "pkg/mod.py", "reason": "a reason"}
+    return mutate.Equivalent(**{**base, **kw})
+
+
+def test_an_equivalent_entry_is_matched_by_its_text_and_line():
+    found = mutate.mutants(SOURCE, "pkg/mod.py")
+    # the same change `<=` -> `<` occurs on two lines: `line` tells them apart
+    entry = _entry(original="limit <= 0", replacement="(limit < 0)")
+    matched = mutate.match_equivalents(found, SOURCE, "pkg/mod.py", [entry])
+    (index,) = matched
+    assert found[index].lineno == 10 and matched[index] is entry
+    # a mutant spanning two lines: whitespace runs count as one space, in the text and the line
+    binop = _entry(original="x * 2", replacement="(x / 2)", line="y = (x * 2)")
+    matched = mutate.match_equivalents(found, SOURCE, "pkg/mod.py", [binop])
+    assert [(found[i].lineno, found[i].end_lineno) for i in matched] == [(8, 9)]
+    # entries of another module are ignored
+    other = _entry(path="pkg/other.py", original="nothing", replacement="(here)")
+    assert mutate.match_equivalents(found, SOURCE, "pkg/mod.py", [other]) == {}
+
+
+def test_a_stale_or_ambiguous_equivalent_entry_stops_the_run():
+    found = mutate.mutants(SOURCE, "pkg/mod.py")
+    with pytest.raises(SystemExit, match=r"matches 2 mutants.*add a `line`"):
+        mutate.match_equivalents(
+            found, SOURCE, "pkg/mod.py", [_entry(original="0", replacement="1")]
+        )
+    with pytest.raises(SystemExit, match=r"matches 0 mutants.*module changed"):
+        mutate.match_equivalents(
+            found, SOURCE, "pkg/mod.py", [_entry(original="x < 0", replacement="(x <= 0)")]
+        )
+    # the line text must be the mutant's own line
+    with pytest.raises(SystemExit, match="matches 0 mutants"):
+        mutate.match_equivalents(
+            found,
+            SOURCE,
+            "pkg/mod.py",
+            [_entry(original="x <= 0", replacement="(x < 0)", line="limit")],
+        )
+    twice = _entry(original="x * 2", replacement="(x / 2)")
+    with pytest.raises(SystemExit, match="name the same mutant"):
+        mutate.match_equivalents(found, SOURCE, "pkg/mod.py", [twice, twice])
+
+
+def test_an_equivalent_entry_needs_its_keys_and_a_reason():
+    good = {"path": "a.py", "original": "x", "replacement": "y", "reason": "because"}
+    assert mutate.equivalent_entries({"equivalent": [good]}) == [
+        mutate.Equivalent("a.py", "x", "y", "because")
+    ]
+    with pytest.raises(SystemExit, match=r"missing \['reason'\]"):
+        mutate.equivalent_entries({"equivalent": [{**good, "reason": ""}]})
+    with pytest.raises(SystemExit, match=r"unknown keys \['why'\]"):
+        mutate.equivalent_entries({"equivalent": [{**good, "why": "x"}]})
+
+
+def _outcome(index, status, equivalent="", path="pkg/mod.py", killer=""):
+    m = mutate.Mutant(path, index, "compare", index + 1, index + 1, 0, 1, "a < b", "(a <= b)")
+    return mutate.Outcome(m, status, tests=3, killer=killer, equivalent=equivalent)
+
+
+def test_the_report_gives_the_raw_and_the_net_survival_rate():
+    outcomes = [_outcome(i, "killed") for i in range(6)]
+    outcomes += [
+        _outcome(6, "timeout"),
+        _outcome(7, "survived"),  # not reviewed: a missing test
+        _outcome(8, "survived", equivalent="never equal"),
+        _outcome(9, "not covered", equivalent="dead branch"),
+        _outcome(10, "error: no tests ran"),  # left out of both rates
+        _outcome(11, "killed", equivalent="a wrong entry", killer="tests/t.py::test_x"),
+    ]
+    r = mutate.rates(outcomes)
+    # counted: 12 - 1 error = 11; alive: 7, 8, 9; reviewed among them: 8, 9
+    assert r == mutate.Rates(counted=11, alive=3, equivalent=2, raw=3 / 11, net=1 / 11)
+    text = mutate.report(outcomes)
+    row = next(line for line in text.splitlines() if line.startswith("| pkg/mod.py"))
+    assert row == "| pkg/mod.py | 11 | 7 | 1 | 2 | 1 | 2 | 27.3% | 9.1% |"
+    unexplained = text.split("surviving mutants (not reviewed")[1].split("\n\n")[0]
+    assert "#7 " in unexplained and "#8 " not in unexplained and "#9 " not in unexplained
+    reviewed = text.split("reviewed equivalent mutants")[1].split("\n\n")[0]
+    assert "why: never equal" in reviewed and "why: dead branch" in reviewed
+    wrong = text.split("listed as equivalent but KILLED")[1]
+    assert "#11 " in wrong and "tests/t.py::test_x" in wrong
+
+
+def test_the_report_sums_packages_over_their_files():
+    outcomes = [
+        _outcome(0, "survived", equivalent="r", path="planner/a.py"),
+        _outcome(1, "killed", path="planner/a.py"),
+        _outcome(0, "survived", path="planner/b.py"),
+        _outcome(1, "killed", path="planner/b.py"),
+    ]
+    text = mutate.report(outcomes)
+    assert "| planner | 4 | 2 | 1 | 50.0% | 25.0% |" in text
+    assert mutate.rates([]) == mutate.Rates(0, 0, 0, 0.0, 0.0)
+
+
+def _pyproject_mutate_config():
+    data = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    return data["tool"]["stanceplan"]["mutate"]
+
+
+def test_every_reviewed_equivalent_and_break_in_pyproject_matches_the_code():
+    """A module edit that moves an entry's text makes the tool stop; the suite says so first."""
+    config = _pyproject_mutate_config()
+    entries = mutate.equivalent_entries(config)
+    for path in sorted({e.path for e in entries}):
+        source = (ROOT / path).read_text()
+        matched = mutate.match_equivalents(mutate.mutants(source, path), source, path, entries)
+        assert len(matched) == sum(e.path == path for e in entries)
+    for path in sorted({b["path"] for b in config.get("breaks", [])}):
+        source = (ROOT / path).read_text()
+        assert len(mutate.breaks(source, path, config)) == sum(
+            b["path"] == path for b in config["breaks"]
+        )
+
+
+def test_list_marks_the_reviewed_equivalents(capsys):
+    config = _pyproject_mutate_config()
+    paths = sorted({e["path"] for e in config.get("equivalent", [])}) or ["planner/verify.py"]
+    assert mutate.main([*paths, "--list"]) == 0
+    out = capsys.readouterr().out
+    entries = config.get("equivalent", [])
+    assert out.count("[reviewed equivalent]") == len(entries)
+    for path in paths:
+        assert f"{sum(e['path'] == path for e in entries)} reviewed equivalent" in out
