@@ -536,3 +536,202 @@ def test_wrong_tethers_fail(tethered, edit, message):
     report = verify_plan(_edited(tethered, edit), require_goal=False)
     assert not report.ok
     assert any(message in f for f in report.failures), report.failures
+
+
+# ---------------------------------------------------------------------------------------------
+# boundaries and branches found by mutation testing (session 4, tools/mutate.py --seed 4)
+
+
+def _one_state(data: dict) -> Plan:
+    plan = Plan.from_dict(data)
+    from dataclasses import replace
+
+    return replace(plan, states=plan.states[:1])
+
+
+@pytest.mark.parametrize(
+    ("tolerance", "measured", "message"),
+    [
+        ("fk", "fk_error", "mm from its contact point"),
+        ("wrench", "wrench_error", "wrench differs from gravity"),
+        ("equilibrium", "equilibrium_residual", "do not balance"),
+        ("cone_angle", "cone_violation", "outside its cone"),
+    ],
+)
+def test_a_tolerance_admits_exactly_its_measured_error(data, tolerance, measured, message):
+    """Each check is ``error > tolerance`` (inclusive tolerances): with the tolerance set to the
+    plan's own worst error (the same floating-point value, read from a first run) the plan
+    passes; one ulp below it, that check fails."""
+    plan = Plan.from_dict(data)
+    worst = verify_plan(plan).worst[measured]
+    at = verify_plan(plan, tolerances=Tolerances(**{tolerance: worst}))
+    assert at.ok, at.failures
+    below = verify_plan(
+        plan, tolerances=Tolerances(**{tolerance: float(np.nextafter(worst, -np.inf))})
+    )
+    assert any(message in f for f in below.failures), below.failures
+
+
+def test_a_margin_exactly_at_the_threshold_is_accepted(data):
+    """``min margin >= threshold`` is enough: margins of 1 (zero-angle cones, opening scale 0)
+    against a threshold of exactly 1 with no slack pass; the next float above 1 fails."""
+    tight = Tolerances(margin=0.0)
+    at = verify_plan(
+        _edited(data, lambda d: d.__setitem__("margin_threshold", 1.0)), tolerances=tight
+    )
+    assert at.ok, at.failures
+    above = verify_plan(
+        _edited(data, lambda d: d.__setitem__("margin_threshold", float(np.nextafter(1.0, 2.0)))),
+        tolerances=tight,
+    )
+    assert any("below threshold" in f for f in above.failures), above.failures
+
+
+def test_a_torque_exactly_at_its_limit_is_allowed(data):
+    """With every limit 1 N m the torque ratio is the largest |tau_j| itself (division by 1 is
+    exact); with every limit set to that value the largest ratio is exactly 1: allowed with no
+    slack, and beyond the limit one ulp lower."""
+    from robots import load_robot
+
+    one = _one_state(data)
+    model = load_robot("solo12").model.copy()
+    model.effortLimit[6:] = 1.0
+    peak = verify_plan(one, model=model, require_goal=False).states[0].torque_ratio
+    assert 0.1 < peak < 10.0  # N m: a standing solo12's largest joint torque
+    tight = Tolerances(torque=0.0)
+    model.effortLimit[6:] = peak
+    at = verify_plan(one, model=model, tolerances=tight, require_goal=False)
+    assert at.states[0].torque_ratio == 1.0
+    assert at.ok, at.failures
+    model.effortLimit[6:] = np.nextafter(peak, 0.0)
+    below = verify_plan(one, model=model, tolerances=tight, require_goal=False)
+    assert any("beyond the limit" in f for f in below.failures), below.failures
+
+
+def test_a_plan_may_claim_exactly_the_models_limits(physics):
+    """The plan's ``effort_limits`` (here the model's own) may equal the model's with no slack;
+    the next float above one of them is a raised limit."""
+    tight = Tolerances(torque=0.0)
+    at = verify_plan(Plan.from_dict(physics), tolerances=tight)
+    assert at.ok, at.failures
+    joint = "FL_KFE"
+    limit = physics["effort_limits"][joint]
+    raised = _edited(
+        physics, lambda d: d["effort_limits"].__setitem__(joint, float(np.nextafter(limit, 1e9)))
+    )
+    report = verify_plan(raised, tolerances=tight)
+    assert report.sequence_failures == (
+        f"the plan's actuator limit of joint {joint} ({np.nextafter(limit, 1e9):g} N m) exceeds "
+        f"the robot model's ({limit:g} N m)",
+    )
+
+
+def test_joints_without_a_limit_do_not_count_in_the_torque_ratio(data):
+    """An infinite or zero effort limit means "no limit": the ratio is the largest |tau_j| /
+    limit_j over the other joints, with tau from robots.joint_torques (at the contact points)."""
+    from robots import joint_torques, load_robot
+
+    robot = load_robot("solo12")
+    one = _one_state(data)
+    state = one.states[0]
+    tau = joint_torques(
+        robot,
+        state.q,
+        {c.leg: state.forces[i] for i, c in enumerate(state.contacts)},
+        {c.leg: c.normal for c in state.contacts},
+    )
+    by_joint = dict(zip(tau.names, np.abs(tau.tau), strict=True))
+    unlimited = {"FL_KFE": np.inf, "FR_KFE": np.inf, "HL_KFE": 0.0, "HR_KFE": 0.0}
+    model = robot.model.copy()
+    model.effortLimit[6:] = 100.0
+    for joint, limit in unlimited.items():
+        model.effortLimit[model.joints[model.getJointId(joint)].idx_v] = limit
+    expected = max(t / 100.0 for j, t in by_joint.items() if j not in unlimited)
+    assert expected < 0.9 * max(by_joint.values()) / 100.0  # the knees carry the peak torque
+    report = verify_plan(one, model=model, require_goal=False)
+    assert report.states[0].torque_ratio == pytest.approx(expected, rel=1e-9)
+
+
+def test_a_written_com_margin_below_the_recomputed_one_fails(physics):
+    """The written CoM margin must match in both directions (|written - recomputed|)."""
+    lower = _set_state(2, "com_margin", physics["states"][2]["com_margin"] - 0.005)
+    report = verify_plan(_edited(physics, lower))
+    assert any(f.startswith("state 2: written CoM margin") for f in report.failures), (
+        report.failures
+    )
+
+
+def test_actuator_limits_of_the_plan_shrink_the_recomputed_com_margin(physics):
+    """With the plan's ``effort_limits`` just above the standing torques, moving the CoM needs
+    more torque than the joints have: the recomputed CoM region (torque rows included) is
+    smaller than the rigid-body rectangle the written margins were measured on, so the written
+    margins no longer match; with the model's own limits (far) they do."""
+    worst = max(
+        max(abs(t) for t in s["torques"][leg]) for s in physics["states"] for leg in s["torques"]
+    )
+
+    def tight(d):
+        d["effort_limits"] = dict.fromkeys(d["effort_limits"], 1.02 * worst)
+
+    report = verify_plan(_edited(physics, tight))
+    assert not any("beyond the limit" in f for f in report.failures)  # the states themselves fit
+    for state, written in zip(report.states, physics["states"], strict=True):
+        assert state.com_margin < written["com_margin"] - 0.005
+    assert any("differs from the recomputed" in f for f in report.failures)
+
+
+def test_the_collision_check_sees_a_lifted_foot_as_touching(incline):
+    """In a lift state the foot just lifted still rests on the ground (it may touch it); in a
+    swing state it is off, and a standing state passes its own contacts."""
+    data = incline[1]
+    for phase in ("lift", "swing", "start"):
+        one = Plan.from_dict(_first_state(data, phase))
+        state = one.states[0]
+        seen: list[tuple[str, ...]] = []
+
+        def record(q, legs, seen=seen):
+            seen.append(legs)
+            return []
+
+        verify_plan(one, require_goal=False, collision_check=record)
+        if phase == "lift":
+            assert state.swing_leg is not None and state.swing_leg not in state.legs
+            assert seen == [(*state.legs, state.swing_leg)]
+        else:
+            assert seen == [state.legs], phase
+
+
+def test_a_contact_on_the_base_has_no_joint_torques(tethered):
+    """The rope hangs on base_link: no joint below it, so its (empty) written torques match."""
+
+    def rope_torques(d):
+        d["states"][0]["torques"]["rope"] = []
+
+    report = verify_plan(_edited(tethered, rope_torques), require_goal=False)
+    assert report.ok, report.failures
+
+
+def test_an_empty_plan_fails_with_neutral_worst_values(data):
+    empty = _edited(data, lambda d: d.__setitem__("states", []))
+    report = verify_plan(empty, require_goal=False)
+    assert report.sequence_failures == ("the plan has no states",)
+    worst = report.worst
+    assert worst["fk_error"] == worst["wrench_error"] == worst["equilibrium_residual"] == 0.0
+    assert worst["torque_ratio"] == 0.0 and worst["cone_violation"] == -np.inf
+    assert np.isnan(worst["com_margin"])
+
+
+def test_configuration_indices_are_named_by_their_joint():
+    """A joint with nq = 2 (a continuous joint: cos, sin) names both of its q entries, so a
+    joint-limit failure names the joint; the free flyer owns q[0:7]."""
+    import pinocchio as pin
+
+    from planner.verify import _Model
+
+    model = pin.Model()
+    root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
+    wheel = model.addJoint(root, pin.JointModelRUBY(), pin.SE3.Identity(), "wheel")
+    model.addJoint(wheel, pin.JointModelRY(), pin.SE3.Identity(), "knee")
+    names = _Model(model)
+    assert names.q_names == {**dict.fromkeys(range(7), "root"), 7: "wheel", 8: "wheel", 9: "knee"}
+    assert names.v_names == {**dict.fromkeys(range(6), "root"), 6: "wheel", 7: "knee"}
