@@ -8,6 +8,7 @@ stance stands iff the centre of mass projects inside its support triangle.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -128,7 +129,7 @@ def test_flat_three_leg_feasible_iff_com_inside_triangle(flat):
     swing = robot.leg_names[0]
     support = [leg for leg in robot.leg_names if leg != swing]
     tri = np.array([feet[leg].position[:2] for leg in support])
-    seen = set()
+    seen, edges = set(), set()
     for dx in np.linspace(-0.08, 0.08, 5):
         for dy in np.linspace(-0.08, 0.08, 5):
             pose = robots.BasePose(start.position + np.array([dx, dy, 0.0]), start.quaternion)
@@ -148,10 +149,21 @@ def test_flat_three_leg_feasible_iff_com_inside_triangle(flat):
                 assert ev.com_margin_result.distance <= distance + 1e-9
                 assert distance <= ev.com_margin_result.upper + 1e-9
             else:
-                assert ev.reason.startswith("no force solution")
+                # vertical normals: the stance tips over the first edge (contacts (0, 1), (1, 2),
+                # (2, 0)) whose line has the CoM on the far side from the third contact
+                p = [feet[leg].position[:2] for leg in ev.legs]
+                edge = next(
+                    e
+                    for e, (i, j, m) in enumerate(((0, 1, 2), (1, 2, 0), (2, 0, 1)))
+                    if _side(p[i], p[j], c) * _side(p[i], p[j], p[m]) < 0
+                )
+                pair = f"{ev.legs[edge]}-{ev.legs[(edge + 1) % 3]}"
+                assert ev.reason == f"no force solution (tips over the edge {pair})"
                 assert ev.com_margin is None
+                edges.add(edge)
             seen.add(inside)
     assert seen == {True, False}
+    assert 0 in edges  # the edge between the first two contacts (towards the lifted leg)
 
 
 def _inside(tri, c):
@@ -160,6 +172,11 @@ def _inside(tri, c):
         a, b = tri[i], tri[(i + 1) % 3]
         signs.append((b - a)[0] * (c - a)[1] - (b - a)[1] * (c - a)[0])
     return all(s > 0 for s in signs) or all(s < 0 for s in signs)
+
+
+def _side(a, b, x):
+    """The z component of (b - a) x (x - a): > 0 when x is left of the line a -> b."""
+    return (b[0] - a[0]) * (x[1] - a[1]) - (b[1] - a[1]) * (x[0] - a[0])
 
 
 def _edge_distance(tri, c):
@@ -716,3 +733,279 @@ def test_an_uncertified_solver_answer_is_never_a_stance(slope, monkeypatch):
     ev = evaluator.evaluate(stance)
     assert not ev.feasible and not ev.ok
     assert ev.reason == "no certified force solution (bracket too wide)"
+
+
+# ---------------------------------------------------------------------------------------------
+# found by mutation testing (session 4, tools/mutate.py planner/stance.py --seed 4)
+
+
+def test_q_free_joint_arrays_of_a_stance_are_read_only(flat):
+    """A Stance is frozen, its q_free arrays too (a copy, never the caller's array)."""
+    joints = np.array([0.1, 0.8, -1.6])
+    stance = Stance(flat.start.base_pose, {}, {"LF": joints})
+    with pytest.raises(ValueError, match="read-only"):
+        stance.q_free["LF"][0] = 0.0
+    joints[0] = 5.0
+    assert stance.q_free["LF"][0] == 0.1
+
+
+def test_json_base_is_the_stance_base_pose(flat):
+    """``to_dict()["base"]`` is the evaluated base pose: q[:3] and the unit quaternion
+    q[3:7] (x, y, z, w) of the stance."""
+    evaluator = StanceEvaluator.from_scenario(flat)
+    stance = _start_stance(flat)
+    data = evaluator.evaluate(stance).to_dict()
+    np.testing.assert_array_equal(data["base"]["position"], stance.base_pose.position)
+    np.testing.assert_array_equal(data["base"]["quaternion"], stance.base_pose.quaternion)
+    assert len(data["base"]["quaternion"]) == 4
+
+
+def test_an_evaluation_made_without_tether_fields_has_no_tether_rows(flat):
+    """The tether fields' defaults are t = 0 rows: (0, 3) points and directions, (0,) limits,
+    so the force problem has exactly the feet."""
+    import dataclasses
+
+    from planner.stance import StanceEvaluation
+
+    ev = StanceEvaluator.from_scenario(flat).evaluate(_start_stance(flat))
+    required = {
+        f.name: getattr(ev, f.name)
+        for f in dataclasses.fields(StanceEvaluation)
+        if f.init and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    }
+    bare = StanceEvaluation(**required)
+    assert bare.tether_names == ()
+    assert bare.tether_points_in_world.shape == (0, 3)
+    assert bare.tether_directions.shape == (0, 3)
+    assert bare.tether_max_tensions.shape == (0,)
+    assert bare.all_contacts().positions.shape == (len(ev.legs), 3)
+    assert "tethers" not in bare.to_dict()
+
+
+def _flat_tipping_cases(rng, n):
+    """n random flat three-contact stances (vertical normals, random mu, a random CoM 0.3 m up)
+    whose CoM projection is at least 1 mm from every edge line, with the expected tipping edge:
+    the first edge (0, 1), (1, 2), (2, 0) whose line separates the CoM from the third contact
+    (moment balance about that edge needs a pull at the third contact), else -1."""
+    positions, coms, expected = [], [], []
+    while len(positions) < n:
+        p = np.zeros((3, 3))
+        p[:, :2] = rng.uniform(-0.3, 0.3, size=(3, 2))
+        c = np.array([*rng.uniform(-0.45, 0.45, size=2), 0.3])
+        edges = ((0, 1, 2), (1, 2, 0), (2, 0, 1))
+
+        def side(a, b, x):
+            return (b[0] - a[0]) * (x[1] - a[1]) - (b[1] - a[1]) * (x[0] - a[0])
+
+        heights = [abs(side(p[i], p[j], p[m])) / np.linalg.norm(p[j] - p[i]) for i, j, m in edges]
+        gaps = [abs(side(p[i], p[j], c)) / np.linalg.norm(p[j] - p[i]) for i, j, m in edges]
+        if min(heights) < 0.05 or min(gaps) < 1e-3:
+            continue
+        beyond = [side(p[i], p[j], c) * side(p[i], p[j], p[m]) < 0 for i, j, m in edges]
+        positions.append(p)
+        coms.append(c)
+        expected.append(beyond.index(True) if any(beyond) else -1)
+    return np.array(positions), np.array(coms), np.array(expected)
+
+
+def test_tipping_edge_of_flat_stances_is_the_edge_the_com_falls_over():
+    from planner.stance import tipping_edges, tipping_infeasible
+
+    rng = np.random.default_rng(20261218)
+    positions, coms, expected = _flat_tipping_cases(rng, 300)
+    n = len(positions)
+    weight = 20.0 * 9.81
+    force = np.tile([0.0, 0.0, -weight], (n, 1))
+    moment = np.cross(coms, force)  # about the origin of the positions
+    normals = np.tile([0.0, 0.0, 1.0], (n, 3, 1))
+    mu = rng.uniform(0.2, 1.0, size=(n, 3))
+    edges = tipping_edges(positions, normals, mu, force, moment)
+    np.testing.assert_array_equal(edges, expected)
+    assert {-1, 0, 1, 2} <= set(edges.tolist())  # every answer occurs
+    np.testing.assert_array_equal(
+        tipping_infeasible(positions, normals, mu, force, moment), expected >= 0
+    )
+    # unbounded friction: each cone is the closed half-space n . F >= 0, whose boundary plane
+    # is the edge plane on flat ground (angle(n, w) + atan(mu) = pi / 2 exactly): a needed pull
+    # is still impossible
+    unbounded = tipping_edges(positions, normals, np.full((n, 3), np.inf), force, moment)
+    np.testing.assert_array_equal(unbounded, expected)
+    # translating the stance (and its wrench's origin) changes nothing
+    shift = np.array([1.5, -0.7, 0.2])
+    moved = tipping_edges(positions + shift, normals, mu, force, np.cross(coms + shift, force))
+    np.testing.assert_array_equal(moved, expected)
+    # other contact counts and an empty batch: no edge
+    assert tipping_edges(positions[:0], normals[:0], mu[:0], force[:0], moment[:0]).shape == (0,)
+    four = np.concatenate([positions, positions[:, :1] + 0.01], axis=1)
+    assert np.all(
+        tipping_edges(
+            four, np.tile([0.0, 0.0, 1.0], (n, 4, 1)), np.full((n, 4), 0.5), force, moment
+        )
+        == -1
+    )
+
+
+def test_a_tipping_edge_is_a_proof_of_infeasibility_on_tilted_normals():
+    """Tilted normals and cones (contact m's cone wholly on one side of the edge plane or not):
+    wherever an edge is reported, the exact solver finds no force solution either."""
+    from planner.stance import tipping_edges
+
+    rng = np.random.default_rng(7)
+    positions, coms, _ = _flat_tipping_cases(rng, 80)
+    n = len(positions)
+    normals = np.array([0.0, 0.0, 1.0]) + rng.normal(scale=0.35, size=(n, 3, 3))
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+    mu = rng.uniform(0.1, 0.8, size=(n, 3))
+    force = np.tile([0.0, 0.0, -50.0], (n, 1))
+    moment = np.cross(coms, force)
+    edges = tipping_edges(positions, normals, mu, force, moment)
+    assert 10 <= np.count_nonzero(edges >= 0) < n  # both kinds occur
+    for s in np.flatnonzero(edges >= 0):
+        problem = ContactProblem.from_arrays(positions[s], normals[s], mu[s], force[s], moment[s])
+        assert not solve_exact(problem, opening="angle").feasible, s
+
+
+def test_footholds_may_be_mappings_and_bad_ones_are_named(flat):
+    """A foothold is a scenarios.Foothold or any mapping with position, normal, mu (same
+    answer); a negative or NaN mu, a zero normal, a missing key are StanceFormatErrors."""
+    from planner.errors import StanceFormatError
+
+    evaluator = StanceEvaluator.from_scenario(flat)
+    stance = _start_stance(flat)
+    as_maps = {
+        leg: {"position": f.position, "normal": f.normal, "mu": f.mu}
+        for leg, f in stance.contacts.items()
+    }
+    by_object = evaluator.evaluate(stance)
+    by_mapping = evaluator.evaluate(Stance(stance.base_pose, as_maps))
+    assert by_mapping.ok and by_object.ok
+    np.testing.assert_allclose(by_mapping.forces_in_world, by_object.forces_in_world, atol=1e-9)
+    leg = next(iter(as_maps))
+    for bad, message in [
+        ({"mu": -0.1}, "mu must be >= 0, got -0.1"),
+        ({"mu": math.nan}, "mu must be >= 0, got nan"),
+        ({"normal": [0.0, 0.0, 0.0]}, "normal non-zero"),
+        ({"position": [0.0, math.inf, 0.0]}, "must be finite"),
+    ]:
+        footholds = {**as_maps, leg: {**as_maps[leg], **bad}}
+        with pytest.raises(StanceFormatError, match=re.escape(message)):
+            evaluator.evaluate(Stance(stance.base_pose, footholds))
+    missing = {**as_maps, leg: {"position": as_maps[leg]["position"], "mu": 0.5}}
+    with pytest.raises(StanceFormatError, match=f"foothold of leg {leg} must have a position"):
+        evaluator.evaluate(Stance(stance.base_pose, missing))
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, math.inf, math.nan])
+def test_a_priority_must_be_positive_and_finite(flat, value):
+    from planner.errors import StanceFormatError
+
+    with pytest.raises(StanceFormatError, match="priority of leg LF must be > 0"):
+        StanceEvaluator.from_scenario(flat, priorities={"LF": value})
+
+
+def _moved_foothold(stance, leg, shift):
+    far = stance.contacts[leg]
+    contacts = dict(stance.contacts)
+    contacts[leg] = type(far)(
+        position=np.asarray(far.position) + np.asarray(shift),
+        normal=far.normal,
+        mu=far.mu,
+        surface=far.surface,
+    )
+    return Stance(stance.base_pose, contacts, stance.q_free)
+
+
+def test_evaluate_many_is_evaluate_for_every_kind_of_stance(flat):
+    """evaluate_many gives each stance the verdict, configuration and forces of evaluate: four
+    and three legs, an unreachable stance (final before any force), a q_init on the other knee
+    branch and a q_free seed of one contact leg on it (both honoured: solved one by one); every
+    reachable stance's forces come from the batch solver (method "exact-batch")."""
+    robot = flat.robot
+    evaluator = StanceEvaluator.from_scenario(flat)
+    stance = _start_stance(flat)
+    standing = evaluator.evaluate(stance)
+    flipped = standing.q.copy()
+    for leg in robot.leg_names:
+        flipped[robot.leg(leg).q_indices[1:]] *= -1.0  # hip and knee: the mirrored branch
+    first = robot.leg_names[0]
+    seeded = Stance(stance.base_pose, stance.contacts, {first: flipped[robot.leg(first).q_indices]})
+    stances = [
+        stance,
+        _start_stance(flat, drop=(robot.leg_names[3],)),
+        _moved_foothold(stance, robot.leg_names[1], [1.0, 0.0, 0.0]),
+        stance,
+        seeded,
+    ]
+    q_inits = [None, None, None, flipped, None]
+    many = evaluator.evaluate_many(stances, q_inits)
+    for s, q0, batch in zip(stances, q_inits, many, strict=True):
+        one = evaluator.evaluate(s, q_init=q0)
+        assert (batch.ok, batch.reason, batch.reachable) == (one.ok, one.reason, one.reachable)
+        np.testing.assert_allclose(batch.q, one.q, atol=1e-9)
+        if one.reachable:
+            np.testing.assert_allclose(batch.forces_in_world, one.forces_in_world, atol=1e-6)
+            assert batch.distribution.method == "exact-batch"
+        else:
+            assert batch.forces_in_world is None and batch.distribution is None
+    assert not many[2].reachable and many[2].reason.startswith(f"leg {robot.leg_names[1]} ")
+    knee = robot.leg(first).q_indices[2]
+    assert np.sign(many[3].q[knee]) == np.sign(many[4].q[knee]) == -np.sign(many[0].q[knee])
+
+
+def test_evaluate_many_batches_a_two_foot_stance_held_by_its_rope(slope):
+    """Two feet and the rope are three contacts: one batch group with the other stances of two
+    feet (the rope counts as a contact), not a one-by-one solve; same answer as evaluate."""
+    evaluator = StanceEvaluator.from_scenario(slope, com_margin="off", min_com_margin=0.0)
+    start = _start_stance(slope)
+    two = Stance(start.base_pose, {leg: start.contacts[leg] for leg in ("LM", "RM")})
+    (batch,) = evaluator.evaluate_many([two])
+    one = evaluator.evaluate(two)
+    assert batch.distribution.method == "exact-batch"
+    assert len(batch.legs) == 2 and batch.tether_names == ("rope",)
+    assert (batch.ok, batch.feasible, batch.reason) == (one.ok, one.feasible, one.reason)
+
+
+def test_tether_jacobians_are_the_attachment_points_velocity(slope):
+    """J_a v = d/dt a(q) for the base velocities (central differences of the attachment point
+    a = o + R p_a through pin.integrate), zero on the leg joints; correct after the robot's
+    Pinocchio data were last used at another configuration."""
+    robot = slope.robot
+    evaluator = StanceEvaluator.from_scenario(slope)
+    q = evaluator.evaluate(_start_stance(slope)).q
+    other = q.copy()
+    other[3:7] = [0.0, 0.0, np.sin(0.4), np.cos(0.4)]  # the base turned 46 deg about z
+    legs = tuple(robot.leg_names)
+    evaluator.contact_statics(other, legs, np.tile([0.0, 0.0, 1.0], (len(legs), 1)))
+    (J,) = evaluator.tether_jacobians(q)
+    (rope,) = evaluator.tethers
+
+    def attachment(qq):
+        return rope.attachment_in_world(robots.BasePose(qq[:3], qq[3:7]))
+
+    eps = 1e-6
+    for i in range(robot.model.nv):
+        v = np.zeros(robot.model.nv)
+        v[i] = eps
+        plus = attachment(pin.integrate(robot.model, q, v))
+        minus = attachment(pin.integrate(robot.model, q, -v))
+        np.testing.assert_allclose(J[:, i], (plus - minus) / (2 * eps), atol=1e-7)
+    assert np.all(J[:, 6:] == 0.0) and np.linalg.norm(J[:, 3:6]) > 0.01
+
+
+def test_a_lifted_foot_rises_along_the_terrain_normal(incline):
+    """lifted_joints: the foot centre (FK) at p + h n, p the reference foot centre at the base
+    pose, n the normal of the ramp below it (tilted: not world z)."""
+    robot = incline.robot
+    evaluator = StanceEvaluator.from_scenario(incline)
+    pose = incline.start.base_pose
+    q = evaluator.q_reference.copy()
+    q[:7] = pose.q7
+    h = 0.02
+    for i, leg in enumerate(robot.leg_names):
+        p = robots.foot_positions_in_world(robot, q)[i]
+        n = np.asarray(incline.terrain.closest_points(p[None, :]).normal[0])
+        assert n[2] < 0.99  # the ramp's normal
+        lifted = q.copy()
+        lifted[robot.leg(leg).q_indices] = evaluator.lifted_joints(leg, pose, height=h)
+        foot = robots.foot_positions_in_world(robot, lifted)[i]
+        np.testing.assert_allclose(foot, p + h * n, atol=2e-4)
