@@ -95,6 +95,31 @@ def test_an_equivalent_entry_is_matched_by_its_text_and_line():
     assert mutate.match_equivalents(found, SOURCE, "pkg/mod.py", [other]) == {}
 
 
+TWINS = """
+def first(x):
+    return x + 1
+
+
+class Twin:
+    def second(self, x):
+        return x + 1
+"""
+
+
+def test_equal_lines_in_two_functions_are_told_apart_by_function():
+    found = mutate.mutants(TWINS, "pkg/twins.py")
+    change = {"path": "pkg/twins.py", "original": "x + 1", "replacement": "(x - 1)"}
+    with pytest.raises(SystemExit, match="matches 2 mutants"):
+        mutate.match_equivalents(found, TWINS, "pkg/twins.py", [_entry(**change)])
+    for function, lineno in (("first", 3), ("second", 8)):
+        entry = _entry(function=function, **change)
+        (index,) = mutate.match_equivalents(found, TWINS, "pkg/twins.py", [entry])
+        assert found[index].lineno == lineno
+    with pytest.raises(SystemExit, match="matches 0 mutants"):
+        entry = _entry(function="Twin", **change)  # a class is not a def
+        mutate.match_equivalents(found, TWINS, "pkg/twins.py", [entry])
+
+
 def test_a_stale_or_ambiguous_equivalent_entry_stops_the_run():
     found = mutate.mutants(SOURCE, "pkg/mod.py")
     with pytest.raises(SystemExit, match=r"matches 2 mutants.*add a `line`"):
@@ -175,27 +200,20 @@ def _pyproject_mutate_config():
     return data["tool"]["stanceplan"]["mutate"]
 
 
-def test_every_reviewed_equivalent_and_break_in_pyproject_matches_the_code():
-    """A module edit that moves an entry's text makes the tool stop; the suite says so first."""
+def test_every_reviewed_equivalent_and_break_in_pyproject_matches_the_code(capsys):
+    """A module edit that moves an entry's text makes the tool stop; the suite says so first.
+    ``--list`` of the modules with entries validates every entry (a stale or ambiguous one
+    raises SystemExit) and marks each reviewed mutant once; every break's text occurs once."""
     config = _pyproject_mutate_config()
-    entries = mutate.equivalent_entries(config)
-    for path in sorted({e.path for e in entries}):
-        source = (ROOT / path).read_text()
-        matched = mutate.match_equivalents(mutate.mutants(source, path), source, path, entries)
-        assert len(matched) == sum(e.path == path for e in entries)
+    entries = config.get("equivalent", [])
+    paths = sorted({e["path"] for e in entries}) or ["robots/torques.py"]
+    assert mutate.main([*paths, "--list"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("[reviewed equivalent]") == len(entries)
+    for path in paths:
+        assert f"{sum(e['path'] == path for e in entries)} reviewed equivalent" in out
     for path in sorted({b["path"] for b in config.get("breaks", [])}):
         source = (ROOT / path).read_text()
         assert len(mutate.breaks(source, path, config)) == sum(
             b["path"] == path for b in config["breaks"]
         )
-
-
-def test_list_marks_the_reviewed_equivalents(capsys):
-    config = _pyproject_mutate_config()
-    paths = sorted({e["path"] for e in config.get("equivalent", [])}) or ["planner/verify.py"]
-    assert mutate.main([*paths, "--list"]) == 0
-    out = capsys.readouterr().out
-    entries = config.get("equivalent", [])
-    assert out.count("[reviewed equivalent]") == len(entries)
-    for path in paths:
-        assert f"{sum(e['path'] == path for e in entries)} reviewed equivalent" in out

@@ -431,6 +431,7 @@ def test_capped_com_margins_fill_every_contact_count_group(flat):
     assert [m is not None for m in capped] == [True, True]
     for c, e in zip(capped, exact, strict=True):
         assert c.distance >= cap and c.distance <= e.distance + 1e-9
+        assert c.direction_in_world.shape == e.direction_in_world.shape == (3,)
 
 
 def test_com_margin_settings_are_checked(flat):
@@ -1009,3 +1010,43 @@ def test_a_lifted_foot_rises_along_the_terrain_normal(incline):
         lifted[robot.leg(leg).q_indices] = evaluator.lifted_joints(leg, pose, height=h)
         foot = robots.foot_positions_in_world(robot, lifted)[i]
         np.testing.assert_allclose(foot, p + h * n, atol=2e-4)
+
+
+def test_a_com_margin_exactly_at_its_threshold_is_accepted(flat):
+    """``com_margin >= min_com_margin`` passes: a threshold equal to the stance's own exact CoM
+    margin (the same float, from a first evaluation) accepts it; the next float above does not."""
+    stance = _leaning_three_leg_stance(flat)
+    settings = {"check_collisions": False, "com_margin": "exact"}
+    margin = StanceEvaluator.from_scenario(flat, min_com_margin=0.0, **settings).evaluate(stance)
+    assert margin.ok and margin.com_margin > 0.01
+    cm = margin.com_margin
+    at = StanceEvaluator.from_scenario(flat, min_com_margin=cm, **settings).evaluate(stance)
+    assert at.com_margin == cm and at.ok, at.reason
+    above = StanceEvaluator.from_scenario(
+        flat, min_com_margin=float(np.nextafter(cm, 1.0)), **settings
+    ).evaluate(stance)
+    assert not above.ok and above.reason.startswith("CoM margin")
+
+
+def test_reused_ik_seeds_start_the_next_stance_from_the_last_solution(flat):
+    """reuse_ik_seeds: the contact legs of the next stance start from the last IK solution of
+    each leg (here the mirrored knee branch, reached once from a q_init), in evaluate and in
+    evaluate_many; without it every stance starts from the reference joints."""
+    robot = flat.robot
+    stance = _start_stance(flat)
+    plain = StanceEvaluator.from_scenario(flat)
+    standing = plain.evaluate(stance)
+    flipped = standing.q.copy()
+    for leg in robot.leg_names:
+        flipped[robot.leg(leg).q_indices[1:]] *= -1.0
+    reusing = StanceEvaluator.from_scenario(flat, reuse_ik_seeds=True)
+    assert reusing.evaluate(stance, q_init=flipped).ok
+    start = reusing.initial_configuration(stance)
+    np.testing.assert_allclose(start[7:], flipped[7:], atol=1e-6)
+    np.testing.assert_allclose(plain.initial_configuration(stance)[7:], plain.q_reference[7:])
+    knee = robot.leg(robot.leg_names[0]).q_indices[2]
+    again = reusing.evaluate(stance)
+    (batch,) = reusing.evaluate_many([stance])
+    assert again.ok and batch.ok
+    assert np.sign(again.q[knee]) == np.sign(batch.q[knee]) == -np.sign(standing.q[knee])
+    assert np.sign(plain.evaluate(stance).q[knee]) == np.sign(standing.q[knee])

@@ -60,6 +60,8 @@ shifts when the module is edited):
   ``"(na < 0)"``;
 - ``line`` (optional, needed when the same change occurs more than once in the module): a text
   found in the mutant's source line(s), e.g. ``"if na <= 0:"``;
+- ``function`` (optional, for equal lines in different functions): the name of the innermost
+  ``def`` enclosing the mutant, e.g. ``"contact_statics"``;
 - ``reason``: why no observable behaviour changes (the proof a reviewer checks).
 
 Each entry must match exactly one mutant of its module: one that matches none (the code changed)
@@ -439,6 +441,7 @@ class Equivalent:
         replacement: its replacement, as ``--list`` prints it.
         reason: why the change is not observable.
         line: a text of the mutant's source line(s), to tell equal changes apart ("" = any).
+        function: the innermost ``def`` enclosing the mutant ("" = any).
     """
 
     path: str
@@ -446,9 +449,11 @@ class Equivalent:
     replacement: str
     reason: str
     line: str = ""
+    function: str = ""
 
     def describe(self) -> str:
         where = f" (line with {self.line!r})" if self.line else ""
+        where += f" (in {self.function})" if self.function else ""
         return f"{self.path}: {self.original!r} -> {self.replacement!r}{where}"
 
 
@@ -461,7 +466,7 @@ def equivalent_entries(config: dict) -> list[Equivalent]:
     ``original``, ``replacement`` and a non-empty ``reason``, or with an unknown key, raises
     ``SystemExit`` naming it."""
     out = []
-    allowed = {"path", "original", "replacement", "reason", "line"}
+    allowed = {"path", "original", "replacement", "reason", "line", "function"}
     for number, entry in enumerate(config.get("equivalent", []), start=1):
         missing = [k for k in ("path", "original", "replacement", "reason") if not entry.get(k)]
         unknown = sorted(set(entry) - allowed)
@@ -475,6 +480,18 @@ def equivalent_entries(config: dict) -> list[Equivalent]:
     return out
 
 
+def _enclosing_functions(source: str) -> dict[int, str]:
+    """Line -> name of the innermost ``def`` whose body spans it."""
+    out: dict[int, tuple[int, str]] = {}  # line -> (depth, name)
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            depth = node.col_offset
+            for line in range(node.lineno, (node.end_lineno or node.lineno) + 1):
+                if line not in out or out[line][0] < depth:
+                    out[line] = (depth, node.name)
+    return {line: name for line, (_, name) in out.items()}
+
+
 def match_equivalents(
     found: list[Mutant], source: str, path: str, entries: list[Equivalent]
 ) -> dict[int, Equivalent]:
@@ -482,6 +499,7 @@ def match_equivalents(
     mutant of the module (not a sample), so that a stale entry is noticed. An entry matching no
     mutant or more than one raises ``SystemExit`` naming it (module docstring)."""
     lines = source.splitlines()
+    functions = _enclosing_functions(source)
     out: dict[int, Equivalent] = {}
     for entry in entries:
         if entry.path != path:
@@ -492,6 +510,7 @@ def match_equivalents(
             if _squash(m.original) == _squash(entry.original)
             and _squash(m.replacement) == _squash(entry.replacement)
             and _squash(entry.line) in _squash(" ".join(lines[m.lineno - 1 : m.end_lineno]))
+            and (not entry.function or functions.get(m.lineno) == entry.function)
         ]
         if len(hits) != 1:
             where = ", ".join(f"#{m.index} line {m.lineno}" for m in hits)
