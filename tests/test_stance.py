@@ -1050,3 +1050,71 @@ def test_reused_ik_seeds_start_the_next_stance_from_the_last_solution(flat):
     assert again.ok and batch.ok
     assert np.sign(again.q[knee]) == np.sign(batch.q[knee]) == -np.sign(standing.q[knee])
     assert np.sign(plain.evaluate(stance).q[knee]) == np.sign(standing.q[knee])
+
+
+def test_contacts_at_one_point_are_solved_one_by_one(flat):
+    """evaluate_many sends a degenerate contact set (here both front feet on one point, spread
+    0) to the one-by-one solver, as evaluate does, not to the batch solver."""
+    evaluator = StanceEvaluator.from_scenario(flat, check_collisions=False)
+    feet = dict(flat.start.footholds)
+    middle = (np.asarray(feet["LF"].position) + np.asarray(feet["RF"].position)) / 2
+    point = type(feet["LF"])(
+        position=middle, normal=feet["LF"].normal, mu=feet["LF"].mu, surface=feet["LF"].surface
+    )
+    stance = Stance(flat.start.base_pose, {"LF": point, "RF": point})
+    one = evaluator.evaluate(stance)
+    (batch,) = evaluator.evaluate_many([stance])
+    assert one.reachable and not one.feasible
+    assert (batch.ok, batch.feasible, batch.reason) == (one.ok, one.feasible, one.reason)
+    assert batch.distribution.method == one.distribution.method != "exact-batch"
+
+
+def test_an_evaluator_with_every_default_accepts_the_flat_start(flat):
+    """StanceEvaluator(robot, terrain) alone: no CoM-margin threshold (0 m), threshold 0."""
+    evaluator = StanceEvaluator(flat.robot, flat.terrain)
+    assert evaluator.min_com_margin == 0.0
+    ev = evaluator.evaluate(_start_stance(flat))
+    assert ev.ok, ev.reason
+    assert ev.com_margin > 0.05  # computed (mode "exact"), and no threshold rejects it
+
+
+def test_completed_plan_states_keep_the_ropes_tension_limit():
+    """complete_plan_states caps each tether contact at its max_tension: with the slope's rope
+    limited just above its tension at the CoM, the CoM region shrinks (a CoM further out needs
+    more rope), and the completed margin is verify_plan's recomputed one, not the uncapped."""
+    from dataclasses import replace
+
+    from _plan_helpers import tethered_plan
+
+    from planner.verify import verify_plan
+
+    plan = tethered_plan()
+    evaluator = StanceEvaluator.from_scenario(load_scenario("tethered-slope"))
+
+    def rope_limited(state, limit):
+        contacts = tuple(
+            replace(c, max_tension=limit) if c.kind == "tether" else c for c in state.contacts
+        )
+        return replace(state, contacts=contacts, com_margin=None)
+
+    state = plan.states[0]
+    tension = state.tether_tensions["rope"]
+    tight = evaluator.complete_plan_states([rope_limited(state, 1.05 * tension)])[0]
+    loose = evaluator.complete_plan_states([rope_limited(state, 1e6)])[0]
+    assert tight.com_margin < loose.com_margin - 1e-3
+    recomputed = verify_plan(replace(plan, states=(tight,)), require_goal=False).states[0]
+    assert tight.com_margin == pytest.approx(recomputed.com_margin, abs=2e-4)
+
+
+def test_two_diagonal_feet_under_the_com_stand_with_a_zero_com_margin(flat):
+    """Two contacts: solo12's start pose is symmetric, so its CoM lies exactly above the LF-RH
+    diagonal and the two feet balance it; the feasible CoM region is that line, so the CoM
+    margin is computed and is 0 (any positive threshold rejects the stance)."""
+    feet = dict(flat.start.footholds)
+    stance = Stance(flat.start.base_pose, {leg: feet[leg] for leg in ("LF", "RH")})
+    settings = {"check_collisions": False, "com_margin": "exact"}
+    ev = StanceEvaluator.from_scenario(flat, min_com_margin=0.0, **settings).evaluate(stance)
+    assert ev.feasible and ev.ok, ev.reason
+    assert ev.com_margin == pytest.approx(0.0, abs=1e-9)
+    judged = StanceEvaluator.from_scenario(flat, min_com_margin=0.01, **settings).evaluate(stance)
+    assert not judged.ok and judged.reason.startswith("CoM margin")
