@@ -391,7 +391,7 @@ def _check_state(
         limits = m.limits(plan)
         finite = np.isfinite(limits) & (limits > 0)
         ratios = np.where(finite, np.abs(tau_joints) / np.where(finite, limits, 1.0), 0.0)
-        torque_ratio = float(np.max(ratios)) if ratios.size else 0.0
+        torque_ratio = float(np.max(ratios, initial=0.0))  # ratios >= 0; 0 without joints
         if torque_ratio > 1.0 + tol.torque:
             j = int(np.argmax(ratios))
             failures.append(
