@@ -93,6 +93,11 @@ ZERO_RELS = (1e-4, 1e-3, 1e-2, 3e-2, 1e-1)
 POLISH_REG = 1e-8
 #: More contacts than this skip the polish (dense KKT matrix) for the strict bracket.
 POLISH_MAX_K = 24
+#: Widening of every friction cone's c_i = tan(tau_i) in the separating-wrench retry at t_max
+#: (a stance found infeasible whose dual iterate misses a real dual cone by round-off): the
+#: dual cones of the wider cones lie strictly inside the real ones. Only the sign of the
+#: answer is used: the wrench is certified against the real cones (``_farkas``).
+WIDEN_SEPARATE = 1.001
 
 
 class InteriorSolution(NamedTuple):
@@ -256,15 +261,30 @@ def _Gu(G, u):
 
 
 def _safe_solve(A, b):
-    """np.linalg.solve of stacked systems (M, n, n) x = (M, n); NaN rows where singular."""
+    """np.linalg.solve of stacked systems (M, n, n) x = (M, n); NaN rows where singular.
+
+    LAPACK's LU (``gesv``) stops the whole stack at one exactly singular block: those blocks
+    are found by the same LU's determinant sign (``slogdet``: sign 0 iff a pivot is exactly
+    zero, no under- or overflow), replaced by the identity for one more stacked solve and
+    answered NaN (every other block's solution is the one it has alone)."""
     try:
         return np.linalg.solve(A, b[..., None])[..., 0]
     except np.linalg.LinAlgError:
-        out = np.full(b.shape, np.nan, dtype=b.dtype)
-        for i in range(A.shape[0]):
+        pass
+    sign, _logdet = np.linalg.slogdet(A)
+    singular = ~(sign != 0)
+    eye = np.eye(A.shape[-1], dtype=A.dtype)
+    out = np.full(b.shape, np.nan, dtype=b.dtype)
+    ok = ~singular
+    try:
+        out[ok] = np.linalg.solve(np.where(singular[:, None, None], eye, A)[ok], b[ok, :, None])[
+            ..., 0
+        ]
+    except np.linalg.LinAlgError:  # (a zero pivot slogdet did not see: one block at a time)
+        for i in np.nonzero(ok)[0]:
             with contextlib.suppress(np.linalg.LinAlgError):
                 out[i] = np.linalg.solve(A[i], b[i])
-        return out
+    return out
 
 
 def _solve_small(K, rhs):
@@ -377,20 +397,34 @@ def _start(geo: _Geometry, t, c) -> _Point:
     return _Point(u, delta, np.zeros((M, 6)), z, s, zeta)
 
 
-def _inner(geo: _Geometry, t, pt: _Point, angle: bool, tol: float, max_iter: int, kappa, ext=None):
+def _inner(
+    geo: _Geometry,
+    t,
+    pt: _Point,
+    angle: bool,
+    tol: float,
+    max_iter: int,
+    kappa,
+    ext=None,
+    sharp: bool = True,
+    widen: float = 1.0,
+):
     """Interior point iterations on the phase-one SOCP at t (module docstring, step 3), all
-    stances of ``geo`` at once. Returns the final point, converged (M,) and iterations (M,)."""
+    stances of ``geo`` at once. Returns the final point, converged (M,) and iterations (M,).
+    ``sharp``: a stance may stop once the sign of delta is known (see :func:`_ipm_step`);
+    ``widen``: every friction cone's c_i(t) multiplied by it (the separating-wrench retry of
+    :func:`solve_interior`)."""
     M = geo.mu.shape[0]
     cab = ~geo.friction
     c, c1 = _opening(t, geo.phi, geo.mu, geo.P, angle)
-    c = np.where(geo.friction, c, 1.0)
+    c = np.where(geo.friction, c * widen if widen != 1.0 else c, 1.0)
     conv = np.zeros(M, dtype=bool)
     iters = np.zeros(M, dtype=int)
     idx = np.arange(M)
     # extended precision (x87 80-bit on x86-64) where asked: near the optimum the cone scalings
     # span many decades and float64 steps lose the last digits a verdict needs
     if ext is not None and np.any(ext):
-        return _inner_split(geo, t, pt, angle, tol, max_iter, kappa, ext)
+        return _inner_split(geo, t, pt, angle, tol, max_iter, kappa, ext, sharp, widen)
     # the working set: its data taken once, again only when stances leave it
     g, c_w, cab_w, k_w = geo, c, cab, np.asarray(kappa)
     p = _Point(*(a.copy() for a in pt))
@@ -398,7 +432,7 @@ def _inner(geo: _Geometry, t, pt: _Point, angle: bool, tol: float, max_iter: int
     for _it in range(max_iter):
         if idx.size == 0:
             break
-        new, ok, failed = _ipm_step(g, c_w, p, cab_w, tol, k_w)
+        new, ok, failed = _ipm_step(g, c_w, p, cab_w, tol, k_w, sharp)
         iters[idx] += 1
         conv[idx[ok]] = True
         leave = ok | failed
@@ -417,7 +451,7 @@ def _inner(geo: _Geometry, t, pt: _Point, angle: bool, tol: float, max_iter: int
     return _Point(*(a.astype(np.float64) for a in out)), conv, iters
 
 
-def _inner_split(geo, t, pt, angle, tol, max_iter, kappa, ext):
+def _inner_split(geo, t, pt, angle, tol, max_iter, kappa, ext, sharp=True, widen=1.0):
     """:func:`_inner` with the stances ``ext`` in extended precision, the others in float64."""
     M = geo.mu.shape[0]
     out = _Point(*(np.array(a) for a in pt))
@@ -430,7 +464,15 @@ def _inner_split(geo, t, pt, angle, tol, max_iter, kappa, ext):
         g = _Geometry(*(a.astype(dtype) if a.dtype.kind == "f" else a for a in g))
         p = _Point(*(a.astype(dtype) for a in pt.take(mask)))
         res, cv, it = _inner(
-            g, t[mask].astype(dtype), p, angle, tol, max_iter, np.asarray(kappa)[mask].astype(dtype)
+            g,
+            t[mask].astype(dtype),
+            p,
+            angle,
+            tol,
+            max_iter,
+            np.asarray(kappa)[mask].astype(dtype),
+            sharp=sharp,
+            widen=widen,
         )
         for a, b in zip(out, res, strict=True):
             a[mask] = b
@@ -444,8 +486,9 @@ def _no_cables(v, cab, any_cab):
     return np.where(cab[..., None], v * _E0, v) if any_cab else v
 
 
-def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa):
+def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa, sharp=True):
     """One Mehrotra predictor-corrector step; returns (point, converged before it, failed).
+    ``sharp``: a stance also counts as converged once the sign of delta is known to 20%.
     (Written for small k: few numpy calls per step, the array methods rather than the
     module-level reductions; called under ``np.errstate(all="ignore")``.)"""
     M, k = c.shape
@@ -478,9 +521,10 @@ def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa):
     # delta > 0, or the dual point has a positive Farkas margin (the caller checks both)
     margin = (y * g.w).sum(axis=-1) - (zeta * b).sum(axis=(1, 2))
     abs_delta = np.abs(delta)
-    sharp = gap <= 0.2 * abs_delta
-    converged |= sharp & (primal_res <= 1e-3 * abs_delta) & (delta > 0)
-    converged |= sharp & (dual_res <= 1e-3 * abs_delta) & (margin > 0) & (delta < 0)
+    if sharp:
+        known = gap <= 0.2 * abs_delta
+        converged |= known & (primal_res <= 1e-3 * abs_delta) & (delta > 0)
+        converged |= known & (dual_res <= 1e-3 * abs_delta) & (margin > 0) & (delta < 0)
     W, Winv, lam = _nt_scaling(x, zc)
     W2 = W @ W
     ratio = zeta / s
@@ -755,6 +799,36 @@ def solve_interior(
                         p.y[infe][sep], centre[done], length[done], load[done]
                     )
                     out_zeta[done] = p.zeta[infe][sep][..., :m_user] / load[done, None, None]
+                    # not strict (a contact's dual vector just outside its dual cone: the dual
+                    # optimum on that cone's edge, approached within the sharp stop's residual):
+                    # once more at t_max with every friction cone widened, whose dual cones lie
+                    # strictly inside the real ones; its dual is checked against the real cones
+                    wi = np.nonzero(~sep)[0]
+                    if wi.size:
+                        gw = g.take(infe).take(wi)
+                        tw = t[ii[wi]]
+                        cw = np.where(gw.friction, _opening(tw, gw.phi, gw.mu, gw.P, angle)[0], 1)
+                        cw = cw * np.where(gw.friction, WIDEN_SEPARATE, 1.0)
+                        pw, convw, itw = _inner(
+                            gw,
+                            tw,
+                            _start(gw, tw, cw),
+                            angle,
+                            tol,
+                            max_iter,
+                            cw / k,
+                            widen=WIDEN_SEPARATE,
+                        )
+                        iters[ii[wi]] += itw
+                        Lw = _farkas(gw, pw.y, pw.zeta, angle, strict=True)
+                        okw = convw & (pw.delta < 0) & np.isinf(Lw) & (Lw > 0)
+                        done = ii[wi[okw]]
+                        status[done] = INFEASIBLE
+                        out_lower[done] = np.inf
+                        out_y[done] = _to_original(
+                            pw.y[okw], centre[done], length[done], load[done]
+                        )
+                        out_zeta[done] = pw.zeta[okw][..., :m_user] / load[done, None, None]
                 better = lo[ii] < L
                 lo[ii[better]] = L[better]
                 y_lo[ii[better]] = p.y[infe][better]
@@ -1173,8 +1247,15 @@ def _polish_guess(g, u0, t0, y0, zeta0, zero_rel, angle):
 # -- the exact finish: Newton on the KKT system of the opening problem ---------------------------
 
 
-def _theta_grad_hess(u):
-    """theta = atan2(|T|, N) of local forces u (M, k, 3), its gradient and Hessian (local)."""
+def _theta_grad_hess(u, hess=True):
+    """theta = atan2(|T|, N) of local forces u (M, k, 3), its gradient and (``hess``) Hessian
+    (local frame (n, e1, e2)), with t = T / |T|, r^2 = |T|^2 + N^2::
+
+        grad theta = (-|T|, N t) / r^2,
+        H_00 = c,  H_0j = b t_j,  H_ij = a (delta_ij - t_i t_j) - c t_i t_j   (i, j tangential)
+
+    where a = N / (|T| r^2), b = (|T|^2 - N^2) / r^4, c = 2 N |T| / r^4 (None without ``hess``).
+    """
     N = u[..., 0]
     T = u[..., 1:]
     rho = np.sqrt(np.sum(T * T, axis=-1))
@@ -1184,19 +1265,21 @@ def _theta_grad_hess(u):
     grad = np.empty_like(u)
     grad[..., 0] = -rho / r2
     grad[..., 1:] = (N / r2)[..., None] * tt
-    t3 = np.zeros_like(u)
-    t3[..., 1:] = tt
-    n3 = np.zeros_like(u)
-    n3[..., 0] = 1.0
-    Pm = np.zeros((*u.shape, 3))
-    Pm[..., 1, 1] = 1.0
-    Pm[..., 2, 2] = 1.0
-    ttt = t3[..., :, None] * t3[..., None, :]
-    tn = t3[..., :, None] * n3[..., None, :]
-    nn = n3[..., :, None] * n3[..., None, :]
-    H = (N / np.maximum(rho, 1e-300) / r2)[..., None, None] * (Pm - ttt)
-    H += ((rho * rho - N * N) / (r2 * r2))[..., None, None] * (tn + np.swapaxes(tn, -1, -2))
-    H -= (2.0 * N * rho / (r2 * r2))[..., None, None] * (ttt - nn)
+    if not hess:
+        return th, grad, None
+    r4 = r2 * r2
+    a = N / np.maximum(rho, 1e-300) / r2
+    b = (rho * rho - N * N) / r4
+    c = 2.0 * N * rho / r4
+    t1, t2 = tt[..., 0], tt[..., 1]
+    t11, t12, t22 = t1 * t1, t1 * t2, t2 * t2
+    H = np.empty((*u.shape, 3), dtype=u.dtype)
+    H[..., 0, 0] = c
+    H[..., 0, 1] = H[..., 1, 0] = b * t1
+    H[..., 0, 2] = H[..., 2, 0] = b * t2
+    H[..., 1, 1] = a * (1.0 - t11) - c * t11
+    H[..., 2, 2] = a * (1.0 - t22) - c * t22
+    H[..., 1, 2] = H[..., 2, 1] = a * -t12 - c * t12
     return th, grad, H
 
 
@@ -1217,6 +1300,107 @@ def _tau(t, phi, mu, P, angle):
     return tau, np.where(sat, 0.0, d1), np.where(sat, 0.0, d2)
 
 
+class _KKT(NamedTuple):
+    """Per-stance data of :func:`_polish`'s KKT system (scaled units, local frames; the cap row
+    excluded from G, b) and its active set."""
+
+    B: np.ndarray  # (M, k, 6, 3)
+    w: np.ndarray  # (M, 6)
+    G: np.ndarray  # (M, k, m, 3)
+    b: np.ndarray  # (M, k, m)
+    phi: np.ndarray  # (M, k)
+    mu: np.ndarray
+    P: np.ndarray
+    zero: np.ndarray  # (M, k) unloaded contacts
+    loaded_f: np.ndarray  # (M, k) loaded friction contacts
+    loaded_c: np.ndarray  # (M, k) loaded cables
+    cone: np.ndarray  # (M, k) active cones
+    rows: np.ndarray  # (M, k, m) active limit rows
+
+    def take(self, idx) -> _KKT:
+        return _KKT(*(a[idx] for a in self))
+
+
+_EYE3 = np.eye(3)
+_CABLE_U = np.diag([0.0, 1.0, 1.0])
+
+
+def _kkt_system(c: _KKT, x, angle, jac=True):
+    """Residual R (M, n) of the KKT system of :func:`_polish` at x = (u, t, y, lambda, zeta)
+    and (``jac``) its Jacobian (M, n, n) with the damping :data:`POLISH_REG` of the friction
+    contacts' force block (else None)."""
+    M, k = c.mu.shape
+    m = c.G.shape[2]
+    n = x.shape[1]
+    iu, it_, iy, il, iz = 0, 3 * k, 3 * k + 1, 3 * k + 7, 3 * k + 7 + k
+    uu = x[:, iu:it_].reshape(M, k, 3)
+    tt = x[:, it_]
+    yy = x[:, iy:il]
+    ll = x[:, il:iz]
+    zz = x[:, iz:].reshape(M, k, m)
+    zero, loaded_f, loaded_c, cone, rows = c.zero, c.loaded_f, c.loaded_c, c.cone, c.rows
+    th, gr, H = _theta_grad_hess(uu, jac)
+    tau, t1, t2 = _tau(tt, c.phi, c.mu, c.P, angle)
+    R = np.empty((M, n))
+    # equilibrium rows 0..5
+    R[:, :6] = np.einsum("nkra,nka->nr", c.B, uu) + c.w
+    vv = np.einsum("nkra,nr->nka", c.B, yy) + np.einsum("nkma,nkm->nka", c.G, zz)
+    # contact rows: unloaded u_i = 0; loaded friction: stationarity; loaded cable: v_N = 0, T = 0
+    stat = vv + ll[..., None] * gr
+    Ri = np.where(zero[..., None], uu, stat)
+    cab_r = uu.copy()
+    cab_r[..., 0] = vv[..., 0]
+    Ri = np.where(loaded_c[..., None], cab_r, Ri)
+    R[:, 6 : 6 + 3 * k] = Ri.reshape(M, 3 * k)
+    # cone rows
+    rc = 6 + 3 * k
+    R[:, rc : rc + k] = np.where(cone, th - tau, ll)
+    # limit rows
+    rl = rc + k
+    lim_res = np.einsum("nkma,nka->nkm", c.G, uu) - c.b
+    R[:, rl : rl + k * m] = np.where(rows, lim_res, zz).reshape(M, -1)
+    rt = rl + k * m
+    R[:, rt] = np.sum(ll * t1, axis=-1) - 1.0
+    if not jac:
+        return R, None
+    J = np.zeros((M, n, n))
+    fi3 = loaded_f[..., None, None]
+    # force blocks: lambda_i H_i + reg I (friction), I (unloaded), diag(0, 1, 1) (cable)
+    blk_u = np.where(fi3, ll[..., None, None] * H, 0.0)
+    blk_u = np.where(zero[..., None, None], _EYE3, blk_u)
+    blk_u = np.where(loaded_c[..., None, None], _CABLE_U, blk_u)
+    blk_u = blk_u + np.where(fi3, POLISH_REG * _EYE3, 0.0)
+    # y columns: B_i^T (friction), its normal row (cable)
+    Bt = np.swapaxes(c.B, -1, -2)  # (M, k, 3, 6)
+    by = np.where(fi3, Bt, 0.0)
+    by[..., 0, :] = np.where((loaded_f | loaded_c)[..., None], Bt[..., 0, :], 0.0)
+    Gt = np.swapaxes(c.G, -1, -2)  # (M, k, 3, m)
+    gz = np.where(fi3, Gt, 0.0)
+    gz[..., 0, :] = np.where((loaded_f | loaded_c)[..., None], Gt[..., 0, :], 0.0)
+    grf = np.where(loaded_f[..., None], gr, 0.0)
+    cone_g = np.where(cone[..., None], gr, 0.0)
+    cone_t = np.where(cone, -t1, 0.0)
+    cone_l = np.where(cone, 0.0, 1.0)
+    for i in range(k):
+        r0 = 6 + 3 * i
+        ci = slice(3 * i, 3 * i + 3)
+        J[:, r0 : r0 + 3, ci] = blk_u[:, i]
+        J[:, r0 : r0 + 3, iy:il] = by[:, i]
+        J[:, r0 : r0 + 3, il + i] = grf[:, i]
+        J[:, r0 : r0 + 3, iz + m * i : iz + m * (i + 1)] = gz[:, i]
+        J[:, :6, ci] = c.B[:, i]
+        J[:, rc + i, ci] = cone_g[:, i]
+        J[:, rc + i, it_] = cone_t[:, i]
+        J[:, rc + i, il + i] = cone_l[:, i]
+        for j in range(m):
+            r_ = rl + m * i + j
+            J[:, r_, ci] = np.where(rows[:, i, j, None], c.G[:, i, j], 0.0)
+            J[:, r_, iz + m * i + j] = np.where(rows[:, i, j], 0.0, 1.0)
+    J[:, rt, it_] = np.sum(ll * t2, axis=-1)
+    J[:, rt, il:iz] = t1
+    return R, J
+
+
 def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
     """Newton on the KKT system with the active set (cone: active cones, zero: unloaded contacts,
     rows: active limit rows; the cap row excluded) from (u, t, y, zeta) (scaled units):
@@ -1228,9 +1412,12 @@ def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
         G_ij u_i - b_ij = 0 (active row) else zeta_ij = 0,
         sum_i lambda_i tau_i'(t) = 1,
 
-    a square system of 4k + 7 + k m unknowns per stance; a damping of the force block in the
-    Jacobian (:data:`POLISH_REG`) regularises a non-unique optimum. Returns converged (M,),
-    u, t, y, lambda, zeta."""
+    a square system of 4k + 7 + k m unknowns per stance (:func:`_kkt_system`); a damping of the
+    force block in the Jacobian (:data:`POLISH_REG`) regularises a non-unique optimum. Each
+    stance leaves the iteration once its residual is below 1e-13 (the others go on alone), and
+    the halving line search (at most 8 halvings, the residual's max norm must decrease) runs on
+    the stances whose full step does not decrease it. Returns converged (M,), u, t, y, lambda,
+    zeta."""
     M, k = g.mu.shape
     G = g.G[..., :-1, :]
     b = g.b[..., :-1]
@@ -1241,7 +1428,6 @@ def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
     loaded_c = cab & ~zero
     cone = cone & loaded_f
     rows = rows & ~zero[..., None]
-    n = 3 * k + 7 + k + k * m
     iu, it_, iy, il, iz = 0, 3 * k, 3 * k + 1, 3 * k + 7, 3 * k + 7 + k
     # starting multipliers: lambda_i = |v_i| |u_i| on the active cones, scaled to sum tau' = 1
     v = np.einsum("nkra,nr->nka", g.B, y) + np.einsum("nkma,nkm->nka", G, zeta)
@@ -1256,112 +1442,42 @@ def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
     u = np.where(zero[..., None], 0.0, u)
     u = np.where(loaded_c[..., None], u * _E0, u)
     x = np.concatenate([u.reshape(M, -1), t[:, None], y, lam, zeta.reshape(M, -1)], axis=-1)
-    eye3 = np.eye(3)
-    converged = np.zeros(M, dtype=bool)
-    reg = POLISH_REG
-
-    def residual_and_jacobian(x, jac=True):
-        uu = x[:, iu:it_].reshape(M, k, 3)
-        tt = x[:, it_]
-        yy = x[:, iy:il]
-        ll = x[:, il:iz]
-        zz = x[:, iz:].reshape(M, k, m)
-        th, gr, H = _theta_grad_hess(uu)
-        tau, t1, t2 = _tau(tt, g.phi, g.mu, g.P, angle)
-        R = np.zeros((M, n))
-        J = np.zeros((M, n, n)) if jac else None
-        # equilibrium rows 0..5
-        R[:, :6] = np.einsum("nkra,nka->nr", g.B, uu) + g.w
-        vv = np.einsum("nkra,nr->nka", g.B, yy) + np.einsum("nkma,nkm->nka", G, zz)
-        stat = vv + ll[..., None] * gr
-        row = 6 + 3 * np.arange(k)  # first of the three rows of contact i
-        for i in range(k):
-            r0 = 6 + 3 * i
-            ci = slice(3 * i, 3 * i + 3)
-            zi, fi, cbi = zero[:, i], loaded_f[:, i], loaded_c[:, i]
-            # unloaded: u_i = 0; friction: stat; cable: T = 0 and v_N = 0
-            Ri = np.where(zi[:, None], uu[:, i], stat[:, i])
-            Ri = np.where(cbi[:, None], np.stack([vv[:, i, 0], uu[:, i, 1], uu[:, i, 2]], -1), Ri)
-            R[:, r0 : r0 + 3] = Ri
-            if jac:
-                blk_u = np.where(fi[:, None, None], ll[:, i, None, None] * H[:, i], 0.0)
-                blk_u = np.where(zi[:, None, None], eye3, blk_u)
-                cab_u = np.zeros((M, 3, 3))
-                cab_u[:, 1, 1] = 1.0
-                cab_u[:, 2, 2] = 1.0
-                blk_u = np.where(cbi[:, None, None], cab_u, blk_u)
-                # proximal regularisation of a non-unique optimum (friction contacts)
-                blk_u = blk_u + np.where(fi[:, None, None], reg * eye3, 0.0)
-                J[:, r0 : r0 + 3, ci] = blk_u
-                Bt = np.swapaxes(g.B[:, i], -1, -2)  # (M, 3, 6)
-                by = np.where(fi[:, None, None], Bt, 0.0)
-                by[:, 0] = np.where((fi | cbi)[:, None], Bt[:, 0], 0.0)
-                J[:, r0 : r0 + 3, iy:il] = by
-                J[:, r0 : r0 + 3, il + i] = np.where(fi[:, None], gr[:, i], 0.0)
-                Gi = np.swapaxes(G[:, i], -1, -2)  # (M, 3, m)
-                gz = np.where(fi[:, None, None], Gi, 0.0)
-                gz[:, 0] = np.where((fi | cbi)[:, None], Gi[:, 0], 0.0)
-                J[:, r0 : r0 + 3, iz + m * i : iz + m * (i + 1)] = gz
-        del row
-        # cone rows
-        rc = 6 + 3 * k
-        R[:, rc : rc + k] = np.where(cone, th - tau, ll)
-        # limit rows
-        rl = rc + k
-        lim_res = np.einsum("nkma,nka->nkm", G, uu) - b
-        R[:, rl : rl + k * m] = np.where(rows, lim_res, zz).reshape(M, -1)
-        rt = rl + k * m
-        R[:, rt] = np.sum(ll * t1, axis=-1) - 1.0
-        if jac:
-            for i in range(k):
-                ci = slice(3 * i, 3 * i + 3)
-                J[:, :6, ci] = g.B[:, i]
-                J[:, rc + i, ci] = np.where(cone[:, i, None], gr[:, i], 0.0)
-                J[:, rc + i, it_] = np.where(cone[:, i], -t1[:, i], 0.0)
-                J[:, rc + i, il + i] = np.where(cone[:, i], 0.0, 1.0)
-                for j in range(m):
-                    r_ = rl + m * i + j
-                    J[:, r_, ci] = np.where(rows[:, i, j, None], G[:, i, j], 0.0)
-                    J[:, r_, iz + m * i + j] = np.where(rows[:, i, j], 0.0, 1.0)
-            J[:, rt, it_] = np.sum(ll * t2, axis=-1)
-            J[:, rt, il:iz] = t1
-        return R, J
-
+    ctx = _KKT(g.B, g.w, G, b, g.phi, g.mu, g.P, zero, loaded_f, loaded_c, cone, rows)
+    # the working set (stances not yet converged), its data taken again only when it shrinks
     idx = np.arange(M)
-    err = np.full(M, np.inf)
+    c_w, x_w = ctx, x
     for _it in range(max_iter):
-        if idx.size == 0:
-            break
-        R, J = residual_and_jacobian(x)
+        R, J = _kkt_system(c_w, x_w, angle)
         e = np.max(np.abs(R), axis=-1)
-        err = e
         done = e <= 1e-13
-        converged |= done
-        todo = ~done
-        if not np.any(todo):
-            break
-        step = np.zeros_like(x)
-        step[todo] = -_safe_solve(J[todo], R[todo])
-        step = np.where(np.isfinite(step), step, 0.0)
-        # damped: halve while the residual does not decrease
-        alpha = np.ones(M)
-        for _ls in range(8):
-            xt = x + alpha[:, None] * step
-            Rt, _ = residual_and_jacobian(xt, jac=False)
-            et = np.max(np.abs(Rt), axis=-1)
-            better = (et < e) | ~todo
-            if np.all(better):
+        if done.any():
+            x[idx[done]] = x_w[done]
+            keep = ~done
+            idx, x_w = idx[keep], x_w[keep]
+            if idx.size == 0:
                 break
-            alpha = np.where(better, alpha, 0.5 * alpha)
-        x = np.where(todo[:, None], x + alpha[:, None] * step, x)
-    R, _ = residual_and_jacobian(x, jac=False)
+            c_w, R, J, e = c_w.take(keep), R[keep], J[keep], e[keep]
+        step = -_safe_solve(J, R)
+        step = np.where(np.isfinite(step), step, 0.0)
+        # damped: halve while the residual does not decrease (only the stances it did not)
+        alpha = np.ones(idx.size)
+        search = np.arange(idx.size)
+        for _ls in range(8):
+            xt = x_w[search] + alpha[search, None] * step[search]
+            Rt, _ = _kkt_system(c_w.take(search), xt, angle, jac=False)
+            worse = ~(np.max(np.abs(Rt), axis=-1) < e[search])
+            if not worse.any():
+                break
+            search = search[worse]
+            alpha[search] *= 0.5
+        x_w = x_w + alpha[:, None] * step
+    x[idx] = x_w
+    R, _ = _kkt_system(ctx, x, angle, jac=False)
     converged = np.max(np.abs(R), axis=-1) <= 1e-12
     converged &= ok_scale & np.all(np.isfinite(x), axis=-1)
-    uu = x[:, iu:it_].reshape(M, k, 3)
-    del err
     return (
         converged,
-        uu,
+        x[:, iu:it_].reshape(M, k, 3),
         x[:, it_],
         x[:, iy:il],
         x[:, il:iz],

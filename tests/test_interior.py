@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from _conic_oracle import oracle_s_star
 
+from forcedist import interior
 from forcedist.exact import solve_exact, solve_interior_one, verify_certificate
 from forcedist.interior import INFEASIBLE, OPTIMAL, UNDECIDED, ZERO, solve_interior
 from forcedist.paper_example import paper_problem
@@ -175,6 +176,60 @@ def test_infeasible_stances_get_a_separating_wrench():
         assert np.isinf(batch.lower[i])
         result = solve_interior_one(problem)
         assert result is not None and not result.feasible and verify_certificate(problem, result)
+
+
+def _separates(stances, i, y) -> bool:
+    """y = (y_F, y_M) proves stance i infeasible (conic Farkas lemma, problem units): y . w > 0
+    and every v_j = y_F + y_M x r_j in the dual of the real cone, mu_j |v_T| <= v_N (then
+    sum_j v_j . F_j = -y . w < 0 contradicts v_j . F_j >= 0 for forces inside their cones)."""
+    r, n, mu = stances.positions[i], stances.normals[i], stances.mu[i]
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    v = y[:3] + np.cross(y[3:], r)
+    vn = np.sum(v * n, axis=-1)
+    vt = np.linalg.norm(v - vn[:, None] * n, axis=-1)
+    margin = y[:3] @ stances.force[i] + y[3:] @ stances.moment[i]
+    return bool(margin > 0 and np.all(mu * vt <= vn))
+
+
+def test_infeasible_stances_on_a_dual_cone_edge_are_certified_by_the_kernel(monkeypatch):
+    """About 1 in 200 infeasible hard stances has its separating wrench on the edge of a
+    contact's dual cone: the first solve at t_max (sharp stop) gives a dual just outside it
+    (Farkas bound L ~ P_j (1 - 1e-4) instead of +inf), and these stances went to the general
+    conic path. The retry with the cones widened by WIDEN_SEPARATE decides them in the kernel;
+    without it (WIDEN_SEPARATE = 1) they are left undecided. Every separating wrench is checked
+    here by the Farkas inequalities, the edge stances also by the conic oracle."""
+    stances = hard(1000, 4, 11)
+    unit = stances.normals / np.linalg.norm(stances.normals, axis=-1, keepdims=True)
+    args = (stances.positions, unit, stances.mu, stances.priorities, stances.force)
+    sol = solve_interior(*args, stances.moment)
+    for i in np.nonzero(sol.status == INFEASIBLE)[0]:
+        assert _separates(stances, i, sol.dual_wrench[i]), i
+    monkeypatch.setattr(interior, "WIDEN_SEPARATE", 1.0)
+    plain = solve_interior(*args, stances.moment)
+    edge = np.nonzero((plain.status == UNDECIDED) & (sol.status == INFEASIBLE))[0]
+    assert edge.size >= 3
+    for i in edge[:3]:
+        assert oracle_s_star(problems(stances, [i])[0]) is None, i
+    # (the widened retry changes nothing else)
+    same = plain.status != UNDECIDED
+    assert np.array_equal(plain.status[same], sol.status[same])
+
+
+def test_safe_solve_answers_nan_only_for_singular_blocks():
+    """A stack with exactly singular blocks (LAPACK stops the stacked solve at the first): the
+    other blocks get their own solution, the singular ones NaN."""
+    rng = np.random.default_rng(23)
+    A = rng.standard_normal((7, 5, 5)) + 5.0 * np.eye(5)
+    A[2, :, 1] = 0.0  # a zero column
+    A[5, 3] = 0.0  # a zero row
+    b = rng.standard_normal((7, 5))
+    x = interior._safe_solve(A, b)
+    for i in range(7):
+        if i in (2, 5):
+            assert np.all(np.isnan(x[i])), i
+        else:
+            assert np.array_equal(x[i], np.linalg.solve(A[i], b[i])), i
+            assert np.max(np.abs(A[i] @ x[i] - b[i])) <= 1e-12 * np.max(np.abs(b[i])) + 1e-12
 
 
 def _tethered_slope() -> ContactProblem:
