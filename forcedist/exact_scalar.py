@@ -118,8 +118,10 @@ demand. The dual wrench is y = gamma (y_F, y_M), y_M = -u_3 e + P (k1_y, -k1_x),
 y_F = -P u_12 + k0 e - h (y_M,pl x e), (k0, k1) the affine interpolant of the kappa_i.
 
 Also covered: saturated cones (t >= P_i: the real cone,
-c_i = 1 + 1/mu_i^2, dc_i/dt = tau_i'= 0, kappa_i + 1e-11 (|kappa_i| + |v_i|) in the dual
-wrench, at least one active unsaturated cone, margin exactly 0); one inactive contact j
+c_i = 1 + 1/mu_i^2, dc_i/dt = tau_i'= 0, kappa_i + sign(d_i) 1e-11 (|kappa_i| + |v_i|) in the
+dual wrench (into the polar cone: kappa* is the lower end of the admissible interval of
+kappa for d_i > 0, its upper end for d_i < 0), at least one active unsaturated cone, margin exactly
+0); one inactive contact j
 (u = +-(rho_jy, -rho_jx, 1)/|.|, scalar root of f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) -
 u . T by safeguarded Newton, g_j from the two remaining equations, F_j strictly inside its cone,
 kappa_j = 0, lambda_j = 0; the contact with the shortest L_j^T u0 is tried first, before Newton
@@ -1164,7 +1166,10 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
     u = sign (rho_jy, -rho_jx, 1) / |.| (the one-inactive root of the module docstring).
 
     f is non-decreasing in t (f' = sum_i d_i (dkappa_i/dc_i) dc_i/dt, dkappa/dc = -nu^2 / 2S),
-    +inf where a section is unbounded in direction L_i^T u. Safeguarded Newton in the bracket
+    +inf where a section is unbounded in direction L_i^T u, -inf where a section is empty
+    (d_i b_i < 0 and sin tau_i(t) <= |b_i|: the plane misses the cone, no solution at t, so
+    t < s*; for d_i < 0 this bounds s* below by the t where the hyperbola branch appears).
+    Safeguarded Newton in the bracket
     (1e-6 max P, max P], started at ``t_start`` when it lies inside (the IRLS estimate of s*,
     close to the root when contact j is the inactive one), else at the midpoint; the signs of f
     at the ends of the bracket are evaluated only when a step leaves it and the bracket is
@@ -1184,8 +1189,17 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
         val = -uT
         dval = 0.0
         sps = []
-        for rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, _nn, _id in others:
-            c, dc = _opening_c(k, P_i, c_sat, t, angle)
+        cds = []
+        for con in others:
+            c, dc = _opening_c(con[6], con[8], con[9], t, angle)
+            if con[4] * con[5] < 0.0 and not c * con[7] < 1.0:
+                # an empty section (the plane misses the cone at tau_i(t): d_i b_i < 0 and
+                # sin tau_i <= |b_i|): no solution at t, h_i = -inf, so t < s*
+                return -_INF, 0.0, None
+            cds.append((c, dc))
+        for (rx, ry, npx, npy, b, d, _k, bb, _P, _cs, _nn, _id), (c, dc) in zip(
+            others, cds, strict=True
+        ):
             vx = u1 - ry * u3
             vy = u2 + rx * u3
             a = npx * vx + npy * vy
@@ -1235,6 +1249,8 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
         if not lo < tn < hi:
             if not hi_known:
                 f_hi, _df, sps_hi = f(hi)
+                if f_hi == -_INF:
+                    return None  # a section empty at its real cone (_empty_section's case)
                 if f_hi < 0.0:
                     return (_SEPARATING, (u1, u2, u3), sps_hi)
                 hi_known = True
@@ -1258,8 +1274,8 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
     units: ``sps[i] = (g_x, g_y, kappa, S)`` the support points; contact ``j`` (-1: none) is
     inactive with in-plane force (gjx, gjy), kappa_j = 0, w_j = 0, lambda_j = 0, and must lie
     strictly inside its cone at tau_j(t). Saturated cones (t >= P_i) stay at their real angle
-    (tau_i' = 0) and get kappa_i + 1e-11 (|kappa_i| + |v_i|) (:func:`
-    _saturated_kappa`). Returns a certified :class:`ScalarSolution` (original units) or a
+    (tau_i' = 0) and get kappa_i + sign(d_i) 1e-11 (|kappa_i| + |v_i|) (strictly inside the
+    polar cone). Returns a certified :class:`ScalarSolution` (original units) or a
     failure with the reason."""
     cons, nrm, spos, mu, Pr, phis, angle, frame, wrench, units, edges, sd, _orig = ctx
     ex, ey, ez, p1x, p1y, p1z, p2x, p2y, p2z, h, det = frame
@@ -1315,7 +1331,10 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
             continue
         vx, vy = u1 - ry * u3, u2 + rx * u3
         if sat:
-            kappa += 1e-11 * (abs(kappa) + _sqrt(vx * vx + vy * vy))
+            # into the polar cone: kappa* is the lower end of the admissible interval for
+            # d_i > 0, its upper end for d_i < 0 (a hyperbola branch)
+            nudge = 1e-11 * (abs(kappa) + _sqrt(vx * vx + vy * vy))
+            kappa += nudge if d > 0.0 else -nudge
         else:
             free = True
             if angle:

@@ -34,8 +34,9 @@ Steps, each only on the stances the previous ones leave:
    t0 the largest opening demand of its forces, u0 its Lagrange multiplier (normalised).
 4. One inactive contact first where its dual vector |L_j^T u0| is clearly the shortest
    (< 0.55 of the next): u = +-(y_j, -x_j, 1) / |.|, the scalar root of
-   ``f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T`` (f is non-decreasing: safeguarded
-   Newton in the bracket (1e-6 max P, max P]), g_j from the two remaining equations.
+   ``f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T`` (f is non-decreasing, -inf where a
+   section is empty at t: safeguarded Newton in the bracket (1e-6 max P, max P]), g_j from the
+   two remaining equations.
 5. Newton on the dual optimality conditions ``sum_i L_i g_i(L_i^T u; tau_i(t)) = T`` in (u, t),
    u on the unit sphere: the step solves ``K Q z + (dR/dt) dt = -R`` with Q an orthonormal basis
    of the tangent plane at u (K = sum_i L_i Hess h_i L_i^T has K u = 0, h_i being positively
@@ -63,7 +64,8 @@ Every candidate passes the certificate of :func:`forcedist.exact_scalar._certify
 Newton converged (|R| <= 1e-13 (1 + |T|)), equilibrium residual <= 1e-10 of the load, every force
 inside its real cone, U(f) = t to 1e-9, every active multiplier lambda_i = gamma |w_i| |F_i| > 0
 (gamma normalises sum_i lambda_i tau_i'(s*) = 1; saturated cones have tau_i' = 0 and kappa_i moved
-by 1e-11 into the dual cone), an inactive force strictly inside its cone, |y . w| <= 1e-9 |y| |w|
+by sign(d_i) 1e-11 into the polar cone), an inactive force strictly inside its cone, |y . w| <= 1e-9
+|y| |w|
 and the Farkas bound L(y) >= U(f) - 1e-10 max(1, U(f)). What no step decides stays
 ``UNDECIDED`` for the caller's other paths (:func:`forcedist.interior.solve_interior`).
 """
@@ -445,9 +447,13 @@ def _inactive_root(st, j, sign, t_start, angle, iterations=24, tol=1e-15):
         gx, gy, kappa, S, nu, _A, valid = _support(s, vx, vy, c)
         oth = others[:, sel]
         valid = np.all(valid | ~oth, axis=0)
+        # an empty section (the plane misses the cone at tau_i(t): d_i b_i < 0 and
+        # sin tau_i <= |b_i|): no solution at t, f = -inf (t < s*)
+        empty = np.any(oth & (s.d * s.b < 0.0) & ~(c * s.bb < 1.0), axis=0)
         val = np.where(oth, s.d * kappa, 0.0).sum(0) - uT[sel]
         dval = np.where(oth, s.d * (-0.5 * nu * nu / S) * dc, 0.0).sum(0)
         val = np.where(valid & np.isfinite(val), val, np.inf)
+        val = np.where(empty, -np.inf, val)
         return val, dval, (gx, gy, kappa, S)
 
     # f is non-decreasing: a bracket (lo, hi] shrinks around the root; an iterate with
@@ -526,7 +532,10 @@ def _certify(st, ct, u1, u2, u3, t, sp, j, gj, angle):
     tau = ct.phi * frac if angle else np.arctan(ct.mu * frac)
     vx = u1 - st.y * u3
     vy = u2 + st.x * u3
-    kap = np.where(sat, kappa + 1e-11 * (np.abs(kappa) + np.sqrt(vx * vx + vy * vy)), kappa)
+    # saturated cones: kappa moved into the polar cone (towards the inside of its admissible
+    # interval: up for d_i > 0, down for d_i < 0, a hyperbola branch)
+    nudge = 1e-11 * (np.abs(kappa) + np.sqrt(vx * vx + vy * vy))
+    kap = np.where(sat, kappa + np.where(st.d > 0.0, nudge, -nudge), kappa)
     kap = np.where(inactive, 0.0, kap)
     if angle:
         dtau = np.where(sat, 0.0, st.k)

@@ -420,3 +420,67 @@ def test_infeasible_exit_invariant_under_rigid_motion_and_load_scale():
         other = solve_exact_scalar(moved)
         assert other is not None and not other.feasible
         assert verify_certificate(moved, other)
+
+
+def _hard_tail() -> list[ContactProblem]:
+    """The 40 hard-family three-contact stances (stance_families.hard(10000, 3, seed=1)) that
+    the vectorised path of main 68fd07d left to the slow paths: most have a plane below the
+    apex of one cone (d_i < 0, a hyperbola branch) and saturated cones (s* > P_i)."""
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).parent / "problem_files" / "hard3_tail.jsonl"
+    return [ContactProblem.from_dict(json.loads(line)) for line in path.read_text().splitlines()]
+
+
+def test_hard_tail_hyperbola_branches_and_saturated_cones_agree_with_cvxpy():
+    """Hyperbola branches (d_i < 0) with saturated cones: the saturated cone's support
+    multiplier is moved into the polar cone on the side where its admissible interval is
+    (up for d_i > 0, down for d_i < 0), and an empty section at t (d_i b_i < 0, sin tau_i(t)
+    <= |b_i|) means t < s* in the one-inactive root. Oracle: cvxpy + Clarabel bisection
+    (tests/_conic_oracle.py) to 1e-8; s* within 1e-6, infeasible verdicts equal; every answer
+    balanced, inside its cones and certified by verify_certificate."""
+    from _conic_oracle import oracle_s_star
+
+    problems = _hard_tail()
+    certified = 0
+    for problem in problems:
+        result = solve_exact_scalar(problem, "angle")
+        if result is None:
+            continue
+        certified += 1
+        assert verify_certificate(problem, result)
+        oracle = oracle_s_star(problem, "angle", tol=1e-8)
+        if not result.feasible:
+            assert oracle is None
+            continue
+        assert oracle is not None
+        s = result.opening_scale
+        assert abs(s - oracle) <= 1e-6 * max(1.0, s), (s, oracle)
+        assert np.max(np.abs(problem.residual(result.forces))) <= 1e-9 * problem.load_scale
+        assert upper_bound(problem, result.forces, "angle") <= s * (1 + 1e-9)
+    # main af1a1d7's kernel certified 12 of them (its vectorised kernel decided 1)
+    assert certified >= 34
+
+
+def test_hard_tail_vector_kernel_agrees_with_the_scalar_kernel():
+    """The vectorised kernel on the same 40 stances (one call): at least 31 decided (main
+    af1a1d7: 1), each with the scalar kernel's verdict and s* (1e-9) where both certify."""
+    from forcedist.exact_vector import INFEASIBLE, OPTIMAL, UNDECIDED, ZERO, solve_vector
+
+    problems = _hard_tail()
+    arrays = [
+        np.array([getattr(p, name) for p in problems])
+        for name in ("positions", "normals", "mu", "priorities", "force", "moment")
+    ]
+    vs = solve_vector(*arrays, "angle")
+    assert np.count_nonzero(vs.status != UNDECIDED) >= 31
+    for i, problem in enumerate(problems):
+        scalar = solve_exact_scalar(problem, "angle")
+        if scalar is None or vs.status[i] == UNDECIDED:
+            continue
+        assert scalar.feasible == (vs.status[i] in (OPTIMAL, ZERO))
+        if vs.status[i] == INFEASIBLE:
+            continue
+        s = scalar.opening_scale
+        assert abs(vs.opening_scale[i] - s) <= 1e-9 * max(1.0, s)
