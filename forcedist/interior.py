@@ -53,6 +53,7 @@ paths.
 from __future__ import annotations
 
 import contextlib
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -93,6 +94,10 @@ ZERO_RELS = (1e-4, 1e-3, 1e-2, 3e-2, 1e-1)
 POLISH_REG = 1e-8
 #: More contacts than this skip the polish (dense KKT matrix) for the strict bracket.
 POLISH_MAX_K = 24
+#: The polish gives a stance up after this many Newton steps along which its residual did not
+#: decrease at all (8 halvings): on hard k = 5..8 stances those end converged in ~3% of cases
+#: (a wrong active set), and each such step costs 9 evaluations of the KKT system.
+POLISH_STALLS = 3
 #: Widening of every friction cone's c_i = tan(tau_i) in the separating-wrench retry at t_max
 #: (a stance found infeasible whose dual iterate misses a real dual cone by round-off): the
 #: dual cones of the wider cones lie strictly inside the real ones. Only the sign of the
@@ -608,7 +613,32 @@ def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa, sharp=True):
     alpha = np.minimum(1.0, 0.99 * max_step(dx, dz, ds, dzeta))
     # a short step (lost centrality): a centring step instead (sigma = 0.5, no corrector)
     short = alpha < 0.2
-    if short.any():
+    if short.any() and K.dtype == np.float64 and REFINE == 0:
+        # (only the short stances' rows: their direction is the same as in a full solve)
+        sh = np.nonzero(short)[0]
+        ctx_s = (*(a[sh] for a in ctx[:-1]), any_cab)
+        half = (0.5 * mu_c[sh])[:, None, None]
+        alt = _solve_direction(
+            ctx_s,
+            half * _E0 - lam_lam[sh],
+            half - s[sh] * zeta[sh],
+            r1[sh],
+            r3[sh],
+            rs_eq[sh],
+            rd[sh],
+        )
+        dx_s, dz_s, ds_s, dzeta_s = alt[3:]
+        a_alt = _cone_step(xz[sh], np.concatenate([dx_s, dz_s], axis=1)).min(axis=-1)
+        a_alt = np.minimum(
+            a_alt, _pos_step(sz[sh], np.concatenate([ds_s, dzeta_s], axis=2)).min(axis=(1, 2))
+        )
+        a_alt = np.minimum(1.0, 0.99 * a_alt)
+        use = a_alt > alpha[sh]
+        rows = sh[use]
+        for a, b_ in zip((du, dd, dy, dx, dz, ds, dzeta), alt, strict=True):
+            a[rows] = b_[use]
+        alpha[rows] = a_alt[use]
+    elif short.any():
         target = (0.5 * mu_c)[:, None, None] * _E0
         alt = direction(target - lam_lam, (0.5 * mu_c)[:, None, None] - s * zeta)
         a_alt = np.minimum(1.0, 0.99 * max_step(*alt[3:]))
@@ -964,7 +994,7 @@ def solve_interior(
             state = (u_hi, near, y_lo, zeta_lo, have_lo)
             _finish(oi, geo, state, (centre, length, load, m_user), angle, out, polish)
     # s* ~ 0: forces along the normals alone (every contact a ray: one solve without cones)
-    tiny = np.nonzero((status == UNDECIDED) & (hi <= 1e-4))[0]
+    tiny = np.nonzero((status == UNDECIDED) & ((hi <= 1e-4) | ~np.isfinite(hi)))[0]
     if tiny.size and np.any(friction[tiny]):
         rays = solve_interior(
             positions[tiny],
@@ -1381,24 +1411,57 @@ def _kkt_system(c: _KKT, x, angle, jac=True):
     cone_g = np.where(cone[..., None], gr, 0.0)
     cone_t = np.where(cone, -t1, 0.0)
     cone_l = np.where(cone, 0.0, 1.0)
-    for i in range(k):
-        r0 = 6 + 3 * i
-        ci = slice(3 * i, 3 * i + 3)
-        J[:, r0 : r0 + 3, ci] = blk_u[:, i]
-        J[:, r0 : r0 + 3, iy:il] = by[:, i]
-        J[:, r0 : r0 + 3, il + i] = grf[:, i]
-        J[:, r0 : r0 + 3, iz + m * i : iz + m * (i + 1)] = gz[:, i]
-        J[:, :6, ci] = c.B[:, i]
-        J[:, rc + i, ci] = cone_g[:, i]
-        J[:, rc + i, it_] = cone_t[:, i]
-        J[:, rc + i, il + i] = cone_l[:, i]
-        for j in range(m):
-            r_ = rl + m * i + j
-            J[:, r_, ci] = np.where(rows[:, i, j, None], c.G[:, i, j], 0.0)
-            J[:, r_, iz + m * i + j] = np.where(rows[:, i, j], 0.0, 1.0)
-    J[:, rt, it_] = np.sum(ll * t2, axis=-1)
-    J[:, rt, il:iz] = t1
+    grows = np.where(rows[..., None], c.G, 0.0)
+    lim_l = np.where(rows, 0.0, 1.0)
+    t_row = np.sum(ll * t2, axis=-1)
+    # every block into its place with one scatter (the entries are disjoint, see _kkt_layout)
+    vals = np.concatenate(
+        [
+            a.reshape(M, -1)
+            for a in (blk_u, by, grf, gz, c.B, cone_g, cone_t, cone_l, grows, lim_l, t_row, t1)
+        ],
+        axis=1,
+    )
+    J.reshape(M, n * n)[:, _kkt_layout(k, m)] = vals
     return R, J
+
+
+@functools.lru_cache(maxsize=64)
+def _kkt_layout(k: int, m: int) -> np.ndarray:
+    """Flat positions (row n + column) in the (n, n) Jacobian of :func:`_kkt_system` of the
+    blocks, in the order and C layout of its ``vals``: contact rows 6 + 3i + a against the
+    forces (lambda_i H_i, (k, 3, 3)), y ((k, 3, 6)), lambda_i ((k, 3)) and zeta_i ((k, 3, m));
+    equilibrium rows r against the forces (B, (k, 6, 3)); cone rows against the forces
+    ((k, 3)), t ((k,)) and lambda_i ((k,)); limit rows against the forces ((k, m, 3)) and
+    zeta ((k, m)); the last row against t (scalar) and lambda ((k,))."""
+    n = 4 * k + 7 + k * m
+    it_, iy, il, iz = 3 * k, 3 * k + 1, 3 * k + 7, 3 * k + 7 + k
+    rc, rl = 6 + 3 * k, 6 + 4 * k
+    rt = rl + k * m
+    i = np.arange(k)
+    a3 = np.arange(3)
+    r6 = np.arange(6)
+    j = np.arange(m)
+    crow = (6 + 3 * i)[:, None] + a3[None, :]  # (k, 3)
+    ucol = (3 * i)[:, None] + a3[None, :]  # (k, 3)
+    zcol = (iz + m * i)[:, None] + j[None, :]  # (k, m)
+    lrow = (rl + m * i)[:, None] + j[None, :]  # (k, m)
+    parts = [
+        (crow[:, :, None], ucol[:, None, :]),
+        (crow[:, :, None], (iy + r6)[None, None, :]),
+        (crow, (il + i)[:, None]),
+        (crow[:, :, None], zcol[:, None, :]),
+        (r6[None, :, None], ucol[:, None, :]),
+        ((rc + i)[:, None], ucol),
+        (rc + i, np.full(k, it_)),
+        (rc + i, il + i),
+        (lrow[:, :, None], ucol[:, None, :]),
+        (lrow, zcol),
+        (np.array([rt]), np.array([it_])),
+        (np.full(k, rt), il + i),
+    ]
+    flat = [np.broadcast_arrays(r, col) for r, col in parts]
+    return np.concatenate([(r * n + col).ravel() for r, col in flat])
 
 
 def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
@@ -1446,6 +1509,7 @@ def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
     # the working set (stances not yet converged), its data taken again only when it shrinks
     idx = np.arange(M)
     c_w, x_w = ctx, x
+    stalls = np.zeros(M, dtype=int)
     for _it in range(max_iter):
         R, J = _kkt_system(c_w, x_w, angle)
         e = np.max(np.abs(R), axis=-1)
@@ -1453,7 +1517,7 @@ def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
         if done.any():
             x[idx[done]] = x_w[done]
             keep = ~done
-            idx, x_w = idx[keep], x_w[keep]
+            idx, x_w, stalls = idx[keep], x_w[keep], stalls[keep]
             if idx.size == 0:
                 break
             c_w, R, J, e = c_w.take(keep), R[keep], J[keep], e[keep]
@@ -1470,7 +1534,18 @@ def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
                 break
             search = search[worse]
             alpha[search] *= 0.5
+        else:
+            stalls[search] += 1
         x_w = x_w + alpha[:, None] * step
+        # a stance whose residual did not decrease along its step POLISH_STALLS times is
+        # given up (its active set is wrong: the next guess or the bracket decides it)
+        quit_ = stalls >= POLISH_STALLS
+        if quit_.any():
+            x[idx[quit_]] = x_w[quit_]
+            keep = ~quit_
+            idx, x_w, stalls, c_w = idx[keep], x_w[keep], stalls[keep], c_w.take(keep)
+            if idx.size == 0:
+                break
     x[idx] = x_w
     R, _ = _kkt_system(ctx, x, angle, jac=False)
     converged = np.max(np.abs(R), axis=-1) <= 1e-12

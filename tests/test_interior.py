@@ -215,6 +215,38 @@ def test_infeasible_stances_on_a_dual_cone_edge_are_certified_by_the_kernel(monk
     assert np.array_equal(plain.status[same], sol.status[same])
 
 
+def test_many_contact_stances_with_zero_opening_are_decided_by_the_kernel():
+    """Twenty feet whose phase one at t_max runs to the squeeze cap (internal forces without
+    bound) and does not converge, but whose normal forces alone carry the load: s* = 0, which
+    the batch's least-squares test (forcedist.zero_opening, minimum norm) misses with a
+    14-dimensional null space. The kernel's rays-only solve decides them (they went to the
+    general path, which answered s* ~ 1e-10 uncertified). Oracle: the forces are along the
+    normals, nonnegative and in equilibrium, so the opening 0 is feasible and s* = 0."""
+    from forcedist.units import scale_stances
+    from forcedist.zero_opening import normal_only_solution
+
+    picked = [hard(40, 20, 22).take([35]), hard(40, 20, 23).take([13])]
+    stances = type(picked[0])(*(np.concatenate(a) for a in zip(*picked, strict=True)))
+    unit = stances.normals / np.linalg.norm(stances.normals, axis=-1, keepdims=True)
+    sol = solve_interior(
+        stances.positions, unit, stances.mu, stances.priorities, stances.force, stances.moment
+    )
+    pos_s, _f, _m, w_s, *_ = scale_stances(stances.positions, stances.force, stances.moment)
+    assert not np.any(normal_only_solution(pos_s, unit, w_s)[0])
+    assert np.all(sol.status == ZERO) and np.all(sol.opening_scale == 0.0)
+    for i in range(2):
+        F = sol.forces[i]
+        along = np.sum(F * unit[i], axis=-1)
+        load = np.linalg.norm(stances.force[i]) + np.linalg.norm(stances.moment[i])
+        assert np.max(np.linalg.norm(F - along[:, None] * unit[i], axis=-1)) <= 1e-12 * load
+        assert np.min(along) >= -1e-12 * load
+        residual = np.concatenate(
+            [F.sum(axis=0) + stances.force[i], np.cross(stances.positions[i], F).sum(axis=0)]
+        )
+        residual[3:] += stances.moment[i]
+        assert np.max(np.abs(residual)) <= 1e-9 * load
+
+
 def test_safe_solve_answers_nan_only_for_singular_blocks():
     """A stack with exactly singular blocks (LAPACK stops the stacked solve at the first): the
     other blocks get their own solution, the singular ones NaN."""
