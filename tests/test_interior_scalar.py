@@ -1,0 +1,281 @@
+"""The plain-float k >= 4 kernel (forcedist.interior_scalar) against an independent conic oracle.
+
+Oracle: ``tests/_conic_oracle.py`` (``oracle_s_star``: cvxpy + Clarabel bisection, its own frames,
+cones and rows). On random 4-, 5-, 6- and 8-contact stances of the standard and the hard family
+(benchmarks/stance_families.py; seeds not used while the kernel was written), with cables, linear
+force limits, saturated cones and priorities over decades: the verdict must equal the oracle's,
+s* agree to 1e-6 (relative to max(1, s*)), and every answer pass
+forcedist.exact.verify_certificate in the problem's units (optimal: forces in exact equilibrium
+inside their cones at s* and inside every limit, the KKT dual bound L(y) >= s* - 1e-7;
+infeasible: a separating wrench, L = +inf). The vectorised kernel (forcedist.interior) is a second
+reference for s* (same formulation, other arithmetic).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _conic_oracle import oracle_s_star
+
+from forcedist.bounds import lower_bound
+from forcedist.exact import solve_exact, verify_certificate
+from forcedist.interior import OPTIMAL, solve_interior
+from forcedist.interior_scalar import MAX_CONTACTS, MIN_CONTACTS, solve_interior_scalar
+from forcedist.problem import ContactProblem
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from stance_families import hard, problems, standard
+
+TOL = 1e-6
+
+
+def _check(problem, result, opening="angle"):
+    """``result`` (not None) against the oracle; returns whether the stance is feasible."""
+    assert result is not None
+    oracle = oracle_s_star(problem, opening)
+    cert = result.extras["certificate"]
+    assert result.feasible == (oracle is not None), (oracle, cert)
+    assert verify_certificate(problem, result), cert
+    assert result.extras["certified"] is True
+    if oracle is not None:
+        s = result.opening_scale
+        assert abs(s - oracle) <= TOL * max(1.0, s), (s, oracle)
+        assert np.max(np.abs(problem.residual(result.forces))) <= 1e-9 * problem.load_scale
+    return oracle is not None
+
+
+def _with(problem, **changes) -> ContactProblem:
+    arrays = {
+        "positions": problem.positions,
+        "normals": problem.normals,
+        "mu": problem.mu,
+        "force": problem.force,
+        "moment": problem.moment,
+        "priorities": problem.priorities,
+    }
+    arrays.update(changes)
+    return ContactProblem.from_arrays(**arrays)
+
+
+@pytest.mark.parametrize(
+    ("family", "k", "count", "seed"),
+    [
+        (standard, 4, 8, 401),
+        (hard, 4, 10, 402),
+        (standard, 5, 6, 503),
+        (hard, 5, 8, 504),
+        (standard, 6, 6, 605),
+        (hard, 6, 8, 606),
+        (standard, 8, 4, 807),
+        (hard, 8, 6, 808),
+    ],
+)
+def test_kernel_agrees_with_the_oracle(family, k, count, seed):
+    decided = feasible = 0
+    for problem in problems(family(count, k, seed)):
+        result = solve_interior_scalar(problem)
+        if result is None:
+            continue  # (left to the vectorised kernel: test_exact, test_interior)
+        decided += 1
+        feasible += _check(problem, result)
+    assert decided >= 0.75 * count and feasible >= 1  # (infeasible ones: test below)
+
+
+@pytest.mark.parametrize("opening", ["angle", "friction"])
+def test_same_s_star_as_the_vectorised_kernel(opening):
+    """Both kernels solve the same formulation: s* to 1e-9, the same verdicts."""
+    stances = hard(24, 6, 611)
+    batch = solve_interior(*stances[:2], stances.mu, stances.priorities, *stances[3:5], opening)
+    compared = 0
+    for i, problem in enumerate(problems(stances)):
+        result = solve_interior_scalar(problem, opening)
+        if result is None or batch.status[i] not in (OPTIMAL, 2):
+            continue
+        compared += 1
+        assert result.feasible == (batch.status[i] == OPTIMAL), i
+        assert verify_certificate(problem, result), i
+        if result.feasible:
+            s = result.opening_scale
+            assert abs(s - batch.opening_scale[i]) <= 1e-9 * max(1.0, s), i
+    assert compared >= 18
+
+
+def test_friction_opening_agrees_with_the_oracle():
+    decided = 0
+    for problem in problems(standard(5, 4, 413)) + problems(hard(5, 6, 613)):
+        result = solve_interior_scalar(problem, "friction")
+        if result is not None:
+            decided += 1
+            _check(problem, result, "friction")
+    assert decided >= 8
+
+
+def test_infeasible_stances_get_a_separating_wrench():
+    """Farkas: v_i = A_i^T y in the dual of every real cone and y . w > 0 prove that no forces
+    exist (L(y) = +inf); the oracle agrees."""
+    found = 0
+    for problem in problems(hard(16, 4, 417)) + problems(hard(10, 8, 817)):
+        result = solve_interior_scalar(problem)
+        if result is None or result.feasible:
+            continue
+        found += 1
+        cert = result.extras["certificate"]
+        assert cert["kind"] == "separating_wrench"
+        y = np.asarray(cert["dual_wrench"])
+        assert float(y @ problem.wrench) > 0.0
+        assert lower_bound(problem, y) == np.inf
+        assert verify_certificate(problem, result)
+        assert oracle_s_star(problem) is None
+    assert found >= 6
+
+
+def test_cables():
+    rng = np.random.default_rng(421)
+    decided = feasible = 0
+    for k, cables in ((4, 1), (5, 1), (6, 2), (8, 3)):
+        for problem in problems(standard(4, k, 420 + k)):
+            mu = problem.mu.copy()
+            mu[rng.choice(k, cables, replace=False)] = 0.0
+            q = _with(problem, mu=mu)
+            result = solve_interior_scalar(q)
+            if result is None:
+                continue
+            decided += 1
+            if _check(q, result):
+                feasible += 1
+                cab = q.mu == 0
+                F = result.forces[cab]
+                n = q.normals[cab]
+                along = np.sum(F * n, axis=-1)
+                assert np.all(along >= -1e-9 * q.load_scale)  # n . F >= 0, along n only
+                assert np.allclose(F, along[:, None] * n, atol=1e-9 * q.load_scale)
+    assert decided >= 12 and feasible >= 4
+
+
+def test_force_limits():
+    from test_force_limits import LimitOracle, _limited
+
+    rng = np.random.default_rng(431)
+    decided = binding = 0
+    for case in range(8):
+        k = (4, 5, 6, 8)[case % 4]
+        fraction = (0.5, 0.85, 0.95, 3.0)[case % 4]
+        problem = _limited(rng, k, fraction)
+        result = solve_interior_scalar(problem)
+        if result is None:
+            continue
+        decided += 1
+        oracle = LimitOracle(problem).s_star()
+        assert result.feasible == (oracle is not None), case
+        assert verify_certificate(problem, result), case
+        if oracle is None:
+            continue
+        assert abs(result.opening_scale - oracle) <= TOL * max(1.0, oracle), case
+        assert problem.limit_violation(result.forces) <= 1e-9 * problem.load_scale
+        free = solve_exact(problem.without_limits())
+        binding += int(result.opening_scale > free.opening_scale + 1e-6)
+    assert decided >= 6 and binding >= 1
+
+
+def test_max_force_caps():
+    rng = np.random.default_rng(437)
+    decided = 0
+    for problem in problems(standard(6, 5, 437)):
+        free = solve_exact(problem)
+        if not free.feasible:
+            continue
+        need = np.sum(free.forces * problem.normals, axis=-1)
+        caps = need * rng.uniform(0.8, 3.0, need.size) + 0.05 * problem.load_scale
+        q = ContactProblem.from_arrays(
+            problem.positions,
+            problem.normals,
+            problem.mu,
+            problem.force,
+            problem.moment,
+            problem.priorities,
+            max_forces=caps,
+        )
+        result = solve_interior_scalar(q)
+        if result is None:
+            continue
+        decided += 1
+        _check(q, result)
+        assert np.all(np.sum(result.forces * q.normals, axis=-1) <= caps * (1 + 1e-9))
+    assert decided >= 3
+
+
+def test_saturated_cones_and_extreme_priorities():
+    """Priorities over four decades saturate the cones of the low-priority contacts (their
+    margin is 0 at the optimum: they are at their real cone)."""
+    rng = np.random.default_rng(441)
+    saturated = decided = 0
+    for problem in problems(hard(12, 4, 441)) + problems(standard(6, 6, 641)):
+        P = rng.choice([1e-2, 1.0, 10.0, 1e2], problem.num_contacts)
+        q = _with(problem, priorities=P)
+        result = solve_interior_scalar(q)
+        if result is None:
+            continue
+        decided += 1
+        if _check(q, result):
+            saturated += int(np.any(result.margins[q.mu > 0] == 0.0))
+    assert decided >= 12 and saturated >= 1
+
+
+@pytest.mark.parametrize("scale", [1e-2, 1e2])
+def test_priorities_scaled_scale_s_star(scale):
+    """sigma_i = P_i theta_i / phi_i and the saturation t >= P_i scale with the priorities:
+    s*(c P) = c s*(P), certified in the scaled problem's units."""
+    decided = 0
+    for problem in problems(standard(6, 4, 451)) + problems(hard(6, 5, 452)):
+        q = _with(problem, priorities=problem.priorities * scale)
+        result, base = solve_interior_scalar(q), solve_interior_scalar(problem)
+        if result is None or base is None:
+            continue
+        decided += 1
+        assert verify_certificate(q, result)
+        assert result.feasible == base.feasible
+        if result.feasible:
+            s = result.opening_scale / scale
+            assert abs(s - base.opening_scale) <= 1e-6 * max(1.0, s)
+    assert decided >= 8
+
+
+def test_rigid_motion_and_order_do_not_change_the_answer():
+    angle = 0.7
+    R = np.array(
+        [[np.cos(angle), -np.sin(angle), 0.0], [np.sin(angle), np.cos(angle), 0.0], [0, 0, 1]]
+    )
+    for problem in problems(standard(4, 6, 461)):
+        base = solve_interior_scalar(problem)
+        moved = solve_interior_scalar(
+            problem.transformed(R, [0.3, -2.0, 1.5]).permuted([5, 3, 1, 0, 2, 4])
+        )
+        if base is None or moved is None:
+            continue
+        assert base.feasible == moved.feasible
+        if base.feasible:
+            assert abs(base.opening_scale - moved.opening_scale) <= 1e-8
+
+
+def test_declines_what_it_does_not_cover():
+    three = problems(standard(1, 3, 471))[0]
+    many = problems(standard(1, MAX_CONTACTS + 1, 472))[0]
+    assert MIN_CONTACTS == 4
+    assert solve_interior_scalar(three) is None
+    assert solve_interior_scalar(many) is None
+    four = problems(standard(1, 4, 473))[0]
+    assert solve_interior_scalar(_with(four, mu=np.zeros(4))) is None  # no friction contact
+
+
+def test_the_dispatcher_takes_the_kernel_for_few_contacts():
+    taken = 0
+    for problem in problems(hard(8, 4, 481)) + problems(hard(6, 6, 681)):
+        result = solve_exact(problem)
+        assert result.extras["certified"]
+        taken += result.extras.get("kernel") == "scalar"
+    assert taken >= 10
+    for problem in problems(hard(2, MAX_CONTACTS + 1, 482)):
+        assert solve_exact(problem).extras.get("kernel") != "scalar"
