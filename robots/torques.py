@@ -209,8 +209,9 @@ def joint_torques(
     normals = _normals(robot, normals_in_world, forces)
     model, data = robot.model, robot.data
     g = np.array(pin.computeGeneralizedGravity(model, data, q))
+    # the joint placements data.oMi and Jacobians data.J; getFrameJacobian places each foot frame
+    # from its parent joint's oMi itself (no updateFramePlacements of every frame needed)
     pin.computeJointJacobians(model, data, q)
-    pin.updateFramePlacements(model, data)
     residual = g.copy()
     for name, f in forces.items():
         leg = robot.leg(name)
@@ -245,7 +246,7 @@ def leg_statics(robot: Robot, leg: str | Leg, base_pose: BasePose, q_leg: Any) -
     model, data = robot.model, robot.data
     g = pin.computeGeneralizedGravity(model, data, q)  # also runs forward kinematics
     pin.computeJointJacobians(model, data, q)
-    pin.updateFramePlacements(model, data)
+    foot = pin.updateFramePlacement(model, data, leg.foot_frame_id)  # this frame only: oMi M_f
     J = pin.getFrameJacobian(model, data, leg.foot_frame_id, _LWA)
     cols = leg.v_indices
     first = leg.joint_ids[0]
@@ -260,7 +261,7 @@ def leg_statics(robot: Robot, leg: str | Leg, base_pose: BasePose, q_leg: Any) -
         gravity_torque=np.array(g[cols]),
         mass=float(mass),
         com_in_world=com,
-        foot_position_in_world=np.array(data.oMf[leg.foot_frame_id].translation),
+        foot_position_in_world=np.array(foot.translation),
         foot_radius=leg.foot_radius,
     )
 

@@ -25,9 +25,11 @@ import scenarios.errors as errors
 from forcedist.exact import solve_exact
 from forcedist.opening import margins_from_mu_star
 from scenarios import list_scenarios, load_scenario
+from scenarios.primitives import box, plane
 from scenarios.scenario import (
     SHIPPED_SCENARIOS,
     Foothold,
+    SettleError,
     min_margin,
     parse_scenario,
     scenario_path,
@@ -37,6 +39,7 @@ from scenarios.scenario import (
     start_force_distribution,
     start_stance_problem,
 )
+from scenarios.terrain import Terrain
 
 FILES = Path(__file__).parent / "scenario_files"
 BROKEN = sorted(FILES.glob("*.toml"))
@@ -202,6 +205,63 @@ def test_auto_start_settles_on_the_terrain():
     assert heights["LH"] == pytest.approx(0.0) and heights["RH"] == pytest.approx(0.0)
     assert start.base_pose.position[2] == pytest.approx(scenario.robot.standing_height + 0.05)
     np.testing.assert_allclose(start.base_pose.position[:2], [0.35, 0.0])
+
+
+def test_a_leg_that_cannot_reach_the_terrain_while_settling_is_named_with_its_residual(tmp_path):
+    """A 0.5 m block under solo12's LF foot (standing height 0.232 m): the settled base is level
+    at z = mean_i(h_i) + standing height = 0.125 m + 0.232 m (every foot centre ends r above its
+    own tread on average: ``mean_i(c_z - h_i - r) = 0``), where the legs on the ground cannot
+    stretch 0.125 m further. The SettleError names the first leg the stance IK fails on and its
+    residual, recomputed here by solve_stance_ik at that hand-computed base pose; the "auto"
+    start turns it into a StartStanceError keyed by that leg's start foothold."""
+    robot = load_scenario("flat").robot
+    level = robots.BasePose.from_xyz_rpy([0.0, 0.0, robot.standing_height], [0.0, 0.0, 0.0])
+    feet = robots.foot_positions_in_world(robot, robot.q_with(level))
+    lf = feet[robot.leg_names.index("LF")]
+    block = 0.5
+    heights = np.array([block if leg == "LF" else 0.0 for leg in robot.leg_names])
+    base = robots.BasePose.from_xyz_rpy(
+        [0.0, 0.0, float(np.mean(heights)) + robot.standing_height], [0.0, 0.0, 0.0]
+    )
+    expected = robots.solve_stance_ik(
+        robot,
+        base,
+        {
+            leg: ([feet[i, 0], feet[i, 1], heights[i]], [0.0, 0.0, 1.0])
+            for i, leg in enumerate(robot.leg_names)
+        },
+    )
+    assert not expected.success
+    leg = expected.failed_leg
+    residual = expected.legs[leg].residual
+    assert residual > 1e-3  # a real miss, not a tolerance effect
+    text = f"(residual {residual:.3g} m)"
+
+    terrain = Terrain(
+        (
+            plane("ground", 0.8, size=(2.0, 2.0)),
+            box("block", 0.8, size=(0.1, 0.1, block), center=(lf[0], lf[1], block / 2)),
+        )
+    )
+    with pytest.raises(SettleError) as info:
+        settle_on_terrain(robot, terrain, [0.0, 0.0])
+    error = info.value
+    assert error.leg == leg and error.reached_terrain
+    assert str(error).startswith(f"leg {leg} cannot reach the terrain below it at ")
+    assert str(error).endswith(text)
+    i = robot.leg_names.index(leg)
+    assert str([round(float(v), 4) for v in (feet[i, 0], feet[i, 1], heights[i])]) in str(error)
+
+    path = _user_file(
+        tmp_path,
+        '[[surfaces]]\nname = "ground"\ntype = "plane"\nmu = 0.8\nsize = [2.0, 2.0]\n\n'
+        f'[[surfaces]]\nname = "block"\ntype = "box"\nmu = 0.8\nsize = [0.1, 0.1, {block}]\n'
+        f"center = [{float(lf[0])!r}, {float(lf[1])!r}, {block / 2!r}]\n",
+    )
+    with pytest.raises(errors.StartStanceError) as info:
+        load_scenario(path)
+    assert info.value.key == f"start.footholds.{leg}"
+    assert "auto start: leg" in str(info.value) and str(info.value).endswith(text)
 
 
 def test_robot_override_rebuilds_the_start():

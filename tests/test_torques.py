@@ -225,8 +225,14 @@ def test_bad_forces_normals_and_statics_are_named_errors():
     for bad in ("abc", [0.0, np.nan, 1.0], [np.inf, 0.0, 1.0], [[0.0, 0.0, 1.0]] * 2):
         with pytest.raises(ConfigurationSizeError, match="force of leg LF must be 3"):
             joint_torques(robot, q, {"LF": bad})
+    # one normal per leg: two stacked normals for a leg are refused, not read as its first row
+    two_normals = {"LF": [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]}
+    with pytest.raises(ConfigurationSizeError, match=r"normals must have shape \(1, 3\)"):
+        joint_torques(robot, q, {"LF": [0.0, 0.0, 5.0]}, two_normals)
     pose = BasePose(q[:3], q[3:7])
     statics = {leg.name: leg_statics(robot, leg.name, pose, q[leg.q_indices]) for leg in robot.legs}
+    with pytest.raises(ConfigurationSizeError, match=r"normals must have shape \(1, 3\)"):
+        joint_torques_from_statics(robot, statics, {"LF": [0.0, 0.0, 5.0]}, two_normals)
     del statics["RH"]
     with pytest.raises(ConfigurationSizeError, match="leg_statics is missing leg RH of solo12"):
         joint_torques_from_statics(robot, statics, {"LF": [0.0, 0.0, 5.0]})
