@@ -136,10 +136,20 @@ separating wrench of step 1 above, checked by the strict test of
 of the inputs; :func:`solve_exact_scalar` returns it with the ``"separating_wrench"``
 certificate of :func:`forcedist.exact.solve_exact`'s numpy path.
 
+Where Newton does not converge from its starts (a start far from s*, the kink of a cone that
+saturates on the way, the domain boundary of a hyperbola branch), the ascent of
+tau(u) = the root t of H(u, t) = u . T over the unit sphere (:func:`_ascent`): every u gives
+the lower bound tau(u) <= s* (u separates T from the sections below it), tau is quasiconcave
+({u : tau(u) >= t} is the convex cone {u : u . T >= H(u, t)}), and max_u tau(u) = s* (strong
+duality); the iterate stays on the surface t = tau(u), steps are one Newton step from there or
+a gradient step (grad tau = -R_tan / H_t), taken when tau grows; its optimum goes through the
+same certificate. A start with f_u(max P) < 0 gives a separating wrench.
+
 Not covered (``certified = False``, the caller takes the existing path): mu_i = 0, a
-``max_force``, other d_i <= 0, two inactive contacts, unbounded sections where Newton needs
-them, non-convergence, other infeasible stances (``"separated"``: some u separates T from the
-real cones).
+``max_force``, d_i = 0, two inactive contacts, an ascent that stalls (a ridge of tau) or does
+not converge in 25 steps, other infeasible stances (``"separated"``: some u separates T from
+the real cones but its wrench fails the strict check). On the hard benchmark family (seeds 7,
+8, 21, 22) that is about 1 stance in 1,500 (was 1 in 170).
 """
 
 from __future__ import annotations
@@ -752,6 +762,7 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     if not 0.0 < lu < _INF:
         return _fail("start")
     u1, u2, u3 = u1 / lu, u2 / lu, u3 / lu
+    u_start = (u1, u2, u3)
     t = max(t0, 1e-6)
 
     ctx = (
@@ -838,11 +849,129 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
             sol = _try_inactive(ctx, cons, angle, Gx, Gy, m, j, sign, iters, norm, t0)
             if sol is not None:
                 return sol
+    # -- Newton did not converge from its starts (a start far from s*, a kink of a saturating
+    # cone on the way, a domain boundary of a hyperbola branch): the ascent of tau(u)
+    starts = [(u1, u2, u3), u_start]
+    if Tn > 0.0:
+        starts += [(Gx / Tn, Gy / Tn, m / Tn), (-Gx / Tn, -Gy / Tn, -m / Tn)]
+    up = _ascent(cons, angle, Gx, Gy, m, (starts, _GRID), t_max, tol_abs, max(Pr))
+    if up is not None:
+        if up[0] is _SEPARATING:
+            sep = _separating_from_direction(ctx, up[1], up[2], -1)
+            if sep is not None:
+                return sep
+        else:
+            (a1, a2, a3), t_a, sps_a, it_a, norm_a = up
+            sol = _certify(ctx, a1, a2, a3, t_a, sps_a, -1, 0.0, 0.0, iters + it_a, norm_a)
+            if sol.certified:
+                return sol
+            reason = "ascent: " + sol.reason
     # -- infeasible? a direction with u . T > H(u) at the real cones separates
     sep = _direction_test(ctx, Gx, Gy, m, (u1, u2, u3))
     if sep is not None:
         return sep
     return _fail(reason, iters, norm)
+
+
+def _residual(cons, sps, Gx, Gy, m):
+    """R = sum_i L_i g_i - T (3 floats) of the support points ``sps[i] = (g_x, g_y, ...)``."""
+    R0, R1, R2 = -Gx, -Gy, -m
+    for con, sp in zip(cons, sps, strict=True):
+        gx, gy = sp[0], sp[1]
+        R0 += gx
+        R1 += gy
+        R2 += con[0] * gy - con[1] * gx
+    return R0, R1, R2
+
+
+def _ascent(cons, angle, Gx, Gy, m, starts, t_max, tol_abs, hi, iterations=25):
+    """s* = max over unit u of tau(u), by ascent on the sphere (the fallback of :func:`_solve`).
+
+    tau(u) is the root of f_u(t) = H(u, t) - u . T (:func:`_root_along` over the three
+    contacts): every direction u with t < tau(u) separates T from the sections at t, so
+    tau(u) <= s*, with equality at the optimal dual u* (strong duality of the support
+    function form, module docstring). {u : tau(u) >= t} = {u : u . T >= H(u, t)} is a convex
+    cone (H is convex and positively homogeneous in u), so tau is quasiconcave and the ascent
+    has no spurious local maxima. At (u, tau(u)) the residual R = grad_u H - T of the
+    optimality conditions has u . R = f_u(tau) = 0, and its tangential part is
+    -H_t grad tau (H_t = dH/dt > 0): R = 0 there is the optimum.
+
+    ``starts``: groups of unit directions, the next group tried only when no direction of the
+    previous one has a root. The best start (largest tau) is improved by one Newton step of
+    :func:`_newton` from (u, tau(u)) (a point on the surface f = 0, where Newton's model is
+    good), taken when tau grows at u + alpha du (alpha = 1, 1/2, 1/4), else by a step along
+    the gradient direction -R (|step| = 0.5, quartered down to 1e-6 while tau does not
+    grow). Ends when |R| <= tol_abs
+    (converged), when no step makes tau grow, or after ``iterations`` steps.
+
+    Returns None (no start with a root, or stalled), ``(_SEPARATING, u, sps)`` (a start or
+    step found f_u(max P) < 0: u separates T from the real cones), or
+    ``(u, tau(u), sps, iterations, |R|)`` at convergence.
+    """
+    best = None
+    for group in starts:
+        for u in group:
+            root = _root_along(cons, angle, u, Gx, Gy, m, hi)
+            if root is None:
+                continue
+            if root[0] is _SEPARATING:
+                return root
+            if best is None or root[0] > best[1]:
+                best = (u, root[0], root[1])
+        if best is not None:
+            break
+    if best is None:
+        return None
+    u, t, sps = best
+    for it in range(iterations):
+        R0, R1, R2 = _residual(cons, sps, Gx, Gy, m)
+        norm = _sqrt(R0 * R0 + R1 * R1 + R2 * R2)
+        if norm <= tol_abs:
+            return u, t, sps, it, norm
+        moved = None
+        out = _newton(cons, angle, Gx, Gy, m, *u, t, t_max, tol_abs, 1)
+        if out is not None:
+            if out[0]:
+                return out[1:4], out[4], out[5], it + 1, out[7]
+            d1, d2, d3 = out[1] - u[0], out[2] - u[1], out[3] - u[2]
+            if d1 or d2 or d3:
+                for alpha in (1.0, 0.5, 0.25):
+                    moved = _climb(cons, angle, u, (d1, d2, d3), alpha, t, Gx, Gy, m, hi)
+                    if moved is not None:
+                        break
+        if moved is None:
+            # the gradient direction of tau on the sphere: -R (u . R = 0 up to round-off)
+            ur = u[0] * R0 + u[1] * R1 + u[2] * R2
+            g1, g2, g3 = -(R0 - ur * u[0]), -(R1 - ur * u[1]), -(R2 - ur * u[2])
+            gn = _sqrt(g1 * g1 + g2 * g2 + g3 * g3)
+            if not gn > 0.0:
+                return None
+            beta = 0.5 / gn
+            while beta * gn >= 1e-6 and moved is None:
+                moved = _climb(cons, angle, u, (g1, g2, g3), beta, t, Gx, Gy, m, hi)
+                beta *= 0.25
+        if moved is None:
+            return None
+        if moved[0] is _SEPARATING:
+            return moved
+        u, t, sps = moved
+    return None
+
+
+def _climb(cons, angle, u, d, alpha, t, Gx, Gy, m, hi):
+    """tau at v = unit(u + alpha d) when it exceeds ``t`` = tau(u): ``(v, tau(v), sps)``,
+    ``(_SEPARATING, v, sps)``, or None."""
+    v1, v2, v3 = u[0] + alpha * d[0], u[1] + alpha * d[1], u[2] + alpha * d[2]
+    ln = _sqrt(v1 * v1 + v2 * v2 + v3 * v3)
+    if not ln > 0.0:
+        return None
+    v = (v1 / ln, v2 / ln, v3 / ln)
+    root = _root_along(cons, angle, v, Gx, Gy, m, hi, t)
+    if root is None:
+        return None
+    if root[0] is _SEPARATING:
+        return root
+    return (v, root[0], root[1]) if root[0] > t else None
 
 
 # fixed directions of the separating test (the 26 of {-1, 0, 1}^3 without 0, normalised)
@@ -1163,27 +1292,45 @@ def _separating_from_direction(ctx, u, sps, j):
 
 def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations=24, tol=1e-15):
     """Contact j inactive: the root t of f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T with
-    u = sign (rho_jy, -rho_jx, 1) / |.| (the one-inactive root of the module docstring).
+    u = sign (rho_jy, -rho_jx, 1) / |.| (the one-inactive root of the module docstring), by
+    :func:`_root_along` over the two other contacts.
+
+    Returns None (no root there, or not converged), ``_SEPARATING`` (u separates T from the
+    real cones), else ``(t, u, sps, g_jx, g_jy)`` with the support points
+    ``sps[i] = (g_x, g_y, kappa, S)`` (i != j; None at j) and g_j the first two components of
+    T - sum_{i != j} L_i g_i (the third is f(t) = 0).
+    """
+    rjx, rjy = cons[j][0], cons[j][1]
+    ln = sign / _sqrt(rjx * rjx + rjy * rjy + 1.0)
+    u = (rjy * ln, -rjx * ln, ln)
+    others = [cons[i] for i in (0, 1, 2) if i != j]
+    root = _root_along(others, angle, u, Gx, Gy, m, hi, t_start, iterations, tol)
+    if root is None or root[0] is _SEPARATING:
+        return root
+    t, sps = root
+    (gax, gay, _ka, _Sa), (gbx, gby, _kb, _Sb) = sps
+    sps.insert(j, None)
+    return t, u, sps, Gx - gax - gbx, Gy - gay - gby
+
+
+def _root_along(members, angle, u, Gx, Gy, m, hi, t_start=None, iterations=24, tol=1e-15):
+    """The root t of f(t) = sum_{i in members} h_i(L_i^T u; tau_i(t)) - u . T (``members``: rows
+    of ``cons``; all three contacts: tau(u) of :func:`_ascent`, two: the one-inactive root).
 
     f is non-decreasing in t (f' = sum_i d_i (dkappa_i/dc_i) dc_i/dt, dkappa/dc = -nu^2 / 2S),
     +inf where a section is unbounded in direction L_i^T u, -inf where a section is empty
     (d_i b_i < 0 and sin tau_i(t) <= |b_i|: the plane misses the cone, no solution at t, so
     t < s*; for d_i < 0 this bounds s* below by the t where the hyperbola branch appears).
-    Safeguarded Newton in the bracket
-    (1e-6 max P, max P], started at ``t_start`` when it lies inside (the IRLS estimate of s*,
-    close to the root when contact j is the inactive one), else at the midpoint; the signs of f
-    at the ends of the bracket are evaluated only when a step leaves it and the bracket is
-    bisected. Returns None (no root there, or not converged), ``_SEPARATING`` when that
-    bisection finds f(max P) < 0 (u separates T from the real cones), else
-    ``(t, u, sps, g_jx, g_jy)`` with the support points ``sps[i] = (g_x, g_y, kappa, S)``
-    (i != j) and g_j the first two components of T - sum_{i != j} L_i g_i (the third is
-    f(t) = 0).
+    Safeguarded Newton in the bracket (1e-6 max P, max P], started at ``t_start`` when it lies
+    inside (e.g. the IRLS estimate of s*), else at the midpoint; the signs of f at the ends of
+    the bracket are evaluated only when a step leaves it and the bracket is bisected.
+    Returns None (no root there, or not converged), ``(_SEPARATING, u, sps)`` when that
+    bisection finds f(max P) < 0 (u separates T from the real cones), else ``(t, sps)`` with
+    the support points ``sps[i] = (g_x, g_y, kappa, S)`` of the members at t.
     """
-    rjx, rjy = cons[j][0], cons[j][1]
-    ln = sign / _sqrt(rjx * rjx + rjy * rjy + 1.0)
-    u1, u2, u3 = rjy * ln, -rjx * ln, ln
+    u1, u2, u3 = u
     uT = u1 * Gx + u2 * Gy + u3 * m
-    others = [cons[i] for i in (0, 1, 2) if i != j]
+    others = members
 
     def f(t):
         val = -uT
@@ -1264,9 +1411,7 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
         t = tn
     else:
         return None
-    (gax, gay, _ka, _Sa), (gbx, gby, _kb, _Sb) = sps
-    sps.insert(j, None)
-    return t, (u1, u2, u3), sps, Gx - gax - gbx, Gy - gay - gby
+    return t, sps
 
 
 def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):

@@ -437,7 +437,8 @@ def test_hard_tail_hyperbola_branches_and_saturated_cones_agree_with_cvxpy():
     """Hyperbola branches (d_i < 0) with saturated cones: the saturated cone's support
     multiplier is moved into the polar cone on the side where its admissible interval is
     (up for d_i > 0, down for d_i < 0), and an empty section at t (d_i b_i < 0, sin tau_i(t)
-    <= |b_i|) means t < s* in the one-inactive root. Oracle: cvxpy + Clarabel bisection
+    <= |b_i|) means t < s* in the one-inactive root; where Newton does not converge, the
+    ascent of tau(u) (exact_scalar._ascent). Oracle: cvxpy + Clarabel bisection
     (tests/_conic_oracle.py) to 1e-8; s* within 1e-6, infeasible verdicts equal; every answer
     balanced, inside its cones and certified by verify_certificate."""
     from _conic_oracle import oracle_s_star
@@ -460,7 +461,7 @@ def test_hard_tail_hyperbola_branches_and_saturated_cones_agree_with_cvxpy():
         assert np.max(np.abs(problem.residual(result.forces))) <= 1e-9 * problem.load_scale
         assert upper_bound(problem, result.forces, "angle") <= s * (1 + 1e-9)
     # main af1a1d7's kernel certified 12 of them (its vectorised kernel decided 1)
-    assert certified >= 34
+    assert certified >= 38
 
 
 def test_hard_tail_vector_kernel_agrees_with_the_scalar_kernel():
@@ -484,3 +485,37 @@ def test_hard_tail_vector_kernel_agrees_with_the_scalar_kernel():
             continue
         s = scalar.opening_scale
         assert abs(vs.opening_scale[i] - s) <= 1e-9 * max(1.0, s)
+
+
+def test_hard_family_tail_is_certified_by_the_kernel_itself():
+    """Fresh hard-family stances (benchmarks/stance_families.hard, seeds not used to tune):
+    the kernel certifies all but <= 0.2% of them (main af1a1d7 declined 0.6%: Newton stalled
+    on starts far from s*, kinks of saturating cones and hyperbola-branch domains), and every
+    answer passes verify_certificate (balanced, inside its cones, dual bound = s*) with the
+    verdict of the vectorised kernel where that one decides."""
+    import sys
+    from pathlib import Path
+
+    from forcedist.exact_vector import INFEASIBLE, UNDECIDED, solve_vector
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from stance_families import hard
+
+    st = hard(3000, 3, seed=22)
+    vs = solve_vector(st.positions, st.normals, st.mu, st.priorities, st.force, st.moment)
+    declined = 0
+    for i in range(len(st)):
+        problem = ContactProblem.from_arrays(
+            st.positions[i], st.normals[i], st.mu[i], st.force[i], st.moment[i], st.priorities[i]
+        )
+        result = solve_exact_scalar(problem, "angle")
+        if result is None:
+            declined += 1
+            continue
+        assert verify_certificate(problem, result), i
+        if vs.status[i] != UNDECIDED:
+            assert result.feasible == (vs.status[i] != INFEASIBLE), i
+            if result.feasible:
+                s = result.opening_scale
+                assert abs(vs.opening_scale[i] - s) <= 1e-9 * max(1.0, s), i
+    assert declined <= 6
