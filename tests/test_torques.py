@@ -152,9 +152,12 @@ def test_leg_and_trunk_statics_are_pinocchio_subtree_masses_and_coms(name):
     (``centerOfMass(..., compute_subtree_coms=True)``: ``data.com[j]`` in joint j's frame), the
     trunk is the rest: ``m_trunk = M - sum m_leg`` and ``m_trunk c_trunk = M c - sum m_leg
     c_leg`` (world); the foot position is the frame placement; at a tilted, moved base."""
+    _assert_statics_are_pinocchio_subtrees(load_robot(name))
+
+
+def _assert_statics_are_pinocchio_subtrees(robot):
     from robots.torques import trunk_statics
 
-    robot = load_robot(name)
     rng = np.random.default_rng(34)
     pose = BasePose.from_xyz_rpy([0.3, -0.2, robot.standing_height], [0.1, -0.2, 0.3])
     legs = {
@@ -187,6 +190,91 @@ def test_leg_and_trunk_statics_are_pinocchio_subtree_masses_and_coms(name):
     np.testing.assert_allclose(
         trunk.com_in_world, (total_mass * total_com - moment_sum) / trunk.mass, atol=1e-12
     )
+    return pose, trunk
+
+
+_SOLO12_FEET = {"LF": "FL_FOOT", "RF": "FR_FOOT", "LH": "HL_FOOT", "RH": "HR_FOOT"}
+
+
+def _solo12_variant(tmp_path, name, edit):
+    """solo12's URDF with ``edit(text)`` applied, loaded as a user robot."""
+    from robots import catalog, load_urdf
+
+    share = catalog.example_robot_data_dir() / "robots" / "solo_description" / "robots"
+    text = (share / "solo12.urdf").read_text()
+    path = tmp_path / f"{name}.urdf"
+    path.write_text(edit(text))
+    return load_urdf(path, _SOLO12_FEET, foot_radius=0.016, name=name)
+
+
+def test_a_trunk_joint_outside_the_legs_is_placed_by_forward_kinematics(tmp_path):
+    """solo12 with a 0.5 kg head on a revolute joint of the base (not in any leg) at
+    p = (0.2, 0, 0.05) in the base frame, its CoM at l = (0.05, 0, 0.02) in the head frame, its
+    joint limits [0.3, 1.0] rad (so it stands at the clipped neutral 0.3 rad about z). The trunk
+    is the base and the head: ``m = m_b + m_h``, ``c = (m_b c_b + m_h (p + Rz(0.3) l)) / m``
+    in the base frame (by hand; c_b = 0 for solo12's base), and Pinocchio's subtrees agree."""
+    head = """
+  <link name="head">
+    <inertial>
+      <origin rpy="0 0 0" xyz="0.05 0 0.02"/>
+      <mass value="0.5"/>
+      <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/>
+    </inertial>
+  </link>
+  <joint name="head_pan" type="revolute">
+    <parent link="base_link"/>
+    <child link="head"/>
+    <origin rpy="0 0 0" xyz="0.2 0 0.05"/>
+    <axis xyz="0 0 1"/>
+    <limit effort="1" lower="0.3" upper="1.0" velocity="1"/>
+  </joint>
+</robot>"""
+    robot = _solo12_variant(tmp_path, "solo12_head", lambda t: t.replace("</robot>", head))
+    from robots.torques import trunk_statics
+
+    model = robot.model
+    base = model.inertias[1]
+    np.testing.assert_allclose(base.lever, 0.0, atol=1e-12)
+    c, s = np.cos(0.3), np.sin(0.3)
+    head_com = np.array([0.2, 0.0, 0.05]) + np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ [
+        0.05,
+        0.0,
+        0.02,
+    ]
+    mass = base.mass + 0.5
+    pose, trunk = _assert_statics_are_pinocchio_subtrees(robot)
+    assert trunk.mass == pytest.approx(mass, rel=1e-12)
+    np.testing.assert_allclose(pose.to_base(trunk.com_in_world), 0.5 * head_com / mass, atol=1e-12)
+    standing = trunk_statics(robot, robot.standing_base_pose)
+    np.testing.assert_allclose(
+        standing.com_in_world, robot.standing_base_pose.to_world(0.5 * head_com / mass), atol=1e-12
+    )
+
+
+def test_a_massless_trunk_has_no_mass_and_its_com_at_the_base_origin(tmp_path):
+    """solo12 without its base link's inertial: every kilogram is in the legs, the trunk has
+    mass exactly 0 and (the fallback of a massless set) its CoM at the base origin, in world."""
+    from robots.torques import trunk_statics
+
+    def no_base_inertial(text):
+        start = text.index("<inertial>", text.index('<link name="base_link">'))
+        end = text.index("</inertial>", start) + len("</inertial>")
+        return text[:start] + text[end:]
+
+    robot = _solo12_variant(tmp_path, "solo12_massless_base", no_base_inertial)
+    assert robot.model.inertias[1].mass == 0.0
+    pose = BasePose.from_xyz_rpy([0.3, -0.2, 0.25], [0.1, -0.2, 0.3])
+    trunk = trunk_statics(robot, pose)
+    assert trunk.mass == 0.0
+    np.testing.assert_array_equal(trunk.com_in_world.shape, (3,))
+    np.testing.assert_allclose(trunk.com_in_world, pose.position, atol=1e-15)
+    legs = sum(
+        leg_statics(robot, leg.name, pose, robot.q_standing[leg.q_indices]).mass
+        for leg in robot.legs
+    )
+    model, data = robot.model, robot.model.createData()
+    pin.centerOfMass(model, data, robot.q_standing)
+    assert legs == pytest.approx(data.mass[0], rel=1e-12)
 
 
 def test_an_empty_body_set_has_no_mass_and_the_fallback_com():
