@@ -265,13 +265,27 @@ def _Gu(G, u):
     return np.matmul(G, u[..., None])[..., 0]
 
 
+try:  # numpy's stacked LU solve without its raise on a singular block (numpy >= 1.8)
+    from numpy.linalg import _umath_linalg
+
+    _STACKED_SOLVE = _umath_linalg.solve
+except (ImportError, AttributeError):  # pragma: no cover (a numpy without it: the public path)
+    _STACKED_SOLVE = None
+
+
 def _safe_solve(A, b):
     """np.linalg.solve of stacked systems (M, n, n) x = (M, n); NaN rows where singular.
 
-    LAPACK's LU (``gesv``) stops the whole stack at one exactly singular block: those blocks
-    are found by the same LU's determinant sign (``slogdet``: sign 0 iff a pivot is exactly
-    zero, no under- or overflow), replaced by the identity for one more stacked solve and
-    answered NaN (every other block's solution is the one it has alone)."""
+    np.linalg.solve runs LAPACK's LU (``gesv``) block by block, fills a singular block's
+    solution with NaN and then raises for the whole stack: its gufunc
+    (``numpy.linalg._umath_linalg.solve``, what np.linalg.solve calls) is called here directly
+    with the floating-point warnings ignored, so every block gets the solution it has alone in
+    one pass. Without that gufunc: singular blocks found by the same LU's determinant sign
+    (``slogdet``: sign 0 iff a pivot is exactly zero), replaced by the identity for one more
+    stacked solve and answered NaN."""
+    if _STACKED_SOLVE is not None and A.dtype == np.float64 and b.dtype == np.float64:
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
+            return _STACKED_SOLVE(A, b[..., None], signature="dd->d")[..., 0]
     try:
         return np.linalg.solve(A, b[..., None])[..., 0]
     except np.linalg.LinAlgError:
@@ -1523,19 +1537,22 @@ def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
             c_w, R, J, e = c_w.take(keep), R[keep], J[keep], e[keep]
         step = -_safe_solve(J, R)
         step = np.where(np.isfinite(step), step, 0.0)
-        # damped: halve while the residual does not decrease (only the stances it did not)
+        # damped: the first of alpha = 1, 1/2, .., 1/128 that decreases the residual (else
+        # 1/256); the full step for every stance at once, the halvings for the stances it did not
+        # decrease, all seven at once
         alpha = np.ones(idx.size)
-        search = np.arange(idx.size)
-        for _ls in range(8):
-            xt = x_w[search] + alpha[search, None] * step[search]
-            Rt, _ = _kkt_system(c_w.take(search), xt, angle, jac=False)
-            worse = ~(np.max(np.abs(Rt), axis=-1) < e[search])
-            if not worse.any():
-                break
-            search = search[worse]
-            alpha[search] *= 0.5
-        else:
-            stalls[search] += 1
+        Rt, _ = _kkt_system(c_w, x_w + alpha[:, None] * step, angle, jac=False)
+        ws = np.nonzero(~(np.max(np.abs(Rt), axis=-1) < e))[0]
+        if ws.size:
+            halves = 0.5 ** np.arange(1, 8)
+            xt = x_w[ws][None] + halves[:, None, None] * step[ws][None]
+            Rt, _ = _kkt_system(
+                c_w.take(np.tile(ws, 7)), xt.reshape(-1, xt.shape[-1]), angle, False
+            )
+            better = (np.max(np.abs(Rt), axis=-1) < np.tile(e[ws], 7)).reshape(7, ws.size)
+            some = better.any(axis=0)
+            alpha[ws] = np.where(some, halves[np.argmax(better, axis=0)], 0.5**8)
+            stalls[ws[~some]] += 1
         x_w = x_w + alpha[:, None] * step
         # a stance whose residual did not decrease along its step POLISH_STALLS times is
         # given up (its active set is wrong: the next guess or the bracket decides it)

@@ -247,9 +247,13 @@ def test_many_contact_stances_with_zero_opening_are_decided_by_the_kernel():
         assert np.max(np.abs(residual)) <= 1e-9 * load
 
 
-def test_safe_solve_answers_nan_only_for_singular_blocks():
-    """A stack with exactly singular blocks (LAPACK stops the stacked solve at the first): the
-    other blocks get their own solution, the singular ones NaN."""
+@pytest.mark.parametrize("gufunc", [True, False])
+def test_safe_solve_answers_nan_only_for_singular_blocks(monkeypatch, gufunc):
+    """A stack with exactly singular blocks (np.linalg.solve raises for the whole stack): the
+    other blocks get their own solution, the singular ones NaN, by numpy's solve gufunc and by
+    the fallback without it."""
+    if not gufunc:
+        monkeypatch.setattr(interior, "_STACKED_SOLVE", None)
     rng = np.random.default_rng(23)
     A = rng.standard_normal((7, 5, 5)) + 5.0 * np.eye(5)
     A[2, :, 1] = 0.0  # a zero column
