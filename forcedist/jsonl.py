@@ -16,9 +16,13 @@ appear while a long file is still being read.
 
 Vectorised: the problems of a chunk are grouped by contact count k and each group goes to one
 call of a group solver (for the exact method :func:`exact_rows`, i.e. one
-:func:`forcedist.batch.solve_batch` call per (chunk, k)). Lines the group solver does not
-answer, and all lines of a group whose call raised, are solved one at a time by the single-line
-solver, so an exception stays on the line that caused it.
+:func:`forcedist.exact_vector.solve_vector` call per (chunk, k = 3)). Lines the group solver
+does not answer, and all lines of a group whose call raised, are solved one at a time by the
+single-line solver, so an exception stays on the line that caused it. (That is the fastest
+certified path for them: about 1 three-contact line in 1,000 of the hard family, which the
+plain-float kernel of :mod:`forcedist.exact_scalar` then mostly certifies in ~1 ms; a batched
+interior stage on them cost more than it saved: at a few lines per chunk the vectorised interior
+kernel costs what it costs at N = 1, ~0.1 s, and its answers are not solve_exact's.)
 """
 
 from __future__ import annotations
@@ -342,9 +346,11 @@ _COMPONENTS = ("F_C1a", "F_C1g", "F_C1d", "F_C2a", "F_C2b", "F_C2d", "F_C3b", "F
 
 def exact_rows(records: Sequence[ProblemRecord], opening: str = "angle") -> list[dict | None]:
     """The exact method on problems of one contact count k (k = 3 today), vectorised: one
-    :func:`forcedist.batch.solve_batch` call, each stance it certifies on its fast path turned
-    into the object :func:`forcedist.exact.solve_exact` would give (``to_dict()``), None for the
-    rest (the caller solves those one at a time with ``solve_exact``).
+    :func:`forcedist.exact_vector.solve_vector` call (the vectorised dual Newton, KKT or
+    separating-wrench certificates; no interior or general stage: the stances it leaves are
+    solved one at a time by the caller with ``solve_exact``, whose plain-float kernel takes most
+    of them), each stance it decides turned into the object :func:`forcedist.exact.solve_exact`
+    would give (``to_dict()``), None for the rest.
 
     Left to ``solve_exact`` (None): k != 3 (for k >= 4 today's single-stance path, the conic
     interior point kernel, :func:`forcedist.exact.solve_interior_one`, and the batch path differ
@@ -352,8 +358,11 @@ def exact_rows(records: Sequence[ProblemRecord], opening: str = "angle") -> list
     solved twice); stances with a cable (mu = 0), a ``max_force`` or linear force limits
     (``force_limits``: solve_exact solves them one at a time); stances :class:`Contact` would refuse
     (mu < 0, priority <= 0, max_force <= 0, a normal shorter than 1e-12) or whose three points
-    are near-coincident or near-collinear (so that the single path names the error); stances
-    the fast path does not certify. For the rest the object has:
+    are near-coincident or near-collinear (so that the single path names the error); zero
+    loads; loads or priorities that solve_exact rescales (:func:`forcedist.units.unit_factors`
+    not 1) and priorities spanning more than :data:`forcedist.units.PRIORITY_RATIO_MAX` (a
+    PriorityError on that line only); stances the vectorised kernel leaves undecided. For the
+    rest the object has:
 
     * ``opening_scale`` s* = U(f) = max_i sigma_i(F_i) of the returned forces (as
       ``solve_exact``), ``mu_star`` and ``margins`` at that s* (Eqs. 15, 24);
@@ -365,9 +374,10 @@ def exact_rows(records: Sequence[ProblemRecord], opening: str = "angle") -> list
       L(y) = +inf by the strict Farkas test for a separating wrench;
     * ``components`` (feasible): the nine components of Section 3.2.
     """
-    from forcedist.batch import solve_batch
     from forcedist.bounds import cone_angles, farkas_limits, opening_demands
+    from forcedist.exact_vector import OPTIMAL, UNDECIDED, ZERO, solve_vector
     from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
+    from forcedist.units import PRIORITY_RATIO_MAX, unit_factors
 
     opening = check_opening(opening)
     n = len(records)
@@ -377,29 +387,43 @@ def exact_rows(records: Sequence[ProblemRecord], opening: str = "angle") -> list
         return out
     a = _stack(records)
     with np.errstate(all="ignore"):
+        P_all = a["priorities"]
         ok = (
             a["simple"]  # no max_force, no linear force limits
             & np.all(a["mu"] > 0, axis=-1)
-            & np.all(a["priorities"] > 0, axis=-1)
+            & np.all(P_all > 0, axis=-1)
             & np.all(np.linalg.norm(a["normals"], axis=-1) > 0.5, axis=-1)  # unit normals
+            & (np.max(P_all, axis=-1) <= PRIORITY_RATIO_MAX * np.min(P_all, axis=-1))
+            & (np.any(a["force"] != 0, axis=-1) | np.any(a["moment"] != 0, axis=-1))
         )
         ok &= _plane_margin_ok(a["positions"])
     idx = np.nonzero(ok)[0]
+    if idx.size:
+        # loads or priorities far from O(1) (solve_exact rescales them by powers of two): the
+        # single-line path
+        load_f, prio_f = unit_factors(
+            a["positions"][idx], a["force"][idx], a["moment"][idx], P_all[idx]
+        )
+        idx = idx[(load_f == 1.0) & (prio_f == 1.0)]
     if idx.size == 0:
         return out
     pos, nrm, mu, P = (a[key][idx] for key in ("positions", "normals", "mu", "priorities"))
+    nrm = nrm / np.linalg.norm(nrm, axis=-1, keepdims=True)
     force, moment = a["force"][idx], a["moment"][idx]
-    b = solve_batch(pos, nrm, mu, force, moment, P, None, opening, validate=False)
-    fast = b.certified & np.isin(b.method, ("zero", "newton"))
+    with np.errstate(all="ignore"):
+        vs = solve_vector(pos, nrm, mu, P, force, moment, opening)
+    feasible_v = (vs.status == OPTIMAL) | (vs.status == ZERO)
+    fast = vs.status != UNDECIDED
+    is_zero = vs.status == ZERO
     wrench = np.concatenate([force, moment], axis=-1)
     with np.errstate(all="ignore"):
-        F = np.where(b.feasible[:, None, None], b.forces, 0.0)
+        F = np.where(feasible_v[:, None, None], vs.forces, 0.0)
         upper = np.max(opening_demands(cone_angles(nrm, F), mu, P, opening), axis=-1)
-        upper = np.where(b.method == "zero", 0.0, upper)
-        y = np.where(np.isfinite(b.dual_wrench), b.dual_wrench, 0.0)
+        upper = np.where(is_zero, 0.0, upper)
+        y = np.where(np.isfinite(vs.dual_wrench), vs.dual_wrench, 0.0)
         lower = farkas_limits(y, pos, nrm, mu, P, opening)
         separated = (np.sum(y * wrench, axis=-1) > 0) & (lower == np.inf)
-        mu_star = intermediate_mu(mu, P, np.where(b.feasible, upper, 0.0), opening)
+        mu_star = intermediate_mu(mu, P, np.where(feasible_v, upper, 0.0), opening)
         margins = margins_from_mu_star(mu, mu_star)
         # each row must pass its own certificate check (forcedist.exact.verify_certificate):
         # forces balance the load to 1e-9 of its scale, and at a KKT optimum L(y) >= U(f) - 1e-7
@@ -411,16 +435,16 @@ def exact_rows(records: Sequence[ProblemRecord], opening: str = "angle") -> list
             spread, 1e-12
         )
         balanced = np.max(np.abs(residual), axis=-1) <= 1e-9 * load
-        kkt_ok = (b.method == "zero") | (lower >= upper - 1e-7)
-    fast &= np.where(b.feasible, np.isfinite(upper) & balanced & kkt_ok, separated)
+        kkt_ok = is_zero | (lower >= upper - 1e-7)
+    fast &= np.where(feasible_v, np.isfinite(upper) & balanced & kkt_ok, separated)
     # the JSON rows: Python lists made once per array (tolist), only of the rows that need them
     rows = idx.tolist()
-    infeasible = np.nonzero(fast & ~b.feasible)[0]
+    infeasible = np.nonzero(fast & ~feasible_v)[0]
     zeros = [0.0] * k
     for m, mu_m, y_m in zip(
         infeasible.tolist(),
         mu[infeasible].tolist(),
-        b.dual_wrench[infeasible].tolist(),
+        vs.dual_wrench[infeasible].tolist(),
         strict=True,
     ):
         out[rows[m]] = {
@@ -441,8 +465,8 @@ def exact_rows(records: Sequence[ProblemRecord], opening: str = "angle") -> list
             },
             "certified": True,  # as solve_exact: the wrench was re-checked above
         }
-    feasible = np.nonzero(fast & b.feasible)[0]
-    zero = (b.method[feasible] == "zero").tolist()
+    feasible = np.nonzero(fast & feasible_v)[0]
+    zero = is_zero[feasible].tolist()
     columns = zip(
         feasible.tolist(),
         zero,
@@ -451,8 +475,8 @@ def exact_rows(records: Sequence[ProblemRecord], opening: str = "angle") -> list
         mu_star[feasible].tolist(),
         upper[feasible].tolist(),
         lower[feasible].tolist(),
-        b.dual_wrench[feasible].tolist(),
-        b.cone_multipliers[feasible].tolist(),
+        vs.dual_wrench[feasible].tolist(),
+        vs.cone_multipliers[feasible].tolist(),
         _components(pos[feasible], F[feasible]).tolist(),
         strict=True,
     )

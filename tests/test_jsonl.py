@@ -131,7 +131,7 @@ def _assert_same_row(row: dict, single: dict, where: str, tol: float = 1e-9) -> 
 
 
 def test_batch_rows_equal_single_solves():
-    """Vectorised rows (k = 3, one solve_batch call) equal solve_exact's JSON to 1e-9."""
+    """Vectorised rows (k = 3, one solve_vector call) equal solve_exact's JSON to 1e-9."""
     stances = _stances(120, 3, seed=11)
     stances.append(paper_problem().to_dict())
     out = _run([_line(d) for d in stances])
@@ -354,8 +354,9 @@ def test_exact_rows_leaves_what_it_cannot_certify():
     assert all(row is not None for row in rows[:-1])
 
 
-# two hard stances whose optimum saturates a cone (s* > P_i of a contact): solve_batch's fast
-# path has returned them "certified" with a dual wrench whose Farkas bound is only P_i < s*
+# two hard stances whose optimum saturates a cone (s* > P_i of a contact): the vectorised fast
+# path (then solve_batch's) has returned them "certified" with a dual wrench whose Farkas bound
+# is only P_i < s*
 SATURATED = [
     '{"contacts": [{"position": [-1.1018344598617, -0.2588498249996325, -0.7760517010081998], '
     '"normal": [-0.3131949647818889, -0.8775503088397038, 0.36306248703303406], "mu": '
