@@ -42,27 +42,33 @@ def normalised(problem: ContactProblem) -> tuple[ContactProblem, float, float]:
         PriorityError: the priorities span more than :data:`PRIORITY_RATIO_MAX` (a contact whose
             cone should never open is a ``mu = 0`` contact).
     """
-    P = problem.priorities
-    ratio = float(np.max(P) / np.min(P))
+    # plain floats: this runs before every single-stance solve (numpy's per-call overhead was
+    # ~20% of a three-contact solve_exact)
+    contacts = problem.contacts
+    P = [c.priority for c in contacts]
+    p_top, p_low = max(P), min(P)
+    ratio = p_top / p_low
     if not ratio <= PRIORITY_RATIO_MAX:
         raise PriorityError(
-            f"priorities span a ratio of {ratio:.3g} (largest {np.max(P):.3g}, smallest "
-            f"{np.min(P):.3g}); at most {PRIORITY_RATIO_MAX:.0e} is solved (a contact whose "
+            f"priorities span a ratio of {ratio:.3g} (largest {p_top:.3g}, smallest "
+            f"{p_low:.3g}); at most {PRIORITY_RATIO_MAX:.0e} is solved (a contact whose "
             "cone should never open is a contact with mu = 0)"
         )
     # the load's size without overflow: max-abs components (no squares)
-    size = max(float(np.max(np.abs(problem.force))), float(np.max(np.abs(problem.moment))))
-    spread = float(np.max(np.abs(problem.positions - problem.positions.mean(axis=0))))
-    if spread > 0 and np.isfinite(spread):
-        size = max(
-            float(np.max(np.abs(problem.force))), float(np.max(np.abs(problem.moment))) / spread
-        )
-    p_top = float(np.max(P))
+    f_max = max(abs(x) for x in problem.force.tolist())
+    m_max = max(abs(x) for x in problem.moment.tolist())
+    size = max(f_max, m_max)
+    positions = [c.position.tolist() for c in contacts]
+    k = len(positions)
+    centre = [sum(r[a] for r in positions) / k for a in range(3)]
+    spread = max(abs(r[a] - centre[a]) for r in positions for a in range(3))
+    if spread > 0 and math.isfinite(spread):
+        size = max(f_max, m_max / spread)
     load_factor = 1.0 if size == 0 or 1e-30 <= size <= 1e30 else 2.0 ** round(math.log2(size))
     priority_factor = 1.0 if 1e-30 <= p_top <= 1e30 else 2.0 ** round(math.log2(p_top))
     if load_factor == 1.0 and priority_factor == 1.0:
         return problem, 1.0, 1.0
-    contacts = tuple(
+    scaled_contacts = tuple(
         Contact(
             c.position,
             c.normal,
@@ -75,7 +81,9 @@ def normalised(problem: ContactProblem) -> tuple[ContactProblem, float, float]:
         )
         for c in problem.contacts
     )
-    scaled = ContactProblem(contacts, problem.force / load_factor, problem.moment / load_factor)
+    scaled = ContactProblem(
+        scaled_contacts, problem.force / load_factor, problem.moment / load_factor
+    )
     return scaled, load_factor, priority_factor
 
 
