@@ -170,7 +170,7 @@ def _nt_scaling(x, z):
     zn = np.sqrt(np.maximum(z[..., 0] ** 2 - z[..., 1] ** 2 - z[..., 2] ** 2, 1e-300))
     xb = x / xn[..., None]
     zb = z / zn[..., None]
-    gamma = np.sqrt(np.maximum(0.5 * (1.0 + np.sum(xb * zb, axis=-1)), 1e-300))
+    gamma = np.sqrt(np.maximum(0.5 * (1.0 + _dot3(xb, zb)), 1e-300))
     wb = zb.copy()
     wb[..., 0] += xb[..., 0]
     wb[..., 1:] -= xb[..., 1:]
@@ -193,10 +193,16 @@ def _nt_scaling(x, z):
     return W, Winv, np.einsum("...ij,...j->...i", W, x)
 
 
+def _dot3(a, b):
+    """a . b over the last axis of length 3, summed in numpy's order ((a0 b0 + a1 b1) + a2 b2)
+    without a reduction over a short strided axis."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def _jordan(a, b):
     """a o b = (a . b, a0 b1 + b0 a1)."""
     out = a[..., 0:1] * b + b[..., 0:1] * a
-    out[..., 0] = (a * b).sum(axis=-1)
+    out[..., 0] = _dot3(a, b)
     return out
 
 
@@ -204,9 +210,10 @@ def _arrow_solve(lam, r):
     """d with lam o d = r."""
     l0 = lam[..., 0]
     l1 = lam[..., 1:]
-    det = np.maximum(l0 * l0 - (l1 * l1).sum(axis=-1), 1e-300)
+    la, lb = lam[..., 1], lam[..., 2]
+    det = np.maximum(l0 * l0 - (la * la + lb * lb), 1e-300)
     d = np.empty(r.shape, dtype=np.result_type(lam, r))
-    d0 = (l0 * r[..., 0] - (l1 * r[..., 1:]).sum(axis=-1)) / det
+    d0 = (l0 * r[..., 0] - (la * r[..., 1] + lb * r[..., 2])) / det
     d[..., 0] = d0
     d[..., 1:] = (r[..., 1:] - l1 * d0[..., None]) / l0[..., None]
     return d
@@ -843,13 +850,27 @@ def solve_interior(
                         p.y[infe][sep], centre[done], length[done], load[done]
                     )
                     out_zeta[done] = p.zeta[infe][sep][..., :m_user] / load[done, None, None]
-                    # not strict (a contact's dual vector just outside its dual cone: the dual
-                    # optimum on that cone's edge, approached within the sharp stop's residual):
-                    # once more at t_max with every friction cone widened, whose dual cones lie
-                    # strictly inside the real ones; its dual is checked against the real cones
+                    # not strict: a contact's dual vector v_j outside its real dual cone by
+                    # round-off, either ~0 (a contact the wrench does not use: its angle is
+                    # noise) or on the cone's edge (approached within the sharp stop's
+                    # residual). First the wrench repaired (_repair_wrench), then once more at
+                    # t_max with every friction cone widened, whose dual cones lie strictly
+                    # inside the real ones (and that dual repaired too); every candidate is
+                    # checked against the real cones (_farkas)
                     wi = np.nonzero(~sep)[0]
                     if wi.size:
                         gw = g.take(infe).take(wi)
+                        yw, zw = p.y[infe][wi], p.zeta[infe][wi]
+                        yr = _repair_wrench(gw, yw, zw)
+                        Lr = _farkas(gw, yr, zw, angle, strict=True)
+                        okr = np.isinf(Lr) & (Lr > 0)
+                        done = ii[wi[okr]]
+                        status[done] = INFEASIBLE
+                        out_lower[done] = np.inf
+                        out_y[done] = _to_original(yr[okr], centre[done], length[done], load[done])
+                        out_zeta[done] = zw[okr][..., :m_user] / load[done, None, None]
+                        wi, gw = wi[~okr], gw.take(~okr)
+                    if wi.size:
                         tw = t[ii[wi]]
                         cw = np.where(gw.friction, _opening(tw, gw.phi, gw.mu, gw.P, angle)[0], 1)
                         cw = cw * np.where(gw.friction, WIDEN_SEPARATE, 1.0)
@@ -864,14 +885,18 @@ def solve_interior(
                             widen=WIDEN_SEPARATE,
                         )
                         iters[ii[wi]] += itw
-                        Lw = _farkas(gw, pw.y, pw.zeta, angle, strict=True)
+                        yw = pw.y
+                        Lw = _farkas(gw, yw, pw.zeta, angle, strict=True)
+                        fix = ~(np.isinf(Lw) & (Lw > 0))
+                        if fix.any():
+                            yw = yw.copy()
+                            yw[fix] = _repair_wrench(gw.take(fix), yw[fix], pw.zeta[fix])
+                            Lw[fix] = _farkas(gw.take(fix), yw[fix], pw.zeta[fix], angle, True)
                         okw = convw & (pw.delta < 0) & np.isinf(Lw) & (Lw > 0)
                         done = ii[wi[okw]]
                         status[done] = INFEASIBLE
                         out_lower[done] = np.inf
-                        out_y[done] = _to_original(
-                            pw.y[okw], centre[done], length[done], load[done]
-                        )
+                        out_y[done] = _to_original(yw[okw], centre[done], length[done], load[done])
                         out_zeta[done] = pw.zeta[okw][..., :m_user] / load[done, None, None]
                 better = lo[ii] < L
                 lo[ii[better]] = L[better]
@@ -1147,6 +1172,29 @@ def _farkas(g: _Geometry, y, zeta, angle, strict=True):
     L = np.min(lim, axis=-1)
     ok = margin > 0 if strict else margin >= -1e-12 * (1 + np.max(np.abs(y), axis=-1))
     return np.where(ok, L, -np.inf)
+
+
+def _repair_wrench(g: _Geometry, y, zeta):
+    """A candidate separating wrench y' = y + d near y (scaled units) whose dual vectors
+    v_j = B_j^T y' + G_j^T zeta_j (cap row dropped) lie on their cones' axes for the contacts j
+    where they miss the real dual cone (room_j = pi/2 - angle(v_j, n_j) < phi_j; a cable: v_jN
+    < 0): d is the least-norm solution of ``B_j^T d = |v_j| e0 - v_j`` over those contacts
+    (exact for up to two of them). The change is of the size of those |v_j| (~0 for a contact
+    the wrench does not use, the round-off for one on its cone's edge), so the other contacts'
+    v_i and y . w - zeta . b barely move; the caller accepts y' only where its Farkas bound
+    (:func:`_farkas`) is +inf."""
+    zu = zeta.copy()
+    zu[..., -1] = 0.0
+    v = np.einsum("nkra,nr->nka", g.B, y) + np.einsum("nkma,nkm->nka", g.G, zu)
+    vt = np.sqrt(v[..., 1] ** 2 + v[..., 2] ** 2)
+    room = np.pi / 2 - np.arctan2(vt, v[..., 0])
+    bad = np.where(g.friction, room < g.phi * (1.0 + 1e-9), v[..., 0] < 0.0)
+    target = np.linalg.norm(v, axis=-1)[..., None] * _E0 - v
+    M, k = bad.shape
+    A = np.where(bad[..., None, None], np.swapaxes(g.B, -1, -2), 0.0).reshape(M, 3 * k, 6)
+    rhs = np.where(bad[..., None], target, 0.0).reshape(M, 3 * k)
+    d = np.einsum("nij,nj->ni", np.linalg.pinv(A), rhs)
+    return y + d
 
 
 def _to_original(ys, centre, length, load):

@@ -215,6 +215,25 @@ def test_infeasible_stances_on_a_dual_cone_edge_are_certified_by_the_kernel(monk
     assert np.array_equal(plain.status[same], sol.status[same])
 
 
+def test_separating_wrenches_with_an_unused_contact_are_repaired(monkeypatch):
+    """An infeasible stance whose separating wrench does not use one contact (v_j = B_j^T y ~
+    1e-11 at the IPM's dual, pointing anywhere: Farkas bound finite, e.g. 1.92 for t_max = 2)
+    went through 16 more solves to the general path. _repair_wrench moves y by the least-norm
+    d that puts such v_j on its cone's axis; the repaired wrench passes the Farkas
+    inequalities. Without the repair (identity) these stances stay undecided."""
+    picked = [standard(1500, 4, 31).take([556, 1037]), standard(1500, 4, 32).take([729, 771])]
+    stances = type(picked[0])(*(np.concatenate(a) for a in zip(*picked, strict=True)))
+    unit = stances.normals / np.linalg.norm(stances.normals, axis=-1, keepdims=True)
+    args = (stances.positions, unit, stances.mu, stances.priorities, stances.force)
+    sol = solve_interior(*args, stances.moment)
+    assert np.all(sol.status == INFEASIBLE)
+    for i in range(len(stances)):
+        assert _separates(stances, i, sol.dual_wrench[i]), i
+    assert oracle_s_star(problems(stances, [0])[0]) is None
+    monkeypatch.setattr(interior, "_repair_wrench", lambda g, y, zeta: y)
+    assert np.all(solve_interior(*args, stances.moment).status == UNDECIDED)
+
+
 def test_many_contact_stances_with_zero_opening_are_decided_by_the_kernel():
     """Twenty feet whose phase one at t_max runs to the squeeze cap (internal forces without
     bound) and does not converge, but whose normal forces alone carry the load: s* = 0, which
