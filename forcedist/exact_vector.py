@@ -32,6 +32,9 @@ Steps, each only on the stances the previous ones leave:
 3. Start (as :mod:`forcedist.exact_scalar`): one weighted least-squares step in Lagrangian
    form, weights (c_i / N_i)^2 with the normal forces N_i = d_i / b_i of the s* = 0 candidate;
    t0 the largest opening demand of its forces, u0 its Lagrange multiplier (normalised).
+   Then the infeasibility test of step 7 with the three cheapest directions +-T/|T| and u0: a
+   stance they separate (about half of the hard family's infeasible ones) skips steps 4-6,
+   which cannot converge on it (2x fewer CPU seconds on the hard family, same verdicts).
 4. One inactive contact first where its dual vector |L_j^T u0| is clearly the shortest
    (< 0.55 of the next): u = +-(y_j, -x_j, 1) / |.|, the scalar root of
    ``f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T`` (f is non-decreasing, -inf where a
@@ -1035,8 +1038,22 @@ def _solve_rest(work, st, ct, angle, max_iter, tol, out):
     best_j = np.zeros(M, dtype=int)
     best_g = np.full((2, M), np.nan)
 
+    # -- 3b. infeasible stances, the cheap directions first (+-T/|T| and u0, step 7's test):
+    # a stance they separate skips Newton and the one-inactive roots, which cannot converge on
+    # it (about half of the hard family's infeasible stances)
+    rows = np.nonzero(good)[0]
+    if rows.size:
+        sub, csub = st.take(rows), ct.take(rows)
+        Tn = np.sqrt(Gx[rows] ** 2 + Gy[rows] ** 2 + m[rows] ** 2)
+        cands = [np.stack([Gx[rows], Gy[rows], m[rows]]) / (sg * Tn) for sg in (1.0, -1.0)]
+        cands.append(np.stack([u1[rows], u2[rows], u3[rows]]))
+        ok, y_sep, _best = _separate(sub, csub, cands)
+        g = work[rows[ok]]
+        status[g] = INFEASIBLE
+        y_out[g] = y_sep[:, ok].T
+        decided[rows[ok]] = True
     # -- 4. one inactive contact first where it is clearly the likely one
-    rows = np.nonzero(clear)[0]
+    rows = np.nonzero(clear & ~decided)[0]
     try_inactive(rows, jf[rows], sf[rows])
     # -- 5. Newton
     u_last = np.stack([u1, u2, u3])
