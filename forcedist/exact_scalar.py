@@ -792,6 +792,11 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     order = (jf, j1, j2)
     rjx, rjy = cons[jf][0], cons[jf][1]
     sf = 1.0 if u1 * rjy - u2 * rjx + u3 >= 0.0 else -1.0
+    # infeasible stances that +-T/|T| or u0 separate: decided before Newton, which cannot
+    # converge on them (as step 3b of forcedist.exact_vector)
+    sep = _direction_test(ctx, Gx, Gy, m, u_start, grid=False)
+    if sep is not None:
+        return sep
     tried = None
     if vq0 < 0.3025 * vq1:  # |L_j^T u0| < 0.55 |L_k^T u0|
         tried = (jf, sf)
@@ -1046,17 +1051,19 @@ def _domain_starts(cons, angle, Gx, Gy, m, t):
     return out
 
 
-def _direction_test(ctx, Gx, Gy, m, u_last=None):
+def _direction_test(ctx, Gx, Gy, m, u_last=None, grid=True):
     """Infeasibility by a fixed set of directions (the candidates of
     :mod:`forcedist.exact_vector`: +-T/|T|, the last Newton direction, the 26 of ``_GRID``):
     the first u with u . T > H(u) at the real cones whose separating wrench passes
-    :func:`_check_separating`, as a ``kind="separating"`` solution, else None."""
+    :func:`_check_separating`, as a ``kind="separating"`` solution, else None. ``grid=False``:
+    the first three candidates only (the cheap test before Newton)."""
     cons = ctx[0]
     Tn = _sqrt(Gx * Gx + Gy * Gy + m * m)
     cands = [(Gx / Tn, Gy / Tn, m / Tn), (-Gx / Tn, -Gy / Tn, -m / Tn)] if Tn > 0 else []
     if u_last is not None:
         cands.append(u_last)
-    cands.extend(_GRID)
+    if grid:
+        cands.extend(_GRID)
     for u in cands:
         sps = _real_support(cons, u)
         if sps is None:
