@@ -239,9 +239,9 @@ def solve_interior_one(problem: ContactProblem, opening: str = "angle") -> Force
     from forcedist.interior_scalar import MAX_CONTACTS, MIN_CONTACTS, solve_interior_scalar
 
     if MIN_CONTACTS <= problem.num_contacts <= MAX_CONTACTS:
-        # one stance of few contacts: the same kernel in plain floats (forcedist.interior_scalar,
-        # ~3x faster at N = 1: numpy's per-call overhead dominates there); what it leaves
-        # undecided takes the vectorised kernel below
+        # one stance of a few contacts: the same kernel in plain floats
+        # (forcedist.interior_scalar, ~3x faster at N = 1, where numpy's per-call overhead
+        # dominates); what it leaves undecided takes the vectorised kernel below
         result = solve_interior_scalar(problem, opening)
         if result is not None:
             return result

@@ -1,5 +1,5 @@
-"""The opening problem of ONE stance of k >= 4 contacts in plain Python floats:
-:func:`solve_interior_scalar`.
+"""The opening problem of ONE stance of a few contacts (3 .. 12; cables, force limits) in plain
+Python floats: :func:`solve_interior_scalar`.
 
 The same formulation and algorithm as :mod:`forcedist.interior` (its module docstring has the
 derivation), written for a single stance with the ``math`` module, lists and hand-unrolled 3 x 3
@@ -81,10 +81,15 @@ __all__ = ["MAX_CONTACTS", "MIN_CONTACTS", "solve_interior_scalar"]
 
 log = logging.getLogger(__name__)
 
-#: The contact counts this kernel takes (the measured crossover with the numpy kernel, see the
-#: README's forcedist section); other counts return None.
-MIN_CONTACTS = 4
-MAX_CONTACTS = 8
+#: The contact counts this kernel takes; other counts return None. Three contacts reach it only
+#: where the three-contact kernels (:mod:`forcedist.exact_scalar`, :mod:`forcedist.exact_vector`)
+#: do not apply: cables and force limits (a chimney's torque rows). Above 12 contacts the numpy
+#: kernel's cost per iteration (call-bound, flat in k) catches up with this one's (linear in k):
+#: measured on the hard family, interleaved, this kernel's median is 3x the numpy kernel's
+#: speed at k = 4 .. 8 and 1.8x at k = 12 and 16, where it declines more stances (each then
+#: paid twice) and its mean gain is only 1.2x.
+MIN_CONTACTS = 3
+MAX_CONTACTS = 12
 _INF = math.inf
 _HALF_PI = 0.5 * math.pi
 _BIG = 1e30
@@ -96,6 +101,7 @@ class _Stance(NamedTuple):
     k: int
     m: int  # rows per contact (user rows padded, then the squeeze cap row)
     B: list  # B[i][r] = (B_i)_{r, :} (6 rows of 3)
+    Bf: list  # B[i] flat, row-major (18,)
     R: list  # R[i] = (n, e1, e2), the columns of R_i
     G: list  # G[i][j] = row j of contact i in its frame (3,)
     b: list  # b[i][j]
@@ -363,7 +369,8 @@ def _setup(problem: ContactProblem, angle: bool) -> tuple[_Stance, tuple]:
     fr = [a > 0 for a in mu]
     t_max = max([p for p, f in zip(P, fr, strict=True) if f] or [0.0])
     t_max = t_max if t_max > 0 else 1.0
-    st = _Stance(k, len(G[0]), B, Rs, G, b, rho, w, phi, mu, P, fr, t_max, angle)
+    Bf = [tuple(a for row in Bi for a in row) for Bi in B]
+    st = _Stance(k, len(G[0]), B, Bf, Rs, G, b, rho, w, phi, mu, P, fr, t_max, angle)
     return st, ((cx, cy, cz), length, load, user)
 
 
@@ -409,53 +416,69 @@ def _start(st: _Stance, c) -> _Point:
 
 def _step(st: _Stance, c, p: _Point, kappa, tol):
     """One Mehrotra predictor-corrector step of the phase-one SOCP at the opening ``c``
-    (:func:`forcedist.interior._ipm_step` for one stance). Returns (point, converged before the
-    step, failed)."""
+    (:func:`forcedist.interior._ipm_step` for one stance, the 3-vectors and symmetric 3 x 3
+    blocks unrolled into scalars). Returns (point, converged before the step, failed)."""
     k, m = st.k, st.m
-    B, G, b, rho, fr, w = st.B, st.G, st.b, st.rho, st.fr, st.w
+    Bf, G, b, rho, fr, w = st.Bf, st.G, st.b, st.rho, st.fr, st.w
     u, delta, y, z, s, zeta = p
-    x, zc, r1 = [], [], []
-    r3 = list(w)
-    _bsum(B, u, r3)
-    rs = []
+    y0, y1, y2, y3, y4, y5 = y
+    q0, q1, q2, q3, q4, q5 = w
+    margin = y0 * q0 + y1 * q1 + y2 * q2 + y3 * q3 + y4 * q4 + y5 * q5
+    xs, zcs, r1s, rss = [], [], [], []
     rd = -1.0
     gap = 0.0
-    margin = y[0] * w[0] + y[1] * w[1] + y[2] * w[2] + y[3] * w[3] + y[4] * w[4] + y[5] * w[5]
     r1_max = rs_max = 0.0
     for i in range(k):
-        ui, zi, ci, ki = u[i], z[i], c[i], kappa[i]
-        v = _bt(B[i], y)
+        p00, p01, p02, p10, p11, p12, p20, p21, p22, p30, p31, p32, p40, p41, p42, p50, p51, p52 = (
+            Bf[i]
+        )
+        u0, u1, u2 = u[i]
+        q0 += p00 * u0 + p01 * u1 + p02 * u2
+        q1 += p10 * u0 + p11 * u1 + p12 * u2
+        q2 += p20 * u0 + p21 * u1 + p22 * u2
+        q3 += p30 * u0 + p31 * u1 + p32 * u2
+        q4 += p40 * u0 + p41 * u1 + p42 * u2
+        q5 += p50 * u0 + p51 * u1 + p52 * u2
+        v0 = p00 * y0 + p10 * y1 + p20 * y2 + p30 * y3 + p40 * y4 + p50 * y5
+        v1 = p01 * y0 + p11 * y1 + p21 * y2 + p31 * y3 + p41 * y4 + p51 * y5
+        v2 = p02 * y0 + p12 * y1 + p22 * y2 + p32 * y3 + p42 * y4 + p52 * y5
+        Gi, bi, ri, si, zi_ = G[i], b[i], rho[i], s[i], zeta[i]
         rsi = []
         for j in range(m):
-            g = G[i][j]
-            zj = zeta[i][j]
-            v[0] += g[0] * zj
-            v[1] += g[1] * zj
-            v[2] += g[2] * zj
-            e = s[i][j] + _dot3(g, ui) + rho[i][j] * delta - b[i][j]
+            g0, g1, g2 = Gi[j]
+            zj = zi_[j]
+            sj = si[j]
+            v0 += g0 * zj
+            v1 += g1 * zj
+            v2 += g2 * zj
+            e = sj + g0 * u0 + g1 * u1 + g2 * u2 + ri[j] * delta - bi[j]
             rsi.append(e)
-            rs_max = max(rs_max, abs(e))
-            rd += rho[i][j] * zj
-            gap += s[i][j] * zj
-            margin -= zj * b[i][j]
-        rs.append(rsi)
+            if abs(e) > rs_max:
+                rs_max = abs(e)
+            rd += ri[j] * zj
+            gap += sj * zj
+            margin -= zj * bi[j]
+        ci = c[i]
+        ki = kappa[i]
+        z0, z1, z2 = z[i]
         if fr[i]:
-            xi = [ci * ui[0] - delta * ki, ui[1], ui[2]]
-            zci = zi
-            r1i = [v[0] - ci * zi[0], v[1] - zi[1], v[2] - zi[2]]
+            x0, x1, x2 = ci * u0 - delta * ki, u1, u2
+            a0, a1, a2 = v0 - ci * z0, v1 - z1, v2 - z2
         else:
-            xi = [ui[0] - delta * ki, 0.0, 0.0]
-            zci = [zi[0], 0.0, 0.0]
-            r1i = [v[0] - zi[0], 0.0, 0.0]
-        x.append(xi)
-        zc.append(zci)
-        r1.append(r1i)
-        rd += ki * zci[0]
-        gap += _dot3(xi, zci)
-        r1_max = max(r1_max, abs(r1i[0]), abs(r1i[1]), abs(r1i[2]))
+            x0, x1, x2 = u0 - delta * ki, 0.0, 0.0
+            z1 = z2 = 0.0
+            a0, a1, a2 = v0 - z0, 0.0, 0.0
+        xs.append((x0, x1, x2))
+        zcs.append((z0, z1, z2))
+        r1s.append((a0, a1, a2))
+        rss.append(rsi)
+        rd += ki * z0
+        gap += x0 * z0 + x1 * z1 + x2 * z2
+        r1_max = max(r1_max, abs(a0), abs(a1), abs(a2))
+    r3 = (q0, q1, q2, q3, q4, q5)
     mu_c = gap / (k + k * m)
-    r1_max /= 1.0 + max(abs(a) for a in y)
-    r3_max = max(abs(a) for a in r3)
+    r1_max /= 1.0 + max(abs(y0), abs(y1), abs(y2), abs(y3), abs(y4), abs(y5))
+    r3_max = max(abs(q0), abs(q1), abs(q2), abs(q3), abs(q4), abs(q5))
     primal_res = max(r3_max, rs_max)
     dual_res = max(r1_max, abs(rd))
     converged = max(primal_res, dual_res) <= 0.1 * tol and gap <= tol
@@ -465,67 +488,131 @@ def _step(st: _Stance, c, p: _Point, kappa, tol):
         converged |= dual_res <= 1e-3 * ad and margin > 0 and delta < 0
     if converged:
         return p, True, False
-    # scaling, the eliminated blocks and the 7 x 7 matrix
-    Ws, Wis, lams, Hinvs, Hqs, ratios = [], [], [], [], [], []
-    K = [[0.0] * 7 for _ in range(7)]
+    # Nesterov-Todd scaling, the eliminated blocks H_i^-1 and the 7 x 7 matrix (upper triangle)
+    K = [0.0] * 21
+    K6 = [0.0] * 6
     k66 = 0.0
+    blocks = []
+    sqrt = math.sqrt
     for i in range(k):
-        W, Wi, lam = _nt(x[i], zc[i])
-        ci, ki = c[i], kappa[i]
-        W2 = [[_dot3(W[a], W[q]) for q in range(3)] for a in range(3)]  # (W symmetric)
-        dd = (ci, 1.0, 1.0)
-        H = [[dd[a] * W2[a][q] * dd[q] for q in range(3)] for a in range(3)]
-        ratio = [zeta[i][j] / s[i][j] for j in range(m)]
-        Ga = [0.0, 0.0, 0.0]
+        x0, x1, x2 = xs[i]
+        z0, z1, z2 = zcs[i]
+        xn = sqrt(max(x0 * x0 - x1 * x1 - x2 * x2, 1e-300))
+        zn = sqrt(max(z0 * z0 - z1 * z1 - z2 * z2, 1e-300))
+        xb0, xb1, xb2 = x0 / xn, x1 / xn, x2 / xn
+        zb0, zb1, zb2 = z0 / zn, z1 / zn, z2 / zn
+        g2_ = 2.0 * sqrt(max(0.5 * (1.0 + xb0 * zb0 + xb1 * zb1 + xb2 * zb2), 1e-300))
+        w0 = (zb0 + xb0) / g2_
+        w1 = (zb1 - xb1) / g2_
+        w2 = (zb2 - xb2) / g2_
+        beta = sqrt(zn / xn)
+        qq = 1.0 / (1.0 + w0)
+        a11 = 1.0 + w1 * w1 * qq
+        a12 = w1 * w2 * qq
+        a22 = 1.0 + w2 * w2 * qq
+        W00, W01, W02, W11, W12, W22 = (
+            beta * w0,
+            beta * w1,
+            beta * w2,
+            beta * a11,
+            beta * a12,
+            beta * a22,
+        )
+        ib = 1.0 / beta
+        Wi = (ib * w0, -ib * w1, -ib * w2, ib * a11, ib * a12, ib * a22)
+        lam = (
+            W00 * x0 + W01 * x1 + W02 * x2,
+            W01 * x0 + W11 * x1 + W12 * x2,
+            W02 * x0 + W12 * x1 + W22 * x2,
+        )
+        S00 = W00 * W00 + W01 * W01 + W02 * W02
+        S01 = W00 * W01 + W01 * W11 + W02 * W12
+        S02 = W00 * W02 + W01 * W12 + W02 * W22
+        S11 = W01 * W01 + W11 * W11 + W12 * W12
+        S12 = W01 * W02 + W11 * W12 + W12 * W22
+        S22 = W02 * W02 + W12 * W12 + W22 * W22
+        ci = c[i]
+        ki = kappa[i]
+        H00, H01, H02, H11, H12, H22 = ci * ci * S00, ci * S01, ci * S02, S11, S12, S22
+        Ga0 = Ga1 = Ga2 = 0.0
+        Gi, ri, si, zi_ = G[i], rho[i], s[i], zeta[i]
+        ratio = []
         for j in range(m):
-            g = G[i][j]
-            rj = ratio[j]
-            if rj != 0.0 and (g[0] != 0.0 or g[1] != 0.0 or g[2] != 0.0):
-                for a in range(3):
-                    ga = rj * g[a]
-                    Ha = H[a]
-                    Ha[0] += ga * g[0]
-                    Ha[1] += ga * g[1]
-                    Ha[2] += ga * g[2]
-            aj = rj * (ki * g[0] / ci + rho[i][j])
-            Ga[0] += aj * g[0]
-            Ga[1] += aj * g[1]
-            Ga[2] += aj * g[2]
-            k66 -= rj * (ki * g[0] / ci + rho[i][j]) ** 2
+            g0, g1, g2 = Gi[j]
+            rj = zi_[j] / si[j]
+            ratio.append(rj)
+            if g0 != 0.0 or g1 != 0.0 or g2 != 0.0:
+                H00 += rj * g0 * g0
+                H01 += rj * g0 * g1
+                H02 += rj * g0 * g2
+                H11 += rj * g1 * g1
+                H12 += rj * g1 * g2
+                H22 += rj * g2 * g2
+            e = ki * g0 / ci + ri[j]
+            aj = rj * e
+            Ga0 += aj * g0
+            Ga1 += aj * g1
+            Ga2 += aj * g2
+            k66 -= rj * e * e
         if fr[i]:
-            Hinv = _sym3_inv(H)
-            if Hinv is None:
+            A_ = H11 * H22 - H12 * H12
+            B_ = H02 * H12 - H01 * H22
+            C_ = H01 * H12 - H02 * H11
+            det = H00 * A_ + H01 * B_ + H02 * C_
+            if det == 0.0 or not math.isfinite(det):
                 return p, False, True
+            rdet = 1.0 / det
+            h00, h01, h02 = A_ * rdet, B_ * rdet, C_ * rdet
+            h11 = (H00 * H22 - H02 * H02) * rdet
+            h12 = (H01 * H02 - H00 * H12) * rdet
+            h22 = (H00 * H11 - H01 * H01) * rdet
         else:
-            Hinv = [[1.0 / H[0][0], 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
-        HGa = _mat3vec(Hinv, Ga)
-        Hq = [HGa[0] - ki / ci, HGa[1], HGa[2]]
-        if not fr[i]:
-            Hq = [Hq[0], 0.0, 0.0]
-        k66 += _dot3(Ga, HGa)
-        Bi = B[i]
-        BH = [_mat3vec(Hinv, row) for row in Bi]  # rows of B_i H^-1 (H^-1 symmetric)
+            h00, h01, h02, h11, h12, h22 = 1.0 / H00, 0.0, 0.0, 0.0, 0.0, 0.0
+        HGa0 = h00 * Ga0 + h01 * Ga1 + h02 * Ga2
+        HGa1 = h01 * Ga0 + h11 * Ga1 + h12 * Ga2
+        HGa2 = h02 * Ga0 + h12 * Ga1 + h22 * Ga2
+        k66 += Ga0 * HGa0 + Ga1 * HGa1 + Ga2 * HGa2
+        Hq0, Hq1, Hq2 = HGa0 - ki / ci, HGa1, HGa2
+        Bi = Bf[i]
+        bh = []
         for r in range(6):
-            br = BH[r]
-            Kr = K[r]
-            for q in range(r, 6):
-                Kr[q] += _dot3(br, Bi[q])
-            Kr[6] += _dot3(Bi[r], Hq)
-        Ws.append(W)
-        Wis.append(Wi)
-        lams.append(lam)
-        Hinvs.append(Hinv)
-        Hqs.append(Hq)
-        ratios.append(ratio)
+            c0, c1, c2 = Bi[3 * r], Bi[3 * r + 1], Bi[3 * r + 2]
+            bh.append(
+                (
+                    c0 * h00 + c1 * h01 + c2 * h02,
+                    c0 * h01 + c1 * h11 + c2 * h12,
+                    c0 * h02 + c1 * h12 + c2 * h22,
+                )
+            )
+            K6[r] += c0 * Hq0 + c1 * Hq1 + c2 * Hq2
+        idx = 0
+        for r in range(6):
+            e0, e1, e2 = bh[r]
+            for q_ in range(r, 6):
+                K[idx] += e0 * Bi[3 * q_] + e1 * Bi[3 * q_ + 1] + e2 * Bi[3 * q_ + 2]
+                idx += 1
+        blocks.append(
+            (
+                (W00, W01, W02, W11, W12, W22),
+                Wi,
+                lam,
+                (h00, h01, h02, h11, h12, h22),
+                (Hq0, Hq1, Hq2),
+                ratio,
+            )
+        )
+    Km = [[0.0] * 7 for _ in range(7)]
+    idx = 0
     for r in range(6):
-        for q in range(r):
-            K[r][q] = K[q][r]
-        K[6][r] = K[r][6]
-    K[6][6] = k66
-    fac = _lu(K)
+        for q_ in range(r, 6):
+            Km[r][q_] = Km[q_][r] = K[idx]
+            idx += 1
+        Km[r][6] = Km[6][r] = K6[r]
+    Km[6][6] = k66
+    fac = _lu(Km)
     if fac is None:
         return p, False, True
-    ctx = (Ws, lams, Hinvs, Hqs, fac, r1, r3, rs, rd)
+    ctx = (blocks, fac, r1s, r3, rss, rd)
 
     def direction(rc, rsc):
         return _direction(st, c, p, kappa, ctx, rc, rsc)
@@ -534,38 +621,60 @@ def _step(st: _Stance, c, p: _Point, kappa, tol):
         _du, _dd, _dy, dx, dz, ds, dzeta = d
         a = _BIG
         for i in range(k):
-            a = min(a, _cone_step(x[i], dx[i]), _cone_step(zc[i], dz[i]))
+            a = min(a, _cone_step(xs[i], dx[i]), _cone_step(zcs[i], dz[i]))
+            si, zi_, dsi, dzi = s[i], zeta[i], ds[i], dzeta[i]
             for j in range(m):
-                if ds[i][j] < 0:
-                    a = min(a, -s[i][j] / ds[i][j])
-                if dzeta[i][j] < 0:
-                    a = min(a, -zeta[i][j] / dzeta[i][j])
+                if dsi[j] < 0:
+                    a = min(a, -si[j] / dsi[j])
+                if dzi[j] < 0:
+                    a = min(a, -zi_[j] / dzi[j])
         return a
 
-    lam_lam = [_jordan(lam, lam) for lam in lams]
+    lam_lam = []
+    for blk in blocks:
+        l0, l1, l2 = blk[2]
+        lam_lam.append((l0 * l0 + l1 * l1 + l2 * l2, 2.0 * l0 * l1, 2.0 * l0 * l2))
     sz = [[s[i][j] * zeta[i][j] for j in range(m)] for i in range(k)]
     # predictor (affine scaling)
-    d = direction([[-a for a in ll] for ll in lam_lam], [[-a for a in row] for row in sz])
+    d = direction([(-a, -b_, -c_) for a, b_, c_ in lam_lam], [[-a for a in row] for row in sz])
     if d is None:
         return p, False, True
     a_aff = min(1.0, max_step(d))
     _du, _dd, _dy, dx, dz, ds, dzeta = d
     gap_aff = 0.0
     for i in range(k):
-        xi, zi, dxi, dzi = x[i], zc[i], dx[i], dz[i]
-        gap_aff += sum((xi[a] + a_aff * dxi[a]) * (zi[a] + a_aff * dzi[a]) for a in range(3))
+        x0, x1, x2 = xs[i]
+        z0, z1, z2 = zcs[i]
+        d0, d1, d2 = dx[i]
+        e0, e1, e2 = dz[i]
+        gap_aff += (x0 + a_aff * d0) * (z0 + a_aff * e0) + (x1 + a_aff * d1) * (z1 + a_aff * e1)
+        gap_aff += (x2 + a_aff * d2) * (z2 + a_aff * e2)
+        si, zi_, dsi, dzi = s[i], zeta[i], ds[i], dzeta[i]
         for j in range(m):
-            gap_aff += (s[i][j] + a_aff * ds[i][j]) * (zeta[i][j] + a_aff * dzeta[i][j])
+            gap_aff += (si[j] + a_aff * dsi[j]) * (zi_[j] + a_aff * dzi[j])
     sigma = min(max((max(gap_aff, 0.0) / max(gap, 1e-300)) ** 3, 0.0), 1.0)
     # corrector with the second-order term, in the scaled space
     sm = sigma * mu_c
     rc = []
     for i in range(k):
-        Wdx = _mat3vec(Ws[i], dx[i])
-        Wdz = _mat3vec(Wis[i], dz[i])
-        jj = _jordan(Wdz, Wdx)
+        W00, W01, W02, W11, W12, W22 = blocks[i][0]
+        V00, V01, V02, V11, V12, V22 = blocks[i][1]
+        d0, d1, d2 = dx[i]
+        e0, e1, e2 = dz[i]
+        a0 = W00 * d0 + W01 * d1 + W02 * d2
+        a1 = W01 * d0 + W11 * d1 + W12 * d2
+        a2 = W02 * d0 + W12 * d1 + W22 * d2
+        b0 = V00 * e0 + V01 * e1 + V02 * e2
+        b1 = V01 * e0 + V11 * e1 + V12 * e2
+        b2 = V02 * e0 + V12 * e1 + V22 * e2
         ll = lam_lam[i]
-        rc.append([sm - ll[0] - jj[0], -ll[1] - jj[1], -ll[2] - jj[2]])
+        rc.append(
+            (
+                sm - ll[0] - (a0 * b0 + a1 * b1 + a2 * b2),
+                -ll[1] - (b0 * a1 + a0 * b1),
+                -ll[2] - (b0 * a2 + a0 * b2),
+            )
+        )
     rsc = [[sm - sz[i][j] - ds[i][j] * dzeta[i][j] for j in range(m)] for i in range(k)]
     d = direction(rc, rsc)
     if d is None:
@@ -575,8 +684,7 @@ def _step(st: _Stance, c, p: _Point, kappa, tol):
         # a short step (lost centrality): a centring step instead (sigma = 0.5, no corrector)
         hm = 0.5 * mu_c
         alt = direction(
-            [[hm - ll[0], -ll[1], -ll[2]] for ll in lam_lam],
-            [[hm - a for a in row] for row in sz],
+            [(hm - a, -b_, -c_) for a, b_, c_ in lam_lam], [[hm - a for a in row] for row in sz]
         )
         if alt is not None:
             a_alt = min(1.0, 0.99 * max_step(alt))
@@ -586,10 +694,16 @@ def _step(st: _Stance, c, p: _Point, kappa, tol):
         return p, False, True
     du, ddelta, dy, _dx, dz, ds, dzeta = d
     new = _Point(
-        [[ui[a] + alpha * dui[a] for a in range(3)] for ui, dui in zip(u, du, strict=True)],
+        [
+            (a0 + alpha * d0, a1 + alpha * d1, a2 + alpha * d2)
+            for (a0, a1, a2), (d0, d1, d2) in zip(u, du, strict=True)
+        ],
         delta + alpha * ddelta,
         [y[r] + alpha * dy[r] for r in range(6)],
-        [[zi[a] + alpha * dzi[a] for a in range(3)] for zi, dzi in zip(z, dz, strict=True)],
+        [
+            (a0 + alpha * d0, a1 + alpha * d1, a2 + alpha * d2)
+            for (a0, a1, a2), (d0, d1, d2) in zip(z, dz, strict=True)
+        ],
         [
             [a + alpha * da for a, da in zip(si, dsi, strict=True)]
             for si, dsi in zip(s, ds, strict=True)
@@ -606,73 +720,103 @@ def _direction(st, c, p, kappa, ctx, rc, rsc):
     """The reduced (dy, d delta) solve and back-substitution for the complementarity right-hand
     sides ``rc`` (cones) and ``rsc`` (rows) (:func:`forcedist.interior._solve_direction`)."""
     k, m = st.k, st.m
-    B, G, rho, fr = st.B, st.G, st.rho, st.fr
-    _u, _delta, _y, zeta, s = p.u, p.delta, p.y, p.zeta, p.s
-    Ws, lams, Hinvs, Hqs, fac, r1, r3, rs, rd = ctx
-    rhs = [*r3, 0.0]
-    Wds, Hgs, rss = [], [], []
+    Bf, G, rho, fr = st.Bf, st.G, st.rho, st.fr
+    zeta, s = p.zeta, p.s
+    blocks, fac, r1s, r3, rss, rd = ctx
+    t0, t1, t2, t3, t4, t5 = r3
+    top6 = 0.0
     rhs_d = -rd
-    top = [0.0] * 6
+    Hgs, rsc_s = [], []
     for i in range(k):
-        dcomp = _arrow_solve(lams[i], rc[i])
-        Wd = _mat3vec(Ws[i], dcomp)
-        ci = c[i]
-        gv = [-r1[i][0] + ci * Wd[0], -r1[i][1] + Wd[1], -r1[i][2] + Wd[2]]
-        rsi = []
+        W, _Wi, lam, h, Hq, _ratio = blocks[i]
+        # arrow solve lam o d = rc_i
+        l0, l1, l2 = lam
+        r0, r1_, r2 = rc[i]
+        det = max(l0 * l0 - l1 * l1 - l2 * l2, 1e-300)
+        d0 = (l0 * r0 - l1 * r1_ - l2 * r2) / det
+        d1 = (r1_ - l1 * d0) / l0
+        d2 = (r2 - l2 * d0) / l0
+        W00, W01, W02, W11, W12, W22 = W
+        Wd0 = W00 * d0 + W01 * d1 + W02 * d2
+        Wd1 = W01 * d0 + W11 * d1 + W12 * d2
+        Wd2 = W02 * d0 + W12 * d1 + W22 * d2
+        a0, a1, a2 = r1s[i]
+        gv0 = -a0 + c[i] * Wd0
+        gv1 = -a1 + Wd1
+        gv2 = -a2 + Wd2
+        Gi, ri, si, zi_, rsi, rci = G[i], rho[i], s[i], zeta[i], rss[i], rsc[i]
+        e_i = []
         for j in range(m):
-            e = (rsc[i][j] + zeta[i][j] * rs[i][j]) / s[i][j]
-            rsi.append(e)
-            g = G[i][j]
-            gv[0] -= g[0] * e
-            gv[1] -= g[1] * e
-            gv[2] -= g[2] * e
-            rhs_d -= rho[i][j] * e
+            e = (rci[j] + zi_[j] * rsi[j]) / si[j]
+            e_i.append(e)
+            g0, g1, g2 = Gi[j]
+            gv0 -= g0 * e
+            gv1 -= g1 * e
+            gv2 -= g2 * e
+            rhs_d -= ri[j] * e
         if not fr[i]:
-            gv = [gv[0], 0.0, 0.0]
-        Hg = _mat3vec(Hinvs[i], gv)
-        rhs_d -= kappa[i] * Wd[0]
-        rhs[6] += _dot3(Hqs[i], gv)
-        Wds.append(Wd)
-        Hgs.append(Hg)
-        rss.append(rsi)
-    _bsum(B, Hgs, top)
-    for r in range(6):
-        rhs[r] += top[r]
-    rhs[6] -= rhs_d
-    sol = _lu_solve(fac, rhs)
+            gv1 = gv2 = 0.0
+        h00, h01, h02, h11, h12, h22 = h
+        Hg0 = h00 * gv0 + h01 * gv1 + h02 * gv2
+        Hg1 = h01 * gv0 + h11 * gv1 + h12 * gv2
+        Hg2 = h02 * gv0 + h12 * gv1 + h22 * gv2
+        rhs_d -= kappa[i] * Wd0
+        top6 += Hq[0] * gv0 + Hq[1] * gv1 + Hq[2] * gv2
+        p00, p01, p02, p10, p11, p12, p20, p21, p22, p30, p31, p32, p40, p41, p42, p50, p51, p52 = (
+            Bf[i]
+        )
+        t0 += p00 * Hg0 + p01 * Hg1 + p02 * Hg2
+        t1 += p10 * Hg0 + p11 * Hg1 + p12 * Hg2
+        t2 += p20 * Hg0 + p21 * Hg1 + p22 * Hg2
+        t3 += p30 * Hg0 + p31 * Hg1 + p32 * Hg2
+        t4 += p40 * Hg0 + p41 * Hg1 + p42 * Hg2
+        t5 += p50 * Hg0 + p51 * Hg1 + p52 * Hg2
+        Hgs.append((Hg0, Hg1, Hg2))
+        rsc_s.append(e_i)
+    sol = _lu_solve(fac, [t0, t1, t2, t3, t4, t5, top6 - rhs_d])
+    y0, y1, y2, y3, y4, y5, dd = sol
     if not all(math.isfinite(a) for a in sol):
         return None
-    dy, dd = sol[:6], sol[6]
     du, dx, dz, ds, dzeta = [], [], [], [], []
     for i in range(k):
+        p00, p01, p02, p10, p11, p12, p20, p21, p22, p30, p31, p32, p40, p41, p42, p50, p51, p52 = (
+            Bf[i]
+        )
+        b0 = p00 * y0 + p10 * y1 + p20 * y2 + p30 * y3 + p40 * y4 + p50 * y5
+        b1 = p01 * y0 + p11 * y1 + p21 * y2 + p31 * y3 + p41 * y4 + p51 * y5
+        b2 = p02 * y0 + p12 * y1 + p22 * y2 + p32 * y3 + p42 * y4 + p52 * y5
+        _W, _Wi, _lam, h, Hq, _ratio = blocks[i]
+        h00, h01, h02, h11, h12, h22 = h
+        Hg0, Hg1, Hg2 = Hgs[i]
+        u0 = Hg0 - Hq[0] * dd - (h00 * b0 + h01 * b1 + h02 * b2)
+        u1 = Hg1 - Hq[1] * dd - (h01 * b0 + h11 * b1 + h12 * b2)
+        u2 = Hg2 - Hq[2] * dd - (h02 * b0 + h12 * b1 + h22 * b2)
         ci = c[i]
-        Bty = _bt(B[i], dy)
-        HB = _mat3vec(Hinvs[i], Bty)
-        Hg, Hq = Hgs[i], Hqs[i]
-        dui = [Hg[a] - Hq[a] * dd - HB[a] for a in range(3)]
+        a0, a1, a2 = r1s[i]
+        acc0, acc1, acc2 = b0 + a0, b1 + a1, b2 + a2
+        Gi, ri, si, zi_, rsi, rci = G[i], rho[i], s[i], zeta[i], rss[i], rsc[i]
         if not fr[i]:
-            dui = [dui[0], 0.0, 0.0]
-        dxi = [ci * dui[0] - dd * kappa[i], dui[1], dui[2]]
-        if not fr[i]:
-            dxi = [dxi[0], 0.0, 0.0]
+            u1 = u2 = 0.0
         dsi, dzi = [], []
-        acc = [Bty[0] + r1[i][0], Bty[1] + r1[i][1], Bty[2] + r1[i][2]]
         for j in range(m):
-            g = G[i][j]
-            dsj = -rs[i][j] - _dot3(g, dui) - rho[i][j] * dd
-            dzj = (rsc[i][j] - zeta[i][j] * dsj) / s[i][j]
+            g0, g1, g2 = Gi[j]
+            dsj = -rsi[j] - (g0 * u0 + g1 * u1 + g2 * u2) - ri[j] * dd
+            dzj = (rci[j] - zi_[j] * dsj) / si[j]
             dsi.append(dsj)
             dzi.append(dzj)
-            acc[0] += g[0] * dzj
-            acc[1] += g[1] * dzj
-            acc[2] += g[2] * dzj
-        dzc = [acc[0] / ci, acc[1], acc[2]] if fr[i] else [acc[0], 0.0, 0.0]
-        du.append(dui)
-        dx.append(dxi)
-        dz.append(dzc)
+            acc0 += g0 * dzj
+            acc1 += g1 * dzj
+            acc2 += g2 * dzj
+        du.append((u0, u1, u2))
+        if fr[i]:
+            dx.append((ci * u0 - dd * kappa[i], u1, u2))
+            dz.append((acc0 / ci, acc1, acc2))
+        else:
+            dx.append((u0 - dd * kappa[i], 0.0, 0.0))
+            dz.append((acc0, 0.0, 0.0))
         ds.append(dsi)
         dzeta.append(dzi)
-    return du, dd, dy, dx, dz, ds, dzeta
+    return du, dd, [y0, y1, y2, y3, y4, y5], dx, dz, ds, dzeta
 
 
 def _inner(st, t, pt, tol, max_iter, kappa):

@@ -1,14 +1,15 @@
-"""The plain-float k >= 4 kernel (forcedist.interior_scalar) against an independent conic oracle.
+"""The plain-float kernel of one stance (forcedist.interior_scalar) against an independent oracle.
 
 Oracle: ``tests/_conic_oracle.py`` (``oracle_s_star``: cvxpy + Clarabel bisection, its own frames,
 cones and rows). On random 4-, 5-, 6- and 8-contact stances of the standard and the hard family
-(benchmarks/stance_families.py; seeds not used while the kernel was written), with cables, linear
-force limits, saturated cones and priorities over decades: the verdict must equal the oracle's,
-s* agree to 1e-6 (relative to max(1, s*)), and every answer pass
-forcedist.exact.verify_certificate in the problem's units (optimal: forces in exact equilibrium
-inside their cones at s* and inside every limit, the KKT dual bound L(y) >= s* - 1e-7;
-infeasible: a separating wrench, L = +inf). The vectorised kernel (forcedist.interior) is a second
-reference for s* (same formulation, other arithmetic).
+(benchmarks/stance_families.py; seeds not used while the kernel was written), with cables and
+linear force limits (also at three contacts, where the three-contact kernels do not apply),
+saturated cones and priorities over decades: the verdict must equal the oracle's, s* agree to
+1e-6 (relative to max(1, s*)), and every answer pass forcedist.exact.verify_certificate in the
+problem's units (optimal: forces in exact equilibrium inside their cones at s* and inside every
+limit, the KKT dual bound L(y) >= s* - 1e-7; infeasible: a separating wrench, L = +inf). The
+vectorised kernel (forcedist.interior) is a second reference for s* (same formulation, other
+arithmetic).
 """
 
 from __future__ import annotations
@@ -135,7 +136,7 @@ def test_infeasible_stances_get_a_separating_wrench():
 def test_cables():
     rng = np.random.default_rng(421)
     decided = feasible = 0
-    for k, cables in ((4, 1), (5, 1), (6, 2), (8, 3)):
+    for k, cables in ((3, 1), (4, 1), (5, 1), (6, 2), (8, 3)):
         for problem in problems(standard(4, k, 420 + k)):
             mu = problem.mu.copy()
             mu[rng.choice(k, cables, replace=False)] = 0.0
@@ -152,7 +153,7 @@ def test_cables():
                 along = np.sum(F * n, axis=-1)
                 assert np.all(along >= -1e-9 * q.load_scale)  # n . F >= 0, along n only
                 assert np.allclose(F, along[:, None] * n, atol=1e-9 * q.load_scale)
-    assert decided >= 12 and feasible >= 4
+    assert decided >= 16 and feasible >= 5
 
 
 def test_force_limits():
@@ -160,8 +161,8 @@ def test_force_limits():
 
     rng = np.random.default_rng(431)
     decided = binding = 0
-    for case in range(8):
-        k = (4, 5, 6, 8)[case % 4]
+    for case in range(10):
+        k = (3, 4, 5, 6, 8)[case % 5]
         fraction = (0.5, 0.85, 0.95, 3.0)[case % 4]
         problem = _limited(rng, k, fraction)
         result = solve_interior_scalar(problem)
@@ -177,7 +178,7 @@ def test_force_limits():
         assert problem.limit_violation(result.forces) <= 1e-9 * problem.load_scale
         free = solve_exact(problem.without_limits())
         binding += int(result.opening_scale > free.opening_scale + 1e-6)
-    assert decided >= 6 and binding >= 1
+    assert decided >= 8 and binding >= 1
 
 
 def test_max_force_caps():
@@ -261,10 +262,10 @@ def test_rigid_motion_and_order_do_not_change_the_answer():
 
 
 def test_declines_what_it_does_not_cover():
-    three = problems(standard(1, 3, 471))[0]
+    two = problems(standard(1, 2, 471))[0]
     many = problems(standard(1, MAX_CONTACTS + 1, 472))[0]
-    assert MIN_CONTACTS == 4
-    assert solve_interior_scalar(three) is None
+    assert MIN_CONTACTS == 3
+    assert solve_interior_scalar(two) is None
     assert solve_interior_scalar(many) is None
     four = problems(standard(1, 4, 473))[0]
     assert solve_interior_scalar(_with(four, mu=np.zeros(4))) is None  # no friction contact
