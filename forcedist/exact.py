@@ -11,10 +11,11 @@ formulation):
 and the margins follow from Eq. (24) at mu*_i = intermediate mu at s* (saturated cones: 0).
 
 Dispatch (the units first: :mod:`forcedist.units`): three contacts go to the plain-float
-kernel (:mod:`forcedist.exact_scalar`), then the vectorised dual Newton on one stance
-(:mod:`forcedist.exact_vector`); k >= 4 contacts, cables (mu = 0) and linear force limits to
-the conic interior point kernel (:mod:`forcedist.interior`, after the s* = 0 test of
-:mod:`forcedist.zero_opening`); whatever these leave to the general conic path and its KKT
+kernel (:mod:`forcedist.exact_scalar`; it declines about 1 hard stance in 1,500); what it
+declines, k >= 4 contacts, cables (mu = 0) and linear force limits to the conic interior point
+kernel (:func:`solve_interior_one`: :mod:`forcedist.interior_scalar` in plain floats, then
+:mod:`forcedist.interior`; k >= 4 after the s* = 0 test of :mod:`forcedist.zero_opening`);
+whatever these leave to the general conic path and its KKT
 polish (:func:`forcedist.polish.solve_general_polished`). Three contacts with limits are solved
 without them first (:func:`_solve_limited`). Every result carries ``extras["certificate"]``
 (JSON-able), checked by :func:`verify_certificate`, and ``extras["certified"]`` (the check's
@@ -212,12 +213,12 @@ def _solve(problem: ContactProblem, opening: str, fast: bool) -> ForceDistributi
         if result is not None:
             return result
         return solve_general_polished(problem, opening)
-    if fast and simple:
-        # the three-contact stances the scalar kernel declined: the vectorised dual Newton
-        # (forcedist.exact_vector) on this one stance, then the s* = 0 test; what they leave
-        # goes once to the interior kernel below (forcedist.batch.solve_batch would run its own
-        # interior and general stages first, and their answers were then solved again here)
-        result = _vector_one(problem, opening)
+    if fast and simple and problem.num_contacts != 3:
+        # two contacts: the s* = 0 test. (The three-contact stances the scalar kernel declined
+        # go straight to the interior kernel below, whose plain-float form,
+        # forcedist.interior_scalar, certifies them in ~5 ms; the vectorised dual Newton on one
+        # stance took 10-30 ms and certified about 1 in 6 of them.)
+        result = _zero_opening(problem, opening)
         if result is not None:
             return result
     result = solve_interior_one(problem, opening) if fast else None
@@ -510,88 +511,6 @@ def _zero_opening(problem: ContactProblem, opening: str) -> ForceDistribution | 
     margins = margins_from_mu_star(mu, mu_star)
     extras = {"solver": "zero", "certificate": {"kind": "zero", "upper": 0.0, "lower": 0.0}}
     return ForceDistribution(True, "exact", opening, 0.0, mu_star, forces, margins, True, extras)
-
-
-def _vector_one(problem: ContactProblem, opening: str) -> ForceDistribution | None:
-    """A stance without cables and limits: three contacts by the vectorised dual Newton
-    (:func:`forcedist.exact_vector.solve_vector`, N = 1; its KKT or separating-wrench
-    certificate is checked there), else (and two contacts) by the s* = 0 test
-    (:func:`_zero_opening`); None where both leave it undecided."""
-    from forcedist.exact_vector import INFEASIBLE, OPTIMAL, ZERO, solve_vector
-
-    loaded = np.any(problem.force != 0) or np.any(problem.moment != 0)
-    if problem.num_contacts == 3 and loaded:
-        vs = solve_vector(*_one_stance(problem), opening)
-        status = int(vs.status[0])
-        if status in (OPTIMAL, ZERO, INFEASIBLE):
-            solver = "zero" if status == ZERO else "newton"
-            return _from_kernel(
-                problem,
-                opening,
-                solver,
-                status != INFEASIBLE,
-                vs.forces[0],
-                float(vs.opening_scale[0]),
-                vs.dual_wrench[0],
-                vs.cone_multipliers[0],
-            )
-    return _zero_opening(problem, opening)
-
-
-def _from_kernel(
-    problem: ContactProblem,
-    opening: str,
-    solver: str,
-    feasible: bool,
-    forces: np.ndarray,
-    s_star: float,
-    y: np.ndarray,
-    lam: np.ndarray,
-) -> ForceDistribution:
-    """The result of a three-contact kernel's certified answer (``solver`` ``"newton"``: KKT
-    multipliers ``y``, ``lam`` or a separating wrench ``y``; ``"zero"``: s* = 0)."""
-    mu = problem.mu
-    if not feasible:
-        finite = bool(np.all(np.isfinite(y)))
-        verified = finite and lower_bound(problem, y, None, opening) == math.inf
-        if not verified:  # pragma: no cover - the fast path checks the same conditions
-            return solve_general(problem, opening)
-        extras: dict[str, Any] = {
-            "solver": solver,
-            "certificate": {
-                "kind": "separating_wrench",
-                "dual_wrench": y.tolist(),
-                "cap_multipliers": [0.0] * problem.num_contacts,
-                "verified": True,
-            },
-            "certified": True,  # checked above
-        }
-        return ForceDistribution(False, "exact", opening, None, mu.copy(), None, None, True, extras)
-    if solver == "newton":
-        s_star = upper_bound(problem, forces, opening)
-        certificate = {
-            "kind": "kkt",
-            "dual_wrench": y.tolist(),
-            "cone_multipliers": lam.tolist(),
-            "upper": s_star,
-            "lower": lower_bound(problem, y, None, opening, strict=False),
-        }
-    else:
-        certificate = {"kind": "zero", "upper": 0.0, "lower": 0.0}
-    mu_star = intermediate_mu(mu, problem.priorities, s_star, opening)
-    margins = margins_from_mu_star(mu, mu_star)
-    # (certified: the kernel checked this certificate)
-    extras = {"solver": solver, "certificate": certificate, "certified": True}
-    if problem.num_contacts == 3:
-        try:
-            from forcedist.component_frame import component_frame
-
-            frame = component_frame(problem)
-            p = frame.parameters_from_forces(forces)
-            extras["components"] = frame.components(p).to_dict()
-        except Exception:  # pragma: no cover - the component form is informative only
-            pass
-    return ForceDistribution(True, "exact", opening, s_star, mu_star, forces, margins, True, extras)
 
 
 def verify_certificate(

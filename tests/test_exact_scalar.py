@@ -314,14 +314,12 @@ def test_zero_opening_scale():
         use_dual=False,
     )
     assert batch.method[0] == "zero" and batch.opening_scale[0] == 0.0
-    # the same result as solve_exact's numpy path (the vectorised kernel, then s* = 0)
-    from forcedist.exact import _vector_one
-
-    reference = _vector_one(zero, "angle")
-    assert set(result.to_dict()) == set(reference.to_dict())
-    assert result.extras["certificate"] == reference.extras["certificate"]
-    assert np.allclose(result.forces, reference.forces, rtol=0, atol=1e-12 * np.max(np.abs(F)))
-    assert np.array_equal(result.margins, reference.margins)
+    # the same result as the vectorised kernel's (solve --batch's row of this stance)
+    reference = _vectorised_row(zero, "angle")
+    assert set(result.to_dict()) == set(reference) - {"line"}
+    assert result.extras["certificate"] == reference["certificate"]
+    assert np.allclose(result.forces, reference["forces"], rtol=0, atol=1e-12 * np.max(np.abs(F)))
+    assert np.array_equal(result.margins, reference["margins"])
     # a slightly perturbed load needs an opening: not the zero case
     off = ContactProblem.from_arrays(
         **dict(PAPER, force=wrench_F + np.array([0.05, 0.0, 0.0]), moment=wrench_M)
@@ -352,6 +350,17 @@ def test_zero_load():
     assert solve_exact(zero).opening_scale == 0.0
 
 
+def _vectorised_row(problem, opening):
+    """The vectorised kernel's answer for ``problem`` as ``solve --batch`` gives it
+    (:func:`forcedist.jsonl.exact_rows`; the result object of solve_exact, to_dict())."""
+    from forcedist.jsonl import exact_rows
+    from forcedist.problem_format import parse_problem
+
+    row = exact_rows([parse_problem(problem.to_dict())], opening)[0]
+    assert row is not None
+    return row
+
+
 def _infeasible_stances(N, seed):
     """random_stances with the load pushed off the support: many d_i < 0 (a foot would have to
     pull), some infeasible with every d_i > 0 (narrow cones), some feasible."""
@@ -367,9 +376,8 @@ def _infeasible_stances(N, seed):
 def test_infeasible_exit_agrees_with_solve_batch(opening):
     # the closed-form empty-section exit: same verdict as solve_batch on every stance it
     # answers, a separating wrench that verify_certificate (general.lower_bound = +inf) accepts,
-    # the result structure of solve_exact's numpy path, and y . w > 0 recomputed here
-    from forcedist.exact import _vector_one
-
+    # the result structure of the vectorised kernel's (solve --batch's row), and y . w > 0
+    # recomputed here
     N = 320
     pos, nrm, mu, force, moment, P = _infeasible_stances(N, 41 if opening == "angle" else 42)
     batch = solve_batch(pos, nrm, mu, force, moment, P, opening=opening)
@@ -394,11 +402,10 @@ def test_infeasible_exit_agrees_with_solve_batch(opening):
         vt = np.linalg.norm(v - vn[:, None] * problem.normals, axis=1)
         small = np.linalg.norm(v, axis=1) <= 1e-14 * max(1.0, np.linalg.norm(y))
         assert np.all(small | (vt <= vn / problem.mu + 1e-12 * np.linalg.norm(v, axis=1)))
-        reference = _vector_one(problem, opening)
-        assert not reference.feasible
-        assert result.to_dict().keys() == reference.to_dict().keys()
-        assert cert.keys() == reference.extras["certificate"].keys()
-        assert result.extras.keys() == reference.extras.keys()
+        reference = _vectorised_row(problem, opening)
+        assert not reference["feasible"]
+        assert set(result.to_dict()) == set(reference)
+        assert cert.keys() == reference["certificate"].keys()
         assert cert["kind"] == "separating_wrench" and cert["cap_multipliers"] == [0.0] * 3
         assert np.array_equal(result.mu_star, problem.mu)
         assert result.opening_scale is None and result.forces is None
