@@ -1032,8 +1032,11 @@ def solve_interior(
             near = (near_u, near_y, near_zeta, near_t, near_d)
             state = (u_hi, near, y_lo, zeta_lo, have_lo)
             _finish(oi, geo, state, (centre, length, load, m_user), angle, out, polish)
-    # s* ~ 0: forces along the normals alone (every contact a ray: one solve without cones)
-    tiny = np.nonzero((status == UNDECIDED) & ((hi <= 1e-4) | ~np.isfinite(hi)))[0]
+    # s* = 0 where the forces along the normals alone carry the load (every contact a ray: one
+    # solve without cones), tried on every stance still undecided: s* ~ 0 (hi <= 1e-4), a phase
+    # one that did not converge (many contacts: the squeeze runs to its cap), a search that did
+    # not close its bracket near 0 (before the costlier strict-bracket rerun below)
+    tiny = np.nonzero(status == UNDECIDED)[0]
     if tiny.size and np.any(friction[tiny]):
         rays = solve_interior(
             positions[tiny],

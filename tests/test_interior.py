@@ -234,17 +234,23 @@ def test_separating_wrenches_with_an_unused_contact_are_repaired(monkeypatch):
     assert np.all(solve_interior(*args, stances.moment).status == UNDECIDED)
 
 
-def test_many_contact_stances_with_zero_opening_are_decided_by_the_kernel():
-    """Twenty feet whose phase one at t_max runs to the squeeze cap (internal forces without
-    bound) and does not converge, but whose normal forces alone carry the load: s* = 0, which
-    the batch's least-squares test (forcedist.zero_opening, minimum norm) misses with a
-    14-dimensional null space. The kernel's rays-only solve decides them (they went to the
-    general path, which answered s* ~ 1e-10 uncertified). Oracle: the forces are along the
-    normals, nonnegative and in equilibrium, so the opening 0 is feasible and s* = 0."""
+@pytest.mark.parametrize(
+    ("k", "picks"),
+    [(20, [(40, 22, 35), (40, 23, 13)]), (16, [(60, 34, 55)])],
+)
+def test_many_contact_stances_with_zero_opening_are_decided_by_the_kernel(k, picks):
+    """Many feet whose normal forces alone carry the load (s* = 0), which the batch's
+    least-squares test (forcedist.zero_opening, minimum norm) misses with a 10- to
+    14-dimensional null space, and whose interior search does not settle: the phase one at
+    t_max runs to the squeeze cap (internal forces without bound) and does not converge
+    (k = 20), or the search's bracket stays open away from 0 (k = 16). The kernel's rays-only
+    solve, tried on every stance still undecided, decides them (they went to the general path,
+    which answered s* ~ 1e-10 to 2e-9 uncertified). Oracle: the forces are along the normals,
+    nonnegative and in equilibrium, so the opening 0 is feasible and s* = 0."""
     from forcedist.units import scale_stances
     from forcedist.zero_opening import normal_only_solution
 
-    picked = [hard(40, 20, 22).take([35]), hard(40, 20, 23).take([13])]
+    picked = [hard(n, k, seed).take([i]) for n, seed, i in picks]
     stances = type(picked[0])(*(np.concatenate(a) for a in zip(*picked, strict=True)))
     unit = stances.normals / np.linalg.norm(stances.normals, axis=-1, keepdims=True)
     sol = solve_interior(
@@ -253,7 +259,7 @@ def test_many_contact_stances_with_zero_opening_are_decided_by_the_kernel():
     pos_s, _f, _m, w_s, *_ = scale_stances(stances.positions, stances.force, stances.moment)
     assert not np.any(normal_only_solution(pos_s, unit, w_s)[0])
     assert np.all(sol.status == ZERO) and np.all(sol.opening_scale == 0.0)
-    for i in range(2):
+    for i in range(len(stances)):
         F = sol.forces[i]
         along = np.sum(F * unit[i], axis=-1)
         load = np.linalg.norm(stances.force[i]) + np.linalg.norm(stances.moment[i])
