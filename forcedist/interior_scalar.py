@@ -40,7 +40,8 @@ Method (as :func:`forcedist.interior.solve_interior` in its polish mode):
    ``y . w - sum zeta . b > 0``): the separating wrench.
 2. Newton's method on delta*(t) = 0 (``d delta*/dt = sum_i z_i0 c_i'(t) N_i``, the envelope
    theorem), safeguarded by the certified bracket [L(y), U(f)], warm-started, until the bracket
-   or the Newton correction is :data:`forcedist.interior.POLISH_FROM` (relative) wide.
+   or the Newton correction is :data:`forcedist.interior.POLISH_FROM` x max(:data:`CLOSE_FLOOR`,
+   s) wide.
 3. The KKT polish from the solved point nearest the root: Newton on the KKT system of
    ``min t`` on a guessed active set (:func:`forcedist.interior._polish` has the equations;
    4k + 7 + k m unknowns, one dense solve per step), the guesses of
@@ -93,6 +94,12 @@ MAX_CONTACTS = 12
 _INF = math.inf
 _HALF_PI = 0.5 * math.pi
 _BIG = 1e30
+#: The outer search hands over to the polish at a bracket (or Newton correction) of
+#: POLISH_FROM x max(CLOSE_FLOOR, s) (relative to s: priorities over decades give s* << 1, and
+#: the polish needs a start near the root relative to s*; forcedist.interior uses max(1, s)).
+#: Measured: standard 6- and 8-contact stances with priorities in {0.01, 1, 30} declined 7 of
+#: 12 -> 2 and 4 of 12, at ~5% more IPM iterations on the hard family.
+CLOSE_FLOOR = 0.1
 
 
 class _Stance(NamedTuple):
@@ -133,14 +140,6 @@ def _dot3(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def _mat3vec(M, v):
-    return [
-        M[0][0] * v[0] + M[0][1] * v[1] + M[0][2] * v[2],
-        M[1][0] * v[0] + M[1][1] * v[1] + M[1][2] * v[2],
-        M[2][0] * v[0] + M[2][1] * v[1] + M[2][2] * v[2],
-    ]
-
-
 def _bt(Bi, y):
     """B_i^T y (3,) of the 6 x 3 rows ``Bi``."""
     a0 = a1 = a2 = 0.0
@@ -161,23 +160,6 @@ def _bsum(B, us, out):
             row = Bi[r]
             out[r] += row[0] * u0 + row[1] * u1 + row[2] * u2
     return out
-
-
-def _sym3_inv(H):
-    """Inverse of a symmetric 3 x 3 matrix by the adjugate (nested lists)."""
-    a, b, c = H[0]
-    d, e, f = H[1][1], H[1][2], H[2][2]
-    A = d * f - e * e
-    Bc = c * e - b * f
-    C = b * e - c * d
-    D = a * f - c * c
-    E = b * c - a * e
-    F = a * d - b * b
-    det = a * A + b * Bc + c * C
-    if det == 0.0 or not math.isfinite(det):
-        return None
-    r = 1.0 / det
-    return [[A * r, Bc * r, C * r], [Bc * r, D * r, E * r], [C * r, E * r, F * r]]
 
 
 def _lu(K):
@@ -227,48 +209,6 @@ def _lu_solve(fac, rhs):
 
 
 # -- second-order cone blocks (Q^3) --------------------------------------------------------------
-
-
-def _nt(x, z):
-    """Nesterov-Todd scaling of one Q^3 block (as ECOS): W (symmetric, W^2 x = z), W^-1 and
-    lam = W x, with W = beta [[w0, w1^T], [w1, I + w1 w1^T / (1 + w0)]]."""
-    xn = math.sqrt(max(x[0] * x[0] - x[1] * x[1] - x[2] * x[2], 1e-300))
-    zn = math.sqrt(max(z[0] * z[0] - z[1] * z[1] - z[2] * z[2], 1e-300))
-    xb0, xb1, xb2 = x[0] / xn, x[1] / xn, x[2] / xn
-    zb0, zb1, zb2 = z[0] / zn, z[1] / zn, z[2] / zn
-    gamma = math.sqrt(max(0.5 * (1.0 + xb0 * zb0 + xb1 * zb1 + xb2 * zb2), 1e-300))
-    g2 = 2.0 * gamma
-    w0 = (zb0 + xb0) / g2
-    w1 = (zb1 - xb1) / g2
-    w2 = (zb2 - xb2) / g2
-    beta = math.sqrt(zn / xn)
-    q = 1.0 / (1.0 + w0)
-    a11 = 1.0 + w1 * w1 * q
-    a12 = w1 * w2 * q
-    a22 = 1.0 + w2 * w2 * q
-    W = [[beta * w0, beta * w1, beta * w2], [beta * w1, beta * a11, beta * a12]]
-    W.append([beta * w2, beta * a12, beta * a22])
-    ib = 1.0 / beta
-    Wi = [[ib * w0, -ib * w1, -ib * w2], [-ib * w1, ib * a11, ib * a12]]
-    Wi.append([-ib * w2, ib * a12, ib * a22])
-    return W, Wi, _mat3vec(W, x)
-
-
-def _jordan(a, b):
-    """a o b = (a . b, a0 b1 + b0 a1)."""
-    return [
-        a[0] * b[0] + a[1] * b[1] + a[2] * b[2],
-        a[0] * b[1] + b[0] * a[1],
-        a[0] * b[2] + b[0] * a[2],
-    ]
-
-
-def _arrow_solve(lam, r):
-    """d with lam o d = r."""
-    l0, l1, l2 = lam
-    det = max(l0 * l0 - l1 * l1 - l2 * l2, 1e-300)
-    d0 = (l0 * r[0] - l1 * r[1] - l2 * r[2]) / det
-    return [d0, (r[1] - l1 * d0) / l0, (r[2] - l2 * d0) / l0]
 
 
 def _cone_step(x, dx):
@@ -1221,8 +1161,8 @@ def _search(st: _Stance, tol=1e-9, max_solves=16) -> _Search:
                 geometric = spread and hi_a > 4.0 * lo_eff
                 t_new = math.sqrt(lo_eff * hi_a) if geometric else 0.5 * (lo + hi_a)
         width = hi_a - lo
-        closed = math.isfinite(width) and width <= POLISH_FROM * max(1.0, hi_a)
-        closed |= math.isfinite(newton) and abs(newton - t) <= POLISH_FROM * max(1.0, t)
+        closed = math.isfinite(width) and width <= POLISH_FROM * max(CLOSE_FLOOR, hi_a)
+        closed |= math.isfinite(newton) and abs(newton - t) <= POLISH_FROM * max(CLOSE_FLOOR, t)
         if closed or not math.isfinite(t_new):
             break
         # warm start at t_new: delta shifted so that the primal point stays inside the cones

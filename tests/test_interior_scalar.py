@@ -225,6 +225,22 @@ def test_saturated_cones_and_extreme_priorities():
     assert decided >= 12 and saturated >= 1
 
 
+@pytest.mark.parametrize("k", [6, 8])
+def test_priorities_over_three_decades_are_decided(k):
+    """Priorities in {0.01, 1, 30}: s* << 1 while t_max = 30; the search hands over to the polish
+    relative to s* (interior_scalar.CLOSE_FLOOR), so most such stances are decided here."""
+    rng = np.random.default_rng(7106 + k)
+    decided = 0
+    for problem in problems(standard(10, k, 7106 + k)):
+        q = _with(problem, priorities=rng.choice([0.01, 1.0, 30.0], k))
+        result = solve_interior_scalar(q)
+        if result is None:
+            continue
+        decided += 1
+        _check(q, result)
+    assert decided >= 7
+
+
 @pytest.mark.parametrize("scale", [1e-2, 1e2])
 def test_priorities_scaled_scale_s_star(scale):
     """sigma_i = P_i theta_i / phi_i and the saturation t >= P_i scale with the priorities:
