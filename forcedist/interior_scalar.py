@@ -169,8 +169,13 @@ def _lu(K):
     A = [row[:] for row in K]
     piv = list(range(n))
     for j in range(n):
-        p = max(range(j, n), key=lambda r: abs(A[r][j]))
-        if A[p][j] == 0.0 or not math.isfinite(A[p][j]):
+        p = j
+        best = abs(A[j][j])
+        for r in range(j + 1, n):
+            v = abs(A[r][j])
+            if v > best:
+                p, best = r, v
+        if best == 0.0 or not math.isfinite(best):
             return None
         if p != j:
             A[j], A[p] = A[p], A[j]
@@ -513,24 +518,72 @@ def _step(st: _Stance, c, p: _Point, kappa, tol):
         HGa2 = h02 * Ga0 + h12 * Ga1 + h22 * Ga2
         k66 += Ga0 * HGa0 + Ga1 * HGa1 + Ga2 * HGa2
         Hq0, Hq1, Hq2 = HGa0 - ki / ci, HGa1, HGa2
-        Bi = Bf[i]
-        bh = []
-        for r in range(6):
-            c0, c1, c2 = Bi[3 * r], Bi[3 * r + 1], Bi[3 * r + 2]
-            bh.append(
-                (
-                    c0 * h00 + c1 * h01 + c2 * h02,
-                    c0 * h01 + c1 * h11 + c2 * h12,
-                    c0 * h02 + c1 * h12 + c2 * h22,
-                )
-            )
-            K6[r] += c0 * Hq0 + c1 * Hq1 + c2 * Hq2
-        idx = 0
-        for r in range(6):
-            e0, e1, e2 = bh[r]
-            for q_ in range(r, 6):
-                K[idx] += e0 * Bi[3 * q_] + e1 * Bi[3 * q_ + 1] + e2 * Bi[3 * q_ + 2]
-                idx += 1
+        (
+            p00,
+            p01,
+            p02,
+            p10,
+            p11,
+            p12,
+            p20,
+            p21,
+            p22,
+            p30,
+            p31,
+            p32,
+            p40,
+            p41,
+            p42,
+            p50,
+            p51,
+            p52,
+        ) = Bf[i]
+        # rows of B_i H_i^-1 (H_i^-1 symmetric), then B_i H_i^-1 B_i^T (upper triangle) and B_i Hq_i
+        e00 = p00 * h00 + p01 * h01 + p02 * h02
+        e01 = p00 * h01 + p01 * h11 + p02 * h12
+        e02 = p00 * h02 + p01 * h12 + p02 * h22
+        K6[0] += p00 * Hq0 + p01 * Hq1 + p02 * Hq2
+        e10 = p10 * h00 + p11 * h01 + p12 * h02
+        e11 = p10 * h01 + p11 * h11 + p12 * h12
+        e12 = p10 * h02 + p11 * h12 + p12 * h22
+        K6[1] += p10 * Hq0 + p11 * Hq1 + p12 * Hq2
+        e20 = p20 * h00 + p21 * h01 + p22 * h02
+        e21 = p20 * h01 + p21 * h11 + p22 * h12
+        e22 = p20 * h02 + p21 * h12 + p22 * h22
+        K6[2] += p20 * Hq0 + p21 * Hq1 + p22 * Hq2
+        e30 = p30 * h00 + p31 * h01 + p32 * h02
+        e31 = p30 * h01 + p31 * h11 + p32 * h12
+        e32 = p30 * h02 + p31 * h12 + p32 * h22
+        K6[3] += p30 * Hq0 + p31 * Hq1 + p32 * Hq2
+        e40 = p40 * h00 + p41 * h01 + p42 * h02
+        e41 = p40 * h01 + p41 * h11 + p42 * h12
+        e42 = p40 * h02 + p41 * h12 + p42 * h22
+        K6[4] += p40 * Hq0 + p41 * Hq1 + p42 * Hq2
+        e50 = p50 * h00 + p51 * h01 + p52 * h02
+        e51 = p50 * h01 + p51 * h11 + p52 * h12
+        e52 = p50 * h02 + p51 * h12 + p52 * h22
+        K6[5] += p50 * Hq0 + p51 * Hq1 + p52 * Hq2
+        K[0] += e00 * p00 + e01 * p01 + e02 * p02
+        K[1] += e00 * p10 + e01 * p11 + e02 * p12
+        K[2] += e00 * p20 + e01 * p21 + e02 * p22
+        K[3] += e00 * p30 + e01 * p31 + e02 * p32
+        K[4] += e00 * p40 + e01 * p41 + e02 * p42
+        K[5] += e00 * p50 + e01 * p51 + e02 * p52
+        K[6] += e10 * p10 + e11 * p11 + e12 * p12
+        K[7] += e10 * p20 + e11 * p21 + e12 * p22
+        K[8] += e10 * p30 + e11 * p31 + e12 * p32
+        K[9] += e10 * p40 + e11 * p41 + e12 * p42
+        K[10] += e10 * p50 + e11 * p51 + e12 * p52
+        K[11] += e20 * p20 + e21 * p21 + e22 * p22
+        K[12] += e20 * p30 + e21 * p31 + e22 * p32
+        K[13] += e20 * p40 + e21 * p41 + e22 * p42
+        K[14] += e20 * p50 + e21 * p51 + e22 * p52
+        K[15] += e30 * p30 + e31 * p31 + e32 * p32
+        K[16] += e30 * p40 + e31 * p41 + e32 * p42
+        K[17] += e30 * p50 + e31 * p51 + e32 * p52
+        K[18] += e40 * p40 + e41 * p41 + e42 * p42
+        K[19] += e40 * p50 + e41 * p51 + e42 * p52
+        K[20] += e50 * p50 + e51 * p51 + e52 * p52
         blocks.append(
             (
                 (W00, W01, W02, W11, W12, W22),
@@ -715,8 +768,8 @@ def _direction(st, c, p, kappa, ctx, rc, rsc):
         rsc_s.append(e_i)
     sol = _lu_solve(fac, [t0, t1, t2, t3, t4, t5, top6 - rhs_d])
     y0, y1, y2, y3, y4, y5, dd = sol
-    if not all(math.isfinite(a) for a in sol):
-        return None
+    if not math.isfinite(y0 + y1 + y2 + y3 + y4 + y5 + dd):
+        return None  # (an overflowing sum is a failure too)
     du, dx, dz, ds, dzeta = [], [], [], [], []
     for i in range(k):
         p00, p01, p02, p10, p11, p12, p20, p21, p22, p30, p31, p32, p40, p41, p42, p50, p51, p52 = (
