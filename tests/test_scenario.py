@@ -833,3 +833,174 @@ def test_wall_holds_start_needs_the_holds_friction():
     assert 0.1 < least_mu < 0.4, least_mu
     assert _cvxpy_stands(_with_friction(problem, 1.05 * hi, torque_rows=False))
     assert not _cvxpy_stands(_with_friction(problem, 0.95 * lo, torque_rows=False))
+
+
+def _flat_data(**sections):
+    """A minimal scenario mapping (solo12 on a 2 m plane, auto start), sections replaced."""
+    data = {
+        "robot": {"name": "solo12"},
+        "surfaces": [{"type": "plane", "mu": 0.6, "size": [2.0, 2.0]}],
+        "start": {"position": [0.0, 0.0], "footholds": "auto"},
+        "goal": {"position": [0.3, 0.0, 0.23], "tolerance": 0.05},
+    }
+    data.update(sections)
+    return data
+
+
+def test_a_foothold_normal_has_no_negative_zero():
+    """A normal made by negating one (-(0, 0, -1) = (-0.0, -0.0, 1)) is stored with +0.0, so
+    its printed and JSON forms do not depend on how it was computed."""
+    foothold = Foothold([0.0, 0.0, 0.0], -np.array([0.0, 0.0, -2.0]), 0.6, "ground")
+    np.testing.assert_array_equal(foothold.normal, [0.0, 0.0, 1.0])
+    assert not np.any(np.signbit(foothold.normal))
+    assert json.dumps(foothold.normal.tolist()) == "[0.0, 0.0, 1.0]"
+
+
+def test_the_goal_ball_is_closed():
+    """``reached`` is ``|p - goal| <= tolerance``: a base exactly at the tolerance (0.5 m along
+    x from the origin, exact in binary) has reached it, one 1e-12 m further has not."""
+    from scenarios.scenario import Goal
+
+    goal = Goal(np.zeros(3), 0.5)
+    assert goal.reached([0.5, 0.0, 0.0])
+    assert not goal.reached([0.5 + 1e-12, 0.0, 0.0])
+
+
+def test_a_name_with_a_slash_is_not_a_shipped_scenario(tmp_path, monkeypatch):
+    """Shipped names are file stems in the package's data folder; "../data/flat" (which would
+    reach flat.toml from that folder) is neither an existing file nor such a name."""
+    monkeypatch.chdir(tmp_path)
+    assert scenario_path("flat").name == "flat.toml"
+    with pytest.raises(errors.UnknownScenarioError, match=r"'\.\./data/flat'"):
+        scenario_path("../data/flat")
+
+
+def test_an_incline_without_start_and_sides_is_the_primitive_default():
+    """An ``incline`` surface that gives neither ``start`` nor ``sides`` is the one of
+    ``primitives.incline``'s defaults: lower edge centred on the origin, with its sides; its
+    angle is in (0, 89] degrees (0 is a plane, not an incline)."""
+    from scenarios import primitives
+
+    incline = {"type": "incline", "mu": 0.7, "angle_deg": 20.0, "length": 1.0, "width": 0.8}
+    data = _flat_data(
+        surfaces=[{"type": "plane", "mu": 0.6, "size": [2.0, 2.0], "center": [-1.0, 0, 0]}, incline]
+    )
+    surface = parse_scenario(data).terrain.surfaces[1]
+    expected = primitives.incline(
+        "x", 0.7, angle=math.radians(20.0), length=1.0, width=0.8, start=(0, 0, 0), sides=True
+    )
+    np.testing.assert_allclose(surface.mesh.vertices, expected.mesh.vertices, atol=1e-12)
+    np.testing.assert_array_equal(surface.mesh.faces, expected.mesh.faces)
+    slope_only = primitives.incline(
+        "x", 0.7, angle=math.radians(20.0), length=1.0, width=0.8, sides=False
+    )
+    assert len(slope_only.mesh.faces) < len(expected.mesh.faces)  # sides make a difference
+    for angle, message in ((0.0, "must be > 0.0"), (90.0, "must be <= 89.0")):  # 0 < angle <= 89
+        data["surfaces"][1]["angle_deg"] = angle
+        with pytest.raises(errors.InvalidValueError, match=r"surfaces\[1\]\.angle_deg") as info:
+            parse_scenario(data)
+        assert message in str(info.value)
+
+
+def test_actuator_limits_below_one_newton_metre_are_allowed_and_zero_is_not():
+    """An actuator limit is any L > 0 (N m): 0.4 N m (a small servo) is a limit, 0 is not."""
+    data = _flat_data(robot={"name": "solo12", "actuator_limits": {"*_HAA": 0.4}})
+    model = parse_scenario(data).robot.model
+    haa = [
+        model.joints[j].idx_v for j in range(1, model.njoints) if model.names[j].endswith("_HAA")
+    ]
+    np.testing.assert_allclose(model.effortLimit[haa], 0.4, rtol=0, atol=1e-12)
+    data["robot"]["actuator_limits"] = {"*_HAA": 0.0}
+    with pytest.raises(errors.InvalidValueError, match=r"robot\.actuator_limits\.\*_HAA.*> 0"):
+        parse_scenario(data)
+
+
+def test_an_unreachable_explicit_start_foothold_names_the_ik_residual_and_reason():
+    """LF's start foothold 0.45 m ahead of its standing position: the StartStanceError (key
+    ``start.footholds.LF``) ends with the residual and the reason of solve_stance_ik at that
+    base pose and those footholds (recomputed here)."""
+    robot = robots.load_robot("solo12")
+    z = robot.standing_height
+    pose = robots.BasePose.from_xyz_rpy([0.0, 0.0, z], [0.0, 0.0, 0.0])
+    feet = robots.foot_positions_in_world(robot, robot.q_with(pose))
+    points = {leg: [feet[i, 0], feet[i, 1], 0.0] for i, leg in enumerate(robot.leg_names)}
+    points["LF"] = [feet[0, 0] + 0.45, feet[0, 1], 0.0]
+    expected = robots.solve_stance_ik(
+        robot, pose, {leg: (p, [0.0, 0.0, 1.0]) for leg, p in points.items()}
+    )
+    assert expected.failed_leg == "LF"
+    lf = expected.legs["LF"]
+    assert lf.reason and lf.residual > 0.05
+    start = {
+        "position": [0.0, 0.0, z],
+        "footholds": {leg: [float(v) for v in p] for leg, p in points.items()},
+    }
+    with pytest.raises(errors.StartStanceError) as info:
+        parse_scenario(_flat_data(start=start))
+    assert info.value.key == "start.footholds.LF"
+    assert str(info.value).endswith(f"(residual {lf.residual:.3g} m, {lf.reason})")
+
+
+def test_terrain_facing_downwards_names_the_leg_above_it():
+    """A downward-facing plate 5 cm above the ground under RH only (the last leg): the ray from
+    above hits it first, its normal has n_z = -1 <= 1e-6, and the SettleError names RH and
+    says it never reached the terrain."""
+    robot = robots.load_robot("solo12")
+    level = robots.BasePose.from_xyz_rpy([0.0, 0.0, robot.standing_height], [0.0, 0.0, 0.0])
+    rh = robots.foot_positions_in_world(robot, robot.q_with(level))[robot.leg_names.index("RH")]
+    terrain = Terrain(
+        (
+            plane("ground", 0.8, size=(2.0, 2.0)),
+            plane("ceiling", 0.8, size=(0.1, 0.1), center=(rh[0], rh[1], 0.05), rpy=(np.pi, 0, 0)),
+        )
+    )
+    np.testing.assert_allclose(terrain.surfaces[1].mesh.face_normals[:, 2], -1.0, atol=1e-12)
+    with pytest.raises(SettleError, match="the terrain under leg RH faces downwards") as info:
+        settle_on_terrain(robot, terrain, [0.0, 0.0])
+    assert info.value.leg == "RH" and not info.value.reached_terrain
+
+
+def test_a_zero_force_cap_is_refused_and_a_zero_com_margin_is_allowed():
+    """``max_normal_force`` is a cap > 0 (N; 0 would forbid standing); ``min_com_margin`` is a
+    distance >= 0 (m; 0 accepts a CoM on the support polygon's edge)."""
+    with pytest.raises(errors.InvalidValueError, match=r"planner\.max_normal_force.*> 0"):
+        parse_scenario(_flat_data(planner={"max_normal_force": 0.0}))
+    scenario = parse_scenario(_flat_data(planner={"min_com_margin": 0.0}))
+    assert scenario.settings.min_com_margin == 0.0
+    with pytest.raises(errors.InvalidValueError, match=r"planner\.min_com_margin.*>= 0"):
+        parse_scenario(_flat_data(planner={"min_com_margin": -0.01}))
+
+
+def test_an_empty_tether_name_is_refused():
+    tether = {"name": "", "anchor": [0.0, 0.0, 2.0], "max_tension": 10.0}
+    with pytest.raises(errors.InvalidValueError, match=r"tethers\[0\]\.name: must not be empty"):
+        parse_scenario(_flat_data(tethers=[tether]))
+
+
+def test_a_leg_without_a_priority_in_the_settings_gets_priority_one():
+    """``PlannerSettings.priorities`` may name some legs only (a program building its own
+    settings): the others have the paper's default P_i = 1 (Eq. 15)."""
+    from scenarios.scenario import PlannerSettings, stance_problem
+
+    scenario = load_scenario("flat")
+    start = scenario.start
+    problem = stance_problem(
+        scenario.robot,
+        start.base_pose,
+        start.q,
+        start.footholds,
+        PlannerSettings(priorities={"LH": 3.0}),
+    )
+    np.testing.assert_array_equal(problem.priorities, [1.0, 1.0, 3.0, 1.0])
+
+
+def test_min_margin_is_none_for_an_infeasible_verdict_whatever_the_margins():
+    """``min_margin`` reads the verdict first: a distribution marked infeasible has no margin
+    even if it carries margins, and a feasible one without margins has none either."""
+    import dataclasses
+
+    scenario = load_scenario("flat")
+    result = start_force_distribution(scenario)
+    assert result.feasible and min_margin(result) == pytest.approx(np.min(result.margins))
+    assert min_margin(dataclasses.replace(result, feasible=False)) is None
+    assert min_margin(dataclasses.replace(result, margins=None)) is None
