@@ -53,6 +53,7 @@ paths.
 from __future__ import annotations
 
 import contextlib
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -93,6 +94,10 @@ ZERO_RELS = (1e-4, 1e-3, 1e-2, 3e-2, 1e-1)
 POLISH_REG = 1e-8
 #: More contacts than this skip the polish (dense KKT matrix) for the strict bracket.
 POLISH_MAX_K = 24
+#: The polish gives a stance up after this many Newton steps along which its residual did not
+#: decrease at all (8 halvings): on hard k = 5..8 stances those end converged in ~3% of cases
+#: (a wrong active set), and each such step costs 9 evaluations of the KKT system.
+POLISH_STALLS = 3
 #: Widening of every friction cone's c_i = tan(tau_i) in the separating-wrench retry at t_max
 #: (a stance found infeasible whose dual iterate misses a real dual cone by round-off): the
 #: dual cones of the wider cones lie strictly inside the real ones. Only the sign of the
@@ -165,7 +170,7 @@ def _nt_scaling(x, z):
     zn = np.sqrt(np.maximum(z[..., 0] ** 2 - z[..., 1] ** 2 - z[..., 2] ** 2, 1e-300))
     xb = x / xn[..., None]
     zb = z / zn[..., None]
-    gamma = np.sqrt(np.maximum(0.5 * (1.0 + np.sum(xb * zb, axis=-1)), 1e-300))
+    gamma = np.sqrt(np.maximum(0.5 * (1.0 + _dot3(xb, zb)), 1e-300))
     wb = zb.copy()
     wb[..., 0] += xb[..., 0]
     wb[..., 1:] -= xb[..., 1:]
@@ -188,10 +193,16 @@ def _nt_scaling(x, z):
     return W, Winv, np.einsum("...ij,...j->...i", W, x)
 
 
+def _dot3(a, b):
+    """a . b over the last axis of length 3, summed in numpy's order ((a0 b0 + a1 b1) + a2 b2)
+    without a reduction over a short strided axis."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def _jordan(a, b):
     """a o b = (a . b, a0 b1 + b0 a1)."""
     out = a[..., 0:1] * b + b[..., 0:1] * a
-    out[..., 0] = (a * b).sum(axis=-1)
+    out[..., 0] = _dot3(a, b)
     return out
 
 
@@ -199,9 +210,10 @@ def _arrow_solve(lam, r):
     """d with lam o d = r."""
     l0 = lam[..., 0]
     l1 = lam[..., 1:]
-    det = np.maximum(l0 * l0 - (l1 * l1).sum(axis=-1), 1e-300)
+    la, lb = lam[..., 1], lam[..., 2]
+    det = np.maximum(l0 * l0 - (la * la + lb * lb), 1e-300)
     d = np.empty(r.shape, dtype=np.result_type(lam, r))
-    d0 = (l0 * r[..., 0] - (l1 * r[..., 1:]).sum(axis=-1)) / det
+    d0 = (l0 * r[..., 0] - (la * r[..., 1] + lb * r[..., 2])) / det
     d[..., 0] = d0
     d[..., 1:] = (r[..., 1:] - l1 * d0[..., None]) / l0[..., None]
     return d
@@ -260,13 +272,27 @@ def _Gu(G, u):
     return np.matmul(G, u[..., None])[..., 0]
 
 
+try:  # numpy's stacked LU solve without its raise on a singular block (numpy >= 1.8)
+    from numpy.linalg import _umath_linalg
+
+    _STACKED_SOLVE = _umath_linalg.solve
+except (ImportError, AttributeError):  # pragma: no cover (a numpy without it: the public path)
+    _STACKED_SOLVE = None
+
+
 def _safe_solve(A, b):
     """np.linalg.solve of stacked systems (M, n, n) x = (M, n); NaN rows where singular.
 
-    LAPACK's LU (``gesv``) stops the whole stack at one exactly singular block: those blocks
-    are found by the same LU's determinant sign (``slogdet``: sign 0 iff a pivot is exactly
-    zero, no under- or overflow), replaced by the identity for one more stacked solve and
-    answered NaN (every other block's solution is the one it has alone)."""
+    np.linalg.solve runs LAPACK's LU (``gesv``) block by block, fills a singular block's
+    solution with NaN and then raises for the whole stack: its gufunc
+    (``numpy.linalg._umath_linalg.solve``, what np.linalg.solve calls) is called here directly
+    with the floating-point warnings ignored, so every block gets the solution it has alone in
+    one pass. Without that gufunc: singular blocks found by the same LU's determinant sign
+    (``slogdet``: sign 0 iff a pivot is exactly zero), replaced by the identity for one more
+    stacked solve and answered NaN."""
+    if _STACKED_SOLVE is not None and A.dtype == np.float64 and b.dtype == np.float64:
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
+            return _STACKED_SOLVE(A, b[..., None], signature="dd->d")[..., 0]
     try:
         return np.linalg.solve(A, b[..., None])[..., 0]
     except np.linalg.LinAlgError:
@@ -608,7 +634,32 @@ def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa, sharp=True):
     alpha = np.minimum(1.0, 0.99 * max_step(dx, dz, ds, dzeta))
     # a short step (lost centrality): a centring step instead (sigma = 0.5, no corrector)
     short = alpha < 0.2
-    if short.any():
+    if short.any() and K.dtype == np.float64 and REFINE == 0:
+        # (only the short stances' rows: their direction is the same as in a full solve)
+        sh = np.nonzero(short)[0]
+        ctx_s = (*(a[sh] for a in ctx[:-1]), any_cab)
+        half = (0.5 * mu_c[sh])[:, None, None]
+        alt = _solve_direction(
+            ctx_s,
+            half * _E0 - lam_lam[sh],
+            half - s[sh] * zeta[sh],
+            r1[sh],
+            r3[sh],
+            rs_eq[sh],
+            rd[sh],
+        )
+        dx_s, dz_s, ds_s, dzeta_s = alt[3:]
+        a_alt = _cone_step(xz[sh], np.concatenate([dx_s, dz_s], axis=1)).min(axis=-1)
+        a_alt = np.minimum(
+            a_alt, _pos_step(sz[sh], np.concatenate([ds_s, dzeta_s], axis=2)).min(axis=(1, 2))
+        )
+        a_alt = np.minimum(1.0, 0.99 * a_alt)
+        use = a_alt > alpha[sh]
+        rows = sh[use]
+        for a, b_ in zip((du, dd, dy, dx, dz, ds, dzeta), alt, strict=True):
+            a[rows] = b_[use]
+        alpha[rows] = a_alt[use]
+    elif short.any():
         target = (0.5 * mu_c)[:, None, None] * _E0
         alt = direction(target - lam_lam, (0.5 * mu_c)[:, None, None] - s * zeta)
         a_alt = np.minimum(1.0, 0.99 * max_step(*alt[3:]))
@@ -799,13 +850,27 @@ def solve_interior(
                         p.y[infe][sep], centre[done], length[done], load[done]
                     )
                     out_zeta[done] = p.zeta[infe][sep][..., :m_user] / load[done, None, None]
-                    # not strict (a contact's dual vector just outside its dual cone: the dual
-                    # optimum on that cone's edge, approached within the sharp stop's residual):
-                    # once more at t_max with every friction cone widened, whose dual cones lie
-                    # strictly inside the real ones; its dual is checked against the real cones
+                    # not strict: a contact's dual vector v_j outside its real dual cone by
+                    # round-off, either ~0 (a contact the wrench does not use: its angle is
+                    # noise) or on the cone's edge (approached within the sharp stop's
+                    # residual). First the wrench repaired (_repair_wrench), then once more at
+                    # t_max with every friction cone widened, whose dual cones lie strictly
+                    # inside the real ones (and that dual repaired too); every candidate is
+                    # checked against the real cones (_farkas)
                     wi = np.nonzero(~sep)[0]
                     if wi.size:
                         gw = g.take(infe).take(wi)
+                        yw, zw = p.y[infe][wi], p.zeta[infe][wi]
+                        yr = _repair_wrench(gw, yw, zw)
+                        Lr = _farkas(gw, yr, zw, angle, strict=True)
+                        okr = np.isinf(Lr) & (Lr > 0)
+                        done = ii[wi[okr]]
+                        status[done] = INFEASIBLE
+                        out_lower[done] = np.inf
+                        out_y[done] = _to_original(yr[okr], centre[done], length[done], load[done])
+                        out_zeta[done] = zw[okr][..., :m_user] / load[done, None, None]
+                        wi, gw = wi[~okr], gw.take(~okr)
+                    if wi.size:
                         tw = t[ii[wi]]
                         cw = np.where(gw.friction, _opening(tw, gw.phi, gw.mu, gw.P, angle)[0], 1)
                         cw = cw * np.where(gw.friction, WIDEN_SEPARATE, 1.0)
@@ -820,14 +885,18 @@ def solve_interior(
                             widen=WIDEN_SEPARATE,
                         )
                         iters[ii[wi]] += itw
-                        Lw = _farkas(gw, pw.y, pw.zeta, angle, strict=True)
+                        yw = pw.y
+                        Lw = _farkas(gw, yw, pw.zeta, angle, strict=True)
+                        fix = ~(np.isinf(Lw) & (Lw > 0))
+                        if fix.any():
+                            yw = yw.copy()
+                            yw[fix] = _repair_wrench(gw.take(fix), yw[fix], pw.zeta[fix])
+                            Lw[fix] = _farkas(gw.take(fix), yw[fix], pw.zeta[fix], angle, True)
                         okw = convw & (pw.delta < 0) & np.isinf(Lw) & (Lw > 0)
                         done = ii[wi[okw]]
                         status[done] = INFEASIBLE
                         out_lower[done] = np.inf
-                        out_y[done] = _to_original(
-                            pw.y[okw], centre[done], length[done], load[done]
-                        )
+                        out_y[done] = _to_original(yw[okw], centre[done], length[done], load[done])
                         out_zeta[done] = pw.zeta[okw][..., :m_user] / load[done, None, None]
                 better = lo[ii] < L
                 lo[ii[better]] = L[better]
@@ -964,7 +1033,7 @@ def solve_interior(
             state = (u_hi, near, y_lo, zeta_lo, have_lo)
             _finish(oi, geo, state, (centre, length, load, m_user), angle, out, polish)
     # s* ~ 0: forces along the normals alone (every contact a ray: one solve without cones)
-    tiny = np.nonzero((status == UNDECIDED) & (hi <= 1e-4))[0]
+    tiny = np.nonzero((status == UNDECIDED) & ((hi <= 1e-4) | ~np.isfinite(hi)))[0]
     if tiny.size and np.any(friction[tiny]):
         rays = solve_interior(
             positions[tiny],
@@ -1103,6 +1172,29 @@ def _farkas(g: _Geometry, y, zeta, angle, strict=True):
     L = np.min(lim, axis=-1)
     ok = margin > 0 if strict else margin >= -1e-12 * (1 + np.max(np.abs(y), axis=-1))
     return np.where(ok, L, -np.inf)
+
+
+def _repair_wrench(g: _Geometry, y, zeta):
+    """A candidate separating wrench y' = y + d near y (scaled units) whose dual vectors
+    v_j = B_j^T y' + G_j^T zeta_j (cap row dropped) lie on their cones' axes for the contacts j
+    where they miss the real dual cone (room_j = pi/2 - angle(v_j, n_j) < phi_j; a cable: v_jN
+    < 0): d is the least-norm solution of ``B_j^T d = |v_j| e0 - v_j`` over those contacts
+    (exact for up to two of them). The change is of the size of those |v_j| (~0 for a contact
+    the wrench does not use, the round-off for one on its cone's edge), so the other contacts'
+    v_i and y . w - zeta . b barely move; the caller accepts y' only where its Farkas bound
+    (:func:`_farkas`) is +inf."""
+    zu = zeta.copy()
+    zu[..., -1] = 0.0
+    v = np.einsum("nkra,nr->nka", g.B, y) + np.einsum("nkma,nkm->nka", g.G, zu)
+    vt = np.sqrt(v[..., 1] ** 2 + v[..., 2] ** 2)
+    room = np.pi / 2 - np.arctan2(vt, v[..., 0])
+    bad = np.where(g.friction, room < g.phi * (1.0 + 1e-9), v[..., 0] < 0.0)
+    target = np.linalg.norm(v, axis=-1)[..., None] * _E0 - v
+    M, k = bad.shape
+    A = np.where(bad[..., None, None], np.swapaxes(g.B, -1, -2), 0.0).reshape(M, 3 * k, 6)
+    rhs = np.where(bad[..., None], target, 0.0).reshape(M, 3 * k)
+    d = np.einsum("nij,nj->ni", np.linalg.pinv(A), rhs)
+    return y + d
 
 
 def _to_original(ys, centre, length, load):
@@ -1381,24 +1473,57 @@ def _kkt_system(c: _KKT, x, angle, jac=True):
     cone_g = np.where(cone[..., None], gr, 0.0)
     cone_t = np.where(cone, -t1, 0.0)
     cone_l = np.where(cone, 0.0, 1.0)
-    for i in range(k):
-        r0 = 6 + 3 * i
-        ci = slice(3 * i, 3 * i + 3)
-        J[:, r0 : r0 + 3, ci] = blk_u[:, i]
-        J[:, r0 : r0 + 3, iy:il] = by[:, i]
-        J[:, r0 : r0 + 3, il + i] = grf[:, i]
-        J[:, r0 : r0 + 3, iz + m * i : iz + m * (i + 1)] = gz[:, i]
-        J[:, :6, ci] = c.B[:, i]
-        J[:, rc + i, ci] = cone_g[:, i]
-        J[:, rc + i, it_] = cone_t[:, i]
-        J[:, rc + i, il + i] = cone_l[:, i]
-        for j in range(m):
-            r_ = rl + m * i + j
-            J[:, r_, ci] = np.where(rows[:, i, j, None], c.G[:, i, j], 0.0)
-            J[:, r_, iz + m * i + j] = np.where(rows[:, i, j], 0.0, 1.0)
-    J[:, rt, it_] = np.sum(ll * t2, axis=-1)
-    J[:, rt, il:iz] = t1
+    grows = np.where(rows[..., None], c.G, 0.0)
+    lim_l = np.where(rows, 0.0, 1.0)
+    t_row = np.sum(ll * t2, axis=-1)
+    # every block into its place with one scatter (the entries are disjoint, see _kkt_layout)
+    vals = np.concatenate(
+        [
+            a.reshape(M, -1)
+            for a in (blk_u, by, grf, gz, c.B, cone_g, cone_t, cone_l, grows, lim_l, t_row, t1)
+        ],
+        axis=1,
+    )
+    J.reshape(M, n * n)[:, _kkt_layout(k, m)] = vals
     return R, J
+
+
+@functools.lru_cache(maxsize=64)
+def _kkt_layout(k: int, m: int) -> np.ndarray:
+    """Flat positions (row n + column) in the (n, n) Jacobian of :func:`_kkt_system` of the
+    blocks, in the order and C layout of its ``vals``: contact rows 6 + 3i + a against the
+    forces (lambda_i H_i, (k, 3, 3)), y ((k, 3, 6)), lambda_i ((k, 3)) and zeta_i ((k, 3, m));
+    equilibrium rows r against the forces (B, (k, 6, 3)); cone rows against the forces
+    ((k, 3)), t ((k,)) and lambda_i ((k,)); limit rows against the forces ((k, m, 3)) and
+    zeta ((k, m)); the last row against t (scalar) and lambda ((k,))."""
+    n = 4 * k + 7 + k * m
+    it_, iy, il, iz = 3 * k, 3 * k + 1, 3 * k + 7, 3 * k + 7 + k
+    rc, rl = 6 + 3 * k, 6 + 4 * k
+    rt = rl + k * m
+    i = np.arange(k)
+    a3 = np.arange(3)
+    r6 = np.arange(6)
+    j = np.arange(m)
+    crow = (6 + 3 * i)[:, None] + a3[None, :]  # (k, 3)
+    ucol = (3 * i)[:, None] + a3[None, :]  # (k, 3)
+    zcol = (iz + m * i)[:, None] + j[None, :]  # (k, m)
+    lrow = (rl + m * i)[:, None] + j[None, :]  # (k, m)
+    parts = [
+        (crow[:, :, None], ucol[:, None, :]),
+        (crow[:, :, None], (iy + r6)[None, None, :]),
+        (crow, (il + i)[:, None]),
+        (crow[:, :, None], zcol[:, None, :]),
+        (r6[None, :, None], ucol[:, None, :]),
+        ((rc + i)[:, None], ucol),
+        (rc + i, np.full(k, it_)),
+        (rc + i, il + i),
+        (lrow[:, :, None], ucol[:, None, :]),
+        (lrow, zcol),
+        (np.array([rt]), np.array([it_])),
+        (np.full(k, rt), il + i),
+    ]
+    flat = [np.broadcast_arrays(r, col) for r, col in parts]
+    return np.concatenate([(r * n + col).ravel() for r, col in flat])
 
 
 def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
@@ -1446,6 +1571,7 @@ def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
     # the working set (stances not yet converged), its data taken again only when it shrinks
     idx = np.arange(M)
     c_w, x_w = ctx, x
+    stalls = np.zeros(M, dtype=int)
     for _it in range(max_iter):
         R, J = _kkt_system(c_w, x_w, angle)
         e = np.max(np.abs(R), axis=-1)
@@ -1453,24 +1579,38 @@ def _polish(g: _Geometry, u, t, y, zeta, cone, zero, rows, angle, max_iter=12):
         if done.any():
             x[idx[done]] = x_w[done]
             keep = ~done
-            idx, x_w = idx[keep], x_w[keep]
+            idx, x_w, stalls = idx[keep], x_w[keep], stalls[keep]
             if idx.size == 0:
                 break
             c_w, R, J, e = c_w.take(keep), R[keep], J[keep], e[keep]
         step = -_safe_solve(J, R)
         step = np.where(np.isfinite(step), step, 0.0)
-        # damped: halve while the residual does not decrease (only the stances it did not)
+        # damped: the first of alpha = 1, 1/2, .., 1/128 that decreases the residual (else
+        # 1/256); the full step for every stance at once, the halvings for the stances it did not
+        # decrease, all seven at once
         alpha = np.ones(idx.size)
-        search = np.arange(idx.size)
-        for _ls in range(8):
-            xt = x_w[search] + alpha[search, None] * step[search]
-            Rt, _ = _kkt_system(c_w.take(search), xt, angle, jac=False)
-            worse = ~(np.max(np.abs(Rt), axis=-1) < e[search])
-            if not worse.any():
-                break
-            search = search[worse]
-            alpha[search] *= 0.5
+        Rt, _ = _kkt_system(c_w, x_w + alpha[:, None] * step, angle, jac=False)
+        ws = np.nonzero(~(np.max(np.abs(Rt), axis=-1) < e))[0]
+        if ws.size:
+            halves = 0.5 ** np.arange(1, 8)
+            xt = x_w[ws][None] + halves[:, None, None] * step[ws][None]
+            Rt, _ = _kkt_system(
+                c_w.take(np.tile(ws, 7)), xt.reshape(-1, xt.shape[-1]), angle, False
+            )
+            better = (np.max(np.abs(Rt), axis=-1) < np.tile(e[ws], 7)).reshape(7, ws.size)
+            some = better.any(axis=0)
+            alpha[ws] = np.where(some, halves[np.argmax(better, axis=0)], 0.5**8)
+            stalls[ws[~some]] += 1
         x_w = x_w + alpha[:, None] * step
+        # a stance whose residual did not decrease along its step POLISH_STALLS times is
+        # given up (its active set is wrong: the next guess or the bracket decides it)
+        quit_ = stalls >= POLISH_STALLS
+        if quit_.any():
+            x[idx[quit_]] = x_w[quit_]
+            keep = ~quit_
+            idx, x_w, stalls, c_w = idx[keep], x_w[keep], stalls[keep], c_w.take(keep)
+            if idx.size == 0:
+                break
     x[idx] = x_w
     R, _ = _kkt_system(ctx, x, angle, jac=False)
     converged = np.max(np.abs(R), axis=-1) <= 1e-12

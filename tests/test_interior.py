@@ -215,9 +215,64 @@ def test_infeasible_stances_on_a_dual_cone_edge_are_certified_by_the_kernel(monk
     assert np.array_equal(plain.status[same], sol.status[same])
 
 
-def test_safe_solve_answers_nan_only_for_singular_blocks():
-    """A stack with exactly singular blocks (LAPACK stops the stacked solve at the first): the
-    other blocks get their own solution, the singular ones NaN."""
+def test_separating_wrenches_with_an_unused_contact_are_repaired(monkeypatch):
+    """An infeasible stance whose separating wrench does not use one contact (v_j = B_j^T y ~
+    1e-11 at the IPM's dual, pointing anywhere: Farkas bound finite, e.g. 1.92 for t_max = 2)
+    went through 16 more solves to the general path. _repair_wrench moves y by the least-norm
+    d that puts such v_j on its cone's axis; the repaired wrench passes the Farkas
+    inequalities. Without the repair (identity) these stances stay undecided."""
+    picked = [standard(1500, 4, 31).take([556, 1037]), standard(1500, 4, 32).take([729, 771])]
+    stances = type(picked[0])(*(np.concatenate(a) for a in zip(*picked, strict=True)))
+    unit = stances.normals / np.linalg.norm(stances.normals, axis=-1, keepdims=True)
+    args = (stances.positions, unit, stances.mu, stances.priorities, stances.force)
+    sol = solve_interior(*args, stances.moment)
+    assert np.all(sol.status == INFEASIBLE)
+    for i in range(len(stances)):
+        assert _separates(stances, i, sol.dual_wrench[i]), i
+    assert oracle_s_star(problems(stances, [0])[0]) is None
+    monkeypatch.setattr(interior, "_repair_wrench", lambda g, y, zeta: y)
+    assert np.all(solve_interior(*args, stances.moment).status == UNDECIDED)
+
+
+def test_many_contact_stances_with_zero_opening_are_decided_by_the_kernel():
+    """Twenty feet whose phase one at t_max runs to the squeeze cap (internal forces without
+    bound) and does not converge, but whose normal forces alone carry the load: s* = 0, which
+    the batch's least-squares test (forcedist.zero_opening, minimum norm) misses with a
+    14-dimensional null space. The kernel's rays-only solve decides them (they went to the
+    general path, which answered s* ~ 1e-10 uncertified). Oracle: the forces are along the
+    normals, nonnegative and in equilibrium, so the opening 0 is feasible and s* = 0."""
+    from forcedist.units import scale_stances
+    from forcedist.zero_opening import normal_only_solution
+
+    picked = [hard(40, 20, 22).take([35]), hard(40, 20, 23).take([13])]
+    stances = type(picked[0])(*(np.concatenate(a) for a in zip(*picked, strict=True)))
+    unit = stances.normals / np.linalg.norm(stances.normals, axis=-1, keepdims=True)
+    sol = solve_interior(
+        stances.positions, unit, stances.mu, stances.priorities, stances.force, stances.moment
+    )
+    pos_s, _f, _m, w_s, *_ = scale_stances(stances.positions, stances.force, stances.moment)
+    assert not np.any(normal_only_solution(pos_s, unit, w_s)[0])
+    assert np.all(sol.status == ZERO) and np.all(sol.opening_scale == 0.0)
+    for i in range(2):
+        F = sol.forces[i]
+        along = np.sum(F * unit[i], axis=-1)
+        load = np.linalg.norm(stances.force[i]) + np.linalg.norm(stances.moment[i])
+        assert np.max(np.linalg.norm(F - along[:, None] * unit[i], axis=-1)) <= 1e-12 * load
+        assert np.min(along) >= -1e-12 * load
+        residual = np.concatenate(
+            [F.sum(axis=0) + stances.force[i], np.cross(stances.positions[i], F).sum(axis=0)]
+        )
+        residual[3:] += stances.moment[i]
+        assert np.max(np.abs(residual)) <= 1e-9 * load
+
+
+@pytest.mark.parametrize("gufunc", [True, False])
+def test_safe_solve_answers_nan_only_for_singular_blocks(monkeypatch, gufunc):
+    """A stack with exactly singular blocks (np.linalg.solve raises for the whole stack): the
+    other blocks get their own solution, the singular ones NaN, by numpy's solve gufunc and by
+    the fallback without it."""
+    if not gufunc:
+        monkeypatch.setattr(interior, "_STACKED_SOLVE", None)
     rng = np.random.default_rng(23)
     A = rng.standard_normal((7, 5, 5)) + 5.0 * np.eye(5)
     A[2, :, 1] = 0.0  # a zero column
