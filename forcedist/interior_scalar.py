@@ -40,7 +40,8 @@ Method (as :func:`forcedist.interior.solve_interior` in its polish mode):
    ``y . w - sum zeta . b > 0``): the separating wrench.
 2. Newton's method on delta*(t) = 0 (``d delta*/dt = sum_i z_i0 c_i'(t) N_i``, the envelope
    theorem), safeguarded by the certified bracket [L(y), U(f)], warm-started, until the bracket
-   or the Newton correction is :data:`forcedist.interior.POLISH_FROM` (relative) wide.
+   or the Newton correction is :data:`forcedist.interior.POLISH_FROM` x max(:data:`CLOSE_FLOOR`,
+   s) wide.
 3. The KKT polish from the solved point nearest the root: Newton on the KKT system of
    ``min t`` on a guessed active set (:func:`forcedist.interior._polish` has the equations;
    4k + 7 + k m unknowns, one dense solve per step), the guesses of
@@ -93,6 +94,12 @@ MAX_CONTACTS = 12
 _INF = math.inf
 _HALF_PI = 0.5 * math.pi
 _BIG = 1e30
+#: The outer search hands over to the polish at a bracket (or Newton correction) of
+#: POLISH_FROM x max(CLOSE_FLOOR, s) (relative to s: priorities over decades give s* << 1, and
+#: the polish needs a start near the root relative to s*; forcedist.interior uses max(1, s)).
+#: Measured: standard 6- and 8-contact stances with priorities in {0.01, 1, 30} declined 7 of
+#: 12 -> 2 and 4 of 12, at ~5% more IPM iterations on the hard family.
+CLOSE_FLOOR = 0.1
 
 
 class _Stance(NamedTuple):
@@ -133,14 +140,6 @@ def _dot3(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def _mat3vec(M, v):
-    return [
-        M[0][0] * v[0] + M[0][1] * v[1] + M[0][2] * v[2],
-        M[1][0] * v[0] + M[1][1] * v[1] + M[1][2] * v[2],
-        M[2][0] * v[0] + M[2][1] * v[1] + M[2][2] * v[2],
-    ]
-
-
 def _bt(Bi, y):
     """B_i^T y (3,) of the 6 x 3 rows ``Bi``."""
     a0 = a1 = a2 = 0.0
@@ -163,23 +162,6 @@ def _bsum(B, us, out):
     return out
 
 
-def _sym3_inv(H):
-    """Inverse of a symmetric 3 x 3 matrix by the adjugate (nested lists)."""
-    a, b, c = H[0]
-    d, e, f = H[1][1], H[1][2], H[2][2]
-    A = d * f - e * e
-    Bc = c * e - b * f
-    C = b * e - c * d
-    D = a * f - c * c
-    E = b * c - a * e
-    F = a * d - b * b
-    det = a * A + b * Bc + c * C
-    if det == 0.0 or not math.isfinite(det):
-        return None
-    r = 1.0 / det
-    return [[A * r, Bc * r, C * r], [Bc * r, D * r, E * r], [C * r, E * r, F * r]]
-
-
 def _lu(K):
     """LU factors with partial pivoting of a small square matrix (list of rows, copied), or None
     where singular."""
@@ -187,8 +169,13 @@ def _lu(K):
     A = [row[:] for row in K]
     piv = list(range(n))
     for j in range(n):
-        p = max(range(j, n), key=lambda r: abs(A[r][j]))
-        if A[p][j] == 0.0 or not math.isfinite(A[p][j]):
+        p = j
+        best = abs(A[j][j])
+        for r in range(j + 1, n):
+            v = abs(A[r][j])
+            if v > best:
+                p, best = r, v
+        if best == 0.0 or not math.isfinite(best):
             return None
         if p != j:
             A[j], A[p] = A[p], A[j]
@@ -227,48 +214,6 @@ def _lu_solve(fac, rhs):
 
 
 # -- second-order cone blocks (Q^3) --------------------------------------------------------------
-
-
-def _nt(x, z):
-    """Nesterov-Todd scaling of one Q^3 block (as ECOS): W (symmetric, W^2 x = z), W^-1 and
-    lam = W x, with W = beta [[w0, w1^T], [w1, I + w1 w1^T / (1 + w0)]]."""
-    xn = math.sqrt(max(x[0] * x[0] - x[1] * x[1] - x[2] * x[2], 1e-300))
-    zn = math.sqrt(max(z[0] * z[0] - z[1] * z[1] - z[2] * z[2], 1e-300))
-    xb0, xb1, xb2 = x[0] / xn, x[1] / xn, x[2] / xn
-    zb0, zb1, zb2 = z[0] / zn, z[1] / zn, z[2] / zn
-    gamma = math.sqrt(max(0.5 * (1.0 + xb0 * zb0 + xb1 * zb1 + xb2 * zb2), 1e-300))
-    g2 = 2.0 * gamma
-    w0 = (zb0 + xb0) / g2
-    w1 = (zb1 - xb1) / g2
-    w2 = (zb2 - xb2) / g2
-    beta = math.sqrt(zn / xn)
-    q = 1.0 / (1.0 + w0)
-    a11 = 1.0 + w1 * w1 * q
-    a12 = w1 * w2 * q
-    a22 = 1.0 + w2 * w2 * q
-    W = [[beta * w0, beta * w1, beta * w2], [beta * w1, beta * a11, beta * a12]]
-    W.append([beta * w2, beta * a12, beta * a22])
-    ib = 1.0 / beta
-    Wi = [[ib * w0, -ib * w1, -ib * w2], [-ib * w1, ib * a11, ib * a12]]
-    Wi.append([-ib * w2, ib * a12, ib * a22])
-    return W, Wi, _mat3vec(W, x)
-
-
-def _jordan(a, b):
-    """a o b = (a . b, a0 b1 + b0 a1)."""
-    return [
-        a[0] * b[0] + a[1] * b[1] + a[2] * b[2],
-        a[0] * b[1] + b[0] * a[1],
-        a[0] * b[2] + b[0] * a[2],
-    ]
-
-
-def _arrow_solve(lam, r):
-    """d with lam o d = r."""
-    l0, l1, l2 = lam
-    det = max(l0 * l0 - l1 * l1 - l2 * l2, 1e-300)
-    d0 = (l0 * r[0] - l1 * r[1] - l2 * r[2]) / det
-    return [d0, (r[1] - l1 * d0) / l0, (r[2] - l2 * d0) / l0]
 
 
 def _cone_step(x, dx):
@@ -573,24 +518,72 @@ def _step(st: _Stance, c, p: _Point, kappa, tol):
         HGa2 = h02 * Ga0 + h12 * Ga1 + h22 * Ga2
         k66 += Ga0 * HGa0 + Ga1 * HGa1 + Ga2 * HGa2
         Hq0, Hq1, Hq2 = HGa0 - ki / ci, HGa1, HGa2
-        Bi = Bf[i]
-        bh = []
-        for r in range(6):
-            c0, c1, c2 = Bi[3 * r], Bi[3 * r + 1], Bi[3 * r + 2]
-            bh.append(
-                (
-                    c0 * h00 + c1 * h01 + c2 * h02,
-                    c0 * h01 + c1 * h11 + c2 * h12,
-                    c0 * h02 + c1 * h12 + c2 * h22,
-                )
-            )
-            K6[r] += c0 * Hq0 + c1 * Hq1 + c2 * Hq2
-        idx = 0
-        for r in range(6):
-            e0, e1, e2 = bh[r]
-            for q_ in range(r, 6):
-                K[idx] += e0 * Bi[3 * q_] + e1 * Bi[3 * q_ + 1] + e2 * Bi[3 * q_ + 2]
-                idx += 1
+        (
+            p00,
+            p01,
+            p02,
+            p10,
+            p11,
+            p12,
+            p20,
+            p21,
+            p22,
+            p30,
+            p31,
+            p32,
+            p40,
+            p41,
+            p42,
+            p50,
+            p51,
+            p52,
+        ) = Bf[i]
+        # rows of B_i H_i^-1 (H_i^-1 symmetric), then B_i H_i^-1 B_i^T (upper triangle) and B_i Hq_i
+        e00 = p00 * h00 + p01 * h01 + p02 * h02
+        e01 = p00 * h01 + p01 * h11 + p02 * h12
+        e02 = p00 * h02 + p01 * h12 + p02 * h22
+        K6[0] += p00 * Hq0 + p01 * Hq1 + p02 * Hq2
+        e10 = p10 * h00 + p11 * h01 + p12 * h02
+        e11 = p10 * h01 + p11 * h11 + p12 * h12
+        e12 = p10 * h02 + p11 * h12 + p12 * h22
+        K6[1] += p10 * Hq0 + p11 * Hq1 + p12 * Hq2
+        e20 = p20 * h00 + p21 * h01 + p22 * h02
+        e21 = p20 * h01 + p21 * h11 + p22 * h12
+        e22 = p20 * h02 + p21 * h12 + p22 * h22
+        K6[2] += p20 * Hq0 + p21 * Hq1 + p22 * Hq2
+        e30 = p30 * h00 + p31 * h01 + p32 * h02
+        e31 = p30 * h01 + p31 * h11 + p32 * h12
+        e32 = p30 * h02 + p31 * h12 + p32 * h22
+        K6[3] += p30 * Hq0 + p31 * Hq1 + p32 * Hq2
+        e40 = p40 * h00 + p41 * h01 + p42 * h02
+        e41 = p40 * h01 + p41 * h11 + p42 * h12
+        e42 = p40 * h02 + p41 * h12 + p42 * h22
+        K6[4] += p40 * Hq0 + p41 * Hq1 + p42 * Hq2
+        e50 = p50 * h00 + p51 * h01 + p52 * h02
+        e51 = p50 * h01 + p51 * h11 + p52 * h12
+        e52 = p50 * h02 + p51 * h12 + p52 * h22
+        K6[5] += p50 * Hq0 + p51 * Hq1 + p52 * Hq2
+        K[0] += e00 * p00 + e01 * p01 + e02 * p02
+        K[1] += e00 * p10 + e01 * p11 + e02 * p12
+        K[2] += e00 * p20 + e01 * p21 + e02 * p22
+        K[3] += e00 * p30 + e01 * p31 + e02 * p32
+        K[4] += e00 * p40 + e01 * p41 + e02 * p42
+        K[5] += e00 * p50 + e01 * p51 + e02 * p52
+        K[6] += e10 * p10 + e11 * p11 + e12 * p12
+        K[7] += e10 * p20 + e11 * p21 + e12 * p22
+        K[8] += e10 * p30 + e11 * p31 + e12 * p32
+        K[9] += e10 * p40 + e11 * p41 + e12 * p42
+        K[10] += e10 * p50 + e11 * p51 + e12 * p52
+        K[11] += e20 * p20 + e21 * p21 + e22 * p22
+        K[12] += e20 * p30 + e21 * p31 + e22 * p32
+        K[13] += e20 * p40 + e21 * p41 + e22 * p42
+        K[14] += e20 * p50 + e21 * p51 + e22 * p52
+        K[15] += e30 * p30 + e31 * p31 + e32 * p32
+        K[16] += e30 * p40 + e31 * p41 + e32 * p42
+        K[17] += e30 * p50 + e31 * p51 + e32 * p52
+        K[18] += e40 * p40 + e41 * p41 + e42 * p42
+        K[19] += e40 * p50 + e41 * p51 + e42 * p52
+        K[20] += e50 * p50 + e51 * p51 + e52 * p52
         blocks.append(
             (
                 (W00, W01, W02, W11, W12, W22),
@@ -775,8 +768,8 @@ def _direction(st, c, p, kappa, ctx, rc, rsc):
         rsc_s.append(e_i)
     sol = _lu_solve(fac, [t0, t1, t2, t3, t4, t5, top6 - rhs_d])
     y0, y1, y2, y3, y4, y5, dd = sol
-    if not all(math.isfinite(a) for a in sol):
-        return None
+    if not math.isfinite(y0 + y1 + y2 + y3 + y4 + y5 + dd):
+        return None  # (an overflowing sum is a failure too)
     du, dx, dz, ds, dzeta = [], [], [], [], []
     for i in range(k):
         p00, p01, p02, p10, p11, p12, p20, p21, p22, p30, p31, p32, p40, p41, p42, p50, p51, p52 = (
@@ -1221,8 +1214,8 @@ def _search(st: _Stance, tol=1e-9, max_solves=16) -> _Search:
                 geometric = spread and hi_a > 4.0 * lo_eff
                 t_new = math.sqrt(lo_eff * hi_a) if geometric else 0.5 * (lo + hi_a)
         width = hi_a - lo
-        closed = math.isfinite(width) and width <= POLISH_FROM * max(1.0, hi_a)
-        closed |= math.isfinite(newton) and abs(newton - t) <= POLISH_FROM * max(1.0, t)
+        closed = math.isfinite(width) and width <= POLISH_FROM * max(CLOSE_FLOOR, hi_a)
+        closed |= math.isfinite(newton) and abs(newton - t) <= POLISH_FROM * max(CLOSE_FLOOR, t)
         if closed or not math.isfinite(t_new):
             break
         # warm start at t_new: delta shifted so that the primal point stays inside the cones
