@@ -354,6 +354,34 @@ def test_exact_rows_leaves_what_it_cannot_certify():
     assert all(row is not None for row in rows[:-1])
 
 
+def test_rows_leave_rescaled_zero_load_and_priority_error_lines_to_the_single_path():
+    """Lines solve_exact would rescale (a load of 1e35 N), a zero load and priorities spanning
+    more than PRIORITY_RATIO_MAX are not vectorised (None: the single-line path answers them,
+    the last one with its PriorityError on that line only), and they do not stop the group:
+    the other lines of the same call are vectorised."""
+    from forcedist.units import PRIORITY_RATIO_MAX
+
+    stances = _stances(6, 3, seed=12)
+    huge = json.loads(json.dumps(stances[0]))
+    huge["wrench"] = {key: [1e35 * x for x in v] for key, v in huge["wrench"].items()}
+    zero = json.loads(json.dumps(stances[1]))
+    zero["wrench"] = {"force": [0.0, 0.0, 0.0], "moment": [0.0, 0.0, 0.0]}
+    spread = json.loads(json.dumps(stances[2]))
+    spread["contacts"][0]["priority"] = 1.0
+    spread["contacts"][1]["priority"] = 10.0 * PRIORITY_RATIO_MAX
+    records = [parse_problem(d) for d in (huge, zero, spread, *stances[3:])]
+    rows = exact_rows(records)
+    assert rows[:3] == [None, None, None]
+    assert all(row is not None for row in rows[3:])
+    out = _run([_line(d) for d in (huge, zero, spread, *stances[3:])])
+    assert "error" not in out[0] and "error" not in out[1]
+    assert out[0]["certified"] and out[1]["opening_scale"] == 0.0
+    assert "priorities span a ratio" in out[2]["error"]
+    for data, row in zip(stances[3:], out[3:], strict=True):
+        row.pop("line")
+        _assert_same_row(row, _single(data), "other line")
+
+
 # two hard stances whose optimum saturates a cone (s* > P_i of a contact): the vectorised fast
 # path (then solve_batch's) has returned them "certified" with a dual wrench whose Farkas bound
 # is only P_i < s*
