@@ -236,7 +236,7 @@ def solve_interior_one(problem: ContactProblem, opening: str = "angle") -> Force
     non-strict Farkas bound within 1e-9 of s*), ``"bracket"`` (the kernel's strict bracket,
     within :data:`forcedist.interior.BRACKET`) or ``"separating_wrench"``.
     """
-    from forcedist.interior import INFEASIBLE, OPTIMAL, ZERO, solve_interior
+    from forcedist.interior import solve_interior
     from forcedist.interior_scalar import MAX_CONTACTS, MIN_CONTACTS, solve_interior_scalar
 
     if MIN_CONTACTS <= problem.num_contacts <= MAX_CONTACTS:
@@ -255,12 +255,28 @@ def solve_interior_one(problem: ContactProblem, opening: str = "angle") -> Force
             G[None] if rows else None,
             b[None] if rows else None,
         )
-    status = int(sol.status[0])
+    return interior_result(problem, sol, 0, opening)
+
+
+def interior_result(
+    problem: ContactProblem, sol: Any, i: int, opening: str = "angle"
+) -> ForceDistribution | None:
+    """Stance ``i`` of a :func:`forcedist.interior.solve_interior` solution ``sol`` (the stance
+    ``problem``, in its units, solved with its limit rows ``problem.limit_rows()`` where it has
+    any) as :func:`solve_interior_one`'s result: re-certified by :func:`verify_certificate`, or
+    None where the kernel left it undecided or the check fails. ``"kkt"`` / ``"bracket"``
+    certificates carry U(f) = s* (``upper``) and the Farkas bound L(y) (``lower``; non-strict
+    for ``"kkt"``); ``"separating_wrench"`` the wrench y with its cap and limit multipliers.
+    (:mod:`forcedist.jsonl` calls it per row of one vectorised call for many stances.)"""
+    from forcedist.interior import INFEASIBLE, OPTIMAL, ZERO
+
+    rows = problem.limit_rows()[0].shape[1] > 0
+    status = int(sol.status[i])
     mu = problem.mu
     k = problem.num_contacts
     if status == INFEASIBLE:
-        y = sol.dual_wrench[0]
-        zeta = sol.limit_multipliers[0] if rows else np.zeros((k, 0))
+        y = sol.dual_wrench[i]
+        zeta = sol.limit_multipliers[i] if rows else np.zeros((k, 0))
         caps, limits = problem.split_limit_multipliers(zeta)
         extras: dict[str, Any] = {
             "solver": "interior",
@@ -277,7 +293,7 @@ def solve_interior_one(problem: ContactProblem, opening: str = "angle") -> Force
         )
         return _certified(result) if verify_certificate(problem, result) else None
     if status == ZERO:
-        forces = sol.forces[0]
+        forces = sol.forces[i]
         mu_star = intermediate_mu(mu, problem.priorities, 0.0, opening)
         extras = {"solver": "interior", "certificate": {"kind": "zero", "upper": 0.0, "lower": 0.0}}
         result = ForceDistribution(
@@ -294,17 +310,17 @@ def solve_interior_one(problem: ContactProblem, opening: str = "angle") -> Force
         return _certified(result) if verify_certificate(problem, result) else None
     if status != OPTIMAL:
         return None
-    forces = sol.forces[0]
+    forces = sol.forces[i]
     s_star = upper_bound(problem, forces, opening)
-    zeta = sol.limit_multipliers[0] if rows else np.zeros((k, 0))
+    zeta = sol.limit_multipliers[i] if rows else np.zeros((k, 0))
     caps, limits = problem.split_limit_multipliers(zeta)
-    exact = bool(sol.exact[0])
-    y = sol.dual_wrench[0]
+    exact = bool(sol.exact[i])
+    y = sol.dual_wrench[i]
     lower = lower_bound(problem, y, caps, opening, strict=not exact, limit_multipliers=limits)
     certificate = {
         "kind": "kkt" if exact else "bracket",
         "dual_wrench": y.tolist(),
-        "cone_multipliers": sol.cone_multipliers[0].tolist(),
+        "cone_multipliers": sol.cone_multipliers[i].tolist(),
         "cap_multipliers": caps,
         "limit_multipliers": limits,
         "upper": s_star,

@@ -344,8 +344,167 @@ def _components(positions: np.ndarray, forces: np.ndarray) -> np.ndarray:
 _COMPONENTS = ("F_C1a", "F_C1g", "F_C1d", "F_C2a", "F_C2b", "F_C2d", "F_C3b", "F_C3g", "F_C3d")
 
 
+#: Groups of fewer k >= 4 lines than this are left to ``solve_exact`` one by one: the vectorised
+#: interior kernel's cost per stance falls with the group size N, and below ~8 stances it is no
+#: less than the single-stance path's (hard family, CPU ms per stance, load ~4 on 2 cores:
+#: k = 4: solve_exact 5.5, kernel at N = 1 / 4 / 8 / 16 / 64 / 300: 18.7 / 7.5 / 5.1 / 2.8 /
+#: 1.2 / 0.9; k = 6: 6.6 vs 23.7 / 10.7 / 6.0 / 3.9 / 2.6 / 1.4; k = 8: 11.4 vs 34.2 / 16.8 /
+#: 9.9 / 7.6 / 2.9 / 2.0).
+MIN_INTERIOR_GROUP = 12
+
+
 def exact_rows(records: Sequence[ProblemRecord], opening: str = "angle") -> list[dict | None]:
-    """The exact method on problems of one contact count k (k = 3 today), vectorised: one
+    """The exact method on problems of one contact count k, vectorised: k = 3 by
+    :func:`_three_rows`, k >= 4 by :func:`interior_rows`; one result object per problem (what
+    :func:`forcedist.exact.solve_exact` would give, ``to_dict()``) or None where the caller must
+    solve the line with ``solve_exact``."""
+    if not records:
+        return []
+    if records[0].num_contacts == 3:
+        return _three_rows(records, opening)
+    return interior_rows(records, opening)
+
+
+def interior_rows(records: Sequence[ProblemRecord], opening: str = "angle") -> list[dict | None]:
+    """Problems of one contact count k >= 4 by ONE call of the vectorised conic interior point
+    kernel (:func:`forcedist.interior.solve_interior`) per kind of line, each row turned into the
+    result :func:`forcedist.exact.solve_exact` would give (``to_dict()``), None for the lines
+    left to it.
+
+    ``solve_exact`` on such a stance (in units where load and priorities are O(1)): without force
+    limits, every mu_i > 0: the s* = 0 test (forces along the normals carry the load,
+    :func:`forcedist.exact._zero_opening`), else the interior kernel (cables, mu_i = 0, straight
+    to it); with a ``max_force`` or linear limits G_i F_i <= b_i: the s* = 0 test of the
+    relaxation without limits (its forces inside the limits: the optimum), else the kernel with
+    the limit rows (``extras["limits"] = "interior"``). Here the same steps, the s* = 0 tests
+    per line (they are cheap, ~0.1 ms) by the same functions, and the kernel once for the
+    unlimited lines and once for the limited ones of the group (the limit rows padded to a
+    common count m with zero rows, bound 1, as :meth:`ContactProblem.limit_rows` pads); every
+    row is re-certified by :func:`forcedist.exact.interior_result` (the checks of
+    :func:`forcedist.exact.verify_certificate` in the problem's units) exactly as the
+    single-stance call is. The results' keys are those of ``solve_exact``'s vectorised-kernel
+    answer: for 4..12 contacts ``solve_exact`` itself first tries the plain-float form of the
+    same kernel (:mod:`forcedist.interior_scalar`, ``extras["kernel"] = "scalar"``), so the
+    same certified optimum s* is found by another code path (s* agree to the certificates'
+    tolerance, 1e-7 relative; forces may differ where the optimal forces are not unique).
+
+    Left to ``solve_exact`` (None): groups of fewer than :data:`MIN_INTERIOR_GROUP` lines (one by
+    one is faster there); lines :class:`~forcedist.problem.ContactProblem` refuses (so that the
+    single path names the error); zero loads; loads or priorities ``solve_exact`` rescales
+    (:func:`forcedist.units.normalised` not the identity, or a PriorityError); rows the kernel
+    leaves undecided or whose certificate fails its check (``solve_exact`` then takes its
+    further paths: the general conic path and its polish, the limits' relaxation cases).
+    """
+    from forcedist.exact import (
+        LIMIT_TOL,
+        _relaxation_answers,
+        _tagged,
+        _zero_opening,
+        interior_result,
+    )
+    from forcedist.opening import check_opening
+    from forcedist.problem import ContactProblem
+    from forcedist.units import normalised
+
+    opening_ = check_opening(opening)
+    n = len(records)
+    out: list[dict | None] = [None] * n
+    if n < MIN_INTERIOR_GROUP or records[0].num_contacts < 4:
+        return out
+    taken: list[tuple[int, ContactProblem]] = []
+    for j, record in enumerate(records):
+        try:
+            problem = ContactProblem.from_record(record)
+            if normalised(problem)[0] is not problem:
+                continue
+        except StanceplanError:
+            continue
+        if np.any(problem.force != 0) or np.any(problem.moment != 0):
+            taken.append((j, problem))
+    if not taken:
+        return out
+    zero_ok = _zero_candidates([p for _, p in taken])
+    free_rows: list[tuple[int, ContactProblem]] = []
+    limited_rows: list[tuple[int, ContactProblem]] = []
+    for (j, problem), maybe_zero in zip(taken, zero_ok.tolist(), strict=True):
+        friction = maybe_zero and bool(np.all(problem.mu > 0))
+        if problem.has_limits:
+            if friction:
+                free = problem.without_limits()
+                zero = _zero_opening(free, opening_)
+                if zero is not None:
+                    tol = LIMIT_TOL * max(problem.load_scale, 1e-300)
+                    answer = _relaxation_answers(problem, zero, tol)
+                    if answer is not None:
+                        out[j] = _finished(problem, answer)
+                        continue
+            limited_rows.append((j, problem))
+        else:
+            if friction:
+                zero = _zero_opening(problem, opening_)
+                if zero is not None:
+                    out[j] = _finished(problem, zero)
+                    continue
+            free_rows.append((j, problem))
+    for group, limited in ((free_rows, False), (limited_rows, True)):
+        if not group:
+            continue
+        sol = _interior_group([p for _, p in group], opening_, limited)
+        for i, (j, problem) in enumerate(group):
+            result = interior_result(problem, sol, i, opening_)
+            if result is not None:
+                out[j] = _finished(problem, _tagged(result, "interior") if limited else result)
+    return out
+
+
+def _zero_candidates(problems: Sequence) -> np.ndarray:
+    """(N,) bool: the s* = 0 test of :func:`forcedist.exact._zero_opening` (forces along the
+    normals carry the load, in the units of :func:`forcedist.units.scale_stances`) on all
+    ``problems`` at once; the same arithmetic per stance (numpy's stacked SVD loops over the
+    stances), so a False row is one ``_zero_opening`` declines, and a True row is then built by
+    ``_zero_opening`` itself."""
+    from forcedist.units import scale_stances
+    from forcedist.zero_opening import normal_only_solution
+
+    positions = np.stack([p.positions for p in problems])
+    normals = np.stack([p.normals for p in problems])
+    force = np.stack([p.force for p in problems])
+    moment = np.stack([p.moment for p in problems])
+    pos_s, _F, _M, w_s, _c, _l, _load = scale_stances(positions, force, moment)
+    with np.errstate(all="ignore"):
+        ok, _lam = normal_only_solution(pos_s, normals, w_s)
+    return ok
+
+
+def _interior_group(problems: Sequence, opening: str, limited: bool):
+    """One :func:`forcedist.interior.solve_interior` call on same-k problems (their limit rows
+    padded to a common count when ``limited``)."""
+    from forcedist.interior import solve_interior
+
+    arrays = [
+        np.stack([getattr(p, name) for p in problems])
+        for name in ("positions", "normals", "mu", "priorities", "force", "moment")
+    ]
+    G = b = None
+    if limited:
+        m = max(p.limit_rows()[0].shape[1] for p in problems)
+        rows = [p.limit_rows(m) for p in problems]
+        G = np.stack([r[0] for r in rows])
+        b = np.stack([r[1] for r in rows])
+    with np.errstate(all="ignore"):
+        return solve_interior(*arrays, opening, G, b)
+
+
+def _finished(problem, result) -> dict:
+    """``solve_exact``'s last step on a result of its dispatch (its certified verdict,
+    :func:`forcedist.exact._with_verdict`), as the JSON object."""
+    from forcedist.exact import _with_verdict
+
+    return _with_verdict(problem, result).to_dict()
+
+
+def _three_rows(records: Sequence[ProblemRecord], opening: str = "angle") -> list[dict | None]:
+    """The exact method on problems of three contacts, vectorised: one
     :func:`forcedist.exact_vector.solve_vector` call (the vectorised dual Newton, KKT or
     separating-wrench certificates; no interior or general stage: the stances it leaves are
     solved one at a time by the caller with ``solve_exact``, whose plain-float kernel takes most

@@ -6,6 +6,8 @@ from __future__ import annotations
 import io
 import json
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,11 +16,20 @@ from hypothesis import strategies as st
 
 from forcedist.errors import StanceplanError
 from forcedist.exact import solve_exact, verify_certificate
-from forcedist.jsonl import exact_rows, read_chunks, solve_stream
+from forcedist.jsonl import (
+    MIN_INTERIOR_GROUP,
+    exact_rows,
+    interior_rows,
+    read_chunks,
+    solve_stream,
+)
 from forcedist.paper_example import paper_problem
 from forcedist.problem import ContactProblem
 from forcedist.problem_format import parse_problem
 from forcedist.result import ForceDistribution
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from stance_families import hard, standard
 
 
 def _strict(line: str):
@@ -354,14 +365,11 @@ def test_exact_rows_leaves_what_it_cannot_certify():
     assert all(row is not None for row in rows[:-1])
 
 
-def test_rows_leave_rescaled_zero_load_and_priority_error_lines_to_the_single_path():
-    """Lines solve_exact would rescale (a load of 1e35 N), a zero load and priorities spanning
-    more than PRIORITY_RATIO_MAX are not vectorised (None: the single-line path answers them,
-    the last one with its PriorityError on that line only), and they do not stop the group:
-    the other lines of the same call are vectorised."""
+def _odd_lines(stances: list[dict]) -> tuple[dict, dict, dict]:
+    """Copies of the first three stances with a load of 1e35 times theirs (solve_exact rescales
+    it), a zero load, and priorities spanning 10 x PRIORITY_RATIO_MAX (a PriorityError)."""
     from forcedist.units import PRIORITY_RATIO_MAX
 
-    stances = _stances(6, 3, seed=12)
     huge = json.loads(json.dumps(stances[0]))
     huge["wrench"] = {key: [1e35 * x for x in v] for key, v in huge["wrench"].items()}
     zero = json.loads(json.dumps(stances[1]))
@@ -369,6 +377,17 @@ def test_rows_leave_rescaled_zero_load_and_priority_error_lines_to_the_single_pa
     spread = json.loads(json.dumps(stances[2]))
     spread["contacts"][0]["priority"] = 1.0
     spread["contacts"][1]["priority"] = 10.0 * PRIORITY_RATIO_MAX
+    return huge, zero, spread
+
+
+def test_rows_leave_rescaled_zero_load_and_priority_error_lines_to_the_single_path():
+    """Lines solve_exact would rescale (a load of 1e35 N), a zero load and priorities spanning
+    more than PRIORITY_RATIO_MAX are not vectorised (None: the single-line path answers them,
+    the last one with its PriorityError on that line only), and they do not stop the group:
+    the other lines of the same call are vectorised."""
+
+    stances = _stances(6, 3, seed=12)
+    huge, zero, spread = _odd_lines(stances)
     records = [parse_problem(d) for d in (huge, zero, spread, *stances[3:])]
     rows = exact_rows(records)
     assert rows[:3] == [None, None, None]
@@ -423,6 +442,189 @@ def test_rows_pass_their_own_certificate_check():
         row.pop("line")
         _assert_same_row(row, _single(json.loads(text)), "saturated")
         assert verify_certificate(ContactProblem.from_dict(json.loads(text)), _result_of(row))
+
+
+# -- k >= 4: one vectorised interior call per (chunk, k) -------------------------------------------
+
+
+def _family_lines(family, n: int, k: int, seed: int) -> list[dict]:
+    """n stances of ``family`` (benchmarks/stance_families.py) as JSON problems, with the edges
+    of issue 12 mixed in by line index j: j % 5 == 1 a cable (mu = 0 on contact 1), j % 5 == 2
+    a ``max_force`` on contact 2 of a third of the weight (binds on many stances), j % 5 == 3
+    priorities over four decades (0.01 and 100 on contacts 1, 2), j % 7 == 6 a linear force
+    limit (contact 3: its x component at most 0.5 N)."""
+    s = family(n, k, seed=seed)
+    out = []
+    for j in range(n):
+        contacts = [
+            {
+                "position": s.positions[j, i].tolist(),
+                "normal": s.normals[j, i].tolist(),
+                "mu": float(s.mu[j, i]),
+                "priority": float(s.priorities[j, i]),
+            }
+            for i in range(k)
+        ]
+        weight = float(np.linalg.norm(s.force[j]))
+        if j % 5 == 1:
+            contacts[0]["mu"] = 0.0
+        elif j % 5 == 2:
+            contacts[1]["max_force"] = weight / 3
+        elif j % 5 == 3:
+            contacts[0]["priority"], contacts[1]["priority"] = 0.01, 100.0
+        if j % 7 == 6:
+            contacts[2]["force_limits"] = {"matrix": [[1.0, 0.0, 0.0]], "bound": [0.5]}
+        out.append(
+            {
+                "contacts": contacts,
+                "wrench": {"force": s.force[j].tolist(), "moment": s.moment[j].tolist()},
+            }
+        )
+    return out
+
+
+def _assert_equivalent(row: dict, single: dict, where: str, tol: float = 1e-7) -> None:
+    """``row`` (the vectorised interior kernel's answer) is the answer ``single``
+    (``solve_exact``'s, whose first try for 4..12 contacts is the plain-float form of the same
+    kernel): the same keys but ``"kernel"`` (that form's tag), the same verdict, solver, limits
+    case, "certified" and its reason, the same certificate kind and fields; s*, its bounds and
+    mu*, margins to ``tol`` (the certificates' own tolerance, relative to max(1, s*)). Forces,
+    dual wrenches and multipliers are not compared (not unique where the optimum is not): the
+    caller re-checks the row's certificate against the problem."""
+    row = {key: value for key, value in row.items() if key != "kernel"}
+    single = {key: value for key, value in single.items() if key != "kernel"}
+    assert set(row) == set(single), (where, set(row) ^ set(single))
+    for key in ("feasible", "bounded", "certified", "uncertified_reason", "solver", "limits"):
+        assert row.get(key) == single.get(key), (where, key, row.get(key), single.get(key))
+    cert, cert_single = row["certificate"], single["certificate"]
+    assert cert["kind"] == cert_single["kind"] and set(cert) == set(cert_single), where
+    if not single["feasible"]:
+        assert row["forces"] is row["opening_scale"] is None, where
+        return
+    s = single["opening_scale"]
+    scale = tol * max(1.0, s)
+    assert abs(row["opening_scale"] - s) <= scale, (where, row["opening_scale"], s)
+    for key in ("upper", "lower"):
+        if key in cert_single:
+            assert abs(cert[key] - cert_single[key]) <= scale, (where, key)
+    np.testing.assert_allclose(row["mu_star"], single["mu_star"], rtol=0, atol=1e-6, err_msg=where)
+    np.testing.assert_allclose(row["margins"], single["margins"], rtol=0, atol=1e-6, err_msg=where)
+
+
+def _balanced_in_cones(problem: ContactProblem, row: dict, tol: float = 1e-9) -> None:
+    """The row's forces balance the load (to 1e-9 of its scale) and lie inside their real cones
+    (|T_i| <= mu_i N_i, to 1e-9 of the load) and under their max_force."""
+    F = np.array(row["forces"])
+    load = problem.load_scale
+    assert np.max(np.abs(problem.residual(F))) <= tol * load
+    N = np.einsum("kd,kd->k", F, problem.normals)
+    T = np.linalg.norm(F - N[:, None] * problem.normals, axis=-1)
+    assert np.all(T - problem.mu * N <= tol * load)
+    assert np.all(N - problem.max_forces <= tol * load)
+
+
+@pytest.mark.parametrize(
+    ("family", "k", "n", "seed"),
+    [
+        (hard, 4, 24, 41),
+        (hard, 6, 16, 42),
+        (hard, 8, 14, 43),
+        (standard, 4, 16, 44),
+        (standard, 6, 14, 45),
+        (standard, 8, 12, 46),
+    ],
+)
+def test_grouped_k_lines_are_the_single_solves(family, k, n, seed):
+    """A chunk of k >= 4 lines is answered by interior_rows (one vectorised interior call for
+    the unlimited lines, one for the limited ones): every row is solve_exact's answer to its
+    line (_assert_equivalent), passes its own certificate check, and its forces balance the
+    load inside the cones; cables, max_force, linear limits, priorities over four decades and
+    infeasible lines included. Most lines must be vectorised (the test would fail if the group
+    path declined everything)."""
+    stances = _family_lines(family, n, k, seed)
+    records = [parse_problem(d) for d in stances]
+    rows = interior_rows(records)
+    grouped = [j for j, row in enumerate(rows) if row is not None]
+    assert len(grouped) >= 0.75 * n
+    out = _run([_line(d) for d in stances])
+    verdicts = set()
+    for j, (data, row) in enumerate(zip(stances, out, strict=True)):
+        assert row.pop("line") == j + 1
+        single = _single(data)
+        where = f"{family.__name__} k={k} line {j + 1}"
+        _assert_equivalent(row, single, where)
+        if rows[j] is not None:
+            _assert_equivalent(json.loads(json.dumps(rows[j])), single, where)
+        problem = ContactProblem.from_dict(data)
+        if row.get("certified"):
+            assert verify_certificate(problem, _result_of(row)), where
+        if row["feasible"]:
+            _balanced_in_cones(problem, row)
+        verdicts.add(row["feasible"])
+    assert True in verdicts and (family is standard or False in verdicts)  # hard: ~half infeasible
+    assert any(stances[j]["contacts"][0]["mu"] == 0.0 for j in grouped)
+    assert any("max_force" in stances[j]["contacts"][1] for j in grouped)
+
+
+def test_interior_rows_decline_small_groups_and_odd_lines():
+    """Groups below MIN_INTERIOR_GROUP lines, lines solve_exact would rescale (a load of 1e35),
+    zero loads, priorities spanning more than PRIORITY_RATIO_MAX and lines ContactProblem
+    refuses are left to solve_exact (None); the other lines of the same call are vectorised, and
+    through solve_stream every declined line gets solve_exact's answer or its error."""
+
+    stances = _family_lines(hard, MIN_INTERIOR_GROUP + 4, 4, 47)
+    assert interior_rows([parse_problem(d) for d in stances[: MIN_INTERIOR_GROUP - 1]]) == [
+        None
+    ] * (MIN_INTERIOR_GROUP - 1)
+    huge, zero, spread = _odd_lines(stances)
+    refused = json.loads(json.dumps(stances[3]))
+    refused["contacts"][2]["normal"] = [0.0, 0.0, 0.0]
+    odd = [huge, zero, spread, refused]
+    lines = [*odd, *stances[4:]]
+    rows = interior_rows([parse_problem(d) for d in lines])
+    assert rows[:4] == [None] * 4
+    assert sum(row is not None for row in rows[4:]) >= 0.75 * (len(lines) - 4)
+    out = _run([_line(d) for d in lines])
+    assert out[0]["certified"] and out[0]["units"]["load_factor"] != 1.0
+    assert out[1]["opening_scale"] == 0.0
+    assert "priorities span a ratio" in out[2]["error"]
+    assert "zero length" in out[3]["error"]
+    assert [row.pop("line") for row in out] == list(range(1, len(lines) + 1))
+    for j in range(4, len(lines)):
+        _assert_equivalent(out[j], _single(lines[j]), f"line {j + 1}")
+
+
+def test_mixed_chunks_group_each_contact_count_once():
+    """A chunk of mixed 3-, 4- and 6-contact lines (interleaved): one group call per (chunk, k),
+    the grouped 4-contact lines answered by interior_rows, the output aligned and in order."""
+    k3 = _stances(6, 3, seed=48)
+    k4 = _family_lines(hard, MIN_INTERIOR_GROUP, 4, 49)
+    k6 = _family_lines(hard, 3, 6, 50)
+    lines = []
+    for j in range(max(len(k3), len(k4))):
+        lines += [d[j] for d in (k3, k4, k6) if j < len(d)]
+    calls: list[tuple[int, int, int]] = []
+
+    def group(records):
+        rows = exact_rows(records)
+        calls.append((records[0].num_contacts, len(records), sum(r is not None for r in rows)))
+        return rows
+
+    sink = io.StringIO()
+    summary = solve_stream(io.BytesIO(b"".join(_line(d) for d in lines)), sink, _solve_one, group)
+    out = [_strict(line) for line in sink.getvalue().splitlines()]
+    assert [row["line"] for row in out] == list(range(1, len(lines) + 1))
+    by_k = {k: (size, done) for k, size, done in calls}
+    assert sorted(by_k) == [3, 4, 6] and len(calls) == 3
+    assert by_k[4][0] == MIN_INTERIOR_GROUP and by_k[4][1] >= 0.75 * MIN_INTERIOR_GROUP
+    assert by_k[6] == (3, 0)  # below MIN_INTERIOR_GROUP: one by one
+    assert summary.grouped == sum(done for _, _, done in calls)
+    for j, (data, row) in enumerate(zip(lines, out, strict=True)):
+        row.pop("line")
+        if len(data["contacts"]) == 3:
+            _assert_same_row(row, _single(data), f"line {j + 1}")
+        else:
+            _assert_equivalent(row, _single(data), f"line {j + 1}")
 
 
 # -- strict JSON: no output line has a non-standard token ---------------------------------------
