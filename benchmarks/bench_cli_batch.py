@@ -14,7 +14,9 @@ on a sample of the same stances, beside the CLI, a cvxpy + Clarabel bisection pe
 (``bench_forcedist.cvxpy_bisection``: to 1e-6) gives the baseline time (mean and median per
 stance) and the ratio (cvxpy mean per stance / CLI wall time per line); its verdicts and s*
 are compared with the CLI's lines. The per-line path of the previous ``--batch`` (one
-``solve_exact`` per line, everything in memory) is timed on a sample for the "before" row.
+``solve_exact`` per line, everything in memory) is timed on a sample of the three-contact file
+and of the mixed file for the two "before" rows (the mixed one shows what grouping the k >= 4
+lines into vectorised interior calls, :func:`forcedist.jsonl.interior_rows`, gains).
 
 Usage: ``python benchmarks/bench_cli_batch.py [--quick]`` (about 2 minutes; ``--quick`` ~30 s).
 """
@@ -227,6 +229,10 @@ def main(argv: list[str]) -> int:
             table.append((label, run, feasible, times, agree, len(rows)))
         n_before = min(n_sample * 5, n3)
         before = per_line_before(big, rng.choice(n3, size=n_before, replace=False))
+        n_before_mixed = min(n_sample * 5, n_mixed)
+        before_mixed = per_line_before(
+            mixed, rng.choice(n_mixed, size=n_before_mixed, replace=False)
+        )
     speed_after = machine_speed()
 
     print(
@@ -254,6 +260,11 @@ def main(argv: list[str]) -> int:
         f"| before: one solve_exact per line (the previous --batch's path, in-process, "
         f"{n_before} lines of the first file) | - | - | {1 / before:,.0f} | "
         f"{before * 1e6:,.0f} | - | - | - | - | - | - | - |"
+    )
+    print(
+        f"| before: one solve_exact per line, in-process, {n_before_mixed} lines of the mixed "
+        f"file | - | - | {1 / before_mixed:,.0f} | {before_mixed * 1e6:,.0f} | - | - | - | - | - "
+        "| - | - |"
     )
     return 0
 
