@@ -512,9 +512,11 @@ def _no_cables(v, cab, any_cab):
     return np.where(cab[..., None], v * _E0, v) if any_cab else v
 
 
-def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa, sharp=True):
+def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa, sharp=True, _rest=False):
     """One Mehrotra predictor-corrector step; returns (point, converged before it, failed).
     ``sharp``: a stance also counts as converged once the sign of delta is known to 20%.
+    (``_rest``: the call for the stances that did not converge, which computes their step even
+    where one of them converged by round-off in the second residual evaluation.)
     (Written for small k: few numpy calls per step, the array methods rather than the
     module-level reductions; called under ``np.errstate(all="ignore")``.)"""
     M, k = c.shape
@@ -551,6 +553,21 @@ def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa, sharp=True):
         known = gap <= 0.2 * abs_delta
         converged |= known & (primal_res <= 1e-3 * abs_delta) & (delta > 0)
         converged |= known & (dual_res <= 1e-3 * abs_delta) & (margin > 0) & (delta < 0)
+    if converged.any() and not _rest:
+        # the converged stances stay where they are: the step for the others only (the same
+        # arithmetic row by row; their residuals are computed once more)
+        moving = np.nonzero(~converged)[0]
+        failed = np.zeros(M, dtype=bool)
+        if moving.size == 0:
+            return p, converged, failed
+        moved_r, _conv_r, failed_r = _ipm_step(
+            g.take(moving), c[moving], p.take(moving), cab[moving], tol, kappa[moving], sharp, True
+        )
+        moved = _Point(*(a.copy() for a in p))
+        for a, b_ in zip(moved, moved_r, strict=True):
+            a[moving] = b_
+        failed[moving] = failed_r
+        return moved, converged, failed
     W, Winv, lam = _nt_scaling(x, zc)
     W2 = W @ W
     ratio = zeta / s
@@ -708,8 +725,9 @@ def _solve_direction(ctx, rc, rsc, r1, r3, rs_eq, rd):
     rhs[:, 6] = (Hq * gv).sum(axis=(1, 2)) - rhs_d
     sol = _solve_small(K, rhs)
     dy, dd = sol[:, :6], sol[:, 6]
+    Bdy = _Bt(B, dy)
     du = _no_cables(
-        Hg - Hq * dd[:, None, None] - np.einsum("nkab,nkb->nka", Hinv, _Bt(B, dy)), cab, any_cab
+        Hg - Hq * dd[:, None, None] - np.einsum("nkab,nkb->nka", Hinv, Bdy), cab, any_cab
     )
     dx = D * du
     dx[..., 0] -= dd[:, None] * kappa
@@ -718,7 +736,7 @@ def _solve_direction(ctx, rc, rsc, r1, r3, rs_eq, rd):
     dzeta = (rsc - zeta * ds) / s
     # the cone multipliers' step from the (linear) stationarity in F, not from W^2 dx: near the
     # optimum W^2 spans many decades and would amplify the rounding of dx
-    dz = _no_cables((_Bt(B, dy) + _Gt(G, dzeta) + r1) / D, cab, any_cab)
+    dz = _no_cables((Bdy + _Gt(G, dzeta) + r1) / D, cab, any_cab)
     return du, dd, dy, dx, dz, ds, dzeta
 
 
