@@ -3,8 +3,9 @@ Python floats: :func:`solve_interior_scalar`.
 
 The same formulation and algorithm as :mod:`forcedist.interior` (its module docstring has the
 derivation), written for a single stance with the ``math`` module, lists and hand-unrolled 3 x 3
-/ 7 x 7 algebra, so that an interior point iteration of a 4-contact stance costs ~0.1 ms instead
-of the ~1 ms that numpy's per-call overhead costs on arrays of one stance. The problem (Section
+/ 7 x 7 algebra, so that an interior point iteration of a 4-contact stance costs about what 3,000
+Python float additions do (~75 us on the quiet development machine) instead of the ~1 ms that
+numpy's per-call overhead costs on arrays of one stance. The problem (Section
 4.1 with the cones opened exactly, :mod:`forcedist.general`)::
 
     s* = min t   s.t.   sum_i A_i F_i + w = 0,           A_i = [I; [r_i]x]   (6 rows)
@@ -51,10 +52,14 @@ Certificates (the layout of :func:`forcedist.exact.solve_interior_one`, checked 
 floats in the problem's units by the closed-form tests of :func:`forcedist.exact.verify_certificate`
 with tighter tolerances): ``"kkt"`` (forces in equilibrium to 1e-10 of the load scale, inside
 every limit, U(f) = s*, multipliers lambda_i >= 0, and the non-strict Farkas bound of the dual
-wrench L(y, z, zeta) >= s* - 5e-8 max(1, s*)), or ``"separating_wrench"`` (L = +inf). Stances
-the kernel does not decide this way (a solve that does not converge, an unbounded squeeze, s*
-~ 0, a degenerate optimum the polish declines, no friction contact, more than
-:data:`MAX_CONTACTS` contacts) return None: the caller's numpy path takes them.
+wrench L(y, z, zeta) >= s* - 5e-8 max(1, s*)), ``"separating_wrench"`` (L = +inf) or
+``"zero"`` (s* = 0: forces along the normals, one more phase-one solve with every contact a ray,
+where the polish declines the non-unique optimum of a search that ended at s* <= 1e-4). Stances
+the kernel does not decide this way (a solve that does not converge, an unbounded squeeze, a
+degenerate optimum the polish declines, no friction contact, fewer than :data:`MIN_CONTACTS` or
+more than :data:`MAX_CONTACTS` contacts) return None: the caller's numpy path takes them. Loads
+and priorities far from O(1) are the caller's to scale first (:func:`forcedist.units.normalised`,
+as :func:`forcedist.exact.solve_exact` does).
 """
 
 from __future__ import annotations
@@ -1269,7 +1274,7 @@ def solve_interior_scalar(
     Returns:
         A certified :class:`~forcedist.result.ForceDistribution` (``extras["solver"] =
         "interior"``, ``extras["kernel"] = "scalar"``, ``extras["certified"] = True``; the
-        certificate kinds ``"kkt"`` or ``"separating_wrench"``), or None.
+        certificate kinds ``"kkt"``, ``"zero"`` or ``"separating_wrench"``), or None.
     """
     opening = check_opening(opening)
     k = problem.num_contacts
@@ -1280,6 +1285,7 @@ def solve_interior_scalar(
     if found.status == "infeasible":
         return _infeasible(problem, st, units, found, opening)
     if found.status != "open":
+        log.debug("interior_scalar: search undecided (%d contacts)", k)
         return None
     u0, y0, zeta0, t0 = found.near
     for zero_rel in ZERO_RELS:
@@ -1291,13 +1297,19 @@ def solve_interior_scalar(
     if found.hi <= 1e-4:
         # s* ~ 0 (the polish declines the non-unique optimum): forces along the normals alone
         return _along_normals(problem, st, units, opening)
+    log.debug("interior_scalar: every polish guess declined (%d contacts, U = %g)", k, found.hi)
     return None
 
 
 def _along_normals(problem, st, units, opening):
     """The s* = 0 answer: one phase-one solve with every contact a ray (F_i = N_i n_i, the
-    limit rows kept), projected onto exact equilibrium (``"zero"`` certificate), or None."""
+    limit rows kept), projected onto exact equilibrium (``"zero"`` certificate), or None. Fewer
+    than 6 rays never make the 6 x 6 block of the reduced system regular (k rank-one blocks):
+    None (the caller's s* = 0 test, :func:`forcedist.zero_opening.normal_only_solution`, takes
+    those by least squares)."""
     k = st.k
+    if k < 6:
+        return None
     rays = st._replace(fr=[False] * k, t_max=1.0)
     c, _ = _opening(rays, 1.0)
     p, conv, _its = _inner(

@@ -133,6 +133,22 @@ def test_infeasible_stances_get_a_separating_wrench():
     assert found >= 6
 
 
+def test_zero_opening_stances_of_many_contacts():
+    """Eight contacts whose forces along the normals alone carry the load: s* = 0 (the oracle's
+    bisection starts with s = 0), a ``"zero"`` certificate with forces in equilibrium."""
+    found = 0
+    for problem in problems(hard(30, 8, 872)):
+        result = solve_interior_scalar(problem)
+        if result is None or result.extras["certificate"]["kind"] != "zero":
+            continue
+        found += 1
+        assert _check(problem, result) and result.opening_scale == 0.0
+        F, n = result.forces, problem.normals
+        along = np.sum(F * n, axis=-1)
+        assert np.allclose(F, along[:, None] * n, atol=1e-9 * problem.load_scale)
+    assert found >= 2
+
+
 def test_cables():
     rng = np.random.default_rng(421)
     decided = feasible = 0
