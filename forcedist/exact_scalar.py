@@ -118,8 +118,10 @@ demand. The dual wrench is y = gamma (y_F, y_M), y_M = -u_3 e + P (k1_y, -k1_x),
 y_F = -P u_12 + k0 e - h (y_M,pl x e), (k0, k1) the affine interpolant of the kappa_i.
 
 Also covered: saturated cones (t >= P_i: the real cone,
-c_i = 1 + 1/mu_i^2, dc_i/dt = tau_i'= 0, kappa_i + 1e-11 (|kappa_i| + |v_i|) in the dual
-wrench, at least one active unsaturated cone, margin exactly 0); one inactive contact j
+c_i = 1 + 1/mu_i^2, dc_i/dt = tau_i'= 0, kappa_i + sign(d_i) 1e-11 (|kappa_i| + |v_i|) in the
+dual wrench (into the polar cone: kappa* is the lower end of the admissible interval of
+kappa for d_i > 0, its upper end for d_i < 0), at least one active unsaturated cone, margin exactly
+0); one inactive contact j
 (u = +-(rho_jy, -rho_jx, 1)/|.|, scalar root of f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) -
 u . T by safeguarded Newton, g_j from the two remaining equations, F_j strictly inside its cone,
 kappa_j = 0, lambda_j = 0; the contact with the shortest L_j^T u0 is tried first, before Newton
@@ -134,10 +136,20 @@ separating wrench of step 1 above, checked by the strict test of
 of the inputs; :func:`solve_exact_scalar` returns it with the ``"separating_wrench"``
 certificate of :func:`forcedist.exact.solve_exact`'s numpy path.
 
+Where Newton does not converge from its starts (a start far from s*, the kink of a cone that
+saturates on the way, the domain boundary of a hyperbola branch), the ascent of
+tau(u) = the root t of H(u, t) = u . T over the unit sphere (:func:`_ascent`): every u gives
+the lower bound tau(u) <= s* (u separates T from the sections below it), tau is quasiconcave
+({u : tau(u) >= t} is the convex cone {u : u . T >= H(u, t)}), and max_u tau(u) = s* (strong
+duality); the iterate stays on the surface t = tau(u), steps are one Newton step from there or
+a gradient step (grad tau = -R_tan / H_t), taken when tau grows; its optimum goes through the
+same certificate. A start with f_u(max P) < 0 gives a separating wrench.
+
 Not covered (``certified = False``, the caller takes the existing path): mu_i = 0, a
-``max_force``, other d_i <= 0, two inactive contacts, unbounded sections where Newton needs
-them, non-convergence, other infeasible stances (``"separated"``: some u separates T from the
-real cones).
+``max_force``, d_i = 0, two inactive contacts, an ascent that stalls (a ridge of tau) or does
+not converge in 25 steps, other infeasible stances (``"separated"``: some u separates T from
+the real cones but its wrench fails the strict check). On the hard benchmark family (seeds 7,
+8, 21, 22) that is about 1 stance in 1,500 (was 1 in 170).
 """
 
 from __future__ import annotations
@@ -750,6 +762,7 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     if not 0.0 < lu < _INF:
         return _fail("start")
     u1, u2, u3 = u1 / lu, u2 / lu, u3 / lu
+    u_start = (u1, u2, u3)
     t = max(t0, 1e-6)
 
     ctx = (
@@ -779,6 +792,11 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
     order = (jf, j1, j2)
     rjx, rjy = cons[jf][0], cons[jf][1]
     sf = 1.0 if u1 * rjy - u2 * rjx + u3 >= 0.0 else -1.0
+    # infeasible stances that +-T/|T| or u0 separate: decided before Newton, which cannot
+    # converge on them (as step 3b of forcedist.exact_vector)
+    sep = _direction_test(ctx, Gx, Gy, m, u_start, grid=False)
+    if sep is not None:
+        return sep
     tried = None
     if vq0 < 0.3025 * vq1:  # |L_j^T u0| < 0.55 |L_k^T u0|
         tried = (jf, sf)
@@ -836,11 +854,129 @@ def _solve(positions, nrm, mu, Pr, force, moment, angle, max_iter=16, tol=1e-13)
             sol = _try_inactive(ctx, cons, angle, Gx, Gy, m, j, sign, iters, norm, t0)
             if sol is not None:
                 return sol
+    # -- Newton did not converge from its starts (a start far from s*, a kink of a saturating
+    # cone on the way, a domain boundary of a hyperbola branch): the ascent of tau(u)
+    starts = [(u1, u2, u3), u_start]
+    if Tn > 0.0:
+        starts += [(Gx / Tn, Gy / Tn, m / Tn), (-Gx / Tn, -Gy / Tn, -m / Tn)]
+    up = _ascent(cons, angle, Gx, Gy, m, (starts, _GRID), t_max, tol_abs, max(Pr))
+    if up is not None:
+        if up[0] is _SEPARATING:
+            sep = _separating_from_direction(ctx, up[1], up[2], -1)
+            if sep is not None:
+                return sep
+        else:
+            (a1, a2, a3), t_a, sps_a, it_a, norm_a = up
+            sol = _certify(ctx, a1, a2, a3, t_a, sps_a, -1, 0.0, 0.0, iters + it_a, norm_a)
+            if sol.certified:
+                return sol
+            reason = "ascent: " + sol.reason
     # -- infeasible? a direction with u . T > H(u) at the real cones separates
     sep = _direction_test(ctx, Gx, Gy, m, (u1, u2, u3))
     if sep is not None:
         return sep
     return _fail(reason, iters, norm)
+
+
+def _residual(cons, sps, Gx, Gy, m):
+    """R = sum_i L_i g_i - T (3 floats) of the support points ``sps[i] = (g_x, g_y, ...)``."""
+    R0, R1, R2 = -Gx, -Gy, -m
+    for con, sp in zip(cons, sps, strict=True):
+        gx, gy = sp[0], sp[1]
+        R0 += gx
+        R1 += gy
+        R2 += con[0] * gy - con[1] * gx
+    return R0, R1, R2
+
+
+def _ascent(cons, angle, Gx, Gy, m, starts, t_max, tol_abs, hi, iterations=25):
+    """s* = max over unit u of tau(u), by ascent on the sphere (the fallback of :func:`_solve`).
+
+    tau(u) is the root of f_u(t) = H(u, t) - u . T (:func:`_root_along` over the three
+    contacts): every direction u with t < tau(u) separates T from the sections at t, so
+    tau(u) <= s*, with equality at the optimal dual u* (strong duality of the support
+    function form, module docstring). {u : tau(u) >= t} = {u : u . T >= H(u, t)} is a convex
+    cone (H is convex and positively homogeneous in u), so tau is quasiconcave and the ascent
+    has no spurious local maxima. At (u, tau(u)) the residual R = grad_u H - T of the
+    optimality conditions has u . R = f_u(tau) = 0, and its tangential part is
+    -H_t grad tau (H_t = dH/dt > 0): R = 0 there is the optimum.
+
+    ``starts``: groups of unit directions, the next group tried only when no direction of the
+    previous one has a root. The best start (largest tau) is improved by one Newton step of
+    :func:`_newton` from (u, tau(u)) (a point on the surface f = 0, where Newton's model is
+    good), taken when tau grows at u + alpha du (alpha = 1, 1/2, 1/4), else by a step along
+    the gradient direction -R (|step| = 0.5, quartered down to 1e-6 while tau does not
+    grow). Ends when |R| <= tol_abs
+    (converged), when no step makes tau grow, or after ``iterations`` steps.
+
+    Returns None (no start with a root, or stalled), ``(_SEPARATING, u, sps)`` (a start or
+    step found f_u(max P) < 0: u separates T from the real cones), or
+    ``(u, tau(u), sps, iterations, |R|)`` at convergence.
+    """
+    best = None
+    for group in starts:
+        for u in group:
+            root = _root_along(cons, angle, u, Gx, Gy, m, hi)
+            if root is None:
+                continue
+            if root[0] is _SEPARATING:
+                return root
+            if best is None or root[0] > best[1]:
+                best = (u, root[0], root[1])
+        if best is not None:
+            break
+    if best is None:
+        return None
+    u, t, sps = best
+    for it in range(iterations):
+        R0, R1, R2 = _residual(cons, sps, Gx, Gy, m)
+        norm = _sqrt(R0 * R0 + R1 * R1 + R2 * R2)
+        if norm <= tol_abs:
+            return u, t, sps, it, norm
+        moved = None
+        out = _newton(cons, angle, Gx, Gy, m, *u, t, t_max, tol_abs, 1)
+        if out is not None:
+            if out[0]:
+                return out[1:4], out[4], out[5], it + 1, out[7]
+            d1, d2, d3 = out[1] - u[0], out[2] - u[1], out[3] - u[2]
+            if d1 or d2 or d3:
+                for alpha in (1.0, 0.5, 0.25):
+                    moved = _climb(cons, angle, u, (d1, d2, d3), alpha, t, Gx, Gy, m, hi)
+                    if moved is not None:
+                        break
+        if moved is None:
+            # the gradient direction of tau on the sphere: -R (u . R = 0 up to round-off)
+            ur = u[0] * R0 + u[1] * R1 + u[2] * R2
+            g1, g2, g3 = -(R0 - ur * u[0]), -(R1 - ur * u[1]), -(R2 - ur * u[2])
+            gn = _sqrt(g1 * g1 + g2 * g2 + g3 * g3)
+            if not gn > 0.0:
+                return None
+            beta = 0.5 / gn
+            while beta * gn >= 1e-6 and moved is None:
+                moved = _climb(cons, angle, u, (g1, g2, g3), beta, t, Gx, Gy, m, hi)
+                beta *= 0.25
+        if moved is None:
+            return None
+        if moved[0] is _SEPARATING:
+            return moved
+        u, t, sps = moved
+    return None
+
+
+def _climb(cons, angle, u, d, alpha, t, Gx, Gy, m, hi):
+    """tau at v = unit(u + alpha d) when it exceeds ``t`` = tau(u): ``(v, tau(v), sps)``,
+    ``(_SEPARATING, v, sps)``, or None."""
+    v1, v2, v3 = u[0] + alpha * d[0], u[1] + alpha * d[1], u[2] + alpha * d[2]
+    ln = _sqrt(v1 * v1 + v2 * v2 + v3 * v3)
+    if not ln > 0.0:
+        return None
+    v = (v1 / ln, v2 / ln, v3 / ln)
+    root = _root_along(cons, angle, v, Gx, Gy, m, hi, t)
+    if root is None:
+        return None
+    if root[0] is _SEPARATING:
+        return root
+    return (v, root[0], root[1]) if root[0] > t else None
 
 
 # fixed directions of the separating test (the 26 of {-1, 0, 1}^3 without 0, normalised)
@@ -915,17 +1051,19 @@ def _domain_starts(cons, angle, Gx, Gy, m, t):
     return out
 
 
-def _direction_test(ctx, Gx, Gy, m, u_last=None):
+def _direction_test(ctx, Gx, Gy, m, u_last=None, grid=True):
     """Infeasibility by a fixed set of directions (the candidates of
     :mod:`forcedist.exact_vector`: +-T/|T|, the last Newton direction, the 26 of ``_GRID``):
     the first u with u . T > H(u) at the real cones whose separating wrench passes
-    :func:`_check_separating`, as a ``kind="separating"`` solution, else None."""
+    :func:`_check_separating`, as a ``kind="separating"`` solution, else None. ``grid=False``:
+    the first three candidates only (the cheap test before Newton)."""
     cons = ctx[0]
     Tn = _sqrt(Gx * Gx + Gy * Gy + m * m)
     cands = [(Gx / Tn, Gy / Tn, m / Tn), (-Gx / Tn, -Gy / Tn, -m / Tn)] if Tn > 0 else []
     if u_last is not None:
         cands.append(u_last)
-    cands.extend(_GRID)
+    if grid:
+        cands.extend(_GRID)
     for u in cands:
         sps = _real_support(cons, u)
         if sps is None:
@@ -1161,31 +1299,61 @@ def _separating_from_direction(ctx, u, sps, j):
 
 def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations=24, tol=1e-15):
     """Contact j inactive: the root t of f(t) = sum_{i != j} h_i(L_i^T u; tau_i(t)) - u . T with
-    u = sign (rho_jy, -rho_jx, 1) / |.| (the one-inactive root of the module docstring).
+    u = sign (rho_jy, -rho_jx, 1) / |.| (the one-inactive root of the module docstring), by
+    :func:`_root_along` over the two other contacts.
 
-    f is non-decreasing in t (f' = sum_i d_i (dkappa_i/dc_i) dc_i/dt, dkappa/dc = -nu^2 / 2S),
-    +inf where a section is unbounded in direction L_i^T u. Safeguarded Newton in the bracket
-    (1e-6 max P, max P], started at ``t_start`` when it lies inside (the IRLS estimate of s*,
-    close to the root when contact j is the inactive one), else at the midpoint; the signs of f
-    at the ends of the bracket are evaluated only when a step leaves it and the bracket is
-    bisected. Returns None (no root there, or not converged), ``_SEPARATING`` when that
-    bisection finds f(max P) < 0 (u separates T from the real cones), else
-    ``(t, u, sps, g_jx, g_jy)`` with the support points ``sps[i] = (g_x, g_y, kappa, S)``
-    (i != j) and g_j the first two components of T - sum_{i != j} L_i g_i (the third is
-    f(t) = 0).
+    Returns None (no root there, or not converged), ``_SEPARATING`` (u separates T from the
+    real cones), else ``(t, u, sps, g_jx, g_jy)`` with the support points
+    ``sps[i] = (g_x, g_y, kappa, S)`` (i != j; None at j) and g_j the first two components of
+    T - sum_{i != j} L_i g_i (the third is f(t) = 0).
     """
     rjx, rjy = cons[j][0], cons[j][1]
     ln = sign / _sqrt(rjx * rjx + rjy * rjy + 1.0)
-    u1, u2, u3 = rjy * ln, -rjx * ln, ln
-    uT = u1 * Gx + u2 * Gy + u3 * m
+    u = (rjy * ln, -rjx * ln, ln)
     others = [cons[i] for i in (0, 1, 2) if i != j]
+    root = _root_along(others, angle, u, Gx, Gy, m, hi, t_start, iterations, tol)
+    if root is None or root[0] is _SEPARATING:
+        return root
+    t, sps = root
+    (gax, gay, _ka, _Sa), (gbx, gby, _kb, _Sb) = sps
+    sps.insert(j, None)
+    return t, u, sps, Gx - gax - gbx, Gy - gay - gby
+
+
+def _root_along(members, angle, u, Gx, Gy, m, hi, t_start=None, iterations=24, tol=1e-15):
+    """The root t of f(t) = sum_{i in members} h_i(L_i^T u; tau_i(t)) - u . T (``members``: rows
+    of ``cons``; all three contacts: tau(u) of :func:`_ascent`, two: the one-inactive root).
+
+    f is non-decreasing in t (f' = sum_i d_i (dkappa_i/dc_i) dc_i/dt, dkappa/dc = -nu^2 / 2S),
+    +inf where a section is unbounded in direction L_i^T u, -inf where a section is empty
+    (d_i b_i < 0 and sin tau_i(t) <= |b_i|: the plane misses the cone, no solution at t, so
+    t < s*; for d_i < 0 this bounds s* below by the t where the hyperbola branch appears).
+    Safeguarded Newton in the bracket (1e-6 max P, max P], started at ``t_start`` when it lies
+    inside (e.g. the IRLS estimate of s*), else at the midpoint; the signs of f at the ends of
+    the bracket are evaluated only when a step leaves it and the bracket is bisected.
+    Returns None (no root there, or not converged), ``(_SEPARATING, u, sps)`` when that
+    bisection finds f(max P) < 0 (u separates T from the real cones), else ``(t, sps)`` with
+    the support points ``sps[i] = (g_x, g_y, kappa, S)`` of the members at t.
+    """
+    u1, u2, u3 = u
+    uT = u1 * Gx + u2 * Gy + u3 * m
+    others = members
 
     def f(t):
         val = -uT
         dval = 0.0
         sps = []
-        for rx, ry, npx, npy, b, d, k, bb, P_i, c_sat, _nn, _id in others:
-            c, dc = _opening_c(k, P_i, c_sat, t, angle)
+        cds = []
+        for con in others:
+            c, dc = _opening_c(con[6], con[8], con[9], t, angle)
+            if con[4] * con[5] < 0.0 and not c * con[7] < 1.0:
+                # an empty section (the plane misses the cone at tau_i(t): d_i b_i < 0 and
+                # sin tau_i <= |b_i|): no solution at t, h_i = -inf, so t < s*
+                return -_INF, 0.0, None
+            cds.append((c, dc))
+        for (rx, ry, npx, npy, b, d, _k, bb, _P, _cs, _nn, _id), (c, dc) in zip(
+            others, cds, strict=True
+        ):
             vx = u1 - ry * u3
             vy = u2 + rx * u3
             a = npx * vx + npy * vy
@@ -1235,6 +1403,8 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
         if not lo < tn < hi:
             if not hi_known:
                 f_hi, _df, sps_hi = f(hi)
+                if f_hi == -_INF:
+                    return None  # a section empty at its real cone (_empty_section's case)
                 if f_hi < 0.0:
                     return (_SEPARATING, (u1, u2, u3), sps_hi)
                 hi_known = True
@@ -1248,9 +1418,7 @@ def _inactive_root(cons, angle, Gx, Gy, m, j, sign, hi, t_start=None, iterations
         t = tn
     else:
         return None
-    (gax, gay, _ka, _Sa), (gbx, gby, _kb, _Sb) = sps
-    sps.insert(j, None)
-    return t, (u1, u2, u3), sps, Gx - gax - gbx, Gy - gay - gby
+    return t, sps
 
 
 def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
@@ -1258,8 +1426,8 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
     units: ``sps[i] = (g_x, g_y, kappa, S)`` the support points; contact ``j`` (-1: none) is
     inactive with in-plane force (gjx, gjy), kappa_j = 0, w_j = 0, lambda_j = 0, and must lie
     strictly inside its cone at tau_j(t). Saturated cones (t >= P_i) stay at their real angle
-    (tau_i' = 0) and get kappa_i + 1e-11 (|kappa_i| + |v_i|) (:func:`
-    _saturated_kappa`). Returns a certified :class:`ScalarSolution` (original units) or a
+    (tau_i' = 0) and get kappa_i + sign(d_i) 1e-11 (|kappa_i| + |v_i|) (strictly inside the
+    polar cone). Returns a certified :class:`ScalarSolution` (original units) or a
     failure with the reason."""
     cons, nrm, spos, mu, Pr, phis, angle, frame, wrench, units, edges, sd, _orig = ctx
     ex, ey, ez, p1x, p1y, p1z, p2x, p2y, p2z, h, det = frame
@@ -1315,7 +1483,10 @@ def _certify(ctx, u1, u2, u3, t, sps, j, gjx, gjy, iters, norm):
             continue
         vx, vy = u1 - ry * u3, u2 + rx * u3
         if sat:
-            kappa += 1e-11 * (abs(kappa) + _sqrt(vx * vx + vy * vy))
+            # into the polar cone: kappa* is the lower end of the admissible interval for
+            # d_i > 0, its upper end for d_i < 0 (a hyperbola branch)
+            nudge = 1e-11 * (abs(kappa) + _sqrt(vx * vx + vy * vy))
+            kappa += nudge if d > 0.0 else -nudge
         else:
             free = True
             if angle:

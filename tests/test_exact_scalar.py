@@ -314,14 +314,12 @@ def test_zero_opening_scale():
         use_dual=False,
     )
     assert batch.method[0] == "zero" and batch.opening_scale[0] == 0.0
-    # the same result as solve_exact's numpy path (the vectorised kernel, then s* = 0)
-    from forcedist.exact import _vector_one
-
-    reference = _vector_one(zero, "angle")
-    assert set(result.to_dict()) == set(reference.to_dict())
-    assert result.extras["certificate"] == reference.extras["certificate"]
-    assert np.allclose(result.forces, reference.forces, rtol=0, atol=1e-12 * np.max(np.abs(F)))
-    assert np.array_equal(result.margins, reference.margins)
+    # the same result as the vectorised kernel's (solve --batch's row of this stance)
+    reference = _vectorised_row(zero, "angle")
+    assert set(result.to_dict()) == set(reference) - {"line"}
+    assert result.extras["certificate"] == reference["certificate"]
+    assert np.allclose(result.forces, reference["forces"], rtol=0, atol=1e-12 * np.max(np.abs(F)))
+    assert np.array_equal(result.margins, reference["margins"])
     # a slightly perturbed load needs an opening: not the zero case
     off = ContactProblem.from_arrays(
         **dict(PAPER, force=wrench_F + np.array([0.05, 0.0, 0.0]), moment=wrench_M)
@@ -352,6 +350,17 @@ def test_zero_load():
     assert solve_exact(zero).opening_scale == 0.0
 
 
+def _vectorised_row(problem, opening):
+    """The vectorised kernel's answer for ``problem`` as ``solve --batch`` gives it
+    (:func:`forcedist.jsonl.exact_rows`; the result object of solve_exact, to_dict())."""
+    from forcedist.jsonl import exact_rows
+    from forcedist.problem_format import parse_problem
+
+    row = exact_rows([parse_problem(problem.to_dict())], opening)[0]
+    assert row is not None
+    return row
+
+
 def _infeasible_stances(N, seed):
     """random_stances with the load pushed off the support: many d_i < 0 (a foot would have to
     pull), some infeasible with every d_i > 0 (narrow cones), some feasible."""
@@ -367,9 +376,8 @@ def _infeasible_stances(N, seed):
 def test_infeasible_exit_agrees_with_solve_batch(opening):
     # the closed-form empty-section exit: same verdict as solve_batch on every stance it
     # answers, a separating wrench that verify_certificate (general.lower_bound = +inf) accepts,
-    # the result structure of solve_exact's numpy path, and y . w > 0 recomputed here
-    from forcedist.exact import _vector_one
-
+    # the result structure of the vectorised kernel's (solve --batch's row), and y . w > 0
+    # recomputed here
     N = 320
     pos, nrm, mu, force, moment, P = _infeasible_stances(N, 41 if opening == "angle" else 42)
     batch = solve_batch(pos, nrm, mu, force, moment, P, opening=opening)
@@ -394,11 +402,10 @@ def test_infeasible_exit_agrees_with_solve_batch(opening):
         vt = np.linalg.norm(v - vn[:, None] * problem.normals, axis=1)
         small = np.linalg.norm(v, axis=1) <= 1e-14 * max(1.0, np.linalg.norm(y))
         assert np.all(small | (vt <= vn / problem.mu + 1e-12 * np.linalg.norm(v, axis=1)))
-        reference = _vector_one(problem, opening)
-        assert not reference.feasible
-        assert result.to_dict().keys() == reference.to_dict().keys()
-        assert cert.keys() == reference.extras["certificate"].keys()
-        assert result.extras.keys() == reference.extras.keys()
+        reference = _vectorised_row(problem, opening)
+        assert not reference["feasible"]
+        assert set(result.to_dict()) == set(reference)
+        assert cert.keys() == reference["certificate"].keys()
         assert cert["kind"] == "separating_wrench" and cert["cap_multipliers"] == [0.0] * 3
         assert np.array_equal(result.mu_star, problem.mu)
         assert result.opening_scale is None and result.forces is None
@@ -420,3 +427,102 @@ def test_infeasible_exit_invariant_under_rigid_motion_and_load_scale():
         other = solve_exact_scalar(moved)
         assert other is not None and not other.feasible
         assert verify_certificate(moved, other)
+
+
+def _hard_tail() -> list[ContactProblem]:
+    """The 40 hard-family three-contact stances (stance_families.hard(10000, 3, seed=1)) that
+    the vectorised path of main 68fd07d left to the slow paths: most have a plane below the
+    apex of one cone (d_i < 0, a hyperbola branch) and saturated cones (s* > P_i)."""
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).parent / "problem_files" / "hard3_tail.jsonl"
+    return [ContactProblem.from_dict(json.loads(line)) for line in path.read_text().splitlines()]
+
+
+def test_hard_tail_hyperbola_branches_and_saturated_cones_agree_with_cvxpy():
+    """Hyperbola branches (d_i < 0) with saturated cones: the saturated cone's support
+    multiplier is moved into the polar cone on the side where its admissible interval is
+    (up for d_i > 0, down for d_i < 0), and an empty section at t (d_i b_i < 0, sin tau_i(t)
+    <= |b_i|) means t < s* in the one-inactive root; where Newton does not converge, the
+    ascent of tau(u) (exact_scalar._ascent). Oracle: cvxpy + Clarabel bisection
+    (tests/_conic_oracle.py) to 1e-8; s* within 1e-6, infeasible verdicts equal; every answer
+    balanced, inside its cones and certified by verify_certificate."""
+    from _conic_oracle import oracle_s_star
+
+    problems = _hard_tail()
+    certified = 0
+    for problem in problems:
+        result = solve_exact_scalar(problem, "angle")
+        if result is None:
+            continue
+        certified += 1
+        assert verify_certificate(problem, result)
+        oracle = oracle_s_star(problem, "angle", tol=1e-8)
+        if not result.feasible:
+            assert oracle is None
+            continue
+        assert oracle is not None
+        s = result.opening_scale
+        assert abs(s - oracle) <= 1e-6 * max(1.0, s), (s, oracle)
+        assert np.max(np.abs(problem.residual(result.forces))) <= 1e-9 * problem.load_scale
+        assert upper_bound(problem, result.forces, "angle") <= s * (1 + 1e-9)
+    # main af1a1d7's kernel certified 12 of them (its vectorised kernel decided 1)
+    assert certified >= 38
+
+
+def test_hard_tail_vector_kernel_agrees_with_the_scalar_kernel():
+    """The vectorised kernel on the same 40 stances (one call): at least 31 decided (main
+    af1a1d7: 1), each with the scalar kernel's verdict and s* (1e-9) where both certify."""
+    from forcedist.exact_vector import INFEASIBLE, OPTIMAL, UNDECIDED, ZERO, solve_vector
+
+    problems = _hard_tail()
+    arrays = [
+        np.array([getattr(p, name) for p in problems])
+        for name in ("positions", "normals", "mu", "priorities", "force", "moment")
+    ]
+    vs = solve_vector(*arrays, "angle")
+    assert np.count_nonzero(vs.status != UNDECIDED) >= 31
+    for i, problem in enumerate(problems):
+        scalar = solve_exact_scalar(problem, "angle")
+        if scalar is None or vs.status[i] == UNDECIDED:
+            continue
+        assert scalar.feasible == (vs.status[i] in (OPTIMAL, ZERO))
+        if vs.status[i] == INFEASIBLE:
+            continue
+        s = scalar.opening_scale
+        assert abs(vs.opening_scale[i] - s) <= 1e-9 * max(1.0, s)
+
+
+def test_hard_family_tail_is_certified_by_the_kernel_itself():
+    """Fresh hard-family stances (benchmarks/stance_families.hard, seeds not used to tune):
+    the kernel certifies all but <= 0.2% of them (main af1a1d7 declined 0.6%: Newton stalled
+    on starts far from s*, kinks of saturating cones and hyperbola-branch domains), and every
+    answer passes verify_certificate (balanced, inside its cones, dual bound = s*) with the
+    verdict of the vectorised kernel where that one decides."""
+    import sys
+    from pathlib import Path
+
+    from forcedist.exact_vector import INFEASIBLE, UNDECIDED, solve_vector
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from stance_families import hard
+
+    st = hard(3000, 3, seed=22)
+    vs = solve_vector(st.positions, st.normals, st.mu, st.priorities, st.force, st.moment)
+    declined = 0
+    for i in range(len(st)):
+        problem = ContactProblem.from_arrays(
+            st.positions[i], st.normals[i], st.mu[i], st.force[i], st.moment[i], st.priorities[i]
+        )
+        result = solve_exact_scalar(problem, "angle")
+        if result is None:
+            declined += 1
+            continue
+        assert verify_certificate(problem, result), i
+        if vs.status[i] != UNDECIDED:
+            assert result.feasible == (vs.status[i] != INFEASIBLE), i
+            if result.feasible:
+                s = result.opening_scale
+                assert abs(vs.opening_scale[i] - s) <= 1e-9 * max(1.0, s), i
+    assert declined <= 6

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from _conic_oracle import oracle_s_star
 
+from forcedist import interior
 from forcedist.exact import solve_exact, solve_interior_one, verify_certificate
 from forcedist.interior import INFEASIBLE, OPTIMAL, UNDECIDED, ZERO, solve_interior
 from forcedist.paper_example import paper_problem
@@ -175,6 +176,121 @@ def test_infeasible_stances_get_a_separating_wrench():
         assert np.isinf(batch.lower[i])
         result = solve_interior_one(problem)
         assert result is not None and not result.feasible and verify_certificate(problem, result)
+
+
+def _separates(stances, i, y) -> bool:
+    """y = (y_F, y_M) proves stance i infeasible (conic Farkas lemma, problem units): y . w > 0
+    and every v_j = y_F + y_M x r_j in the dual of the real cone, mu_j |v_T| <= v_N (then
+    sum_j v_j . F_j = -y . w < 0 contradicts v_j . F_j >= 0 for forces inside their cones)."""
+    r, n, mu = stances.positions[i], stances.normals[i], stances.mu[i]
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    v = y[:3] + np.cross(y[3:], r)
+    vn = np.sum(v * n, axis=-1)
+    vt = np.linalg.norm(v - vn[:, None] * n, axis=-1)
+    margin = y[:3] @ stances.force[i] + y[3:] @ stances.moment[i]
+    return bool(margin > 0 and np.all(mu * vt <= vn))
+
+
+def test_infeasible_stances_on_a_dual_cone_edge_are_certified_by_the_kernel(monkeypatch):
+    """About 1 in 200 infeasible hard stances has its separating wrench on the edge of a
+    contact's dual cone: the first solve at t_max (sharp stop) gives a dual just outside it
+    (Farkas bound L ~ P_j (1 - 1e-4) instead of +inf), and these stances went to the general
+    conic path. The retry with the cones widened by WIDEN_SEPARATE decides them in the kernel;
+    without it (WIDEN_SEPARATE = 1) they are left undecided. Every separating wrench is checked
+    here by the Farkas inequalities, the edge stances also by the conic oracle."""
+    stances = hard(1000, 4, 11)
+    unit = stances.normals / np.linalg.norm(stances.normals, axis=-1, keepdims=True)
+    args = (stances.positions, unit, stances.mu, stances.priorities, stances.force)
+    sol = solve_interior(*args, stances.moment)
+    for i in np.nonzero(sol.status == INFEASIBLE)[0]:
+        assert _separates(stances, i, sol.dual_wrench[i]), i
+    monkeypatch.setattr(interior, "WIDEN_SEPARATE", 1.0)
+    plain = solve_interior(*args, stances.moment)
+    edge = np.nonzero((plain.status == UNDECIDED) & (sol.status == INFEASIBLE))[0]
+    assert edge.size >= 3
+    for i in edge[:3]:
+        assert oracle_s_star(problems(stances, [i])[0]) is None, i
+    # (the widened retry changes nothing else)
+    same = plain.status != UNDECIDED
+    assert np.array_equal(plain.status[same], sol.status[same])
+
+
+def test_separating_wrenches_with_an_unused_contact_are_repaired(monkeypatch):
+    """An infeasible stance whose separating wrench does not use one contact (v_j = B_j^T y ~
+    1e-11 at the IPM's dual, pointing anywhere: Farkas bound finite, e.g. 1.92 for t_max = 2)
+    went through 16 more solves to the general path. _repair_wrench moves y by the least-norm
+    d that puts such v_j on its cone's axis; the repaired wrench passes the Farkas
+    inequalities. Without the repair (identity) these stances stay undecided."""
+    picked = [standard(1500, 4, 31).take([556, 1037]), standard(1500, 4, 32).take([729, 771])]
+    stances = type(picked[0])(*(np.concatenate(a) for a in zip(*picked, strict=True)))
+    unit = stances.normals / np.linalg.norm(stances.normals, axis=-1, keepdims=True)
+    args = (stances.positions, unit, stances.mu, stances.priorities, stances.force)
+    sol = solve_interior(*args, stances.moment)
+    assert np.all(sol.status == INFEASIBLE)
+    for i in range(len(stances)):
+        assert _separates(stances, i, sol.dual_wrench[i]), i
+    assert oracle_s_star(problems(stances, [0])[0]) is None
+    monkeypatch.setattr(interior, "_repair_wrench", lambda g, y, zeta: y)
+    assert np.all(solve_interior(*args, stances.moment).status == UNDECIDED)
+
+
+@pytest.mark.parametrize(
+    ("k", "picks"),
+    [(20, [(40, 22, 35), (40, 23, 13)]), (16, [(60, 34, 55)])],
+)
+def test_many_contact_stances_with_zero_opening_are_decided_by_the_kernel(k, picks):
+    """Many feet whose normal forces alone carry the load (s* = 0), which the batch's
+    least-squares test (forcedist.zero_opening, minimum norm) misses with a 10- to
+    14-dimensional null space, and whose interior search does not settle: the phase one at
+    t_max runs to the squeeze cap (internal forces without bound) and does not converge
+    (k = 20), or the search's bracket stays open away from 0 (k = 16). The kernel's rays-only
+    solve, tried on every stance still undecided, decides them (they went to the general path,
+    which answered s* ~ 1e-10 to 2e-9 uncertified). Oracle: the forces are along the normals,
+    nonnegative and in equilibrium, so the opening 0 is feasible and s* = 0."""
+    from forcedist.units import scale_stances
+    from forcedist.zero_opening import normal_only_solution
+
+    picked = [hard(n, k, seed).take([i]) for n, seed, i in picks]
+    stances = type(picked[0])(*(np.concatenate(a) for a in zip(*picked, strict=True)))
+    unit = stances.normals / np.linalg.norm(stances.normals, axis=-1, keepdims=True)
+    sol = solve_interior(
+        stances.positions, unit, stances.mu, stances.priorities, stances.force, stances.moment
+    )
+    pos_s, _f, _m, w_s, *_ = scale_stances(stances.positions, stances.force, stances.moment)
+    assert not np.any(normal_only_solution(pos_s, unit, w_s)[0])
+    assert np.all(sol.status == ZERO) and np.all(sol.opening_scale == 0.0)
+    for i in range(len(stances)):
+        F = sol.forces[i]
+        along = np.sum(F * unit[i], axis=-1)
+        load = np.linalg.norm(stances.force[i]) + np.linalg.norm(stances.moment[i])
+        assert np.max(np.linalg.norm(F - along[:, None] * unit[i], axis=-1)) <= 1e-12 * load
+        assert np.min(along) >= -1e-12 * load
+        residual = np.concatenate(
+            [F.sum(axis=0) + stances.force[i], np.cross(stances.positions[i], F).sum(axis=0)]
+        )
+        residual[3:] += stances.moment[i]
+        assert np.max(np.abs(residual)) <= 1e-9 * load
+
+
+@pytest.mark.parametrize("gufunc", [True, False])
+def test_safe_solve_answers_nan_only_for_singular_blocks(monkeypatch, gufunc):
+    """A stack with exactly singular blocks (np.linalg.solve raises for the whole stack): the
+    other blocks get their own solution, the singular ones NaN, by numpy's solve gufunc and by
+    the fallback without it."""
+    if not gufunc:
+        monkeypatch.setattr(interior, "_STACKED_SOLVE", None)
+    rng = np.random.default_rng(23)
+    A = rng.standard_normal((7, 5, 5)) + 5.0 * np.eye(5)
+    A[2, :, 1] = 0.0  # a zero column
+    A[5, 3] = 0.0  # a zero row
+    b = rng.standard_normal((7, 5))
+    x = interior._safe_solve(A, b)
+    for i in range(7):
+        if i in (2, 5):
+            assert np.all(np.isnan(x[i])), i
+        else:
+            assert np.array_equal(x[i], np.linalg.solve(A[i], b[i])), i
+            assert np.max(np.abs(A[i] @ x[i] - b[i])) <= 1e-12 * np.max(np.abs(b[i])) + 1e-12
 
 
 def _tethered_slope() -> ContactProblem:
