@@ -200,20 +200,36 @@ def _pyproject_mutate_config():
     return data["tool"]["stanceplan"]["mutate"]
 
 
-def test_every_reviewed_equivalent_and_break_in_pyproject_matches_the_code(capsys):
-    """A module edit that moves an entry's text makes the tool stop; the suite says so first.
-    ``--list`` of the modules with entries validates every entry (a stale or ambiguous one
-    raises SystemExit) and marks each reviewed mutant once; every break's text occurs once."""
+def test_every_reviewed_equivalent_and_break_in_pyproject_matches_the_code():
+    """A module edit that moves an entry's text makes the tool stop; the suite says so first:
+    every entry matches exactly one mutant of its module (matched against the mutants without
+    the compile check, a superset: stricter about ambiguity, and fast), every break's text
+    occurs once."""
     config = _pyproject_mutate_config()
-    entries = config.get("equivalent", [])
-    paths = sorted({e["path"] for e in entries}) or ["robots/torques.py"]
-    assert mutate.main([*paths, "--list"]) == 0
-    out = capsys.readouterr().out
-    assert out.count("[reviewed equivalent]") == len(entries)
-    for path in paths:
-        assert f"{sum(e['path'] == path for e in entries)} reviewed equivalent" in out
+    entries = mutate.equivalent_entries(config)
+    for path in sorted({e.path for e in entries}):
+        source = (ROOT / path).read_text()
+        found = mutate.mutants(source, path, check_compiles=False)
+        matched = mutate.match_equivalents(found, source, path, entries)
+        assert len(matched) == sum(e.path == path for e in entries)
     for path in sorted({b["path"] for b in config.get("breaks", [])}):
         source = (ROOT / path).read_text()
         assert len(mutate.breaks(source, path, config)) == sum(
             b["path"] == path for b in config["breaks"]
         )
+
+
+def test_list_marks_the_reviewed_equivalents(capsys):
+    config = _pyproject_mutate_config()
+    path = "robots/torques.py"  # the smallest module with entries
+    entries = [e for e in config.get("equivalent", []) if e["path"] == path]
+    assert mutate.main([path, "--list"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("[reviewed equivalent]") == len(entries) > 0
+    assert f"{len(entries)} reviewed equivalent" in out
+
+
+def test_without_the_compile_check_the_same_mutants_when_all_compile():
+    for source, path in ((SOURCE, "pkg/mod.py"), (TWINS, "pkg/twins.py")):
+        checked = mutate.mutants(source, path)
+        assert checked and mutate.mutants(source, path, check_compiles=False) == checked

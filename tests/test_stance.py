@@ -192,15 +192,7 @@ def test_unreachable_leg_is_the_first_reason(flat):
     evaluator = StanceEvaluator.from_scenario(flat)
     stance = _start_stance(flat)
     leg = flat.robot.leg_names[1]
-    far = stance.contacts[leg]
-    contacts = dict(stance.contacts)
-    contacts[leg] = type(far)(
-        position=np.asarray(far.position) + np.array([1.0, 0.0, 0.0]),
-        normal=far.normal,
-        mu=far.mu,
-        surface=far.surface,
-    )
-    ev = evaluator.evaluate(Stance(stance.base_pose, contacts))
+    ev = evaluator.evaluate(_moved_foothold(stance, leg, [1.0, 0.0, 0.0]))
     assert not ev.ok and not ev.reachable
     assert ev.reason.startswith(f"leg {leg} unreachable (residual ")
     assert ev.forces_in_world is None and ev.min_margin == -math.inf

@@ -298,8 +298,10 @@ def _number_mutation(value: int | float) -> int | float | None:
     return None
 
 
-def mutants(source: str, path: str) -> list[Mutant]:
-    """Every mutant of ``source`` (module docstring, step 2), in source order."""
+def mutants(source: str, path: str, *, check_compiles: bool = True) -> list[Mutant]:
+    """Every mutant of ``source`` (module docstring, step 2), in source order; with
+    ``check_compiles=False`` the ones that would not compile are kept (a superset, numbered
+    differently: for text matching only, ~10x faster)."""
     tree = ast.parse(source)
     parents = _parents(tree)
     skip = _skipped_subtrees(tree)
@@ -398,10 +400,11 @@ def mutants(source: str, path: str) -> list[Mutant]:
             path, len(out), operator, node.lineno, node.end_lineno, start, end, original,
             replacement,
         )  # fmt: skip
-        try:
-            compile(mutant.apply(source), path, "exec")
-        except SyntaxError:
-            continue
+        if check_compiles:
+            try:
+                compile(mutant.apply(source), path, "exec")
+            except SyntaxError:
+                continue
         out.append(mutant)
     return [Mutant(**{**asdict(m), "index": i}) for i, m in enumerate(out)]
 
