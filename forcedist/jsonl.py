@@ -344,12 +344,13 @@ def _components(positions: np.ndarray, forces: np.ndarray) -> np.ndarray:
 _COMPONENTS = ("F_C1a", "F_C1g", "F_C1d", "F_C2a", "F_C2b", "F_C2d", "F_C3b", "F_C3g", "F_C3d")
 
 
-#: Groups of fewer k >= 4 lines than this are left to ``solve_exact`` one by one: the vectorised
-#: interior kernel's cost per stance falls with the group size N, and below ~8 stances it is no
-#: less than the single-stance path's (hard family, CPU ms per stance, load ~4 on 2 cores:
-#: k = 4: solve_exact 5.5, kernel at N = 1 / 4 / 8 / 16 / 64 / 300: 18.7 / 7.5 / 5.1 / 2.8 /
-#: 1.2 / 0.9; k = 6: 6.6 vs 23.7 / 10.7 / 6.0 / 3.9 / 2.6 / 1.4; k = 8: 11.4 vs 34.2 / 16.8 /
-#: 9.9 / 7.6 / 2.9 / 2.0).
+#: Groups of fewer k >= 4 lines than this are left to ``solve_exact`` one by one: the cost per line
+#: of :func:`interior_rows` (the kernel plus ~0.5 ms a row of problem building and certificate
+#: checks) falls with the group size N and crosses ``solve_exact``'s at N ~ 12 for k = 4, ~8 for
+#: k = 6 and 8. Measured (CPU ms per line, hard family, plain stances, single-threaded BLAS, load
+#: ~5 on 2 cores): k = 4: solve_exact 11.6, N = 4 / 8 / 12 / 16 / 32 / 96: 16.9 / 12.9 / 11.0 /
+#: 9.8 / 6.8 / 5.1; k = 6: 18.5 vs 26.0 / 20.2 / 15.9 / 14.5 / 10.9 / 8.0; k = 8: 29.2 vs 29.4 /
+#: 22.9 / 21.5 / 18.5 / 12.5 / 8.9 (the standard family alike).
 MIN_INTERIOR_GROUP = 12
 
 

@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -524,3 +525,56 @@ def test_single_solve_from_stdin(capsys, monkeypatch):
     assert (
         capsys.readouterr().err.strip().startswith("stanceplan solve: error: stdin: invalid JSON")
     )
+
+
+def test_batch_groups_four_contact_lines_and_keeps_the_contract(tmp_path, capsys):
+    """``solve --batch`` on a chunk of 14 four-contact lines (hard family) with a bad line and
+    two three-contact lines among them: every line answered in order; the four-contact lines
+    vectorised as one group (the -v summary's count) and each answer solve_exact's (verdict,
+    "certified", certificate kind, s* to 1e-7)."""
+    import re
+
+    from forcedist.exact import solve_exact
+    from forcedist.problem import ContactProblem
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from stance_families import hard
+
+    s = hard(14, 4, seed=61)
+    texts = [
+        json.dumps(
+            {
+                "contacts": [
+                    {
+                        "position": s.positions[j, i].tolist(),
+                        "normal": s.normals[j, i].tolist(),
+                        "mu": float(s.mu[j, i]),
+                        "priority": float(s.priorities[j, i]),
+                    }
+                    for i in range(4)
+                ],
+                "wrench": {"force": s.force[j].tolist(), "moment": s.moment[j].tolist()},
+            }
+        )
+        for j in range(14)
+    ]
+    texts[3:3] = [json.dumps(_good()), '{"contacts": 4}', json.dumps(_good())]
+    path = tmp_path / "mixed.jsonl"
+    path.write_text("\n".join(texts) + "\n")
+    assert main(["-v", "--progress", "off", "solve", "--batch", str(path)]) == 1
+    captured = capsys.readouterr()
+    out = [_strict_loads(line) for line in captured.out.splitlines()]
+    assert [row["line"] for row in out] == list(range(1, len(texts) + 1))
+    assert "error" in out[4] and all("error" not in row for j, row in enumerate(out) if j != 4)
+    summary = re.search(r"(\d+) lines \((\d+) errors, (\d+) vectorised\)", captured.err)
+    assert summary is not None and summary.group(1) == str(len(texts)) and summary.group(2) == "1"
+    assert int(summary.group(3)) >= 12  # most of the 14 four-contact lines in one group call
+    for text, row in zip(texts, out, strict=True):
+        if "error" in row:
+            continue
+        single = solve_exact(ContactProblem.from_dict(json.loads(text))).to_dict()
+        assert row["feasible"] == single["feasible"] and row["certified"] == single["certified"]
+        assert row["certificate"]["kind"] == single["certificate"]["kind"]
+        if single["feasible"]:
+            s_star = single["opening_scale"]
+            assert abs(row["opening_scale"] - s_star) <= 1e-7 * max(1.0, s_star)
