@@ -38,7 +38,6 @@ import numpy as np
 from forcedist.errors import StanceplanError
 from scenarios import primitives
 from scenarios.errors import (
-    EmptyTerrainError,
     EmptyTerrainFileError,
     FootholdError,
     FootholdNotAllowedError,
@@ -932,12 +931,8 @@ def _terrain(r: _Reader, raw: Any) -> Terrain:
             raise r.fail(
                 InvalidValueError, f"surfaces[{i}].name", f"surface name {name!r} is used twice"
             )
-    try:
-        return Terrain(tuple(surfaces))
-    except EmptyTerrainError as e:
-        raise r.fail(EmptyTerrainFileError, "surfaces", str(e)) from e
-    except TerrainError as e:
-        raise r.fail(InvalidValueError, "surfaces", str(e)) from e
+    # Terrain's own checks (at least one surface, each a Surface, unique names) are made above
+    return Terrain(tuple(surfaces))
 
 
 # -- robot ------------------------------------------------------------------------------------
@@ -1117,7 +1112,9 @@ def settle_on_terrain(
 ) -> StartStance:
     """The standing configuration settled onto the terrain below ``xy`` (the "auto" start).
 
-    1. Base at ``(x, y, z_high)`` with orientation ``rpy`` (rad) and ``robot.q_standing``'s legs.
+    1. Base at ``(x, y, z_top)`` (the terrain's top; the start height does not matter: the base
+       only moves along z and the rays of step 2 start above the terrain) with orientation
+       ``rpy`` (rad) and ``robot.q_standing``'s legs.
     2. Each foot centre c_i is projected vertically: the first terrain hit of the ray from high
        above c_i going down (-e_z) gives the point p_i and outward normal n_i.
     3. The base drops along -e_z by ``d = mean_i (n_i . (c_i - p_i) - r_i) / n_i,z``: foot i's
@@ -1136,16 +1133,15 @@ def settle_on_terrain(
     legs = tuple(robot.leg_names)
     xy = np.asarray(xy, dtype=float).reshape(2)
     radii = np.array([robot.leg(leg).foot_radius for leg in legs])
-    top = float(terrain.bounds[1, 2]) + 2.0 * robot.standing_height + 1.0
+    top = float(terrain.bounds[1, 2])  # any height: the base moves along z, the rays start above
     base_pose = robots.BasePose.from_xyz_rpy([xy[0], xy[1], top], rpy)
     down = np.array([0.0, 0.0, -1.0])
     rays = np.repeat(down[None, :], len(legs), axis=0)
-    lift = float(terrain.bounds[1, 2]) + 1.0
 
     def project(pose):
         centres = robots.foot_positions_in_world(robot, robot.q_with(pose))
         origins = centres.copy()
-        origins[:, 2] = np.maximum(centres[:, 2], lift) + 1.0
+        origins[:, 2] = top + 1.0  # above every surface: the first hit is the terrain's top there
         hits = terrain.ray_cast(origins, rays)
         if not np.all(hits.hit):
             i = int(np.argmin(hits.hit))

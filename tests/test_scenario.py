@@ -1004,3 +1004,167 @@ def test_min_margin_is_none_for_an_infeasible_verdict_whatever_the_margins():
     assert result.feasible and min_margin(result) == pytest.approx(np.min(result.margins))
     assert min_margin(dataclasses.replace(result, feasible=False)) is None
     assert min_margin(dataclasses.replace(result, margins=None)) is None
+
+
+_INCLINE = {"type": "incline", "mu": 0.6, "angle_deg": 10.0, "length": 1.0, "width": 1.0}
+
+
+@pytest.mark.parametrize(
+    ("change", "kind", "key", "message"),
+    [
+        ({"surfaces": [3]}, "WrongTypeError", "surfaces[0]", "must be a table, got"),
+        ({"surfaces": [{"mu": 0.6}]}, "MissingKeyError", "surfaces[0].type", "missing required"),
+        (
+            {
+                "surfaces": [
+                    {"type": "incline", "mu": 0.6, "angle_deg": 10, "length": 1, "width": 0}
+                ]
+            },
+            "InvalidValueError",
+            "surfaces[0].width",
+            "must be > 0.0, got 0.0",
+        ),
+        (
+            {"surfaces": [dict(_INCLINE, length=0)]},
+            "InvalidValueError",
+            "surfaces[0].length",
+            "must be > 0.0, got 0.0",
+        ),
+        (
+            {"surfaces": [{"type": "heightfield", "mu": 0.6, "size": [1.0, 1.0]}]},
+            "MissingKeyError",
+            "surfaces[0].heights",
+            "exactly one of 'heights'",
+        ),
+        (
+            {"surfaces": [{"type": "plane", "mu": 0.6, "size": [1, 1], "holes": [[0, 0, 2, 2]]}]},
+            "InvalidValueError",
+            "surfaces[0]",
+            "surface 'plane0': plane 'plane0' holes[0]",
+        ),
+        (
+            {"start": {"position": [0, 0, 0.2], "footholds": {"LF": [0.2, 0.15, 0.0]}}},
+            "MissingKeyError",
+            "start.footholds.RF",
+            "every leg needs a start foothold; missing: RF, LH, RH",
+        ),
+        (
+            {"planner": {"priorities": {"LF": 0.0}}},
+            "InvalidValueError",
+            "planner.priorities.LF",
+            "must be > 0.0, got 0.0",
+        ),
+        (
+            {"tethers": [{"name": "rope", "anchor": [0, 0, 2], "max_tension": 5}] * 2},
+            "InvalidValueError",
+            "tethers[1].name",
+            "tether name 'rope' is used twice",
+        ),
+    ],
+    ids=[
+        "surface-not-a-table",
+        "surface-without-type",
+        "incline-width-0",
+        "incline-length-0",
+        "heightfield-without-heights",
+        "plane-hole-outside",
+        "start-foothold-missing",
+        "priority-0",
+        "tether-name-twice",
+    ],
+)
+def test_bad_tables_are_named_errors(change, kind, key, message):
+    with pytest.raises(errors.ScenarioFileError) as info:
+        parse_scenario(_flat_data(**change))
+    assert type(info.value).__name__ == kind
+    assert info.value.key == key
+    assert message in str(info.value)
+
+
+def test_a_heightfield_from_a_heights_table():
+    """``heights`` (a 2-D list, m) instead of an image: the surface is primitives.heightfield of
+    that table, its vertices at exactly the listed heights (placed beside the start's plane)."""
+    from scenarios import primitives
+
+    heights = [[0.0, 0.1], [0.2, 0.3], [0.0, 0.05]]
+    field = {"type": "heightfield", "mu": 0.6, "size": [1.0, 0.5], "heights": heights}
+    field["origin"] = [3.0, 0.0, 0.0]
+    plane = {"type": "plane", "mu": 0.6, "size": [2.0, 2.0]}
+    surface = parse_scenario(_flat_data(surfaces=[plane, field])).terrain.surfaces[1]
+    expected = primitives.heightfield(
+        "x", 0.6, heights=np.array(heights), size=[1.0, 0.5], origin=[3.0, 0.0, 0.0]
+    )
+    np.testing.assert_allclose(surface.mesh.vertices, expected.mesh.vertices, atol=1e-12)
+    np.testing.assert_array_equal(surface.mesh.faces, expected.mesh.faces)
+    assert sorted(set(np.round(surface.mesh.vertices[:, 2], 12))) == [0.0, 0.05, 0.1, 0.2, 0.3]
+
+
+def _urdf_robot_file(tmp_path, extra="", frames=None):
+    """A user file with solo12's URDF copied next to it and the ``[robot]`` table of a user robot
+    (``extra`` lines appended to it)."""
+    from robots import catalog
+
+    share = catalog.example_robot_data_dir() / "robots" / "solo_description"
+    shutil.copy(share / "robots" / "solo12.urdf", tmp_path / "solo.urdf")
+    frames = frames or '{ LF = "FL_FOOT", RF = "FR_FOOT", LH = "HL_FOOT", RH = "HR_FOOT" }'
+    table = (
+        f'[robot]\nurdf = "solo.urdf"\nname = "my_solo"\nfoot_radius = 0.016\n'
+        f"foot_frames = {frames}\n{extra}"
+    )
+    return _user_file(
+        tmp_path, '[[surfaces]]\nname = "g"\ntype = "plane"\nmu = 0.5\nsize = [2.0, 2.0]\n', table
+    )
+
+
+def test_a_user_urdf_robot_takes_its_actuator_limits_and_relative_package_folders(tmp_path):
+    """``actuator_limits`` reach a URDF robot's model too (knees 1.25 N m, the rest the URDF's),
+    and a relative ``package_dirs`` entry is a folder next to the scenario file."""
+    (tmp_path / "pkg").mkdir()
+    extra = 'actuator_limits = { "*_KFE" = 1.25 }\npackage_dirs = ["pkg"]\n'
+    scenario = load_scenario(_urdf_robot_file(tmp_path, extra))
+    assert scenario.robot_spec.package_dirs == (tmp_path / "pkg",)
+    model = scenario.robot.model
+    urdf = pin.buildModelFromUrdf(str(tmp_path / "solo.urdf"), pin.JointModelFreeFlyer())
+    knees = 0
+    for j in range(1, model.njoints):
+        idx, nv = model.joints[j].idx_v, model.joints[j].nv
+        got = model.effortLimit[idx : idx + nv]
+        if model.names[j].endswith("_KFE"):
+            knees += 1
+            np.testing.assert_allclose(got, 1.25, rtol=0, atol=1e-12)
+        else:
+            np.testing.assert_allclose(got, urdf.effortLimit[idx : idx + nv], atol=1e-12)
+    assert knees == 4 and not np.allclose(urdf.effortLimit[6:], 1.25)
+
+
+def test_urdf_foot_frames_must_be_a_table(tmp_path):
+    path = _urdf_robot_file(tmp_path, frames='"FL_FOOT"')
+    with pytest.raises(errors.WrongTypeError, match=r"robot\.foot_frames: must be a table leg"):
+        load_scenario(path)
+
+
+def test_a_foot_over_a_hole_has_no_terrain_below_it():
+    """A 6 cm hole in the ground under LH: its ray misses, the SettleError names LH (not a leg
+    whose ray hit) and says it never reached the terrain."""
+    robot = robots.load_robot("solo12")
+    level = robots.BasePose.from_xyz_rpy([0.0, 0.0, robot.standing_height], [0.0, 0.0, 0.0])
+    lh = robots.foot_positions_in_world(robot, robot.q_with(level))[robot.leg_names.index("LH")]
+    hole = (lh[0] - 0.03, lh[1] - 0.03, lh[0] + 0.03, lh[1] + 0.03)
+    terrain = Terrain((plane("ground", 0.8, size=(2.0, 2.0), holes=[hole]),))
+    with pytest.raises(SettleError, match="no terrain below the foot of leg LH") as info:
+        settle_on_terrain(robot, terrain, [0.0, 0.0])
+    assert info.value.leg == "LH" and not info.value.reached_terrain
+
+
+def test_the_goal_of_a_scenario_is_read_only():
+    """The frozen Goal's arrays cannot be changed in place (a planner cannot move the goal of a
+    shared, cached scenario), for an absolute and for a displacement goal."""
+    for goal in (
+        {"position": [0.3, 0.0, 0.23], "tolerance": 0.05},
+        {"displacement": [0.3, 0, 0], "tolerance": 0.05},
+    ):
+        scenario = parse_scenario(_flat_data(goal=goal))
+        with pytest.raises(ValueError, match="read-only"):
+            scenario.goal.position[0] = 1.0
+    with pytest.raises(ValueError, match="read-only"):
+        scenario.goal.displacement[0] = 1.0
