@@ -15,14 +15,16 @@ before it reads the next, so memory is bounded by the chunk, not by the file, an
 appear while a long file is still being read.
 
 Vectorised: the problems of a chunk are grouped by contact count k and each group goes to one
-call of a group solver (for the exact method :func:`exact_rows`, i.e. one
-:func:`forcedist.exact_vector.solve_vector` call per (chunk, k = 3)). Lines the group solver
-does not answer, and all lines of a group whose call raised, are solved one at a time by the
-single-line solver, so an exception stays on the line that caused it. (That is the fastest
-certified path for them: about 1 three-contact line in 1,000 of the hard family, which the
-plain-float kernel of :mod:`forcedist.exact_scalar` then mostly certifies in ~1 ms; a batched
-interior stage on them cost more than it saved: at a few lines per chunk the vectorised interior
-kernel costs what it costs at N = 1, ~0.1 s, and its answers are not solve_exact's.)
+call of a group solver (for the exact method :func:`exact_rows`: k = 3 one
+:func:`forcedist.exact_vector.solve_vector` call per chunk; k >= 4, groups of at least
+:data:`MIN_INTERIOR_GROUP` lines, one :func:`forcedist.interior.solve_interior` call for the
+lines without force limits and one for those with them, :func:`interior_rows`). Lines the group
+solver does not answer, and all lines of a group whose call raised, are solved one at a time by
+the single-line solver, so an exception stays on the line that caused it. (For k = 3 that is
+the fastest certified path for them: about 1 three-contact line in 1,000 of the hard family,
+which the plain-float kernel of :mod:`forcedist.exact_scalar` then mostly certifies in ~1 ms; a
+batched interior stage on them cost more than it saved: at a few lines per chunk the vectorised
+interior kernel costs what it costs at N = 1, ~0.1 s, and its answers are not solve_exact's.)
 """
 
 from __future__ import annotations
@@ -45,8 +47,10 @@ __all__ = [
     "CHUNK_BYTES",
     "CHUNK_LINES",
     "MAX_LINE_BYTES",
+    "MIN_INTERIOR_GROUP",
     "BatchSummary",
     "exact_rows",
+    "interior_rows",
     "read_chunks",
     "solve_stream",
 ]
