@@ -735,3 +735,135 @@ def test_configuration_indices_are_named_by_their_joint():
     names = _Model(model)
     assert names.q_names == {**dict.fromkeys(range(7), "root"), 7: "wheel", 8: "wheel", 9: "knee"}
     assert names.v_names == {**dict.fromkeys(range(6), "root"), 6: "wheel", 7: "knee"}
+
+
+# found by a fresh sample after the fixes (session 4, tools/mutate.py --seed 5)
+
+
+def test_the_equilibrium_residual_is_in_units_of_the_weight(data):
+    """An extra vertical force dF on one foot leaves the residual (dF, (p - o) x dF): reported
+    as |residual| / (m g), m from Pinocchio."""
+    import pinocchio as pin
+
+    from robots import load_robot
+
+    weight = pin.computeTotalMass(load_robot("solo12").model) * 9.81
+    push = np.array([0.0, 0.0, 0.05 * weight])
+
+    def unbalance(d):
+        d["states"][1]["forces"][0] = (np.add(d["states"][1]["forces"][0], push)).tolist()
+
+    plan = _edited(data, unbalance)
+    state = plan.states[1]
+    lever = state.contacts[0].position - state.base_position
+    expected = np.linalg.norm(np.concatenate([push, np.cross(lever, push)])) / weight
+    report = verify_plan(plan).states[1]
+    assert report.equilibrium_residual == pytest.approx(expected, rel=1e-6, abs=1e-12)
+
+
+def test_a_payload_force_adds_to_gravity(data):
+    """The expected wrench is gravity plus the payload's force (its moment about the base too):
+    states that carry +F_p (and its moment r x F_p) have no wrench failure."""
+    plan = Plan.from_dict(data)
+    force = np.array([1.0, -0.5, -3.0])
+    offset = np.array([0.05, 0.02, 0.1])  # where the payload's force acts, from the base
+
+    def carried(d):
+        d["payload"] = {"force": force.tolist(), "moment": np.cross(offset, force).tolist()}
+        for state in d["states"]:
+            state["wrench"]["force"] = np.add(state["wrench"]["force"], force).tolist()
+            state["wrench"]["moment"] = np.add(
+                state["wrench"]["moment"], np.cross(offset, force)
+            ).tolist()
+
+    report = verify_plan(_edited(data, carried))
+    assert not any("wrench differs" in f for f in report.failures), report.failures
+    assert max(r.wrench_error for r in report.states) < 1e-12
+    assert len(plan.states) == len(report.states)
+
+
+def test_a_leg_first_in_contact_in_a_later_state_has_its_torques_checked(incline):
+    """Legs come from every state's contacts: a plan that starts with a lift state (its swing
+    leg off the ground) still checks that leg's written torques in the place state after it."""
+    data = incline[1]
+    lift = next(i for i, s in enumerate(data["states"]) if s["phase"] == "lift")
+    place = next(i for i, s in enumerate(data["states"]) if s["phase"] == "place" and i > lift)
+    two = json.loads(json.dumps(data))
+    two["states"] = [two["states"][lift], two["states"][place]]
+    leg = two["states"][0]["swing_leg"]
+    assert leg not in {c["leg"] for c in two["states"][0]["contacts"]}
+    fine = verify_plan(Plan.from_dict(two), require_goal=False)
+    assert not any("written torques" in f for f in fine.failures), fine.failures
+    two["states"][1]["torques"][leg] = [t * 1.01 + 0.01 for t in two["states"][1]["torques"][leg]]
+    report = verify_plan(Plan.from_dict(two), require_goal=False)
+    assert any(f"state 1: written torques of leg {leg}" in f for f in report.failures)
+
+
+def test_a_tether_listed_first_does_not_stop_the_foot_checks(tethered):
+    """Contacts in any order: with the rope first, the feet after it are still checked (a foot
+    moved off its contact point fails), and the rope's attachment error counts in fk_error."""
+
+    def rope_first(d):
+        s = d["states"][0]
+        i = _tether(d)
+        order = [i] + [j for j in range(len(s["contacts"])) if j != i]
+        for key in ("contacts", "forces", "margins"):
+            s[key] = [s[key][j] for j in order]
+
+    assert verify_plan(_edited(tethered, rope_first), require_goal=False).ok
+
+    def rope_first_foot_moved(d):
+        rope_first(d)
+        d["states"][0]["q"][8] += 0.2
+
+    report = verify_plan(_edited(tethered, rope_first_foot_moved), require_goal=False)
+    assert any("mm from its contact point" in f for f in report.failures), report.failures
+    detached = verify_plan(_edited(tethered, _detach), require_goal=False).states[0]
+    assert detached.fk_error == pytest.approx(0.02, abs=1e-6)  # the rope's 20 mm
+
+
+def test_a_two_contact_state_gets_its_com_margin_recomputed(physics):
+    """The CoM margin is recomputed for every state with two or more contacts (NaN only for
+    fewer): two diagonal feet of the symmetric standing solo12 have their CoM over the diagonal,
+    a CoM region that is that line: margin 0, not the four feet's written one."""
+
+    def diagonal(d):
+        s = d["states"][0]
+        for key in ("contacts", "forces", "margins"):
+            s[key] = [s[key][0], s[key][3]]
+        d["states"] = [s]
+
+    report = verify_plan(_edited(physics, diagonal), require_goal=False).states[0]
+    assert report.com_margin == pytest.approx(0.0, abs=1e-9)
+    assert any("differs from the recomputed 0.00 mm" in f for f in report.failures), report.failures
+
+
+def test_a_rope_may_pull_weakly_and_exactly_at_its_largest_tension(tethered):
+    """A cable pulling 0.5 N along itself is not pushing; a tension exactly at max_tension is
+    allowed with no slack (the same d . F the plan computes), one ulp above it is not."""
+    tethered = {**tethered, "states": tethered["states"][:1]}  # its own tension only
+    plan = Plan.from_dict(tethered)
+    tension = plan.states[0].tether_tensions["rope"]
+    tight = Tolerances(torque=0.0)
+
+    def limit(value):
+        return lambda d: d["states"][0]["contacts"][_tether(d)].__setitem__("max_tension", value)
+
+    def messages(report):
+        return [f for f in report.failures if "tether rope" in f]
+
+    at = verify_plan(_edited(tethered, limit(tension)), require_goal=False, tolerances=tight)
+    assert messages(at) == []
+    below = float(np.nextafter(tension, 0.0))
+    over = verify_plan(_edited(tethered, limit(below)), require_goal=False, tolerances=tight)
+    assert any("beyond its largest" in f for f in messages(over)), over.failures
+
+    def weak(d):
+        i = _tether(d)
+        direction = np.array(d["states"][0]["contacts"][i]["normal"])
+        d["states"][0]["forces"][i] = (0.5 * direction / np.linalg.norm(direction)).tolist()
+        d["states"][0]["contacts"][i].pop("tension", None)
+
+    report = verify_plan(_edited(tethered, weak), require_goal=False)
+    assert not any("pushes" in f for f in report.failures), report.failures
+    assert any("do not balance" in f for f in report.failures)  # 0.5 N is not the rope's share
