@@ -1120,9 +1120,10 @@ def settle_on_terrain(
     3. The base drops along -e_z by ``d = mean_i (n_i . (c_i - p_i) - r_i) / n_i,z``: foot i's
        sphere touches the plane of its hit after a drop of ``(s_i - r_i) / n_i,z`` (s_i the
        signed distance of its centre to that plane, decreasing at rate n_i,z), and the mean lets
-       feet above and below the terrain balance. Steps 2-3 repeat (at most 3 times) until the drop
-       is below 1e-9 m, for terrain that is not planar under the feet.
-    4. The contact points are the hits p_i of the last projection, and stance IK
+       feet above and below the terrain balance. One drop is enough: the base only moves along
+       z, so the feet keep their x, y and the vertical rays their hits, and each s_i is linear
+       in the drop (the next drop would be 0 to round-off).
+    4. The contact points are the hits p_i, and stance IK
        (``robots.solve_stance_ik``) places the feet on them.
 
     Raises :class:`SettleError` when a foot has no terrain below it, the terrain below faces
@@ -1165,16 +1166,10 @@ def settle_on_terrain(
             raise SettleError(legs[i], f"the terrain under leg {legs[i]} faces downwards", False)
         return centres, hits, rate
 
-    for _ in range(3):
-        centres, hits, rate = project(base_pose)
-        signed = np.einsum("ij,ij->i", hits.normal, centres - hits.position)
-        drop = float(np.mean((signed - radii) / rate))
-        base_pose = robots.BasePose(
-            np.asarray(base_pose.position) + drop * down, base_pose.quaternion
-        )
-        if abs(drop) < 1e-9:
-            break
-    _, hits, _ = project(base_pose)
+    centres, hits, rate = project(base_pose)
+    signed = np.einsum("ij,ij->i", hits.normal, centres - hits.position)
+    drop = float(np.mean((signed - radii) / rate))
+    base_pose = robots.BasePose(np.asarray(base_pose.position) + drop * down, base_pose.quaternion)
     footholds: dict[str, Foothold] = {}
     for i, leg in enumerate(legs):
         surface = terrain.surfaces[int(hits.surface_index[i])]

@@ -1055,6 +1055,40 @@ _INCLINE = {"type": "incline", "mu": 0.6, "angle_deg": 10.0, "length": 1.0, "wid
             "must be > 0.0, got 0.0",
         ),
         (
+            {"surfaces": [{"type": "plane", "mu": 0.6, "size": [2, 2], "name": 3}]},
+            "WrongTypeError",
+            "surfaces[0].name",
+            "must be a string, got",
+        ),
+        (
+            {"surfaces": [{"type": "plane", "mu": 0.6, "size": [2, 2], "name": ""}]},
+            "InvalidValueError",
+            "surfaces[0].name",
+            "must not be empty",
+        ),
+        (
+            {
+                "surfaces": [
+                    {"type": "heightfield", "mu": 0.6, "size": [1, 1], "heights": [[0, 0], [0]]}
+                ]
+            },
+            "InvalidValueError",
+            "surfaces[0].heights",
+            "rows must all have the same length",
+        ),
+        (
+            {"start": {"position": [0.0, 0.0], "footholds": "standing"}},
+            "InvalidValueError",
+            "start.footholds",
+            'must be "auto" or a table',
+        ),
+        (
+            {"planner": {"max_evaluations": 0}},
+            "InvalidValueError",
+            "planner.max_evaluations",
+            "must be >= 1, got 0",
+        ),
+        (
             {"tethers": [{"name": "rope", "anchor": [0, 0, 2], "max_tension": 5}] * 2},
             "InvalidValueError",
             "tethers[1].name",
@@ -1071,6 +1105,11 @@ _INCLINE = {"type": "incline", "mu": 0.6, "angle_deg": 10.0, "length": 1.0, "wid
         "start-foothold-missing",
         "priority-0",
         "tether-name-twice",
+        "surface-name-not-a-string",
+        "surface-name-empty",
+        "heightfield-ragged-rows",
+        "start-footholds-unknown-word",
+        "max-evaluations-0",
     ],
 )
 def test_bad_tables_are_named_errors(change, kind, key, message):
@@ -1168,3 +1207,39 @@ def test_the_goal_of_a_scenario_is_read_only():
             scenario.goal.position[0] = 1.0
     with pytest.raises(ValueError, match="read-only"):
         scenario.goal.displacement[0] = 1.0
+
+
+def test_the_smallest_allowed_values_of_the_planner_and_robot_tables_are_allowed(tmp_path):
+    """Bounds that include their end: ``margin_threshold = 0`` (no threshold), ``max_evaluations
+    = 1``, a URDF robot's ``foot_radius = 0`` (point feet); an omitted ``foot_radius`` is 0.02 m
+    (robots.load_urdf's default)."""
+    settings = parse_scenario(
+        _flat_data(planner={"margin_threshold": 0.0, "max_evaluations": 1})
+    ).settings
+    assert settings.margin_threshold == 0.0 and settings.max_evaluations == 1
+    path = _urdf_robot_file(tmp_path)
+    path.write_text(path.read_text().replace("foot_radius = 0.016", "foot_radius = 0"))
+    scenario = load_scenario(path)
+    assert scenario.robot_spec.foot_radius == 0.0
+    assert [leg.foot_radius for leg in scenario.robot.legs] == [0.0] * 4
+    path.write_text(path.read_text().replace("foot_radius = 0\n", ""))
+    assert load_scenario(path).robot_spec.foot_radius == 0.02
+
+
+def test_foothold_arrays_are_read_only():
+    foothold = Foothold([0.1, 0.2, 0.0], [0.0, 0.0, 1.0], 0.6, "ground")
+    for array in (foothold.position, foothold.normal):
+        with pytest.raises(ValueError, match="read-only"):
+            array[0] = 1.0
+
+
+def test_a_robot_override_says_that_the_files_actuator_limits_are_not_applied(caplog):
+    data = _flat_data(robot={"name": "solo12", "actuator_limits": {"*_KFE": 1.25}})
+    with caplog.at_level("WARNING", logger="scenarios.scenario"):
+        scenario = parse_scenario(data, robot="go1")
+    assert scenario.robot.name == "go1"
+    assert "actuator_limits (for solo12) are not applied" in caplog.text
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="scenarios.scenario"):
+        parse_scenario(_flat_data(), robot="go1")
+    assert "not applied" not in caplog.text
