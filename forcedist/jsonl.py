@@ -15,14 +15,16 @@ before it reads the next, so memory is bounded by the chunk, not by the file, an
 appear while a long file is still being read.
 
 Vectorised: the problems of a chunk are grouped by contact count k and each group goes to one
-call of a group solver (for the exact method :func:`exact_rows`, i.e. one
-:func:`forcedist.exact_vector.solve_vector` call per (chunk, k = 3)). Lines the group solver
-does not answer, and all lines of a group whose call raised, are solved one at a time by the
-single-line solver, so an exception stays on the line that caused it. (That is the fastest
-certified path for them: about 1 three-contact line in 1,000 of the hard family, which the
-plain-float kernel of :mod:`forcedist.exact_scalar` then mostly certifies in ~1 ms; a batched
-interior stage on them cost more than it saved: at a few lines per chunk the vectorised interior
-kernel costs what it costs at N = 1, ~0.1 s, and its answers are not solve_exact's.)
+call of a group solver (for the exact method :func:`exact_rows`: k = 3 one
+:func:`forcedist.exact_vector.solve_vector` call per chunk; k >= 4, groups of at least
+:data:`MIN_INTERIOR_GROUP` lines, one :func:`forcedist.interior.solve_interior` call for the
+lines without force limits and one for those with them, :func:`interior_rows`). Lines the group
+solver does not answer, and all lines of a group whose call raised, are solved one at a time by
+the single-line solver, so an exception stays on the line that caused it. (For k = 3 that is
+the fastest certified path for them: about 1 three-contact line in 1,000 of the hard family,
+which the plain-float kernel of :mod:`forcedist.exact_scalar` then mostly certifies in ~1 ms; a
+batched interior stage on them cost more than it saved: at a few lines per chunk the vectorised
+interior kernel costs what it costs at N = 1, ~0.1 s, and its answers are not solve_exact's.)
 """
 
 from __future__ import annotations
@@ -45,8 +47,10 @@ __all__ = [
     "CHUNK_BYTES",
     "CHUNK_LINES",
     "MAX_LINE_BYTES",
+    "MIN_INTERIOR_GROUP",
     "BatchSummary",
     "exact_rows",
+    "interior_rows",
     "read_chunks",
     "solve_stream",
 ]
@@ -344,12 +348,13 @@ def _components(positions: np.ndarray, forces: np.ndarray) -> np.ndarray:
 _COMPONENTS = ("F_C1a", "F_C1g", "F_C1d", "F_C2a", "F_C2b", "F_C2d", "F_C3b", "F_C3g", "F_C3d")
 
 
-#: Groups of fewer k >= 4 lines than this are left to ``solve_exact`` one by one: the vectorised
-#: interior kernel's cost per stance falls with the group size N, and below ~8 stances it is no
-#: less than the single-stance path's (hard family, CPU ms per stance, load ~4 on 2 cores:
-#: k = 4: solve_exact 5.5, kernel at N = 1 / 4 / 8 / 16 / 64 / 300: 18.7 / 7.5 / 5.1 / 2.8 /
-#: 1.2 / 0.9; k = 6: 6.6 vs 23.7 / 10.7 / 6.0 / 3.9 / 2.6 / 1.4; k = 8: 11.4 vs 34.2 / 16.8 /
-#: 9.9 / 7.6 / 2.9 / 2.0).
+#: Groups of fewer k >= 4 lines than this are left to ``solve_exact`` one by one: the cost per line
+#: of :func:`interior_rows` (the kernel plus ~0.5 ms a row of problem building and certificate
+#: checks) falls with the group size N and crosses ``solve_exact``'s at N ~ 12 for k = 4, ~8 for
+#: k = 6 and 8. Measured (CPU ms per line, hard family, plain stances, single-threaded BLAS, load
+#: ~5 on 2 cores): k = 4: solve_exact 11.6, N = 4 / 8 / 12 / 16 / 32 / 96: 16.9 / 12.9 / 11.0 /
+#: 9.8 / 6.8 / 5.1; k = 6: 18.5 vs 26.0 / 20.2 / 15.9 / 14.5 / 10.9 / 8.0; k = 8: 29.2 vs 29.4 /
+#: 22.9 / 21.5 / 18.5 / 12.5 / 8.9 (the standard family alike).
 MIN_INTERIOR_GROUP = 12
 
 

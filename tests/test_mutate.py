@@ -95,6 +95,31 @@ def test_an_equivalent_entry_is_matched_by_its_text_and_line():
     assert mutate.match_equivalents(found, SOURCE, "pkg/mod.py", [other]) == {}
 
 
+TWINS = """
+def first(x):
+    return x + 1
+
+
+class Twin:
+    def second(self, x):
+        return x + 1
+"""
+
+
+def test_equal_lines_in_two_functions_are_told_apart_by_function():
+    found = mutate.mutants(TWINS, "pkg/twins.py")
+    change = {"path": "pkg/twins.py", "original": "x + 1", "replacement": "(x - 1)"}
+    with pytest.raises(SystemExit, match="matches 2 mutants"):
+        mutate.match_equivalents(found, TWINS, "pkg/twins.py", [_entry(**change)])
+    for function, lineno in (("first", 3), ("second", 8)):
+        entry = _entry(function=function, **change)
+        (index,) = mutate.match_equivalents(found, TWINS, "pkg/twins.py", [entry])
+        assert found[index].lineno == lineno
+    with pytest.raises(SystemExit, match="matches 0 mutants"):
+        entry = _entry(function="Twin", **change)  # a class is not a def
+        mutate.match_equivalents(found, TWINS, "pkg/twins.py", [entry])
+
+
 def test_a_stale_or_ambiguous_equivalent_entry_stops_the_run():
     found = mutate.mutants(SOURCE, "pkg/mod.py")
     with pytest.raises(SystemExit, match=r"matches 2 mutants.*add a `line`"):
@@ -176,12 +201,16 @@ def _pyproject_mutate_config():
 
 
 def test_every_reviewed_equivalent_and_break_in_pyproject_matches_the_code():
-    """A module edit that moves an entry's text makes the tool stop; the suite says so first."""
+    """A module edit that moves an entry's text makes the tool stop; the suite says so first:
+    every entry matches exactly one mutant of its module (matched against the mutants without
+    the compile check, a superset: stricter about ambiguity, and fast), every break's text
+    occurs once."""
     config = _pyproject_mutate_config()
     entries = mutate.equivalent_entries(config)
     for path in sorted({e.path for e in entries}):
         source = (ROOT / path).read_text()
-        matched = mutate.match_equivalents(mutate.mutants(source, path), source, path, entries)
+        found = mutate.mutants(source, path, check_compiles=False)
+        matched = mutate.match_equivalents(found, source, path, entries)
         assert len(matched) == sum(e.path == path for e in entries)
     for path in sorted({b["path"] for b in config.get("breaks", [])}):
         source = (ROOT / path).read_text()
@@ -192,10 +221,15 @@ def test_every_reviewed_equivalent_and_break_in_pyproject_matches_the_code():
 
 def test_list_marks_the_reviewed_equivalents(capsys):
     config = _pyproject_mutate_config()
-    paths = sorted({e["path"] for e in config.get("equivalent", [])}) or ["planner/verify.py"]
-    assert mutate.main([*paths, "--list"]) == 0
+    path = "robots/torques.py"  # the smallest module with entries
+    entries = [e for e in config.get("equivalent", []) if e["path"] == path]
+    assert mutate.main([path, "--list"]) == 0
     out = capsys.readouterr().out
-    entries = config.get("equivalent", [])
-    assert out.count("[reviewed equivalent]") == len(entries)
-    for path in paths:
-        assert f"{sum(e['path'] == path for e in entries)} reviewed equivalent" in out
+    assert out.count("[reviewed equivalent]") == len(entries) > 0
+    assert f"{len(entries)} reviewed equivalent" in out
+
+
+def test_without_the_compile_check_the_same_mutants_when_all_compile():
+    for source, path in ((SOURCE, "pkg/mod.py"), (TWINS, "pkg/twins.py")):
+        checked = mutate.mutants(source, path)
+        assert checked and mutate.mutants(source, path, check_compiles=False) == checked
