@@ -1243,3 +1243,33 @@ def test_a_robot_override_says_that_the_files_actuator_limits_are_not_applied(ca
     with caplog.at_level("WARNING", logger="scenarios.scenario"):
         parse_scenario(_flat_data(), robot="go1")
     assert "not applied" not in caplog.text
+
+
+def test_torque_limit_rows_skip_joints_and_legs_without_a_limit(tmp_path):
+    """Joints whose URDF effort limit is 0 give no rows (the docstring's "finite positive"
+    limits only): LF with none of its three joints limited gets no entry (and the legs after it
+    still get theirs), RF without its HAA limit gets the 4 rows of HFE and KFE,
+    ``[J_c^T; -J_c^T] f <= [L + g; L - g]`` from its leg statics, LH and RH all 6."""
+    from scenarios.scenario import torque_limit_rows
+
+    path = _urdf_robot_file(tmp_path)
+    urdf = tmp_path / "solo.urdf"
+    text = urdf.read_text()
+    for joint in ("FL_HAA", "FL_HFE", "FL_KFE", "FR_HAA"):
+        start = text.index(f'<joint name="{joint}"')
+        end = text.index("</joint>", start)
+        block = re.sub(r'effort="[^"]*"', 'effort="0"', text[start:end])
+        text = text[:start] + block + text[end:]
+    urdf.write_text(text)
+    scenario = load_scenario(path)
+    robot, start = scenario.robot, scenario.start
+    rows = torque_limit_rows(robot, start.base_pose, start.q, start.footholds)
+    assert sorted(rows) == ["LH", "RF", "RH"]
+    assert [rows[leg][0].shape for leg in ("RF", "LH", "RH")] == [(4, 3), (6, 3), (6, 3)]
+    leg = robot.leg("RF")
+    st = robots.leg_statics(robot, leg, start.base_pose, start.q[leg.q_indices])
+    J = st.contact_jacobian(start.footholds["RF"].normal)[:, 1:]
+    L, g = leg.effort_limits[1:], st.gravity_torque[1:]
+    assert np.all(L > 0) and leg.effort_limits[0] == 0.0
+    np.testing.assert_allclose(rows["RF"][0], np.vstack([J.T, -J.T]), atol=1e-12)
+    np.testing.assert_allclose(rows["RF"][1], np.concatenate([L + g, L - g]), atol=1e-12)
