@@ -1007,6 +1007,7 @@ def test_min_margin_is_none_for_an_infeasible_verdict_whatever_the_margins():
 
 
 _INCLINE = {"type": "incline", "mu": 0.6, "angle_deg": 10.0, "length": 1.0, "width": 1.0}
+_STAIRS = {"type": "stairs", "mu": 0.6, "steps": 2, "rise": 0.1, "run": 0.3, "width": 1.0}
 
 
 @pytest.mark.parametrize(
@@ -1094,6 +1095,25 @@ _INCLINE = {"type": "incline", "mu": 0.6, "angle_deg": 10.0, "length": 1.0, "wid
             "tethers[1].name",
             "tether name 'rope' is used twice",
         ),
+        ({"planner": 3}, "WrongTypeError", "planner", "must be a table, got integer 3"),
+        (
+            {"surfaces": {"type": "plane", "mu": 0.6, "size": [2, 2]}},
+            "WrongTypeError",
+            "surfaces",
+            "must be an array of tables ([[surfaces]]), got table",
+        ),
+        (
+            {"surfaces": [dict(_STAIRS, top_length=0.0)]},
+            "InvalidValueError",
+            "surfaces[0].top_length",
+            "must be > 0.0, got 0.0",
+        ),
+        (
+            {"tethers": [{"anchor": [0, 0, 2], "max_tension": 5, "max_length": 0.0}]},
+            "InvalidValueError",
+            "tethers[0].max_length",
+            "must be > 0.0, got 0.0",
+        ),
     ],
     ids=[
         "surface-not-a-table",
@@ -1104,12 +1124,16 @@ _INCLINE = {"type": "incline", "mu": 0.6, "angle_deg": 10.0, "length": 1.0, "wid
         "plane-hole-outside",
         "start-foothold-missing",
         "priority-0",
-        "tether-name-twice",
         "surface-name-not-a-string",
         "surface-name-empty",
         "heightfield-ragged-rows",
         "start-footholds-unknown-word",
         "max-evaluations-0",
+        "tether-name-twice",
+        "planner-not-a-table",
+        "surfaces-not-an-array",
+        "stairs-top-length-0",
+        "tether-max-length-0",
     ],
 )
 def test_bad_tables_are_named_errors(change, kind, key, message):
@@ -1273,3 +1297,90 @@ def test_torque_limit_rows_skip_joints_and_legs_without_a_limit(tmp_path):
     assert np.all(L > 0) and leg.effort_limits[0] == 0.0
     np.testing.assert_allclose(rows["RF"][0], np.vstack([J.T, -J.T]), atol=1e-12)
     np.testing.assert_allclose(rows["RF"][1], np.concatenate([L + g, L - g]), atol=1e-12)
+
+
+def test_a_file_without_planner_keys_gets_the_documented_defaults():
+    """The README's ``[planner]`` reference gives ``time_limit = 600``, ``max_evaluations =
+    300000``, ``seed = 0``, ``foothold_spacing = 0.03``, ``step_length = 0.15``, ``base_step =
+    0.02`` ("at most `base_step` (2 cm) between consecutive states") and ``opening = "angle"``;
+    a file that omits them (no ``[planner]`` at all) is planned with exactly these."""
+    settings = parse_scenario(_flat_data()).settings
+    assert settings.time_limit == 600.0 and settings.max_evaluations == 300_000
+    assert settings.seed == 0 and settings.opening == "angle"
+    assert settings.foothold_spacing == 0.03 and settings.step_length == 0.15
+    assert settings.base_step == 0.02
+
+
+def test_with_goal_keeps_what_it_is_not_given_and_needs_something():
+    """``with_goal(position=p)`` keeps the file's tolerance, ``with_goal(tolerance=t)`` keeps the
+    goal's position and displacement; ``with_goal()`` changes nothing and is an error (key
+    ``goal``)."""
+    scenario = load_scenario("flat")
+    moved = scenario.with_goal(position=[0.5, 0.1, 0.25])
+    np.testing.assert_array_equal(moved.goal.position, [0.5, 0.1, 0.25])
+    assert moved.goal.tolerance == scenario.goal.tolerance
+    looser = scenario.with_goal(tolerance=0.07)
+    np.testing.assert_array_equal(looser.goal.position, scenario.goal.position)
+    assert looser.goal.tolerance == 0.07
+    np.testing.assert_array_equal(looser.goal.displacement, [0.3, 0.0, 0.0])  # flat.toml's
+    with pytest.raises(errors.InvalidValueError) as info:
+        scenario.with_goal()
+    assert info.value.key == "goal"
+    assert "give a displacement or a position (exactly one), or a tolerance" in str(info.value)
+
+
+def test_a_urdf_robot_without_foot_frames_is_a_missing_key(tmp_path):
+    path = _urdf_robot_file(tmp_path)
+    text = path.read_text()
+    frames = [line for line in text.splitlines() if line.startswith("foot_frames")]
+    assert len(frames) == 1
+    path.write_text(text.replace(frames[0] + "\n", ""))
+    with pytest.raises(errors.MissingKeyError) as info:
+        load_scenario(path)
+    assert info.value.key == "robot.foot_frames"
+    assert "a URDF robot needs its foot frames" in str(info.value)
+
+
+def _beside_a_plane(surface):
+    """``surface`` as the second surface of a scenario whose start plane (and start) is at x = -5
+    m, clear of it."""
+    plane = {"type": "plane", "mu": 0.6, "size": [2.0, 2.0], "center": [-5.0, 0.0, 0.0]}
+    data = _flat_data(
+        surfaces=[plane, surface],
+        start={"position": [-5.0, 0.0], "footholds": "auto"},
+        goal={"position": [-4.7, 0.0, 0.23], "tolerance": 0.05},
+    )
+    return parse_scenario(data).terrain.surfaces[1]
+
+
+def test_a_heightfield_without_origin_has_its_corner_at_the_world_origin():
+    """No ``origin``: (x0, y0, z0) = (0, 0, 0), so grid vertex (i, j) of a 2 x 3 table over
+    ``size`` = (1, 0.5) is at x = j lx / (W - 1) = j / 2, y = i ly / (H - 1) = i / 2, z = h[i][j]
+    (primitives.heightfield's docstring)."""
+    heights = [[0.0, 0.1, 0.2], [0.3, 0.05, 0.0]]
+    surface = _beside_a_plane(
+        {"type": "heightfield", "mu": 0.6, "size": [1.0, 0.5], "heights": heights}
+    )
+    expected = {
+        (round(j * 0.5, 12), round(i * 0.5, 12), heights[i][j]) for i in range(2) for j in range(3)
+    }
+    got = {tuple(float(x) for x in np.round(v, 12)) for v in surface.mesh.vertices}
+    assert got == expected
+
+
+def test_stepping_stones_without_bottom_z_stand_on_z_0():
+    """No ``bottom_z``: each stone spans z from 0 to its ``height`` (README: "boxes of footprint
+    `size` around each centre, tops at `height`"), so a 0.1 x 0.2 stone at (3, 1) of height 0.15
+    has the bounds [[2.95, 0.9, 0], [3.05, 1.1, 0.15]] and its top face at z = 0.15."""
+    surface = _beside_a_plane(
+        {
+            "type": "stepping_stones",
+            "mu": 0.6,
+            "size": [0.1, 0.2],
+            "height": 0.15,
+            "centers": [[3.0, 1.0]],
+        }
+    )
+    np.testing.assert_allclose(
+        surface.mesh.bounds, [[2.95, 0.9, 0.0], [3.05, 1.1, 0.15]], rtol=0, atol=1e-12
+    )
