@@ -105,10 +105,9 @@ TORQUE_SLACK = 1e-6
 COM_MARGIN_MODES = ("exact", "capped", "threshold", "off")
 
 
-def _frozen_array(value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
+def _frozen_array(value: Any) -> np.ndarray:
+    """A read-only float copy of ``value``."""
     array = np.array(value, dtype=float)
-    if shape is not None and array.shape != shape:
-        raise StanceFormatError(f"expected an array of shape {shape}, got {array.shape}")
     array.setflags(write=False)
     return array
 

@@ -130,10 +130,13 @@ def test_flat_three_leg_feasible_iff_com_inside_triangle(flat):
     support = [leg for leg in robot.leg_names if leg != swing]
     tri = np.array([feet[leg].position[:2] for leg in support])
     seen, edges = set(), set()
+    stances, evaluations = [], []
     for dx in np.linspace(-0.08, 0.08, 5):
         for dy in np.linspace(-0.08, 0.08, 5):
             pose = robots.BasePose(start.position + np.array([dx, dy, 0.0]), start.quaternion)
-            ev = evaluator.evaluate(Stance(pose, {leg: feet[leg] for leg in support}))
+            stances.append(Stance(pose, {leg: feet[leg] for leg in support}))
+            ev = evaluator.evaluate(stances[-1])
+            evaluations.append(ev)
             if not ev.reachable:
                 continue
             c = ev.com_in_world[:2]
@@ -164,6 +167,9 @@ def test_flat_three_leg_feasible_iff_com_inside_triangle(flat):
             seen.add(inside)
     assert seen == {True, False}
     assert 0 in edges  # the edge between the first two contacts (towards the lifted leg)
+    # evaluate_many's batch finds the same edges and gives the same reasons
+    for one, batch in zip(evaluations, evaluator.evaluate_many(stances), strict=True):
+        assert (batch.ok, batch.reason) == (one.ok, one.reason)
 
 
 def _inside(tri, c):
@@ -740,6 +746,11 @@ def test_q_free_joint_arrays_of_a_stance_are_read_only(flat):
         stance.q_free["LF"][0] = 0.0
     joints[0] = 5.0
     assert stance.q_free["LF"][0] == 0.1
+    # the contacts are a copy too: the caller's dict may change afterwards
+    footholds = dict(flat.start.footholds)
+    held = Stance(flat.start.base_pose, footholds)
+    footholds.pop("LF")
+    assert "LF" in held.contacts and held.contact_legs == tuple(flat.start.footholds)
 
 
 def test_json_base_is_the_stance_base_pose(flat):
