@@ -439,6 +439,26 @@ def test_foothold_normalises_and_rejects_bad_normals():
         Foothold([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.6, "ground")
     with pytest.raises(errors.FootholdError, match="position"):
         Foothold([0.0, 0.0], [0.0, 0.0, 1.0], 0.6, "ground")
+    with pytest.raises(errors.FootholdError, match="finite position"):
+        Foothold([0.1, math.nan, 0.0], [0.0, 0.0, 1.0], 0.6, "ground")
+
+
+def test_a_foothold_normal_must_be_longer_than_1e_12():
+    """The normal's length must be > 1e-12: exactly 1e-12 (|(0, 0, 1e-12)| is 1e-12 in floats)
+    is refused, 2e-12 is normalised to (0, 0, 1)."""
+    assert float(np.linalg.norm([0.0, 0.0, 1e-12])) == 1e-12
+    with pytest.raises(errors.FootholdError, match="non-zero normal"):
+        Foothold([0.0, 0.0, 0.0], [0.0, 0.0, 1e-12], 0.6, "ground")
+    tiny = Foothold([0.0, 0.0, 0.0], [0.0, 0.0, 2e-12], 0.6, "ground")
+    np.testing.assert_array_equal(tiny.normal, [0.0, 0.0, 1.0])
+
+
+def test_a_foothold_stores_mu_as_a_python_float():
+    """A NumPy float32 friction (e.g. read from an array of surfaces) is stored as the Python
+    float 0.5, so the foothold's dict is JSON (json cannot write a float32)."""
+    foothold = Foothold([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], np.float32(0.5), "ground")
+    assert type(foothold.mu) is float and foothold.mu == 0.5
+    assert json.loads(json.dumps(foothold.to_dict()))["mu"] == 0.5
 
 
 def test_min_margin_is_the_smallest_eq24_margin():
@@ -864,6 +884,17 @@ def test_the_goal_ball_is_closed():
     goal = Goal(np.zeros(3), 0.5)
     assert goal.reached([0.5, 0.0, 0.0])
     assert not goal.reached([0.5 + 1e-12, 0.0, 0.0])
+
+
+def test_the_goal_ball_is_around_the_goal_position():
+    """|p - goal|, not |p + goal|: a goal at (1, 2, 0.25) with tolerance 0.625 is reached at
+    (1.375, 2.5, 0.25) (distance |(0.375, 0.5, 0)| = 0.625, exact in binary) and not at the
+    origin (distance 2.25) or at the goal mirrored through it, (-1, -2, -0.25)."""
+    from scenarios.scenario import Goal
+
+    goal = Goal(np.array([1.0, 2.0, 0.25]), 0.625)
+    assert goal.reached([1.375, 2.5, 0.25]) and goal.reached([1.0, 2.0, 0.25])
+    assert not goal.reached([0.0, 0.0, 0.0]) and not goal.reached([-1.0, -2.0, -0.25])
 
 
 def test_a_name_with_a_slash_is_not_a_shipped_scenario(tmp_path, monkeypatch):
@@ -1302,9 +1333,11 @@ def test_torque_limit_rows_skip_joints_and_legs_without_a_limit(tmp_path):
 def test_a_file_without_planner_keys_gets_the_documented_defaults():
     """The README's ``[planner]`` reference gives ``time_limit = 600``, ``max_evaluations =
     300000``, ``seed = 0``, ``foothold_spacing = 0.03``, ``step_length = 0.15``, ``base_step =
-    0.02`` ("at most `base_step` (2 cm) between consecutive states") and ``opening = "angle"``;
-    a file that omits them (no ``[planner]`` at all) is planned with exactly these."""
+    0.02`` ("at most `base_step` (2 cm) between consecutive states"), ``opening = "angle"`` and
+    "default 1000" node expansions; a file that omits them (no ``[planner]`` at all) is planned
+    with exactly these."""
     settings = parse_scenario(_flat_data()).settings
+    assert settings.max_expansions == 1000
     assert settings.time_limit == 600.0 and settings.max_evaluations == 300_000
     assert settings.seed == 0 and settings.opening == "angle"
     assert settings.foothold_spacing == 0.03 and settings.step_length == 0.15
