@@ -1128,6 +1128,12 @@ _STAIRS = {"type": "stairs", "mu": 0.6, "steps": 2, "rise": 0.1, "run": 0.3, "wi
         ),
         ({"planner": 3}, "WrongTypeError", "planner", "must be a table, got integer 3"),
         (
+            {"planner": {"time_limit": math.inf}},
+            "InvalidValueError",
+            "planner.time_limit",
+            "must be finite, got inf",
+        ),
+        (
             {"surfaces": {"type": "plane", "mu": 0.6, "size": [2, 2]}},
             "WrongTypeError",
             "surfaces",
@@ -1162,6 +1168,7 @@ _STAIRS = {"type": "stairs", "mu": 0.6, "steps": 2, "rise": 0.1, "run": 0.3, "wi
         "max-evaluations-0",
         "tether-name-twice",
         "planner-not-a-table",
+        "planner-time-limit-inf",
         "surfaces-not-an-array",
         "stairs-top-length-0",
         "tether-max-length-0",
@@ -1417,3 +1424,25 @@ def test_stepping_stones_without_bottom_z_stand_on_z_0():
     np.testing.assert_allclose(
         surface.mesh.bounds, [[2.95, 0.9, 0.0], [3.05, 1.1, 0.15]], rtol=0, atol=1e-12
     )
+
+
+def test_torque_limit_rows_keep_limits_below_one_newton_metre():
+    """A positive limit below 1 N m is a limit like any other: solo12 with 0.5 N m knees (the
+    file's ``actuator_limits``) gets all 6 rows per leg, ``[J_c^T; -J_c^T] f <= [L + g; L - g]``
+    from its leg statics, with L = 0.5 for the knee."""
+    from scenarios.scenario import torque_limit_rows
+
+    scenario = parse_scenario(
+        _flat_data(robot={"name": "solo12", "actuator_limits": {"*_KFE": 0.5}})
+    )
+    robot, start = scenario.robot, scenario.start
+    rows = torque_limit_rows(robot, start.base_pose, start.q, start.footholds)
+    assert sorted(rows) == sorted(robot.leg_names)
+    for name in robot.leg_names:
+        leg = robot.leg(name)
+        st = robots.leg_statics(robot, leg, start.base_pose, start.q[leg.q_indices])
+        J = st.contact_jacobian(start.footholds[name].normal)
+        L, g = np.asarray(leg.effort_limits), st.gravity_torque
+        assert L[-1] == 0.5 and np.all(L[:-1] > 1.0)
+        np.testing.assert_allclose(rows[name][0], np.vstack([J.T, -J.T]), atol=1e-12)
+        np.testing.assert_allclose(rows[name][1], np.concatenate([L + g, L - g]), atol=1e-12)
