@@ -603,6 +603,10 @@ def test_with_goal_replaces_the_goal_and_checks_it():
     assert absolute.goal.displacement is None and absolute.goal.tolerance == 0.01
     with pytest.raises(errors.InvalidValueError, match=r"goal\.displacement: must be 3"):
         scenario.with_goal(displacement=[1.0, 2.0])
+    with pytest.raises(errors.InvalidValueError) as info:
+        scenario.with_goal(position=[1.0, "up", 0.6])
+    assert info.value.key == "goal.position"
+    assert "must be 3 numbers, got [1.0, 'up', 0.6]" in str(info.value)
     with pytest.raises(errors.InvalidValueError, match="not both"):
         scenario.with_goal(displacement=[1.0, 0, 0], position=[1.0, 0, 0])
     with pytest.raises(errors.InvalidValueError, match=r"goal\.tolerance: must be > 0"):
@@ -1134,6 +1138,12 @@ _STAIRS = {"type": "stairs", "mu": 0.6, "steps": 2, "rise": 0.1, "run": 0.3, "wi
             "must be finite, got inf",
         ),
         (
+            {"robot": {"name": "solo12", "actuator_limits": 2.0}},
+            "WrongTypeError",
+            "robot.actuator_limits",
+            "must be a table joint name or pattern -> N m",
+        ),
+        (
             {"surfaces": {"type": "plane", "mu": 0.6, "size": [2, 2]}},
             "WrongTypeError",
             "surfaces",
@@ -1169,6 +1179,7 @@ _STAIRS = {"type": "stairs", "mu": 0.6, "steps": 2, "rise": 0.1, "run": 0.3, "wi
         "tether-name-twice",
         "planner-not-a-table",
         "planner-time-limit-inf",
+        "actuator-limits-not-a-table",
         "surfaces-not-an-array",
         "stairs-top-length-0",
         "tether-max-length-0",
@@ -1446,3 +1457,23 @@ def test_torque_limit_rows_keep_limits_below_one_newton_metre():
         assert L[-1] == 0.5 and np.all(L[:-1] > 1.0)
         np.testing.assert_allclose(rows[name][0], np.vstack([J.T, -J.T]), atol=1e-12)
         np.testing.assert_allclose(rows[name][1], np.concatenate([L + g, L - g]), atol=1e-12)
+
+
+def test_an_auto_start_with_one_foot_over_a_no_foothold_surface_names_that_leg():
+    """Only LF's foot (solo12 standing at the origin: (0.195, 0.169)) is above the box with
+    ``foothold = false``; the other three are over the plane, and the start is still refused,
+    naming LF and the box."""
+    rock = {
+        "type": "box",
+        "mu": 0.6,
+        "size": [0.1, 0.1, 0.02],
+        "center": [0.195, 0.169, 0.01],
+        "foothold": False,
+        "name": "rock",
+    }
+    plane = {"type": "plane", "mu": 0.6, "size": [2.0, 2.0]}
+    with pytest.raises(errors.ScenarioFileError) as info:
+        parse_scenario(_flat_data(surfaces=[plane, rock]))
+    assert "the terrain under leg LF is surface 'rock', which has foothold = false" in str(
+        info.value
+    )
