@@ -32,6 +32,21 @@ def incline():
     return load_scenario("incline")
 
 
+@pytest.fixture(scope="module")
+def hexapod_flat():
+    """The hexapod standing on a flat plane (no shipped scenario has one)."""
+    from scenarios.scenario import parse_scenario
+
+    return parse_scenario(
+        {
+            "robot": {"name": "hexapod"},
+            "surfaces": [{"name": "ground", "type": "plane", "mu": 0.8, "size": [3.0, 3.0]}],
+            "start": {"position": [0.0, 0.0], "footholds": "auto"},
+            "goal": {"position": [0.3, 0.0, 0.2], "tolerance": 0.05},
+        }
+    )
+
+
 def _start_stance(scenario, drop=()):
     contacts = {leg: f for leg, f in scenario.start.footholds.items() if leg not in drop}
     return Stance(scenario.start.base_pose, contacts)
@@ -651,6 +666,33 @@ def test_tether_too_long_and_evaluator_checks(slope):
         StanceEvaluator.from_scenario(slope, tethers=(replace(rope, name="LF"),))
 
 
+def test_a_rope_at_its_anchor_fails_the_stance_with_a_unit_placeholder_direction(slope):
+    """A base pose that puts the rope's attachment exactly at its anchor: the cable has no
+    direction, so the stance fails with the TetherError's reason (evaluate and evaluate_many);
+    the evaluation still reports the attachment point and, as its fields promise, a *unit*
+    direction (cables() and to_dict() too), never a vector of another length."""
+    from dataclasses import replace
+
+    rope = slope.tethers[0]
+    pose = slope.start.base_pose
+    attachment = rope.attachment_in_world(pose)
+    evaluator = StanceEvaluator.from_scenario(
+        slope, tethers=(replace(rope, anchor_in_world=attachment),)
+    )
+    points, directions, why = evaluator.cables(pose)
+    assert why is not None and "at its anchor" in why
+    np.testing.assert_allclose(points, [attachment], atol=1e-15)
+    assert np.linalg.norm(directions, axis=1) == pytest.approx([1.0], abs=1e-15)
+    stance = _start_stance(slope)
+    (batch,) = evaluator.evaluate_many([stance])
+    for ev in (evaluator.evaluate(stance), batch):
+        assert not ev.ok and ev.reason == why
+        np.testing.assert_allclose(ev.tether_points_in_world, [attachment], atol=1e-15)
+        assert np.linalg.norm(ev.tether_directions, axis=1) == pytest.approx([1.0], abs=1e-15)
+        (row,) = ev.to_dict()["tethers"]
+        assert np.linalg.norm(row["direction"]) == pytest.approx(1.0, abs=1e-15)
+
+
 def test_evaluate_many_agrees_with_evaluate_with_a_tether(slope):
     evaluator = StanceEvaluator.from_scenario(slope, com_margin="off", min_com_margin=0.0)
     stances = list(_slope_stances(slope).values())
@@ -1070,6 +1112,33 @@ def test_contacts_at_one_point_are_solved_one_by_one(flat):
     assert one.reachable and not one.feasible
     assert (batch.ok, batch.feasible, batch.reason) == (one.ok, one.feasible, one.reason)
     assert batch.distribution.method == one.distribution.method != "exact-batch"
+
+
+def test_a_foot_at_the_centroid_of_the_others_is_no_degenerate_set(hexapod_flat):
+    """Four hexapod feet with LM exactly at the centroid of LF, LH and RM span a plane (they are
+    neither coincident nor collinear): evaluate_many solves them with the batch solver (method
+    "exact-batch", as every non-degenerate set), with evaluate's answer. The spread that scales
+    the collinearity test is the largest distance from the centroid, which is not 0 here even
+    though one contact's distance is."""
+    feet = dict(hexapod_flat.start.footholds)
+
+    def at(leg, position):
+        f = feet[leg]
+        return type(f)(position=position, normal=f.normal, mu=f.mu, surface=f.surface)
+
+    rm = at("RM", np.asarray(feet["RM"].position) + np.array([0.0, 0.1, 0.0]))
+    centroid = (np.asarray(feet["LF"].position) + np.asarray(feet["LH"].position) + rm.position) / 3
+    contacts = {"LF": feet["LF"], "LM": at("LM", centroid), "LH": feet["LH"], "RM": rm}
+    points = np.array([np.asarray(f.position) for f in contacts.values()])
+    assert np.linalg.norm(points[1] - points.mean(axis=0)) < 1e-15
+    stance = Stance(hexapod_flat.start.base_pose, contacts)
+    evaluator = StanceEvaluator.from_scenario(hexapod_flat, check_collisions=False)
+    one = evaluator.evaluate(stance)
+    (batch,) = evaluator.evaluate_many([stance])
+    assert one.ok and batch.ok and batch.legs == one.legs
+    assert batch.distribution.method == "exact-batch"
+    assert batch.min_margin == pytest.approx(one.min_margin, abs=1e-6)
+    np.testing.assert_allclose(batch.forces_in_world, one.forces_in_world, atol=1e-6)
 
 
 def test_an_evaluator_with_every_default_accepts_the_flat_start(flat):

@@ -867,3 +867,220 @@ def test_a_rope_may_pull_weakly_and_exactly_at_its_largest_tension(tethered):
     report = verify_plan(_edited(tethered, weak), require_goal=False)
     assert not any("pushes" in f for f in report.failures), report.failures
     assert any("do not balance" in f for f in report.failures)  # 0.5 N is not the rope's share
+
+
+# found by a fresh sample after the seed-5 fixes (session 4, tools/mutate.py --seed 6)
+
+
+@pytest.mark.parametrize("n", [5, 6])
+def test_a_failed_plan_names_its_first_five_failures_and_counts_the_rest(n):
+    from planner.verify import PlanVerification
+
+    failures = tuple(f"failure {i}" for i in range(n))
+    report = PlanVerification((), failures, 0.0, 0.0, True, False)
+    with pytest.raises(PlanVerificationError) as raised:
+        report.raise_if_failed()
+    shown = "; ".join(failures[:5])
+    more = "" if n == 5 else " (+1 more)"
+    assert str(raised.value) == f"plan failed verification: {shown}{more}"
+
+
+def test_the_optimality_and_com_margin_tolerances_admit_exactly_their_error(physics):
+    """|resolved - written min margin| <= optimality and |written - recomputed CoM margin| <=
+    com_margin pass when equal (the same floating-point differences the check forms); one ulp
+    less fails."""
+    plan = Plan.from_dict(physics)
+    gap = 0.25  # the written margins are 1: 1 - 0.75 is exact
+
+    def resolve(s):
+        return s.min_margin - gap
+
+    at = verify_plan(plan, resolve=resolve, tolerances=Tolerances(optimality=gap))
+    assert at.ok, at.failures
+    below = Tolerances(optimality=float(np.nextafter(gap, 0.0)))
+    report = verify_plan(plan, resolve=resolve, tolerances=below)
+    assert any("is not the optimum" in f for f in report.failures), report.failures
+
+    recomputed = [r.com_margin for r in verify_plan(plan).states]
+    worst = max(abs(s.com_margin - r) for s, r in zip(plan.states, recomputed, strict=True))
+    assert 0.0 < worst < 1e-4
+    at = verify_plan(plan, tolerances=Tolerances(com_margin=worst))
+    assert at.ok, at.failures
+    report = verify_plan(plan, tolerances=Tolerances(com_margin=float(np.nextafter(worst, 0.0))))
+    assert any("differs from the recomputed" in f for f in report.failures), report.failures
+
+
+def test_the_com_margin_threshold_holds_for_the_smaller_of_written_and_recomputed(physics):
+    """A written CoM margin within tolerance above the recomputed one: the threshold applies to
+    the recomputed (the smaller) one, so a threshold between them (net of the slack) fails."""
+    tol = Tolerances().com_margin
+    recomputed = verify_plan(Plan.from_dict(physics)).states[2].com_margin
+
+    def edit(d):
+        d["states"][2]["com_margin"] = recomputed + 0.5 * tol
+        d["min_com_margin"] = recomputed + 1.25 * tol  # threshold - tol is between the two
+        for s in d["states"]:
+            s["com_margin"] = max(s["com_margin"], d["min_com_margin"] + tol)
+        d["states"][2]["com_margin"] = recomputed + 0.5 * tol
+
+    report = verify_plan(_edited(physics, edit))
+    assert any(f.startswith("state 2: CoM margin") and "below the threshold" in f
+               for f in report.failures), report.failures  # fmt: skip
+    assert not any(f.startswith("state 2: written CoM margin") for f in report.failures)
+
+
+def test_an_empty_com_region_is_a_failure(physics):
+    """Effort limits far below the standing torques: no force solution at the CoM at all, and
+    verify_plan says so."""
+    tiny = _edited(
+        physics, lambda d: d.__setitem__("effort_limits", dict.fromkeys(d["effort_limits"], 1e-3))
+    )
+    report = verify_plan(tiny)
+    assert all(not np.isfinite(r.com_margin) for r in report.states)
+    for i in range(len(report.states)):
+        assert f"state {i}: the recomputed CoM region is empty: no force solution at the CoM" in (
+            report.failures
+        )
+
+
+def test_the_plans_limit_of_the_first_joint_counts(physics):
+    """effort_limits by joint name, the first actuated joint (v index 6) included: a limit of
+    FL_HAA below its torque fails at FL_HAA."""
+    one = _one_state(physics)
+    from dataclasses import replace
+
+    tight = replace(one, effort_limits={**one.effort_limits, "FL_HAA": 1e-3})
+    report = verify_plan(tight, require_goal=False)
+    assert any("at joint FL_HAA" in f for f in report.failures), report.failures
+
+
+def test_a_joint_outside_its_limits_is_named(data):
+    """q[7 + j] beyond its upper limit names joint j (here the third, FL_KFE)."""
+    from robots import load_robot
+
+    model = load_robot("solo12").model
+
+    def bend(d):
+        d["states"][0]["q"][9] = float(model.upperPositionLimit[9]) + 0.1
+
+    report = verify_plan(_edited(data, bend))
+    assert any(f.startswith("state 0: joint FL_KFE = ") for f in report.failures), report.failures
+
+
+def test_a_one_contact_state_is_checked_not_called_contactless(data):
+    """k = 1 is a contact: its forces are checked (one foot cannot balance the wrench), it is
+    not reported as "no contacts"; k = 0 is."""
+
+    def one_foot(d):
+        s = d["states"][1]
+        for key in ("contacts", "forces", "margins"):
+            s[key] = s[key][:1]
+
+    def no_foot(d):
+        s = d["states"][1]
+        for key in ("contacts", "forces", "margins"):
+            s[key] = []
+
+    one = verify_plan(_edited(data, one_foot))
+    assert not any("no contacts" in f for f in one.failures)
+    assert any(f.startswith("state 1: forces do not balance") for f in one.failures)
+    none = verify_plan(_edited(data, no_foot))
+    assert "state 1: no contacts" in none.failures
+
+
+def test_a_nearly_unloaded_foot_is_inside_its_cone(data):
+    """A foot whose force is at most tol.equilibrium * m g (here 0.4 of it, sideways: outside
+    its zero-angle cone) counts as unloaded, like F = 0; the state still balances within tol."""
+    from _plan_helpers import vertical_forces
+
+    plan = Plan.from_dict(data)
+    state = plan.states[1]
+    points = np.array([c.position for c in state.contacts])
+    weight = -state.wrench_force[2]
+    com_moment = state.wrench_moment
+    com = state.base_position + np.array([com_moment[1], -com_moment[0], 0.0]) / weight
+    for foot in range(len(points)):
+        rest = [i for i in range(len(points)) if i != foot]
+        forces = np.zeros_like(state.forces)
+        forces[rest] = vertical_forces(points[rest], state.base_position, com, weight)
+        if np.all(forces[rest, 2] > 0.0):
+            break
+    forces[foot] = [0.4 * Tolerances().equilibrium * weight, 0.0, 0.0]
+
+    def unload(d):
+        d["states"][1]["forces"] = forces.tolist()
+
+    report = verify_plan(_edited(data, unload))
+    assert report.ok, report.failures
+
+
+def test_a_tight_limit_on_one_knee_shrinks_the_com_margin_like_its_mirror_image(physics):
+    """The torque rows of the CoM region use each joint's own limit. Only the LF knee (FL_KFE)
+    limited just above its standing torque shrinks the recomputed region by centimetres; the
+    standing plan is symmetric under y -> -y (LF <-> RF; the base moves along x), so the same
+    limit on the RF knee (FR_KFE) alone gives the same CoM margin in every state."""
+    knee = max(abs(s["torques"]["LF"][2]) for s in physics["states"])
+    written = [s["com_margin"] for s in physics["states"]]
+
+    def margins(joint):
+        edit = lambda d: d["effort_limits"].__setitem__(joint, 1.02 * knee)  # noqa: E731
+        return [r.com_margin for r in verify_plan(_edited(physics, edit)).states]
+
+    left, right = margins("FL_KFE"), margins("FR_KFE")
+    assert all(m < w - 0.02 for m, w in zip(left, written, strict=True)), (left, written)
+    assert right == pytest.approx(left, abs=2e-4)
+
+
+def test_the_written_torque_tolerance_admits_exactly_its_error(physics):
+    """|written - recomputed| <= torque_value passes when equal. The recomputed FL_KFE torque r
+    is read exactly as the torque ratio against a 1 N m limit on that joint alone (|tau| / 1,
+    the other joints' ratios far smaller); writing r + 0.5 makes the gap fl(r + 0.5) - r."""
+    from dataclasses import replace
+
+    one = _one_state(physics)
+    state = one.states[0]
+    limits = {**one.effort_limits, "FL_KFE": 1.0}
+    probe = verify_plan(replace(one, effort_limits=limits), require_goal=False).states[0]
+    r = probe.torque_ratio
+    assert r == pytest.approx(state.torques["LF"][2], abs=1e-9)
+    torques = dict(state.torques)
+    torques["LF"] = np.array([*state.torques["LF"][:2], r + 0.5])
+    moved = replace(one, states=(replace(state, torques=torques),))
+    gap = float(abs(np.float64(r + 0.5) - r))
+
+    def messages(t):
+        report = verify_plan(moved, require_goal=False, tolerances=Tolerances(torque_value=t))
+        return [f for f in report.failures if "written torques of leg" in f]
+
+    assert messages(gap) == []
+    assert messages(float(np.nextafter(gap, 0.0))) == [
+        f"state 0: written torques of leg LF differ from the recomputed by {gap:.2e} N m"
+    ]
+
+
+def test_the_base_step_tolerance_admits_exactly_its_step(data):
+    """step > max_base_step + 1e-12 fails: a tolerance T with T + 1e-12 exactly the plan's
+    largest step passes, the float below it fails."""
+    plan = Plan.from_dict(data)
+    step = verify_plan(plan).max_base_step
+    t = step - 1e-12
+    while t + 1e-12 > step:
+        t = float(np.nextafter(t, 0.0))
+    while t + 1e-12 < step:
+        t = float(np.nextafter(t, 1.0))
+    assert t + 1e-12 == step
+    assert verify_plan(plan, tolerances=Tolerances(max_base_step=t)).ok
+    below = verify_plan(plan, tolerances=Tolerances(max_base_step=float(np.nextafter(t, 0.0))))
+    assert any("base moves" in f for f in below.failures), below.failures
+
+
+def test_one_wrong_margin_among_right_ones_fails(data):
+    """The written margins must all be those of the opening scale: one foot's margin 0.9 where
+    the scale gives 1 (its cone only widens, so only this check can see it) fails, while the
+    other three feet match exactly."""
+
+    def lower(d):
+        d["states"][1]["margins"][2] = 0.9
+
+    report = verify_plan(_edited(data, lower))
+    assert report.failures == ("state 1: margins differ from those of opening scale 0 by 1.00e-01",)
