@@ -488,6 +488,7 @@ def test_rough_priorities_set_the_optimum(rough, drop):
     s = ev.opening_scale
     assert 0.01 < s < 1.0
     np.testing.assert_allclose(ev.margins, 1.0 - np.minimum(1.0, s / P), atol=1e-9)
+    assert ev.min_margin == min(ev.margins) < max(ev.margins)  # unequal margins: the smallest
 
     def solve(priorities):
         problem = ContactProblem.from_arrays(
@@ -1190,3 +1191,74 @@ def test_two_diagonal_feet_under_the_com_stand_with_a_zero_com_margin(flat):
     assert ev.com_margin == pytest.approx(0.0, abs=1e-9)
     judged = StanceEvaluator.from_scenario(flat, min_com_margin=0.01, **settings).evaluate(stance)
     assert not judged.ok and judged.reason.startswith("CoM margin")
+
+
+# found by a fresh sample after the seed-5 fixes (session 4, tools/mutate.py --seed 6)
+
+
+def test_a_tethered_evaluation_writes_the_ropes_force_and_tension(slope):
+    """to_dict of a stance held by its rope: the rope's force and tension are the evaluation's
+    (T d along the cable); without forces (a 0.1 N rope cannot hold it) both are null."""
+    from dataclasses import replace
+
+    evaluator = StanceEvaluator.from_scenario(slope, com_margin="off", min_com_margin=0.0)
+    ev = evaluator.evaluate(_start_stance(slope))
+    assert ev.ok, ev.reason
+    (row,) = ev.to_dict()["tethers"]
+    (tension,) = ev.tether_tensions
+    assert 0.0 < tension <= ev.tether_max_tensions[0]
+    assert row["tension"] == pytest.approx(tension, abs=1e-12)
+    np.testing.assert_allclose(row["force"], ev.tether_forces_in_world[0], atol=1e-12)
+    np.testing.assert_allclose(row["force"], tension * np.asarray(row["direction"]), atol=1e-9)
+    failed = StanceEvaluator.from_scenario(
+        slope, tethers=(replace(slope.tethers[0], max_tension=0.1),)
+    ).evaluate(_start_stance(slope))
+    (row,) = failed.to_dict()["tethers"]
+    assert not failed.ok and row["force"] is None and row["tension"] is None
+
+
+def test_the_default_com_margin_cap_is_one_centimetre(flat):
+    """Mode "capped" with no com_margin_cap: 2 min_com_margin, 1 cm when that is 0; the flat
+    start's CoM margin (17 cm exactly) is then reported as a lower bound of at least the cap and
+    at most the exact value."""
+    exact = StanceEvaluator.from_scenario(flat, min_com_margin=0.0).evaluate(_start_stance(flat))
+    for threshold, cap in ((0.0, 0.01), (0.02, 0.04)):
+        evaluator = StanceEvaluator.from_scenario(
+            flat, com_margin="capped", min_com_margin=threshold
+        )
+        assert evaluator.com_margin_cap == pytest.approx(cap, abs=1e-15)
+        ev = evaluator.evaluate(_start_stance(flat))
+        assert cap - 1e-4 <= ev.com_margin <= exact.com_margin + 1e-4
+
+
+def test_an_unreachable_stance_is_no_unbounded_squeeze(flat):
+    """``bounded`` is False only for an optimum at infinite internal squeeze: a stance that
+    never reached its forces (a foothold out of reach) is bounded, like every other stance
+    without forces."""
+    evaluator = StanceEvaluator.from_scenario(flat)
+    stance = _start_stance(flat)
+    far = _moved_foothold(stance, flat.robot.leg_names[1], [1.0, 0.0, 0.0])
+    tipped = _start_stance(flat, drop=flat.robot.leg_names[:2])
+    for ev in (evaluator.evaluate(far), *evaluator.evaluate_many([far])):
+        assert not ev.reachable and ev.bounded is True
+    assert evaluator.evaluate(tipped).bounded is True
+
+
+def test_completed_plan_states_fill_only_the_missing_com_margins(flat):
+    """complete_plan_states fills com_margin where it is None (two or more contacts) and keeps
+    a written one as it is; a one-contact state keeps None."""
+    from dataclasses import replace
+
+    from _plan_helpers import standing_plan
+
+    states = list(standing_plan(n_states=3).states)
+    assert all(s.com_margin is None for s in states)
+    states[0] = replace(states[0], com_margin=0.0123)
+    one = states[2]
+    states[2] = replace(
+        one, contacts=one.contacts[:1], forces=one.forces[:1], margins=one.margins[:1]
+    )
+    done = StanceEvaluator.from_scenario(flat).complete_plan_states(states)
+    assert done[0].com_margin == 0.0123
+    assert done[1].com_margin == pytest.approx(0.1689, abs=2e-3)
+    assert done[2].com_margin is None
