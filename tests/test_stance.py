@@ -32,6 +32,21 @@ def incline():
     return load_scenario("incline")
 
 
+@pytest.fixture(scope="module")
+def hexapod_flat():
+    """The hexapod standing on a flat plane (no shipped scenario has one)."""
+    from scenarios.scenario import parse_scenario
+
+    return parse_scenario(
+        {
+            "robot": {"name": "hexapod"},
+            "surfaces": [{"name": "ground", "type": "plane", "mu": 0.8, "size": [3.0, 3.0]}],
+            "start": {"position": [0.0, 0.0], "footholds": "auto"},
+            "goal": {"position": [0.3, 0.0, 0.2], "tolerance": 0.05},
+        }
+    )
+
+
 def _start_stance(scenario, drop=()):
     contacts = {leg: f for leg, f in scenario.start.footholds.items() if leg not in drop}
     return Stance(scenario.start.base_pose, contacts)
@@ -473,6 +488,7 @@ def test_rough_priorities_set_the_optimum(rough, drop):
     s = ev.opening_scale
     assert 0.01 < s < 1.0
     np.testing.assert_allclose(ev.margins, 1.0 - np.minimum(1.0, s / P), atol=1e-9)
+    assert ev.min_margin == min(ev.margins) < max(ev.margins)  # unequal margins: the smallest
 
     def solve(priorities):
         problem = ContactProblem.from_arrays(
@@ -649,6 +665,33 @@ def test_tether_too_long_and_evaluator_checks(slope):
         StanceEvaluator.from_scenario(slope, tethers=(rope, rope))
     with pytest.raises(Exception, match="tethers need unique names"):
         StanceEvaluator.from_scenario(slope, tethers=(replace(rope, name="LF"),))
+
+
+def test_a_rope_at_its_anchor_fails_the_stance_with_a_unit_placeholder_direction(slope):
+    """A base pose that puts the rope's attachment exactly at its anchor: the cable has no
+    direction, so the stance fails with the TetherError's reason (evaluate and evaluate_many);
+    the evaluation still reports the attachment point and, as its fields promise, a *unit*
+    direction (cables() and to_dict() too), never a vector of another length."""
+    from dataclasses import replace
+
+    rope = slope.tethers[0]
+    pose = slope.start.base_pose
+    attachment = rope.attachment_in_world(pose)
+    evaluator = StanceEvaluator.from_scenario(
+        slope, tethers=(replace(rope, anchor_in_world=attachment),)
+    )
+    points, directions, why = evaluator.cables(pose)
+    assert why is not None and "at its anchor" in why
+    np.testing.assert_allclose(points, [attachment], atol=1e-15)
+    assert np.linalg.norm(directions, axis=1) == pytest.approx([1.0], abs=1e-15)
+    stance = _start_stance(slope)
+    (batch,) = evaluator.evaluate_many([stance])
+    for ev in (evaluator.evaluate(stance), batch):
+        assert not ev.ok and ev.reason == why
+        np.testing.assert_allclose(ev.tether_points_in_world, [attachment], atol=1e-15)
+        assert np.linalg.norm(ev.tether_directions, axis=1) == pytest.approx([1.0], abs=1e-15)
+        (row,) = ev.to_dict()["tethers"]
+        assert np.linalg.norm(row["direction"]) == pytest.approx(1.0, abs=1e-15)
 
 
 def test_evaluate_many_agrees_with_evaluate_with_a_tether(slope):
@@ -1072,6 +1115,33 @@ def test_contacts_at_one_point_are_solved_one_by_one(flat):
     assert batch.distribution.method == one.distribution.method != "exact-batch"
 
 
+def test_a_foot_at_the_centroid_of_the_others_is_no_degenerate_set(hexapod_flat):
+    """Four hexapod feet with LM exactly at the centroid of LF, LH and RM span a plane (they are
+    neither coincident nor collinear): evaluate_many solves them with the batch solver (method
+    "exact-batch", as every non-degenerate set), with evaluate's answer. The spread that scales
+    the collinearity test is the largest distance from the centroid, which is not 0 here even
+    though one contact's distance is."""
+    feet = dict(hexapod_flat.start.footholds)
+
+    def at(leg, position):
+        f = feet[leg]
+        return type(f)(position=position, normal=f.normal, mu=f.mu, surface=f.surface)
+
+    rm = at("RM", np.asarray(feet["RM"].position) + np.array([0.0, 0.1, 0.0]))
+    centroid = (np.asarray(feet["LF"].position) + np.asarray(feet["LH"].position) + rm.position) / 3
+    contacts = {"LF": feet["LF"], "LM": at("LM", centroid), "LH": feet["LH"], "RM": rm}
+    points = np.array([np.asarray(f.position) for f in contacts.values()])
+    assert np.linalg.norm(points[1] - points.mean(axis=0)) < 1e-15
+    stance = Stance(hexapod_flat.start.base_pose, contacts)
+    evaluator = StanceEvaluator.from_scenario(hexapod_flat, check_collisions=False)
+    one = evaluator.evaluate(stance)
+    (batch,) = evaluator.evaluate_many([stance])
+    assert one.ok and batch.ok and batch.legs == one.legs
+    assert batch.distribution.method == "exact-batch"
+    assert batch.min_margin == pytest.approx(one.min_margin, abs=1e-6)
+    np.testing.assert_allclose(batch.forces_in_world, one.forces_in_world, atol=1e-6)
+
+
 def test_an_evaluator_with_every_default_accepts_the_flat_start(flat):
     """StanceEvaluator(robot, terrain) alone: no CoM-margin threshold (0 m), threshold 0."""
     evaluator = StanceEvaluator(flat.robot, flat.terrain)
@@ -1121,3 +1191,74 @@ def test_two_diagonal_feet_under_the_com_stand_with_a_zero_com_margin(flat):
     assert ev.com_margin == pytest.approx(0.0, abs=1e-9)
     judged = StanceEvaluator.from_scenario(flat, min_com_margin=0.01, **settings).evaluate(stance)
     assert not judged.ok and judged.reason.startswith("CoM margin")
+
+
+# found by a fresh sample after the seed-5 fixes (session 4, tools/mutate.py --seed 6)
+
+
+def test_a_tethered_evaluation_writes_the_ropes_force_and_tension(slope):
+    """to_dict of a stance held by its rope: the rope's force and tension are the evaluation's
+    (T d along the cable); without forces (a 0.1 N rope cannot hold it) both are null."""
+    from dataclasses import replace
+
+    evaluator = StanceEvaluator.from_scenario(slope, com_margin="off", min_com_margin=0.0)
+    ev = evaluator.evaluate(_start_stance(slope))
+    assert ev.ok, ev.reason
+    (row,) = ev.to_dict()["tethers"]
+    (tension,) = ev.tether_tensions
+    assert 0.0 < tension <= ev.tether_max_tensions[0]
+    assert row["tension"] == pytest.approx(tension, abs=1e-12)
+    np.testing.assert_allclose(row["force"], ev.tether_forces_in_world[0], atol=1e-12)
+    np.testing.assert_allclose(row["force"], tension * np.asarray(row["direction"]), atol=1e-9)
+    failed = StanceEvaluator.from_scenario(
+        slope, tethers=(replace(slope.tethers[0], max_tension=0.1),)
+    ).evaluate(_start_stance(slope))
+    (row,) = failed.to_dict()["tethers"]
+    assert not failed.ok and row["force"] is None and row["tension"] is None
+
+
+def test_the_default_com_margin_cap_is_one_centimetre(flat):
+    """Mode "capped" with no com_margin_cap: 2 min_com_margin, 1 cm when that is 0; the flat
+    start's CoM margin (17 cm exactly) is then reported as a lower bound of at least the cap and
+    at most the exact value."""
+    exact = StanceEvaluator.from_scenario(flat, min_com_margin=0.0).evaluate(_start_stance(flat))
+    for threshold, cap in ((0.0, 0.01), (0.02, 0.04)):
+        evaluator = StanceEvaluator.from_scenario(
+            flat, com_margin="capped", min_com_margin=threshold
+        )
+        assert evaluator.com_margin_cap == pytest.approx(cap, abs=1e-15)
+        ev = evaluator.evaluate(_start_stance(flat))
+        assert cap - 1e-4 <= ev.com_margin <= exact.com_margin + 1e-4
+
+
+def test_an_unreachable_stance_is_no_unbounded_squeeze(flat):
+    """``bounded`` is False only for an optimum at infinite internal squeeze: a stance that
+    never reached its forces (a foothold out of reach) is bounded, like every other stance
+    without forces."""
+    evaluator = StanceEvaluator.from_scenario(flat)
+    stance = _start_stance(flat)
+    far = _moved_foothold(stance, flat.robot.leg_names[1], [1.0, 0.0, 0.0])
+    tipped = _start_stance(flat, drop=flat.robot.leg_names[:2])
+    for ev in (evaluator.evaluate(far), *evaluator.evaluate_many([far])):
+        assert not ev.reachable and ev.bounded is True
+    assert evaluator.evaluate(tipped).bounded is True
+
+
+def test_completed_plan_states_fill_only_the_missing_com_margins(flat):
+    """complete_plan_states fills com_margin where it is None (two or more contacts) and keeps
+    a written one as it is; a one-contact state keeps None."""
+    from dataclasses import replace
+
+    from _plan_helpers import standing_plan
+
+    states = list(standing_plan(n_states=3).states)
+    assert all(s.com_margin is None for s in states)
+    states[0] = replace(states[0], com_margin=0.0123)
+    one = states[2]
+    states[2] = replace(
+        one, contacts=one.contacts[:1], forces=one.forces[:1], margins=one.margins[:1]
+    )
+    done = StanceEvaluator.from_scenario(flat).complete_plan_states(states)
+    assert done[0].com_margin == 0.0123
+    assert done[1].com_margin == pytest.approx(0.1689, abs=2e-3)
+    assert done[2].com_margin is None
