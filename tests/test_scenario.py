@@ -1144,6 +1144,12 @@ _STAIRS = {"type": "stairs", "mu": 0.6, "steps": 2, "rise": 0.1, "run": 0.3, "wi
             "must be a table joint name or pattern -> N m",
         ),
         (
+            {"robot": {"name": "solo12", "foot_radius": 0.01}},
+            "InvalidValueError",
+            "robot.foot_radius",
+            "only allowed with 'urdf' (a user robot)",
+        ),
+        (
             {"surfaces": {"type": "plane", "mu": 0.6, "size": [2, 2]}},
             "WrongTypeError",
             "surfaces",
@@ -1180,6 +1186,7 @@ _STAIRS = {"type": "stairs", "mu": 0.6, "steps": 2, "rise": 0.1, "run": 0.3, "wi
         "planner-not-a-table",
         "planner-time-limit-inf",
         "actuator-limits-not-a-table",
+        "catalog-robot-with-foot-radius",
         "surfaces-not-an-array",
         "stairs-top-length-0",
         "tether-max-length-0",
@@ -1477,3 +1484,25 @@ def test_an_auto_start_with_one_foot_over_a_no_foothold_surface_names_that_leg()
     assert "the terrain under leg LF is surface 'rock', which has foothold = false" in str(
         info.value
     )
+
+
+def test_an_incline_of_89_degrees_and_stairs_of_one_step_are_allowed():
+    """Both ends are included: ``angle_deg`` may be 89 (the largest allowed) and ``steps`` 1 (a
+    single riser and tread): each parses, beside the start's plane, with that geometry (the
+    incline's length is horizontal, so its top is at 1 m x tan(89 deg) = 57.29 m; the stairs' top
+    at one rise)."""
+    plane = {"type": "plane", "mu": 0.6, "size": [2.0, 2.0]}
+    steep = dict(_INCLINE, angle_deg=89.0, start=[3.0, 0.0, 0.0], sides=False)
+    one = dict(_STAIRS, steps=1, start=[6.0, 0.0, 0.0])
+    surfaces = parse_scenario(_flat_data(surfaces=[plane, steep, one])).terrain.surfaces
+    assert surfaces[1].mesh.bounds[1][2] == pytest.approx(math.tan(math.radians(89.0)), rel=1e-12)
+    assert surfaces[2].mesh.bounds[1][2] == pytest.approx(0.1, abs=1e-12)
+
+
+def test_priority_array_gives_priority_one_to_legs_without_one():
+    """README: priorities P_i > 0 (Eq. 15), "default 1": the array for (LF, LH, RF) of settings
+    naming only LH = 3 is (1, 3, 1), in the order asked."""
+    from scenarios.scenario import PlannerSettings
+
+    array = PlannerSettings(priorities={"LH": 3.0}).priority_array(("LF", "LH", "RF"))
+    np.testing.assert_array_equal(array, [1.0, 3.0, 1.0])
