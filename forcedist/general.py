@@ -344,6 +344,16 @@ def _solve_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
     y = z_all[:6].copy()
     if status in ("Solved", "AlmostSolved"):
         return _Solve("feasible", np.asarray(solution.x).reshape(k, 3), y, z_caps, tuple(zeta))
+    # an infeasibility certificate may be huge (Clarabel scales it freely): divide by its
+    # largest entry first, so that the 2-norms below cannot overflow
+    peak = max(
+        float(np.max(np.abs(y))),
+        float(np.max(np.abs(z_caps), initial=0.0)),
+        *(float(np.max(np.abs(zi), initial=0.0)) for zi in zeta if zi is not None),
+    )
+    if peak > 0 and np.isfinite(peak):
+        y, z_caps = y / peak, z_caps / peak
+        zeta = [None if zi is None else zi / peak for zi in zeta]
     norm = float(np.linalg.norm(y)) + float(np.linalg.norm(z_caps))
     norm += sum(float(np.linalg.norm(zi)) for zi in zeta if zi is not None)
     if norm > 0 and np.isfinite(norm):

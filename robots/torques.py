@@ -11,7 +11,8 @@ base rows of ``g(q) - sum_i J_i^T f_i`` vanish exactly when the forces balance t
 is the LOCAL_WORLD_ALIGNED linear Jacobian of the contact point ``c_i = p_i - r n_i`` fixed on the
 foot sphere, ``J_c = J_lin + r [n]x J_ang`` (``J_lin`` alone when no normals are given, i.e. forces
 applied at the foot centre).  The margin of joint j is ``1 - |tau_j| / tau_max_j`` (URDF effort
-limit): negative means over the limit.
+limit): negative means over the limit; a joint whose URDF declares no limit (``effort="0"``, or no
+``<limit>``: ``inf``) has margin ``+inf``.
 
 Per-leg statics (:func:`leg_statics`) depend only on the base orientation and that leg's joints:
 the foot Jacobian columns of the leg joints, the leg-joint rows of g(q) (only the leg subtree
@@ -54,10 +55,12 @@ class JointTorques:
     Attributes:
         names: leg joint names (leg order, chain order within a leg).
         tau: joint torques (N m), ``g(q) - sum J_i^T f_i`` on those joints.
-        effort_limits: URDF effort limits (N m).
-        margin: ``1 - |tau| / effort_limit`` per joint (< 0: over the limit).
+        effort_limits: URDF effort limits (N m); 0 or ``inf``: no limit declared.
+        margin: ``1 - |tau| / effort_limit`` per joint (< 0: over the limit; ``inf`` on a
+            joint without a declared limit).
         within_limits: every |tau_j| <= limit_j.
-        worst_joint: the joint with the smallest margin.
+        worst_joint: the joint with the smallest margin (the first joint when none has a
+            declared limit).
         base_residual: the 6 base rows of ``g(q) - sum J_i^T f_i`` (base frame: force, moment);
             zero at equilibrium.
     """
@@ -80,10 +83,16 @@ class JointTorques:
     ) -> JointTorques:
         """The result for torques ``tau`` (N m) on joints ``names`` with their effort limits.
 
-        ``margin_j = 1 - |tau_j| / L_j`` (``-inf`` where ``L_j <= 0``: no torque allowed).
+        ``margin_j = 1 - |tau_j| / L_j`` on the joints with a declared limit (finite
+        ``L_j > 0``); ``+inf`` on the others. A URDF ``effort="0"`` (or a joint without
+        ``<limit>``: Pinocchio's ``inf``) declares no limit, the convention of ROS
+        ``joint_limits_interface`` and of the planner's torque rows and plan verification, which
+        leave such joints unconstrained.
         """
+        effort_limits = np.asarray(effort_limits, dtype=float)
+        declared = np.isfinite(effort_limits) & (effort_limits > 0.0)
         with np.errstate(divide="ignore", invalid="ignore"):
-            margin = np.where(effort_limits > 0, 1.0 - np.abs(tau) / effort_limits, -np.inf)
+            margin = np.where(declared, 1.0 - np.abs(tau) / effort_limits, np.inf)
         return cls(
             names=names,
             tau=tau,

@@ -86,6 +86,7 @@ def test_fast_path_certificate_is_tight():
     assert np.all(np.asarray(cert["cone_multipliers"]) > 0)
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # a huge Clarabel certificate
 def test_saturated_cone_has_margin_exactly_zero():
     problem = paper(priorities=[0.2, 1.0, 1.0])  # C1 opens five times faster: it saturates
     result = solve_exact(problem, "angle")

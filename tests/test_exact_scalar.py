@@ -272,6 +272,7 @@ def test_normals_near_the_contact_plane(opening):
     assert answered >= 0.85 * feasible and compared >= 20
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # a huge Clarabel certificate
 def test_saturated_paper_example():
     # contact 1 opens fastest (P = 0.2) and reaches its real cone before s*
     problem = ContactProblem.from_arrays(**PAPER, priorities=[0.2, 1.0, 1.0])

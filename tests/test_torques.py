@@ -287,20 +287,31 @@ def test_an_empty_body_set_has_no_mass_and_the_fallback_com():
     np.testing.assert_array_equal(com, fallback)
 
 
-def test_margins_at_zero_small_and_exactly_reached_limits():
-    """``margin_j = 1 - |tau_j| / L_j``: a joint with limit 0 allows no torque (margin -inf,
-    also at tau = 0), a limit below 1 N m is a limit like any other, |tau| = L is within it."""
+def test_margins_at_undeclared_small_and_exactly_reached_limits():
+    """``margin_j = 1 - |tau_j| / L_j``: a joint with limit 0 or inf declares no limit (margin
+    +inf, whatever its torque), a limit below 1 N m is a limit like any other, |tau| = L is
+    within it."""
     from robots import JointTorques
 
-    names = ("a", "b", "c", "d")
+    names = ("a", "b", "c", "d", "e")
     result = JointTorques.from_tau(
-        names, np.array([0.0, 0.4, -2.0, 1.0]), np.array([0.0, 0.5, 2.0, 4.0]), np.zeros(6)
+        names,
+        np.array([50.0, 0.4, -2.0, 1.0, -80.0]),
+        np.array([0.0, 0.5, 2.0, 4.0, np.inf]),
+        np.zeros(6),
     )
-    assert result.margin[0] == -np.inf
-    np.testing.assert_allclose(result.margin[1:], [0.2, 0.0, 0.75], atol=1e-15)
-    assert not result.within_limits and result.worst_joint == "a"
+    assert result.margin[0] == np.inf and result.margin[4] == np.inf
+    np.testing.assert_allclose(result.margin[1:4], [0.2, 0.0, 0.75], atol=1e-15)
+    assert result.within_limits and result.worst_joint == "c"
+    over = JointTorques.from_tau(
+        names[:2], np.array([50.0, 0.6]), np.array([0.0, 0.5]), np.zeros(6)
+    )
+    assert not over.within_limits and over.worst_joint == "b"
+    np.testing.assert_allclose(over.margin[1], -0.2, atol=1e-15)
+    none = JointTorques.from_tau(names[:1], np.array([3.0]), np.array([0.0]), np.zeros(6))
+    assert none.within_limits and none.worst_joint == "a"
     reached = JointTorques.from_tau(
-        names[1:], np.array([0.4, -2.0, 1.0]), np.array([0.5, 2.0, 4.0]), np.zeros(6)
+        names[1:4], np.array([0.4, -2.0, 1.0]), np.array([0.5, 2.0, 4.0]), np.zeros(6)
     )
     assert reached.within_limits  # |tau| = L on joint c: at the limit, not beyond
     assert reached.worst_joint == "c"
@@ -385,3 +396,30 @@ def test_joint_torques_recompute_the_kinematics_of_each_configuration():
             for leg in robot.legs:
                 got = [result.by_joint()[j] for j in leg.joint_names]
                 np.testing.assert_allclose(got, tau[leg.v_indices], atol=1e-10)
+
+
+def test_joint_margins_agree_with_the_planner_torque_ratio():
+    """One convention for undeclared limits (0 or inf) across the layers: a stance's
+    ``JointTorques`` is within its limits exactly when the planner's ``torque_ratio`` is <= 1,
+    and ``1 - min(margin)`` is that ratio (seeded random torques; limits drawn from 0, inf and
+    0.1-40 N m)."""
+    from planner.stance import torque_ratio
+    from robots import JointTorques
+
+    rng = np.random.default_rng(17)
+    for _ in range(300):
+        n = int(rng.integers(1, 7))
+        limits = rng.uniform(0.1, 40.0, n)
+        kind = rng.integers(0, 3, n)
+        limits[kind == 1] = 0.0
+        limits[kind == 2] = np.inf
+        tau = rng.normal(0.0, 20.0, n)
+        names = tuple(f"j{i}" for i in range(n))
+        result = JointTorques.from_tau(names, tau, limits, np.zeros(6))
+        ratio = torque_ratio(tau, limits)
+        assert result.within_limits == (ratio <= 1.0)
+        declared = np.isfinite(limits) & (limits > 0.0)
+        if declared.any():
+            np.testing.assert_allclose(1.0 - np.min(result.margin), ratio, rtol=1e-12)
+        else:
+            assert ratio == 0.0 and np.all(result.margin == np.inf)
