@@ -20,7 +20,10 @@ Playback (``stanceplan`` object of the page script): the page drives meshcat's a
 itself (``viewer.animator.seek``). It starts only when the page has loaded and drawn its first
 frame, holds the start for 1 s, shows a support or swing state for ``MOVE_SECONDS`` and a
 contact change (start, lift, place) for ``HOLD_SECONDS`` at 1x, holds the last state for 2 s,
-then loops (or stops with "loop" off). ``window.stanceplanReady`` becomes true once the scene is
+then loops (or stops with "loop" off). Between two states meshcat interpolates the robot's and
+the arrows' keys; the readout is the last state reached (``floor`` of the clock's frame), so it
+matches the drawing exactly whenever the clock stands on a state (paused, stepped, held).
+``window.stanceplanReady`` becomes true once the scene is
 built, the camera fitted and the first frame drawn.
 
 Camera: the default view of :mod:`planner.scene_camera`, refitted to the window's aspect
