@@ -1084,3 +1084,164 @@ def test_one_wrong_margin_among_right_ones_fails(data):
 
     report = verify_plan(_edited(data, lower))
     assert report.failures == ("state 1: margins differ from those of opening scale 0 by 1.00e-01",)
+
+
+# ---------------------------------------------------------------------------------------------
+# found by the full run of planner/verify.py's mutants (session 5, tools/mutate.py, all of them)
+
+
+def _state_edit(plan: Plan, **changes) -> Plan:
+    from dataclasses import replace
+
+    return replace(plan, states=(replace(plan.states[0], **changes),))
+
+
+def test_each_state_reports_its_own_verdict(data):
+    """``StateReport.ok`` is the state's own verdict: the failing state is not ok, the others
+    are."""
+    report = verify_plan(_edited(data, lambda d: d["states"][2]["q"].__setitem__(8, 1.0)))
+    assert [r.ok for r in report.states] == [True, True, False, True]
+
+
+def test_the_base_pose_tolerance_admits_exactly_its_error(data):
+    """``|q[:3] - base position| > base_pose`` and ``quaternion distance > base_pose`` fail:
+    a q whose base is off by a measured d passes with the tolerance d (the same floating-point
+    value verify computes: a norm of the same difference) and fails one ulp below it."""
+    one = _one_state(data)
+    state = one.states[0]
+    q = np.array(state.q, dtype=float)
+    q[0] += 3e-8  # the base position of q, 30 nm along x
+    shifted = _state_edit(one, q=q)
+    d = float(np.linalg.norm(np.asarray(shifted.states[0].q, dtype=float)[:3] - state.base_position))
+    assert 1e-8 < d < 1e-7
+    at = verify_plan(shifted, require_goal=False, tolerances=Tolerances(base_pose=d))
+    assert at.ok, at.failures
+    below = Tolerances(base_pose=float(np.nextafter(d, 0.0)))
+    report = verify_plan(shifted, require_goal=False, tolerances=below)
+    assert report.failures == ("state 0: q[:3] differs from the base position",)
+
+    half = 0.5e-8  # q's base turned by 1e-8 rad about z
+    q = np.array(state.q, dtype=float)
+    q[3:7] = [0.0, 0.0, np.sin(half), np.cos(half)]
+    turned = _state_edit(one, q=q)
+    a, b = np.asarray(turned.states[0].q, dtype=float)[3:7], state.base_quaternion
+    d = float(min(np.linalg.norm(a - b), np.linalg.norm(a + b)))
+    assert 1e-9 < d < 1e-7
+    at = verify_plan(turned, require_goal=False, tolerances=Tolerances(base_pose=d))
+    assert at.ok, at.failures
+    below = Tolerances(base_pose=float(np.nextafter(d, 0.0)))
+    report = verify_plan(turned, require_goal=False, tolerances=below)
+    assert report.failures == ("state 0: q[3:7] differs from the base quaternion",)
+
+
+def _limit_reaching(q: float, slack: float, side: str) -> float:
+    """The joint limit L whose slackened bound is exactly q in floating point (``L + slack ==
+    q`` for an upper limit, ``L - slack == q`` for a lower one) and the farthest such L, so the
+    next float beyond L puts q outside."""
+    sign = 1.0 if side == "upper" else -1.0
+    limit = q - sign * slack
+    while limit + sign * slack > q:
+        limit = float(np.nextafter(limit, -np.inf))
+    while limit + sign * slack < q:
+        limit = float(np.nextafter(limit, np.inf))
+    step = -np.inf if side == "upper" else np.inf
+    while float(np.nextafter(limit, step)) + sign * slack == q:
+        limit = float(np.nextafter(limit, step))
+    assert limit + sign * slack == q
+    return limit
+
+
+@pytest.mark.parametrize("side", ["lower", "upper"])
+def test_a_joint_exactly_at_its_slackened_limit_is_allowed(data, side):
+    """Joint limits hold with the slack ``joint_limit``: the knee FL_KFE (q[9]) exactly at its
+    limit widened by the slack passes (also at the limit itself), one ulp further fails and is
+    named."""
+    from robots import load_robot
+
+    one = _one_state(data)
+    q = float(one.states[0].q[9])
+    slack = Tolerances().joint_limit
+    model = load_robot("solo12").model.copy()
+    limits = model.upperPositionLimit if side == "upper" else model.lowerPositionLimit
+    for value in (q, _limit_reaching(q, slack, side)):
+        limits[9] = value
+        report = verify_plan(one, model=model, require_goal=False)
+        assert report.ok, (value, report.failures)
+    beyond = float(np.nextafter(limits[9], -np.inf if side == "upper" else np.inf))
+    limits[9] = beyond
+    report = verify_plan(one, model=model, require_goal=False)
+    assert len(report.failures) == 1 and report.failures[0].startswith(
+        "state 0: joint FL_KFE = "
+    ), report.failures
+
+
+def test_a_plan_may_name_the_limits_of_some_joints_only(physics):
+    """``effort_limits`` by joint name, the model's limits for the joints the plan does not
+    name: FL_KFE limited to 1 N m alone gives the torque ratio max(|tau_FL_KFE| / 1, |tau_j| /
+    2.7 over the others) with tau from robots.joint_torques."""
+    from dataclasses import replace
+
+    from robots import joint_torques, load_robot
+
+    robot = load_robot("solo12")
+    one = _one_state(physics)
+    state = one.states[0]
+    tau = joint_torques(
+        robot,
+        state.q,
+        {c.leg: state.forces[i] for i, c in enumerate(state.contacts)},
+        {c.leg: c.normal for c in state.contacts},
+    )
+    by_joint = dict(zip(tau.names, np.abs(tau.tau), strict=True))
+    expected = max(
+        t / (1.0 if j == "FL_KFE" else float(robot.model.effortLimit[6])) for j, t in by_joint.items()
+    )
+    assert expected == pytest.approx(by_joint["FL_KFE"])  # the named joint's limit decides
+    partial = replace(one, effort_limits={"FL_KFE": 1.0})
+    report = verify_plan(partial, require_goal=False).states[0]
+    assert report.torque_ratio == pytest.approx(expected, rel=1e-9)
+
+
+def test_a_frame_the_model_lacks_is_a_named_error(data):
+    def rename(d):
+        d["states"][1]["contacts"][0]["frame"] = "NO_SUCH_FOOT"
+
+    with pytest.raises(PlanVerificationError, match="robot model has no frame 'NO_SUCH_FOOT'"):
+        verify_plan(_edited(data, rename))
+
+
+def test_a_leg_without_a_foot_radius_fails_and_the_other_feet_are_still_checked(data):
+    """No foot radius for LF (the first contact): that is a failure, and RF after it is still
+    checked against its contact point (here 2 mm off)."""
+
+    def edit(d):
+        del d["foot_radius"]["LF"]
+        d["states"][0]["contacts"][1]["position"][0] += 0.002
+
+    report = verify_plan(_edited(data, edit))
+    assert "state 0: no foot radius for leg LF" in report.failures
+    assert any(f.startswith("state 0: foot RF is 2.00 mm") for f in report.failures), (
+        report.failures
+    )
+
+
+@pytest.fixture(scope="module")
+def stepped_ground():
+    """Flat ground (z = 0, mu 0.8, the standing plan's) and a 30 cm step whose side is 5 cm in
+    front of LF's contact point."""
+    from scenarios import Terrain
+    from scenarios.primitives import box, plane
+
+    lf = np.array([0.1946, 0.16891047, 0.0])
+    step = box("step", 0.8, size=(0.2, 0.2, 0.3), center=(lf[0] + 0.15, lf[1], 0.15))
+    return Terrain((plane("ground", 0.8, size=(2.0, 2.0)), step))
+
+
+def test_the_foothold_probe_is_a_millimetre_along_the_normal(data, stepped_ground):
+    """The terrain point matched to a contact is the one closest to ``p + 1 mm n``: a foot on
+    the ground 5 cm from a 30 cm step is on the ground (a probe a metre up would be nearest the
+    step's top)."""
+    plan = Plan.from_dict(data)
+    assert plan.states[0].contacts[0].leg == "LF"
+    report = verify_plan(plan, terrain=stepped_ground)
+    assert report.ok, report.failures[:3]
