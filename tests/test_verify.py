@@ -1245,3 +1245,229 @@ def test_the_foothold_probe_is_a_millimetre_along_the_normal(data, stepped_groun
     assert plan.states[0].contacts[0].leg == "LF"
     report = verify_plan(plan, terrain=stepped_ground)
     assert report.ok, report.failures[:3]
+
+
+def test_the_wrench_error_is_in_units_of_the_weight(data):
+    """A written wrench off by dF (or dM) has ``wrench_error = |dF| / (m g)`` (``|dM| / (m g)``,
+    metres), m g from Pinocchio."""
+    import pinocchio as pin
+
+    from robots import load_robot
+
+    weight = pin.computeTotalMass(load_robot("solo12").model) * 9.81
+    for key, offset in (("force", [0.3, 0.0, -0.4]), ("moment", [0.0, 0.004, 0.003])):
+
+        def edit(d, key=key, offset=offset):
+            w = d["states"][1]["wrench"]
+            w[key] = np.add(w[key], offset).tolist()
+
+        report = verify_plan(_edited(data, edit)).states[1]
+        assert report.wrench_error == pytest.approx(0.5 / weight if key == "force" else
+                                                    0.005 / weight, rel=1e-9), key  # fmt: skip
+
+
+def test_the_cone_violation_is_the_largest_angle_beyond_the_claimed_cone(data):
+    """``cone_violation`` = max_i angle(F_i, n_i) - phi*_i: 0 for the vertical forces of
+    margin 1 (phi* = 0), the larger tilt atan(0.5 N / f_z) of the two sheared feet otherwise."""
+    plan = _edited(data, _tilt_force)
+    report = verify_plan(plan)
+    assert [r.cone_violation for r in report.states] == [0.0, pytest.approx(max(
+        np.arctan2(0.5, f[2]) for f in plan.states[1].forces[:2])), 0.0, 0.0]  # fmt: skip
+
+
+def _balanced(state, fixed: dict[int, list[float]], free: list[int]) -> np.ndarray:
+    """Contact forces: the ``fixed`` ones as given, vertical loads on the three ``free`` feet
+    (added to any fixed part) solving the z force and the x, y moments about the base origin
+    exactly; the fixed forces' horizontal parts must balance among themselves."""
+    r = np.array([c.position for c in state.contacts]) - state.base_position
+    forces = np.zeros((len(state.contacts), 3))
+    for i, f in fixed.items():
+        forces[i] = f
+    rest_f = -state.wrench_force - forces.sum(axis=0)
+    rest_m = -state.wrench_moment - np.cross(r, forces).sum(axis=0)
+    A = np.array([[1.0] * 3, [r[i, 1] for i in free], [-r[i, 0] for i in free]])
+    forces[free, 2] += np.linalg.solve(A, [rest_f[2], rest_m[0], rest_m[1]])
+    return forces
+
+
+def _weight() -> float:
+    """m g exactly as verify_plan forms it (Pinocchio's total mass times |g|)."""
+    import pinocchio as pin
+
+    from robots import load_robot
+
+    model = load_robot("solo12").model
+    return float(pin.computeTotalMass(model)) * float(np.linalg.norm(model.gravity.linear))
+
+
+def _forward_state(data: dict) -> Plan:
+    """A one-state plan: the standing plan's state 2 (base 2 cm forward: the CoM is inside the
+    triangle LF, RF, LH)."""
+    from dataclasses import replace
+
+    plan = Plan.from_dict(data)
+    return replace(plan, states=plan.states[2:3])
+
+
+def test_a_foot_loaded_exactly_at_the_unloaded_threshold_counts_as_unloaded(data):
+    """|F_i| <= tol.equilibrium m g is an unloaded foot: RH pulled sideways by exactly that much
+    (RF takes the opposite pull: equilibrium holds exactly) is inside every cone; one ulp more
+    and RH's force, with n . F = 0, does not push."""
+    from dataclasses import replace
+
+    one = _forward_state(data)
+    state = one.states[0]
+    tau = Tolerances().equilibrium * _weight()
+
+    def pulled(t):
+        forces = _balanced(state, {3: [t, 0.0, 0.0], 1: [-t, 0.0, 0.0]}, free=[0, 1, 2])
+        assert np.all(forces[:3, 2] > 1.0)
+        # margins 0.5 (no opening scale): RF's tilt of 4e-5 rad stays inside its cone
+        return replace(one, states=(replace(
+            state, forces=forces, margins=np.full(4, 0.5), opening_scale=None),))  # fmt: skip
+
+    at = verify_plan(pulled(tau), require_goal=False)
+    assert at.ok, at.failures
+    assert at.states[0].equilibrium_residual < 1e-12
+    over = verify_plan(pulled(float(np.nextafter(tau, np.inf))), require_goal=False)
+    assert over.failures == ("state 0: contact RH force does not push (n . F = 0 N)",)
+
+
+def test_a_lightly_loaded_foot_pushes(data):
+    """A foot carrying 0.5 N along its normal (less than one newton, more than the unloaded
+    threshold) pushes and is inside its cone: the state passes."""
+    from dataclasses import replace
+
+    one = _forward_state(data)
+    state = one.states[0]
+    forces = _balanced(state, {3: [0.0, 0.0, 0.5]}, free=[0, 1, 2])
+    assert np.all(forces[:3, 2] > 1.0)
+    report = verify_plan(replace(one, states=(replace(state, forces=forces),)), require_goal=False)
+    assert report.ok, report.failures
+
+
+@pytest.mark.parametrize(
+    ("lf_force", "lf_failure"),
+    [([0.0, 0.0, 0.0], None), ([0.0, 0.0, -5.0], "contact LF force does not push")],
+    ids=["after an unloaded foot", "after a pulling foot"],
+)
+def test_every_foot_is_checked(data, lf_force, lf_failure):
+    """The cone check goes on after an unloaded or a pulling foot: RF, after LF, sheared
+    outside its zero-angle cone is named."""
+
+    def edit(d):
+        d["states"][1]["forces"][0] = lf_force
+        d["states"][1]["forces"][1][0] += 0.5
+
+    failures = verify_plan(_edited(data, edit)).failures
+    assert any(f.startswith("state 1: contact RF force is") and "outside its cone" in f
+               for f in failures), failures  # fmt: skip
+    if lf_failure is not None:
+        assert any(f.startswith(f"state 1: {lf_failure}") for f in failures), failures
+
+
+def test_the_margin_threshold_has_its_slack(data):
+    """``min margin >= threshold - tol.margin``: margins 1 pass a threshold half the default
+    slack above 1, and fail one twice the slack above."""
+    slack = Tolerances().margin
+    ok = _edited(data, lambda d: d.__setitem__("margin_threshold", 1.0 + 0.5 * slack))
+    assert verify_plan(ok).ok
+    bad = _edited(data, lambda d: d.__setitem__("margin_threshold", 1.0 + 2.0 * slack))
+    assert any("below threshold" in f for f in verify_plan(bad).failures)
+
+
+def test_a_state_without_an_opening_scale_skips_the_opening_check(data):
+    """The margins are compared with an opening scale's only when the state has one
+    (``opening_scale = null``: solved another way); the cones with the claimed margins are
+    still checked."""
+    edit = _set_state(1, "opening_scale", None)
+    assert verify_plan(_edited(data, edit)).ok
+
+    def tilted(d):
+        edit(d)
+        _tilt_force(d)
+
+    assert any("outside its cone" in f for f in verify_plan(_edited(data, tilted)).failures)
+
+
+def test_the_feet_of_a_tethered_state_have_the_margins_of_its_opening_scale(tethered):
+    """With a rope among the contacts, the feet's margins are still those of the opening
+    scale: a scale halved is caught."""
+
+    def halve(d):
+        d["states"][0]["opening_scale"] *= 0.5
+
+    report = verify_plan(_edited(tethered, halve), require_goal=False)
+    assert any(f.startswith("state 0: margins differ from those of opening scale")
+               for f in report.failures), report.failures  # fmt: skip
+
+
+def test_a_torque_ratio_within_the_default_slack_passes(data):
+    """``torque ratio <= 1 + tol.torque``: every limit at the largest torque / (1 + half the
+    slack) passes with the default tolerances, the limit at largest torque / (1 + twice the
+    slack) fails."""
+    from robots import load_robot
+
+    one = _one_state(data)
+    model = load_robot("solo12").model.copy()
+    model.effortLimit[6:] = 1.0
+    peak = verify_plan(one, model=model, require_goal=False).states[0].torque_ratio
+    slack = Tolerances().torque
+    model.effortLimit[6:] = peak / (1.0 + 0.5 * slack)
+    assert verify_plan(one, model=model, require_goal=False).ok
+    model.effortLimit[6:] = peak / (1.0 + 2.0 * slack)
+    report = verify_plan(one, model=model, require_goal=False)
+    assert any("beyond the limit" in f for f in report.failures), report.failures
+
+
+def test_a_rope_on_a_leg_link_loads_that_legs_joints(tethered):
+    """A tether fixed to a leg link (here the rope's attachment point, unchanged, fixed on
+    RF_tibia instead of the base) adds -J_a^T F to that leg's joint torques, J_a the point's
+    Jacobian. Oracle: Pinocchio's Jacobian of a frame added to the model at that point."""
+    import pinocchio as pin
+
+    from robots import load_robot
+
+    one = {**tethered, "states": tethered["states"][1:]}  # LF lifted, RF in contact
+    plan = Plan.from_dict(one)
+    state = plan.states[0]
+    rope = _tether(one)
+    model = load_robot("hexapod").model.copy()
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, state.q)
+    link = model.getFrameId("RF_tibia")
+    a = state.contacts[rope].position
+    offset = data.oMf[link].actInv(a)
+    frame = model.frames[link]
+    model.addFrame(pin.Frame("rope_point", frame.parentJoint, link,
+                             frame.placement * pin.SE3(np.eye(3), offset), pin.FrameType.OP_FRAME))  # fmt: skip
+    data = model.createData()
+    pin.computeJointJacobians(model, data, state.q)
+    pin.framesForwardKinematics(model, data, state.q)
+    assert np.allclose(data.oMf[model.getFrameId("rope_point")].translation, a, atol=1e-12)
+    J = pin.getFrameJacobian(
+        model, data, model.getFrameId("rope_point"), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    )[:3]
+    extra = -J.T @ state.forces[rope]
+    rf = [model.joints[model.getJointId(f"RF_{j}_joint")].idx_v for j in ("coxa", "femur", "tibia")]
+    assert np.max(np.abs(extra[rf])) > 0.1  # N m: the rope loads RF's joints
+    assert np.max(np.abs(np.delete(extra[6:], np.subtract(rf, 6)))) == 0.0  # and no other
+
+    def on_the_link(d, torques):
+        c = d["states"][0]["contacts"][rope]
+        c["frame"], c["offset"] = "RF_tibia", np.asarray(offset).tolist()
+        d["states"][0]["torques"]["RF"] = torques
+        d["states"][0]["torque_ratio"] = None
+
+    moved = np.asarray(state.torques["RF"]) + extra[rf]
+
+    def torque_failures(torques):
+        edit = lambda d: on_the_link(d, list(torques))  # noqa: E731
+        report = verify_plan(_edited(one, edit), require_goal=False)
+        return [f for f in report.failures if "torques" in f or "fk" in f or "tether" in f]
+
+    assert torque_failures(moved) == []
+    assert torque_failures(state.torques["RF"]) == [
+        "state 0: written torques of leg RF differ from the recomputed by "
+        f"{np.max(np.abs(extra[rf])):.2e} N m"
+    ]
