@@ -1112,7 +1112,8 @@ def test_the_base_pose_tolerance_admits_exactly_its_error(data):
     q = np.array(state.q, dtype=float)
     q[0] += 3e-8  # the base position of q, 30 nm along x
     shifted = _state_edit(one, q=q)
-    d = float(np.linalg.norm(np.asarray(shifted.states[0].q, dtype=float)[:3] - state.base_position))
+    moved = np.asarray(shifted.states[0].q, dtype=float)[:3]
+    d = float(np.linalg.norm(moved - state.base_position))
     assert 1e-8 < d < 1e-7
     at = verify_plan(shifted, require_goal=False, tolerances=Tolerances(base_pose=d))
     assert at.ok, at.failures
@@ -1193,9 +1194,8 @@ def test_a_plan_may_name_the_limits_of_some_joints_only(physics):
         {c.leg: c.normal for c in state.contacts},
     )
     by_joint = dict(zip(tau.names, np.abs(tau.tau), strict=True))
-    expected = max(
-        t / (1.0 if j == "FL_KFE" else float(robot.model.effortLimit[6])) for j, t in by_joint.items()
-    )
+    model_limit = float(robot.model.effortLimit[6])
+    expected = max(t / (1.0 if j == "FL_KFE" else model_limit) for j, t in by_joint.items())
     assert expected == pytest.approx(by_joint["FL_KFE"])  # the named joint's limit decides
     partial = replace(one, effort_limits={"FL_KFE": 1.0})
     report = verify_plan(partial, require_goal=False).states[0]
@@ -1439,8 +1439,9 @@ def test_a_rope_on_a_leg_link_loads_that_legs_joints(tethered):
     a = state.contacts[rope].position
     offset = data.oMf[link].actInv(a)
     frame = model.frames[link]
-    model.addFrame(pin.Frame("rope_point", frame.parentJoint, link,
-                             frame.placement * pin.SE3(np.eye(3), offset), pin.FrameType.OP_FRAME))  # fmt: skip
+    placement = frame.placement * pin.SE3(np.eye(3), offset)
+    point = pin.Frame("rope_point", frame.parentJoint, link, placement, pin.FrameType.OP_FRAME)
+    model.addFrame(point)
     data = model.createData()
     pin.computeJointJacobians(model, data, state.q)
     pin.framesForwardKinematics(model, data, state.q)
