@@ -22,7 +22,9 @@ Per state (contacts i = 1..k, base origin o, world frame, gravity g = (0, 0, -9.
    actuated joint (the plan's ``effort_limits``, the robot model's effort limits where the plan
    names none); F_i acts at the contact point, fixed on the foot sphere, so J_i is its Jacobian
    ``J_lin + r [n_i]x J_ang`` (LOCAL_WORLD_ALIGNED rows of the foot frame Jacobian), the torques
-   the planner computes (:mod:`planner.stance`, :func:`robots.joint_torques`). Written
+   the planner computes (:mod:`planner.stance`, :func:`robots.joint_torques`); a leg without a
+   foot radius (a failure of check 2) has its force at the foot frame centre (r = 0) here and
+   in the CoM margin's torque rows. Written
    ``torques`` and ``torque_ratio`` must equal the recomputed ones, and the plan's
    ``effort_limits`` may not exceed the model's (a plan cannot raise its own limits: verify a
    robot with other actuators with its own ``model``).

@@ -1472,3 +1472,253 @@ def test_a_rope_on_a_leg_link_loads_that_legs_joints(tethered):
         "state 0: written torques of leg RF differ from the recomputed by "
         f"{np.max(np.abs(extra[rf])):.2e} N m"
     ]
+
+
+def test_limits_of_a_joint_the_model_lacks_are_named(physics):
+    def edit(d):
+        d["effort_limits"]["FL_WHEEL"] = 1.0
+
+    report = verify_plan(_edited(physics, edit))
+    assert report.sequence_failures == (
+        "the plan names actuator limits of joint FL_WHEEL, not in the model",
+    )
+
+
+def test_a_written_torque_ratio_below_the_recomputed_one_fails(physics):
+    """The written torque ratio must match in both directions."""
+    ratio = physics["states"][1]["torque_ratio"]
+    report = verify_plan(_edited(physics, _set_state(1, "torque_ratio", 0.5 * ratio)))
+    assert any(f.startswith("state 1: written torque ratio") for f in report.failures), (
+        report.failures
+    )
+
+
+def test_the_torque_ratio_tolerance_admits_exactly_its_error(physics):
+    """|written - recomputed torque ratio| <= torque_value passes when equal (the written ratio
+    r + 0.25, the gap the same float difference verify forms), fails one ulp lower."""
+    from dataclasses import replace
+
+    one = _one_state(physics)
+    r = verify_plan(one, require_goal=False).states[0].torque_ratio
+    off = replace(one, states=(replace(one.states[0], torque_ratio=r + 0.25),))
+    gap = abs((r + 0.25) - r)
+    assert verify_plan(off, require_goal=False, tolerances=Tolerances(torque_value=gap)).ok
+    below = Tolerances(torque_value=float(np.nextafter(gap, 0.0)))
+    report = verify_plan(off, require_goal=False, tolerances=below)
+    assert report.failures == (
+        f"state 0: written torque ratio {r + 0.25:.6f} differs from the recomputed {r:.6f}",
+    )
+
+
+def test_written_torques_of_every_leg_are_checked(tethered):
+    """The written torques list every leg: a leg never in contact (LF, lifted in the only
+    state) has no joint columns in the plan and is skipped, even with the wrong number of
+    values; the legs after it are still checked (RF's torques 0.1 N m off)."""
+    one = {**tethered, "states": tethered["states"][1:]}
+    rf = "state 0: written torques of leg RF differ from the recomputed by 1.00e-01 N m"
+    for short in (False, True):
+
+        def edit(d, short=short):
+            torques = d["states"][0]["torques"]
+            assert list(torques)[:2] == ["LF", "RF"]
+            if short:
+                torques["LF"] = torques["LF"][:2]
+            torques["RF"] = [t + 0.1 for t in torques["RF"]]
+
+        failures = verify_plan(_edited(one, edit), require_goal=False).failures
+        assert [f for f in failures if "written torques" in f] == [rf], failures
+
+
+def test_written_torques_with_the_wrong_number_of_joints_are_named(physics):
+    """A contact leg's written torques must have one value per leg joint; RF after it is
+    still checked."""
+
+    def edit(d):
+        torques = d["states"][1]["torques"]
+        assert list(torques)[:2] == ["LF", "RF"]
+        torques["LF"] = torques["LF"][:2]
+        torques["RF"] = [t + 0.1 for t in torques["RF"]]
+
+    failures = [f for f in verify_plan(_edited(physics, edit)).failures if "written torques" in f]
+    assert failures == [
+        "state 1: written torques of leg LF have 2 joints, not 3",
+        "state 1: written torques of leg RF differ from the recomputed by 1.00e-01 N m",
+    ]
+
+
+def test_com_margins_do_not_depend_on_the_other_states_of_the_plan(physics):
+    """The CoM margins are batched per contact count: a state's recomputed margin is the one
+    it has verified alone, also when the states of one batch have torque rows of different
+    sizes (effort limits on RH's joints only: a three-foot state without RH has none)."""
+    from dataclasses import replace
+
+    knee = max(abs(t) for s in physics["states"] for t in s["torques"]["RH"])
+
+    def edit(d):
+        d["effort_limits"] = {
+            j: (1.02 * knee if j.startswith("HR_") else 0.0) for j in d["effort_limits"]
+        }
+        for i, leg in ((1, 2), (2, 3), (3, 2)):  # states 1, 3 without LH, 2 without RH
+            s = d["states"][i]
+            for key in ("contacts", "forces", "margins"):
+                s[key] = [x for j, x in enumerate(s[key]) if j != leg]
+
+    plan = _edited(physics, edit)
+    together = [r.com_margin for r in verify_plan(plan, require_goal=False).states]
+    alone = [
+        verify_plan(replace(plan, states=(s,)), require_goal=False).states[0].com_margin
+        for s in plan.states
+    ]
+    assert together == pytest.approx(alone, abs=1e-9)
+    unlimited = replace(plan, effort_limits=None)
+    free = [r.com_margin for r in verify_plan(unlimited, require_goal=False).states]
+    assert np.all(np.isfinite(free)) and min(free[1:]) > 0.005, free
+    assert together[1] < free[1] - 0.002  # RH's limits shrink the states with RH
+    assert together[2] == pytest.approx(free[2], abs=1e-9)  # and not the one without it
+
+
+def _rope(d: dict) -> dict:
+    return d["states"][0]["contacts"][_tether(d)]
+
+
+def _rope_messages(report) -> list[str]:
+    return [f for f in report.failures if "tether rope" in f]
+
+
+def _angle_as_verify(a, b) -> float:
+    """The angle between a and b by the formula (and floating-point steps) verify uses."""
+    import math
+
+    return math.atan2(float(np.linalg.norm(np.cross(a, b))), float(np.dot(a, b)))
+
+
+def test_a_rope_within_a_nanometre_of_its_anchor_is_at_the_anchor(tethered):
+    """An attachment point at most 1e-9 m from the anchor has no cable direction: "at the
+    anchor"; 2e-9 m away it has one, here perpendicular to the written direction."""
+    one = {**tethered, "states": tethered["states"][:1]}
+    position = _rope(one)["position"]
+    assert position[1] == 0.0  # the rope hangs in the x-z plane
+
+    def anchor(dy):
+        return lambda d: _rope(d).__setitem__("anchor", [position[0], dy, position[2]])
+
+    at = _rope_messages(verify_plan(_edited(one, anchor(1e-9)), require_goal=False))
+    assert at == ["state 0: tether rope: the attachment is at the anchor"]
+    off = _rope_messages(verify_plan(_edited(one, anchor(2e-9)), require_goal=False))
+    assert off == ["state 0: tether rope direction is 90.0000 deg off the line to its anchor"]
+
+
+def test_the_rope_tolerances_admit_exactly_their_errors(tethered):
+    """The rope's attachment error (fk), its direction's and its force's angle (cone_angle)
+    each pass a tolerance equal to the error verify measures and fail one ulp below it."""
+    one = {**tethered, "states": tethered["states"][:1]}
+
+    def skew(d):
+        _skew(d)
+        _redirect(d)
+
+    def check(plan, tolerance, value, message):
+        at = verify_plan(plan, require_goal=False, tolerances=Tolerances(**{tolerance: value}))
+        assert _rope_messages(at) == [], (tolerance, at.failures)
+        below = Tolerances(**{tolerance: float(np.nextafter(value, 0.0))})
+        messages = _rope_messages(verify_plan(plan, require_goal=False, tolerances=below))
+        assert len(messages) == 1 and message in messages[0], (tolerance, messages)
+
+    detached = _edited(one, _detach)
+    err = verify_plan(detached, require_goal=False).states[0].fk_error
+    check(detached, "fk", err, "mm from its attachment point")
+
+    redirected = _edited(one, _redirect)
+    rope = redirected.states[0].contacts[_tether(one)]
+    span = np.asarray(rope.anchor, dtype=float) - rope.position
+    check(redirected, "cone_angle", _angle_as_verify(span, rope.normal), "off the line")
+
+    skewed = _edited(one, _skew)
+    i = _tether(one)
+    rope, force = skewed.states[0].contacts[i], skewed.states[0].forces[i]
+    check(skewed, "cone_angle", _angle_as_verify(force, rope.normal), "off its cable")
+
+
+def test_a_rope_force_at_the_unloaded_threshold_is_slack(tethered):
+    """A rope force of at most tol.equilibrium m g is a slack cable (it carries nothing): one
+    of exactly that size, across the cable, passes the rope's checks; one ulp more is a force
+    off its cable."""
+    import pinocchio as pin
+
+    from robots import load_robot
+
+    model = load_robot("hexapod").model
+    weight = float(pin.computeTotalMass(model)) * float(np.linalg.norm(model.gravity.linear))
+    tau = Tolerances().equilibrium * weight
+    one = {**tethered, "states": tethered["states"][:1]}
+
+    def force(f):
+        def edit(d):
+            d["states"][0]["forces"][_tether(d)] = [f, 0.0, 0.0]
+            _rope(d).pop("tension")
+
+        return _edited(one, edit)
+
+    assert _rope_messages(verify_plan(force(tau), require_goal=False)) == []
+    over = _rope_messages(verify_plan(force(float(np.nextafter(tau, 1.0))), require_goal=False))
+    assert len(over) == 1 and "deg off its cable" in over[0], over
+
+
+def test_a_rope_force_across_the_cable_pushes(tethered):
+    """A rope force with d . F = 0 (here exactly, 3.9 N across the cable) does not pull: it is
+    called pushing, as a cable only pulls."""
+    one = {**tethered, "states": tethered["states"][:1]}
+
+    def across(d):
+        n = _rope(d)["normal"]
+        assert n[1] == 0.0
+        d["states"][0]["forces"][_tether(d)] = [8.0 * n[1], -8.0 * n[0], 0.0]
+        _rope(d).pop("tension")
+
+    messages = _rope_messages(verify_plan(_edited(one, across), require_goal=False))
+    assert messages == ["state 0: tether rope pushes (d . F = 0 N): a cable only pulls"]
+
+
+def test_a_rope_exactly_at_its_largest_tension_passes_the_default_slack(tethered):
+    one = {**tethered, "states": tethered["states"][:1]}
+    tension = Plan.from_dict(one).states[0].tether_tensions["rope"]
+    at = _edited(one, lambda d: _rope(d).__setitem__("max_tension", tension))
+    assert _rope_messages(verify_plan(at, require_goal=False)) == []
+    over = _edited(one, lambda d: _rope(d).__setitem__("max_tension", tension * (1.0 - 1e-5)))
+    messages = _rope_messages(verify_plan(over, require_goal=False))
+    assert len(messages) == 1 and "beyond its largest" in messages[0], messages
+
+
+def test_a_leg_without_a_foot_radius_has_its_force_at_the_foot_centre(physics):
+    """Without a foot radius for LF (a failure) its force acts at the foot frame centre (r = 0)
+    in the torques and in the CoM margin's torque rows: the torque ratio and CoM margin of a
+    plan whose LF radius is 0, not those of LF's real radius."""
+    from dataclasses import replace
+
+    worst = max(abs(t) for s in physics["states"] for t in s["torques"]["LF"])
+
+    def tight(d):  # LF's joints just above their torques (they decide the ratio), others free
+        d["effort_limits"] = {j: 1.02 * worst if j.startswith("FL_") else limit
+                              for j, limit in d["effort_limits"].items()}  # fmt: skip
+
+    plan = _edited(physics, tight)
+    state = plan.states[1]
+    points = np.array([c.position for c in state.contacts])
+    edge = (points[2] - points[0]) / np.linalg.norm(points[2] - points[0])
+    forces = np.array(state.forces)
+    forces[0] += 3.0 * edge  # LF to LH, along x: the knee's torque depends on r
+    forces[2] -= 3.0 * edge
+    plan = replace(plan, states=(replace(state, forces=forces, torque_ratio=None),))
+
+    def numbers(radius):
+        radii = {**plan.foot_radius}
+        if radius is None:
+            del radii["LF"]
+        else:
+            radii["LF"] = radius
+        report = verify_plan(replace(plan, foot_radius=radii), require_goal=False).states[0]
+        return report.torque_ratio, report.com_margin
+
+    missing, centre, real = numbers(None), numbers(0.0), numbers(plan.foot_radius["LF"])
+    assert missing == centre
+    assert abs(real[0] - centre[0]) > 1e-4 and abs(real[1] - centre[1]) > 1e-6, (real, centre)
