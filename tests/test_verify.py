@@ -1268,11 +1268,13 @@ def test_the_wrench_error_is_in_units_of_the_weight(data):
 
 def test_the_cone_violation_is_the_largest_angle_beyond_the_claimed_cone(data):
     """``cone_violation`` = max_i angle(F_i, n_i) - phi*_i: 0 for the vertical forces of
-    margin 1 (phi* = 0), the larger tilt atan(0.5 N / f_z) of the two sheared feet otherwise."""
+    margin 1 (phi* = 0), the larger tilt atan(0.5 N / f_z) of the two sheared feet otherwise;
+    the plan's worst is that state's."""
     plan = _edited(data, _tilt_force)
     report = verify_plan(plan)
     assert [r.cone_violation for r in report.states] == [0.0, pytest.approx(max(
         np.arctan2(0.5, f[2]) for f in plan.states[1].forces[:2])), 0.0, 0.0]  # fmt: skip
+    assert report.worst["cone_violation"] == report.states[1].cone_violation
 
 
 def _balanced(state, fixed: dict[int, list[float]], free: list[int]) -> np.ndarray:
@@ -1722,3 +1724,142 @@ def test_a_leg_without_a_foot_radius_has_its_force_at_the_foot_centre(physics):
     missing, centre, real = numbers(None), numbers(0.0), numbers(plan.foot_radius["LF"])
     assert missing == centre
     assert abs(real[0] - centre[0]) > 1e-4 and abs(real[1] - centre[1]) > 1e-6, (real, centre)
+
+
+@pytest.fixture(scope="module")
+def ground():
+    """Flat ground at z = 0 with the standing plan's mu 0.8."""
+    from scenarios import Terrain
+    from scenarios.primitives import plane
+
+    return Terrain((plane("ground", 0.8, size=(2.0, 2.0)),))
+
+
+def _foothold_messages(report) -> list[str]:
+    return [f for f in report.failures if "terrain" in f or "surface" in f]
+
+
+def test_a_foot_on_the_edge_of_a_ledge_belongs_to_its_top(data):
+    """The probe point is 1 mm *along* the written normal: the front feet stand exactly on the
+    front edge of a ledge (its top at z = 0, its side face below the edge), and their normal
+    +z is the top's (a probe below the edge would lie on the side face, normal +x)."""
+    from scenarios import Terrain
+    from scenarios.primitives import box
+
+    front = data["states"][0]["contacts"][0]["position"][0]
+    ledge = box("ledge", 0.8, size=(0.4, 2.0, 0.5), center=(front - 0.2, 0.0, -0.25))
+    terrain = Terrain((ledge,))
+    assert np.max(terrain.mesh.vertices[:, 0]) == pytest.approx(front, abs=1e-15)
+    report = verify_plan(Plan.from_dict(data), terrain=terrain)
+    assert report.ok, report.failures[:3]
+
+
+def test_the_foothold_tolerances_admit_exactly_their_errors(data, ground):
+    """Check 8's distance, normal angle and mu gap each pass a tolerance equal to the error
+    verify measures (the same floating-point steps: the terrain point closest to the probe,
+    the angle formula, the mu difference) and fail one ulp below it."""
+    probe = Tolerances().foothold_probe
+
+    def closest(plan):
+        c = plan.states[0].contacts[0]
+        return c, ground.closest_points((c.position + probe * c.normal)[None])
+
+    def check(plan, tolerance, value, message):
+        at = verify_plan(plan, require_goal=False, terrain=ground,
+                         tolerances=Tolerances(**{tolerance: value}))  # fmt: skip
+        assert _foothold_messages(at) == [], (tolerance, at.failures)
+        below = Tolerances(**{tolerance: float(np.nextafter(value, 0.0))})
+        report = verify_plan(plan, require_goal=False, terrain=ground, tolerances=below)
+        messages = _foothold_messages(report)
+        assert len(messages) == 1 and messages[0].startswith(f"state 0: contact LF {message}"), (
+            tolerance, messages)  # fmt: skip
+
+    def lf(edit):
+        one = json.loads(json.dumps(data))
+        one["states"] = one["states"][:1]
+        edit(one["states"][0]["contacts"][0])
+        return Plan.from_dict(one)
+
+    raised = lf(lambda c: c["position"].__setitem__(2, 5e-5))
+    c, hits = closest(raised)
+    check(raised, "foothold", float(np.linalg.norm(hits.position[0] - c.position)), "is 0.05 mm")
+
+    a = 5e-5
+    tilted = lf(lambda c: c.__setitem__("normal", [np.sin(a), 0.0, np.cos(a)]))
+    c, hits = closest(tilted)
+    check(tilted, "foothold_normal", _angle_as_verify(c.normal, hits.normal[0]), "normal is")
+
+    rough = lf(lambda c: c.__setitem__("mu", 0.8 + 3e-9))
+    gap = abs(rough.states[0].contacts[0].mu - float(ground.mu[0]))
+    check(rough, "foothold_mu", gap, "mu")
+
+
+def test_a_rope_listed_first_does_not_stop_the_foothold_checks(tethered):
+    """The rope's point is on the robot, not a foothold; the feet after it are still matched
+    to the terrain (a foot raised 5 mm is off it)."""
+    from scenarios import load_scenario
+
+    terrain = load_scenario("tethered-slope").terrain
+
+    def rope_first_foot_raised(d):
+        s = d["states"][0]
+        i = _tether(d)
+        order = [i] + [j for j in range(len(s["contacts"])) if j != i]
+        for key in ("contacts", "forces", "margins"):
+            s[key] = [s[key][j] for j in order]
+        s["contacts"][1]["position"][2] += 0.005
+
+    one = {**tethered, "states": tethered["states"][:1]}
+    report = verify_plan(_edited(one, rope_first_foot_raised), require_goal=False, terrain=terrain)
+    assert any("mm off the terrain" in f for f in report.failures), report.failures
+
+
+def test_the_com_margin_threshold_has_its_slack(physics):
+    """``CoM margin >= min_com_margin - tol.com_margin``: a threshold T whose slackened value
+    T - tol is exactly the plan's smallest CoM margin passes; the next float above T fails."""
+    plan = Plan.from_dict(physics)
+    tol = Tolerances().com_margin
+    recomputed = [r.com_margin for r in verify_plan(plan).states]
+    worst = min(min(s.com_margin, r) for s, r in zip(plan.states, recomputed, strict=True))
+    t = worst + tol
+    while t - tol > worst:
+        t = float(np.nextafter(t, 0.0))
+    while t - tol < worst:
+        t = float(np.nextafter(t, 1.0))
+    while float(np.nextafter(t, 1.0)) - tol == worst:
+        t = float(np.nextafter(t, 1.0))
+    assert t - tol == worst
+
+    def threshold(value):
+        edit = lambda d: d.__setitem__("min_com_margin", value)  # noqa: E731
+        return [f for f in verify_plan(_edited(physics, edit)).failures if "below the thr" in f]
+
+    assert threshold(t) == []
+    assert len(threshold(float(np.nextafter(t, 1.0)))) == 1
+
+
+def test_the_contact_fixed_tolerance_admits_exactly_its_slide(data):
+    """A kept contact may move by at most ``contact_fixed``: LF's 4 mm slide into state 2 (and
+    back in state 3) passes a tolerance of exactly that distance, fails one ulp below it."""
+    plan = _edited(data, _slide)
+    before, after = plan.states[1].contact("LF"), plan.states[2].contact("LF")
+    moved = float(np.linalg.norm(after.position - before.position))
+
+    def slides(t):
+        report = verify_plan(plan, tolerances=Tolerances(contact_fixed=t))
+        return [f for f in report.failures if "slides" in f]
+
+    assert slides(moved) == []
+    assert slides(float(np.nextafter(moved, 0.0))) == [
+        f"states 1->2: contact LF slides by {moved:.3g} m",
+        f"states 2->3: contact LF slides by {moved:.3g} m",
+    ]
+
+
+def test_a_goal_exactly_at_its_tolerance_is_reached(data):
+    plan = Plan.from_dict(data)
+    from dataclasses import replace
+
+    edge = replace(plan, goal_tolerance=plan.distance_to_goal())
+    report = verify_plan(edge)
+    assert report.reached_goal and report.ok, report.failures
