@@ -41,6 +41,14 @@ Certificates (both are exact, closed-form checks, see :mod:`forcedist.bounds`)
   With s* < infinity the pair (f at s_hi, y at s_lo) brackets s* to the bisection tolerance; when
   the real cones admit no solution, y is a *separating wrench*: L(y, z) = +inf.
 
+The bisection's certificates below s* are rays of infeasible feasibility problems, and its
+least-squeeze forces may leave spared contacts at ~1e-8 of the load, which the projection onto
+exact equilibrium turns: on near-degenerate stances (coplanar feet with one normal and a cable at
+its largest tension) the bracket was up to 5e-3 wide. Where it is wider than
+:data:`TIGHT_BRACKET`, two more conic solves just above and below the verdicts' crossing tighten
+it: the largest uniform cone slack (forces strictly inside the cones) and the best Farkas
+certificate, a solved SOCP (:func:`_dual_at`).
+
 Unbounded squeeze (the paper's remark under Eq. 20)
 -------------------------------------------------
 Opposing contacts admit internal forces of any size, and the infimum of s may only be approached
@@ -85,6 +93,16 @@ LIMIT_MARGIN = 1e-10
 
 #: Artificial normal-force caps (multiples of the load scale) used to detect unbounded squeeze.
 SQUEEZE_CAPS: tuple[float, float] = (1e3, 1e6)
+
+#: :func:`_dual_at` keeps every dual vector this far inside its dual cone (n_i . v_i exceeds
+#: c_i |E_i^T v_i| by it, with sum_i n_i . v_i = 1), so that the solver's round-off cannot put
+#: one outside (a Farkas certificate must hold exactly; it costs ~1e-9 of L).
+DUAL_INSET = 1e-9
+
+#: The bracket [L, U] of s* (relative to max(1, s*)) that :func:`_tighten` aims at after the
+#: bisection: half of what :func:`forcedist.exact.verify_certificate` accepts for a
+#: ``"bracket"`` certificate (1e-6).
+TIGHT_BRACKET = 5e-7
 
 
 class SolverFailureError(ForcedistError, RuntimeError):
@@ -256,6 +274,89 @@ def _slack_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
     if t >= 0.0:
         return _Solve("feasible", x[:-1].reshape(k, 3), None, None)
     return _Solve("infeasible_uncertified", None, None, None)
+
+
+def _dual_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
+    """The best Farkas certificate of infeasibility at intermediate friction coefficients
+    ``tan_open`` (k,) (0 = a ray), with normal-force caps (scaled, inf = none): the SOCP
+
+        max  y . w - sum_i z_i cap_i - sum_i zeta_i . b_i
+        s.t. v_i = A_i^T y + z_i n_i + G_i^T zeta_i in K_i^* (c_i |E_i^T v_i| <= n_i . v_i - d;
+             a ray: n_i . v_i >= d),  z, zeta >= 0,  sum_i n_i . v_i = 1
+
+    (A_i^T y = y_F - r_i x y_M; d = :data:`DUAL_INSET`; the last row only bounds the
+    homogeneous problem). An optimum with a positive value is a solved (not an asymptotic) infeasibility certificate: unlike
+    the ray of an infeasible feasibility problem, it stays accurate as the opening approaches
+    s* from below (the value tends to 0+). Status ``"infeasible"`` with (y, z, zeta) when the
+    value is positive, ``"feasible"`` (no certificate at this opening: s* is not above it)
+    otherwise, ``"failed"`` when the solver gives no answer."""
+    clarabel, sparse = _clarabel()
+    k = data.positions.shape[0]
+    capped = [i for i in range(k) if np.isfinite(caps[i])]
+    limited = data.limit_rows()
+    n = 6 + len(capped) + sum(G.shape[0] for _i, G, _b in limited)
+    # V[i] (3, n): v_i as a linear map of x = (y, z of the capped contacts, zeta of the rows)
+    V = np.zeros((k, 3, n))
+    for i in range(k):
+        r = data.positions[i]
+        V[i, :, :3] = np.eye(3)
+        V[i, :, 3:6] = -np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+    col = 6
+    for i in capped:
+        V[i, :, col] = data.normals[i]
+        col += 1
+    bounds_of_rows = []
+    for i, G, b in limited:
+        V[i, :, col : col + G.shape[0]] = G.T
+        bounds_of_rows.append(b)
+        col += G.shape[0]
+    q = np.concatenate([-data.wrench, caps[capped], *bounds_of_rows])
+    normal_part = np.einsum("ij,ijn->in", data.normals, V)  # n_i . v_i, (k, n)
+    rows = [normal_part.sum(axis=0)[None]]
+    rhs = [np.ones(1)]
+    cones = [clarabel.ZeroConeT(1)]
+    rays = [i for i in range(k) if tan_open[i] == 0.0]
+    nonneg = n - 6 + len(rays)
+    if nonneg:
+        block = np.zeros((n - 6, n))
+        block[:, 6:] = -np.eye(n - 6)
+        rows += [block, -normal_part[rays]]
+        rhs += [np.zeros(n - 6), np.full(len(rays), -DUAL_INSET)]
+        cones.append(clarabel.NonnegativeConeT(nonneg))
+    for i in range(k):
+        if tan_open[i] == 0.0:
+            continue
+        block = np.vstack(
+            [normal_part[i], tan_open[i] * (data.e1[i] @ V[i]), tan_open[i] * (data.e2[i] @ V[i])]
+        )
+        rows.append(-block)
+        rhs.append(np.array([-DUAL_INSET, 0.0, 0.0]))
+        cones.append(clarabel.SecondOrderConeT(3))
+    try:
+        solver = clarabel.DefaultSolver(
+            sparse.csc_matrix((n, n)),
+            q,
+            sparse.csc_matrix(np.vstack(rows)),
+            np.concatenate(rhs),
+            cones,
+            _settings(clarabel),
+        )
+        solution = solver.solve()
+    except Exception as e:  # clarabel raises plain exceptions on bad data
+        raise SolverFailureError(f"clarabel failed: {e}") from e
+    x = np.asarray(solution.x)
+    if str(solution.status) not in ("Solved", "AlmostSolved") or not np.all(np.isfinite(x)):
+        return _Solve("failed", None, None, None)
+    if not float(q @ x) < 0.0:
+        return _Solve("feasible", None, None, None)
+    z = np.zeros(k)
+    z[capped] = np.maximum(x[6 : 6 + len(capped)], 0.0)
+    zeta: list[np.ndarray | None] = [None] * k
+    col = 6 + len(capped)
+    for i, G, _b in limited:
+        zeta[i] = np.maximum(x[col : col + G.shape[0]], 0.0)
+        col += G.shape[0]
+    return _Solve("infeasible", None, x[:6].copy(), z, tuple(zeta))
 
 
 def _solve_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
@@ -454,6 +555,7 @@ class _Bisection:
     z: np.ndarray | None
     solves: int
     zeta: tuple | None = None  # scaled limit multipliers of the best lower bound
+    upper_tested: float = math.inf  # smallest s the solver called feasible
 
 
 def _bisect(
@@ -545,7 +647,78 @@ def _bisect(
             if not moved:
                 break
     upper = upper_bound(scaled_problem, f_best, opening)
-    return _Bisection(True, upper, lower, lower_tested, f_best, *_yz(best), solves, _zeta(best))
+    return _Bisection(True, upper, lower, lower_tested, f_best, *_yz(best), solves, _zeta(best), hi)
+
+
+def _tighten(
+    problem: ContactProblem, data: _Scaled, caps: np.ndarray, opening: str, run: _Bisection
+) -> _Bisection:
+    """The bisection's bracket [L(y), U(f)] narrowed to about :data:`TIGHT_BRACKET` where it
+    is wider: by one conic solve on each side of the verdicts' crossing s_v (the smallest opening
+    the solver called feasible), at s_v +- :data:`TIGHT_BRACKET` / 4 relative to max(1, s_v):
+
+    * above: the largest uniform cone slack (:func:`_slack_at`), whose forces lie strictly
+      inside the cones, so that U(f) <= s_v + eps survives the projection onto exact
+      equilibrium (the least-squeeze forces of the bisection leave the contacts that a
+      non-unique optimum can spare at 1e-10 .. 1e-7 of the load, whose directions the
+      projection then turns: U(f) up to 7e-6 above s* on the stances below);
+    * below: the best Farkas certificate (:func:`_dual_at`): L(y) >= s_v - eps (the
+      certificates of the bisection are rays of infeasible problems, ~1e-3 loose at openings
+      just below s* on near-degenerate stances: coplanar feet with one normal and a cable at
+      its largest tension).
+
+    Each side tries two offsets (1x and 2x eps). The better of old and new bounds is kept."""
+    friction = data.mu > 0
+    s_max = float(np.max(data.priorities[friction])) if np.any(friction) else 0.0
+    centre = run.upper_tested if math.isfinite(run.upper_tested) else run.upper
+    unit = max(1.0, centre)
+    if (
+        not (run.feasible and math.isfinite(centre))
+        or run.upper - run.lower <= TIGHT_BRACKET * unit
+    ):
+        return run
+    scaled_problem = _scaled_problem(problem, data, caps)
+    eps = 0.25 * TIGHT_BRACKET * unit
+    upper, forces = run.upper, run.forces
+    lower, y, z, zeta = run.lower, run.y, run.z, run.zeta
+    solves = run.solves
+    for step in (1.0, 2.0):
+        s_hi = min(centre + step * eps, s_max)
+        if s_hi >= upper:
+            break
+        tan_hi = intermediate_mu(data.mu, data.priorities, s_hi, opening) * (1.0 - 1e-9)
+        verdict = _slack_at(data, tan_hi, caps)
+        solves += 1
+        if verdict.status == "feasible":
+            f = _project_equilibrium(data, verdict.forces, caps)
+            u = upper_bound(scaled_problem, f, opening)
+            if u < upper and problem.limit_violation(f * data.load) <= 1e-10 * data.load:
+                upper, forces = u, f
+            break
+    for step in (1.0, 2.0):
+        s_lo = centre - step * eps
+        if s_lo <= lower or s_lo <= 0.0:
+            break
+        tan_lo = intermediate_mu(data.mu, data.priorities, s_lo, opening) * (1.0 + 1e-9)
+        cert = _dual_at(data, tan_lo, caps)
+        solves += 1
+        if cert.status == "infeasible":
+            lb = lower_bound(scaled_problem, cert.y, cert.z, opening, limit_multipliers=cert.zeta)
+            if lb > lower:
+                lower, y, z, zeta = lb, cert.y, cert.z, cert.zeta
+            break
+    if solves > run.solves:
+        log.debug(
+            "general: bracket [%.12g, %.12g] tightened to [%.12g, %.12g] by %d solves",
+            run.lower,
+            run.upper,
+            lower,
+            upper,
+            solves - run.solves,
+        )
+    return _Bisection(
+        True, upper, lower, run.lower_tested, forces, y, z, solves, zeta, run.upper_tested
+    )
 
 
 def _yz(res: _Solve | None) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -610,7 +783,7 @@ def solve_general(
     user_caps = data.caps
     squeeze: dict[str, Any] | None = None
     bounded = True
-    run = _bisect(problem, data, user_caps, opening, tol_s)
+    run = first = _bisect(problem, data, user_caps, opening, tol_s)
     solves = run.solves
     if detect_squeeze and run.feasible and not _caps_free(data, run.forces, SQUEEZE_CAPS[0]):
         # the least-squeeze solution is large: compare with capped problems (artificial
@@ -647,6 +820,9 @@ def solve_general(
                 solves,
                 run.zeta,
             )
+    if bounded and run.feasible and not math.isnan(run.upper) and run is first:
+        run = _tighten(problem, data, user_caps, opening, run)
+        solves += run.solves - first.solves
     return _result(problem, data, run, opening, bounded, squeeze, solves)
 
 

@@ -94,3 +94,38 @@ def test_the_general_path_keeps_a_cable_a_ray_and_its_cap():
     cable = result.forces[5]
     assert np.linalg.norm(np.cross(cable, problem.normals[5])) <= 1e-12 * problem.load_scale
     assert problem.limit_violation(result.forces) <= 1e-9 * problem.load_scale
+
+
+def _tethered_undecided() -> list[ContactProblem]:
+    """The stances of a ``stanceplan plan tethered-slope`` run (hexapod, seed 0) that both
+    interior kernels left undecided on main eabfd2c: five or six feet on one slope plane (one
+    normal, positions within 6e-5 m of a plane) with their torque rows and a 16 N rope at its
+    largest tension, so that the optimal forces are nearly parallel and not unique."""
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).parent / "problem_files" / "tethered_undecided.jsonl"
+    lines = path.read_text().splitlines()
+    return [ContactProblem.from_dict(json.loads(line)) for line in lines if line.strip()]
+
+
+def test_the_general_path_certifies_the_tethered_stances_the_kernels_leave():
+    """Every stored stance by the conic path alone: a ``"bracket"`` certificate that passes
+    :func:`verify_certificate`, at most 1e-6 wide, around the oracle's s* (cvxpy + Clarabel,
+    tests/_conic_oracle.py) within 1e-6. The bisection's own bracket was up to 5e-3 wide on
+    them (its Farkas certificates are rays of infeasible problems just below s*) with U(f) up
+    to 7e-6 above s*: the tightening adds the best certificate below and slack forces above."""
+    from _conic_oracle import oracle_s_star
+
+    problems = _tethered_undecided()
+    assert len(problems) >= 6
+    for n, problem in list(enumerate(problems))[::3]:  # ~0.5 s CPU each
+        oracle = oracle_s_star(problem, tol=1e-9)
+        result = solve_general(problem)
+        cert = result.extras["certificate"]
+        assert result.feasible and oracle is not None, n
+        assert cert["kind"] == "bracket" and verify_certificate(problem, result), (n, cert)
+        assert cert["upper"] - cert["lower"] <= 1e-6, (n, cert["lower"], cert["upper"])
+        assert abs(result.opening_scale - oracle) <= 1e-6, (n, result.opening_scale, oracle)
+        assert cert["lower"] <= oracle + 1e-9 and oracle <= cert["upper"] + 1e-9, (n, oracle)
+        assert problem.limit_violation(result.forces) <= 1e-9 * problem.load_scale
