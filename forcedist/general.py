@@ -285,11 +285,12 @@ def _dual_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
              a ray: n_i . v_i >= d),  z, zeta >= 0,  sum_i n_i . v_i = 1
 
     (A_i^T y = y_F - r_i x y_M; d = :data:`DUAL_INSET`; the last row only bounds the
-    homogeneous problem). An optimum with a positive value is a solved (not an asymptotic) infeasibility certificate: unlike
-    the ray of an infeasible feasibility problem, it stays accurate as the opening approaches
-    s* from below (the value tends to 0+). Status ``"infeasible"`` with (y, z, zeta) when the
-    value is positive, ``"feasible"`` (no certificate at this opening: s* is not above it)
-    otherwise, ``"failed"`` when the solver gives no answer."""
+    homogeneous problem). An optimum with a positive value is a solved (not an asymptotic)
+    infeasibility certificate: unlike the ray of an infeasible feasibility problem, it stays
+    accurate as the opening approaches s* from below (the value tends to 0+). Status
+    ``"infeasible"`` with (y, z, zeta) when the value is positive, ``"feasible"`` (no
+    certificate at this opening: s* is not above it) otherwise, ``"failed"`` when the solver
+    gives no answer."""
     clarabel, sparse = _clarabel()
     k = data.positions.shape[0]
     capped = [i for i in range(k) if np.isfinite(caps[i])]
