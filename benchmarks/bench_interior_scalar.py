@@ -7,7 +7,9 @@ seed 100 + k) for k = 4, 5, 6, 8 and 12 contacts. Compared, interleaved in the s
 same stances: ``before`` = forcedist.exact.solve_exact with the plain-float kernel switched off
 (``interior_scalar.MAX_CONTACTS = 0``: the vectorised kernel forcedist.interior at N = 1, the
 path of main before the kernel landed) and ``after`` = solve_exact as shipped (the plain-float
-kernel first, the vectorised kernel where it declines). Each stance is solved by both in every
+kernel first, the vectorised kernel where it declines); in both columns the sub-stance kernel
+forcedist.dual_scalar, which solve_exact tries before these for 4 .. 6 friction contacts, is
+switched off (benchmarks/bench_dual_scalar.py measures it). Each stance is solved by both in every
 pass, in alternating order; two passes. Beside them the cvxpy + Clarabel bisection of
 benchmarks/bench_forcedist.py on the first stances of each row (to 1e-6). Columns: per-call
 latency median / mean / p99 (us) of both, their ratios, cvxpy's median (ms) and the after /
@@ -31,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_forcedist import cvxpy_bisection, machine_speed
 from stance_families import FAMILIES, problems
 
+import forcedist.dual_scalar as dual_scalar
 import forcedist.interior_scalar as kernel
 from forcedist.exact import solve_exact
 
@@ -49,6 +52,8 @@ PLAN = (
 def interleaved(probs, passes: int = 2):
     """(before us, after us, answered by the kernel, feasible) over ``passes`` passes."""
     kmax = kernel.MAX_CONTACTS
+    dual_max = dual_scalar.MAX_CONTACTS
+    dual_scalar.MAX_CONTACTS = 0  # both columns without it (bench_dual_scalar.py measures it)
     before, after = [], []
     answered = feasible = 0
     try:
@@ -64,6 +69,7 @@ def interleaved(probs, passes: int = 2):
                         feasible += bool(result.feasible)
     finally:
         kernel.MAX_CONTACTS = kmax
+        dual_scalar.MAX_CONTACTS = dual_max
     return np.array(before), np.array(after), answered, feasible
 
 

@@ -13,8 +13,10 @@ and the margins follow from Eq. (24) at mu*_i = intermediate mu at s* (saturated
 Dispatch (the units first: :mod:`forcedist.units`): three contacts go to the plain-float
 kernel (:mod:`forcedist.exact_scalar`; it declines about 1 hard stance in 1,500); what it
 declines, k >= 4 contacts, cables (mu = 0) and linear force limits to the conic interior point
-kernel (:func:`solve_interior_one`: :mod:`forcedist.interior_scalar` in plain floats, then
-:mod:`forcedist.interior`; k >= 4 after the s* = 0 test of :mod:`forcedist.zero_opening`);
+kernel (:func:`solve_interior_one`: 4 .. 6 friction contacts without limits first by
+:mod:`forcedist.dual_scalar` (three-contact sub-stances and the dual max-min), then
+:mod:`forcedist.interior_scalar` in plain floats, then :mod:`forcedist.interior`; k >= 4 after
+the s* = 0 test of :mod:`forcedist.zero_opening`);
 whatever these leave to the general conic path and its KKT
 polish (:func:`forcedist.polish.solve_general_polished`). Three contacts with limits are solved
 without them first (:func:`_solve_limited`). Every result carries ``extras["certificate"]``
@@ -231,14 +233,24 @@ def solve_interior_one(problem: ContactProblem, opening: str = "angle") -> Force
     """One stance by the conic interior point kernel (:func:`forcedist.interior.solve_interior`,
     ``max_force`` and linear limits as rows), re-certified in the problem's units by
     :func:`verify_certificate`; None where the kernel leaves it undecided or the check fails.
+    Before it, two plain-float kernels of single stances: :mod:`forcedist.dual_scalar` (4 .. 6
+    friction contacts, no limits: three-contact sub-stances and the dual max-min, ~2-10x
+    faster) and :mod:`forcedist.interior_scalar` (3 .. 12 contacts, the same interior point
+    method in plain floats).
 
     Certificates: ``"kkt"`` (the KKT polish: dual wrench, cone, cap and limit multipliers,
     non-strict Farkas bound within 1e-9 of s*), ``"bracket"`` (the kernel's strict bracket,
     within :data:`forcedist.interior.BRACKET`) or ``"separating_wrench"``.
     """
+    from forcedist.dual_scalar import solve_dual_scalar
     from forcedist.interior import solve_interior
     from forcedist.interior_scalar import MAX_CONTACTS, MIN_CONTACTS, solve_interior_scalar
 
+    # 4 .. 6 friction contacts without limits: the optimum from three-contact sub-stances and
+    # the dual max-min (forcedist.dual_scalar; None at once for what it does not cover)
+    result = solve_dual_scalar(problem, opening)
+    if result is not None:
+        return result
     if MIN_CONTACTS <= problem.num_contacts <= MAX_CONTACTS:
         # one stance of a few contacts: the same kernel in plain floats
         # (forcedist.interior_scalar, ~3x faster at N = 1, where numpy's per-call overhead

@@ -304,8 +304,10 @@ def test_declines_what_it_does_not_cover():
 
 
 def test_the_dispatcher_takes_the_kernel_for_few_contacts():
+    """7 and 8 contacts (4 .. 6 friction contacts without limits take forcedist.dual_scalar
+    first: tests/test_dual_scalar.py)."""
     taken = 0
-    for problem in problems(hard(8, 4, 481)) + problems(hard(6, 6, 681)):
+    for problem in problems(hard(8, 7, 481)) + problems(hard(6, 8, 681)):
         result = solve_exact(problem)
         assert result.extras["certified"]
         taken += result.extras.get("kernel") == "scalar"

@@ -1,0 +1,402 @@
+"""The optimum of ONE stance of a few friction contacts (4 .. :data:`MAX_CONTACTS`, no cables, no
+force limits) from its three-contact sub-stances, in plain Python floats:
+:func:`solve_dual_scalar`.
+
+The dual max-min (:mod:`forcedist.bounds`): for a dual wrench y (6,) with y . w >= 0 the
+opening scale at which every v_i = A_i^T y = y_F + y_M x r_i still lies in the dual of cone i,
+
+    L(y) = min_i tau_i(y),   tau_i(y) = P_i room_i(y) / phi_i   (angle, Eq. 15)
+                                     or P_i tan(room_i(y)) / mu_i  (friction),
+    room_i(y) = pi/2 - angle(v_i, n_i)   (tau_i = +inf where room_i >= phi_i: a saturated cone),
+
+is a lower bound on s*, and s* = max_y L(y) (strong conic duality). At the optimum a few
+contacts are active (tau_i(y*) = s*, F_i != 0 on the boundary ray of cone i at s* orthogonal to
+v_i) and the others are unloaded. Any three-contact sub-stance S has s*_S >= s* (fewer contacts
+can only need more opening) and its dual wrench y_S (the three-contact kernel's, exact and
+certified, :func:`forcedist.exact_scalar.solve_scalar`) proves s* >= L(y_S) over all k
+contacts. So:
+
+1. **A sub-stance that proves the optimum**: if L(y_S) >= s*_S over all k contacts, the
+   sub-stance's forces (the others unloaded) are optimal: s* = s*_S with a ``"kkt"`` certificate
+   (y_S, the sub-stance's cone multipliers, zeros elsewhere). An infeasible sub-stance whose
+   separating wrench also separates the load from the other contacts' real cones (L = +inf,
+   strict) proves the stance infeasible (``"separating_wrench"``).
+2. **Otherwise an active-set Newton** from the best sub-stance (smallest s*_S): the working set
+   W = S plus the contact whose dual cone y_S violates most, the square (7 + |W|)-system in
+   (y, t, N_W)::
+
+       sum_{i in W} N_i A_i d_i(y) + w = 0           (6 rows; y . w = 0 follows)
+       room_i(y) = rho_i(t),   i in W                (rho_i(t) = tau_i^{-1}: the opening angle)
+       |y| = 1
+
+   with d_i(y) the unit ray of cone i orthogonal to v_i in the plane of (v_i, n_i)
+   (F_i = N_i d_i), solved by Newton (exact Jacobian: d d_i / d v = e d^T / |v| -
+   (v_n / (|v| q)) p p^T, e = -v / |v|, p = n x t_hat, q = |v_t|). A negative N_i drops contact
+   i, a violated inactive cone adds its contact (up to 5 active, the generic maximum), each
+   change restarts Newton from the last point.
+
+Everything is checked in the problem's units before it is returned (the closed-form tests of
+:func:`forcedist.exact.verify_certificate`, by :mod:`forcedist.interior_scalar`'s checks:
+equilibrium to 1e-10 of the load, U(f) = s*, the non-strict Farkas bound L(y) >= s* - 5e-8
+max(1, s*), or the strict separating test); what is not certified returns None and the caller's
+interior point kernels take it. Three-contact sub-stances cost ~70 us each, so the kernel pays
+off for few contacts only (:data:`MAX_CONTACTS`). Frames and units as in
+:mod:`forcedist.interior_scalar` (scaled units, contact frames (n, e1, e2) inside the Newton).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from itertools import combinations
+from typing import Any
+
+import numpy as np
+
+from forcedist.exact_scalar import solve_scalar
+from forcedist.interior_scalar import _check_bound, _lu, _lu_solve, _optimal, _setup, _upper
+from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
+from forcedist.problem import ContactProblem
+from forcedist.result import ForceDistribution
+
+__all__ = ["MAX_CONTACTS", "MIN_CONTACTS", "solve_dual_scalar"]
+
+log = logging.getLogger(__name__)
+
+#: The contact counts this kernel takes (others return None). Measured on the hard family
+#: (benchmarks/bench_dual_scalar.py): the C(k, 3) sub-stances cost ~70 us each.
+MIN_CONTACTS = 4
+MAX_CONTACTS = 6
+#: Largest working set of the active-set Newton (a generic optimum has at most 5 active
+#: contacts: 4 dimensions of y on the sphere in y . w = 0, plus t).
+MAX_ACTIVE = 5
+#: Sub-stances (smallest s*_S first) the active-set Newton starts from before it gives up.
+START_TRIES = 1
+_INF = math.inf
+
+
+def solve_dual_scalar(problem: ContactProblem, opening: str = "angle") -> ForceDistribution | None:
+    """s*, forces and certificate of one stance (module docstring), or None where the kernel
+    leaves it to the caller.
+
+    Args:
+        problem: :data:`MIN_CONTACTS` .. :data:`MAX_CONTACTS` contacts, every mu_i > 0, no
+            ``max_force`` and no linear limits (else None).
+        opening: ``"angle"`` (Eq. 15) or ``"friction"``.
+
+    Returns:
+        A certified :class:`~forcedist.result.ForceDistribution` (``extras["solver"] =
+        "interior"`` (the dispatcher's stage), ``extras["kernel"] = "dual"``,
+        ``extras["certified"] = True``; certificate ``"kkt"`` or ``"separating_wrench"``), or
+        None.
+    """
+    opening = check_opening(opening)
+    k = problem.num_contacts
+    if not MIN_CONTACTS <= k <= MAX_CONTACTS or problem.has_limits:
+        return None
+    mu = problem.mu.tolist()
+    if min(mu) <= 0.0:
+        return None
+    pos = problem.positions.tolist()
+    nrm = problem.normals.tolist()
+    P = problem.priorities.tolist()
+    force = problem.force.tolist()
+    moment = problem.moment.tolist()
+    zeros = [0.0] * k
+    nones = [None] * k
+    feasible = []
+    for tri in combinations(range(k), 3):
+        sol = solve_scalar(
+            [pos[i] for i in tri],
+            [nrm[i] for i in tri],
+            [mu[i] for i in tri],
+            [P[i] for i in tri],
+            force,
+            moment,
+            opening,
+        )
+        if not sol.certified:
+            continue
+        if sol.kind == "separating":
+            y = list(sol.dual_wrench)
+            if _check_bound(problem, y, zeros, nones, opening, strict=True) == _INF:
+                return _separated(problem, y, opening)
+            continue
+        if sol.kind != "kkt":
+            continue  # s* = 0 of a sub-stance: solve_exact's s* = 0 test covers the stance
+        s = sol.opening_scale
+        y = list(sol.dual_wrench)
+        lower = _check_bound(problem, y, zeros, nones, opening, strict=False)
+        if lower >= s - 5e-8 * max(1.0, s):
+            result = _from_sub_stance(problem, tri, sol, lower, opening)
+            if result is not None:
+                return result
+        feasible.append((s, tri, sol))
+    feasible.sort(key=lambda c: c[0])
+    for best in feasible[:START_TRIES]:
+        result = _grow(problem, opening, best)
+        if result is not None:
+            return result
+    return None
+
+
+def _separated(problem: ContactProblem, y, opening) -> ForceDistribution:
+    """The ``"separating_wrench"`` answer of a wrench checked by the strict Farkas test."""
+    k = problem.num_contacts
+    extras: dict[str, Any] = {
+        "solver": "interior",
+        "kernel": "dual",
+        "certificate": {
+            "kind": "separating_wrench",
+            "dual_wrench": y,
+            "cap_multipliers": [0.0] * k,
+            "limit_multipliers": [None] * k,
+            "verified": True,
+        },
+        "certified": True,  # the strict test of the caller
+    }
+    return ForceDistribution(
+        False, "exact", opening, None, problem.mu.copy(), None, None, True, extras
+    )
+
+
+def _from_sub_stance(problem, tri, sol, lower, opening) -> ForceDistribution | None:
+    """Step 1 of the module docstring: the sub-stance's forces with the others unloaded, its
+    dual wrench proving L(y) >= s* over all contacts; checked (equilibrium, U(f) = s*) in the
+    problem's units."""
+    k = problem.num_contacts
+    forces = [[0.0, 0.0, 0.0] for _ in range(k)]
+    lam = [0.0] * k
+    for j, i in enumerate(tri):
+        forces[i] = list(sol.forces[j])
+        lam[i] = sol.cone_multipliers[j]
+    pos = problem.positions.tolist()
+    res = list(problem.wrench.tolist())
+    for r, f in zip(pos, forces, strict=True):
+        for a in range(3):
+            res[a] += f[a]
+        res[3] += r[1] * f[2] - r[2] * f[1]
+        res[4] += r[2] * f[0] - r[0] * f[2]
+        res[5] += r[0] * f[1] - r[1] * f[0]
+    if max(abs(a) for a in res) > 1e-10 * max(problem.load_scale, 1e-300):
+        return None
+    s_star = _upper(problem, forces, opening)
+    if not math.isfinite(s_star) or not lower >= s_star - 5e-8 * max(1.0, s_star):
+        return None
+    certificate = {
+        "kind": "kkt",
+        "dual_wrench": list(sol.dual_wrench),
+        "cone_multipliers": lam,
+        "cap_multipliers": [0.0] * k,
+        "limit_multipliers": [None] * k,
+        "upper": s_star,
+        "lower": lower,
+    }
+    mu = problem.mu
+    mu_star = intermediate_mu(mu, problem.priorities, s_star, opening)
+    extras = {"solver": "interior", "kernel": "dual", "certificate": certificate}
+    extras["certified"] = True  # the closed-form checks above
+    margins = margins_from_mu_star(mu, mu_star)
+    F = np.array(forces)
+    return ForceDistribution(True, "exact", opening, s_star, mu_star, F, margins, True, extras)
+
+
+# -- the active-set Newton (scaled units, contact frames) ---------------------------------------
+
+
+def _rho(st, i, t):
+    """The opening angle rho_i(t) of cone i (Eq. 15 with saturation) and d rho_i / dt."""
+    P = st.P[i]
+    if t >= P:
+        return st.phi[i], 0.0
+    if st.angle:
+        return st.phi[i] * t / P, st.phi[i] / P
+    c = st.mu[i] * t / P
+    return math.atan(c), st.mu[i] / P / (1.0 + c * c)
+
+
+def _v(Bi, y):
+    """v_i = B_i^T y in contact i's frame (normal, e1, e2)."""
+    a0 = a1 = a2 = 0.0
+    for r in range(6):
+        yr = y[r]
+        row = Bi[r]
+        a0 += row[0] * yr
+        a1 += row[1] * yr
+        a2 += row[2] * yr
+    return a0, a1, a2
+
+
+def _newton(st, y, t, W, N, max_iter=8, tol=1e-13):
+    """Newton on the square system of the module docstring for the working set W from
+    (y, t, N_W). Returns (y, t, N, converged)."""
+    a = len(W)
+    n = 7 + a
+    w = st.w
+    for _it in range(max_iter):
+        K = [[0.0] * n for _ in range(n)]
+        rhs = [0.0] * n
+        res = list(w)
+        worst = 0.0
+        for j, i in enumerate(W):
+            Bi = st.B[i]
+            vn, v1, v2 = _v(Bi, y)
+            q = math.sqrt(v1 * v1 + v2 * v2)
+            rr = math.sqrt(vn * vn + q * q)
+            if q <= 1e-300 or rr <= 1e-300:
+                return y, t, N, False
+            t1, t2 = v1 / q, v2 / q
+            d0, d1, d2 = q / rr, -vn / rr * t1, -vn / rr * t2
+            e0, e1, e2 = -vn / rr, -q / rr * t1, -q / rr * t2
+            room = math.atan2(vn, q)
+            rho, drho = _rho(st, i, t)
+            Nj = N[j]
+            col, row = 7 + j, 6 + j
+            bd, be, bp = [0.0] * 6, [0.0] * 6, [0.0] * 6
+            for r in range(6):
+                br = Bi[r]
+                b = br[0] * d0 + br[1] * d1 + br[2] * d2
+                bd[r] = b
+                be[r] = br[0] * e0 + br[1] * e1 + br[2] * e2
+                bp[r] = br[2] * t1 - br[1] * t2
+                res[r] += Nj * b
+                K[r][col] = b
+                K[row][r] = b
+            if Nj != 0.0:
+                ce = Nj / rr
+                cp = -vn / (rr * q) * Nj
+                for r in range(6):
+                    Kr = K[r]
+                    er = ce * be[r]
+                    pr = cp * bp[r]
+                    for c in range(6):
+                        Kr[c] += er * bd[c] + pr * bp[c]
+            K[row][6] = -rr * drho
+            rhs[row] = -rr * (room - rho)
+            worst = max(worst, abs(room - rho))
+        for r in range(6):
+            K[n - 1][r] = y[r]
+            rhs[r] = -w[r]  # the N columns carry N itself; the y block uses the current N
+        worst = max(worst, max(abs(c) for c in res))
+        if worst <= tol:
+            return y, t, N, True
+        fac = _lu(K)
+        if fac is None:
+            return y, t, N, False
+        x = _lu_solve(fac, rhs)
+        # backtracking on the residual (a full step far from the root may overshoot)
+        alpha = 1.0
+        for _half in range(8):
+            yn = [y[r] + alpha * x[r] for r in range(6)]
+            size = math.sqrt(sum(c * c for c in yn))
+            yn = [c / size for c in yn]
+            tn = t + alpha * x[6]
+            Nn = [N[j] + alpha * (x[7 + j] - N[j]) for j in range(a)]
+            if math.isfinite(tn) and 0.0 < tn <= st.t_max:
+                rn = _residual(st, yn, tn, W, Nn)
+                if rn <= (1.0 - 1e-4 * alpha) * worst:
+                    break
+            alpha *= 0.5
+        else:
+            return y, t, N, False
+        y, t, N = yn, tn, Nn
+    return y, t, N, False
+
+
+def _residual(st, y, t, W, N) -> float:
+    """max |residual| of the square system at (y, t, N_W)."""
+    res = list(st.w)
+    worst = 0.0
+    for j, i in enumerate(W):
+        Bi = st.B[i]
+        vn, v1, v2 = _v(Bi, y)
+        q = math.sqrt(v1 * v1 + v2 * v2)
+        rr = math.sqrt(vn * vn + q * q)
+        if q <= 1e-300 or rr <= 1e-300:
+            return _INF
+        d0, d1, d2 = q / rr, -vn / rr * v1 / q, -vn / rr * v2 / q
+        Nj = N[j]
+        for r in range(6):
+            br = Bi[r]
+            res[r] += Nj * (br[0] * d0 + br[1] * d1 + br[2] * d2)
+        worst = max(worst, abs(math.atan2(vn, q) - _rho(st, i, t)[0]))
+    return max(worst, max(abs(c) for c in res))
+
+
+def _grow(problem, opening, best) -> ForceDistribution | None:
+    """Step 2 of the module docstring from the best sub-stance (s*_S, S, its solution)."""
+    s3, tri, sol = best
+    st, units = _setup(problem, opening == "angle")
+    (cx, cy, cz), length, load, _rows = units
+    k = st.k
+    # the sub-stance's dual wrench and forces in scaled units and contact frames
+    yo = sol.dual_wrench
+    yF = [
+        yo[0] - (cy * yo[5] - cz * yo[4]),
+        yo[1] - (cz * yo[3] - cx * yo[5]),
+        yo[2] - (cx * yo[4] - cy * yo[3]),
+    ]
+    y = yF + [a * length for a in yo[3:]]
+    size = math.sqrt(sum(c * c for c in y))
+    y = [c / size for c in y]
+    N = {}
+    for j, i in enumerate(tri):
+        f = sol.forces[j]
+        N[i] = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) / load
+    W = sorted(tri)
+    t = s3
+    for _round in range(2 * MAX_ACTIVE):
+        gap, worst = 0.0, -1
+        for i in range(k):
+            if i in N:
+                continue
+            vn, v1, v2 = _v(st.B[i], y)
+            g = math.atan2(vn, math.sqrt(v1 * v1 + v2 * v2)) - _rho(st, i, t)[0]
+            if g < gap:
+                gap, worst = g, i
+        if worst < 0:
+            return _certify(problem, st, units, y, t, W, [N[i] for i in W], opening)
+        if len(W) >= MAX_ACTIVE:
+            return None
+        N[worst] = 0.0
+        W = sorted([*W, worst])
+        while True:
+            y, t, Nw, ok = _newton(st, y, t, W, [N[i] for i in W])
+            if not ok:
+                log.debug("dual_scalar: Newton did not converge (%d contacts, W = %s)", k, W)
+                return None
+            N = dict(zip(W, Nw, strict=True))
+            low = min(W, key=lambda i: N[i])
+            if N[low] >= -1e-12 or len(W) <= 3:
+                break
+            del N[low]
+            W.remove(low)
+        if N[low] < -1e-12:
+            return None
+    return None
+
+
+def _certify(problem, st, units, y, t, W, N, opening) -> ForceDistribution | None:
+    """Forces F_i = N_i d_i(y) of the working set, the KKT multipliers lambda_i = N_i |v_i|
+    (normalised by sum_i lambda_i rho_i'(s*) = 1) and the dual wrench y, checked in the
+    problem's units (:func:`forcedist.interior_scalar._optimal`)."""
+    k = st.k
+    u = [[0.0, 0.0, 0.0] for _ in range(k)]
+    lam = [0.0] * k
+    total = 0.0
+    for j, i in enumerate(W):
+        vn, v1, v2 = _v(st.B[i], y)
+        q = math.sqrt(v1 * v1 + v2 * v2)
+        rr = math.sqrt(vn * vn + q * q)
+        Nj = max(N[j], 0.0)
+        u[i] = [Nj * q / rr, -Nj * vn / rr * v1 / q, -Nj * vn / rr * v2 / q]
+        lam[i] = Nj * rr
+        total += lam[i] * _rho(st, i, t)[1]
+    if total > 0.0:
+        lam = [a / total for a in lam]
+    zeta = [[0.0] * st.m for _ in range(k)]
+    result = _optimal(problem, st, units, (u, t, t, y, lam, zeta), opening)
+    if result is None:
+        return None
+    result.extras["kernel"] = "dual"
+    return result

@@ -1,0 +1,229 @@
+"""The sub-stance / dual max-min kernel of one stance (forcedist.dual_scalar) against an oracle.
+
+Oracle: ``tests/_conic_oracle.py`` (``oracle_s_star``: cvxpy + Clarabel bisection, its own frames
+and cones). On random 4-, 5- and 6-contact stances of the standard and the hard family
+(benchmarks/stance_families.py; seeds not used while the kernel was written), both openings,
+saturated cones and priorities over decades, infeasible stances: the verdict must equal the
+oracle's, s* agree to 1e-6 (relative to max(1, s*)), and every answer pass
+forcedist.exact.verify_certificate in the problem's units (optimal: forces in exact equilibrium
+inside their cones at s*, the KKT dual bound L(y) >= s* - 1e-7; infeasible: a separating wrench,
+L = +inf). Stances the kernel does not cover (cables, force limits, fewer than 4 or more than
+MAX_CONTACTS contacts) return None, and the dispatcher still answers them (8 contacts, cables:
+against the oracle).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _conic_oracle import oracle_s_star
+
+from forcedist.bounds import lower_bound
+from forcedist.dual_scalar import MAX_CONTACTS, MIN_CONTACTS, solve_dual_scalar
+from forcedist.exact import solve_exact, verify_certificate
+from forcedist.problem import ContactProblem
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from stance_families import hard, problems, standard
+
+TOL = 1e-6
+
+
+def _check(problem, result, opening="angle"):
+    """``result`` (not None) against the oracle; returns whether the stance is feasible."""
+    assert result is not None
+    oracle = oracle_s_star(problem, opening)
+    cert = result.extras["certificate"]
+    assert result.feasible == (oracle is not None), (oracle, cert)
+    assert verify_certificate(problem, result), cert
+    assert result.extras["certified"] is True
+    if oracle is not None:
+        s = result.opening_scale
+        assert abs(s - oracle) <= TOL * max(1.0, s), (s, oracle)
+        assert np.max(np.abs(problem.residual(result.forces))) <= 1e-9 * problem.load_scale
+    return oracle is not None
+
+
+def _with(problem, **changes) -> ContactProblem:
+    arrays = {
+        "positions": problem.positions,
+        "normals": problem.normals,
+        "mu": problem.mu,
+        "force": problem.force,
+        "moment": problem.moment,
+        "priorities": problem.priorities,
+    }
+    arrays.update(changes)
+    return ContactProblem.from_arrays(**arrays)
+
+
+@pytest.mark.parametrize(
+    ("family", "k", "count", "seed"),
+    [
+        (standard, 4, 10, 1401),
+        (hard, 4, 14, 1402),
+        (standard, 5, 6, 1503),
+        (hard, 5, 10, 1504),
+        (standard, 6, 6, 1605),
+        (hard, 6, 10, 1606),
+    ],
+)
+def test_kernel_agrees_with_the_oracle(family, k, count, seed):
+    decided = feasible = 0
+    for problem in problems(family(count, k, seed)):
+        result = solve_dual_scalar(problem)
+        if result is None:
+            continue  # (left to the interior point kernels: test below, test_interior_scalar)
+        assert result.extras["kernel"] == "dual" and result.extras["solver"] == "interior"
+        decided += 1
+        feasible += _check(problem, result)
+    assert decided >= 0.5 * count and feasible >= 1
+
+
+def test_friction_opening_agrees_with_the_oracle():
+    decided = 0
+    for problem in problems(standard(6, 4, 1413)) + problems(hard(8, 5, 1513)):
+        result = solve_dual_scalar(problem, "friction")
+        if result is not None:
+            decided += 1
+            _check(problem, result, "friction")
+    assert decided >= 7
+
+
+def test_infeasible_stances_get_a_separating_wrench():
+    """Farkas: v_i = A_i^T y in the dual of every real cone and y . w > 0 prove that no forces
+    exist (L(y) = +inf); the oracle agrees."""
+    found = 0
+    for problem in problems(hard(24, 4, 1417)) + problems(hard(14, 6, 1617)):
+        result = solve_dual_scalar(problem)
+        if result is None or result.feasible:
+            continue
+        found += 1
+        cert = result.extras["certificate"]
+        assert cert["kind"] == "separating_wrench"
+        y = np.asarray(cert["dual_wrench"])
+        assert float(y @ problem.wrench) > 0.0
+        assert lower_bound(problem, y) == np.inf
+        assert verify_certificate(problem, result)
+        assert oracle_s_star(problem) is None
+    assert found >= 6
+
+
+def test_both_steps_answer():
+    """Optima with three loaded contacts (a sub-stance proves it, step 1) and with more (the
+    active-set Newton, step 2) both occur, and the unloaded forces are exactly zero."""
+    loaded = set()
+    for problem in problems(hard(40, 4, 1431)) + problems(hard(20, 5, 1531)):
+        result = solve_dual_scalar(problem)
+        if result is None or not result.feasible:
+            continue
+        count = int(np.sum(np.linalg.norm(result.forces, axis=1) > 0.0))
+        loaded.add(min(count, 4))
+        assert verify_certificate(problem, result)
+    assert loaded == {3, 4}
+    for problem in problems(hard(3, 4, 1432)):
+        result = solve_dual_scalar(problem)
+        if result is not None and result.feasible:
+            _check(problem, result)
+
+
+def test_saturated_cones_and_extreme_priorities():
+    """Priorities over four decades saturate the cones of the low-priority contacts (margin 0
+    at the optimum); through solve_exact, which scales the priorities first."""
+    rng = np.random.default_rng(1441)
+    saturated = decided = 0
+    for problem in problems(hard(12, 4, 1441)) + problems(standard(6, 6, 1641)):
+        P = rng.choice([1e-2, 1.0, 10.0, 1e2], problem.num_contacts)
+        q = _with(problem, priorities=P)
+        result = solve_exact(q)
+        if result.extras.get("kernel") != "dual":
+            continue
+        decided += 1
+        if _check(q, result):
+            saturated += int(np.any(result.margins == 0.0))
+    assert decided >= 8 and saturated >= 1
+
+
+@pytest.mark.parametrize("scale", [1e-2, 1e2])
+def test_priorities_scaled_scale_s_star(scale):
+    """s*(c P) = c s*(P), certified in the scaled problem's units."""
+    decided = 0
+    for problem in problems(standard(6, 4, 1451)) + problems(hard(6, 5, 1452)):
+        q = _with(problem, priorities=problem.priorities * scale)
+        result, base = solve_dual_scalar(q), solve_dual_scalar(problem)
+        if result is None or base is None:
+            continue
+        decided += 1
+        assert verify_certificate(q, result)
+        assert result.feasible == base.feasible
+        if result.feasible:
+            s = result.opening_scale / scale
+            assert abs(s - base.opening_scale) <= 1e-6 * max(1.0, s)
+    assert decided >= 8
+
+
+def test_rigid_motion_and_order_do_not_change_the_answer():
+    angle = 0.7
+    R = np.array(
+        [[np.cos(angle), -np.sin(angle), 0.0], [np.sin(angle), np.cos(angle), 0.0], [0, 0, 1]]
+    )
+    compared = 0
+    for problem in problems(standard(4, 6, 1461)) + problems(hard(6, 4, 1462)):
+        k = problem.num_contacts
+        base = solve_dual_scalar(problem)
+        moved = solve_dual_scalar(
+            problem.transformed(R, [0.3, -2.0, 1.5]).permuted(list(range(k))[::-1])
+        )
+        if base is None or moved is None:
+            continue
+        compared += 1
+        assert base.feasible == moved.feasible
+        if base.feasible:
+            assert abs(base.opening_scale - moved.opening_scale) <= 1e-8
+    assert compared >= 5
+
+
+def test_declines_what_it_does_not_cover():
+    assert (MIN_CONTACTS, MAX_CONTACTS) == (4, 6)
+    assert solve_dual_scalar(problems(standard(1, 3, 1471))[0]) is None
+    assert solve_dual_scalar(problems(standard(1, MAX_CONTACTS + 1, 1472))[0]) is None
+    four = problems(standard(1, 4, 1473))[0]
+    mu = four.mu.copy()
+    mu[1] = 0.0
+    assert solve_dual_scalar(_with(four, mu=mu)) is None  # a cable
+    capped = ContactProblem.from_arrays(
+        four.positions,
+        four.normals,
+        four.mu,
+        four.force,
+        four.moment,
+        four.priorities,
+        max_forces=[100.0, 100.0, 100.0, 100.0],
+    )
+    assert solve_dual_scalar(capped) is None  # a force limit
+
+
+def test_the_dispatcher_takes_the_kernel_and_the_rest_still_agrees():
+    """solve_exact takes this kernel for 4 .. 6 friction contacts; 8 contacts and cables go to
+    the interior point kernels, with the same answers as the oracle."""
+    taken = 0
+    for problem in problems(hard(8, 4, 1481)) + problems(hard(6, 6, 1681)):
+        result = solve_exact(problem)
+        assert result.extras["certified"]
+        taken += result.extras.get("kernel") == "dual"
+    assert taken >= 8
+    for problem in problems(hard(4, 8, 1482)):
+        result = solve_exact(problem)
+        assert result.extras.get("kernel") != "dual"
+        _check(problem, result)
+    rng = np.random.default_rng(1483)
+    for problem in problems(standard(3, 5, 1483)):
+        mu = problem.mu.copy()
+        mu[rng.integers(5)] = 0.0
+        q = _with(problem, mu=mu)
+        result = solve_exact(q)
+        assert result.extras.get("kernel") != "dual"
+        _check(q, result)
