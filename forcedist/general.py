@@ -202,10 +202,14 @@ def _settings(clarabel, tight: bool = True):
     return settings
 
 
-def _slack_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
+def _slack_at(
+    data: _Scaled, tan_open: np.ndarray, caps: np.ndarray, total: float | None = None
+) -> _Solve:
     """Verdict by the largest uniform cone slack t (always solvable): ``max t`` subject to
     equilibrium, ``(c_i n.F_i - t, e1.F_i, e2.F_i) in SOC``, ``n.F_i <= min(cap_i, 1e3)``,
-    ``t <= 1``. Feasible when t* >= 0 (only the verdict and the forces are used)."""
+    ``t <= 1`` and, with ``total``, ``sum_i n_i . F_i <= total`` (a larger squeeze buys more
+    slack wherever the normals oppose: the bound keeps the forces near the least squeeze).
+    Feasible when t* >= 0 (only the verdict and the forces are used)."""
     clarabel, sparse = _clarabel()
     k = data.positions.shape[0]
     n = 3 * k + 1
@@ -241,6 +245,12 @@ def _slack_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
     block[0, -1] = 1.0  # t <= 1
     rows.append(block)
     rhs.append(np.ones(1))
+    if total is not None:
+        block = np.zeros((1, n))
+        block[0, :-1] = data.normals.reshape(-1)  # sum_i n_i . F_i <= total
+        rows.append(block)
+        rhs.append(np.array([total]))
+        nonneg += 1
     cones.append(clarabel.NonnegativeConeT(nonneg + 1))
     for i in range(k):
         if tan_open[i] == 0.0:
@@ -658,11 +668,12 @@ def _tighten(
     is wider: by one conic solve on each side of the verdicts' crossing s_v (the smallest opening
     the solver called feasible), at s_v +- :data:`TIGHT_BRACKET` / 4 relative to max(1, s_v):
 
-    * above: the largest uniform cone slack (:func:`_slack_at`), whose forces lie strictly
-      inside the cones, so that U(f) <= s_v + eps survives the projection onto exact
-      equilibrium (the least-squeeze forces of the bisection leave the contacts that a
-      non-unique optimum can spare at 1e-10 .. 1e-7 of the load, whose directions the
-      projection then turns: U(f) up to 7e-6 above s* on the stances below);
+    * above: the largest uniform cone slack (:func:`_slack_at`, the total normal force at most
+      1.5 x the bisection's least squeeze), whose forces lie strictly inside the cones, so
+      that U(f) <= s_v + eps survives the projection onto exact equilibrium (the
+      least-squeeze forces of the bisection leave the contacts that a non-unique optimum can
+      spare at 1e-10 .. 1e-7 of the load, whose directions the projection then turns: U(f)
+      up to 7e-6 above s* on the stances below);
     * below: the best Farkas certificate (:func:`_dual_at`): L(y) >= s_v - eps (the
       certificates of the bisection are rays of infeasible problems, ~1e-3 loose at openings
       just below s* on near-degenerate stances: coplanar feet with one normal and a cable at
@@ -681,6 +692,8 @@ def _tighten(
     scaled_problem = _scaled_problem(problem, data, caps)
     eps = 0.25 * TIGHT_BRACKET * unit
     upper, forces = run.upper, run.forces
+    # the slack forces may squeeze at most half as much again as the bisection's least-squeeze
+    squeeze = None if forces is None else 1.5 * float(np.sum(forces * data.normals)) + 1e-9
     lower, y, z, zeta = run.lower, run.y, run.z, run.zeta
     solves = run.solves
     for step in (1.0, 2.0):
@@ -688,7 +701,7 @@ def _tighten(
         if s_hi >= upper:
             break
         tan_hi = intermediate_mu(data.mu, data.priorities, s_hi, opening) * (1.0 - 1e-9)
-        verdict = _slack_at(data, tan_hi, caps)
+        verdict = _slack_at(data, tan_hi, caps, squeeze)
         solves += 1
         if verdict.status == "feasible":
             f = _project_equilibrium(data, verdict.forces, caps)
