@@ -70,6 +70,11 @@ MAX_CONTACTS = 6
 #: Largest working set of the active-set Newton (a generic optimum has at most 5 active
 #: contacts: 4 dimensions of y on the sphere in y . w = 0, plus t).
 MAX_ACTIVE = 5
+#: A Newton residual (scaled units: forces and radians) that no step decreases any more counts
+#: as converged below this (the certificate's checks follow, in the problem's units).
+ROUND_OFF = 1e-11
+#: Newton iterations per working set.
+NEWTON_ITER = 12
 #: Sub-stances (smallest s*_S first) the active-set Newton starts from before it gives up.
 START_TRIES = 1
 _INF = math.inf
@@ -227,13 +232,14 @@ def _v(Bi, y):
     return a0, a1, a2
 
 
-def _newton(st, y, t, W, N, max_iter=8, tol=1e-13):
+def _newton(st, y, t, W, N, max_iter=None, tol=1e-13):
     """Newton on the square system of the module docstring for the working set W from
-    (y, t, N_W). Returns (y, t, N, converged)."""
+    (y, t, N_W), backtracking on the residual with 0 < t <= t_max. Returns (y, t, N,
+    converged)."""
     a = len(W)
     n = 7 + a
     w = st.w
-    for _it in range(max_iter):
+    for _it in range(NEWTON_ITER if max_iter is None else max_iter):
         K = [[0.0] * n for _ in range(n)]
         rhs = [0.0] * n
         res = list(w)
@@ -292,15 +298,16 @@ def _newton(st, y, t, W, N, max_iter=8, tol=1e-13):
             yn = [c / size for c in yn]
             tn = t + alpha * x[6]
             Nn = [N[j] + alpha * (x[7 + j] - N[j]) for j in range(a)]
-            if math.isfinite(tn) and 0.0 < tn <= st.t_max:
+            if 0.0 < tn <= st.t_max:
                 rn = _residual(st, yn, tn, W, Nn)
                 if rn <= (1.0 - 1e-4 * alpha) * worst:
                     break
             alpha *= 0.5
         else:
-            return y, t, N, False
+            # no decrease: at round-off (the caller's checks in the problem's units decide)
+            return y, t, N, worst <= ROUND_OFF
         y, t, N = yn, tn, Nn
-    return y, t, N, False
+    return y, t, N, _residual(st, y, t, W, N) <= ROUND_OFF
 
 
 def _residual(st, y, t, W, N) -> float:
