@@ -35,7 +35,7 @@ failure (the later quantities are still filled in when they can be computed):
    on level ground the distance to the support polygon's nearest edge). ``ok`` needs it to be at
    least ``min_com_margin``. Mode ``"exact"`` computes it for every stance with a force solution
    (certified to 1e-4 m); mode ``"capped"`` computes it exactly below ``com_margin_cap`` (default
-   twice ``min_com_margin``) and stops at a certified lower bound above it (what a search's cost
+   twice ``min_com_margin``, 1 cm when that is 0) and stops at a certified lower bound above it (what a search's cost
    needs); mode ``"threshold"`` only decides ``>= min_com_margin`` (a closed-form certificate from
    the stance's forces, else one or two rounds of conic programs, for stances that pass steps
    1-5), ``com_margin`` is then ``None`` until :meth:`StanceEvaluator.com_margins` computes it.
@@ -730,8 +730,10 @@ class StanceEvaluator:
             ``"capped"`` (exact below ``com_margin_cap``, a certified lower bound above it),
             ``"threshold"`` (only test ``>= min_com_margin``, the cheapest mode for searches) or
             ``"off"`` (no CoM margin; ``min_com_margin`` must then be 0).
-        com_margin_cap: the cap of mode ``"capped"`` (m); default ``2 min_com_margin`` (at
-            least 1 cm).
+        com_margin_cap: the cap of mode ``"capped"`` (m); default ``2 min_com_margin``, where a
+            search cost that scores ``min(1, com_margin / (2 min_com_margin))`` saturates
+            (API.md F: a 4 mm threshold gives an 8 mm cap), and 1 cm when ``min_com_margin``
+            is 0.
         torque_limits: keep every joint torque within the robot's actuator limits inside the
             force distribution (step 4); ``False`` solves the cones alone and only checks the
             torques afterwards (step 5).

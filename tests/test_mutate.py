@@ -233,3 +233,43 @@ def test_without_the_compile_check_the_same_mutants_when_all_compile():
     for source, path in ((SOURCE, "pkg/mod.py"), (TWINS, "pkg/twins.py")):
         checked = mutate.mutants(source, path)
         assert checked and mutate.mutants(source, path, check_compiles=False) == checked
+
+
+def test_killers_of_the_same_function_run_first_and_no_test_is_left_out():
+    selected = ["a.py::t1", "a.py::t2", "b.py::t3", "b.py::t4"]
+    kills = {"b.py::t4": 3, "a.py::t2": 1, "c.py::gone": 5}  # a killer not covering it: ignored
+    ordered = mutate.order_by_killers(selected, kills)
+    assert ordered == ["b.py::t4", "a.py::t2", "a.py::t1", "b.py::t3"]
+    assert sorted(ordered) == sorted(selected)
+    assert mutate.order_by_killers(selected, {}) == selected  # no history: the file order
+
+
+def test_the_killer_history_counts_kills_per_function():
+    source = "def f(x):\n    return x + 1\n\n\ndef g(x):\n    return x - 1\n"
+    rows = [
+        {"status": "killed", "killer": "t.py::a", "lineno": 2, "extra": {}},  # old row: by line
+        {"status": "killed", "killer": "t.py::a", "lineno": 99, "extra": {"function": "f"}},
+        {"status": "killed", "killer": "t.py::b", "lineno": 6},
+        {"status": "survived", "killer": "", "lineno": 6, "extra": {"function": "g"}},
+        {"status": "killed", "killer": "", "lineno": 6},  # a kill without a test id
+    ]
+    assert mutate.killer_history(rows, source) == {"f": {"t.py::a": 2}, "g": {"t.py::b": 1}}
+
+
+def test_the_first_failing_test_id_is_kept_whole(tmp_path):
+    class Report:
+        def __init__(self, nodeid, failed):
+            self.nodeid, self.failed = nodeid, failed
+
+    out = tmp_path / "m.killer"
+    plugin = mutate._FirstFailure(out)
+    plugin.pytest_runtest_logreport(Report("t.py::ok[one]", False))
+    assert not out.exists()
+    plugin.pytest_runtest_logreport(Report("t.py::test_x[six feet]", True))  # an id with a space
+    plugin.pytest_collectreport(Report("u.py", True))
+    assert out.read_text() == "t.py::test_x[six feet]"
+    log = tmp_path / "m.log"
+    log.write_text("FAILED t.py::test_x[six - AssertionError\n")
+    assert mutate._first_failure(log) == "t.py::test_x[six feet]"
+    out.unlink()
+    assert mutate._first_failure(log) == "t.py::test_x[six"  # the summary line, cut

@@ -1217,12 +1217,13 @@ def test_a_tethered_evaluation_writes_the_ropes_force_and_tension(slope):
     assert not failed.ok and row["force"] is None and row["tension"] is None
 
 
-def test_the_default_com_margin_cap_is_one_centimetre(flat):
-    """Mode "capped" with no com_margin_cap: 2 min_com_margin, 1 cm when that is 0; the flat
-    start's CoM margin (17 cm exactly) is then reported as a lower bound of at least the cap and
-    at most the exact value."""
+def test_the_default_com_margin_cap_is_twice_the_threshold_or_one_centimetre(flat):
+    """Mode "capped" with no com_margin_cap: 2 min_com_margin (where the search cost
+    min(1, com_margin / (2 min_com_margin)) saturates; also below 1 cm: 4 mm -> 8 mm), 1 cm when
+    the threshold is 0; the flat start's CoM margin (17 cm exactly) is then reported as a lower
+    bound of at least the cap and at most the exact value."""
     exact = StanceEvaluator.from_scenario(flat, min_com_margin=0.0).evaluate(_start_stance(flat))
-    for threshold, cap in ((0.0, 0.01), (0.02, 0.04)):
+    for threshold, cap in ((0.0, 0.01), (0.004, 0.008), (0.02, 0.04)):
         evaluator = StanceEvaluator.from_scenario(
             flat, com_margin="capped", min_com_margin=threshold
         )

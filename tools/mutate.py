@@ -23,13 +23,18 @@ How it works (one module at a time; run it at low priority on a shared machine, 
 3. **Coverage** (one run of the module's tests with a line tracer, :class:`TracePlugin`): which
    tests execute which lines of the module and how long each test takes.
 4. Each mutant is written into the copy and the tests that execute its lines run (pytest
-   ``-x``, fastest file first) in a forked child of a process that has already imported the
+   ``-x``: first the tests that killed earlier mutants of the same function, in this run and in
+   the ``--prior`` reports, most kills first; then the others, fastest file first) in a forked
+   child of a process that has already imported the
    heavy third-party libraries (NumPy, Pinocchio, trimesh, OMPL, matplotlib, ...), with
    ``PYTHONPATH`` = the copy so command-line subprocesses run the mutant too. A mutant is
    *killed* when a test fails (or errors, or the run exceeds 3x the tests' baseline time + 60 s:
    *timeout*), *survived* when they all pass, *not covered* when no test executes its lines
    (a survivor that was not run). A mutant on a line executed only at import time (module
-   constants, class bodies, defaults) runs every test of the module's set.
+   constants, class bodies, defaults) runs every test of the module's set. The order only
+   makes killed mutants cheaper (the first failure stops the run, and a mutant's killer
+   usually kills its neighbours in the same function); it never leaves a covering test out, so
+   a survivor has passed every test that executes its lines.
 
 **Hand-written breaks** (``--breaks``): wrong answers a reviewer would try that no operator
 produces (a marker drawn at another candidate's position, a check skipped for 3-contact states,
@@ -725,9 +730,32 @@ def _preimport() -> None:
             __import__(name)
 
 
+class _FirstFailure:
+    """Pytest plugin of a mutant's child: writes the node id of the first failing test (or
+    collector) to ``out``, exactly (the summary line cuts ids with spaces)."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = out
+        self.seen = False
+
+    def _record(self, report) -> None:
+        if report.failed and not self.seen:
+            self.seen = True
+            self.out.write_text(report.nodeid)
+
+    def pytest_runtest_logreport(self, report):
+        self._record(report)
+
+    def pytest_collectreport(self, report):
+        self._record(report)
+
+
 def _run_child(workdir: Path, args: list[str], log: Path, timeout: float) -> tuple[str, float]:
-    """Fork; the child runs ``pytest.main(args)`` in ``workdir``; (status, seconds)."""
+    """Fork; the child runs ``pytest.main(args)`` in ``workdir``; (status, seconds). The first
+    failing test's id goes to ``log`` with the suffix ``.killer``."""
     started = time.perf_counter()
+    killer = log.with_suffix(".killer")
+    killer.unlink(missing_ok=True)
     pid = os.fork()
     if pid == 0:  # child
         code = 3
@@ -736,7 +764,7 @@ def _run_child(workdir: Path, args: list[str], log: Path, timeout: float) -> tup
             fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
             os.dup2(fd, 1)
             os.dup2(fd, 2)
-            code = int(pytest.main(args))
+            code = int(pytest.main(args, plugins=[_FirstFailure(killer)]))
         finally:
             os._exit(code)
     while True:
@@ -778,7 +806,33 @@ def _select(mutant: Mutant, target: str, cov: dict, all_tests: list[str]) -> lis
     return [t for f in files for t in by_file[f]]
 
 
+def order_by_killers(selected: list[str], kills: dict[str, int]) -> list[str]:
+    """``selected`` reordered: the tests with kills (test id -> number of mutants it killed)
+    first, most kills first, then the rest; ties keep their order in ``selected``. The same
+    tests, only their order changes (module docstring, step 4)."""
+    position = {t: i for i, t in enumerate(selected)}
+    return sorted(selected, key=lambda t: (-kills.get(t, 0), position[t]))
+
+
+def killer_history(rows: list[dict], source: str) -> dict[str, dict[str, int]]:
+    """Function name -> test id -> kills, from report rows (``--report`` JSON of earlier runs
+    of the module): each killed row's ``killer``, under its ``function`` (rows of reports
+    without it: the innermost ``def`` at its line in ``source``; only an order hint)."""
+    functions = _enclosing_functions(source)
+    out: dict[str, dict[str, int]] = {}
+    for row in rows:
+        if row.get("status") != "killed" or not row.get("killer"):
+            continue
+        function = row.get("extra", {}).get("function") or functions.get(row.get("lineno"), "")
+        tests = out.setdefault(function, {})
+        tests[row["killer"]] = tests.get(row["killer"], 0) + 1
+    return out
+
+
 def _first_failure(log: Path) -> str:
+    killer = log.with_suffix(".killer")
+    if killer.exists():
+        return killer.read_text()
     try:
         text = log.read_text(errors="replace")
     except OSError:
@@ -831,9 +885,9 @@ def run_module(
         code = 1
         try:
             _preimport_project(workdir, path)
-            rows = [
-                asdict(o) for o in _serve(path, source, found, workdir, target, cov, tests, logs)
-            ]
+            history = killer_history(_prior_rows(args.prior or [], path), source)
+            served = _serve(path, source, found, workdir, target, cov, tests, logs, history)
+            rows = [asdict(o) for o in served]
             results.write_text(json.dumps(rows))
             code = 0
         finally:
@@ -850,15 +904,26 @@ def run_module(
         yield Outcome(mutant, **row)
 
 
+def _prior_rows(reports: list[Path], path: str) -> list[dict]:
+    """The rows of module ``path`` in earlier ``--report`` files."""
+    rows = []
+    for report_file in reports:
+        rows += [r for r in json.loads(Path(report_file).read_text()) if r.get("path") == path]
+    return rows
+
+
 def _reason(reviewed: dict[int, Equivalent], mutant: Mutant) -> str:
     entry = reviewed.get(mutant.index)
     return entry.reason if entry is not None else ""
 
 
-def _serve(path, source, found, workdir, target, cov, tests, logs) -> Iterator[Outcome]:
+def _serve(path, source, found, workdir, target, cov, tests, logs, history) -> Iterator[Outcome]:
     file = workdir / path
+    functions = _enclosing_functions(source)
     for m in found:
-        selected = _select(m, target, cov, tests)
+        function = functions.get(m.lineno, "")
+        kills = history.setdefault(function, {})
+        selected = order_by_killers(_select(m, target, cov, tests), kills)
         if not selected:
             outcome = Outcome(m, "not covered")
         else:
@@ -871,9 +936,11 @@ def _serve(path, source, found, workdir, target, cov, tests, logs) -> Iterator[O
                 log,
                 timeout=3.0 * budget + 60.0,
             )
-            outcome = Outcome(m, status, len(selected), seconds)
+            outcome = Outcome(m, status, len(selected), seconds, extra={"function": function})
             if status == "killed":
                 outcome.killer = _first_failure(log)
+                if outcome.killer:
+                    kills[outcome.killer] = kills.get(outcome.killer, 0) + 1
             file.write_text(source)
         mark = {"killed": ".", "timeout": "T", "survived": "S", "not covered": "n"}
         print(mark.get(outcome.status, "E"), end="", flush=True)
@@ -1044,6 +1111,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--report", type=Path, help="write every outcome to this JSON file")
     parser.add_argument("--nice", type=int, default=10, help="niceness (default 10)")
     parser.add_argument(
+        "--prior",
+        action="append",
+        type=Path,
+        metavar="REPORT",
+        help="an earlier --report of the module (repeatable): its killers run first (order only)",
+    )
+    parser.add_argument(
         "--breaks",
         action="store_true",
         help="run the hand-written breaks of pyproject.toml (of the modules given, else all)",
@@ -1075,6 +1149,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.nice:
         os.nice(args.nice)
     config = _config()
+    args.prior = [p.resolve() for p in args.prior or []]  # before the chdir below
+    if args.report:
+        args.report = args.report.resolve()
     workdir = args.workdir or Path(tempfile.mkdtemp(prefix="stanceplan-mutate-"))
     workdir.mkdir(parents=True, exist_ok=True)
     copy_repository(workdir)
