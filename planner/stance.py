@@ -802,11 +802,17 @@ class StanceEvaluator:
                 f"com_margin='off' cannot check min_com_margin = {self.min_com_margin} m"
             )
         self.com_margin_mode = com_margin
-        cap = 2.0 * self.min_com_margin if com_margin_cap is None else float(com_margin_cap)
-        if not (math.isfinite(cap) and cap > 0.0):
-            cap = 0.01 if com_margin_cap is None else cap
-        if not (math.isfinite(cap) and cap > 0.0):
-            raise StanceFormatError(f"com_margin_cap must be > 0 m, got {com_margin_cap!r}")
+        if com_margin_cap is None:  # min_com_margin is finite and >= 0 (checked above)
+            cap = 2.0 * self.min_com_margin if self.min_com_margin > 0.0 else 0.01
+        else:
+            try:
+                cap = float(com_margin_cap)
+            except (TypeError, ValueError) as e:
+                raise StanceFormatError(
+                    f"com_margin_cap must be a distance in m, got {com_margin_cap!r}"
+                ) from e
+            if not (math.isfinite(cap) and cap > 0.0):
+                raise StanceFormatError(f"com_margin_cap must be > 0 m, got {com_margin_cap!r}")
         self.com_margin_cap = cap
         self.torque_limits = bool(torque_limits)
         self.weight_in_world = float(robot.mass) * np.asarray(GRAVITY, dtype=float)

@@ -459,6 +459,11 @@ def test_com_margin_settings_are_checked(flat):
     for bad in (0.0, -5.0, float("nan"), float("inf")):
         with pytest.raises(StanceFormatError, match="max_normal_force must be > 0 N, got"):
             StanceEvaluator.from_scenario(flat, max_normal_force=bad)
+        with pytest.raises(StanceFormatError, match=r"com_margin_cap must be > 0 m, got"):
+            StanceEvaluator.from_scenario(flat, com_margin="capped", com_margin_cap=bad)
+    with pytest.raises(StanceFormatError, match=r"com_margin_cap must be a distance in m"):
+        StanceEvaluator.from_scenario(flat, com_margin="capped", com_margin_cap="2 cm")
+    assert StanceEvaluator.from_scenario(flat, com_margin_cap=0.003).com_margin_cap == 0.003
     assert StanceEvaluator.from_scenario(flat).min_com_margin == pytest.approx(
         flat.settings.min_com_margin
     )
@@ -827,6 +832,9 @@ def test_an_evaluation_made_without_tether_fields_has_no_tether_rows(flat):
     assert bare.tether_max_tensions.shape == (0,)
     assert bare.all_contacts().positions.shape == (len(ev.legs), 3)
     assert "tethers" not in bare.to_dict()
+    # the other defaults: reached, nothing colliding, no force solution, no CoM margin, 0 m
+    assert bare.reachable is True and bare.collision_pairs == () and bare.feasible is False
+    assert bare.com_margin is None and bare.min_com_margin == 0.0 and bare.distribution is None
 
 
 def _flat_tipping_cases(rng, n):
@@ -1263,3 +1271,70 @@ def test_completed_plan_states_fill_only_the_missing_com_margins(flat):
     assert done[0].com_margin == 0.0123
     assert done[1].com_margin == pytest.approx(0.1689, abs=2e-3)
     assert done[2].com_margin is None
+
+
+# ---------------------------------------------------------------------------------------------
+# found by the full mutation run of planner/stance.py (session 5, all 515 mutants in chunks)
+
+
+def _shifted_stance(stance, shift):
+    """The same stance moved by ``shift`` (m, world): base and every foothold."""
+    shift = np.asarray(shift, dtype=float)
+    pose = robots.BasePose(np.asarray(stance.base_pose.position) + shift, stance.base_pose.quaternion)
+    contacts = {
+        leg: type(f)(
+            position=np.asarray(f.position) + shift, normal=f.normal, mu=f.mu, surface=f.surface
+        )
+        for leg, f in stance.contacts.items()
+    }
+    return Stance(pose, contacts, stance.q_free)
+
+
+def test_json_wrench_moment_is_about_the_world_origin(flat):
+    """``to_dict()["wrench"]["moment"]`` is M_W = c x m g about the world origin (c: Pinocchio's
+    whole-body CoM, world), not M_O about the base: checked on the flat start moved 0.4 m along
+    x and -0.3 m along y (at the origin both agree: o x F_O = 0 for a vertical F_O under the
+    base); its min_margin and com_margin keys are the evaluation's values."""
+    stance = _shifted_stance(_start_stance(flat), [0.4, -0.3, 0.0])
+    ev = StanceEvaluator.from_scenario(flat).evaluate(stance)
+    assert ev.ok, ev.reason
+    data = ev.to_dict()
+    model = flat.robot.model
+    com = pin.centerOfMass(model, model.createData(), ev.q)
+    weight = np.array([0.0, 0.0, -9.81 * pin.computeTotalMass(model)])
+    np.testing.assert_allclose(data["wrench"]["force"], weight, atol=1e-9)
+    np.testing.assert_allclose(data["wrench"]["moment"], np.cross(com, weight), atol=1e-9)
+    assert abs(data["wrench"]["moment"][0]) > 5.0  # o x F_O matters here (0.3 m x 24.5 N)
+    assert data["min_margin"] == ev.min_margin and 0.0 < ev.min_margin <= 1.0
+    assert data["com_margin"] == ev.com_margin and ev.com_margin > 0.1
+
+
+def test_an_unreachable_stance_has_no_force_solution_and_its_json_says_so(flat):
+    """A stance stopped at the IK has feasible False, no forces, min_margin -inf (JSON null)."""
+    stance = _moved_foothold(_start_stance(flat), flat.robot.leg_names[1], [1.0, 0.0, 0.0])
+    for ev in (StanceEvaluator.from_scenario(flat).evaluate(stance),):
+        assert not ev.reachable and not ev.feasible and ev.forces_in_world is None
+        data = ev.to_dict()
+        assert data["min_margin"] is None and data["com_margin"] is None and not data["ok"]
+
+
+def test_the_force_problem_drops_exactly_the_padding_rows(flat):
+    """StanceEvaluation.problem(): a contact's torque rows without its zero padding rows (a leg
+    with fewer limited joints: two rows of foot 0 zero, bound 0), every row of the others, and
+    no rows for a contact with padding only; the problem's contacts carry those rows."""
+    from dataclasses import replace
+
+    ev = StanceEvaluator.from_scenario(flat).evaluate(_start_stance(flat))
+    A, b = np.array(ev.limit_matrices), np.array(ev.limit_bounds)
+    k, m = A.shape[:2]
+    assert m == 6 and np.all(np.any(A != 0.0, axis=2))  # solo12: 3 limited joints a leg
+    A[0, 4:], b[0, 4:] = 0.0, 0.0  # foot 0: four rows and two padding rows
+    A[1], b[1] = 0.0, 0.0  # foot 1: padding only
+    padded = replace(ev, limit_matrices=A, limit_bounds=b)
+    contacts = padded.problem().contacts
+    np.testing.assert_array_equal(contacts[0].limit_matrix, A[0, :4])
+    np.testing.assert_array_equal(contacts[0].limit_bounds, b[0, :4])
+    assert contacts[1].limit_matrix is None and contacts[1].limit_bounds is None
+    for i in range(2, k):
+        np.testing.assert_array_equal(contacts[i].limit_matrix, A[i])
+        np.testing.assert_array_equal(contacts[i].limit_bounds, b[i])
