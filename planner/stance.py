@@ -35,10 +35,11 @@ failure (the later quantities are still filled in when they can be computed):
    on level ground the distance to the support polygon's nearest edge). ``ok`` needs it to be at
    least ``min_com_margin``. Mode ``"exact"`` computes it for every stance with a force solution
    (certified to 1e-4 m); mode ``"capped"`` computes it exactly below ``com_margin_cap`` (default
-   twice ``min_com_margin``, 1 cm when that is 0) and stops at a certified lower bound above it (what a search's cost
-   needs); mode ``"threshold"`` only decides ``>= min_com_margin`` (a closed-form certificate from
-   the stance's forces, else one or two rounds of conic programs, for stances that pass steps
-   1-5), ``com_margin`` is then ``None`` until :meth:`StanceEvaluator.com_margins` computes it.
+   twice ``min_com_margin``, 1 cm when that is 0) and stops at a certified lower bound above it
+   (what a search's cost needs); mode ``"threshold"`` only decides ``>= min_com_margin`` (a
+   closed-form certificate from the stance's forces, else one or two rounds of conic programs,
+   for stances that pass steps 1-5), ``com_margin`` is then ``None`` until
+   :meth:`StanceEvaluator.com_margins` computes it.
 
 The forces are those of the ground on the robot (a supporting foot pushes up, ``n . F > 0``).
 

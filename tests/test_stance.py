@@ -918,6 +918,10 @@ def test_a_tipping_edge_is_a_proof_of_infeasibility_on_tilted_normals():
     for s in np.flatnonzero(edges >= 0):
         problem = ContactProblem.from_arrays(positions[s], normals[s], mu[s], force[s], moment[s])
         assert not solve_exact(problem, opening="angle").feasible, s
+    # a normal is a direction: any length gives the same cones, so the same edges
+    for scale in (0.25, 2.5):
+        scaled = tipping_edges(positions, scale * normals, mu, force, moment)
+        np.testing.assert_array_equal(scaled, edges)
 
 
 def test_footholds_may_be_mappings_and_bad_ones_are_named(flat):
@@ -1280,7 +1284,9 @@ def test_completed_plan_states_fill_only_the_missing_com_margins(flat):
 def _shifted_stance(stance, shift):
     """The same stance moved by ``shift`` (m, world): base and every foothold."""
     shift = np.asarray(shift, dtype=float)
-    pose = robots.BasePose(np.asarray(stance.base_pose.position) + shift, stance.base_pose.quaternion)
+    pose = robots.BasePose(
+        np.asarray(stance.base_pose.position) + shift, stance.base_pose.quaternion
+    )
     contacts = {
         leg: type(f)(
             position=np.asarray(f.position) + shift, normal=f.normal, mu=f.mu, surface=f.surface
@@ -1338,3 +1344,51 @@ def test_the_force_problem_drops_exactly_the_padding_rows(flat):
     for i in range(2, k):
         np.testing.assert_array_equal(contacts[i].limit_matrix, A[i])
         np.testing.assert_array_equal(contacts[i].limit_bounds, b[i])
+
+
+def test_a_foothold_normal_is_a_direction_and_mu_zero_is_allowed(flat):
+    """A foothold's normal of any length above 1e-12 is its direction (a normal (0, 0, 2)
+    evaluates as (0, 0, 1), same forces); length exactly 1e-12 is refused (the rule is
+    length > 1e-12), 2e-12 is kept; mu = 0 (a frictionless foothold) is allowed (mu >= 0)."""
+    from planner.errors import StanceFormatError
+
+    evaluator = StanceEvaluator.from_scenario(flat)
+    stance = _start_stance(flat)
+    maps = {
+        leg: {"position": f.position, "normal": f.normal, "mu": f.mu}
+        for leg, f in stance.contacts.items()
+    }
+    unit = evaluator.evaluate(stance)
+    long = evaluator.evaluate(
+        Stance(stance.base_pose, {leg: {**m, "normal": [0.0, 0.0, 2.0]} for leg, m in maps.items()})
+    )
+    np.testing.assert_array_equal(long.normals, np.tile([0.0, 0.0, 1.0], (len(maps), 1)))
+    assert long.ok and unit.ok
+    np.testing.assert_allclose(long.forces_in_world, unit.forces_in_world, atol=1e-9)
+    leg = next(iter(maps))
+    with pytest.raises(StanceFormatError, match="normal non-zero"):
+        evaluator.evaluate(
+            Stance(stance.base_pose, {**maps, leg: {**maps[leg], "normal": [1e-12, 0.0, 0.0]}})
+        )
+    tiny = evaluator.evaluate(
+        Stance(stance.base_pose, {**maps, leg: {**maps[leg], "normal": [0.0, 0.0, 2e-12]}})
+    )
+    np.testing.assert_array_equal(tiny.normals[0], [0.0, 0.0, 1.0])
+    frictionless = evaluator.evaluate(
+        Stance(stance.base_pose, {**maps, leg: {**maps[leg], "mu": 0.0}})
+    )
+    assert frictionless.mu[0] == 0.0 and np.all(frictionless.mu[1:] == unit.mu[1:])
+
+
+def test_torque_rows_of_no_contact_or_no_limited_joint_have_no_rows():
+    """torque_limit_rows: m = twice the largest number of limited joints of a contact leg, so
+    no contacts give (0, 0, 3) / (0, 0) and legs without a limited joint (inf, 0) give
+    (k, 0, 3) / (k, 0)."""
+    from planner.stance import torque_limit_rows
+
+    A, b = torque_limit_rows(np.zeros(12), np.zeros((0, 3, 12)), [], [])
+    assert A.shape == (0, 0, 3) and b.shape == (0, 0)
+    cols = [np.array([6, 7, 8]), np.array([9, 10, 11])]
+    free = [np.array([np.inf, 0.0, np.inf]), np.array([0.0, 0.0, np.inf])]
+    A, b = torque_limit_rows(np.ones(12), np.ones((2, 3, 12)), cols, free)
+    assert A.shape == (2, 0, 3) and b.shape == (2, 0)
