@@ -76,7 +76,7 @@ ROUND_OFF = 1e-11
 #: Newton iterations per working set.
 NEWTON_ITER = 12
 #: Sub-stances (smallest s*_S first) the active-set Newton starts from before it gives up.
-START_TRIES = 1
+START_TRIES = 3
 _INF = math.inf
 
 
