@@ -34,6 +34,12 @@ contacts. So:
    (v_n / (|v| q)) p p^T, e = -v / |v|, p = n x t_hat, q = |v_t|). A negative N_i drops contact
    i, a violated inactive cone adds its contact (up to 5 active, the generic maximum), each
    change restarts Newton from the last point.
+3. **Every sub-stance infeasible, none separating every contact**: the nearest point of the
+   real cones' wrench cone to -w (the stance is infeasible iff it is not -w itself), by the same
+   Newton with t replaced by the distance: ``sum N_i A_i d_i(y) + w = t y``,
+   room_i(y) = phi_i (i in W), |y| = 1 (then y . w = t > 0 and y separates), from a sub-stance's
+   separating wrench with W = its contacts plus the one whose real dual cone it violates most;
+   the first iterate that passes the strict separating test over all contacts is the answer.
 
 Everything is checked in the problem's units before it is returned (the closed-form tests of
 :func:`forcedist.exact.verify_certificate`, by :mod:`forcedist.interior_scalar`'s checks:
@@ -54,7 +60,15 @@ from typing import Any
 import numpy as np
 
 from forcedist.exact_scalar import solve_scalar
-from forcedist.interior_scalar import _check_bound, _lu, _lu_solve, _optimal, _setup, _upper
+from forcedist.interior_scalar import (
+    _check_bound,
+    _lu,
+    _lu_solve,
+    _optimal,
+    _setup,
+    _to_original,
+    _upper,
+)
 from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
 from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
@@ -109,7 +123,7 @@ def solve_dual_scalar(problem: ContactProblem, opening: str = "angle") -> ForceD
     moment = problem.moment.tolist()
     zeros = [0.0] * k
     nones = [None] * k
-    feasible = []
+    feasible, separating = [], []
     for tri in combinations(range(k), 3):
         sol = solve_scalar(
             [pos[i] for i in tri],
@@ -126,6 +140,7 @@ def solve_dual_scalar(problem: ContactProblem, opening: str = "angle") -> ForceD
             y = list(sol.dual_wrench)
             if _check_bound(problem, y, zeros, nones, opening, strict=True) == _INF:
                 return _separated(problem, y, opening)
+            separating.append((tri, y))
             continue
         if sol.kind != "kkt":
             continue  # s* = 0 of a sub-stance: solve_exact's s* = 0 test covers the stance
@@ -140,6 +155,13 @@ def solve_dual_scalar(problem: ContactProblem, opening: str = "angle") -> ForceD
     feasible.sort(key=lambda c: c[0])
     for best in feasible[:START_TRIES]:
         result = _grow(problem, opening, best)
+        if result is not None:
+            return result
+    if feasible:
+        return None
+    # every sub-stance infeasible and none separates every contact: the nearest-point Newton
+    for tri, y in separating[:START_TRIES]:
+        result = _separate(problem, opening, tri, y)
         if result is not None:
             return result
     return None
@@ -232,14 +254,21 @@ def _v(Bi, y):
     return a0, a1, a2
 
 
-def _newton(st, y, t, W, N, max_iter=None, tol=1e-13):
+def _newton(st, y, t, W, N, max_iter=None, tol=1e-13, separate=None):
     """Newton on the square system of the module docstring for the working set W from
     (y, t, N_W), backtracking on the residual with 0 < t <= t_max. Returns (y, t, N,
-    converged)."""
+    converged).
+
+    ``separate`` (a callable of y returning True when y is a separating wrench): the system of
+    the nearest point of the real cones' wrench cone to -w instead, ``sum N_i A_i d_i(y) + w =
+    t y`` (t = y . w > 0 the distance), room_i(y) = phi_i, |y| = 1; it stops at the first
+    iterate that ``separate`` accepts (converged = True) and ignores the tolerance."""
     a = len(W)
     n = 7 + a
     w = st.w
     for _it in range(NEWTON_ITER if max_iter is None else max_iter):
+        if separate is not None and separate(y):
+            return y, t, N, True
         K = [[0.0] * n for _ in range(n)]
         rhs = [0.0] * n
         res = list(w)
@@ -255,7 +284,7 @@ def _newton(st, y, t, W, N, max_iter=None, tol=1e-13):
             d0, d1, d2 = q / rr, -vn / rr * t1, -vn / rr * t2
             e0, e1, e2 = -vn / rr, -q / rr * t1, -q / rr * t2
             room = math.atan2(vn, q)
-            rho, drho = _rho(st, i, t)
+            rho, drho = _rho(st, i, t) if separate is None else (st.phi[i], 0.0)
             Nj = N[j]
             col, row = 7 + j, 6 + j
             bd, be, bp = [0.0] * 6, [0.0] * 6, [0.0] * 6
@@ -283,9 +312,14 @@ def _newton(st, y, t, W, N, max_iter=None, tol=1e-13):
         for r in range(6):
             K[n - 1][r] = y[r]
             rhs[r] = -w[r]  # the N columns carry N itself; the y block uses the current N
+            if separate is not None:
+                # - t y: the t column carries t itself, the y block gets - t I
+                res[r] -= t * y[r]
+                K[r][6] = -y[r]
+                K[r][r] -= t
         worst = max(worst, max(abs(c) for c in res))
         if worst <= tol:
-            return y, t, N, True
+            return y, t, N, True if separate is None else separate(y)
         fac = _lu(K)
         if fac is None:
             return y, t, N, False
@@ -296,23 +330,26 @@ def _newton(st, y, t, W, N, max_iter=None, tol=1e-13):
             yn = [y[r] + alpha * x[r] for r in range(6)]
             size = math.sqrt(sum(c * c for c in yn))
             yn = [c / size for c in yn]
-            tn = t + alpha * x[6]
+            tn = t + alpha * (x[6] if separate is None else x[6] - t)
             Nn = [N[j] + alpha * (x[7 + j] - N[j]) for j in range(a)]
-            if 0.0 < tn <= st.t_max:
-                rn = _residual(st, yn, tn, W, Nn)
+            if 0.0 < tn <= (st.t_max if separate is None else _INF):
+                rn = _residual(st, yn, tn, W, Nn, separate is not None)
                 if rn <= (1.0 - 1e-4 * alpha) * worst:
                     break
             alpha *= 0.5
         else:
             # no decrease: at round-off (the caller's checks in the problem's units decide)
-            return y, t, N, worst <= ROUND_OFF
+            return y, t, N, worst <= ROUND_OFF and separate is None
         y, t, N = yn, tn, Nn
+    if separate is not None:
+        return y, t, N, separate(y)
     return y, t, N, _residual(st, y, t, W, N) <= ROUND_OFF
 
 
-def _residual(st, y, t, W, N) -> float:
-    """max |residual| of the square system at (y, t, N_W)."""
-    res = list(st.w)
+def _residual(st, y, t, W, N, separate=False) -> float:
+    """max |residual| of the square system at (y, t, N_W) (``separate``: of the nearest-point
+    system, t the distance)."""
+    res = [st.w[r] - (t * y[r] if separate else 0.0) for r in range(6)]
     worst = 0.0
     for j, i in enumerate(W):
         Bi = st.B[i]
@@ -326,7 +363,8 @@ def _residual(st, y, t, W, N) -> float:
         for r in range(6):
             br = Bi[r]
             res[r] += Nj * (br[0] * d0 + br[1] * d1 + br[2] * d2)
-        worst = max(worst, abs(math.atan2(vn, q) - _rho(st, i, t)[0]))
+        rho = st.phi[i] if separate else _rho(st, i, t)[0]
+        worst = max(worst, abs(math.atan2(vn, q) - rho))
     return max(worst, max(abs(c) for c in res))
 
 
@@ -380,6 +418,55 @@ def _grow(problem, opening, best) -> ForceDistribution | None:
             W.remove(low)
         if N[low] < -1e-12:
             return None
+    return None
+
+
+def _scaled_wrench(y_o, units):
+    """A dual wrench of the problem's units in the scaled units of :func:`_setup` (unit
+    length; the inverse of :func:`forcedist.interior_scalar._to_original` up to scale)."""
+    (cx, cy, cz), length, _load, _rows = units
+    y = [
+        y_o[0] - (cy * y_o[5] - cz * y_o[4]),
+        y_o[1] - (cz * y_o[3] - cx * y_o[5]),
+        y_o[2] - (cx * y_o[4] - cy * y_o[3]),
+    ] + [a * length for a in y_o[3:]]
+    size = math.sqrt(sum(c * c for c in y))
+    return [c / size for c in y]
+
+
+def _separate(problem, opening, tri, y_o) -> ForceDistribution | None:
+    """Step 3 of the module docstring: from the separating wrench of the sub-stance ``tri``
+    (in the problem's units), the nearest-point Newton on ``tri`` plus the contacts whose real
+    dual cones it violates most (one at a time), stopped at the first wrench that passes the
+    strict separating test over all contacts."""
+    st, units = _setup(problem, opening == "angle")
+    k = st.k
+    zeros, nones = [0.0] * k, [None] * k
+
+    def separates(y):
+        y_p = _to_original(y, units)
+        return _check_bound(problem, y_p, zeros, nones, opening, strict=True) == _INF
+
+    y = _scaled_wrench(y_o, units)
+    W = sorted(tri)
+    N = {i: 0.0 for i in W}
+    for _round in range(MAX_ACTIVE - 3):
+        gap, worst = 0.0, -1
+        for i in range(k):
+            if i not in N:
+                vn, v1, v2 = _v(st.B[i], y)
+                g = math.atan2(vn, math.sqrt(v1 * v1 + v2 * v2)) - st.phi[i]
+                if g < gap:
+                    gap, worst = g, i
+        if worst < 0:
+            break
+        N[worst] = 0.0
+        W = sorted([*W, worst])
+        nu = max(sum(y[r] * st.w[r] for r in range(6)), 1e-12)
+        y, _nu, Nw, ok = _newton(st, y, nu, W, [N[i] for i in W], separate=separates)
+        if ok:
+            return _separated(problem, _to_original(y, units), opening)
+        N = dict(zip(W, Nw, strict=True))
     return None
 
 

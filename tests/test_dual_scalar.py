@@ -112,6 +112,32 @@ def test_infeasible_stances_get_a_separating_wrench():
     assert found >= 6
 
 
+def test_infeasible_stances_no_sub_stance_separates():
+    """Infeasible stances whose sub-stances' separating wrenches each fail at some other contact
+    are decided by the nearest-point Newton (step 3): a wrench that separates every contact."""
+    import forcedist.dual_scalar as kernel
+
+    found = 0
+    for problem in problems(hard(120, 4, 1421)):
+        sub_only = kernel.START_TRIES
+        try:
+            kernel.START_TRIES = 0  # no Newton: step 1 alone
+            first = solve_dual_scalar(problem)
+        finally:
+            kernel.START_TRIES = sub_only
+        if first is not None:
+            continue
+        result = solve_dual_scalar(problem)
+        if result is None or result.feasible:
+            continue
+        found += 1
+        y = np.asarray(result.extras["certificate"]["dual_wrench"])
+        assert lower_bound(problem, y) == np.inf and float(y @ problem.wrench) > 0.0
+        assert verify_certificate(problem, result)
+        assert oracle_s_star(problem) is None
+    assert found >= 3
+
+
 def test_both_steps_answer():
     """Optima with three loaded contacts (a sub-stance proves it, step 1) and with more (the
     active-set Newton, step 2) both occur, and the unloaded forces are exactly zero."""
