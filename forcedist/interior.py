@@ -39,8 +39,13 @@ Method:
 3. The interior point method (per fixed t): Mehrotra's predictor-corrector on the KKT system,
    Nesterov-Todd scaling of every cone block, the per-contact 3 x 3 blocks
    ``H_i = D W_i^2 D + G_i^T diag(zeta_i / s_i) G_i`` (D = diag(c_i, 1, 1)) eliminated in closed
-   form, one 7 x 7 system in (dy, d delta) per stance and iteration, two rounds of iterative
-   refinement. An iteration costs O(k) per stance plus that solve, whatever the batch size.
+   form, one 7 x 7 system in (dy, d delta) per stance and iteration (two rounds of iterative
+   refinement in extended precision). An iteration costs O(k) per stance plus that solve,
+   whatever the batch size: the stances in the middle of a solve are held with the stance axis
+   last (:class:`_Stack`) and stepped together, each stance at its own t and its own iteration
+   of its own solve (:class:`_Pool`), so that no stance waits for the slowest solve of a round;
+   a stance's arithmetic does not depend on the batch it is in (the same bits alone or among
+   thousands).
 
 Result (scaled units inside, the problem's units out): the optimal forces (projected onto
 exact equilibrium, inside the cones at U(f) and inside the limits) with U(f); the dual of the
@@ -103,6 +108,9 @@ POLISH_STALLS = 3
 #: dual cones of the wider cones lie strictly inside the real ones. Only the sign of the
 #: answer is used: the wrench is certified against the real cones (``_farkas``).
 WIDEN_SEPARATE = 1.001
+#: The outer step (verdicts, bracket, next t) runs on the stances whose solve ended once they are
+#: this share of the stances still in a solve (or when none is left).
+OUTER_BATCH = 0.2
 
 
 class InteriorSolution(NamedTuple):
@@ -137,7 +145,7 @@ class InteriorSolution(NamedTuple):
     exact: np.ndarray
 
 
-# -- cone algebra (Q^3 blocks, last axis) ---------------------------------------------------------
+# -- frames, openings, small dense solves ----------------------------------------------------------
 
 
 def _frames(normals):
@@ -161,115 +169,6 @@ def _opening(t, phi, mu, P, angle):
         c = mu * frac
         c1 = mu / P
     return c, np.where(tt >= P, 0.0, c1)
-
-
-def _nt_scaling(x, z):
-    """Nesterov-Todd scaling of Q^3 blocks: W symmetric with W^2 x = z (as in ECOS:
-    W = beta [[w0, w1^T], [w1, I + w1 w1^T / (1 + w0)]]), its inverse, lam = W x = W^-1 z."""
-    xn = np.sqrt(np.maximum(x[..., 0] ** 2 - x[..., 1] ** 2 - x[..., 2] ** 2, 1e-300))
-    zn = np.sqrt(np.maximum(z[..., 0] ** 2 - z[..., 1] ** 2 - z[..., 2] ** 2, 1e-300))
-    xb = x / xn[..., None]
-    zb = z / zn[..., None]
-    gamma = np.sqrt(np.maximum(0.5 * (1.0 + _dot3(xb, zb)), 1e-300))
-    wb = zb.copy()
-    wb[..., 0] += xb[..., 0]
-    wb[..., 1:] -= xb[..., 1:]
-    wb /= 2.0 * gamma[..., None]
-    beta = np.sqrt(zn / xn)
-    w0 = wb[..., 0]
-    w1 = wb[..., 1:]
-    W = np.empty((*x.shape, 3))
-    W[..., 0, 0] = w0
-    W[..., 0, 1:] = w1
-    W[..., 1:, 0] = w1
-    W[..., 1:, 1:] = w1[..., :, None] * w1[..., None, :] / (1.0 + w0)[..., None, None]
-    W[..., 1, 1] += 1.0
-    W[..., 2, 2] += 1.0
-    Winv = W.copy()
-    Winv[..., 0, 1:] *= -1.0
-    Winv[..., 1:, 0] *= -1.0
-    Winv /= beta[..., None, None]
-    W *= beta[..., None, None]
-    return W, Winv, np.einsum("...ij,...j->...i", W, x)
-
-
-def _dot3(a, b):
-    """a . b over the last axis of length 3, summed in numpy's order ((a0 b0 + a1 b1) + a2 b2)
-    without a reduction over a short strided axis."""
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
-
-
-def _jordan(a, b):
-    """a o b = (a . b, a0 b1 + b0 a1)."""
-    out = a[..., 0:1] * b + b[..., 0:1] * a
-    out[..., 0] = _dot3(a, b)
-    return out
-
-
-def _arrow_solve(lam, r):
-    """d with lam o d = r."""
-    l0 = lam[..., 0]
-    l1 = lam[..., 1:]
-    la, lb = lam[..., 1], lam[..., 2]
-    det = np.maximum(l0 * l0 - (la * la + lb * lb), 1e-300)
-    d = np.empty(r.shape, dtype=np.result_type(lam, r))
-    d0 = (l0 * r[..., 0] - (la * r[..., 1] + lb * r[..., 2])) / det
-    d[..., 0] = d0
-    d[..., 1:] = (r[..., 1:] - l1 * d0[..., None]) / l0[..., None]
-    return d
-
-
-def _cone_step(x, dx):
-    """Largest alpha (<= 1e30) with x + alpha dx in Q^3, per block (the roots of
-    |x0 + a dx0|^2 = |x1 + a dx1|^2: a alpha^2 + b alpha + c = 0, and the apex x0 + alpha dx0 = 0).
-    Called under the caller's ``np.errstate(all="ignore")`` (divisions by zero give inf/NaN,
-    replaced by 1e30)."""
-    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
-    d0, d1, d2 = dx[..., 0], dx[..., 1], dx[..., 2]
-    a = d0 * d0 - d1 * d1 - d2 * d2
-    b = 2.0 * (x0 * d0 - x1 * d1 - x2 * d2)
-    c = x0 * x0 - x1 * x1 - x2 * x2
-    disc = b * b - 4.0 * a * c
-    sq = np.sqrt(np.maximum(disc, 0.0))
-    big = 1e30
-    two_a = 2.0 * a
-    r_minus = (-b - sq) / two_a
-    r_plus = (-b + sq) / two_a
-    lin = np.where(b < 0, -c / b, big)
-    apex = np.where(d0 < 0, -x0 / d0, big)
-    roots = np.minimum(np.where(r_minus > 0, r_minus, big), np.where(r_plus > 0, r_plus, big))
-    alpha = np.where(np.abs(a) > 1e-300, roots, lin)
-    alpha = np.where((disc < 0) | ~np.isfinite(alpha), big, alpha)
-    return np.minimum(alpha, apex)
-
-
-def _pos_step(s, ds):
-    """Largest alpha (<= 1e30) with s + alpha ds >= 0 (under the caller's ``np.errstate``)."""
-    return np.where(ds < 0, -s / ds, 1e30)
-
-
-def _Bt(Bf, y):
-    """B_i^T y for every contact: (M, k, 3) from Bf (M, 6, 3k) and y (M, 6)."""
-    M = y.shape[0]
-    return np.matmul(y[:, None, :], Bf)[:, 0, :].reshape(M, -1, 3)
-
-
-def _Bsum(Bf, u):
-    """sum_i B_i u_i: (M, 6) from Bf (M, 6, 3k) and u (M, k, 3)."""
-    M = u.shape[0]
-    return np.matmul(Bf, u.reshape(M, -1, 1))[..., 0]
-
-
-def _Gt(G, zeta):
-    """G_i^T zeta_i (M, k, 3) of rows G (M, k, m, 3)."""
-    if G.shape[2] == 1:
-        return G[:, :, 0, :] * zeta
-    return np.matmul(zeta[:, :, None, :], G)[:, :, 0, :]
-
-
-def _Gu(G, u):
-    """G_i u_i (M, k, m)."""
-    return np.matmul(G, u[..., None])[..., 0]
 
 
 try:  # numpy's stacked LU solve without its raise on a singular block (numpy >= 1.8)
@@ -340,28 +239,6 @@ def _solve_small(K, rhs):
     return x
 
 
-def _sym3_inverse(H):
-    """Inverse of symmetric 3 x 3 blocks by the adjugate."""
-    a, b, c = H[..., 0, 0], H[..., 0, 1], H[..., 0, 2]
-    d, e, f = H[..., 1, 1], H[..., 1, 2], H[..., 2, 2]
-    A = d * f - e * e
-    B = c * e - b * f
-    C = b * e - c * d
-    D = a * f - c * c
-    E = b * c - a * e
-    F = a * d - b * b
-    det = a * A + b * B + c * C
-    inv = np.empty(H.shape, dtype=H.dtype)
-    inv[..., 0, 0] = A
-    inv[..., 0, 1] = inv[..., 1, 0] = B
-    inv[..., 0, 2] = inv[..., 2, 0] = C
-    inv[..., 1, 1] = D
-    inv[..., 1, 2] = inv[..., 2, 1] = E
-    inv[..., 2, 2] = F
-    inv /= det[..., None, None]
-    return inv
-
-
 # -- the stances ----------------------------------------------------------------------------------
 
 
@@ -399,12 +276,6 @@ class _Point(NamedTuple):
         return _Point(*(a[idx] for a in self))
 
 
-def _cone_x(u, delta, c, cab, kappa):
-    x = u.copy()
-    x[..., 0] = c * u[..., 0] - delta[:, None] * kappa
-    return np.where(cab[..., None], x * _E0, x)
-
-
 def _start(geo: _Geometry, t, c) -> _Point:
     """Equal normal forces, delta keeping them inside, unit cone multipliers."""
     M, k = geo.mu.shape
@@ -436,319 +307,612 @@ def _inner(
     widen: float = 1.0,
 ):
     """Interior point iterations on the phase-one SOCP at t (module docstring, step 3), all
-    stances of ``geo`` at once. Returns the final point, converged (M,) and iterations (M,).
-    ``sharp``: a stance may stop once the sign of delta is known (see :func:`_ipm_step`);
-    ``widen``: every friction cone's c_i(t) multiplied by it (the separating-wrench retry of
+    stances of ``geo`` at once (:class:`_Pool`), ``ext`` (M,) bool: these in extended
+    precision. Returns the final point, converged (M,) and iterations (M,). ``sharp``: a stance
+    may stop once the sign of delta is known (see :func:`_step_stack`); ``widen``: every
+    friction cone's c_i(t) multiplied by it (the separating-wrench retry of
     :func:`solve_interior`)."""
     M = geo.mu.shape[0]
-    cab = ~geo.friction
-    c, c1 = _opening(t, geo.phi, geo.mu, geo.P, angle)
-    c = np.where(geo.friction, c * widen if widen != 1.0 else c, 1.0)
+    out = _Point(*(np.array(a, dtype=np.float64) for a in pt))
     conv = np.zeros(M, dtype=bool)
     iters = np.zeros(M, dtype=int)
-    idx = np.arange(M)
-    # extended precision (x87 80-bit on x86-64) where asked: near the optimum the cone scalings
-    # span many decades and float64 steps lose the last digits a verdict needs
-    if ext is not None and np.any(ext):
-        return _inner_split(geo, t, pt, angle, tol, max_iter, kappa, ext, sharp, widen)
-    # the working set: its data taken once, again only when stances leave it
-    g, c_w, cab_w, k_w = geo, c, cab, np.asarray(kappa)
-    p = _Point(*(a.copy() for a in pt))
-    out = _Point(*(a.copy() for a in pt))
-    for _it in range(max_iter):
-        if idx.size == 0:
-            break
-        new, ok, failed = _ipm_step(g, c_w, p, cab_w, tol, k_w, sharp)
-        iters[idx] += 1
-        conv[idx[ok]] = True
-        leave = ok | failed
-        if np.any(leave):
-            for a, b in zip(out, new, strict=True):
-                a[idx[leave]] = b[leave]
-            keep = ~leave
-            idx = idx[keep]
-            g, c_w, cab_w, k_w = g.take(keep), c_w[keep], cab_w[keep], k_w[keep]
-            p = _Point(*(a[keep] for a in new))
-        else:
-            p = new
-    for a, b in zip(out, p, strict=True):
-        a[idx] = b
-    del c1
-    return _Point(*(a.astype(np.float64) for a in out)), conv, iters
-
-
-def _inner_split(geo, t, pt, angle, tol, max_iter, kappa, ext, sharp=True, widen=1.0):
-    """:func:`_inner` with the stances ``ext`` in extended precision, the others in float64."""
-    M = geo.mu.shape[0]
-    out = _Point(*(np.array(a) for a in pt))
-    conv = np.zeros(M, dtype=bool)
-    iters = np.zeros(M, dtype=int)
-    for mask, dtype in ((~ext, np.float64), (ext, np.longdouble)):
-        if not np.any(mask):
-            continue
-        g = geo.take(mask)
-        g = _Geometry(*(a.astype(dtype) if a.dtype.kind == "f" else a for a in g))
-        p = _Point(*(a.astype(dtype) for a in pt.take(mask)))
-        res, cv, it = _inner(
-            g,
-            t[mask].astype(dtype),
-            p,
-            angle,
-            tol,
-            max_iter,
-            np.asarray(kappa)[mask].astype(dtype),
-            sharp=sharp,
-            widen=widen,
-        )
-        for a, b in zip(out, res, strict=True):
-            a[mask] = b
-        conv[mask] = cv
-        iters[mask] = it
+    pool = _Pool(geo, angle, tol, sharp, widen)
+    pool.enter(np.arange(M), t, pt, np.asarray(kappa), ext, max_iter)
+    while pool.size:
+        rows, p, cv, it = pool.advance()
+        for a, b in zip(out, p, strict=True):
+            a[rows] = b
+        conv[rows] = cv
+        iters[rows] = it
     return out, conv, iters
 
 
-def _no_cables(v, cab, any_cab):
-    """v with the tangential components of cable blocks (cab) zeroed; v itself without cables."""
-    return np.where(cab[..., None], v * _E0, v) if any_cab else v
+class _WorkingSet:
+    """Stances in the middle of a phase-one solve, in one dtype and the stacked layout, with
+    the iterations each has taken in its solve and may take."""
+
+    def __init__(self):
+        self.idx = np.zeros(0, dtype=int)
+        self.used = np.zeros(0, dtype=int)
+        self.cap = np.zeros(0, dtype=int)
+        self.g: _Stack | None = None
+        self.p: _StackPoint | None = None
+
+    def add(self, rows, g: _Stack, p: _StackPoint, cap: int):
+        if self.g is None or self.idx.size == 0:
+            self.g, self.p = g, p
+        else:
+            join = lambda old, new: (  # noqa: E731
+                np.concatenate([a, b], axis=-1) for a, b in zip(old, new, strict=True)
+            )
+            self.g, self.p = _Stack(*join(self.g, g)), _StackPoint(*join(self.p, p))
+        self.idx = np.concatenate([self.idx, rows])
+        self.used = np.concatenate([self.used, np.zeros(rows.size, dtype=int)])
+        self.cap = np.concatenate([self.cap, np.full(rows.size, cap)])
+
+    def step(self, tol, sharp):
+        """One interior point step of every stance; returns the stances whose solve ended:
+        (rows, their points (stacked), converged, iterations of the solve).
+
+        """
+        new, ok, failed = _step_stack(self.g, self.p, tol, sharp)
+        self.used += 1
+        leave = ok | failed | (self.used >= self.cap)
+        ended = (self.idx[leave], new.take(leave), ok[leave], self.used[leave])
+        if leave.any():
+            keep = ~leave
+            self.idx, self.used, self.cap = self.idx[keep], self.used[keep], self.cap[keep]
+            self.g, self.p = self.g.take(keep), new.take(keep)
+        else:
+            self.p = new
+        return ended
 
 
-def _ipm_step(g: _Geometry, c, p: _Point, cab, tol, kappa, sharp=True, _rest=False):
-    """One Mehrotra predictor-corrector step; returns (point, converged before it, failed).
-    ``sharp``: a stance also counts as converged once the sign of delta is known to 20%.
-    (``_rest``: the call for the stances that did not converge, which computes their step even
-    where one of them converged by round-off in the second residual evaluation.)
-    (Written for small k: few numpy calls per step, the array methods rather than the
-    module-level reductions; called under ``np.errstate(all="ignore")``.)"""
-    M, k = c.shape
-    u, delta, y, z, s, zeta = p
-    G, b, rho, B = g.G, g.b, g.rho, g.B
+class _Pool:
+    """The stances of :func:`solve_interior` in the middle of a phase-one solve: a float64 and
+    an extended-precision :class:`_WorkingSet` (x87 80-bit on x86-64: near the optimum the cone
+    scalings span many decades and float64 steps lose the last digits a verdict needs)."""
+
+    def __init__(self, geo: _Geometry, angle: bool, tol: float, sharp=True, widen=1.0):
+        self.geo, self.angle, self.tol, self.sharp, self.widen = geo, angle, tol, sharp, widen
+        self.sets = {np.dtype(np.float64): _WorkingSet(), np.dtype(np.longdouble): _WorkingSet()}
+
+    @property
+    def size(self) -> int:
+        return sum(ws.idx.size for ws in self.sets.values())
+
+    def enter(self, rows, t, pt: _Point, kappa, ext, cap: int):
+        """Stances ``rows`` (with t, start point, kappa of those rows) start a solve of at most
+        ``cap`` iterations; ``ext`` (bool per row or None): in extended precision."""
+        ext = np.zeros(rows.size, dtype=bool) if ext is None else ext
+        for mask, dtype in ((~ext, np.float64), (ext, np.longdouble)):
+            if not np.any(mask):
+                continue
+            g = self.geo.take(rows[mask])
+            if dtype != np.float64:
+                g = _Geometry(*(a.astype(dtype) if a.dtype.kind == "f" else a for a in g))
+            tm = np.asarray(t)[mask].astype(dtype)
+            c = _opening(tm, g.phi, g.mu, g.P, self.angle)[0]
+            c = np.where(g.friction, c * self.widen if self.widen != 1.0 else c, 1.0)
+            kap = np.asarray(kappa)[mask].astype(dtype)
+            point = _Point(*(np.asarray(a)[mask].astype(dtype) for a in pt))
+            self.sets[np.dtype(dtype)].add(
+                rows[mask], _stack(g, c, kap, ~g.friction), _stack_point(point), cap
+            )
+
+    def advance(self):
+        """One interior point step of every stance in the pool; returns the stances whose solve
+        ended: rows, their points (:class:`_Point`, float64), converged, iterations."""
+        parts = [ws.step(self.tol, self.sharp) for ws in self.sets.values() if ws.idx.size]
+        rows = np.concatenate([r for r, *_ in parts])
+        points = [_unstack_point(p) for _r, p, *_ in parts]
+        point = _Point(
+            *(np.concatenate([a.astype(np.float64) for a in f]) for f in zip(*points, strict=True))
+        )
+        conv = np.concatenate([cv for _r, _p, cv, _it in parts])
+        its = np.concatenate([it for *_, it in parts])
+        return rows, point, conv, its
+
+
+# -- the interior point step in structure-of-arrays form -------------------------------------------
+#
+# The working set of :func:`_inner` is held with the stance axis last and the components first:
+# a contact's 3-vector is (3, k, M), a 3 x 3 block (3, 3, k, M), a row quantity (m, k, M), a
+# stance's 6-vector (6, M). Every elementwise operation then runs over contiguous memory and the
+# sums over contacts are sums over a leading axis (numpy reduces a short last axis row by row,
+# ~10x slower); the 7 x 7 system of a step is assembled once and solved by LAPACK's LU for
+# each right-hand side.
+
+
+class _Stack(NamedTuple):
+    """:class:`_Geometry` of the working set, stance axis last (see above)."""
+
+    B: np.ndarray  # (6, 3, k, M) B_i[r, a]
+    G: np.ndarray  # (m, 3, k, M)
+    b: np.ndarray  # (m, k, M)
+    rho: np.ndarray  # (m, k, M)
+    w: np.ndarray  # (6, M)
+    c: np.ndarray  # (k, M) c_i(t) (1 for a cable)
+    kappa: np.ndarray  # (k, M)
+    cab: np.ndarray  # (k, M) bool
+
+    def take(self, idx) -> _Stack:
+        idx = _indices(idx)
+        return _Stack(*(_take(a, idx) for a in self))
+
+
+class _StackPoint(NamedTuple):
+    """:class:`_Point` of the working set, stance axis last."""
+
+    u: np.ndarray  # (3, k, M)
+    delta: np.ndarray  # (M,)
+    y: np.ndarray  # (6, M)
+    z: np.ndarray  # (3, k, M)
+    s: np.ndarray  # (m, k, M)
+    zeta: np.ndarray  # (m, k, M)
+
+    def take(self, idx) -> _StackPoint:
+        idx = _indices(idx)
+        return _StackPoint(*(_take(a, idx) for a in self))
+
+
+def _take(a, idx):
+    """The stances ``idx`` of a stacked array, C-contiguous (``a[..., idx]`` is not, and numpy
+    would then sum its leading axes pairwise: a stance's arithmetic must not depend on its
+    batch)."""
+    return np.take(a, idx, axis=-1)
+
+
+def _indices(idx):
+    """Stance indices of a boolean mask or of indices (for :func:`_take`)."""
+    idx = np.asarray(idx)
+    return np.flatnonzero(idx) if idx.dtype == bool else idx
+
+
+def _stack(g: _Geometry, c, kappa, cab) -> _Stack:
+    """The working set's data with the stance axis last."""
+    return _Stack(
+        np.ascontiguousarray(np.transpose(g.B, (2, 3, 1, 0))),
+        np.ascontiguousarray(np.transpose(g.G, (2, 3, 1, 0))),
+        np.ascontiguousarray(np.transpose(g.b, (2, 1, 0))),
+        np.ascontiguousarray(np.transpose(g.rho, (2, 1, 0))),
+        np.ascontiguousarray(g.w.T),
+        np.ascontiguousarray(c.T),
+        np.ascontiguousarray(kappa.T),
+        np.ascontiguousarray(cab.T),
+    )
+
+
+def _stack_point(p: _Point) -> _StackPoint:
+    t3 = (2, 1, 0)
+    return _StackPoint(
+        np.ascontiguousarray(np.transpose(p.u, t3)),
+        p.delta.copy(),
+        np.ascontiguousarray(p.y.T),
+        np.ascontiguousarray(np.transpose(p.z, t3)),
+        np.ascontiguousarray(np.transpose(p.s, t3)),
+        np.ascontiguousarray(np.transpose(p.zeta, t3)),
+    )
+
+
+def _unstack_point(p: _StackPoint) -> _Point:
+    t3 = (2, 1, 0)
+    return _Point(
+        np.ascontiguousarray(np.transpose(p.u, t3)),
+        p.delta.copy(),
+        np.ascontiguousarray(p.y.T),
+        np.ascontiguousarray(np.transpose(p.z, t3)),
+        np.ascontiguousarray(np.transpose(p.s, t3)),
+        np.ascontiguousarray(np.transpose(p.zeta, t3)),
+    )
+
+
+def _sum_rows(a):
+    """Sum of (m, k, M) over the rows and contacts: (M,)."""
+    return a.reshape(-1, a.shape[-1]).sum(axis=0)
+
+
+def _max_rows(a):
+    """Largest entry of (m, k, M) over the rows and contacts: (M,)."""
+    return a.reshape(-1, a.shape[-1]).max(axis=0)
+
+
+def _min_rows(a):
+    """Smallest entry of (m, k, M) over the rows and contacts: (M,)."""
+    return a.reshape(-1, a.shape[-1]).min(axis=0)
+
+
+def _bt_stack(B, y):
+    """B_i^T y (3, k, M) of B (6, 3, k, M), y (6, M)."""
+    out = B[0] * y[0]
+    for r in range(1, B.shape[0]):
+        out += B[r] * y[r]
+    return out
+
+
+def _bsum_stack(B, u):
+    """sum_i B_i u_i (6, M) of B (6, 3, k, M), u (3, k, M)."""
+    return (B[:, 0] * u[0] + B[:, 1] * u[1] + B[:, 2] * u[2]).sum(axis=1)
+
+
+def _gt_stack(G, zeta):
+    """G_i^T zeta_i (3, k, M) of rows G (m, 3, k, M), zeta (m, k, M)."""
+    if G.shape[0] == 1:
+        return G[0] * zeta[0][None]
+    out = G[0] * zeta[0]
+    for j in range(1, G.shape[0]):
+        out += G[j] * zeta[j]
+    return out
+
+
+def _gu_stack(G, u):
+    """G_i u_i (m, k, M) of rows G (m, 3, k, M), u (3, k, M)."""
+    return G[:, 0] * u[0] + G[:, 1] * u[1] + G[:, 2] * u[2]
+
+
+def _matvec(A, v):
+    """A_i v_i (3, k, M) of blocks A (3, 3, k, M) and v (3, k, M)."""
+    return A[:, 0] * v[0] + A[:, 1] * v[1] + A[:, 2] * v[2]
+
+
+def _jordan_stack(a, b):
+    """a o b = (a . b, a0 b1 + b0 a1) of (3, k, M) blocks."""
+    out = a[0] * b + b[0] * a
+    out[0] = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    return out
+
+
+def _cone_step_stack(x, dx):
+    """Largest alpha (<= 1e30) with x + alpha dx in Q^3, per block of (3, n, M) blocks: (n, M)
+    (the roots of |x0 + a dx0|^2 = |x1 + a dx1|^2: a alpha^2 + b alpha + c = 0, and the apex
+    x0 + alpha dx0 = 0). Called under the caller's ``np.errstate(all="ignore")`` (divisions by
+    zero give inf/NaN, replaced by 1e30)."""
+    x0, x1, x2 = x
+    d0, d1, d2 = dx
+    a = d0 * d0 - d1 * d1 - d2 * d2
+    b = 2.0 * (x0 * d0 - x1 * d1 - x2 * d2)
+    c = x0 * x0 - x1 * x1 - x2 * x2
+    disc = b * b - 4.0 * a * c
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    big = 1e30
+    two_a = 2.0 * a
+    r_minus = (-b - sq) / two_a
+    r_plus = (-b + sq) / two_a
+    lin = np.where(b < 0, -c / b, big)
+    apex = np.where(d0 < 0, -x0 / d0, big)
+    roots = np.minimum(np.where(r_minus > 0, r_minus, big), np.where(r_plus > 0, r_plus, big))
+    alpha = np.where(np.abs(a) > 1e-300, roots, lin)
+    alpha = np.where((disc < 0) | ~np.isfinite(alpha), big, alpha)
+    return np.minimum(alpha, apex)
+
+
+class _StepCtx(NamedTuple):
+    """One step's factored system (:func:`_step_stack`), stance axis last."""
+
+    B: np.ndarray
+    G: np.ndarray
+    rho: np.ndarray
+    c: np.ndarray
+    kappa: np.ndarray
+    cab: np.ndarray
+    W: np.ndarray  # (3, 3, k, M)
+    Winv: np.ndarray
+    lam: np.ndarray  # (3, k, M)
+    Hinv: np.ndarray  # (3, 3, k, M)
+    Hq: np.ndarray  # (3, k, M)
+    K: np.ndarray  # (M, 7, 7) the reduced system in (dy, d delta), stance axis first (LAPACK)
+    zeta: np.ndarray
+    s: np.ndarray
+
+    def take(self, idx) -> _StepCtx:
+        return _StepCtx(
+            *(
+                a[idx] if name == "K" else _take(a, _indices(idx))
+                for name, a in self._asdict().items()
+            )
+        )
+
+
+def _no_cables_stack(v, cab, any_cab):
+    """v (3, k, M) with the tangential components of cable blocks zeroed."""
+    if not any_cab:
+        return v
+    out = v.copy()
+    out[1:] = np.where(cab, 0.0, v[1:])
+    return out
+
+
+def _solve7(ctx: _StepCtx, r6, r7):
+    """(dy, d delta) of the reduced 7 x 7 system (LU with partial pivoting: the system is
+    indefinite in floating point near the optimum, where H spans many decades)."""
+    sol = _solve_small(ctx.K, np.concatenate([r6, r7[None]], axis=0).T)
+    return np.ascontiguousarray(sol[:, :6].T), np.ascontiguousarray(sol[:, 6])
+
+
+def _direction_stack(ctx: _StepCtx, rc, rsc, r1, r3, rs_eq, rd, any_cab):
+    """The reduced (dy, d delta) solve of a step and the back-substitution for the
+    right-hand sides rc (complementarity of the cone blocks), rsc (of the rows), r1, r3, rs_eq,
+    rd (the residuals of stationarity in F, equilibrium, the rows and stationarity in delta).
+    The cone multipliers' step comes from the (linear) stationarity in F, not from W^2 dx: near
+    the optimum W^2 spans many decades and would amplify the rounding of dx."""
+    B, G, rho, c, kappa, cab = ctx.B, ctx.G, ctx.rho, ctx.c, ctx.kappa, ctx.cab
+    lam, zeta, s = ctx.lam, ctx.zeta, ctx.s
+    l0, la, lb = lam
+    det = np.maximum(l0 * l0 - (la * la + lb * lb), 1e-300)
+    d0 = (l0 * rc[0] - (la * rc[1] + lb * rc[2])) / det
+    dcomp = np.empty_like(rc)
+    dcomp[0] = d0
+    dcomp[1:] = (rc[1:] - lam[1:] * d0) / l0
+    Wd = _matvec(ctx.W, dcomp)
+    rs_scaled = (rsc + zeta * rs_eq) / s
+    DWd = Wd.copy()
+    DWd[0] = c * Wd[0]
+    gv = _no_cables_stack(-r1 + DWd - _gt_stack(G, rs_scaled), cab, any_cab)
+    Hg = _matvec(ctx.Hinv, gv)
+    r6 = _bsum_stack(B, Hg) + r3
+    rhs_d = -rd - (kappa * Wd[0]).sum(axis=0) - _sum_rows(rho * rs_scaled)
+    r7 = (ctx.Hq * gv).reshape(-1, gv.shape[-1]).sum(axis=0) - rhs_d
+    dy, dd = _solve7(ctx, r6, r7)
+    Bdy = _bt_stack(B, dy)
+    du = _no_cables_stack(Hg - ctx.Hq * dd - _matvec(ctx.Hinv, Bdy), cab, any_cab)
+    dx = du.copy()
+    dx[0] = c * du[0] - dd * kappa
+    dx = _no_cables_stack(dx, cab, any_cab)
+    ds = -rs_eq - _gu_stack(G, du) - rho * dd
+    dzeta = (rsc - zeta * ds) / s
+    dz = Bdy + _gt_stack(G, dzeta) + r1
+    dz[0] /= c
+    dz = _no_cables_stack(dz, cab, any_cab)
+    return du, dd, dy, dx, dz, ds, dzeta
+
+
+def _step_stack(g: _Stack, p: _StackPoint, tol, sharp=True):
+    """One Mehrotra predictor-corrector step (module docstring, step 3) of every stance of the
+    working set ``g`` at its point ``p`` (the stacked layout); returns (point, converged before
+    it, failed). ``sharp``: a stance also counts as converged once the sign of delta is known to
+    20%: the primal point is feasible with delta > 0, or the dual point has a positive Farkas
+    margin (the caller checks both).
+
+    A single stance is stepped as two copies of itself: numpy sums a reduction axis that is the
+    only one pairwise (in another order than row by row), and a stance's arithmetic must not
+    depend on the batch it is in."""
+    if g.c.shape[1] == 1:
+        two = np.zeros(2, dtype=int)
+        new, ok, failed = _step_stack(g.take(two), p.take(two), tol, sharp)
+        return new.take(two[:1]), ok[:1], failed[:1]
+    B, G, b, rho, w, c, kappa, cab = g
+    k, M = c.shape
+    m = G.shape[0]
     any_cab = bool(cab.any())
-    x = _cone_x(u, delta, c, cab, kappa)
-    zc = _no_cables(z, cab, any_cab)
-    D = np.ones((M, k, 3))
-    D[..., 0] = c
+    u, delta, y, z, s, zeta = p
+    x = u.copy()
+    x[0] = c * u[0] - delta * kappa
+    x = _no_cables_stack(x, cab, any_cab)
+    zc = _no_cables_stack(z, cab, any_cab)
     # residuals
-    v = _Bt(g.Bf, y) + _Gt(G, zeta)
-    r1 = _no_cables(v - D * zc, cab, any_cab)
-    r3 = _Bsum(g.Bf, u) + g.w
-    rs_eq = s + _Gu(G, u) + rho * delta[:, None, None] - b
-    rd = (kappa * zc[..., 0]).sum(axis=-1) + (rho * zeta).sum(axis=(1, 2)) - 1.0
-    gap = (x * zc).sum(axis=-1).sum(axis=-1) + (s * zeta).sum(axis=(1, 2))
-    n_blocks = k + G.shape[1] * G.shape[2]
-    mu_c = gap / n_blocks
-    size = 1.0 + np.abs(y).max(axis=-1)
-    r1_max = np.abs(r1).max(axis=(1, 2)) / size
-    r3_max = np.abs(r3).max(axis=-1)
-    rs_max = np.abs(rs_eq).max(axis=(1, 2))
-    rd_abs = np.abs(rd)
+    v = _bt_stack(B, y) + _gt_stack(G, zeta)
+    Dzc = zc.copy()
+    Dzc[0] = c * zc[0]
+    r1 = _no_cables_stack(v - Dzc, cab, any_cab)
+    r3 = _bsum_stack(B, u) + w
+    rs_eq = s + _gu_stack(G, u) + rho * delta - b
+    rd = (kappa * zc[0]).sum(axis=0) + _sum_rows(rho * zeta) - 1.0
+    gap = (x * zc).reshape(-1, M).sum(axis=0) + _sum_rows(s * zeta)
+    mu_c = gap / (k + k * m)
+    size = 1.0 + np.abs(y).max(axis=0)
+    r1_max = _max_rows(np.abs(r1)) / size
+    r3_max = np.abs(r3).max(axis=0)
+    rs_max = _max_rows(np.abs(rs_eq))
     primal_res = np.maximum(r3_max, rs_max)
-    dual_res = np.maximum(r1_max, rd_abs)
+    dual_res = np.maximum(r1_max, np.abs(rd))
     res = np.maximum(primal_res, dual_res)
     converged = (res <= 0.1 * tol) & (gap <= tol)
-    # a verdict at t is enough where delta is known to 20%: the primal point is feasible with
-    # delta > 0, or the dual point has a positive Farkas margin (the caller checks both)
-    margin = (y * g.w).sum(axis=-1) - (zeta * b).sum(axis=(1, 2))
+    margin = (y * w).sum(axis=0) - _sum_rows(zeta * b)
     abs_delta = np.abs(delta)
     if sharp:
         known = gap <= 0.2 * abs_delta
         converged |= known & (primal_res <= 1e-3 * abs_delta) & (delta > 0)
         converged |= known & (dual_res <= 1e-3 * abs_delta) & (margin > 0) & (delta < 0)
-    if converged.any() and not _rest:
-        # the converged stances stay where they are: the step for the others only (the same
-        # arithmetic row by row; their residuals are computed once more)
-        moving = np.nonzero(~converged)[0]
-        failed = np.zeros(M, dtype=bool)
-        if moving.size == 0:
-            return p, converged, failed
-        moved_r, _conv_r, failed_r = _ipm_step(
-            g.take(moving), c[moving], p.take(moving), cab[moving], tol, kappa[moving], sharp, True
-        )
-        moved = _Point(*(a.copy() for a in p))
-        for a, b_ in zip(moved, moved_r, strict=True):
-            a[moving] = b_
-        failed[moving] = failed_r
+    res = (x, zc, r1, r3, rs_eq, rd, gap, mu_c)
+    if not converged.any():
+        moved, failed = _move_stack(g, p, res)
         return moved, converged, failed
-    W, Winv, lam = _nt_scaling(x, zc)
-    W2 = W @ W
+    # the converged stances stay where they are: the step of the others only
+    moving = np.nonzero(~converged)[0]
+    failed = np.zeros(M, dtype=bool)
+    if moving.size == 0:
+        return p, converged, failed
+    rows = moving if moving.size > 1 else np.repeat(moving, 2)
+    moved_r, failed_r = _move_stack(g.take(rows), p.take(rows), tuple(_take(a, rows) for a in res))
+    moved = _StackPoint(*(a.copy() for a in p))
+    for a, b_ in zip(moved, moved_r, strict=True):
+        a[..., rows] = b_
+    failed[rows] = failed_r
+    return moved, converged, failed
+
+
+def _move_stack(g: _Stack, p: _StackPoint, res):
+    """The step of :func:`_step_stack` from the residuals ``res`` = (x, zc, r1, r3, rs_eq, rd,
+    gap, mu_c) at p (no stance converged); returns (point, failed)."""
+    B, G, _b, rho, _w, c, kappa, cab = g
+    k, M = c.shape
+    m = G.shape[0]
+    any_cab = bool(cab.any())
+    u, delta, y, z, s, zeta = p
+    x, zc, r1, r3, rs_eq, rd, gap, mu_c = res
+    # Nesterov-Todd scaling of every cone block (W^2 x = z, lam = W x = W^-1 z)
+    x0, x1, x2 = x
+    z0, z1, z2 = zc
+    xn = np.sqrt(np.maximum(x0 * x0 - x1 * x1 - x2 * x2, 1e-300))
+    zn = np.sqrt(np.maximum(z0 * z0 - z1 * z1 - z2 * z2, 1e-300))
+    xb = x / xn
+    zb = zc / zn
+    gamma2 = 2.0 * np.sqrt(np.maximum(0.5 * (1.0 + (xb * zb).sum(axis=0)), 1e-300))
+    w0 = (zb[0] + xb[0]) / gamma2
+    w1 = (zb[1] - xb[1]) / gamma2
+    w2 = (zb[2] - xb[2]) / gamma2
+    beta = np.sqrt(zn / xn)
+    qq = 1.0 + w0
+    a11 = w1 * w1 / qq + 1.0
+    a12 = w1 * w2 / qq
+    a22 = w2 * w2 / qq + 1.0
+    Wb = np.empty((3, 3, k, M), dtype=x.dtype)
+    Wb[0, 0], Wb[0, 1], Wb[0, 2] = w0, w1, w2
+    Wb[1, 0], Wb[1, 1], Wb[1, 2] = w1, a11, a12
+    Wb[2, 0], Wb[2, 1], Wb[2, 2] = w2, a12, a22
+    W = Wb * beta
+    Winv = Wb / beta
+    Winv[0, 1:] *= -1.0
+    Winv[1:, 0] *= -1.0
+    lam = _matvec(W, x)
+    W00, W01, W02, W11, W12, W22 = W[0, 0], W[0, 1], W[0, 2], W[1, 1], W[1, 2], W[2, 2]
+    S00 = W00 * W00 + W01 * W01 + W02 * W02
+    S01 = W00 * W01 + W01 * W11 + W02 * W12
+    S02 = W00 * W02 + W01 * W12 + W02 * W22
+    S11 = W01 * W01 + W11 * W11 + W12 * W12
+    S12 = W01 * W02 + W11 * W12 + W12 * W22
+    S22 = W02 * W02 + W12 * W12 + W22 * W22
     ratio = zeta / s
-    H = D[..., :, None] * W2 * D[..., None, :]
-    if G.shape[2] == 1:
-        H += ratio[..., 0, None, None] * (G[:, :, 0, :, None] * G[:, :, 0, None, :])
-    else:
-        H += np.swapaxes(G * ratio[..., None], -1, -2) @ G
-    Hinv = _sym3_inverse(H)
+    # H_i = D W_i^2 D + G_i^T diag(zeta_i / s_i) G_i, its inverse by the adjugate
+    H00 = c * S00 * c
+    H01 = c * S01
+    H02 = c * S02
+    H11, H12, H22 = S11, S12, S22
+    H00 = H00 + ratio[m - 1]  # (the squeeze cap row, G = e0)
+    for j in range(m - 1):
+        rj = ratio[j]
+        gj0, gj1, gj2 = G[j]
+        H00 = H00 + rj * (gj0 * gj0)
+        H01 = H01 + rj * (gj0 * gj1)
+        H02 = H02 + rj * (gj0 * gj2)
+        H11 = H11 + rj * (gj1 * gj1)
+        H12 = H12 + rj * (gj1 * gj2)
+        H22 = H22 + rj * (gj2 * gj2)
+    A_ = H11 * H22 - H12 * H12
+    B_ = H02 * H12 - H01 * H22
+    C_ = H01 * H12 - H02 * H11
+    det = H00 * A_ + H01 * B_ + H02 * C_
+    Hinv = np.empty((3, 3, k, M), dtype=x.dtype)
+    Hinv[0, 0] = A_
+    Hinv[0, 1] = Hinv[1, 0] = B_
+    Hinv[0, 2] = Hinv[2, 0] = C_
+    Hinv[1, 1] = H00 * H22 - H02 * H02
+    Hinv[1, 2] = Hinv[2, 1] = H01 * H02 - H00 * H12
+    Hinv[2, 2] = H00 * H11 - H01 * H01
+    Hinv /= det
     if any_cab:
-        Hinv_cab = np.zeros_like(Hinv)
-        Hinv_cab[..., 0, 0] = 1.0 / H[..., 0, 0]
-        Hinv = np.where(cab[..., None, None], Hinv_cab, Hinv)
-    q = _no_cables(-kappa[..., None] * D * W2[..., :, 0] + _Gt(G, ratio * rho), cab, any_cab)
-    BH = B @ Hinv
-    # q = -H D^-1 e0 + G^T a with a = (zeta / s)(g0 + rho), g0 = G D^-1 e0, hence
-    # H^-1 q = -D^-1 e0 + H^-1 G^T a and q^T H^-1 q - W2_00 - rho^2 zeta / s
-    # = -sum (zeta / s)(g0 + rho)^2 + a^T G H^-1 G^T a: closed forms without the cancellation
-    # of W^2 (many decades near the optimum) against its inverse
-    g0 = kappa[..., None] * G[..., 0] / c[..., None]
-    a_row = ratio * (g0 + rho)
-    Ga = _Gt(G, a_row)
-    HGa = np.einsum("nkab,nkb->nka", Hinv, Ga)
+        Hinv = np.where(cab, 0.0, Hinv)
+        Hinv[0, 0] = np.where(cab, 1.0 / H00, Hinv[0, 0])
+    # the d delta column: q = -H D^-1 e0 + G^T a, a = (zeta / s)(g0 + rho), g0 = G D^-1 e0, so
+    # H^-1 q = -D^-1 e0 + H^-1 G^T a and q^T H^-1 q - W2_00 - rho^2 zeta / s = -sum (zeta /
+    # s)(g0 + rho)^2 + a^T G H^-1 G^T a: closed forms without the cancellation of W^2 (many
+    # decades near the optimum) against its inverse)
+    g0r = kappa * G[:, 0] / c + rho
+    a_row = ratio * g0r
+    Ga = _gt_stack(G, a_row)
+    HGa = _matvec(Hinv, Ga)
     Hq = HGa.copy()
-    Hq[..., 0] -= kappa / c
-    Hq = _no_cables(Hq, cab, any_cab)
-    K = np.empty((M, 7, 7), dtype=Hinv.dtype)
-    BHf = np.swapaxes(BH, 1, 2).reshape(M, 6, 3 * k)
-    K[:, :6, :6] = BHf @ np.swapaxes(g.Bf, -1, -2)
-    K[:, :6, 6] = _Bsum(g.Bf, Hq)
-    K[:, 6, :6] = K[:, :6, 6]
-    K[:, 6, 6] = (Ga * HGa).sum(axis=(1, 2)) - (ratio * (g0 + rho) ** 2).sum(axis=(1, 2))
-    ctx = (g.Bf, G, rho, D, W, W2, lam, Hinv, q, Hq, K, zeta, s, cab, kappa, any_cab)
+    Hq[0] -= kappa / c
+    Hq = _no_cables_stack(Hq, cab, any_cab)
+    # the 7 x 7 system in (dy, d delta): B H^-1 B^T, B Hq, and its corner
+    BH = B[:, 0:1] * Hinv[0] + B[:, 1:2] * Hinv[1] + B[:, 2:3] * Hinv[2]  # (6, 3, k, M)
+    K = np.empty((7, 7, M), dtype=x.dtype)
+    K[:6, :6] = (
+        BH[:, None, 0] * B[None, :, 0]
+        + BH[:, None, 1] * B[None, :, 1]
+        + BH[:, None, 2] * B[None, :, 2]
+    ).sum(axis=2)
+    K[:6, 6] = _bsum_stack(B, Hq)
+    K[6, :6] = K[:6, 6]
+    K[6, 6] = (Ga * HGa).reshape(-1, M).sum(axis=0) - _sum_rows(ratio * g0r * g0r)
+    Kt = np.ascontiguousarray(np.transpose(K, (2, 0, 1)))
+    ctx = _StepCtx(B, G, rho, c, kappa, cab, W, Winv, lam, Hinv, Hq, Kt, zeta, s)
+    refine = REFINE if x.dtype == np.float64 else 2
 
-    def solve(rc, rsc, r1_, r3_, rs_eq_, rd_):
-        return _solve_direction(ctx, rc, rsc, r1_, r3_, rs_eq_, rd_)
-
-    def direction(rc, rsc):
-        step = solve(rc, rsc, r1, r3, rs_eq, rd)
-        for _ in range(REFINE if K.dtype == np.float64 else 2):  # iterative refinement
-            e1_, e3_, ed_ = _linear_residuals(ctx, step, r1, r3, rd)
-            _du, _dd, _dy, dx_, dz_, _ds, _dz = step
-            ec = (
-                _jordan(
-                    lam,
-                    np.einsum("...ij,...j->...i", W, dx_)
-                    + np.einsum("...ij,...j->...i", Winv, dz_),
-                )
-                - rc
-            )
-            ec = _no_cables(ec, cab, any_cab)
-            fix = solve(-ec, np.zeros_like(rsc), e1_, e3_, np.zeros_like(rs_eq), ed_)
+    def direction(ctx_, rc, rsc, r1_, r3_, rs_eq_, rd_):
+        step = _direction_stack(ctx_, rc, rsc, r1_, r3_, rs_eq_, rd_, any_cab)
+        for _ in range(refine):  # iterative refinement
+            du, _dd, dy, dx_, dz_, _ds, dzeta = step
+            e3 = _bsum_stack(ctx_.B, du) + r3_
+            Ddz = dz_.copy()
+            Ddz[0] = ctx_.c * dz_[0]
+            e1 = _bt_stack(ctx_.B, dy) + _gt_stack(ctx_.G, dzeta) - Ddz + r1_
+            e1 = _no_cables_stack(e1, ctx_.cab, any_cab)
+            ed = (ctx_.kappa * dz_[0]).sum(axis=0) + _sum_rows(ctx_.rho * dzeta) + rd_
+            ec = _jordan_stack(ctx_.lam, _matvec(ctx_.W, dx_) + _matvec(ctx_.Winv, dz_)) - rc
+            ec = _no_cables_stack(ec, ctx_.cab, any_cab)
+            zr = np.zeros_like(rsc)
+            fix = _direction_stack(ctx_, -ec, zr, e1, e3, zr, ed, any_cab)
             step = tuple(a + f for a, f in zip(step, fix, strict=True))
         return step
 
     # the step to the boundary of every cone block (x and z side by side) and every row slack
-    # and multiplier (s and zeta side by side): one call each per direction
+    # and multiplier (s and zeta side by side)
     xz = np.concatenate([x, zc], axis=1)
-    sz = np.concatenate([s, zeta], axis=2)
+    sz = np.concatenate([s, zeta], axis=0)
 
-    def max_step(dx, dz, ds, dzeta):
-        a = _cone_step(xz, np.concatenate([dx, dz], axis=1)).min(axis=-1)
-        return np.minimum(a, _pos_step(sz, np.concatenate([ds, dzeta], axis=2)).min(axis=(1, 2)))
+    def max_step(xz_, sz_, dx, dz, ds, dzeta):
+        a = _cone_step_stack(xz_, np.concatenate([dx, dz], axis=1)).min(axis=0)
+        dsz = np.concatenate([ds, dzeta], axis=0)
+        pos = np.where(dsz < 0, -sz_ / dsz, 1e30)
+        return np.minimum(a, _min_rows(pos))
 
     # predictor (affine scaling)
-    lam_lam = _jordan(lam, lam)
-    du, dd, dy, dx, dz, ds, dzeta = direction(-lam_lam, -s * zeta)
-    a_aff = np.minimum(1.0, max_step(dx, dz, ds, dzeta))
-    aa = a_aff[:, None, None]
-    gap_aff = ((x + aa * dx) * (zc + aa * dz)).sum(axis=(1, 2)) + (
-        (s + aa * ds) * (zeta + aa * dzeta)
-    ).sum(axis=(1, 2))
+    lam_lam = _jordan_stack(lam, lam)
+    du, dd, dy, dx, dz, ds, dzeta = direction(ctx, -lam_lam, -s * zeta, r1, r3, rs_eq, rd)
+    a_aff = np.minimum(1.0, max_step(xz, sz, dx, dz, ds, dzeta))
+    gap_aff = ((x + a_aff * dx) * (zc + a_aff * dz)).reshape(-1, M).sum(axis=0) + _sum_rows(
+        (s + a_aff * ds) * (zeta + a_aff * dzeta)
+    )
     sigma = np.clip((np.maximum(gap_aff, 0.0) / np.maximum(gap, 1e-300)) ** 3, 0.0, 1.0)
     # corrector with the second-order term, in the scaled space
-    Wdx = np.einsum("...ij,...j->...i", W, dx)
-    Wdz = np.einsum("...ij,...j->...i", Winv, dz)
-    target = (sigma * mu_c)[:, None, None] * _E0
-    rc = target - lam_lam - _jordan(Wdz, Wdx)
-    rsc = (sigma * mu_c)[:, None, None] - s * zeta - ds * dzeta
-    du, dd, dy, dx, dz, ds, dzeta = direction(rc, rsc)
-    alpha = np.minimum(1.0, 0.99 * max_step(dx, dz, ds, dzeta))
+    Wdx = _matvec(W, dx)
+    Wdz = _matvec(Winv, dz)
+    sm = sigma * mu_c
+    rc = -lam_lam - _jordan_stack(Wdz, Wdx)
+    rc[0] += sm
+    rsc = sm - s * zeta - ds * dzeta
+    du, dd, dy, dx, dz, ds, dzeta = direction(ctx, rc, rsc, r1, r3, rs_eq, rd)
+    alpha = np.minimum(1.0, 0.99 * max_step(xz, sz, dx, dz, ds, dzeta))
     # a short step (lost centrality): a centring step instead (sigma = 0.5, no corrector)
     short = alpha < 0.2
-    if short.any() and K.dtype == np.float64 and REFINE == 0:
-        # (only the short stances' rows: their direction is the same as in a full solve)
+    if short.any():
         sh = np.nonzero(short)[0]
-        ctx_s = (*(a[sh] for a in ctx[:-1]), any_cab)
-        half = (0.5 * mu_c[sh])[:, None, None]
-        alt = _solve_direction(
-            ctx_s,
-            half * _E0 - lam_lam[sh],
-            half - s[sh] * zeta[sh],
-            r1[sh],
-            r3[sh],
-            rs_eq[sh],
+        if sh.size == 1:  # (two copies of a single stance: see the top of this function)
+            sh = np.repeat(sh, 2)
+        half = 0.5 * mu_c[sh]
+        rc_s = -_take(lam_lam, sh)
+        rc_s[0] += half
+        alt = direction(
+            ctx.take(sh),
+            rc_s,
+            half - _take(s, sh) * _take(zeta, sh),
+            _take(r1, sh),
+            _take(r3, sh),
+            _take(rs_eq, sh),
             rd[sh],
         )
-        dx_s, dz_s, ds_s, dzeta_s = alt[3:]
-        a_alt = _cone_step(xz[sh], np.concatenate([dx_s, dz_s], axis=1)).min(axis=-1)
-        a_alt = np.minimum(
-            a_alt, _pos_step(sz[sh], np.concatenate([ds_s, dzeta_s], axis=2)).min(axis=(1, 2))
-        )
-        a_alt = np.minimum(1.0, 0.99 * a_alt)
+        a_alt = np.minimum(1.0, 0.99 * max_step(_take(xz, sh), _take(sz, sh), *alt[3:]))
         use = a_alt > alpha[sh]
         rows = sh[use]
         for a, b_ in zip((du, dd, dy, dx, dz, ds, dzeta), alt, strict=True):
-            a[rows] = b_[use]
+            a[..., rows] = b_[..., use]
         alpha[rows] = a_alt[use]
-    elif short.any():
-        target = (0.5 * mu_c)[:, None, None] * _E0
-        alt = direction(target - lam_lam, (0.5 * mu_c)[:, None, None] - s * zeta)
-        a_alt = np.minimum(1.0, 0.99 * max_step(*alt[3:]))
-        use = short & (a_alt > alpha)
-        du, dd, dy, dx, dz, ds, dzeta = (
-            np.where(use.reshape((-1,) + (1,) * (a.ndim - 1)), b_, a)
-            for a, b_ in zip((du, dd, dy, dx, dz, ds, dzeta), alt, strict=True)
-        )
-        alpha = np.where(use, a_alt, alpha)
     failed = ~np.isfinite(alpha) | (alpha < 1e-12)
-    failed |= ~(np.isfinite(du).all(axis=(1, 2)) & np.isfinite(dy).all(axis=-1))
-    stay = failed | converged  # (NaN steps must not reach the point)
+    failed |= ~(np.isfinite(du).reshape(-1, M).all(axis=0) & np.isfinite(dy).all(axis=0))
+    stay = failed  # (NaN steps must not reach the point)
     alpha = np.where(stay, 0.0, alpha)
-    a3 = alpha[:, None, None]
-    moved = _Point(
-        u + a3 * du,
+    moved = _StackPoint(
+        u + alpha * du,
         delta + alpha * dd,
-        y + alpha[:, None] * dy,
-        z + a3 * dz,
-        s + a3 * ds,
-        zeta + a3 * dzeta,
+        y + alpha * dy,
+        z + alpha * dz,
+        s + alpha * ds,
+        zeta + alpha * dzeta,
     )
     if stay.any():
-        moved = _Point(
-            *(
-                np.where(stay.reshape((-1,) + (1,) * (a.ndim - 1)), a, b_)
-                for a, b_ in zip(p, moved, strict=True)
-            )
-        )
-    return moved, converged, failed & ~converged
-
-
-def _solve_direction(ctx, rc, rsc, r1, r3, rs_eq, rd):
-    """The reduced (dy, d delta) solve and back-substitution for the right-hand sides."""
-    B, G, rho, D, W, _W2, lam, Hinv, _q, Hq, K, zeta, s, cab, kappa, any_cab = ctx
-    dcomp = _arrow_solve(lam, rc)
-    Wd = np.einsum("...ij,...j->...i", W, dcomp)
-    rs_scaled = (rsc + zeta * rs_eq) / s
-    gv = _no_cables(-r1 + D * Wd - _Gt(G, rs_scaled), cab, any_cab)
-    Hg = np.einsum("nkab,nkb->nka", Hinv, gv)
-    rhs = np.empty(K.shape[:2], dtype=K.dtype)
-    rhs[:, :6] = _Bsum(B, Hg) + r3
-    rhs_d = (
-        -rd - (kappa * Wd[..., 0]).sum(axis=-1) - (rho * (rsc + zeta * rs_eq) / s).sum(axis=(1, 2))
-    )
-    rhs[:, 6] = (Hq * gv).sum(axis=(1, 2)) - rhs_d
-    sol = _solve_small(K, rhs)
-    dy, dd = sol[:, :6], sol[:, 6]
-    Bdy = _Bt(B, dy)
-    du = _no_cables(
-        Hg - Hq * dd[:, None, None] - np.einsum("nkab,nkb->nka", Hinv, Bdy), cab, any_cab
-    )
-    dx = D * du
-    dx[..., 0] -= dd[:, None] * kappa
-    dx = _no_cables(dx, cab, any_cab)
-    ds = -rs_eq - _Gu(G, du) - rho * dd[:, None, None]
-    dzeta = (rsc - zeta * ds) / s
-    # the cone multipliers' step from the (linear) stationarity in F, not from W^2 dx: near the
-    # optimum W^2 spans many decades and would amplify the rounding of dx
-    dz = _no_cables((Bdy + _Gt(G, dzeta) + r1) / D, cab, any_cab)
-    return du, dd, dy, dx, dz, ds, dzeta
-
-
-def _linear_residuals(ctx, step, r1, r3, rd):
-    """Residuals of the linearised equilibrium, stationarity in F and in delta."""
-    B, G, rho, D, *_rest = ctx
-    cab, kappa, any_cab = ctx[-3], ctx[-2], ctx[-1]
-    du, _dd, dy, _dx, dz, _ds, dzeta = step
-    e3 = _Bsum(B, du) + r3
-    e1 = _no_cables(_Bt(B, dy) + _Gt(G, dzeta) - D * dz + r1, cab, any_cab)
-    ed = (kappa * dz[..., 0]).sum(axis=-1) + (rho * dzeta).sum(axis=(1, 2)) + rd
-    return e1, e3, ed
+        moved = _StackPoint(*(np.where(stay, a, b_) for a, b_ in zip(p, moved, strict=True)))
+    return moved, failed
 
 
 # -- the driver ------------------------------------------------------------------------------------
@@ -828,17 +992,28 @@ def solve_interior(
     # the shrink of cone i in the phase-one problem: c_i'(t) N_i, so that delta* ~ t - s*
     # near the root (before the first solve: c_i / k)
     kappa = c0 / k
-    active = np.arange(Nst)
+    # (after the first solve every active stance has a converged point for the polish: a later
+    # solve that does not converge quickly would only stop the search)
+    later_cap = max_iter if not polish else min(max_iter, LATER_ITER)
+    # every stance runs its own sequence of solves: the interior point iterations of all the
+    # stances in the middle of a solve are one step of the pool, and a stance whose solve has
+    # ended (converged, failed or out of iterations) goes through the outer step below and, with
+    # its next t, back into the pool (no stance waits for the slowest solve of a round)
+    pool = _Pool(geo, angle, tol)
     with np.errstate(all="ignore"):
-        for solve in range(max_solves):
-            if active.size == 0:
-                break
+        pool.enter(np.arange(Nst), t, pt, kappa, None, max_iter)
+        ended = []
+        while pool.size:
+            # the stances whose solve ended wait for OUTER_BATCH of the pool's size to join them
+            # (each outer step costs ~100 numpy calls whatever its size)
+            ended.append(pool.advance())
+            waiting = sum(e[0].size for e in ended)
+            if waiting == 0 or waiting < OUTER_BATCH * pool.size:
+                continue
+            active, p, conv, it = _joined(ended)
+            ended = []
             g = geo.take(active)
-            ext = np.abs(pt.delta[active]) < EXTENDED_BELOW if solve else None
-            # (after the first solve every active stance has a converged point for the polish:
-            # a later solve that does not converge quickly would only stop the search)
-            cap = max_iter if solve == 0 or not polish else min(max_iter, LATER_ITER)
-            p, conv, it = _inner(g, t[active], pt.take(active), angle, tol, cap, kappa[active], ext)
+            first = solves[active] == 0
             iters[active] += it
             solves[active] += 1
             for a, b_ in zip(pt, p, strict=True):
@@ -857,10 +1032,11 @@ def solve_interior(
             if np.any(infe):
                 ii = active[infe]
                 L = _farkas(g.take(infe), p.y[infe], p.zeta[infe], angle, strict=True)
-                first = solve == 0
-                if first:
-                    # infeasible with the real cones: a separating wrench
-                    sep = np.isinf(L) & (L > 0)
+                first_i = first[infe]
+                if first_i.any():
+                    # infeasible with the real cones (the first solve, at t_max): a separating
+                    # wrench
+                    sep = first_i & np.isinf(L) & (L > 0)
                     done = ii[sep]
                     status[done] = INFEASIBLE
                     out_lower[done] = np.inf
@@ -875,7 +1051,7 @@ def solve_interior(
                     # t_max with every friction cone widened, whose dual cones lie strictly
                     # inside the real ones (and that dual repaired too); every candidate is
                     # checked against the real cones (_farkas)
-                    wi = np.nonzero(~sep)[0]
+                    wi = np.nonzero(first_i & ~sep)[0]
                     if wi.size:
                         gw = g.take(infe).take(wi)
                         yw, zw = p.y[infe][wi], p.zeta[infe][wi]
@@ -979,9 +1155,10 @@ def solve_interior(
             t_new = np.where(retry, t[active], t_new)
             stop = closed | (~conv & ~retry) | (status[active] != UNDECIDED)
             # warm start at t_new: shift delta so that the primal point stays inside the cones
-            keep = active[~stop]
+            go = ~stop & (solves[active] < max_solves)
+            keep = active[go]
             if keep.size:
-                tk = t_new[~stop]
+                tk = t_new[go]
                 gk = geo.take(keep)
                 cn = np.where(gk.friction, _opening(tk, gk.phi, gk.mu, gk.P, angle)[0], 1.0)
                 uk = pt.u[keep]
@@ -1011,7 +1188,7 @@ def solve_interior(
                 st_ = pt.s[keep]
                 pt.s[keep] = np.maximum(st_, 1e-3 * np.mean(st_, axis=(1, 2), keepdims=True))
                 # near the root a warm start has lost its centrality: start afresh there
-                fresh = (np.abs(p.delta[~stop]) < COLD_BELOW) | retry[~stop]
+                fresh = (np.abs(p.delta[go]) < COLD_BELOW) | retry[go]
                 if not WARM or not polish:  # (the bracket mode: robust cold starts)
                     fresh[:] = True
                 if np.any(fresh):
@@ -1019,10 +1196,11 @@ def solve_interior(
                     cold = _start(gk.take(fresh), tk[fresh], cn[fresh])
                     for a_, b_ in zip(pt, cold, strict=True):
                         a_[rows] = b_
-                    again = retry[~stop][fresh]
+                    again = retry[go][fresh]
                     kappa[rows[again]] = cn[fresh][again] / k
                 t[keep] = tk
-            active = keep
+                ext = np.abs(pt.delta[keep]) < EXTENDED_BELOW
+                pool.enter(keep, tk, pt.take(keep), kappa[keep], ext, later_cap)
     exact = np.zeros(Nst, dtype=bool)
     # no friction contact (all rays): a feasible solve is the answer, s* = 0
     rays_only = (status == UNDECIDED) & ~np.any(friction, axis=-1) & np.isfinite(hi)
@@ -1110,6 +1288,17 @@ def solve_interior(
     return InteriorSolution(
         status, out_s, out_lower, out_F, out_y, out_zeta, out_lam, iters, solves, exact
     )
+
+
+def _joined(ended):
+    """The solves of several :meth:`_Pool.advance` calls as one: rows, point, converged,
+    iterations."""
+    if len(ended) == 1:
+        return ended[0]
+    rows = np.concatenate([e[0] for e in ended])
+    point = _Point(*(np.concatenate(f) for f in zip(*(e[1] for e in ended), strict=True)))
+    conv = np.concatenate([e[2] for e in ended])
+    return rows, point, conv, np.concatenate([e[3] for e in ended])
 
 
 def _setup(positions, normals, mu, priorities, force, moment, limit_matrices, limit_bounds):

@@ -293,6 +293,45 @@ def test_safe_solve_answers_nan_only_for_singular_blocks(monkeypatch, gufunc):
             assert np.max(np.abs(A[i] @ x[i] - b[i])) <= 1e-12 * np.max(np.abs(b[i])) + 1e-12
 
 
+@pytest.mark.parametrize(
+    ("family", "k", "count"), [(hard, 4, 60), (standard, 6, 30), (hard, 20, 8)]
+)
+def test_a_stance_gets_the_same_bits_alone_and_in_a_batch(family, k, count):
+    """Each stance's arithmetic is its own (the stances of a batch are stepped together, each
+    at its own stage of its own search): solved alone, in a smaller batch in another order or in
+    the whole batch, a stance gets the same status, iterations and s* to the last bit. Cables
+    and limit rows included (the limited kernel runs the same steps with more rows)."""
+    stances = family(count, k, 70 + k)
+    mu = stances.mu.copy()
+    mu[::5, 0] = 0.0  # a cable in every fifth stance
+    G = np.zeros((count, k, 2, 3))
+    G[..., 0, :] = stances.normals  # max_force: n . F <= 12 N on every contact
+    b = np.ones((count, k, 2))
+    b[..., 0] = 12.0
+
+    def solve(idx, limited):
+        return solve_interior(
+            stances.positions[idx],
+            stances.normals[idx],
+            mu[idx],
+            stances.priorities[idx],
+            stances.force[idx],
+            stances.moment[idx],
+            limit_matrices=G[idx] if limited else None,
+            limit_bounds=b[idx] if limited else None,
+        )
+
+    for limited in (False, True):
+        whole = solve(np.arange(count), limited)
+        parts = [np.array([count - 1]), np.arange(count - 2, 0, -3), np.array([0, 1])]
+        for idx in parts:
+            part = solve(idx, limited)
+            assert np.array_equal(part.status, whole.status[idx]), (limited, idx)
+            assert np.array_equal(part.iterations, whole.iterations[idx]), (limited, idx)
+            assert np.array_equal(part.opening_scale, whole.opening_scale[idx], equal_nan=True)
+            assert np.array_equal(part.forces, whole.forces[idx], equal_nan=True)
+
+
 def _tethered_slope() -> ContactProblem:
     """The tethered-slope stance with the front-left foot lifted (planner, issue 14): five
     hexapod feet, mu 0.7, six torque-limit rows each, and the tether as a cable (mu = 0,
