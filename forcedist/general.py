@@ -45,9 +45,11 @@ The bisection's certificates below s* are rays of infeasible feasibility problem
 least-squeeze forces may leave spared contacts at ~1e-8 of the load, which the projection onto
 exact equilibrium turns: on near-degenerate stances (coplanar feet with one normal and a cable at
 its largest tension) the bracket was up to 5e-3 wide. Where it is wider than
-:data:`TIGHT_BRACKET`, two more conic solves just above and below the verdicts' crossing tighten
-it: the largest uniform cone slack (forces strictly inside the cones) and the best Farkas
-certificate, a solved SOCP (:func:`_dual_at`).
+:data:`TIGHT_BRACKET`, conic solves just above and below the verdicts' crossing tighten it: the
+largest uniform cone slack (forces strictly inside the cones) and the best Farkas certificate, a
+solved SOCP (:func:`_dual_at`). The bisection itself runs only where a faster search does not
+certify: regula falsi on the largest uniform cone slack t*(s) (continuous, non-decreasing,
+t*(s*) = 0) locates s* in ~10 solves (:func:`_locate`).
 
 Unbounded squeeze (the paper's remark under Eq. 20)
 -------------------------------------------------
@@ -64,6 +66,7 @@ states the cap and how far its opening scale lies above the infimum.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -94,15 +97,23 @@ LIMIT_MARGIN = 1e-10
 #: Artificial normal-force caps (multiples of the load scale) used to detect unbounded squeeze.
 SQUEEZE_CAPS: tuple[float, float] = (1e3, 1e6)
 
+#: :func:`_locate` stops at this width of the bracket of the slack's crossing (relative to
+#: max(1, s)), or after :data:`MAX_LOCATE` conic solves.
+LOCATE_WIDTH = 2e-8
+MAX_LOCATE = 30
+
+#: The total normal force the slack forces of :func:`_tighten` may use, as multiples of the
+#: least squeeze at the same opening (tried in turn).
+SLACK_SQUEEZE = (1.5, 4.0)
+
 #: :func:`_dual_at` keeps every dual vector this far inside its dual cone (n_i . v_i exceeds
 #: c_i |E_i^T v_i| by it, with sum_i n_i . v_i = 1), so that the solver's round-off cannot put
 #: one outside (a Farkas certificate must hold exactly; it costs ~1e-9 of L).
 DUAL_INSET = 1e-9
 
-#: The bracket [L, U] of s* (relative to max(1, s*)) that :func:`_tighten` aims at after the
-#: bisection: half of what :func:`forcedist.exact.verify_certificate` accepts for a
-#: ``"bracket"`` certificate (1e-6).
-TIGHT_BRACKET = 5e-7
+#: The bracket [L, U] of s* (relative to max(1, s*)) that :func:`_tighten` aims at (brackets
+#: ~1e-7 wide; :func:`forcedist.exact.verify_certificate` accepts 1e-6 for a ``"bracket"``).
+TIGHT_BRACKET = 2e-7
 
 
 class SolverFailureError(ForcedistError, RuntimeError):
@@ -180,6 +191,7 @@ class _Solve:
     y: np.ndarray | None  # scaled dual wrench (6,) (infeasibility certificate or equality dual)
     z: np.ndarray | None  # scaled cap multipliers (k,)
     zeta: tuple | None = None  # scaled limit multipliers, per contact (m_i,) or None
+    slack: float = math.nan  # the largest uniform cone slack t* (:func:`_slack_at` only)
 
 
 def _clarabel():
@@ -282,8 +294,8 @@ def _slack_at(
         return _Solve("failed", None, None, None)
     t = float(x[-1])
     if t >= 0.0:
-        return _Solve("feasible", x[:-1].reshape(k, 3), None, None)
-    return _Solve("infeasible_uncertified", None, None, None)
+        return _Solve("feasible", x[:-1].reshape(k, 3), None, None, slack=t)
+    return _Solve("infeasible_uncertified", None, None, None, slack=t)
 
 
 def _dual_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
@@ -570,8 +582,15 @@ class _Bisection:
 
 
 def _bisect(
-    problem: ContactProblem, data: _Scaled, caps: np.ndarray, opening: str, tol: float
+    problem: ContactProblem,
+    data: _Scaled,
+    caps: np.ndarray,
+    opening: str,
+    tol: float,
+    quick: bool = False,
 ) -> _Bisection:
+    """s* by bisection over the verdicts of :func:`_solve_at` (``quick``: first by
+    :func:`_locate`, which returns a certified bracket in ~10 solves where it can)."""
     mu = data.mu
     priorities = data.priorities
     friction = mu > 0
@@ -616,6 +635,11 @@ def _bisect(
         return _Bisection(False, math.inf, lower, s_max, None, *_yz(best), solves, _zeta(best))
     f_best, upper = feasible_upper(result.forces)
     upper = min(upper, s_max) if math.isfinite(upper) else s_max
+    if quick:
+        found, used = _locate(problem, data, caps, opening, upper, f_best)
+        solves += used
+        if found is not None:
+            return dataclasses.replace(found, solves=solves)
     lo = 0.0
     hi = upper
     best_u = upper
@@ -661,25 +685,106 @@ def _bisect(
     return _Bisection(True, upper, lower, lower_tested, f_best, *_yz(best), solves, _zeta(best), hi)
 
 
+def _locate(
+    problem: ContactProblem,
+    data: _Scaled,
+    caps: np.ndarray,
+    opening: str,
+    upper: float,
+    forces: np.ndarray,
+) -> tuple[_Bisection | None, int]:
+    """s* located by regula falsi (the Illinois variant, a bisection step where the bracket
+    did not halve over two steps) on the largest uniform cone slack t*(s) of
+    :func:`_slack_at` (non-decreasing in s, t*(s*) = 0) between a small s with t* < 0 and
+    ``upper`` (U(f) of ``forces``, a solution at the real cones), until the crossing is
+    bracketed to :data:`LOCATE_WIDTH` x max(1, s), then certified by :func:`_tighten`:
+    about 10-15 conic solves instead of the bisection's ~40. Returns (the run, the solves
+    used); the run is None where the located bracket does not certify within
+    2 x :data:`TIGHT_BRACKET` (a solver failure, a slack without a clean crossing): the
+    bisection then decides."""
+    solves = 0
+
+    def slack(s: float) -> _Solve:
+        nonlocal solves
+        solves += 1
+        # the exact cones (the bisection's verdicts narrow them by 1e-8, which moves the
+        # crossing by up to ~4e-7 where saturated cones are active): the forces of a slack
+        # t* > 0 lie inside them anyway
+        return _slack_at(data, intermediate_mu(data.mu, data.priorities, s, opening), caps)
+
+    b = upper
+    at_b = slack(b)
+    if at_b.status == "failed" or not at_b.slack >= 0.0:
+        return None, solves
+    # the lower end: at s = 0 every cone is a ray and t* is not defined (the LP said "no");
+    # 1 % of the upper end, lowered while the slack is still >= 0 there (a small s*)
+    a = 0.01 * b
+    for _ in range(3):
+        at_a = slack(a)
+        if at_a.status == "failed":
+            return None, solves
+        if at_a.slack < 0.0:
+            break
+        b, at_b = a, at_a
+        a *= 0.01
+    else:
+        return None, solves
+    ga, gb = at_a.slack, at_b.slack
+    kept = 0  # +1: b was kept last time, -1: a
+    widths = [b - a, b - a]
+    while b - a > LOCATE_WIDTH * max(1.0, b) and solves < MAX_LOCATE:
+        if b - a > 0.5 * widths[-2]:
+            s = 0.5 * (a + b)  # regula falsi stalls: bisect
+        else:
+            s = b - gb * (b - a) / (gb - ga)
+            edge = 0.1 * LOCATE_WIDTH * max(1.0, b)
+            s = min(max(s, a + edge), b - edge)
+        widths.append(b - a)
+        got = slack(s)
+        if got.status == "failed":
+            return None, solves
+        if got.slack >= 0.0:
+            b, gb = s, got.slack
+            if kept == -1:
+                ga *= 0.5
+            kept = -1
+        else:
+            a, ga = s, got.slack
+            if kept == 1:
+                gb *= 0.5
+            kept = 1
+    if b - a > LOCATE_WIDTH * max(1.0, b):
+        return None, solves
+    run = _Bisection(True, upper, -math.inf, a, forces, None, None, 0, None, b)
+    run = _tighten(problem, data, caps, opening, run)
+    solves += run.solves
+    if not run.upper - run.lower <= 2.0 * TIGHT_BRACKET * max(1.0, run.upper):
+        return None, solves
+    return run, solves
+
+
 def _tighten(
     problem: ContactProblem, data: _Scaled, caps: np.ndarray, opening: str, run: _Bisection
 ) -> _Bisection:
-    """The bisection's bracket [L(y), U(f)] narrowed to about :data:`TIGHT_BRACKET` where it
-    is wider: by one conic solve on each side of the verdicts' crossing s_v (the smallest opening
-    the solver called feasible), at s_v +- :data:`TIGHT_BRACKET` / 4 relative to max(1, s_v):
+    """The bracket [L(y), U(f)] of a run narrowed to about :data:`TIGHT_BRACKET` where it is
+    wider, by conic solves on each side of the verdicts' crossing s_v (``run.upper_tested``,
+    the smallest opening found feasible), at s_v + j eps (j = 0, 1, 2, 4) and s_v - j eps
+    (j = 1, 2, 4) until one succeeds (eps = :data:`TIGHT_BRACKET` / 4 x max(1, s_v)):
 
-    * above: the largest uniform cone slack (:func:`_slack_at`, the total normal force at most
-      1.5 x the bisection's least squeeze), whose forces lie strictly inside the cones, so
-      that U(f) <= s_v + eps survives the projection onto exact equilibrium (the
-      least-squeeze forces of the bisection leave the contacts that a non-unique optimum can
-      spare at 1e-10 .. 1e-7 of the load, whose directions the projection then turns: U(f)
-      up to 7e-6 above s* on the stances below);
-    * below: the best Farkas certificate (:func:`_dual_at`): L(y) >= s_v - eps (the
+    * above: the least squeeze S there (:func:`_solve_at`), then the largest uniform cone
+      slack with the total normal force at most c S (:func:`_slack_at`, c in
+      :data:`SLACK_SQUEEZE`; more squeeze buys more slack wherever the normals oppose, and
+      near s* a thin optimal set may need more than the least): forces strictly inside, so that
+      U(f) <= s_v + j eps survives the projection onto exact equilibrium (least-squeeze
+      forces leave the contacts that a non-unique optimum can spare at 1e-10 .. 1e-7 of the
+      load, whose directions the projection then turns: U(f) up to 7e-6 above s* on the
+      stances of tests/problem_files/tethered_undecided.jsonl);
+    * below: the best Farkas certificate (:func:`_dual_at`): L(y) >= s_v - j eps (the
       certificates of the bisection are rays of infeasible problems, ~1e-3 loose at openings
       just below s* on near-degenerate stances: coplanar feet with one normal and a cable at
       its largest tension).
 
-    Each side tries two offsets (1x and 2x eps). The better of old and new bounds is kept."""
+    The better of old and new bounds is kept."""
     friction = data.mu > 0
     s_max = float(np.max(data.priorities[friction])) if np.any(friction) else 0.0
     centre = run.upper_tested if math.isfinite(run.upper_tested) else run.upper
@@ -692,24 +797,32 @@ def _tighten(
     scaled_problem = _scaled_problem(problem, data, caps)
     eps = 0.25 * TIGHT_BRACKET * unit
     upper, forces = run.upper, run.forces
-    # the slack forces may squeeze at most half as much again as the bisection's least-squeeze
-    squeeze = None if forces is None else 1.5 * float(np.sum(forces * data.normals)) + 1e-9
     lower, y, z, zeta = run.lower, run.y, run.z, run.zeta
     solves = run.solves
-    for step in (1.0, 2.0):
+    for step in (0.0, 1.0, 2.0, 4.0):
         s_hi = min(centre + step * eps, s_max)
         if s_hi >= upper:
             break
-        tan_hi = intermediate_mu(data.mu, data.priorities, s_hi, opening) * (1.0 - 1e-9)
-        verdict = _slack_at(data, tan_hi, caps, squeeze)
+        tan_hi = intermediate_mu(data.mu, data.priorities, s_hi, opening)
+        least = _solve_at(data, tan_hi, caps)
         solves += 1
-        if verdict.status == "feasible":
-            f = _project_equilibrium(data, verdict.forces, caps)
-            u = upper_bound(scaled_problem, f, opening)
-            if u < upper and problem.limit_violation(f * data.load) <= 1e-10 * data.load:
-                upper, forces = u, f
-            break
-    for step in (1.0, 2.0):
+        if least.status != "feasible":
+            continue
+        least_squeeze = float(np.sum(least.forces * data.normals))
+        for factor in SLACK_SQUEEZE:
+            verdict = _slack_at(data, tan_hi, caps, factor * least_squeeze + 1e-9)
+            solves += 1
+            if verdict.status == "feasible":
+                break
+        if verdict.status != "feasible":
+            continue
+        f = _project_equilibrium(data, verdict.forces, caps)
+        u = upper_bound(scaled_problem, f, opening)
+        if u < upper and problem.limit_violation(f * data.load) <= 1e-10 * data.load:
+            upper, forces = u, f
+        if upper <= s_hi + 0.5 * eps:
+            break  # else the slack was too small to survive the projection: open further
+    for step in (1.0, 2.0, 4.0):
         s_lo = centre - step * eps
         if s_lo <= lower or s_lo <= 0.0:
             break
@@ -771,13 +884,16 @@ def solve_general(
     tol: float = 1e-11,
     detect_squeeze: bool = True,
 ) -> ForceDistribution:
-    """Exact s* for any k >= 2 contacts by bisection over SOCP feasibility (Clarabel).
+    """Exact s* for any k >= 2 contacts by SOCP feasibility (Clarabel): the largest uniform
+    cone slack located by regula falsi and the bracket certified by a slack solution above and
+    the best Farkas certificate below (:func:`_locate`, ~15 conic solves, brackets ~1e-7 wide),
+    else bisection over the verdicts (~40 solves) and the same tightening.
 
     Args:
         problem: the contacts (mu = 0 for cables; ``max_force`` and linear force limits
             honoured) and the load.
         opening: ``"angle"`` (Eq. 15) or ``"friction"``.
-        tol: bisection stops when the bracket [lower, upper] of s* is narrower than
+        tol: the bisection (where it runs) stops when the verdicts bracket s* narrower than
             ``tol * max(1, max P_i)``.
         detect_squeeze: use artificial force caps to detect an optimum at infinity (see module).
 
@@ -797,7 +913,7 @@ def solve_general(
     user_caps = data.caps
     squeeze: dict[str, Any] | None = None
     bounded = True
-    run = first = _bisect(problem, data, user_caps, opening, tol_s)
+    run = first = _bisect(problem, data, user_caps, opening, tol_s, quick=True)
     solves = run.solves
     if detect_squeeze and run.feasible and not _caps_free(data, run.forces, SQUEEZE_CAPS[0]):
         # the least-squeeze solution is large: compare with capped problems (artificial

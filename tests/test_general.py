@@ -111,21 +111,59 @@ def _tethered_undecided() -> list[ContactProblem]:
 
 def test_the_general_path_certifies_the_tethered_stances_the_kernels_leave():
     """Every stored stance by the conic path alone: a ``"bracket"`` certificate that passes
-    :func:`verify_certificate`, at most 1e-6 wide, around the oracle's s* (cvxpy + Clarabel,
-    tests/_conic_oracle.py) within 1e-6. The bisection's own bracket was up to 5e-3 wide on
+    :func:`verify_certificate`, at most 2e-7 wide, around the oracle's s* (cvxpy + Clarabel,
+    tests/_conic_oracle.py) within 1e-7. The bisection's own bracket was up to 5e-3 wide on
     them (its Farkas certificates are rays of infeasible problems just below s*) with U(f) up
-    to 7e-6 above s*: the tightening adds the best certificate below and slack forces above."""
+    to 7e-6 above s*; now the slack search and the tightening (the best certificate below, slack
+    forces above) bracket s* to ~1e-7 in ~15 conic solves."""
     from _conic_oracle import oracle_s_star
 
     problems = _tethered_undecided()
     assert len(problems) >= 6
-    for n, problem in list(enumerate(problems))[::3]:  # ~0.5 s CPU each
+    for n, problem in list(enumerate(problems))[::2]:  # ~0.2 s CPU each (the oracle's)
         oracle = oracle_s_star(problem, tol=1e-9)
         result = solve_general(problem)
         cert = result.extras["certificate"]
         assert result.feasible and oracle is not None, n
         assert cert["kind"] == "bracket" and verify_certificate(problem, result), (n, cert)
-        assert cert["upper"] - cert["lower"] <= 1e-6, (n, cert["lower"], cert["upper"])
-        assert abs(result.opening_scale - oracle) <= 1e-6, (n, result.opening_scale, oracle)
+        assert cert["upper"] - cert["lower"] <= 2e-7, (n, cert["lower"], cert["upper"])
+        assert abs(result.opening_scale - oracle) <= 1e-7, (n, result.opening_scale, oracle)
         assert cert["lower"] <= oracle + 1e-9 and oracle <= cert["upper"] + 1e-9, (n, oracle)
         assert problem.limit_violation(result.forces) <= 1e-9 * problem.load_scale
+        # answered by the slack search (~15 conic solves), not the bisection (~40)
+        assert result.extras["conic_solves"] <= 25, (n, result.extras["conic_solves"])
+
+
+def test_the_general_path_against_the_oracle_on_hard_stances_with_cables_and_caps():
+    """Hard-family stances (benchmarks/stance_families.py, k = 3, 4, 6; every other stance
+    with a cable, every third with a normal-force cap) by the conic path alone: the verdict
+    equals the oracle's, s* within 1e-6, every bounded answer certified."""
+    import sys
+    from pathlib import Path
+
+    from _conic_oracle import oracle_s_star
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import stance_families
+
+    n = 0
+    for k in (3, 4, 6):
+        for problem in stance_families.problems(stance_families.hard(8, k, seed=77)):
+            n += 1
+            contacts = list(problem.contacts)
+            if n % 2 == 0:
+                c = contacts[0]
+                contacts[0] = Contact(c.position, c.normal, 0.0, c.priority)
+            if n % 3 == 0:
+                c = contacts[1]
+                contacts[1] = Contact(
+                    c.position, c.normal, c.mu, c.priority, 0.4 * problem.load_scale
+                )
+            problem = ContactProblem(tuple(contacts), problem.force, problem.moment)
+            oracle = oracle_s_star(problem, tol=1e-9)
+            result = solve_general(problem)
+            assert result.feasible == (oracle is not None), (k, n, oracle)
+            if result.bounded:
+                assert verify_certificate(problem, result), (k, n, result.extras["certificate"])
+            if oracle is not None and result.bounded:
+                assert abs(result.opening_scale - oracle) <= 1e-6, (k, n, result.opening_scale)
