@@ -55,13 +55,12 @@ from __future__ import annotations
 import logging
 import math
 from itertools import combinations
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from forcedist.exact_scalar import solve_scalar
 from forcedist.interior_scalar import (
-    _check_bound,
     _lu,
     _lu_solve,
     _optimal,
@@ -92,6 +91,7 @@ NEWTON_ITER = 12
 #: Sub-stances (smallest s*_S first) the active-set Newton starts from before it gives up.
 START_TRIES = 3
 _INF = math.inf
+_HALF_PI = 0.5 * math.pi
 
 
 def solve_dual_scalar(problem: ContactProblem, opening: str = "angle") -> ForceDistribution | None:
@@ -121,8 +121,7 @@ def solve_dual_scalar(problem: ContactProblem, opening: str = "angle") -> ForceD
     P = problem.priorities.tolist()
     force = problem.force.tolist()
     moment = problem.moment.tolist()
-    zeros = [0.0] * k
-    nones = [None] * k
+    ctx = _Bound(pos, nrm, [math.atan(a) for a in mu], mu, P, force + moment, opening == "angle")
     feasible, separating = [], []
     for tri in combinations(range(k), 3):
         sol = solve_scalar(
@@ -138,7 +137,7 @@ def solve_dual_scalar(problem: ContactProblem, opening: str = "angle") -> ForceD
             continue
         if sol.kind == "separating":
             y = list(sol.dual_wrench)
-            if _check_bound(problem, y, zeros, nones, opening, strict=True) == _INF:
+            if _bound(ctx, y, strict=True) == _INF:
                 return _separated(problem, y, opening)
             separating.append((tri, y))
             continue
@@ -146,7 +145,7 @@ def solve_dual_scalar(problem: ContactProblem, opening: str = "angle") -> ForceD
             continue  # s* = 0 of a sub-stance: solve_exact's s* = 0 test covers the stance
         s = sol.opening_scale
         y = list(sol.dual_wrench)
-        lower = _check_bound(problem, y, zeros, nones, opening, strict=False)
+        lower = _bound(ctx, y, strict=False)
         if lower >= s - 5e-8 * max(1.0, s):
             result = _from_sub_stance(problem, tri, sol, lower, opening)
             if result is not None:
@@ -165,6 +164,52 @@ def solve_dual_scalar(problem: ContactProblem, opening: str = "angle") -> ForceD
         if result is not None:
             return result
     return None
+
+
+class _Bound(NamedTuple):
+    """What the Farkas bound of a stance without limits needs, as Python floats (problem
+    units): positions, unit normals, phi_i = atan(mu_i), mu, priorities, the wrench (6,)."""
+
+    pos: list
+    nrm: list
+    phi: list
+    mu: list
+    P: list
+    wrench: list
+    angle: bool
+
+
+def _bound(ctx: _Bound, y, strict: bool) -> float:
+    """L(y) of :func:`forcedist.bounds.lower_bound` for a stance without limits (no cap or
+    limit multipliers): the same tests and tolerances as
+    :func:`forcedist.interior_scalar._check_bound`, with the stance's lists made once."""
+    wr = ctx.wrench
+    margin = sum(a * b for a, b in zip(y, wr, strict=True))
+    yn = math.sqrt(sum(a * a for a in y))
+    if strict and not margin > 0.0:
+        return -_INF
+    if not strict and margin < -1e-9 * yn * math.sqrt(sum(a * a for a in wr)):
+        return -_INF
+    y0, y1, y2, y3, y4, y5 = y
+    floor = 1e-14 * max(1.0, yn)
+    L = _INF
+    for r, n, phi, mu, P in zip(ctx.pos, ctx.nrm, ctx.phi, ctx.mu, ctx.P, strict=True):
+        v0 = y0 + y4 * r[2] - y5 * r[1]
+        v1 = y1 + y5 * r[0] - y3 * r[2]
+        v2 = y2 + y3 * r[1] - y4 * r[0]
+        vn = v0 * n[0] + v1 * n[1] + v2 * n[2]
+        t0, t1, t2 = v0 - vn * n[0], v1 - vn * n[1], v2 - vn * n[2]
+        vt = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+        if math.sqrt(v0 * v0 + v1 * v1 + v2 * v2) <= floor:
+            continue
+        room = _HALF_PI - math.atan2(vt, vn)
+        if room < -1e-15:
+            return -_INF
+        if phi == 0.0 or room >= phi * (1.0 - 1e-12):
+            continue
+        rr = max(room, 0.0)
+        L = min(L, P * rr / phi if ctx.angle else P * math.tan(rr) / mu)
+    return L
 
 
 def _separated(problem: ContactProblem, y, opening) -> ForceDistribution:
@@ -441,11 +486,19 @@ def _separate(problem, opening, tri, y_o) -> ForceDistribution | None:
     strict separating test over all contacts."""
     st, units = _setup(problem, opening == "angle")
     k = st.k
-    zeros, nones = [0.0] * k, [None] * k
+    mu = problem.mu.tolist()
+    ctx = _Bound(
+        problem.positions.tolist(),
+        problem.normals.tolist(),
+        [math.atan(a) for a in mu],
+        mu,
+        problem.priorities.tolist(),
+        problem.wrench.tolist(),
+        opening == "angle",
+    )
 
     def separates(y):
-        y_p = _to_original(y, units)
-        return _check_bound(problem, y_p, zeros, nones, opening, strict=True) == _INF
+        return _bound(ctx, _to_original(y, units), strict=True) == _INF
 
     y = _scaled_wrench(y_o, units)
     W = sorted(tri)
