@@ -21,7 +21,8 @@ contacts. So:
    (y_S, the sub-stance's cone multipliers, zeros elsewhere). An infeasible sub-stance whose
    separating wrench also separates the load from the other contacts' real cones (L = +inf,
    strict) proves the stance infeasible (``"separating_wrench"``).
-2. **Otherwise an active-set Newton** from the best sub-stance (smallest s*_S): the working set
+2. **Otherwise an active-set Newton** from the best sub-stances (smallest s*_S first, up to
+   :data:`START_TRIES` of them): the working set
    W = S plus the contact whose dual cone y_S violates most, the square (7 + |W|)-system in
    (y, t, N_W)::
 
@@ -38,7 +39,8 @@ contacts. So:
    real cones' wrench cone to -w (the stance is infeasible iff it is not -w itself), by the same
    Newton with t replaced by the distance: ``sum N_i A_i d_i(y) + w = t y``,
    room_i(y) = phi_i (i in W), |y| = 1 (then y . w = t > 0 and y separates), from a sub-stance's
-   separating wrench with W = its contacts plus the one whose real dual cone it violates most;
+   separating wrench (up to :data:`START_TRIES` of them) with W = its contacts plus the one
+   whose real dual cone it violates most;
    the first iterate that passes the strict separating test over all contacts is the answer.
 
 Everything is checked in the problem's units before it is returned (the closed-form tests of
@@ -77,7 +79,9 @@ __all__ = ["MAX_CONTACTS", "MIN_CONTACTS", "solve_dual_scalar"]
 log = logging.getLogger(__name__)
 
 #: The contact counts this kernel takes (others return None). Measured on the hard family
-#: (benchmarks/bench_dual_scalar.py): the C(k, 3) sub-stances cost ~70 us each.
+#: (benchmarks/bench_dual_scalar.py, interleaved): the C(k, 3) sub-stances cost ~30 us
+#: (infeasible) to ~120 us (feasible) each; 7 contacts (35 of them) were no faster than the
+#: interior point kernel.
 MIN_CONTACTS = 4
 MAX_CONTACTS = 6
 #: Largest working set of the active-set Newton (a generic optimum has at most 5 active
