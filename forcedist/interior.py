@@ -932,6 +932,7 @@ def solve_interior(
     max_solves: int = 16,
     max_iter: int = 20,
     polish: bool = True,
+    _close: float = BRACKET,
 ) -> InteriorSolution:
     """s*, forces and certificates of N stances of k >= 2 contacts (module docstring).
 
@@ -948,7 +949,12 @@ def solve_interior(
             mirror-symmetric feet with their torque rows binding) are solved once more with
             ``polish=False``: the outer search then steps across the root on purpose
             (Newton's point moved past it by a tenth of the step, at least a quarter of the
-            bracket) until the strict bracket is :data:`BRACKET` wide.
+            bracket) until the strict bracket is :data:`BRACKET` wide: first only until it is
+            :data:`POLISH_FROM` wide, where the KKT polish usually succeeds from the solve
+            nearest the root (the polish-mode search may have stopped far from it: its stop on a
+            small Newton step is fooled where delta*(t) is flat), then, for the stances that
+            leaves, to :data:`BRACKET`.
+        _close: (internal, ``polish=False``) the relative bracket width of that stop.
     """
     opening = check_opening(opening)
     angle = opening == "angle"
@@ -1136,7 +1142,7 @@ def solve_interior(
             )
             t_new = np.where(inside, t_new, np.where(past, below, middle))
             width = hi_a - lo_a
-            closing = POLISH_FROM if polish else BRACKET
+            closing = POLISH_FROM if polish else _close
             closed = np.isfinite(width) & (width <= closing * np.maximum(1.0, hi_a))
             # near the root (Newton's correction below POLISH_FROM): the polish takes over from
             # this point; a solve closer to the root would only fight the conditioning
@@ -1232,8 +1238,9 @@ def solve_interior(
     # solve without cones), tried on every stance still undecided: s* ~ 0 (hi <= 1e-4), a phase
     # one that did not converge (many contacts: the squeeze runs to its cap), a search that did
     # not close its bracket near 0 (before the costlier strict-bracket rerun below)
-    tiny = np.nonzero(status == UNDECIDED)[0]
-    if tiny.size and np.any(friction[tiny]):
+    # (not in the strict-bracket calls: their stances are the first call's that this left)
+    tiny = np.nonzero(status == UNDECIDED)[0] if polish else []
+    if len(tiny) and np.any(friction[tiny]):
         rays = solve_interior(
             positions[tiny],
             normals[tiny],
@@ -1260,31 +1267,35 @@ def solve_interior(
     # the polish declined (degenerate optimum): the strict bracket, crossing the root on purpose
     squeezed = np.nanmax(u_hi[..., 0], axis=-1, initial=-np.inf) > 0.1 * SQUEEZE_CAP
     again = np.nonzero((status == UNDECIDED) & np.isfinite(hi) & ~squeezed)[0] if polish else []
-    if len(again):
+    for close in (POLISH_FROM, BRACKET) if len(again) else ():
+        rows = again[status[again] == UNDECIDED]
+        if rows.size == 0:
+            break
         sub = solve_interior(
-            positions[again],
-            normals[again],
-            mu[again],
-            P[again],
-            force[again],
-            moment[again],
+            positions[rows],
+            normals[rows],
+            mu[rows],
+            P[rows],
+            force[rows],
+            moment[rows],
             opening,
-            None if limit_matrices is None else np.asarray(limit_matrices)[again],
-            None if limit_bounds is None else np.asarray(limit_bounds)[again],
+            None if limit_matrices is None else np.asarray(limit_matrices)[rows],
+            None if limit_bounds is None else np.asarray(limit_bounds)[rows],
             tol,
             max_solves,
             max_iter,
             polish=False,
+            _close=close,
         )
-        iters[again] += sub.iterations
-        solves[again] += sub.solves
+        iters[rows] += sub.iterations
+        solves[rows] += sub.solves
         done = sub.status != UNDECIDED
         for mine, theirs in zip(
             (status, out_s, out_lower, out_F, out_y, out_zeta, out_lam, exact),
             (sub.status, *sub[1:7], sub.exact),
             strict=True,
         ):
-            mine[again[done]] = theirs[done]
+            mine[rows[done]] = theirs[done]
     return InteriorSolution(
         status, out_s, out_lower, out_F, out_y, out_zeta, out_lam, iters, solves, exact
     )
