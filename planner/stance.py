@@ -656,8 +656,9 @@ def tipping_infeasible(
         F_m . w = -(M_O - r_i x F_O) . e,     w = e x (r_m - r_i)   (normal to the contact plane)
 
     If the whole cone of m (axis n_m, half-angle phi_m = atan(mu_m)) lies on one side of the
-    plane w . F = 0 (angle(n_m, +-w) + phi_m <= 90 deg) and the required F_m . w has the other
-    sign, no force in the real cone exists: the stance tips over that edge. This is a sufficient
+    plane w . F = 0 (angle(n_m, +-w) + phi_m <= 90 deg) and the required F_m . w / |w| has the
+    other sign, beyond a round-off tolerance of 1e-9 |F_O|, no force in the real cone exists: the
+    stance tips over that edge. This is a sufficient
     condition for infeasibility (a proof), not a necessary one; stances it does not reject go to
     the exact solver. Other contact counts than 3 return all False.
 
@@ -941,7 +942,7 @@ class StanceEvaluator:
 
         The same quantity as :func:`robots.joint_torques` with ``normals_in_world`` (the force
         F_i acts at the contact point fixed on the foot sphere, ``J_ci = J_lin + r [n_i]x J_ang``,
-        LOCAL_WORLD_ALIGNED), computed with four Pinocchio calls and numpy only, since this runs
+        LOCAL_WORLD_ALIGNED), computed with three Pinocchio calls and numpy only, since this runs
         once per evaluated stance. Returns a :class:`robots.JointTorques` (``base_residual`` the
         six base rows of ``g - sum J^T F``: zero at equilibrium).
         """
@@ -957,8 +958,7 @@ class StanceEvaluator:
         robot = self.robot
         model, data = robot.model, robot.data
         gravity = np.array(pin.computeGeneralizedGravity(model, data, q))
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
+        pin.computeJointJacobians(model, data, q)  # getFrameJacobian places its frame itself
         jacobians = np.zeros((len(legs), 3, model.nv))
         for i, name in enumerate(legs):
             leg = robot.leg(name)
@@ -989,10 +989,9 @@ class StanceEvaluator:
             return out
         model, data = robot.model, robot.data
         pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
         pose = robots.BasePose(q[:3], q[3:7])
         for j, (tether, fid) in enumerate(zip(self.tethers, self._tether_frame_ids, strict=True)):
-            J = pin.getFrameJacobian(model, data, fid, _LWA)
+            J = pin.getFrameJacobian(model, data, fid, _LWA)  # also places data.oMf[fid] at q
             w = tether.attachment_in_world(pose) - np.asarray(data.oMf[fid].translation)
             out[j] = J[:3] - np.cross(w, J[3:].T).T
         return out

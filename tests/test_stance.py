@@ -467,6 +467,12 @@ def test_com_margin_settings_are_checked(flat):
     assert StanceEvaluator.from_scenario(flat).min_com_margin == pytest.approx(
         flat.settings.min_com_margin
     )
+    # a scenario whose settings leave it unset (None) or 0: no CoM-margin threshold
+    from dataclasses import replace
+
+    for unset in (None, 0.0):
+        scenario = replace(flat, settings=replace(flat.settings, min_com_margin=unset))
+        assert StanceEvaluator.from_scenario(scenario).min_com_margin == 0.0
 
 
 @pytest.fixture(scope="module")
@@ -889,6 +895,20 @@ def test_tipping_edge_of_flat_stances_is_the_edge_the_com_falls_over():
     shift = np.array([1.5, -0.7, 0.2])
     moved = tipping_edges(positions + shift, normals, mu, force, np.cross(coms + shift, force))
     np.testing.assert_array_equal(moved, expected)
+    # nor does turning the whole stance (contacts, normals, gravity) by a rotation: the edges
+    # are geometry (here the normal and the edge-plane normal w are parallel to round-off, so
+    # their unit dot product is +-1 within an ulp and must be clipped before the arccos)
+    from scipy.spatial.transform import Rotation
+
+    turn = Rotation.random(n, random_state=5).as_matrix()
+    turned = tipping_edges(
+        np.einsum("nij,nkj->nki", turn, positions),
+        np.einsum("nij,nkj->nki", turn, normals),
+        mu,
+        np.einsum("nij,nj->ni", turn, force),
+        np.einsum("nij,nj->ni", turn, moment),
+    )
+    np.testing.assert_array_equal(turned, expected)
     # other contact counts and an empty batch: no edge
     assert tipping_edges(positions[:0], normals[:0], mu[:0], force[:0], moment[:0]).shape == (0,)
     four = np.concatenate([positions, positions[:, :1] + 0.01], axis=1)
@@ -1154,13 +1174,25 @@ def test_a_foot_at_the_centroid_of_the_others_is_no_degenerate_set(hexapod_flat)
     np.testing.assert_allclose(batch.forces_in_world, one.forces_in_world, atol=1e-6)
 
 
-def test_an_evaluator_with_every_default_accepts_the_flat_start(flat):
-    """StanceEvaluator(robot, terrain) alone: no CoM-margin threshold (0 m), threshold 0."""
+def test_an_evaluator_with_every_default_accepts_the_flat_start(flat, incline):
+    """StanceEvaluator(robot, terrain) alone: no CoM-margin threshold (0 m), margin threshold 0
+    (the incline's start, margin below 1, stands), the documented defaults of every other
+    argument (priority 1 for every leg, "angle" opening, collisions checked, no IK seed reuse,
+    no force cap, exact CoM margins, torque limits inside the forces, no tethers)."""
     evaluator = StanceEvaluator(flat.robot, flat.terrain)
-    assert evaluator.min_com_margin == 0.0
+    assert evaluator.min_com_margin == 0.0 and evaluator.margin_threshold == 0.0
+    assert evaluator.priorities == {leg: 1.0 for leg in flat.robot.leg_names}
+    assert evaluator.opening == "angle" and evaluator.check_collisions is True
+    assert evaluator.reuse_ik_seeds is False and evaluator.max_normal_force is None
+    assert evaluator.com_margin_mode == "exact" and evaluator.torque_limits is True
+    assert evaluator.tethers == () and evaluator.com_margin_cap == 0.01
+    np.testing.assert_array_equal(evaluator.q_reference, flat.robot.q_standing)
     ev = evaluator.evaluate(_start_stance(flat))
     assert ev.ok, ev.reason
     assert ev.com_margin > 0.05  # computed (mode "exact"), and no threshold rejects it
+    tilted = StanceEvaluator(incline.robot, incline.terrain).evaluate(_start_stance(incline))
+    assert tilted.ok, tilted.reason
+    assert 0.0 < tilted.min_margin < 1.0
 
 
 def test_completed_plan_states_keep_the_ropes_tension_limit():
@@ -1392,3 +1424,127 @@ def test_torque_rows_of_no_contact_or_no_limited_joint_have_no_rows():
     free = [np.array([np.inf, 0.0, np.inf]), np.array([0.0, 0.0, np.inf])]
     A, b = torque_limit_rows(np.ones(12), np.ones((2, 3, 12)), cols, free)
     assert A.shape == (2, 0, 3) and b.shape == (2, 0)
+
+
+def test_tipping_needs_the_required_force_beyond_its_relative_tolerance():
+    """tipping_edges reports an edge only when the required F_m . w_hat has the wrong sign by
+    more than 1e-9 |F_O| (its documented round-off tolerance): a right triangle with legs of
+    2 m (w_hat = +z for contacts counter-clockwise, -z clockwise; h = |w| = 2, so
+    required = -(M_O . e) / 2) and a moment about edge 0 that needs 0.5, 1 and 2 tolerances of
+    pull, at two load scales (the tolerance is relative); a stance without any load (F = 0
+    balances it) never tips."""
+    from planner.stance import tipping_edges
+
+    up = np.tile([0.0, 0.0, 1.0], (1, 3, 1))
+    mu = np.full((1, 3), 0.5)
+    ccw = np.array([[[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 2.0, 0.0]]])  # w_hat = +z: above
+    cw = np.array([[[0.0, 0.0, 0.0], [0.0, 2.0, 0.0], [2.0, 0.0, 0.0]]])  # w_hat = -z: below
+    for weight in (1.0, 50.0):
+        force = np.array([[0.0, 0.0, -weight]])
+        tol = 1e-9 * weight
+        # ccw: e = x, required = -M_x / 2 (a pull for M_x > 0); cw: e = y, required = -M_y / 2
+        # (beyond the cone's side for M_y < 0); the other two edges need nothing of the kind
+        for positions, axis, sign in ((ccw, 0, 1.0), (cw, 1, -1.0)):
+            for times, edge in ((0.5, -1), (1.0, -1), (2.0, 0)):
+                moment = np.zeros((1, 3))
+                moment[0, axis] = 2.0 * sign * times * tol
+                got = tipping_edges(positions, up, mu, force, moment)
+                assert got.tolist() == [edge], (weight, axis, times)
+    for positions in (ccw, cw):
+        assert tipping_edges(positions, up, mu, np.zeros((1, 3)), np.zeros((1, 3))).tolist() == [-1]
+
+
+def test_the_base_rows_of_the_torque_residual_balance(flat, slope):
+    """JointTorques.base_residual is the 6 base rows of g(q) - sum_i J_i^T F_i (- the ropes'
+    J_a^T F_t): zero at equilibrium (Eqs. 1-4 again, in generalized coordinates), so it is
+    (6,) and vanishes to the solver's tolerance, with and without a rope."""
+    for scenario in (flat, slope):
+        evaluator = StanceEvaluator.from_scenario(
+            scenario, check_collisions=False, com_margin="off", min_com_margin=0.0
+        )
+        ev = evaluator.evaluate(_start_stance(scenario))
+        assert ev.feasible, ev.reason
+        weight = 9.81 * pin.computeTotalMass(scenario.robot.model)
+        residual = np.asarray(ev.torques.base_residual)
+        assert residual.shape == (6,)
+        assert np.max(np.abs(residual)) < 1e-6 * weight, (scenario.name, residual)
+        assert len(ev.torques.tau) == scenario.robot.model.nv - 6
+
+
+def test_a_lift_without_terrain_is_along_z_and_halves_at_most_three_times(flat):
+    """lifted_joints without terrain: the foot centre rises along world z, by 4 cm by default;
+    an unreachable height is halved up to three times (h, h/2, h/4, h/8 are tried), else the
+    reference joints come back. L, the highest reachable lift of the leg, is found here by
+    bisection with robots.solve_leg_ik (the oracle); then 1.5 L lifts by 0.75 L (the first
+    halving) and 12 L keeps the reference joints (12 L / 8 = 1.5 L is still out of reach)."""
+    robot = flat.robot
+    evaluator = StanceEvaluator(robot)  # no terrain
+    pose = flat.start.base_pose
+    q = evaluator.q_reference.copy()
+    q[:7] = pose.q7
+    leg = robot.leg_names[0]
+    spec = robot.leg(leg)
+    reference = q[spec.q_indices].copy()
+    p = robots.foot_positions_in_world(robot, q)[0]
+    z = np.array([0.0, 0.0, 1.0])
+
+    def foot_after(joints):
+        lifted = q.copy()
+        lifted[spec.q_indices] = joints
+        return robots.foot_positions_in_world(robot, lifted)[0]
+
+    np.testing.assert_allclose(
+        foot_after(evaluator.lifted_joints(leg, pose)), p + 0.04 * z, atol=2e-4
+    )
+
+    def reachable(h):
+        target = p + h * z - spec.foot_radius * z
+        return robots.solve_leg_ik(robot, leg, pose, target, z, q_leg_init=reference).success
+
+    lo, hi = 0.04, 1.0
+    assert reachable(lo) and not reachable(hi)
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if reachable(mid) else (lo, mid)
+    reach = lo  # 0.04 < L < 1 m
+    assert not reachable(1.5 * reach) and reachable(0.75 * reach)  # the first try fails
+    first = evaluator.lifted_joints(leg, pose, height=1.5 * reach)
+    np.testing.assert_allclose(foot_after(first), p + 0.75 * reach * z, atol=2e-4)
+    np.testing.assert_array_equal(
+        evaluator.lifted_joints(leg, pose, height=12.0 * reach), reference
+    )
+
+
+def test_contact_statics_are_those_of_the_configuration_asked_for(flat):
+    """contact_statics(q) after the robot's shared data were used at another configuration
+    (an evaluation): g(q) equals Pinocchio's on a fresh Data, and each contact-point Jacobian
+    (the point c = p - r n fixed on the foot) equals central differences of that body-fixed
+    point along random joint velocities (pin.integrate, fresh Data), to 1e-6."""
+    robot = flat.robot
+    model = robot.model
+    evaluator = StanceEvaluator.from_scenario(flat)
+    stance = _start_stance(flat)
+    ev = evaluator.evaluate(stance)
+    rng = np.random.default_rng(5)
+    q = ev.q.copy()
+    q[7:] += rng.uniform(-0.3, 0.3, size=model.nq - 7)
+    q[:3] += [0.1, -0.05, 0.02]
+    gravity, jacobians = evaluator.contact_statics(q, ev.legs, ev.normals)
+    fresh = model.createData()
+    np.testing.assert_allclose(gravity, pin.computeGeneralizedGravity(model, fresh, q), atol=1e-9)
+
+    def placement(qq, frame):
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, qq)
+        return data.oMf[frame]
+
+    eps = 1e-6
+    for i, leg in enumerate(ev.legs):
+        spec = robot.leg(leg)
+        M = placement(q, spec.foot_frame_id)
+        c_local = M.actInv(M.translation - spec.foot_radius * ev.normals[i])
+        for _ in range(3):
+            v = rng.normal(size=model.nv)
+            plus = placement(pin.integrate(model, q, eps * v), spec.foot_frame_id).act(c_local)
+            minus = placement(pin.integrate(model, q, -eps * v), spec.foot_frame_id).act(c_local)
+            np.testing.assert_allclose(jacobians[i] @ v, (plus - minus) / (2 * eps), atol=1e-6)
