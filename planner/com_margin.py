@@ -675,7 +675,9 @@ def linear_com_margin_bound(
     keeps equilibrium for any CoM displacement u. Each constraint's slack at F* (cone:
     ``mu n . F - |F_t|``; cap: ``cap - n . F``; limit row: ``b - a . F``) shrinks by at most
     ``(mu |G^T n| + |T^T G|_2) |u|`` (cone) or ``|G^T row| |u|`` (linear), so all hold for
-    ``|u| <= rho = min slack / rate``. 0 where F* violates a constraint.
+    ``|u| <= rho = min slack / rate``. 0 where F* violates a constraint, and 0 where no such dF
+    exists (``A G != -B``: contacts on one line, e.g. two feet, cannot change their moment about
+    that line, so the pseudo-inverse's least-squares dF would not keep equilibrium).
     """
     zeros = np.zeros_like(np.asarray(positions, dtype=float))
     st = _stances(
@@ -693,6 +695,9 @@ def linear_com_margin_bound(
     B[:, 3:6, 0] = np.cross(basis[:, 0], st.weight)
     B[:, 3:6, 1] = np.cross(basis[:, 1], st.weight)
     G = -np.linalg.pinv(A) @ B  # (S, 3k, 2)
+    # exact only where A has full row rank; elsewhere (collinear contacts) no certificate
+    mismatch = np.max(np.abs(A @ G + B), axis=(1, 2))
+    exact = mismatch <= 1e-9 * (1.0 + np.max(np.abs(B), axis=(1, 2)))
     G = G.reshape(S, k, 3, 2)
     n = st.normals
     t1, t2 = _tangents(n)
@@ -715,7 +720,7 @@ def linear_com_margin_bound(
     rate = np.concatenate(rates, axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(rate > 0.0, np.maximum(slack, 0.0) / rate, np.where(slack >= 0, np.inf, 0))
-    return np.min(ratio, axis=1)
+    return np.where(exact, np.min(ratio, axis=1), 0.0)
 
 
 def com_margins_at_least(

@@ -290,6 +290,20 @@ def test_two_contacts_are_a_stance_too():
     assert on_line.distance == pytest.approx(0.0, abs=1e-4)
     beside = com_margin(**_flat(feet, (0.0, 0.05)))
     assert beside.distance == -math.inf
+    # the linear certificate from the two vertical forces certifies nothing (no force change
+    # makes a moment about the feet's line): 0, so the threshold test does not pass 1 cm
+    stance = _flat(feet, (0.02, 0.0))
+    half = -0.5 * np.asarray(stance["force"])
+    forces = np.array([half, half])  # equilibrium: the CoM is the feet's midpoint + 2 cm on x
+    forces[0] *= 1.0 - 0.02 / 0.15
+    forces[1] *= 1.0 + 0.02 / 0.15
+    np.testing.assert_allclose(forces.sum(axis=0), -np.asarray(stance["force"]), atol=1e-12)
+    rho = linear_com_margin_bound(
+        stance["positions"][None], stance["normals"][None], stance["mu"][None], forces[None],
+        stance["weight"],
+    )  # fmt: skip
+    assert rho.tolist() == [0.0]
+    assert not com_margin_at_least(**stance, threshold=0.01, forces=forces)
 
 
 def test_linear_certificate_with_friction_forces_is_a_lower_bound():

@@ -273,3 +273,16 @@ def test_the_first_failing_test_id_is_kept_whole(tmp_path):
     assert mutate._first_failure(log) == "t.py::test_x[six feet]"
     out.unlink()
     assert mutate._first_failure(log) == "t.py::test_x[six"  # the summary line, cut
+
+
+def test_a_logging_statement_is_never_deleted():
+    source = (
+        "import logging\n"
+        "logger = logging.getLogger(__name__)\n\n\n"
+        "def f(x):\n"
+        '    logger.warning("x %s", x)\n'
+        "    g(x)\n"
+        "    return x\n"
+    )
+    found = mutate.mutants(source, "pkg/log.py")
+    assert [(m.operator, m.original) for m in found] == [("statement", "g(x)")]

@@ -335,7 +335,8 @@ def test_collision_is_reported(flat):
     else:
         pytest.fail("no low base pose is reachable: the collision check is not exercised")
     assert ev.collision_pairs, "a base this low must touch the ground"
-    assert ev.reason.startswith("collision between ")
+    first = ev.collision_pairs[0]
+    assert ev.reason == f"collision between {first[0]} and {first[1]}"
     unchecked = StanceEvaluator.from_scenario(flat, check_collisions=False).evaluate(
         Stance(pose, stance.contacts)
     )
@@ -445,6 +446,14 @@ def test_capped_com_margins_fill_every_contact_count_group(flat):
     for c, e in zip(capped, exact, strict=True):
         assert c.distance >= cap and c.distance <= e.distance + 1e-9
         assert c.direction_in_world.shape == e.direction_in_world.shape == (3,)
+    # the three-leg stance's closed-form answer: rho itself, no upper bound, no supporting line,
+    # no program, no solver call; a cap equal to rho is still reached by it (rho >= cap)
+    closed = capped[0]
+    assert closed.upper == math.inf and closed.bounded is False
+    assert closed.programs == 0 and closed.calls == 0
+    np.testing.assert_array_equal(closed.direction_in_world, np.zeros(3))
+    (again,) = evaluator.com_margins(evals[:1], cap=closed.distance)
+    assert again.distance == closed.distance and again.upper == math.inf and again.calls == 0
 
 
 def test_com_margin_settings_are_checked(flat):
@@ -1235,6 +1244,10 @@ def test_two_diagonal_feet_under_the_com_stand_with_a_zero_com_margin(flat):
     assert ev.com_margin == pytest.approx(0.0, abs=1e-9)
     judged = StanceEvaluator.from_scenario(flat, min_com_margin=0.01, **settings).evaluate(stance)
     assert not judged.ok and judged.reason.startswith("CoM margin")
+    # the threshold test of the search's evaluators judges two-contact stances too
+    settings["com_margin"] = "threshold"
+    judged = StanceEvaluator.from_scenario(flat, min_com_margin=0.01, **settings).evaluate(stance)
+    assert not judged.ok and judged.reason == "CoM margin below threshold 10.0 mm"
 
 
 # found by a fresh sample after the seed-5 fixes (session 4, tools/mutate.py --seed 6)
@@ -1344,6 +1357,7 @@ def test_json_wrench_moment_is_about_the_world_origin(flat):
     np.testing.assert_allclose(data["wrench"]["moment"], np.cross(com, weight), atol=1e-9)
     assert abs(data["wrench"]["moment"][0]) > 5.0  # o x F_O matters here (0.3 m x 24.5 N)
     assert data["min_margin"] == ev.min_margin and 0.0 < ev.min_margin <= 1.0
+    assert ev.reachable is True and ev.feasible is True
     assert data["com_margin"] == ev.com_margin and ev.com_margin > 0.1
 
 
@@ -1352,6 +1366,7 @@ def test_an_unreachable_stance_has_no_force_solution_and_its_json_says_so(flat):
     stance = _moved_foothold(_start_stance(flat), flat.robot.leg_names[1], [1.0, 0.0, 0.0])
     for ev in (StanceEvaluator.from_scenario(flat).evaluate(stance),):
         assert not ev.reachable and not ev.feasible and ev.forces_in_world is None
+        assert ev.min_margin == -math.inf and ev.opening_scale is None and ev.torques is None
         data = ev.to_dict()
         assert data["min_margin"] is None and data["com_margin"] is None and not data["ok"]
 
@@ -1548,3 +1563,43 @@ def test_contact_statics_are_those_of_the_configuration_asked_for(flat):
             plus = placement(pin.integrate(model, q, eps * v), spec.foot_frame_id).act(c_local)
             minus = placement(pin.integrate(model, q, -eps * v), spec.foot_frame_id).act(c_local)
             np.testing.assert_allclose(jacobians[i] @ v, (plus - minus) / (2 * eps), atol=1e-6)
+
+
+def test_a_margin_exactly_at_its_threshold_is_accepted(incline):
+    """``min_margin >= margin_threshold`` passes (the reason is "margin ... below threshold"):
+    a threshold equal to the incline start's own min margin (below 1) accepts it, the next
+    float above rejects it with that reason."""
+    stance = _start_stance(incline)
+    settings = {"check_collisions": False, "com_margin": "off", "min_com_margin": 0.0}
+    own = StanceEvaluator.from_scenario(incline, **settings).evaluate(stance).min_margin
+    assert 0.0 < own < 1.0
+    at = StanceEvaluator.from_scenario(incline, margin_threshold=own, **settings).evaluate(stance)
+    assert at.ok and at.min_margin == own, at.reason
+    above = math.nextafter(own, 2.0)
+    over = StanceEvaluator.from_scenario(incline, margin_threshold=above, **settings)
+    ev = over.evaluate(stance)
+    assert not ev.ok and ev.reason == f"margin {own:.3g} below threshold {above:.3g}"
+
+
+def test_plan_contacts_of_a_tethered_stance_end_with_the_rope(slope):
+    """plan_contacts: the feet, then the rope as a plan contact of kind "tether" (mu 0,
+    priority 1, its anchor, largest tension and attachment frame), the forces of every contact
+    (the rope's last) and the margins with the rope's margin 1 (plan.py's convention)."""
+    evaluator = StanceEvaluator.from_scenario(
+        slope, check_collisions=False, com_margin="off", min_com_margin=0.0
+    )
+    ev = evaluator.evaluate(_start_stance(slope))
+    assert ev.feasible, ev.reason
+    contacts, forces, margins = evaluator.plan_contacts(ev)
+    k = len(ev.legs)
+    assert [c.leg for c in contacts] == [*ev.legs, *ev.tether_names]
+    assert all(c.kind == "foot" for c in contacts[:k])
+    rope, tether = contacts[k], slope.tethers[0]
+    assert rope.kind == "tether" and rope.mu == 0.0 and rope.priority == 1.0
+    assert rope.frame == tether.frame and rope.max_tension == tether.max_tension
+    np.testing.assert_array_equal(rope.anchor, tether.anchor_in_world)
+    np.testing.assert_array_equal(rope.normal, ev.tether_directions[0])
+    for i, c in enumerate(contacts[:k]):
+        assert c.mu == ev.mu[i] and c.priority == ev.priorities[i]
+    np.testing.assert_array_equal(forces, ev.all_forces_in_world)
+    np.testing.assert_array_equal(margins, [*ev.margins, 1.0])

@@ -249,9 +249,12 @@ def _skipped_subtrees(tree: ast.AST) -> set[ast.AST]:
 
 
 def _never_mutated(node: ast.AST) -> bool:
-    """Logging calls, ``__all__``, imports, ``if TYPE_CHECKING:`` blocks."""
+    """Logging calls (and the statements that are one), ``__all__``, imports, ``if
+    TYPE_CHECKING:`` blocks."""
     if isinstance(node, ast.Call):
         return _is_logging_call(node)
+    if isinstance(node, ast.Expr) and isinstance(node.value, ast.Call):
+        return _is_logging_call(node.value)  # deleting it changes only the log
     if isinstance(node, ast.Assign):
         return any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets)
     if isinstance(node, ast.If):
