@@ -215,12 +215,17 @@ def _settings(clarabel, tight: bool = True):
 
 
 def _slack_at(
-    data: _Scaled, tan_open: np.ndarray, caps: np.ndarray, total: float | None = None
+    data: _Scaled,
+    tan_open: np.ndarray,
+    caps: np.ndarray,
+    total: float | None = None,
+    slack_on: np.ndarray | None = None,
 ) -> _Solve:
     """Verdict by the largest uniform cone slack t (always solvable): ``max t`` subject to
     equilibrium, ``(c_i n.F_i - t, e1.F_i, e2.F_i) in SOC``, ``n.F_i <= min(cap_i, 1e3)``,
     ``t <= 1`` and, with ``total``, ``sum_i n_i . F_i <= total`` (a larger squeeze buys more
     slack wherever the normals oppose: the bound keeps the forces near the least squeeze).
+    ``slack_on`` (k,) bool: only these cones take the slack (the others: c_i n.F_i >= |E^T F_i|).
     Feasible when t* >= 0 (only the verdict and the forces are used)."""
     clarabel, sparse = _clarabel()
     k = data.positions.shape[0]
@@ -269,7 +274,7 @@ def _slack_at(
             continue
         block = np.zeros((3, n))
         block[0, 3 * i : 3 * i + 3] = -tan_open[i] * data.normals[i]
-        block[0, -1] = 1.0
+        block[0, -1] = 1.0 if slack_on is None or slack_on[i] else 0.0
         block[1, 3 * i : 3 * i + 3] = -data.e1[i]
         block[2, 3 * i : 3 * i + 3] = -data.e2[i]
         rows.append(block)
@@ -774,11 +779,14 @@ def _tighten(
     * above: the least squeeze S there (:func:`_solve_at`), then the largest uniform cone
       slack with the total normal force at most c S (:func:`_slack_at`, c in
       :data:`SLACK_SQUEEZE`; more squeeze buys more slack wherever the normals oppose, and
-      near s* a thin optimal set may need more than the least): forces strictly inside, so that
-      U(f) <= s_v + j eps survives the projection onto exact equilibrium (least-squeeze
-      forces leave the contacts that a non-unique optimum can spare at 1e-10 .. 1e-7 of the
-      load, whose directions the projection then turns: U(f) up to 7e-6 above s* on the
-      stances of tests/problem_files/tethered_undecided.jsonl);
+      near s* a thin optimal set may need more than the least), first on the cones the least
+      squeeze loads only (the others may stay unloaded, as the KKT polish of
+      :func:`forcedist.polish.solve_general_polished` needs to see them: it certified 4-6 of
+      the 19 stored stances from these forces, 2 from slack on every cone): forces strictly
+      inside, so that U(f) <= s_v + j eps survives the projection onto exact equilibrium
+      (least-squeeze forces leave the contacts that a non-unique optimum can spare at
+      1e-10 .. 1e-7 of the load, whose directions the projection then turns: U(f) up to
+      7e-6 above s* on the stances of tests/problem_files/tethered_undecided.jsonl);
     * below: the best Farkas certificate (:func:`_dual_at`): L(y) >= s_v - j eps (the
       certificates of the bisection are rays of infeasible problems, ~1e-3 loose at openings
       just below s* on near-degenerate stances: coplanar feet with one normal and a cable at
@@ -808,18 +816,22 @@ def _tighten(
         solves += 1
         if least.status != "feasible":
             continue
-        least_squeeze = float(np.sum(least.forces * data.normals))
-        for factor in SLACK_SQUEEZE:
-            verdict = _slack_at(data, tan_hi, caps, factor * least_squeeze + 1e-9)
+        normal = np.sum(least.forces * data.normals, axis=1)
+        least_squeeze = float(np.sum(normal))
+        # the slack on the cones the least squeeze loads: the others may stay unloaded, as a
+        # KKT polish from these forces (forcedist.polish) needs to see them
+        loaded = normal > 1e-6 * max(float(np.max(normal)), 1e-300)
+        for factor, on in ((SLACK_SQUEEZE[0], loaded), *((c, None) for c in SLACK_SQUEEZE)):
+            verdict = _slack_at(data, tan_hi, caps, factor * least_squeeze + 1e-9, on)
             solves += 1
-            if verdict.status == "feasible":
+            if verdict.status != "feasible":
+                continue
+            f = _project_equilibrium(data, verdict.forces, caps)
+            u = upper_bound(scaled_problem, f, opening)
+            if u < upper and problem.limit_violation(f * data.load) <= 1e-10 * data.load:
+                upper, forces = u, f
+            if upper <= s_hi + 0.5 * eps:
                 break
-        if verdict.status != "feasible":
-            continue
-        f = _project_equilibrium(data, verdict.forces, caps)
-        u = upper_bound(scaled_problem, f, opening)
-        if u < upper and problem.limit_violation(f * data.load) <= 1e-10 * data.load:
-            upper, forces = u, f
         if upper <= s_hi + 0.5 * eps:
             break  # else the slack was too small to survive the projection: open further
     for step in (1.0, 2.0, 4.0):
