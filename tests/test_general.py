@@ -97,8 +97,9 @@ def test_the_general_path_keeps_a_cable_a_ray_and_its_cap():
 
 
 def _tethered_undecided() -> list[ContactProblem]:
-    """The stances of a ``stanceplan plan tethered-slope`` run (hexapod, seed 0) that both
-    interior kernels left undecided on main eabfd2c: five or six feet on one slope plane (one
+    """The distinct stances of ``stanceplan plan tethered-slope`` runs (hexapod, seeds 0 and
+    1) that the interior kernels left undecided on main eabfd2c (19 of seed 0; 4 more of seed 1
+    and of the seed-0 plan once no stance was rejected): five or six feet on one slope plane (one
     normal, positions within 6e-5 m of a plane) with their torque rows and a 16 N rope at its
     largest tension, so that the optimal forces are nearly parallel and not unique."""
     import json
