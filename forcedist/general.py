@@ -23,8 +23,10 @@ opening. A normal-force limit adds ``n_i . F_i <= max_force_i``, linear force li
 torques) ``G_i F_i <= b_i``; both are linear rows of the conic subproblems.
 
 For fixed s the feasible set is the intersection of an affine space with second-order cones, so
-feasibility is monotone in s and s* is found by bisection over SOCP feasibility problems solved by
-Clarabel (``min sum_i n_i . F_i`` over the feasible set, i.e. the least squeeze).
+feasibility is monotone in s. s* is located by regula falsi on the largest uniform cone slack
+t*(s) (an SOCP, continuous and non-decreasing in s, t*(s*) = 0), else by bisection over SOCP
+feasibility problems (``min sum_i n_i . F_i`` over the feasible set, i.e. the least squeeze),
+all solved by Clarabel.
 
 Certificates (both are exact, closed-form checks, see :mod:`forcedist.bounds`)
 -------------------------------------------------------------------------------------------
