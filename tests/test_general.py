@@ -168,3 +168,22 @@ def test_the_general_path_against_the_oracle_on_hard_stances_with_cables_and_cap
                 assert verify_certificate(problem, result), (k, n, result.extras["certificate"])
             if oracle is not None and result.bounded:
                 assert abs(result.opening_scale - oracle) <= 1e-6, (k, n, result.opening_scale)
+
+
+def test_solve_exact_certifies_the_tethered_stances_the_planner_used_to_reject():
+    """Three of the stances ``stanceplan plan tethered-slope`` rejected on main eabfd2c ("no
+    certified force solution": both interior kernels undecided, the general path's bracket
+    5e-3 wide) through the whole dispatcher, as the planner calls it: certified, s* within 1e-6
+    of the oracle."""
+    from _conic_oracle import oracle_s_star
+
+    from forcedist.exact import solve_exact
+
+    problems = _tethered_undecided()
+    for n in (0, 8, 14):  # s* = 0.71952, 0.71916, 0.71557 (the lead's report)
+        problem = problems[n]
+        result = solve_exact(problem)
+        oracle = oracle_s_star(problem, tol=1e-9)
+        assert result.feasible and result.extras["certified"], (n, result.extras)
+        assert verify_certificate(problem, result), n
+        assert abs(result.opening_scale - oracle) <= 1e-6, (n, result.opening_scale, oracle)
