@@ -1239,8 +1239,16 @@ def solve_interior(
     # one that did not converge (many contacts: the squeeze runs to its cap), a search that did
     # not close its bracket near 0 (before the costlier strict-bracket rerun below)
     # (not in the strict-bracket calls: their stances are the first call's that this left)
-    tiny = np.nonzero(status == UNDECIDED)[0] if polish else []
-    if len(tiny) and np.any(friction[tiny]):
+    tiny = np.nonzero(status == UNDECIDED)[0] if polish else np.zeros(0, dtype=int)
+    if tiny.size and k < 6:
+        # (fewer than six contacts: their normal forces span at most k of the six dimensions of
+        # the wrench; a load off that span (its least-squares residual) has no such solution)
+        Bn = np.swapaxes(geo.B[tiny][..., 0], 1, 2)  # (M, 6, k)
+        wt = geo.w[tiny]
+        N = np.einsum("nkr,nr->nk", np.linalg.pinv(Bn), -wt)
+        off = np.linalg.norm(np.einsum("nrk,nk->nr", Bn, N) + wt, axis=-1)
+        tiny = tiny[off <= 1e-6 * (1.0 + np.linalg.norm(wt, axis=-1))]
+    if tiny.size and np.any(friction[tiny]):
         rays = solve_interior(
             positions[tiny],
             normals[tiny],
@@ -1461,20 +1469,28 @@ def _finish(idx, geo, state, units, angle, out, polish=True):
     # is dying at the optimum may still carry 1e-4 .. 1e-1 of the load at the point nearest the
     # root, typical of cables and limit rows that bind): each guess's polished point is certified
     # independently below, so a wrong guess costs time, never a wrong answer
+    # (the first guess on every stance, the others at once on the stances it leaves, each
+    # stance's first certified guess kept: one polish call for the few hard stances)
     todo = np.ones(idx.size, dtype=bool)
-    for zero_rel in ZERO_RELS if geo.mu.shape[1] <= POLISH_MAX_K else ():
+    rels = ZERO_RELS if geo.mu.shape[1] <= POLISH_MAX_K else ()
+    for guesses in (rels[:1], rels[1:]) if rels else ():
         ti = np.nonzero(todo)[0]
-        if ti.size == 0:
+        if ti.size == 0 or not guesses:
             break
         sub = idx[ti]
-        g = geo.take(sub)
+        rows = np.tile(sub, len(guesses))
+        zero_rel = np.repeat(np.asarray(guesses, dtype=float), sub.size)[:, None]
+        g = geo.take(rows)
         ok, u, U, L, y, lam, zeta = _polish_guess(
-            g, near_u[sub], near_t[sub], near_y[sub], near_zeta[sub], zero_rel, angle
+            g, near_u[rows], near_t[rows], near_y[rows], near_zeta[rows], zero_rel, angle
         )
-        exact[sub[ok]] = True
-        found = (U[ok], L[ok], u[ok], y[ok], zeta[ok], np.maximum(lam[ok], 0.0))
-        _store(out, sub[ok], g.R[ok], found, centre, length, load, m_user)
-        todo[ti[ok]] = False
+        ok = ok.reshape(len(guesses), sub.size)
+        good = ok.any(axis=0)
+        pick = (np.argmax(ok, axis=0) * sub.size + np.arange(sub.size))[good]
+        exact[sub[good]] = True
+        found = (U[pick], L[pick], u[pick], y[pick], zeta[pick], np.maximum(lam[pick], 0.0))
+        _store(out, sub[good], g.R[pick], found, centre, length, load, m_user)
+        todo[ti[good]] = False
     ok = ~todo
     g = geo.take(idx)
     # the rest: the IPM's strict bracket where it closed
@@ -1520,8 +1536,8 @@ def _polish_guess(g, u0, t0, y0, zeta0, zero_rel, angle):
     polished by :func:`_polish` and certified: U(f) of the projected forces against the
     non-strict Farkas bound L of the polished multipliers (U - L <= 1e-9 max(1, U)), limits to
     1e-11, multipliers >= 0, no force near the squeeze cap. Unloaded: |F_i| <= zero_rel
-    max_j |F_j|. Returns ok (M,), forces u (local, scaled), U, L, y, lambda, zeta (with the
-    cap row's zero multiplier)."""
+    max_j |F_j| (``zero_rel`` a number or (M, 1), per stance). Returns ok (M,), forces u (local,
+    scaled), U, L, y, lambda, zeta (with the cap row's zero multiplier)."""
     # the active set: unloaded contacts, cones whose dual vector v_i = B_i^T y + G_i^T zeta_i is
     # not ~0 (v_i = 0 for an inactive cone at the optimum), limit rows with ~0 slack and a
     # multiplier that is not ~0
