@@ -1863,3 +1863,21 @@ def test_a_goal_exactly_at_its_tolerance_is_reached(data):
     edge = replace(plan, goal_tolerance=plan.distance_to_goal())
     report = verify_plan(edge)
     assert report.reached_goal and report.ok, report.failures
+
+
+def test_a_rope_listed_first_does_not_stop_the_cone_checks(tethered):
+    """With the rope first among the contacts, the feet after it are still checked against
+    their cones: margins claimed 0.05 larger than the optimum's put the optimal forces outside
+    the narrower claimed cones."""
+
+    def rope_first_larger_margins(d):
+        s = d["states"][0]
+        i = _tether(d)
+        order = [i] + [j for j in range(len(s["contacts"])) if j != i]
+        for key in ("contacts", "forces", "margins"):
+            s[key] = [s[key][j] for j in order]
+        s["margins"] = [s["margins"][0]] + [m + 0.05 for m in s["margins"][1:]]
+
+    one = {**tethered, "states": tethered["states"][:1]}
+    report = verify_plan(_edited(one, rope_first_larger_margins), require_goal=False)
+    assert any("outside its cone of margin" in f for f in report.failures), report.failures
