@@ -1506,3 +1506,32 @@ def test_priority_array_gives_priority_one_to_legs_without_one():
 
     array = PlannerSettings(priorities={"LH": 3.0}).priority_array(("LF", "LH", "RF"))
     np.testing.assert_array_equal(array, [1.0, 3.0, 1.0])
+
+
+def test_a_start_foothold_exactly_at_the_on_surface_tolerance_is_on_the_surface():
+    """An explicit start foothold may lie up to ON_SURFACE_TOLERANCE (1 mm) from the terrain,
+    that distance included: LF exactly 1 mm above the plane is accepted (the closest-point
+    distance is exactly 1e-3 there), the next float above is not on any surface (full run of
+    scenario.py's mutants, session 5, #298)."""
+    from scenarios.scenario import ON_SURFACE_TOLERANCE
+
+    robot = robots.load_robot("solo12")
+    z = robot.standing_height
+    pose = robots.BasePose.from_xyz_rpy([0.0, 0.0, z], [0.0, 0.0, 0.0])
+    feet = robots.foot_positions_in_world(robot, robot.q_with(pose))
+    points = {
+        leg: [float(feet[i, 0]), float(feet[i, 1]), 0.0] for i, leg in enumerate(robot.leg_names)
+    }
+    ground = Terrain((plane("ground", 0.6, size=(2.0, 2.0)),))
+
+    def start(lf_z):
+        lifted = {**points, "LF": [points["LF"][0], points["LF"][1], lf_z]}
+        return _flat_data(start={"position": [0.0, 0.0, z], "footholds": lifted})
+
+    at = ON_SURFACE_TOLERANCE
+    assert ground.closest_points([[points["LF"][0], points["LF"][1], at]]).distance[0] == at
+    scenario = parse_scenario(start(at))
+    assert scenario.start.footholds["LF"].position[2] == at
+    with pytest.raises(errors.FootNotOnSurfaceError) as info:
+        parse_scenario(start(float(np.nextafter(at, 1.0))))
+    assert info.value.key == "start.footholds.LF"
