@@ -246,7 +246,6 @@ class _Geometry(NamedTuple):
     """Per-stance data in scaled units and the contacts' local frames."""
 
     B: np.ndarray  # (N, k, 6, 3) A_i R_i
-    Bf: np.ndarray  # (N, 6, 3k) the same, contacts side by side (for matrix products)
     R: np.ndarray  # (N, k, 3, 3) columns n, e1, e2
     G: np.ndarray  # (N, k, m, 3) limit rows in the local frame, last row the squeeze cap
     b: np.ndarray  # (N, k, m)
@@ -1359,8 +1358,7 @@ def _setup(positions, normals, mu, priorities, force, moment, limit_matrices, li
     friction = mu > 0
     t_max = np.max(np.where(friction, P, 0.0), axis=-1)
     t_max = np.where(t_max > 0, t_max, 1.0)
-    Bf = np.ascontiguousarray(np.swapaxes(B, 1, 2).reshape(Nst, 6, 3 * k))
-    geo = _Geometry(B, Bf, R, G, bnd, rho, w, phi, mu, P, friction, t_max)
+    geo = _Geometry(B, R, G, bnd, rho, w, phi, mu, P, friction, t_max)
     return geo, centre, length, load, m_user
 
 
