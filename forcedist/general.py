@@ -618,7 +618,14 @@ def _bisect(
     result = _solve_at(data, np.zeros_like(mu), caps)
     solves += 1
     if result.status == "feasible":
-        f, _ = feasible_upper(result.forces)
+        # s* = 0: forces along the normals. Projected as rays (corrections along n_i only),
+        # so that U(f) = 0 exactly and not the ~1e-10 of tangential round-off (which left the
+        # answer without a certificate); the plain projection where that leaves a cone
+        f = _project_equilibrium(
+            dataclasses.replace(data, mu=np.zeros_like(mu)), result.forces, caps
+        )
+        if upper_bound(scaled_problem, f, opening) != 0.0:
+            f, _ = feasible_upper(result.forces)
         return _Bisection(True, 0.0, 0.0, 0.0, f, None, None, solves)
     best: _Solve | None = None
     lower = -math.inf
