@@ -23,7 +23,7 @@ opening. A normal-force limit adds ``n_i . F_i <= max_force_i``, linear force li
 torques) ``G_i F_i <= b_i``; both are linear rows of the conic subproblems.
 
 For fixed s the feasible set is the intersection of an affine space with second-order cones, so
-feasibility is monotone in s. s* is located by regula falsi on the largest uniform cone slack
+feasibility is monotone in s. s* is located by Newton's method on the largest uniform cone slack
 t*(s) (an SOCP, continuous and non-decreasing in s, t*(s*) = 0), else by bisection over SOCP
 feasibility problems (``min sum_i n_i . F_i`` over the feasible set, i.e. the least squeeze),
 all solved by Clarabel.
@@ -50,8 +50,9 @@ its largest tension) the bracket was up to 5e-3 wide. Where it is wider than
 :data:`TIGHT_BRACKET`, conic solves just above and below the verdicts' crossing tighten it: the
 largest uniform cone slack (forces strictly inside the cones) and the best Farkas certificate, a
 solved SOCP (:func:`_dual_at`). The bisection itself runs only where a faster search does not
-certify: regula falsi on the largest uniform cone slack t*(s) (continuous, non-decreasing,
-t*(s*) = 0) locates s* in ~10 solves (:func:`_locate`).
+certify: Newton's method on the largest uniform cone slack t*(s) (continuous, non-decreasing,
+t*(s*) = 0; its slope from the solve's dual by the envelope theorem) locates s* in ~8 solves
+(:func:`_locate`).
 
 Unbounded squeeze (the paper's remark under Eq. 20)
 -------------------------------------------------
@@ -194,6 +195,9 @@ class _Solve:
     z: np.ndarray | None  # scaled cap multipliers (k,)
     zeta: tuple | None = None  # scaled limit multipliers, per contact (m_i,) or None
     slack: float = math.nan  # the largest uniform cone slack t* (:func:`_slack_at` only)
+    # d t* / d c_i: the first dual component of contact i's cone times its normal force
+    # (the envelope theorem; :func:`_slack_at` only, 0 for rays)
+    sensitivity: np.ndarray | None = None
 
 
 def _clarabel():
@@ -271,6 +275,7 @@ def _slack_at(
         rhs.append(np.array([total]))
         nonneg += 1
     cones.append(clarabel.NonnegativeConeT(nonneg + 1))
+    soc_rows = sum(r.shape[0] for r in rows)
     for i in range(k):
         if tan_open[i] == 0.0:
             continue
@@ -300,9 +305,18 @@ def _slack_at(
     if str(solution.status) not in ("Solved", "AlmostSolved") or not np.all(np.isfinite(x)):
         return _Solve("failed", None, None, None)
     t = float(x[-1])
+    forces = x[:-1].reshape(k, 3)
+    z = np.asarray(solution.z)
+    sensitivity = np.zeros(k)
+    row = soc_rows
+    for i in range(k):
+        if tan_open[i] == 0.0:
+            continue
+        sensitivity[i] = max(float(z[row]), 0.0) * float(forces[i] @ data.normals[i])
+        row += 3
     if t >= 0.0:
-        return _Solve("feasible", x[:-1].reshape(k, 3), None, None, slack=t)
-    return _Solve("infeasible_uncertified", None, None, None, slack=t)
+        return _Solve("feasible", forces, None, None, slack=t, sensitivity=sensitivity)
+    return _Solve("infeasible_uncertified", None, None, None, slack=t, sensitivity=sensitivity)
 
 
 def _dual_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
@@ -707,9 +721,11 @@ def _locate(
     upper: float,
     forces: np.ndarray,
 ) -> tuple[_Bisection | None, int]:
-    """s* located by regula falsi (the Illinois variant, a bisection step where the bracket
-    did not halve over two steps) on the largest uniform cone slack t*(s) of
-    :func:`_slack_at` (non-decreasing in s, t*(s*) = 0) between a small s with t* < 0 and
+    """s* located by Newton's method (its slope by the envelope theorem from the solve's
+    dual; a bisection step where Newton leaves the bracket or |t*| did not halve over two
+    steps; a probe just past the root where Newton lands within half the target width) on
+    the largest uniform cone slack t*(s) of :func:`_slack_at` (non-decreasing in s,
+    t*(s*) = 0) between a small s with t* < 0 and
     ``upper`` (U(f) of ``forces``, a solution at the real cones), until the crossing is
     bracketed to :data:`LOCATE_WIDTH` x max(1, s), then certified by :func:`_tighten`:
     about 10-15 conic solves instead of the bisection's ~40. Returns (the run, the solves
@@ -743,30 +759,31 @@ def _locate(
         a *= 0.01
     else:
         return None, solves
-    ga, gb = at_a.slack, at_b.slack
-    kept = 0  # +1: b was kept last time, -1: a
-    widths = [b - a, b - a]
+    last = at_a if -at_a.slack < at_b.slack else at_b
+    last_s = a if last is at_a else b
+    residuals = [math.inf, math.inf]  # |t*| of the solves Newton started from
     while b - a > LOCATE_WIDTH * max(1.0, b) and solves < MAX_LOCATE:
-        if b - a > 0.5 * widths[-2]:
-            s = 0.5 * (a + b)  # regula falsi stalls: bisect
-        else:
-            s = b - gb * (b - a) / (gb - ga)
-            edge = 0.1 * LOCATE_WIDTH * max(1.0, b)
-            s = min(max(s, a + edge), b - edge)
-        widths.append(b - a)
+        # Newton on t*(s) = 0 from the last solve, d t*/ds = sum_i (d t*/d c_i) c_i'(s)
+        # (the envelope theorem); a bisection step where it leaves the bracket or |t*| did
+        # not halve over the last two steps
+        slope = float(last.sensitivity @ _tan_derivative(data, last_s, opening))
+        s = last_s - last.slack / slope if slope > 0.0 else math.nan
+        probe = 0.5 * LOCATE_WIDTH * max(1.0, b)
+        if math.isfinite(s) and b - probe <= s < b:
+            s = b - probe  # the root just below b: one solve closes the bracket
+        elif math.isfinite(s) and a < s <= a + probe:
+            s = a + probe
+        if not a < s < b or abs(last.slack) > 0.5 * residuals[-2]:
+            s = 0.5 * (a + b)
+        residuals.append(abs(last.slack))
         got = slack(s)
         if got.status == "failed":
             return None, solves
         if got.slack >= 0.0:
-            b, gb = s, got.slack
-            if kept == -1:
-                ga *= 0.5
-            kept = -1
+            b = s
         else:
-            a, ga = s, got.slack
-            if kept == 1:
-                gb *= 0.5
-            kept = 1
+            a = s
+        last, last_s = got, s
     if b - a > LOCATE_WIDTH * max(1.0, b):
         return None, solves
     run = _Bisection(True, upper, -math.inf, a, forces, None, None, 0, None, b)
@@ -775,6 +792,19 @@ def _locate(
     if not run.upper - run.lower <= 2.0 * TIGHT_BRACKET * max(1.0, run.upper):
         return None, solves
     return run, solves
+
+
+def _tan_derivative(data: _Scaled, s: float, opening: str) -> np.ndarray:
+    """d c_i / d s of the intermediate friction coefficients c_i(s) (Eq. 15 with saturation):
+    ``(1 + c_i^2) phi_i / P_i`` (angle) or ``mu_i / P_i`` (friction) below P_i, else 0."""
+    mu, P = data.mu, data.priorities
+    below = s < P
+    if opening == "angle":
+        c = intermediate_mu(mu, P, s, opening)
+        d = (1.0 + c * c) * np.arctan(mu) / P
+    else:
+        d = mu / P
+    return np.where(below & (mu > 0), d, 0.0)
 
 
 def _tighten(
@@ -906,7 +936,7 @@ def solve_general(
     detect_squeeze: bool = True,
 ) -> ForceDistribution:
     """Exact s* for any k >= 2 contacts by SOCP feasibility (Clarabel): the largest uniform
-    cone slack located by regula falsi and the bracket certified by a slack solution above and
+    cone slack located by Newton's method and the bracket certified by a slack solution above and
     the best Farkas certificate below (:func:`_locate`, ~15 conic solves, brackets ~1e-7 wide),
     else bisection over the verdicts (~40 solves) and the same tightening.
 
