@@ -1603,3 +1603,52 @@ def test_plan_contacts_of_a_tethered_stance_end_with_the_rope(slope):
         assert c.mu == ev.mu[i] and c.priority == ev.priorities[i]
     np.testing.assert_array_equal(forces, ev.all_forces_in_world)
     np.testing.assert_array_equal(margins, [*ev.margins, 1.0])
+
+
+def test_one_foot_held_by_two_ropes_is_batched_like_any_plane_spanning_set(slope):
+    """evaluate_many batches every stance with at least one foot and two contacts that span a
+    plane: one foot and two ropes (attached at two points of the base) go to the batch solver
+    (method "exact-batch"), with evaluate's verdict."""
+    from dataclasses import replace
+
+    rope = slope.tethers[0]
+    second = replace(
+        rope, name="rope2", attachment_in_base=rope.attachment_in_base + [0.1, 0.06, 0.0]
+    )
+    evaluator = StanceEvaluator.from_scenario(
+        slope, tethers=(rope, second), check_collisions=False, com_margin="off", min_com_margin=0.0
+    )
+    leg = slope.robot.leg_names[0]
+    stance = Stance(slope.start.base_pose, {leg: slope.start.footholds[leg]})
+    (batch,) = evaluator.evaluate_many([stance])
+    one = evaluator.evaluate(stance)
+    assert batch.reachable and len(batch.legs) == 1 and len(batch.tether_names) == 2
+    assert batch.distribution.method == "exact-batch"
+    assert (batch.ok, batch.feasible, batch.reason) == (one.ok, one.feasible, one.reason)
+
+
+def test_bad_evaluator_arguments_and_stances_are_named_errors(flat):
+    """Every input check of the evaluator names the bad value: a priority for a leg the robot
+    does not have, a q_reference or q_init of the wrong length, a CoM threshold that is not a
+    distance, q_free for an unknown leg or with the wrong number of joints, one q_init too
+    few for evaluate_many."""
+    from planner.errors import StanceFormatError
+
+    robot = flat.robot
+    with pytest.raises(UnknownLegError, match="unknown leg 'XX'"):
+        StanceEvaluator.from_scenario(flat, priorities={"XX": 2.0})
+    with pytest.raises(StanceFormatError, match=f"q_reference must have nq = {robot.model.nq}"):
+        StanceEvaluator.from_scenario(flat, q_reference=np.zeros(robot.model.nq - 1))
+    with pytest.raises(StanceFormatError, match="min_com_margin must be a distance in m"):
+        StanceEvaluator.from_scenario(flat, min_com_margin="2 cm")
+    evaluator = StanceEvaluator.from_scenario(flat)
+    stance = _start_stance(flat)
+    leg = robot.leg_names[0]
+    with pytest.raises(UnknownLegError, match="unknown leg 'XX'"):
+        evaluator.evaluate(Stance(stance.base_pose, stance.contacts, {"XX": np.zeros(3)}))
+    with pytest.raises(StanceFormatError, match=f"q_free of leg {leg} needs 3 joint values"):
+        evaluator.evaluate(Stance(stance.base_pose, {}, {leg: np.zeros(2)}))
+    with pytest.raises(StanceFormatError, match=f"q_init must have nq = {robot.model.nq}"):
+        evaluator.evaluate(stance, q_init=np.zeros(3))
+    with pytest.raises(StanceFormatError, match=r"q_inits must have one entry per stance \(2\)"):
+        evaluator.evaluate_many([stance, stance], [None])
