@@ -1652,3 +1652,5 @@ def test_bad_evaluator_arguments_and_stances_are_named_errors(flat):
         evaluator.evaluate(stance, q_init=np.zeros(3))
     with pytest.raises(StanceFormatError, match=r"q_inits must have one entry per stance \(2\)"):
         evaluator.evaluate_many([stance, stance], [None])
+    with pytest.raises(UnknownLegError, match=f"unknown leg 'XX' of robot {robot.name}"):
+        evaluator.lifted_joints("XX", stance.base_pose)
