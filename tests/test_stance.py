@@ -473,6 +473,8 @@ def test_com_margin_settings_are_checked(flat):
     with pytest.raises(StanceFormatError, match=r"com_margin_cap must be a distance in m"):
         StanceEvaluator.from_scenario(flat, com_margin="capped", com_margin_cap="2 cm")
     assert StanceEvaluator.from_scenario(flat, com_margin_cap=0.003).com_margin_cap == 0.003
+    # any positive finite cap is one, also below 1 N
+    assert StanceEvaluator.from_scenario(flat, max_normal_force=0.5).max_normal_force == 0.5
     assert StanceEvaluator.from_scenario(flat).min_com_margin == pytest.approx(
         flat.settings.min_com_margin
     )
