@@ -286,3 +286,27 @@ def test_a_logging_statement_is_never_deleted():
     )
     found = mutate.mutants(source, "pkg/log.py")
     assert [(m.operator, m.original) for m in found] == [("statement", "g(x)")]
+
+
+def test_the_modules_own_test_file_runs_first_then_the_cheapest():
+    m = mutate.Mutant("pkg/mod.py", 0, "compare", 3, 3, 0, 1, "a < b", "(a <= b)")
+    target = "/copy/pkg/mod.py"
+    cov = {
+        "lines": {
+            "tests/test_mod.py::slow": [[target, 3]],
+            "tests/test_cheap.py::a": [[target, 3]],
+            "tests/test_dear.py::b": [[target, 3]],
+            "tests/test_cheap.py::elsewhere": [[target, 9]],
+        },
+        "durations": {
+            "tests/test_mod.py::slow": 9.0,
+            "tests/test_dear.py::b": 5.0,
+            "tests/test_cheap.py::a": 1.0,
+            "tests/test_cheap.py::elsewhere": 0.1,
+        },
+    }
+    assert mutate._select(m, target, cov, []) == [
+        "tests/test_mod.py::slow",
+        "tests/test_cheap.py::a",
+        "tests/test_dear.py::b",
+    ]

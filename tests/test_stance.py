@@ -1615,7 +1615,7 @@ def test_one_foot_held_by_two_ropes_is_batched_like_any_plane_spanning_set(slope
 
     rope = slope.tethers[0]
     second = replace(
-        rope, name="rope2", attachment_in_base=rope.attachment_in_base + [0.1, 0.06, 0.0]
+        rope, name="rope2", attachment_in_base=rope.attachment_in_base + np.array([0.1, 0.06, 0.0])
     )
     evaluator = StanceEvaluator.from_scenario(
         slope, tethers=(rope, second), check_collisions=False, com_margin="off", min_com_margin=0.0

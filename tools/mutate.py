@@ -24,10 +24,11 @@ How it works (one module at a time; run it at low priority on a shared machine, 
    tests execute which lines of the module and how long each test takes.
 4. Each mutant is written into the copy and the tests that execute its lines run (pytest
    ``-x``: first the tests that killed earlier mutants of the same function, in this run and in
-   the ``--prior`` reports, most kills first; then the others, fastest file first) in a forked
-   child of a process that has already imported the
-   heavy third-party libraries (NumPy, Pinocchio, trimesh, OMPL, matplotlib, ...), with
-   ``PYTHONPATH`` = the copy so command-line subprocesses run the mutant too. A mutant is
+   the ``--prior`` reports, most kills first; then the others, the module's own test file
+   ``tests/test_<stem>.py`` first and the other files fastest first) in a forked child of a
+   process that has already imported the heavy third-party libraries (NumPy, Pinocchio,
+   trimesh, OMPL, matplotlib, ...), with ``PYTHONPATH`` = the copy so command-line subprocesses
+   run the mutant too. A mutant is
    *killed* when a test fails (or errors, or the run exceeds 3x the tests' baseline time + 60 s:
    *timeout*), *survived* when they all pass, *not covered* when no test executes its lines
    (a survivor that was not run). A mutant on a line executed only at import time (module
@@ -790,7 +791,8 @@ def _run_child(workdir: Path, args: list[str], log: Path, timeout: float) -> tup
 
 
 def _select(mutant: Mutant, target: str, cov: dict, all_tests: list[str]) -> list[str]:
-    """Test ids executing the mutant's lines, file by file, cheapest file first."""
+    """Test ids executing the mutant's lines, file by file: the module's own test file
+    (``tests/test_<stem>.py``, where most of its mutants die) first, then cheapest file first."""
     lines = set(range(mutant.lineno, mutant.end_lineno + 1))
     hit = [
         test
@@ -805,7 +807,11 @@ def _select(mutant: Mutant, target: str, cov: dict, all_tests: list[str]) -> lis
     by_file: dict[str, list[str]] = {}
     for test in sorted(hit, key=lambda t: order.get(t, 0)):
         by_file.setdefault(test.split("::")[0], []).append(test)
-    files = sorted(by_file, key=lambda f: sum(cov["durations"].get(t, 0) for t in by_file[f]))
+    own = f"tests/test_{Path(mutant.path).stem}.py"
+    files = sorted(
+        by_file,
+        key=lambda f: (f != own, sum(cov["durations"].get(t, 0) for t in by_file[f])),
+    )
     return [t for f in files for t in by_file[f]]
 
 
