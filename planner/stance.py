@@ -1180,7 +1180,7 @@ class StanceEvaluator:
         q = np.array(ik.q, dtype=float)
         failed = None
         if not ik.success:
-            name = ik.failed_leg or next(leg for leg in legs if not ik.legs[leg].success)
+            name = ik.failed_leg  # set whenever success is False: the first leg that did not reach
             failed = (name, float(ik.legs[name].residual))
         return self._after_ik(stance, legs, points, normals, mu, q, failed)
 
@@ -1536,7 +1536,7 @@ class StanceEvaluator:
                 for st in group:
                     feet = [i for i, c in enumerate(st.contacts) if not _is_tether(c)]
                     legs = tuple(st.contacts[i].leg for i in feet)
-                    normals = np.array([st.contacts[i].normal for i in feet]).reshape(-1, 3)
+                    normals = np.array([st.contacts[i].normal for i in feet]).reshape(len(feet), 3)
                     gravity, jacobians = self.contact_statics(np.asarray(st.q), legs, normals)
                     a, b = self.torque_rows(gravity, jacobians, legs)
                     full_a = np.zeros((len(st.contacts), a.shape[1], 3))

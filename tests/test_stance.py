@@ -1656,3 +1656,146 @@ def test_bad_evaluator_arguments_and_stances_are_named_errors(flat):
         evaluator.evaluate_many([stance, stance], [None])
     with pytest.raises(UnknownLegError, match=f"unknown leg 'XX' of robot {robot.name}"):
         evaluator.lifted_joints("XX", stance.base_pose)
+
+
+# ---------------------------------------------------------------------------------------------
+# found by the full mutation run of planner/stance.py, chunk 5 (#412-#513 of main c00880a,
+# mut-stance2): the module's small helpers against values worked out by hand
+
+
+def test_torque_ratio_reads_only_the_joints_with_a_positive_limit():
+    """torque_ratio = max_j |tau_j| / tau_max_j over the joints with tau_max_j > 0: a joint
+    with limit 0 (no limit) is skipped, a limit below 1 N m counts, |tau| is used, and a model
+    with no limited joint (or no joint) has ratio 0."""
+    from planner.stance import torque_ratio
+
+    # joint 0 unlimited (3 N m would give inf), joint 1: 0.4 / 0.5, joint 2: 5 / 10
+    assert torque_ratio([3.0, -0.4, 5.0], [0.0, 0.5, 10.0]) == pytest.approx(0.8, abs=1e-15)
+    assert torque_ratio([0.3, -2.0], [2.0, 4.0]) == pytest.approx(0.5, abs=1e-15)
+    assert torque_ratio([1.0, 2.0], [0.0, 0.0]) == 0.0
+    assert torque_ratio([], []) == 0.0
+
+
+def test_degenerate_contact_sets_are_coincident_or_collinear_at_any_place_and_scale():
+    """_degenerate (the batch routing of evaluate_many): True for coincident points (spread
+    <= 1e-9 m: four points exactly 1e-9 m from their centroid count as one point) and for
+    collinear points away from the origin; False for every set spanning a plane: a unit-size
+    triangle, a 1 x 0.2 m rectangle (second singular value 0.39 of the normalised set), a
+    10 um triangle at (10, 10, 0) (the test is relative to the set's spread) and three
+    collinear points plus one off the line. Three points have three singular values, so the
+    collinearity test reads the second one (the third is 0 for every planar set)."""
+    from planner.stance import _degenerate
+
+    offset = np.array([3.0, -2.0, 0.5])
+    square = np.array([[1e-9, 0.0, 0.0], [0.0, 1e-9, 0.0], [-1e-9, 0.0, 0.0], [0.0, -1e-9, 0.0]])
+    assert np.all(np.linalg.norm(square - square.mean(axis=0), axis=1) == 1e-9)
+    line = np.array([[10.0, 5.0, 2.0], [11.0, 5.0, 2.0], [12.0, 5.0, 2.0]])
+    degenerate = {
+        "one point twice": np.array([[1.0, 2.0, 0.3], [1.0, 2.0, 0.3]]),
+        "three points 1e-10 m apart": 0.1 * square[:3] + offset,
+        "four points 1e-9 m from their centroid": square,
+        "three collinear points": line,
+        "four collinear points": np.vstack([line, [[13.5, 5.0, 2.0]]]),
+        "two points": np.array([[0.0, 0.0, 0.0], [0.3, 0.1, 0.0]]) + offset,
+    }
+    for name, points in degenerate.items():
+        assert _degenerate(points), name
+    spanning = {
+        "unit triangle": np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]) + offset,
+        "1 x 0.2 m rectangle": np.array(
+            [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.2, 0.0], [0.0, 0.2, 0.0]]
+        )
+        + offset,
+        "10 um triangle": np.array(
+            [[10.0, 10.0, 0.0], [10.00001, 10.0, 0.0], [10.0, 10.00001, 0.0]]
+        ),
+        "a line and a point off it": np.vstack([line, [[11.0, 5.3, 2.0]]]),
+    }
+    for name, points in spanning.items():
+        assert not _degenerate(points), name
+
+
+def test_stacked_limits_pad_each_stance_to_the_most_rows_with_zeros():
+    """_stacked_limits: per-stance (k, m_s, ...) arrays of unequal m_s stacked to
+    (S, k, max m_s, ...), each stance's rows first and zero rows after them (all-zero rows
+    with bound 0 constrain nothing); a stance without limits (None) is all zeros; None when no
+    stance has any."""
+    from planner.stance import _stacked_limits
+
+    rng = np.random.default_rng(17)
+    a2, a4 = rng.normal(size=(3, 2, 3)), rng.normal(size=(3, 4, 3))
+    b2, b4 = rng.normal(size=(3, 2)), rng.normal(size=(3, 4))
+    for small, large in ((a2, a4), (b2, b4)):
+        out = _stacked_limits([large, None, small])
+        assert out.shape == (3, 3, 4, *small.shape[2:])
+        np.testing.assert_array_equal(out[0], large)
+        np.testing.assert_array_equal(out[1], 0.0)
+        np.testing.assert_array_equal(out[2, :, :2], small)
+        np.testing.assert_array_equal(out[2, :, 2:], 0.0)
+        np.testing.assert_array_equal(_stacked_limits([small, large])[0, :, :2], small)
+    assert _stacked_limits([None, None]) is None
+
+
+def _plan_state(evaluator, ev):
+    """The plan state of an evaluation as the search writes it (planner.search's ``state``),
+    with ``com_margin`` left to fill (None)."""
+    from dataclasses import replace
+
+    from planner.plan import PlanState
+
+    contacts, forces, margins = evaluator.plan_contacts(ev)
+    q = np.asarray(ev.q, dtype=float)
+    state = PlanState(
+        base_position=q[:3],
+        base_quaternion=q[3:7],
+        q=q,
+        contacts=contacts,
+        wrench_force=ev.wrench_force_in_world,
+        wrench_moment=ev.wrench_moment_about_base_in_world,
+        forces=forces,
+        margins=margins,
+        opening_scale=ev.opening_scale,
+        swing_leg=None,
+        phase="start",
+        stance=0,
+        **evaluator.plan_fields(ev),
+    )
+    return replace(state, com_margin=None)
+
+
+def test_completed_plan_states_keep_the_torque_limits(flat):
+    """complete_plan_states builds each state's torque rows (API.md A) from its q: with 80 N of
+    payload solo12's knees bind at 2.7 N m, which shrinks the feasible CoM region, so the
+    completed margin is the evaluation's own (computed with the evaluation's rows) and well
+    below the margin of an evaluator without torque limits on the same state."""
+    payload = robots.Payload(np.array([0.0, 0.0, -80.0]), np.zeros(3))
+    limited = StanceEvaluator.from_scenario(flat, payload=payload)
+    ev = limited.evaluate(_start_stance(flat))
+    assert ev.ok and ev.com_margin is not None and limited.torque_limits
+    state = _plan_state(limited, ev)
+    (done,) = limited.complete_plan_states([state])
+    assert done.com_margin == pytest.approx(ev.com_margin, abs=2e-4)
+    free = StanceEvaluator.from_scenario(flat, payload=payload, torque_limits=False)
+    (loose,) = free.complete_plan_states([state])
+    assert loose.com_margin > done.com_margin + 0.1
+
+
+def test_two_contacts_get_their_com_margin_in_every_mode(flat):
+    """Two diagonal feet under solo12's CoM (CoM margin 0, see above) are a stance of two
+    contacts: complete_plan_states fills its margin (0, not None), and mode "threshold" judges
+    it like mode "exact": rejected at 1 cm (reason naming the threshold), accepted at 0."""
+    feet = dict(flat.start.footholds)
+    stance = Stance(flat.start.base_pose, {leg: feet[leg] for leg in ("LF", "RH")})
+    evaluator = StanceEvaluator.from_scenario(flat, check_collisions=False, min_com_margin=0.0)
+    ev = evaluator.evaluate(stance)
+    assert ev.ok and len(ev.legs) == 2
+    (done,) = evaluator.complete_plan_states([_plan_state(evaluator, ev)])
+    assert done.com_margin == pytest.approx(0.0, abs=1e-9)
+    for threshold, ok in ((0.01, False), (0.0, True)):
+        judge = StanceEvaluator.from_scenario(
+            flat, check_collisions=False, min_com_margin=threshold, com_margin="threshold"
+        )
+        for verdict in (judge.evaluate(stance), *judge.evaluate_many([stance])):
+            assert verdict.ok == ok and verdict.com_margin is None, verdict.reason
+            if not ok:
+                assert verdict.reason == "CoM margin below threshold 10.0 mm"
