@@ -1799,3 +1799,95 @@ def test_two_contacts_get_their_com_margin_in_every_mode(flat):
             assert verdict.ok == ok and verdict.com_margin is None, verdict.reason
             if not ok:
                 assert verdict.reason == "CoM margin below threshold 10.0 mm"
+
+
+# found by the full mutation run of planner/stance.py, chunk 4 (main 7a516b9 #307-#407,
+# mut-stance2)
+
+
+def test_capped_com_margins_at_exactly_the_closed_form_bound_and_in_a_mixed_group(flat):
+    """com_margins(cap=): a stance whose closed-form bound rho (linear_com_margin_bound from its
+    own forces) is exactly the cap is done by it (rho >= cap: distance rho, upper inf, no
+    program); in one group (same contact count) a stance above the cap by rho and one below it
+    get each their own margin: the solver's stays within [cap, its exact margin]."""
+    from planner.com_margin import linear_com_margin_bound
+
+    start = _start_stance(flat)
+    pose = start.base_pose
+    moved = robots.BasePose(
+        np.asarray(pose.position) + np.array([0.05, 0.03, 0.0]), pose.quaternion
+    )
+    evaluator = StanceEvaluator.from_scenario(flat, check_collisions=False, min_com_margin=0.0)
+    evals = evaluator.evaluate_many([start, Stance(moved, start.contacts)])
+    assert all(e.ok for e in evals) and len({len(e.legs) for e in evals}) == 1
+    arrays = evaluator._com_arrays(evals)
+    rho = linear_com_margin_bound(
+        arrays["positions"],
+        arrays["normals"],
+        arrays["mu"],
+        np.array([e.all_forces_in_world for e in evals]),
+        arrays["weight"],
+        max_force=arrays["max_force"],
+        limit_matrices=arrays["limit_matrices"],
+        limit_bounds=arrays["limit_bounds"],
+    )
+    exact = [e.com_margin for e in evals]
+    assert exact[1] < exact[0] and rho[1] < rho[0] < exact[1]  # 9.8 < 12.8 < 14.2 < 16.9 cm
+    for cap in (float(rho[0]), float(np.mean(rho))):
+        closed, solved = evaluator.com_margins(evals, cap=cap)
+        assert closed.distance == float(rho[0]) and closed.upper == math.inf
+        assert closed.programs == 0
+        assert cap <= solved.distance <= exact[1] + 1e-9 and solved.programs > 0
+
+
+def test_cables_report_every_tether_after_one_at_its_anchor(slope):
+    """cables() with three tethers: one at its anchor (no direction), the rope, and a rope
+    shorter than its distance to the anchor: every tether gets its attachment point and unit
+    direction (the cable's, or +z for the one without), and the reason is the first tether's
+    that fails, in tether order."""
+    from dataclasses import replace
+
+    rope = slope.tethers[0]
+    pose = slope.start.base_pose
+    cable = rope.cable(pose)
+    slack = replace(rope, name="slack", anchor_in_world=rope.attachment_in_world(pose))
+    short = replace(rope, name="short", max_length=0.5 * cable.length)
+    points, directions, why = StanceEvaluator.from_scenario(
+        slope, tethers=(slack, rope, short)
+    ).cables(pose)
+    np.testing.assert_allclose(points, np.tile(cable.attachment_in_world, (3, 1)), atol=1e-15)
+    np.testing.assert_allclose(directions[0], [0.0, 0.0, 1.0], atol=0.0)
+    np.testing.assert_allclose(directions[1:], np.tile(cable.direction_in_world, (2, 1)), atol=0)
+    assert why.startswith("tether slack: ") and "at its anchor" in why
+    _, _, why = StanceEvaluator.from_scenario(slope, tethers=(rope, short, slack)).cables(pose)
+    assert why.startswith("tether short cannot reach: ")
+
+
+def test_the_com_margin_of_an_evaluation_keeps_the_ropes_tension_limit(slope):
+    """The CoM margin of a tethered evaluation (mode "exact") caps the rope at its max_tension
+    (16 N on the slope, where the rope pulls its full 16 N): the CoM region is smaller than
+    with a rope of 1e6 N, and equal to complete_plan_states' margin of the same state."""
+    from dataclasses import replace
+
+    stance = _start_stance(slope)
+    rope = slope.tethers[0]
+    capped = StanceEvaluator.from_scenario(slope)
+    ev = capped.evaluate(stance)
+    assert ev.ok and ev.tether_tensions[0] == pytest.approx(rope.max_tension, rel=1e-6)
+    loose = StanceEvaluator.from_scenario(slope, tethers=(replace(rope, max_tension=1e6),))
+    assert ev.com_margin < loose.evaluate(stance).com_margin - 5e-3
+    (done,) = capped.complete_plan_states([_plan_state(capped, ev)])
+    assert done.com_margin == pytest.approx(ev.com_margin, abs=2e-4)
+
+
+def test_evaluate_many_of_stances_all_without_the_first_leg(flat):
+    """evaluate_many when no stance of the batch has the robot's first leg (its batched IK is
+    skipped, the other legs' still run): every stance gets evaluate's verdict and joints."""
+    three = _leaning_three_leg_stance(flat)
+    assert flat.robot.leg_names[0] not in three.contacts
+    evaluator = StanceEvaluator.from_scenario(flat, check_collisions=False, min_com_margin=0.0)
+    one = evaluator.evaluate(three)
+    (batch,) = evaluator.evaluate_many([three])
+    assert one.ok and batch.ok and batch.legs == one.legs
+    np.testing.assert_allclose(batch.q, one.q, atol=1e-9)
+    assert batch.min_margin == pytest.approx(one.min_margin, abs=1e-6)
