@@ -178,6 +178,10 @@ def test_flat_three_leg_feasible_iff_com_inside_triangle(flat):
                 pair = f"{ev.legs[edge]}-{ev.legs[(edge + 1) % 3]}"
                 assert ev.reason == f"no force solution (tips over the edge {pair})"
                 assert ev.com_margin is None
+                # its proof: the edge-moment certificate naming the same two contacts
+                assert ev.distribution.method == "edge-moment" and not ev.distribution.feasible
+                certificate = ev.distribution.extras["certificate"]
+                assert certificate == {"kind": "edge_moment", "edge": pair.split("-")}
                 edges.add(edge)
             seen.add(inside)
     assert seen == {True, False}
@@ -1891,3 +1895,40 @@ def test_evaluate_many_of_stances_all_without_the_first_leg(flat):
     assert one.ok and batch.ok and batch.legs == one.legs
     np.testing.assert_allclose(batch.q, one.q, atol=1e-9)
     assert batch.min_margin == pytest.approx(one.min_margin, abs=1e-6)
+
+
+def test_capped_mode_stops_at_the_closed_form_bound_above_the_cap(flat):
+    """Mode "capped" (4 cm cap at a 2 cm threshold): the flat start's CoM margin (17 cm) is
+    far above the cap, so evaluate reports the closed-form certificate of its own forces (a
+    lower bound >= the cap, upper inf, no program), not the exact margin of mode "exact"."""
+    stance = _start_stance(flat)
+    exact = StanceEvaluator.from_scenario(flat, min_com_margin=0.02).evaluate(stance)
+    capped = StanceEvaluator.from_scenario(flat, min_com_margin=0.02, com_margin="capped")
+    ev = capped.evaluate(stance)
+    result = ev.com_margin_result
+    assert ev.ok and capped.com_margin_cap == pytest.approx(0.04, abs=1e-15)
+    assert result.upper == math.inf and result.programs == 0 and result.calls == 0
+    assert capped.com_margin_cap <= ev.com_margin == result.distance < exact.com_margin - 1e-3
+    assert exact.com_margin_result.upper < math.inf
+
+
+def test_stances_tipping_over_their_second_and_third_edge_name_it_in_their_certificate(flat):
+    """The edge-moment proof of a tipping three-leg stance names the edge's two contacts
+    (legs[e], legs[(e + 1) % 3]) for every edge e, also the last one (contacts 2 and 0): the
+    flat start without RF pushed 10 cm forwards tips over RH-LF (edge 2), without RH pushed
+    10 cm backwards over RF-LH (edge 1); evaluate_many gives the same reason (its batch path
+    keeps no certificate)."""
+    evaluator = StanceEvaluator.from_scenario(flat, check_collisions=False)
+    start = flat.start.base_pose
+    for drop, shift, legs, pair in (
+        ("RF", 0.1, ("LF", "LH", "RH"), ["RH", "LF"]),
+        ("RH", -0.1, ("LF", "RF", "LH"), ["RF", "LH"]),
+    ):
+        pose = robots.BasePose(start.position + np.array([shift, 0.0, 0.0]), start.quaternion)
+        stance = Stance(pose, {leg: f for leg, f in flat.start.footholds.items() if leg != drop})
+        (batch,) = evaluator.evaluate_many([stance])
+        ev = evaluator.evaluate(stance)
+        assert ev.reachable and ev.legs == legs and ev.distribution.method == "edge-moment"
+        assert ev.distribution.extras["certificate"] == {"kind": "edge_moment", "edge": pair}
+        for e in (ev, batch):
+            assert e.reason == f"no force solution (tips over the edge {pair[0]}-{pair[1]})"
