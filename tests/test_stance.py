@@ -1932,3 +1932,46 @@ def test_stances_tipping_over_their_second_and_third_edge_name_it_in_their_certi
         assert ev.distribution.extras["certificate"] == {"kind": "edge_moment", "edge": pair}
         for e in (ev, batch):
             assert e.reason == f"no force solution (tips over the edge {pair[0]}-{pair[1]})"
+
+
+def test_an_unbounded_squeeze_is_accepted_as_it_is(slope, monkeypatch):
+    """An optimum at infinite internal squeeze (bounded False) is never certified by design: the
+    evaluator keeps it (feasible, bounded False) without solving again by the general path."""
+    import dataclasses
+
+    import planner.stance as stance_module
+
+    real = stance_module.solve_exact
+    calls = []
+
+    def unbounded(problem, opening="angle", fast=True):
+        calls.append(fast)
+        result = real(problem, opening=opening, fast=fast)
+        extras = {**result.extras, "certified": False, "uncertified_reason": "unbounded"}
+        return dataclasses.replace(result, bounded=False, extras=extras)
+
+    monkeypatch.setattr(stance_module, "solve_exact", unbounded)
+    ev = StanceEvaluator.from_scenario(slope).evaluate(_slope_stances(slope)["six feet"])
+    assert calls == [True] and ev.feasible and ev.bounded is False, ev.reason
+
+
+def test_the_com_threshold_test_leaves_every_other_reason_alone(flat):
+    """Mode "threshold" tests the CoM margin only on stances that pass everything else (API.md
+    F): at a 1 m threshold (no stance has that margin) a stance whose knee is overloaded keeps
+    its torque-limit reason, a tipping stance its tipping reason, and the flat start fails by
+    its CoM margin; evaluate and evaluate_many alike."""
+    payload = robots.Payload(np.array([0.0, 0.0, -150.0]), np.zeros(3))
+    settings = {"check_collisions": False, "com_margin": "threshold", "min_com_margin": 1.0}
+    heavy = StanceEvaluator.from_scenario(flat, payload=payload, torque_limits=False, **settings)
+    judge = StanceEvaluator.from_scenario(flat, **settings)
+    start = flat.start.base_pose
+    pose = robots.BasePose(start.position + np.array([0.1, 0.0, 0.0]), start.quaternion)
+    tipping = Stance(pose, {leg: f for leg, f in flat.start.footholds.items() if leg != "RF"})
+    for evaluator, stance, prefix in (
+        (heavy, _start_stance(flat), "torque limit at joint "),
+        (judge, tipping, "no force solution (tips over the edge "),
+        (judge, _start_stance(flat), "CoM margin below threshold 1000.0 mm"),
+    ):
+        (batch,) = evaluator.evaluate_many([stance])
+        for ev in (evaluator.evaluate(stance), batch):
+            assert not ev.ok and ev.reason.startswith(prefix), ev.reason
