@@ -1975,3 +1975,24 @@ def test_the_com_threshold_test_leaves_every_other_reason_alone(flat):
         (batch,) = evaluator.evaluate_many([stance])
         for ev in (evaluator.evaluate(stance), batch):
             assert not ev.ok and ev.reason.startswith(prefix), ev.reason
+
+
+def test_the_com_threshold_test_counts_the_rope_as_a_contact(slope):
+    """Two middle feet and the rope (1 kN: the stance needs 17.5 N, more than the slope's
+    16 N) are three contacts with a CoM margin of 2.4 cm: mode "threshold" accepts them at
+    2 cm and rejects them at 3 cm, like mode "exact" (evaluate and evaluate_many)."""
+    from dataclasses import replace
+
+    start = _start_stance(slope)
+    two = Stance(start.base_pose, {leg: start.contacts[leg] for leg in ("LM", "RM")})
+    tethers = (replace(slope.tethers[0], max_tension=1e3),)
+    settings = {"tethers": tethers, "check_collisions": False}
+    exact = StanceEvaluator.from_scenario(slope, min_com_margin=0.0, **settings).evaluate(two)
+    assert exact.ok and 0.02 < exact.com_margin < 0.03, exact.reason
+    for threshold, ok in ((0.02, True), (0.03, False)):
+        judge = StanceEvaluator.from_scenario(
+            slope, min_com_margin=threshold, com_margin="threshold", **settings
+        )
+        (batch,) = judge.evaluate_many([two])
+        for ev in (judge.evaluate(two), batch):
+            assert ev.ok == ok and len(ev.legs) == 2 and ev.tether_names == ("rope",), ev.reason
