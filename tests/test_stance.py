@@ -1996,3 +1996,30 @@ def test_the_com_threshold_test_counts_the_rope_as_a_contact(slope):
         (batch,) = judge.evaluate_many([two])
         for ev in (judge.evaluate(two), batch):
             assert ev.ok == ok and len(ev.legs) == 2 and ev.tether_names == ("rope",), ev.reason
+
+
+def test_a_stance_needs_a_foot_and_two_contacts(flat, slope):
+    """No force solution without a foot or with fewer than two contacts, said in the reason:
+    one foot alone (solo12), and two ropes without a foot (the slope with a second rope), by
+    evaluate and evaluate_many."""
+    from dataclasses import replace
+
+    rope = slope.tethers[0]
+    second = replace(
+        rope, name="rope2", attachment_in_base=rope.attachment_in_base + np.array([0.1, 0.06, 0.0])
+    )
+    ropes = StanceEvaluator.from_scenario(
+        slope, tethers=(rope, second), check_collisions=False, com_margin="off", min_com_margin=0.0
+    )
+    feet = StanceEvaluator.from_scenario(flat, check_collisions=False)
+    one = Stance(flat.start.base_pose, {"LF": flat.start.footholds["LF"]})
+    for evaluator, stance, counts in (
+        (feet, one, "1 foot contact(s), 0 tether(s)"),
+        (ropes, Stance(slope.start.base_pose, {}), "0 foot contact(s), 2 tether(s)"),
+    ):
+        (batch,) = evaluator.evaluate_many([stance])
+        for ev in (evaluator.evaluate(stance), batch):
+            assert not ev.feasible and not ev.ok and ev.forces_in_world is None
+            assert ev.reason == (
+                f"no force solution ({counts}; at least one foot and two contacts needed)"
+            )
