@@ -384,7 +384,7 @@ class Scenario:
 
         def vector(value: Any, name: str) -> np.ndarray:
             try:
-                v = np.array(value, dtype=float).reshape(-1)
+                v = np.array(value, dtype=float).ravel()
             except (TypeError, ValueError) as e:
                 raise InvalidValueError(
                     self.path, f"goal.{name}", f"must be 3 numbers, got {value!r}"

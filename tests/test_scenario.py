@@ -29,6 +29,7 @@ from scenarios.primitives import box, plane
 from scenarios.scenario import (
     SHIPPED_SCENARIOS,
     Foothold,
+    RobotSpec,
     SettleError,
     min_margin,
     parse_scenario,
@@ -1167,6 +1168,42 @@ _STAIRS = {"type": "stairs", "mu": 0.6, "steps": 2, "rise": 0.1, "run": 0.3, "wi
             "tethers[0].max_length",
             "must be > 0.0, got 0.0",
         ),
+        (
+            {"surfaces": [dict(_STAIRS, rise=0.0)]},
+            "InvalidValueError",
+            "surfaces[0].rise",
+            "must be > 0.0, got 0.0",
+        ),
+        (
+            {"surfaces": [dict(_STAIRS, run=0.0)]},
+            "InvalidValueError",
+            "surfaces[0].run",
+            "must be > 0.0, got 0.0",
+        ),
+        (
+            {"surfaces": [dict(_STAIRS, width=0.0)]},
+            "InvalidValueError",
+            "surfaces[0].width",
+            "must be > 0.0, got 0.0",
+        ),
+        (
+            {"surfaces": [{"type": "plane", "mu": 0.6, "size": [2, 2], "holes": 5}]},
+            "WrongTypeError",
+            "surfaces[0].holes",
+            "must be a non-empty list of lists of numbers, got 5",
+        ),
+        (
+            {"surfaces": [{"type": "plane", "mu": 0.6, "size": [2, 2], "holes": []}]},
+            "WrongTypeError",
+            "surfaces[0].holes",
+            "must be a non-empty list of lists of numbers, got []",
+        ),
+        (
+            {"surfaces": [{"type": "plane", "mu": 0.6, "size": [2, 2], "holes": [[0, 0, 1]]}]},
+            "InvalidValueError",
+            "surfaces[0].holes[0]",
+            "must have 4 numbers, got 3",
+        ),
     ],
     ids=[
         "surface-not-a-table",
@@ -1190,6 +1227,12 @@ _STAIRS = {"type": "stairs", "mu": 0.6, "steps": 2, "rise": 0.1, "run": 0.3, "wi
         "surfaces-not-an-array",
         "stairs-top-length-0",
         "tether-max-length-0",
+        "stairs-rise-0",
+        "stairs-run-0",
+        "stairs-width-0",
+        "plane-holes-not-a-list",
+        "plane-holes-empty",
+        "plane-hole-of-3-numbers",
     ],
 )
 def test_bad_tables_are_named_errors(change, kind, key, message):
@@ -1242,6 +1285,7 @@ def test_a_user_urdf_robot_takes_its_actuator_limits_and_relative_package_folder
     extra = 'actuator_limits = { "*_KFE" = 1.25 }\npackage_dirs = ["pkg"]\n'
     scenario = load_scenario(_urdf_robot_file(tmp_path, extra))
     assert scenario.robot_spec.package_dirs == (tmp_path / "pkg",)
+    assert scenario.robot.package_dirs == (str(tmp_path / "pkg"),)  # where meshes resolve
     model = scenario.robot.model
     urdf = pin.buildModelFromUrdf(str(tmp_path / "solo.urdf"), pin.JointModelFreeFlyer())
     knees = 0
@@ -1304,6 +1348,7 @@ def test_the_smallest_allowed_values_of_the_planner_and_robot_tables_are_allowed
     assert [leg.foot_radius for leg in scenario.robot.legs] == [0.0] * 4
     path.write_text(path.read_text().replace("foot_radius = 0\n", ""))
     assert load_scenario(path).robot_spec.foot_radius == 0.02
+    assert RobotSpec("my_solo").foot_radius == 0.02  # the API's default is the file's
 
 
 def test_foothold_arrays_are_read_only():
@@ -1535,3 +1580,61 @@ def test_a_start_foothold_exactly_at_the_on_surface_tolerance_is_on_the_surface(
     with pytest.raises(errors.FootNotOnSurfaceError) as info:
         parse_scenario(start(float(np.nextafter(at, 1.0))))
     assert info.value.key == "start.footholds.LF"
+
+
+def test_two_urdf_robots_differing_only_in_their_foot_frames_are_two_robots(tmp_path):
+    """The URDF cache is keyed by the foot frames too: the same URDF with LF and RF swapped is
+    another robot, not the first one from the cache."""
+    first = load_scenario(_urdf_robot_file(tmp_path))
+    swapped = tmp_path / "swapped.toml"
+    swapped.write_text(
+        (tmp_path / "mine.toml")
+        .read_text()
+        .replace('LF = "FL_FOOT", RF = "FR_FOOT"', 'LF = "FR_FOOT", RF = "FL_FOOT"')
+    )
+    second = load_scenario(swapped)
+    assert first.robot.leg("LF").urdf_foot_frame == "FL_FOOT"
+    assert second.robot.leg("LF").urdf_foot_frame == "FR_FOOT"
+    assert second.robot.leg("RF").urdf_foot_frame == "FL_FOOT"
+
+
+def test_an_unreadable_scenario_file_is_a_named_file_error(tmp_path):
+    """Bytes that are not UTF-8 give ScenarioFileError "cannot read the file", not a
+    traceback."""
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(b'[robot]\nname = "solo\xe912"\n')
+    with pytest.raises(errors.ScenarioFileError, match="cannot read the file"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize("key", ["displacement", "position"])
+def test_a_goal_with_one_non_finite_number_is_refused(key):
+    """Every one of the goal's three numbers must be finite (one inf or nan is enough to fail),
+    in ``Scenario.with_goal`` and in the file."""
+    scenario = parse_scenario(_flat_data())
+    for bad in ([0.3, math.inf, 0.0], [math.nan, 0.0, 0.2]):
+        with pytest.raises(errors.InvalidValueError, match="must be 3 finite numbers"):
+            scenario.with_goal(**{key: bad})
+    with pytest.raises(errors.InvalidValueError, match=rf"goal.{key}\[2\]: must be finite"):
+        parse_scenario(_flat_data(goal={key: [0.3, 0.0, math.inf], "tolerance": 0.05}))
+
+
+def test_a_box_has_no_bottom_face_unless_asked_and_stairs_start_at_the_origin():
+    """A box surface without ``bottom`` is five faces (10 triangles: top and sides), with
+    ``bottom = true`` six (12); stairs without ``start`` climb from the world origin (the first
+    riser at x = 0, centred on y = 0, from z = 0)."""
+    ground = {"type": "plane", "mu": 0.6, "size": [2.0, 2.0]}
+    block = {"type": "box", "mu": 0.7, "size": [0.1, 0.1, 0.1], "center": [0.8, 0.8, 0.05]}
+    for extra, faces in (({}, 10), ({"bottom": True}, 12), ({"bottom": False}, 10)):
+        terrain = parse_scenario(_flat_data(surfaces=[ground, dict(block, **extra)])).terrain
+        mesh = terrain.surfaces[1].mesh
+        assert len(mesh.faces) == faces
+        down = mesh.face_normals[:, 2] < -0.99
+        assert int(down.sum()) == (2 if faces == 12 else 0)
+    stairs = dict(_STAIRS)  # no start
+    terrain = parse_scenario(
+        _flat_data(surfaces=[ground, stairs], start={"position": [-0.6, 0.0], "footholds": "auto"})
+    ).terrain
+    lo, hi = terrain.surfaces[1].mesh.bounds
+    np.testing.assert_allclose(lo, [0.0, -0.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(hi, [0.6, 0.5, 0.2], atol=1e-12)
