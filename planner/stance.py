@@ -1103,7 +1103,7 @@ class StanceEvaluator:
         batch: list[int] = []
         for i, (stance, q_init) in enumerate(zip(stances, q_inits, strict=True)):
             seeded = q_init is not None or any(leg in stance.q_free for leg in stance.contacts)
-            if seeded or (self.reuse_ik_seeds and self._seeds):
+            if seeded or self._seeds:  # _seeds is only filled with reuse_ik_seeds
                 out[i] = self._prepare(stance, q_init)
             else:
                 batch.append(i)

@@ -1023,14 +1023,17 @@ def test_evaluate_many_is_evaluate_for_every_kind_of_stance(flat):
         flipped[robot.leg(leg).q_indices[1:]] *= -1.0  # hip and knee: the mirrored branch
     first = robot.leg_names[0]
     seeded = Stance(stance.base_pose, stance.contacts, {first: flipped[robot.leg(first).q_indices]})
+    every = {leg: flipped[robot.leg(leg).q_indices] for leg in robot.leg_names}
+    all_seeded = Stance(stance.base_pose, stance.contacts, every)  # every contact leg seeded
     stances = [
         stance,
         _start_stance(flat, drop=(robot.leg_names[3],)),
         _moved_foothold(stance, robot.leg_names[1], [1.0, 0.0, 0.0]),
         stance,
         seeded,
+        all_seeded,
     ]
-    q_inits = [None, None, None, flipped, None]
+    q_inits = [None, None, None, flipped, None, None]
     many = evaluator.evaluate_many(stances, q_inits)
     for s, q0, batch in zip(stances, q_inits, many, strict=True):
         one = evaluator.evaluate(s, q_init=q0)
@@ -1044,6 +1047,9 @@ def test_evaluate_many_is_evaluate_for_every_kind_of_stance(flat):
     assert not many[2].reachable and many[2].reason.startswith(f"leg {robot.leg_names[1]} ")
     knee = robot.leg(first).q_indices[2]
     assert np.sign(many[3].q[knee]) == np.sign(many[4].q[knee]) == -np.sign(many[0].q[knee])
+    for leg in robot.leg_names:  # all seeds honoured, not only the first leg's
+        k = robot.leg(leg).q_indices[2]
+        assert np.sign(many[5].q[k]) == -np.sign(many[0].q[k]), leg
 
 
 def test_evaluate_many_batches_a_two_foot_stance_held_by_its_rope(slope):
