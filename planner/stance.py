@@ -1079,7 +1079,10 @@ class StanceEvaluator:
                     bounded=bool(solved.bounded[j]),
                 )
                 edge = int(solved.tipping_edge[j])
-                why = _tipping_reason(every[j].names, edge) if edge >= 0 else None
+                why = None
+                if edge >= 0:  # proven to tip: evaluate's answer, with its certificate
+                    distribution = _tipped(every[j].names, edge, every[j].mu, self.opening)
+                    why = _tipping_reason(every[j].names, edge)
                 results[i] = self._finish(c, distribution, why)
         for i, c in enumerate(prepared):
             if isinstance(c, _Prepared) and not isinstance(results[i], StanceEvaluation):
@@ -1622,18 +1625,7 @@ class StanceEvaluator:
                 ]
             )
             if edge >= 0:
-                a, b = legs[edge], legs[(edge + 1) % 3]
-                tipped = ForceDistribution(
-                    feasible=False,
-                    method="edge-moment",
-                    opening=self.opening,
-                    opening_scale=None,
-                    mu_star=np.asarray(mu, dtype=float).copy(),
-                    forces=None,
-                    margins=None,
-                    extras={"certificate": {"kind": "edge_moment", "edge": [a, b]}},
-                )
-                return tipped, _tipping_reason(legs, edge)
+                return _tipped(legs, edge, mu, self.opening), _tipping_reason(legs, edge)
         problem = every.problem(force, moment)
         try:
             result = solve_exact(problem, opening=self.opening)
@@ -1659,6 +1651,21 @@ class StanceEvaluator:
 def _is_tether(contact: Any) -> bool:
     """A plan state's tether contact (:class:`planner.plan.PlanContact` ``kind == "tether"``)."""
     return getattr(contact, "kind", "foot") == "tether"
+
+
+def _tipped(legs: Sequence[str], edge: int, mu: np.ndarray, opening: str) -> ForceDistribution:
+    """The infeasible distribution of a stance proven to tip over support edge ``edge``
+    (:func:`tipping_edges`), its certificate the edge's two contacts."""
+    return ForceDistribution(
+        feasible=False,
+        method="edge-moment",
+        opening=opening,
+        opening_scale=None,
+        mu_star=np.asarray(mu, dtype=float).copy(),
+        forces=None,
+        margins=None,
+        extras={"certificate": {"kind": "edge_moment", "edge": [legs[edge], legs[(edge + 1) % 3]]}},
+    )
 
 
 def _tipping_reason(legs: Sequence[str], edge: int) -> str:

@@ -186,9 +186,14 @@ def test_flat_three_leg_feasible_iff_com_inside_triangle(flat):
             seen.add(inside)
     assert seen == {True, False}
     assert 0 in edges  # the edge between the first two contacts (towards the lifted leg)
-    # evaluate_many's batch finds the same edges and gives the same reasons
+    # evaluate_many's batch finds the same edges and gives the same reasons and certificates
     for one, batch in zip(evaluations, evaluator.evaluate_many(stances), strict=True):
         assert (batch.ok, batch.reason) == (one.ok, one.reason)
+        if one.reason is not None and "tips over" in one.reason:
+            assert batch.distribution.method == one.distribution.method == "edge-moment"
+            assert batch.distribution.extras == one.distribution.extras
+            a, b = one.reason.split("edge ")[1].rstrip(")").split("-")
+            assert one.distribution.extras["certificate"] == {"kind": "edge_moment", "edge": [a, b]}
 
 
 def _inside(tri, c):
