@@ -1635,7 +1635,7 @@ def test_one_foot_held_by_two_ropes_is_batched_like_any_plane_spanning_set(slope
     evaluator = StanceEvaluator.from_scenario(
         slope, tethers=(rope, second), check_collisions=False, com_margin="off", min_com_margin=0.0
     )
-    leg = slope.robot.leg_names[0]
+    leg = slope.robot.leg_names[1]  # RF: not proven to tip (LF would be: edge LF-rope)
     stance = Stance(slope.start.base_pose, {leg: slope.start.footholds[leg]})
     (batch,) = evaluator.evaluate_many([stance])
     one = evaluator.evaluate(stance)
