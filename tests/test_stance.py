@@ -2034,3 +2034,32 @@ def test_a_stance_needs_a_foot_and_two_contacts(flat, slope):
             assert ev.reason == (
                 f"no force solution ({counts}; at least one foot and two contacts needed)"
             )
+
+
+def test_a_stance_without_a_force_solution_has_no_margins(flat, slope):
+    """A reachable stance with no force solution (three feet that tip over an edge) has
+    min_margin -inf (JSON null) and no forces; a tethered one (the rope's tension cap at 0.1 N)
+    gives plan_contacts no forces and no margins, not the rope's margin alone."""
+    from dataclasses import replace
+
+    tipped = _start_stance(flat, drop=flat.robot.leg_names[:1])
+    tipped = Stance(
+        robots.BasePose(
+            np.asarray(tipped.base_pose.position) + [0.12, 0.0, 0.0], tipped.base_pose.quaternion
+        ),
+        tipped.contacts,
+    )
+    ev = StanceEvaluator.from_scenario(flat, check_collisions=False).evaluate(tipped)
+    assert ev.reachable and not ev.feasible, ev.reason
+    assert ev.min_margin == -math.inf and ev.margins is None and ev.to_dict()["min_margin"] is None
+    weak = StanceEvaluator.from_scenario(
+        slope,
+        tethers=(replace(slope.tethers[0], max_tension=0.1),),
+        check_collisions=False,
+        com_margin="off",
+        min_com_margin=0.0,
+    )
+    failed = weak.evaluate(_start_stance(slope))
+    assert failed.reachable and not failed.feasible, failed.reason
+    contacts, forces, margins = weak.plan_contacts(failed)
+    assert contacts[-1].kind == "tether" and forces is None and margins is None
