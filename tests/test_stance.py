@@ -2045,7 +2045,8 @@ def test_a_stance_without_a_force_solution_has_no_margins(flat, slope):
     tipped = _start_stance(flat, drop=flat.robot.leg_names[:1])
     tipped = Stance(
         robots.BasePose(
-            np.asarray(tipped.base_pose.position) + [0.12, 0.0, 0.0], tipped.base_pose.quaternion
+            np.asarray(tipped.base_pose.position) + np.array([0.12, 0.0, 0.0]),
+            tipped.base_pose.quaternion,
         ),
         tipped.contacts,
     )
