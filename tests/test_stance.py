@@ -2064,3 +2064,15 @@ def test_a_stance_without_a_force_solution_has_no_margins(flat, slope):
     assert failed.reachable and not failed.feasible, failed.reason
     contacts, forces, margins = weak.plan_contacts(failed)
     assert contacts[-1].kind == "tether" and forces is None and margins is None
+
+
+def test_an_unreachable_stance_has_a_nan_wrench_of_three_components(flat):
+    """A stance stopped at the IK has no wrench yet: F_O and M_O are (3,) vectors of NaN (the
+    documented shapes), from evaluate and from evaluate_many."""
+    stance = _moved_foothold(_start_stance(flat), flat.robot.leg_names[1], [1.0, 0.0, 0.0])
+    evaluator = StanceEvaluator.from_scenario(flat)
+    (batch,) = evaluator.evaluate_many([stance])
+    for ev in (evaluator.evaluate(stance), batch):
+        assert not ev.reachable
+        for vector in (ev.wrench_force_in_world, ev.wrench_moment_about_base_in_world):
+            assert vector.shape == (3,) and np.all(np.isnan(vector))
