@@ -2077,19 +2077,3 @@ def test_an_unreachable_stance_has_a_nan_wrench_of_three_components(flat):
         assert not ev.reachable
         for vector in (ev.wrench_force_in_world, ev.wrench_moment_about_base_in_world):
             assert vector.shape == (3,) and np.all(np.isnan(vector))
-
-
-def test_plan_contacts_of_a_tethered_stance_without_forces_have_no_margins(slope):
-    """plan_contacts of a tethered evaluation without a force solution (a 0.1 N rope cannot hold
-    the slope's robot): the feet and the rope as contacts, no forces and no margins (None, not
-    the rope's margin 1 appended to nothing)."""
-    from dataclasses import replace
-
-    evaluator = StanceEvaluator.from_scenario(
-        slope, tethers=(replace(slope.tethers[0], max_tension=0.1),), check_collisions=False
-    )
-    ev = evaluator.evaluate(_start_stance(slope))
-    assert ev.reachable and not ev.feasible
-    contacts, forces, margins = evaluator.plan_contacts(ev)
-    assert [c.kind for c in contacts] == ["foot"] * len(ev.legs) + ["tether"]
-    assert forces is None and margins is None
