@@ -1043,6 +1043,7 @@ def test_min_margin_is_none_for_an_infeasible_verdict_whatever_the_margins():
 
 
 _INCLINE = {"type": "incline", "mu": 0.6, "angle_deg": 10.0, "length": 1.0, "width": 1.0}
+_PLANE = {"type": "plane", "mu": 0.6, "size": [2.0, 2.0]}
 _STAIRS = {"type": "stairs", "mu": 0.6, "steps": 2, "rise": 0.1, "run": 0.3, "width": 1.0}
 
 
@@ -1169,6 +1170,27 @@ _STAIRS = {"type": "stairs", "mu": 0.6, "steps": 2, "rise": 0.1, "run": 0.3, "wi
             "must be > 0.0, got 0.0",
         ),
         (
+            {"surfaces": [dict(_PLANE, name="a"), dict(_PLANE, name="a")]},
+            "InvalidValueError",
+            "surfaces[1].name",
+            "surface name 'a' is used twice",
+        ),
+        ({"robot": {}}, "MissingKeyError", "robot.name", "missing required key"),
+        (
+            {"start": {"position": [0.0, 0.0, 0.2], "footholds": 5}},
+            "WrongTypeError",
+            "start.footholds",
+            'must be "auto" or a table leg -> [x, y, z]; got integer',
+        ),
+        (
+            {"start": {"position": [0.0, 0.0, 0.2], "footholds": {"XX": [0.0, 0.0, 0.0]}}},
+            "UnknownKeyError",
+            "start.footholds.XX",
+            "",
+        ),
+        ({"goal": {"tolerance": 0.05}}, "MissingKeyError", "goal.position", "give exactly one"),
+        ({"tethers": 5}, "WrongTypeError", "tethers", "must be an array of tables"),
+        (
             {"surfaces": [dict(_STAIRS, rise=0.0)]},
             "InvalidValueError",
             "surfaces[0].rise",
@@ -1227,6 +1249,12 @@ _STAIRS = {"type": "stairs", "mu": 0.6, "steps": 2, "rise": 0.1, "run": 0.3, "wi
         "surfaces-not-an-array",
         "stairs-top-length-0",
         "tether-max-length-0",
+        "surface-name-twice",
+        "robot-without-name-or-urdf",
+        "start-footholds-a-number",
+        "start-foothold-of-an-unknown-leg",
+        "goal-without-position-or-displacement",
+        "tethers-not-an-array",
         "stairs-rise-0",
         "stairs-run-0",
         "stairs-width-0",
@@ -1638,3 +1666,22 @@ def test_a_box_has_no_bottom_face_unless_asked_and_stairs_start_at_the_origin():
     lo, hi = terrain.surfaces[1].mesh.bounds
     np.testing.assert_allclose(lo, [0.0, -0.5, 0.0], atol=1e-12)
     np.testing.assert_allclose(hi, [0.6, 0.5, 0.2], atol=1e-12)
+
+
+def test_package_dirs_must_be_a_list(tmp_path):
+    with pytest.raises(errors.WrongTypeError, match="must be a list of folder paths"):
+        load_scenario(_urdf_robot_file(tmp_path, 'package_dirs = "pkg"\n'))
+
+
+def test_stance_problem_has_the_legs_torque_rows_by_default():
+    """``stance_problem`` (and ``start_stance_problem``) include the legs' joint-torque limit
+    rows unless ``torque_limits=False``: the default problem is the one with rows."""
+    scenario = load_scenario("flat")
+    start = scenario.start
+    args = (scenario.robot, start.base_pose, start.q, start.footholds, scenario.settings)
+    default = stance_problem(*args)
+    G, _ = default.limit_rows()
+    assert G.shape[1] > 0
+    np.testing.assert_array_equal(G, stance_problem(*args, torque_limits=True).limit_rows()[0])
+    assert stance_problem(*args, torque_limits=False).limit_rows()[0].shape[1] == 0
+    assert start_stance_problem(scenario).limit_rows()[0].shape[1] == G.shape[1]
