@@ -75,3 +75,40 @@ def oracle_s_star(problem: ContactProblem, opening: str = "angle", tol: float = 
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
     return hi
+
+
+def check_against_oracle(
+    problem: ContactProblem, result, opening: str = "angle", tol: float = 1e-6
+):
+    """A kernel's ``result`` (not None) against :func:`oracle_s_star`: the same verdict, a
+    certificate that passes ``verify_certificate`` (``extras["certified"]`` True), s* within
+    ``tol`` x max(1, s*) and forces balancing the load to 1e-9 of its scale. Returns whether the
+    stance is feasible."""
+    from forcedist.exact import verify_certificate
+
+    assert result is not None
+    oracle = oracle_s_star(problem, opening)
+    cert = result.extras["certificate"]
+    assert result.feasible == (oracle is not None), (oracle, cert)
+    assert verify_certificate(problem, result), cert
+    assert result.extras["certified"] is True
+    if oracle is not None:
+        s = result.opening_scale
+        assert abs(s - oracle) <= tol * max(1.0, s), (s, oracle)
+        assert np.max(np.abs(problem.residual(result.forces))) <= 1e-9 * problem.load_scale
+    return oracle is not None
+
+
+def with_arrays(problem: ContactProblem, **changes) -> ContactProblem:
+    """``problem`` rebuilt by ``ContactProblem.from_arrays`` with some arrays replaced
+    (``positions``, ``normals``, ``mu``, ``force``, ``moment``, ``priorities``)."""
+    arrays = {
+        "positions": problem.positions,
+        "normals": problem.normals,
+        "mu": problem.mu,
+        "force": problem.force,
+        "moment": problem.moment,
+        "priorities": problem.priorities,
+    }
+    arrays.update(changes)
+    return ContactProblem.from_arrays(**arrays)

@@ -19,7 +19,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _conic_oracle import check_against_oracle as _check
 from _conic_oracle import oracle_s_star
+from _conic_oracle import with_arrays as _with
 
 from forcedist.bounds import lower_bound
 from forcedist.dual_scalar import MAX_CONTACTS, MIN_CONTACTS, solve_dual_scalar
@@ -28,36 +30,6 @@ from forcedist.problem import ContactProblem
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from stance_families import hard, problems, standard
-
-TOL = 1e-6
-
-
-def _check(problem, result, opening="angle"):
-    """``result`` (not None) against the oracle; returns whether the stance is feasible."""
-    assert result is not None
-    oracle = oracle_s_star(problem, opening)
-    cert = result.extras["certificate"]
-    assert result.feasible == (oracle is not None), (oracle, cert)
-    assert verify_certificate(problem, result), cert
-    assert result.extras["certified"] is True
-    if oracle is not None:
-        s = result.opening_scale
-        assert abs(s - oracle) <= TOL * max(1.0, s), (s, oracle)
-        assert np.max(np.abs(problem.residual(result.forces))) <= 1e-9 * problem.load_scale
-    return oracle is not None
-
-
-def _with(problem, **changes) -> ContactProblem:
-    arrays = {
-        "positions": problem.positions,
-        "normals": problem.normals,
-        "mu": problem.mu,
-        "force": problem.force,
-        "moment": problem.moment,
-        "priorities": problem.priorities,
-    }
-    arrays.update(changes)
-    return ContactProblem.from_arrays(**arrays)
 
 
 @pytest.mark.parametrize(
