@@ -220,6 +220,25 @@ def _settings(clarabel, tight: bool = True):
     return settings
 
 
+def _solve_linear_socp(q: np.ndarray, rows: list, rhs: list, cones: list):
+    """Clarabel's solution of min q.x s.t. rhs - A x in cones (A: the stacked ``rows``; no
+    quadratic term), default settings; a Clarabel failure is a :class:`SolverFailureError`."""
+    clarabel, sparse = _clarabel()
+    n = q.shape[0]
+    try:
+        solver = clarabel.DefaultSolver(
+            sparse.csc_matrix((n, n)),
+            q,
+            sparse.csc_matrix(np.vstack(rows)),
+            np.concatenate(rhs),
+            cones,
+            _settings(clarabel),
+        )
+        return solver.solve()
+    except Exception as e:  # clarabel raises plain exceptions on bad data
+        raise SolverFailureError(f"clarabel failed: {e}") from e
+
+
 def _slack_at(
     data: _Scaled,
     tan_open: np.ndarray,
@@ -233,7 +252,7 @@ def _slack_at(
     slack wherever the normals oppose: the bound keeps the forces near the least squeeze).
     ``slack_on`` (k,) bool: only these cones take the slack (the others: c_i n.F_i >= |E^T F_i|).
     Feasible when t* >= 0 (only the verdict and the forces are used)."""
-    clarabel, sparse = _clarabel()
+    clarabel, _ = _clarabel()
     k = data.positions.shape[0]
     n = 3 * k + 1
     A_eq = np.zeros((6, n))
@@ -289,18 +308,7 @@ def _slack_at(
         cones.append(clarabel.SecondOrderConeT(3))
     q = np.zeros(n)
     q[-1] = -1.0
-    try:
-        solver = clarabel.DefaultSolver(
-            sparse.csc_matrix((n, n)),
-            q,
-            sparse.csc_matrix(np.vstack(rows)),
-            np.concatenate(rhs),
-            cones,
-            _settings(clarabel),
-        )
-        solution = solver.solve()
-    except Exception as e:
-        raise SolverFailureError(f"clarabel failed: {e}") from e
+    solution = _solve_linear_socp(q, rows, rhs, cones)
     x = np.asarray(solution.x)
     if str(solution.status) not in ("Solved", "AlmostSolved") or not np.all(np.isfinite(x)):
         return _Solve("failed", None, None, None)
@@ -334,7 +342,7 @@ def _dual_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
     ``"infeasible"`` with (y, z, zeta) when the value is positive, ``"feasible"`` (no
     certificate at this opening: s* is not above it) otherwise, ``"failed"`` when the solver
     gives no answer."""
-    clarabel, sparse = _clarabel()
+    clarabel, _ = _clarabel()
     k = data.positions.shape[0]
     capped = [i for i in range(k) if np.isfinite(caps[i])]
     limited = data.limit_rows()
@@ -376,18 +384,7 @@ def _dual_at(data: _Scaled, tan_open: np.ndarray, caps: np.ndarray) -> _Solve:
         rows.append(-block)
         rhs.append(np.array([-DUAL_INSET, 0.0, 0.0]))
         cones.append(clarabel.SecondOrderConeT(3))
-    try:
-        solver = clarabel.DefaultSolver(
-            sparse.csc_matrix((n, n)),
-            q,
-            sparse.csc_matrix(np.vstack(rows)),
-            np.concatenate(rhs),
-            cones,
-            _settings(clarabel),
-        )
-        solution = solver.solve()
-    except Exception as e:  # clarabel raises plain exceptions on bad data
-        raise SolverFailureError(f"clarabel failed: {e}") from e
+    solution = _solve_linear_socp(q, rows, rhs, cones)
     x = np.asarray(solution.x)
     if str(solution.status) not in ("Solved", "AlmostSolved") or not np.all(np.isfinite(x)):
         return _Solve("failed", None, None, None)

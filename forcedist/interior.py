@@ -396,7 +396,7 @@ class _Pool:
             kap = np.asarray(kappa)[mask].astype(dtype)
             point = _Point(*(np.asarray(a)[mask].astype(dtype) for a in pt))
             self.sets[np.dtype(dtype)].add(
-                rows[mask], _stack(g, c, kap, ~g.friction), _stack_point(point), cap
+                rows[mask], _stack(g, c, kap, ~g.friction), _relayout_point(point, _StackPoint), cap
             )
 
     def advance(self):
@@ -404,7 +404,7 @@ class _Pool:
         ended: rows, their points (:class:`_Point`, float64), converged, iterations."""
         parts = [ws.step(self.tol, self.sharp) for ws in self.sets.values() if ws.idx.size]
         rows = np.concatenate([r for r, *_ in parts])
-        points = [_unstack_point(p) for _r, p, *_ in parts]
+        points = [_relayout_point(p, _Point) for _r, p, *_ in parts]
         point = _Point(
             *(np.concatenate([a.astype(np.float64) for a in f]) for f in zip(*points, strict=True))
         )
@@ -482,21 +482,11 @@ def _stack(g: _Geometry, c, kappa, cab) -> _Stack:
     )
 
 
-def _stack_point(p: _Point) -> _StackPoint:
+def _relayout_point(p: _Point | _StackPoint, into: type) -> _Point | _StackPoint:
+    """An interior point in the other layout (``_Point`` stance-first <-> ``_StackPoint``
+    stance-last): the axis reversal is its own inverse, so one function serves both ways."""
     t3 = (2, 1, 0)
-    return _StackPoint(
-        np.ascontiguousarray(np.transpose(p.u, t3)),
-        p.delta.copy(),
-        np.ascontiguousarray(p.y.T),
-        np.ascontiguousarray(np.transpose(p.z, t3)),
-        np.ascontiguousarray(np.transpose(p.s, t3)),
-        np.ascontiguousarray(np.transpose(p.zeta, t3)),
-    )
-
-
-def _unstack_point(p: _StackPoint) -> _Point:
-    t3 = (2, 1, 0)
-    return _Point(
+    return into(
         np.ascontiguousarray(np.transpose(p.u, t3)),
         p.delta.copy(),
         np.ascontiguousarray(p.y.T),
