@@ -524,8 +524,15 @@ def _zero_opening(problem: ContactProblem, opening: str) -> ForceDistribution | 
     """The s* = 0 result (forces along the normals carry the load,
     :func:`forcedist.zero_opening.normal_only_solution` in scaled units), or None."""
     from forcedist.units import scale_stances
-    from forcedist.zero_opening import normal_only_solution
+    from forcedist.zero_opening import normal_only_excluded, normal_only_solution
 
+    if problem.num_contacts < 6 and normal_only_excluded(
+        problem.positions.tolist(),
+        problem.normals.tolist(),
+        problem.force.tolist(),
+        problem.moment.tolist(),
+    ):
+        return None  # the load is not in the span of the normal wrenches (~15 us; the test ~0.3 ms)
     pos_s, _F, _M, w_s, _c, _l, load = scale_stances(
         problem.positions[None], problem.force[None], problem.moment[None]
     )

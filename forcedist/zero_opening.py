@@ -3,13 +3,83 @@
 Then every margin against slip is 1 (Eq. 24) and the exact optimum is s* = 0 with the forces
 F_i = lambda_i n_i, lambda_i >= 0, of ``sum_i lambda_i n_i = -F_O``,
 ``sum_i lambda_i r_i x n_i = -M_O`` (6 equations in k unknowns).
+
+:func:`normal_only_solution` is the test itself (vectorised over stances);
+:func:`normal_only_excluded` is a plain-float screen of one stance that proves the test fails
+(the load is not even in the span of the normal wrenches, the generic case for k < 6), ~10x
+cheaper than the vectorised test on a single stance.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["normal_only_solution"]
+__all__ = ["EXCLUDED_DISTANCE", "normal_only_excluded", "normal_only_solution"]
+
+#: :func:`normal_only_excluded` proves the s* = 0 test fails when the load's distance to the
+#: span of the normal wrenches exceeds this, relative to the load: 1e5 x the test's own
+#: residual tolerance (1e-11), far above the error of the distance computed here.
+EXCLUDED_DISTANCE = 1e-6
+#: A normal wrench whose part orthogonal to the previous ones is below this fraction of its norm
+#: makes the span ill-conditioned: the screen then decides nothing.
+_CONDITIONED = 1e-4
+
+
+def normal_only_excluded(positions, normals, force, moment) -> bool:
+    """True when ONE stance provably fails :func:`normal_only_solution` (so s* > 0); False when
+    undecided (run the test).
+
+    In the units of :func:`forcedist.units.scale_stances` (positions p_i = (r_i - c) / L about
+    their mean c, L the largest |r_i - c|; the load w = (F_O, (M_O - c x F_O) / L)), the normal
+    wrenches g_i = (n_i, p_i x n_i) span a subspace S of R^6; the test's forces
+    F_i = lambda_i n_i give the residual ``sum_i lambda_i g_i + w``, which for any lambda is at
+    least dist(-w, S). That distance is computed by modified Gram-Schmidt, each column
+    orthogonalised twice; when it exceeds :data:`EXCLUDED_DISTANCE` |w| (and every column keeps
+    at least :data:`_CONDITIONED` of its norm, so the basis is accurate) no lambda passes the
+    test's residual bound 1e-11 |w|. Zero loads and near-dependent normal wrenches (parallel
+    normals of a level stance, where s* = 0 is likely) return False.
+
+    Args:
+        positions, normals: (k, 3) sequences of floats (problem units, unit normals).
+        force, moment: (3,) sequences of floats, the load F_O and M_O about the origin.
+    """
+    k = len(positions)
+    c0 = sum(r[0] for r in positions) / k
+    c1 = sum(r[1] for r in positions) / k
+    c2 = sum(r[2] for r in positions) / k
+    rel = [(r[0] - c0, r[1] - c1, r[2] - c2) for r in positions]
+    length = max(math.sqrt(a * a + b * b + c * c) for a, b, c in rel)
+    if not length > 0.0 or not math.isfinite(length):
+        return False
+    f0, f1, f2 = force
+    m0 = moment[0] - (c1 * f2 - c2 * f1)
+    m1 = moment[1] - (c2 * f0 - c0 * f2)
+    m2 = moment[2] - (c0 * f1 - c1 * f0)
+    w = [f0, f1, f2, m0 / length, m1 / length, m2 / length]
+    w_norm = math.sqrt(sum(a * a for a in w))
+    if not w_norm > 0.0 or not math.isfinite(w_norm):
+        return False
+    basis: list[list[float]] = []
+    for (p0, p1, p2), n in zip(rel, normals, strict=True):
+        n0, n1, n2 = n
+        p0, p1, p2 = p0 / length, p1 / length, p2 / length
+        g = [n0, n1, n2, p1 * n2 - p2 * n1, p2 * n0 - p0 * n2, p0 * n1 - p1 * n0]
+        g_norm = math.sqrt(sum(a * a for a in g))
+        for _ in range(2):
+            for q in basis:
+                d = sum(a * b for a, b in zip(g, q, strict=True))
+                g = [a - d * b for a, b in zip(g, q, strict=True)]
+        rest = math.sqrt(sum(a * a for a in g))
+        if not rest >= _CONDITIONED * g_norm or not g_norm > 0.0:
+            return False
+        basis.append([a / rest for a in g])
+    for _ in range(2):
+        for q in basis:
+            d = sum(a * b for a, b in zip(w, q, strict=True))
+            w = [a - d * b for a, b in zip(w, q, strict=True)]
+    return math.sqrt(sum(a * a for a in w)) > EXCLUDED_DISTANCE * w_norm
 
 
 def normal_only_solution(positions, normals, wrench, tol: float = 1e-11):

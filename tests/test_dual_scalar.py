@@ -225,3 +225,35 @@ def test_the_dispatcher_takes_the_kernel_and_the_rest_still_agrees():
         result = solve_exact(q)
         assert result.extras.get("kernel") != "dual"
         _check(q, result)
+
+
+def test_sub_stances_are_ordered_by_the_minimum_norm_forces():
+    """_min_norm_loads against numpy's minimum-norm least squares of the 6 x 3k equilibrium
+    system (positions far from the origin), and the order it gives: every sub-stance once,
+    by decreasing load kept; collinear contacts keep the lexicographic order."""
+    from itertools import combinations, pairwise
+
+    from forcedist.dual_scalar import _min_norm_loads, _sub_stance_order
+
+    rng = np.random.default_rng(21)
+    for k in (4, 5, 6, 8):
+        for _ in range(10):
+            pos = rng.normal(size=(k, 3)) + rng.normal(size=3) * 10
+            force, moment = rng.normal(size=3) * 5, rng.normal(size=3) * 5
+            A = np.zeros((6, 3 * k))
+            for i, r in enumerate(pos):
+                A[:3, 3 * i : 3 * i + 3] = np.eye(3)
+                A[3:, 3 * i : 3 * i + 3] = [[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]]
+            f = np.linalg.lstsq(A, -np.concatenate([force, moment]), rcond=None)[0]
+            expected = np.linalg.norm(f.reshape(k, 3), axis=1)
+            loads = _min_norm_loads(pos.tolist(), force.tolist(), moment.tolist())
+            np.testing.assert_allclose(loads, expected, rtol=1e-9, atol=1e-9)
+            order = _sub_stance_order(pos.tolist(), force.tolist(), moment.tolist())
+            assert sorted(order) == list(combinations(range(k), 3))
+            kept = [sum(expected[i] for i in t) for t in order]
+            assert all(a >= b - 1e-9 for a, b in pairwise(kept))
+    line = [[float(t), 2.0 * t, 0.5] for t in range(5)]
+    assert _min_norm_loads(line, [0.0, 0.0, -1.0], [0.1, 0.0, 0.0]) is None
+    assert _sub_stance_order(line, [0.0, 0.0, -1.0], [0.1, 0.0, 0.0]) == list(
+        combinations(range(5), 3)
+    )
