@@ -15,8 +15,8 @@ kernel (:mod:`forcedist.exact_scalar`; it declines about 1 hard stance in 1,500)
 declines, k >= 4 contacts, cables (mu = 0) and linear force limits to the conic interior point
 kernel (:func:`solve_interior_one`: 4 .. 6 friction contacts without limits first by
 :mod:`forcedist.dual_scalar` (three-contact sub-stances and the dual max-min), then
-:mod:`forcedist.interior_scalar` in plain floats, then :mod:`forcedist.interior`; k >= 4 after
-the s* = 0 test of :mod:`forcedist.zero_opening`);
+:mod:`forcedist.interior_scalar` in plain floats (3 .. 12 contacts), else :mod:`forcedist.interior`;
+k >= 4 after the s* = 0 test of :mod:`forcedist.zero_opening`);
 whatever these leave to the general conic path and its KKT
 polish (:func:`forcedist.polish.solve_general_polished`). Three contacts with limits are solved
 without them first (:func:`_solve_limited`). Every result carries ``extras["certificate"]``
@@ -235,8 +235,10 @@ def solve_interior_one(problem: ContactProblem, opening: str = "angle") -> Force
     :func:`verify_certificate`; None where the kernel leaves it undecided or the check fails.
     Before it, two plain-float kernels of single stances: :mod:`forcedist.dual_scalar` (4 .. 6
     friction contacts, no limits: three-contact sub-stances and the dual max-min, ~2-10x
-    faster) and :mod:`forcedist.interior_scalar` (3 .. 12 contacts, the same interior point
-    method in plain floats).
+    faster) and :mod:`forcedist.interior_scalar` (3 .. 12 contacts, some with friction: the
+    same interior point method in plain floats). Where the latter applies, its None is the
+    answer (the caller's general path follows): the vectorised kernel runs for the other
+    contact counts and all-cable stances only.
 
     Certificates: ``"kkt"`` (the KKT polish: dual wrench, cone, cap and limit multipliers,
     non-strict Farkas bound within 1e-9 of s*), ``"bracket"`` (the kernel's strict bracket,
@@ -251,13 +253,14 @@ def solve_interior_one(problem: ContactProblem, opening: str = "angle") -> Force
     result = solve_dual_scalar(problem, opening)
     if result is not None:
         return result
-    if MIN_CONTACTS <= problem.num_contacts <= MAX_CONTACTS:
+    if MIN_CONTACTS <= problem.num_contacts <= MAX_CONTACTS and bool(np.any(problem.mu > 0)):
         # one stance of a few contacts: the same kernel in plain floats
         # (forcedist.interior_scalar, ~3x faster at N = 1, where numpy's per-call overhead
-        # dominates); what it leaves undecided takes the vectorised kernel below
-        result = solve_interior_scalar(problem, opening)
-        if result is not None:
-            return result
+        # dominates). What it leaves undecided, the vectorised form of the same method rarely
+        # decides, slowly: on the 23 tethered stances of tests/problem_files it certified 4 at
+        # 250-350 ms each (twice per stance with limits: the problem and its relaxation), where
+        # the general conic path certifies all 23 in 30-60 ms. So None: the caller's general path.
+        return solve_interior_scalar(problem, opening)
     G, b = problem.limit_rows()
     rows = G.shape[1] > 0
     with np.errstate(all="ignore"):
