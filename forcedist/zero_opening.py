@@ -58,28 +58,36 @@ def normal_only_excluded(positions, normals, force, moment) -> bool:
     m1 = moment[1] - (c2 * f0 - c0 * f2)
     m2 = moment[2] - (c0 * f1 - c1 * f0)
     w = [f0, f1, f2, m0 / length, m1 / length, m2 / length]
-    w_norm = math.sqrt(sum(a * a for a in w))
+    w_norm = math.sqrt(_dot6(w, w))
     if not w_norm > 0.0 or not math.isfinite(w_norm):
         return False
-    basis: list[list[float]] = []
-    for (p0, p1, p2), n in zip(rel, normals, strict=True):
-        n0, n1, n2 = n
+    basis: list[tuple[float, ...]] = []
+    for (p0, p1, p2), (n0, n1, n2) in zip(rel, normals, strict=True):
         p0, p1, p2 = p0 / length, p1 / length, p2 / length
-        g = [n0, n1, n2, p1 * n2 - p2 * n1, p2 * n0 - p0 * n2, p0 * n1 - p1 * n0]
-        g_norm = math.sqrt(sum(a * a for a in g))
-        for _ in range(2):
-            for q in basis:
-                d = sum(a * b for a, b in zip(g, q, strict=True))
-                g = [a - d * b for a, b in zip(g, q, strict=True)]
-        rest = math.sqrt(sum(a * a for a in g))
+        g = (n0, n1, n2, p1 * n2 - p2 * n1, p2 * n0 - p0 * n2, p0 * n1 - p1 * n0)
+        g_norm = math.sqrt(_dot6(g, g))
+        g = _orthogonalised(g, basis)
+        rest = math.sqrt(_dot6(g, g))
         if not rest >= _CONDITIONED * g_norm or not g_norm > 0.0:
             return False
-        basis.append([a / rest for a in g])
+        basis.append(tuple(a / rest for a in g))
+    w = _orthogonalised(tuple(w), basis)
+    return math.sqrt(_dot6(w, w)) > EXCLUDED_DISTANCE * w_norm
+
+
+def _dot6(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5]
+
+
+def _orthogonalised(g, basis):
+    """g minus its projection on the orthonormal ``basis`` (modified Gram-Schmidt, twice)."""
+    g0, g1, g2, g3, g4, g5 = g
     for _ in range(2):
-        for q in basis:
-            d = sum(a * b for a, b in zip(w, q, strict=True))
-            w = [a - d * b for a, b in zip(w, q, strict=True)]
-    return math.sqrt(sum(a * a for a in w)) > EXCLUDED_DISTANCE * w_norm
+        for q0, q1, q2, q3, q4, q5 in basis:
+            d = g0 * q0 + g1 * q1 + g2 * q2 + g3 * q3 + g4 * q4 + g5 * q5
+            g0, g1, g2 = g0 - d * q0, g1 - d * q1, g2 - d * q2
+            g3, g4, g5 = g3 - d * q3, g4 - d * q4, g5 - d * q5
+    return g0, g1, g2, g3, g4, g5
 
 
 def normal_only_solution(positions, normals, wrench, tol: float = 1e-11):
