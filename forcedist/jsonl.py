@@ -391,7 +391,12 @@ def interior_rows(records: Sequence[ProblemRecord], opening: str = "angle") -> l
     answer: for 4..12 contacts ``solve_exact`` itself first tries the plain-float form of the
     same kernel (:mod:`forcedist.interior_scalar`, ``extras["kernel"] = "scalar"``), so the
     same certified optimum s* is found by another code path (s* agree to the certificates'
-    tolerance, 1e-7 relative; forces may differ where the optimal forces are not unique).
+    tolerance, 1e-7 relative; forces may differ where the optimal forces are not unique). Where
+    that plain-float form declines a stance (a few in a hundred with cables and limits),
+    ``solve_exact`` goes on to the general conic path or the limits' relaxation instead of the
+    vectorised kernel at N = 1 (slow there), so a grouped line may carry the kernel's certified
+    answer where the same line alone carries the general path's: the same verdict and s*, other
+    route extras (``solver``, ``limits``, ``conic_solves``).
 
     Left to ``solve_exact`` (None): groups of fewer than :data:`MIN_INTERIOR_GROUP` lines (one by
     one is faster there); lines :class:`~forcedist.problem.ContactProblem` refuses (so that the

@@ -483,16 +483,40 @@ def _family_lines(family, n: int, k: int, seed: int) -> list[dict]:
     return out
 
 
-def _assert_equivalent(row: dict, single: dict, where: str, tol: float = 1e-7) -> None:
+def _assert_equivalent(row: dict, single: dict, where: str, tol: float = 1e-7) -> bool:
     """``row`` (the vectorised interior kernel's answer) is the answer ``single``
     (``solve_exact``'s, whose first try for 4..12 contacts is the plain-float form of the same
     kernel): the same keys but ``"kernel"`` (that form's tag), the same verdict, solver, limits
     case, "certified" and its reason, the same certificate kind and fields; s*, its bounds and
     mu*, margins to ``tol`` (the certificates' own tolerance, relative to max(1, s*)). Forces,
     dual wrenches and multipliers are not compared (not unique where the optimum is not): the
-    caller re-checks the row's certificate against the problem."""
+    caller re-checks the row's certificate against the problem.
+
+    Where the plain-float form declines a stance, ``solve_exact`` goes on to the general conic
+    path or the limits' relaxation (not the vectorised kernel at N = 1, slow there: see
+    forcedist.exact.solve_interior_one) while the group's vectorised call may certify it: then
+    only the answer is compared (verdict, bounded, certified, s*, mu*, margins), the route's
+    extras (``solver``, ``limits``, ``conic_solves``, the certificate kind) are not, and the
+    route must be one of those later paths. Returns whether the routes differed."""
     row = {key: value for key, value in row.items() if key != "kernel"}
     single = {key: value for key, value in single.items() if key != "kernel"}
+    later = single.get("solver") != row.get("solver") or single.get("limits") != row.get("limits")
+    if later:
+        assert row.get("solver") == "interior", (where, row.get("solver"))
+        assert single.get("solver") in ("general", "general+kkt") or single.get("limits") in (
+            "inactive",
+            "reselected",
+            "binding",
+            "relaxation infeasible",
+        ), (where, single.get("solver"), single.get("limits"))
+        for key in ("feasible", "bounded", "certified"):
+            assert row.get(key) == single.get(key), (where, key, row.get(key), single.get(key))
+        if single["feasible"]:
+            s = single["opening_scale"]
+            assert abs(row["opening_scale"] - s) <= tol * max(1.0, s), (where, s)
+            for key in ("mu_star", "margins"):
+                np.testing.assert_allclose(row[key], single[key], atol=1e-6, err_msg=where)
+        return True
     assert set(row) == set(single), (where, set(row) ^ set(single))
     for key in ("feasible", "bounded", "certified", "uncertified_reason", "solver", "limits"):
         assert row.get(key) == single.get(key), (where, key, row.get(key), single.get(key))
@@ -500,7 +524,7 @@ def _assert_equivalent(row: dict, single: dict, where: str, tol: float = 1e-7) -
     assert cert["kind"] == cert_single["kind"] and set(cert) == set(cert_single), where
     if not single["feasible"]:
         assert row["forces"] is row["opening_scale"] is None, where
-        return
+        return False
     s = single["opening_scale"]
     scale = tol * max(1.0, s)
     assert abs(row["opening_scale"] - s) <= scale, (where, row["opening_scale"], s)
@@ -509,6 +533,7 @@ def _assert_equivalent(row: dict, single: dict, where: str, tol: float = 1e-7) -
             assert abs(cert[key] - cert_single[key]) <= scale, (where, key)
     np.testing.assert_allclose(row["mu_star"], single["mu_star"], rtol=0, atol=1e-6, err_msg=where)
     np.testing.assert_allclose(row["margins"], single["margins"], rtol=0, atol=1e-6, err_msg=where)
+    return False
 
 
 def _balanced_in_cones(problem: ContactProblem, row: dict, tol: float = 1e-9) -> None:
@@ -548,11 +573,12 @@ def test_grouped_k_lines_are_the_single_solves(family, k, n, seed):
     assert len(grouped) >= 0.75 * n
     out = _run([_line(d) for d in stances])
     verdicts = set()
+    routes = 0  # lines whose single solve took a later path than the group's kernel
     for j, (data, row) in enumerate(zip(stances, out, strict=True)):
         assert row.pop("line") == j + 1
         single = _single(data)
         where = f"{family.__name__} k={k} line {j + 1}"
-        _assert_equivalent(row, single, where)
+        routes += _assert_equivalent(row, single, where)
         if rows[j] is not None:
             _assert_equivalent(json.loads(json.dumps(rows[j])), single, where)
         problem = ContactProblem.from_dict(data)
@@ -562,6 +588,7 @@ def test_grouped_k_lines_are_the_single_solves(family, k, n, seed):
             _balanced_in_cones(problem, row)
         verdicts.add(row["feasible"])
     assert True in verdicts and (family is standard or False in verdicts)  # hard: ~half infeasible
+    assert routes <= 0.2 * n, routes
     assert any(stances[j]["contacts"][0]["mu"] == 0.0 for j in grouped)
     assert any("max_force" in stances[j]["contacts"][1] for j in grouped)
 
