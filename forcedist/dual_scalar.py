@@ -46,12 +46,12 @@ usually stops at the first or second. So:
    the first iterate that passes the strict separating test over all contacts is the answer.
 
 Everything is checked in the problem's units before it is returned (the closed-form tests of
-:func:`forcedist.exact.verify_certificate`, by :mod:`forcedist.interior_scalar`'s checks:
+:func:`forcedist.exact.verify_certificate`, by :mod:`forcedist.scaled_stance`'s checks:
 equilibrium to 1e-10 of the load, U(f) = s*, the non-strict Farkas bound L(y) >= s* - 5e-8
 max(1, s*), or the strict separating test); what is not certified returns None and the caller's
 interior point kernels take it. Three-contact sub-stances cost ~70 us each, so the kernel pays
 off for few contacts only (:data:`MAX_CONTACTS`). Frames and units as in
-:mod:`forcedist.interior_scalar` (scaled units, contact frames (n, e1, e2) inside the Newton).
+:mod:`forcedist.scaled_stance` (scaled units, contact frames (n, e1, e2) inside the Newton).
 """
 
 from __future__ import annotations
@@ -63,18 +63,17 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from forcedist.dense_lu import lu_factor, lu_solve
 from forcedist.exact_scalar import solve_scalar
-from forcedist.interior_scalar import (
-    _lu,
-    _lu_solve,
-    _optimal,
-    _setup,
-    _to_original,
-    _upper,
-)
 from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
 from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
+from forcedist.scaled_stance import (
+    certified_optimum,
+    scale_stance,
+    upper_bound_scalar,
+    wrench_in_problem_units,
+)
 
 __all__ = ["MAX_CONTACTS", "MIN_CONTACTS", "solve_dual_scalar"]
 
@@ -243,7 +242,7 @@ class _Bound(NamedTuple):
 def _bound(ctx: _Bound, y, strict: bool) -> float:
     """L(y) of :func:`forcedist.bounds.lower_bound` for a stance without limits (no cap or
     limit multipliers): the same tests and tolerances as
-    :func:`forcedist.interior_scalar._check_bound`, with the stance's lists made once."""
+    :func:`forcedist.scaled_stance.lower_bound_scalar`, with the stance's lists made once."""
     wr = ctx.wrench
     margin = sum(a * b for a, b in zip(y, wr, strict=True))
     yn = math.sqrt(sum(a * a for a in y))
@@ -313,7 +312,7 @@ def _from_sub_stance(problem, tri, sol, lower, opening) -> ForceDistribution | N
         res[5] += r[0] * f[1] - r[1] * f[0]
     if max(abs(a) for a in res) > 1e-10 * max(problem.load_scale, 1e-300):
         return None
-    s_star = _upper(problem, forces, opening)
+    s_star = upper_bound_scalar(problem, forces, opening)
     if not math.isfinite(s_star) or not lower >= s_star - 5e-8 * max(1.0, s_star):
         return None
     certificate = {
@@ -426,10 +425,10 @@ def _newton(st, y, t, W, N, max_iter=None, tol=1e-13, separate=None):
         worst = max(worst, max(abs(c) for c in res))
         if worst <= tol:
             return y, t, N, True if separate is None else separate(y)
-        fac = _lu(K)
+        fac = lu_factor(K)
         if fac is None:
             return y, t, N, False
-        x = _lu_solve(fac, rhs)
+        x = lu_solve(fac, rhs)
         # backtracking on the residual (a full step far from the root may overshoot)
         alpha = 1.0
         for _half in range(8):
@@ -477,7 +476,7 @@ def _residual(st, y, t, W, N, separate=False) -> float:
 def _grow(problem, opening, best) -> ForceDistribution | None:
     """Step 2 of the module docstring from the best sub-stance (s*_S, S, its solution)."""
     s3, tri, sol = best
-    st, units = _setup(problem, opening == "angle")
+    st, units = scale_stance(problem, opening == "angle")
     (cx, cy, cz), length, load, _rows = units
     k = st.k
     # the sub-stance's dual wrench and forces in scaled units and contact frames
@@ -528,8 +527,9 @@ def _grow(problem, opening, best) -> ForceDistribution | None:
 
 
 def _scaled_wrench(y_o, units):
-    """A dual wrench of the problem's units in the scaled units of :func:`_setup` (unit
-    length; the inverse of :func:`forcedist.interior_scalar._to_original` up to scale)."""
+    """A dual wrench of the problem's units in the scaled units of
+    :func:`forcedist.scaled_stance.scale_stance` (unit length; the inverse of
+    :func:`forcedist.scaled_stance.wrench_in_problem_units` up to scale)."""
     (cx, cy, cz), length, _load, _rows = units
     y = [
         y_o[0] - (cy * y_o[5] - cz * y_o[4]),
@@ -545,7 +545,7 @@ def _separate(problem, opening, tri, y_o) -> ForceDistribution | None:
     (in the problem's units), the nearest-point Newton on ``tri`` plus the contacts whose real
     dual cones it violates most (one at a time), stopped at the first wrench that passes the
     strict separating test over all contacts."""
-    st, units = _setup(problem, opening == "angle")
+    st, units = scale_stance(problem, opening == "angle")
     k = st.k
     mu = problem.mu.tolist()
     ctx = _Bound(
@@ -559,7 +559,7 @@ def _separate(problem, opening, tri, y_o) -> ForceDistribution | None:
     )
 
     def separates(y):
-        return _bound(ctx, _to_original(y, units), strict=True) == _INF
+        return _bound(ctx, wrench_in_problem_units(y, units), strict=True) == _INF
 
     y = _scaled_wrench(y_o, units)
     W = sorted(tri)
@@ -579,7 +579,7 @@ def _separate(problem, opening, tri, y_o) -> ForceDistribution | None:
         nu = max(sum(y[r] * st.w[r] for r in range(6)), 1e-12)
         y, _nu, Nw, ok = _newton(st, y, nu, W, [N[i] for i in W], separate=separates)
         if ok:
-            return _separated(problem, _to_original(y, units), opening)
+            return _separated(problem, wrench_in_problem_units(y, units), opening)
         N = dict(zip(W, Nw, strict=True))
     return None
 
@@ -587,7 +587,7 @@ def _separate(problem, opening, tri, y_o) -> ForceDistribution | None:
 def _certify(problem, st, units, y, t, W, N, opening) -> ForceDistribution | None:
     """Forces F_i = N_i d_i(y) of the working set, the KKT multipliers lambda_i = N_i |v_i|
     (normalised by sum_i lambda_i rho_i'(s*) = 1) and the dual wrench y, checked in the
-    problem's units (:func:`forcedist.interior_scalar._optimal`)."""
+    problem's units (:func:`forcedist.scaled_stance.certified_optimum`)."""
     k = st.k
     u = [[0.0, 0.0, 0.0] for _ in range(k)]
     lam = [0.0] * k
@@ -603,8 +603,4 @@ def _certify(problem, st, units, y, t, W, N, opening) -> ForceDistribution | Non
     if total > 0.0:
         lam = [a / total for a in lam]
     zeta = [[0.0] * st.m for _ in range(k)]
-    result = _optimal(problem, st, units, (u, t, t, y, lam, zeta), opening)
-    if result is None:
-        return None
-    result.extras["kernel"] = "dual"
-    return result
+    return certified_optimum(problem, st, units, u, y, lam, zeta, opening, kernel="dual")

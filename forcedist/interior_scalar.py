@@ -70,6 +70,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from forcedist.dense_lu import lu_factor, lu_solve
 from forcedist.interior import (
     BRACKET,
     COLD_BELOW,
@@ -79,9 +80,17 @@ from forcedist.interior import (
     SQUEEZE_CAP,
     ZERO_RELS,
 )
-from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
+from forcedist.opening import check_opening
 from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
+from forcedist.scaled_stance import (
+    ScaledStance,
+    certified_optimum,
+    limit_multipliers_in_problem_units,
+    lower_bound_scalar,
+    scale_stance,
+    wrench_in_problem_units,
+)
 
 __all__ = ["MAX_CONTACTS", "MIN_CONTACTS", "solve_interior_scalar"]
 
@@ -105,26 +114,6 @@ _BIG = 1e30
 #: Measured: standard 6- and 8-contact stances with priorities in {0.01, 1, 30} declined 7 of
 #: 12 -> 2 and 4 of 12, at ~5% more IPM iterations on the hard family.
 CLOSE_FLOOR = 0.1
-
-
-class _Stance(NamedTuple):
-    """One stance in scaled units and contact frames (module docstring)."""
-
-    k: int
-    m: int  # rows per contact (user rows padded, then the squeeze cap row)
-    B: list  # B[i][r] = (B_i)_{r, :} (6 rows of 3)
-    Bf: list  # B[i] flat, row-major (18,)
-    R: list  # R[i] = (n, e1, e2), the columns of R_i
-    G: list  # G[i][j] = row j of contact i in its frame (3,)
-    b: list  # b[i][j]
-    rho: list  # rho[i][j] = |G_ij| (0 for the cap row)
-    w: list  # (6,)
-    phi: list
-    mu: list
-    P: list
-    fr: list  # friction contact (mu > 0)
-    t_max: float
-    angle: bool
 
 
 class _Point(NamedTuple):
@@ -167,57 +156,6 @@ def _bsum(B, us, out):
     return out
 
 
-def _lu(K):
-    """LU factors with partial pivoting of a small square matrix (list of rows, copied), or None
-    where singular."""
-    n = len(K)
-    A = [row[:] for row in K]
-    piv = list(range(n))
-    for j in range(n):
-        p = j
-        best = abs(A[j][j])
-        for r in range(j + 1, n):
-            v = abs(A[r][j])
-            if v > best:
-                p, best = r, v
-        if best == 0.0 or not math.isfinite(best):
-            return None
-        if p != j:
-            A[j], A[p] = A[p], A[j]
-            piv[j], piv[p] = piv[p], piv[j]
-        Aj = A[j]
-        inv = 1.0 / Aj[j]
-        for r in range(j + 1, n):
-            Ar = A[r]
-            f = Ar[j] * inv
-            if f != 0.0:
-                Ar[j] = f
-                for c in range(j + 1, n):
-                    Ar[c] -= f * Aj[c]
-            else:
-                Ar[j] = 0.0
-    return A, piv
-
-
-def _lu_solve(fac, rhs):
-    A, piv = fac
-    n = len(A)
-    x = [rhs[p] for p in piv]
-    for i in range(n):
-        Ai = A[i]
-        acc = x[i]
-        for j in range(i):
-            acc -= Ai[j] * x[j]
-        x[i] = acc
-    for i in range(n - 1, -1, -1):
-        Ai = A[i]
-        acc = x[i]
-        for j in range(i + 1, n):
-            acc -= Ai[j] * x[j]
-        x[i] = acc / Ai[i]
-    return x
-
-
 # -- second-order cone blocks (Q^3) --------------------------------------------------------------
 
 
@@ -250,81 +188,7 @@ def _cone_step(x, dx):
 # -- the stance ----------------------------------------------------------------------------------
 
 
-def _setup(problem: ContactProblem, angle: bool) -> tuple[_Stance, tuple]:
-    """The stance in scaled units and contact frames, and (centre, length, load, rows) with
-    ``rows`` the user rows per contact (their count before padding)."""
-    pos = problem.positions.tolist()
-    nrm = problem.normals.tolist()
-    mu = problem.mu.tolist()
-    P = problem.priorities.tolist()
-    Fo = problem.force.tolist()
-    Mo = problem.moment.tolist()
-    k = len(pos)
-    cx = sum(p[0] for p in pos) / k
-    cy = sum(p[1] for p in pos) / k
-    cz = sum(p[2] for p in pos) / k
-    rel = [(p[0] - cx, p[1] - cy, p[2] - cz) for p in pos]
-    length = max(math.sqrt(_dot3(r, r)) for r in rel)
-    length = length if length > 0 else 1.0
-    Mc = [
-        Mo[0] - (cy * Fo[2] - cz * Fo[1]),
-        Mo[1] - (cz * Fo[0] - cx * Fo[2]),
-        Mo[2] - (cx * Fo[1] - cy * Fo[0]),
-    ]
-    load = math.sqrt(_dot3(Fo, Fo)) + math.sqrt(_dot3(Mc, Mc)) / length
-    load = load if load > 0 else 1.0
-    w = [f / load for f in Fo] + [mm / (load * length) for mm in Mc]
-    B, Rs = [], []
-    for i in range(k):
-        n = nrm[i]
-        j = min(range(3), key=lambda a, n=n: abs(n[a]))
-        h = [0.0, 0.0, 0.0]
-        h[j] = 1.0
-        e1 = [n[1] * h[2] - n[2] * h[1], n[2] * h[0] - n[0] * h[2], n[0] * h[1] - n[1] * h[0]]
-        ne = math.sqrt(_dot3(e1, e1))
-        e1 = [e / ne for e in e1]
-        e2 = [n[1] * e1[2] - n[2] * e1[1], n[2] * e1[0] - n[0] * e1[2], n[0] * e1[1] - n[1] * e1[0]]
-        cols = (n, e1, e2)
-        r = [a / length for a in rel[i]]
-        mom = [
-            [r[1] * d[2] - r[2] * d[1], r[2] * d[0] - r[0] * d[2], r[0] * d[1] - r[1] * d[0]]
-            for d in cols
-        ]
-        Bi = [[cols[a][q] for a in range(3)] for q in range(3)]
-        Bi += [[mom[a][q] for a in range(3)] for q in range(3)]
-        B.append(Bi)
-        Rs.append(cols)
-    user = [int(c.max_force is not None) + c.num_limits for c in problem.contacts]
-    G, b, rho = [], [], []
-    if max(user) > 0:
-        Gw, bw = problem.limit_rows()
-        Gw = Gw.tolist()
-        bw = bw.tolist()
-    for i in range(k):
-        Gi, bi, ri = [], [], []
-        if max(user) > 0:
-            n, e1, e2 = Rs[i]
-            for row, bound in zip(Gw[i], bw[i], strict=True):
-                loc = [_dot3(row, n), _dot3(row, e1), _dot3(row, e2)]
-                Gi.append(loc)
-                bi.append(bound / load)
-                ri.append(math.sqrt(_dot3(loc, loc)))
-        Gi.append([1.0, 0.0, 0.0])
-        bi.append(SQUEEZE_CAP)
-        ri.append(0.0)
-        G.append(Gi)
-        b.append(bi)
-        rho.append(ri)
-    phi = [math.atan(a) for a in mu]
-    fr = [a > 0 for a in mu]
-    t_max = max([p for p, f in zip(P, fr, strict=True) if f] or [0.0])
-    t_max = t_max if t_max > 0 else 1.0
-    Bf = [tuple(a for row in Bi for a in row) for Bi in B]
-    st = _Stance(k, len(G[0]), B, Bf, Rs, G, b, rho, w, phi, mu, P, fr, t_max, angle)
-    return st, ((cx, cy, cz), length, load, user)
-
-
-def _opening(st: _Stance, t: float):
+def _opening(st: ScaledStance, t: float):
     """c_i(t) = tan tau_i(t) (1 for cables) and c_i'(t) (0 where saturated or a cable)."""
     c, c1 = [], []
     for phi, mu, P, fr in zip(st.phi, st.mu, st.P, st.fr, strict=True):
@@ -344,7 +208,7 @@ def _opening(st: _Stance, t: float):
     return c, c1
 
 
-def _start(st: _Stance, c) -> _Point:
+def _start(st: ScaledStance, c) -> _Point:
     """Equal normal forces, delta keeping them inside, unit cone multipliers."""
     k = st.k
     delta = min(min(c) * 0.5 - 0.5, 0.0)
@@ -364,7 +228,7 @@ def _start(st: _Stance, c) -> _Point:
 # -- one interior point iteration ------------------------------------------------------------------
 
 
-def _step(st: _Stance, c, p: _Point, kappa, tol):
+def _step(st: ScaledStance, c, p: _Point, kappa, tol):
     """One Mehrotra predictor-corrector step of the phase-one SOCP at the opening ``c``
     (:func:`forcedist.interior._ipm_step` for one stance, the 3-vectors and symmetric 3 x 3
     blocks unrolled into scalars). Returns (point, converged before the step, failed)."""
@@ -607,7 +471,7 @@ def _step(st: _Stance, c, p: _Point, kappa, tol):
             idx += 1
         Km[r][6] = Km[6][r] = K6[r]
     Km[6][6] = k66
-    fac = _lu(Km)
+    fac = lu_factor(Km)
     if fac is None:
         return p, False, True
     ctx = (blocks, fac, r1s, r3, rss, rd)
@@ -771,7 +635,7 @@ def _direction(st, c, p, kappa, ctx, rc, rsc):
         t5 += p50 * Hg0 + p51 * Hg1 + p52 * Hg2
         Hgs.append((Hg0, Hg1, Hg2))
         rsc_s.append(e_i)
-    sol = _lu_solve(fac, [t0, t1, t2, t3, t4, t5, top6 - rhs_d])
+    sol = lu_solve(fac, [t0, t1, t2, t3, t4, t5, top6 - rhs_d])
     y0, y1, y2, y3, y4, y5, dd = sol
     if not math.isfinite(y0 + y1 + y2 + y3 + y4 + y5 + dd):
         return None  # (an overflowing sum is a failure too)
@@ -834,7 +698,7 @@ def _inner(st, t, pt, tol, max_iter, kappa):
 # -- the certificates in scaled units (forcedist.interior._demand, _farkas, _project) -----------
 
 
-def _demand(st: _Stance, u) -> float:
+def _demand(st: ScaledStance, u) -> float:
     """U(f) = max_i sigma_i of local forces (scaled units), +inf outside a real cone."""
     worst = 0.0
     for i in range(st.k):
@@ -855,7 +719,7 @@ def _demand(st: _Stance, u) -> float:
     return worst
 
 
-def _farkas(st: _Stance, y, zeta, strict: bool) -> float:
+def _farkas(st: ScaledStance, y, zeta, strict: bool) -> float:
     """The Farkas bound L(y, zeta) (scaled units; zeta without the cap row's multiplier)."""
     margin = sum(a * b for a, b in zip(y, st.w, strict=True))
     ymax = max(abs(a) for a in y)
@@ -888,7 +752,7 @@ def _farkas(st: _Stance, y, zeta, strict: bool) -> float:
     return L if ok else -_INF
 
 
-def _project(st: _Stance, u):
+def _project(st: ScaledStance, u):
     """Local forces moved (least squares) onto exact equilibrium; cables only along n,
     unloaded contacts not at all."""
     k = st.k
@@ -911,10 +775,10 @@ def _project(st: _Stance, u):
         for r in range(6):
             for q in range(6):
                 M[r][q] += col[r] * col[q]
-    fac = _lu(M)
+    fac = lu_factor(M)
     if fac is None:
         return None
-    lam = _lu_solve(fac, res)
+    lam = lu_solve(fac, res)
     for i, a in cols:
         u[i][a] -= sum(st.B[i][r][a] * lam[r] for r in range(6))
     return u
@@ -923,7 +787,7 @@ def _project(st: _Stance, u):
 # -- the KKT polish --------------------------------------------------------------------------------
 
 
-def _tau(st: _Stance, t: float):
+def _tau(st: ScaledStance, t: float):
     """tau_i(t), tau_i'(t), tau_i''(t) with saturation."""
     tau, d1, d2 = [], [], []
     for phi, mu, P in zip(st.phi, st.mu, st.P, strict=True):
@@ -965,7 +829,7 @@ def _theta(ui, hess: bool):
     return th, grad, H
 
 
-def _polish(st: _Stance, u0, t0, y0, zeta0, cone, zero, rows, max_iter=12):
+def _polish(st: ScaledStance, u0, t0, y0, zeta0, cone, zero, rows, max_iter=12):
     """Newton on the KKT system on an active set (:func:`forcedist.interior._polish` for one
     stance): unknowns (u (3k), t, y (6), lambda (k), zeta (k m')) with m' = st.m - 1 user rows.
     Returns (converged, u, t, y, lambda, zeta) or None."""
@@ -1113,7 +977,7 @@ def _polish(st: _Stance, u0, t0, y0, zeta0, cone, zero, rows, max_iter=12):
     return ok, u, x[it_], x[iy:il], x[il:iz], zeta
 
 
-def _polish_guess(st: _Stance, u0, t0, y0, zeta0, zero_rel):
+def _polish_guess(st: ScaledStance, u0, t0, y0, zeta0, zero_rel):
     """One active-set guess at the point nearest the root, polished and certified in scaled
     units (:func:`forcedist.interior._polish_guess`): U(f) of the projected forces against the
     non-strict Farkas bound L of the polished multipliers (U - L <= 1e-9 max(1, U)), limits to
@@ -1176,7 +1040,7 @@ class _Search(NamedTuple):
     near: tuple | None  # (u, y, zeta, t) of the converged solve nearest the root
 
 
-def _search(st: _Stance, tol=1e-9, max_solves=16) -> _Search:
+def _search(st: ScaledStance, tol=1e-9, max_solves=16) -> _Search:
     """Steps 1 and 2 of the module docstring (:func:`forcedist.interior.solve_interior`'s outer
     loop in its polish mode, one stance)."""
     k = st.k
@@ -1280,7 +1144,7 @@ def solve_interior_scalar(
     k = problem.num_contacts
     if not MIN_CONTACTS <= k <= MAX_CONTACTS or not bool(np.any(problem.mu > 0)):
         return None
-    st, units = _setup(problem, opening == "angle")
+    st, units = scale_stance(problem, opening == "angle")
     found = _search(st)
     if found.status == "infeasible":
         return _infeasible(problem, st, units, found, opening)
@@ -1291,7 +1155,10 @@ def solve_interior_scalar(
     for zero_rel in ZERO_RELS:
         got = _polish_guess(st, u0, t0, y0, zeta0, zero_rel)
         if got is not None:
-            result = _optimal(problem, st, units, got, opening)
+            u, _U, _L, y, lam, zeta = got
+            result = certified_optimum(
+                problem, st, units, u, y, lam, zeta, opening, kernel="scalar"
+            )
             if result is not None:
                 return result
     if found.hi <= 1e-4:
@@ -1324,93 +1191,18 @@ def _along_normals(problem, st, units, opening):
         for j in range(st.m - 1):
             if _dot3(st.G[i][j], u[i]) - st.b[i][j] > 1e-11:
                 return None
-    got = (u, 0.0, 0.0, None, None, None)
-    return _optimal(problem, st, units, got, opening, zero=True)
+    return certified_optimum(
+        problem, st, units, u, None, None, None, opening, kernel="scalar", zero=True
+    )
 
 
 # -- results in the problem's units, checked -------------------------------------------------------
 
 
-def _to_original(y, units):
-    """A dual wrench of the scaled units back to the problem's (y = T^T y' / load)."""
-    (cx, cy, cz), length, load, _rows = units
-    yF, yM = y[:3], y[3:]
-    cross = [cy * yM[2] - cz * yM[1], cz * yM[0] - cx * yM[2], cx * yM[1] - cy * yM[0]]
-    return [(yF[a] + cross[a] / length) / load for a in range(3)] + [
-        yM[a] / (length * load) for a in range(3)
-    ]
-
-
-def _limit_multipliers(problem, zeta, load, rows):
-    """Scaled multipliers of the user rows (k, m') to the certificate's (cap_multipliers,
-    limit_multipliers) in load units (padding rows dropped)."""
-    k = problem.num_contacts
-    arr = np.zeros((k, max(1, max(rows))))
-    for i in range(k):
-        for j in range(rows[i]):
-            arr[i, j] = max(zeta[i][j], 0.0) / load
-    return problem.split_limit_multipliers(arr)
-
-
-def _check_bound(problem, y, caps, limits, opening, strict) -> float:
-    """L(y, z, zeta) of :func:`forcedist.bounds.lower_bound` in plain floats (problem units)."""
-    pos = problem.positions.tolist()
-    nrm = problem.normals.tolist()
-    wr = problem.wrench.tolist()
-    work = 0.0
-    size = math.sqrt(sum(a * a for a in y)) * math.sqrt(sum(a * a for a in wr))
-    push = [[0.0, 0.0, 0.0] for _ in pos]
-    for i, c in enumerate(problem.contacts):
-        if caps[i] > 0:
-            work += caps[i] * c.max_force
-            size += caps[i] * c.max_force
-            push[i] = [caps[i] * a for a in nrm[i]]
-        if limits[i] is not None and c.limit_matrix is not None:
-            zeta = limits[i]
-            Gm = c.limit_matrix.tolist()
-            bnd = c.limit_bounds.tolist()
-            for j, zj in enumerate(zeta):
-                work += zj * bnd[j]
-                for a in range(3):
-                    push[i][a] += zj * Gm[j][a]
-            size += math.sqrt(sum(a * a for a in zeta)) * math.sqrt(sum(a * a for a in bnd))
-    margin = sum(a * b for a, b in zip(y, wr, strict=True)) - work
-    if strict and not margin > 0.0:
-        return -_INF
-    if not strict and margin < -1e-9 * size:
-        return -_INF
-    yn = math.sqrt(sum(a * a for a in y))
-    L = _INF
-    angle = opening == "angle"
-    for i, c in enumerate(problem.contacts):
-        r = pos[i]
-        n = nrm[i]
-        v = [
-            y[0] + y[4] * r[2] - y[5] * r[1] + push[i][0],
-            y[1] + y[5] * r[0] - y[3] * r[2] + push[i][1],
-            y[2] + y[3] * r[1] - y[4] * r[0] + push[i][2],
-        ]
-        vn = _dot3(v, n)
-        t = [v[a] - vn * n[a] for a in range(3)]
-        vt = math.sqrt(_dot3(t, t))
-        if math.sqrt(_dot3(v, v)) <= 1e-14 * max(1.0, yn):
-            continue
-        room = _HALF_PI - math.atan2(vt, vn)
-        phi = math.atan(c.mu)
-        if room < -1e-15:
-            return -_INF
-        if phi == 0.0 or room >= phi * (1.0 - 1e-12):
-            continue
-        rr = max(room, 0.0)
-        L = min(L, c.priority * rr / phi if angle else c.priority * math.tan(rr) / c.mu)
-    return L
-
-
 def _infeasible(problem, st, units, found, opening):
-    y = _to_original(found.y, units)
-    load, rows = units[2], units[3]
-    caps, limits = _limit_multipliers(problem, found.zeta, load, rows)
-    if _check_bound(problem, y, caps, limits, opening, strict=True) != _INF:
+    y = wrench_in_problem_units(found.y, units)
+    caps, limits = limit_multipliers_in_problem_units(problem, found.zeta, units)
+    if lower_bound_scalar(problem, y, caps, limits, opening, strict=True) != _INF:
         return None
     extras: dict[str, Any] = {
         "solver": "interior",
@@ -1427,83 +1219,3 @@ def _infeasible(problem, st, units, found, opening):
     return ForceDistribution(
         False, "exact", opening, None, problem.mu.copy(), None, None, True, extras
     )
-
-
-def _optimal(problem, st, units, got, opening, zero=False):
-    """The polished optimum in the problem's units, its ``"kkt"`` certificate checked (``zero``:
-    forces along the normals, s* = 0, the ``"zero"`` certificate)."""
-    u, _U, _L, y_s, lam, zeta = got
-    load, rows = units[2], units[3]
-    forces = []
-    for i in range(st.k):
-        n, e1, e2 = st.R[i]
-        ui = u[i]
-        forces.append([(n[a] * ui[0] + e1[a] * ui[1] + e2[a] * ui[2]) * load for a in range(3)])
-    # equilibrium and limits in the problem's units (verify_certificate's tests, tighter)
-    pos = problem.positions.tolist()
-    scale = max(problem.load_scale, 1e-300)
-    res = list(problem.wrench.tolist())
-    for r, f in zip(pos, forces, strict=True):
-        for a in range(3):
-            res[a] += f[a]
-        res[3] += r[1] * f[2] - r[2] * f[1]
-        res[4] += r[2] * f[0] - r[0] * f[2]
-        res[5] += r[0] * f[1] - r[1] * f[0]
-    if max(abs(a) for a in res) > 1e-10 * scale:
-        return None
-    F = np.array(forces)
-    if problem.has_limits and problem.limit_violation(F) > 1e-10 * scale:
-        return None
-    s_star = _upper(problem, forces, opening)
-    if not math.isfinite(s_star):
-        return None
-    mu = problem.mu
-    if zero:
-        if s_star != 0.0:
-            return None
-        mu_star = intermediate_mu(mu, problem.priorities, 0.0, opening)
-        extras = {"solver": "interior", "kernel": "scalar", "certified": True}
-        extras["certificate"] = {"kind": "zero", "upper": 0.0, "lower": 0.0}
-        margins = margins_from_mu_star(mu, mu_star)
-        return ForceDistribution(True, "exact", opening, 0.0, mu_star, F, margins, True, extras)
-    y = _to_original(y_s, units)
-    caps, limits = _limit_multipliers(problem, zeta, load, rows)
-    lower = _check_bound(problem, y, caps, limits, opening, strict=False)
-    if not lower >= s_star - 5e-8 * max(1.0, s_star):
-        return None
-    certificate = {
-        "kind": "kkt",
-        "dual_wrench": y,
-        "cone_multipliers": lam,
-        "cap_multipliers": caps,
-        "limit_multipliers": limits,
-        "upper": s_star,
-        "lower": lower,
-    }
-    mu_star = intermediate_mu(mu, problem.priorities, s_star, opening)
-    extras = {"solver": "interior", "kernel": "scalar", "certificate": certificate}
-    extras["certified"] = True  # the closed-form checks above
-    margins = margins_from_mu_star(mu, mu_star)
-    return ForceDistribution(True, "exact", opening, s_star, mu_star, F, margins, True, extras)
-
-
-def _upper(problem, forces, opening) -> float:
-    """U(f) = max_i sigma_i(F_i) of :func:`forcedist.bounds.upper_bound` in plain floats."""
-    worst = 0.0
-    nrm = problem.normals.tolist()
-    for c, n, f in zip(problem.contacts, nrm, forces, strict=True):
-        N = _dot3(f, n)
-        t = [f[a] - N * n[a] for a in range(3)]
-        T = math.sqrt(_dot3(t, t))
-        theta = math.atan2(T, N)
-        if theta <= 1e-12:
-            continue
-        phi = math.atan(c.mu)
-        if theta > phi * (1.0 + 1e-9) + 1e-12:
-            return _INF
-        if opening == "angle":
-            sig = c.priority * theta / phi
-        else:
-            sig = c.priority * math.tan(min(theta, _HALF_PI)) / c.mu
-        worst = max(worst, min(sig, c.priority))
-    return worst
