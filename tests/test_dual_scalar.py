@@ -9,7 +9,8 @@ forcedist.exact.verify_certificate in the problem's units (optimal: forces in ex
 inside their cones at s*, the KKT dual bound L(y) >= s* - 1e-7; infeasible: a separating wrench,
 L = +inf). Stances the kernel does not cover (cables, force limits, fewer than 4 or more than
 MAX_CONTACTS contacts) return None, and the dispatcher still answers them (8 contacts, cables:
-against the oracle).
+against the oracle). The checks both single-stance kernels share (oracle agreement, separating
+wrenches, priority scaling, rigid motion, saturated cones) are in ``tests/_kernel_checks.py``.
 """
 
 from __future__ import annotations
@@ -20,16 +21,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _conic_oracle import check_against_oracle as _check
-from _conic_oracle import oracle_s_star
 from _conic_oracle import with_arrays as _with
+from _kernel_checks import (
+    check_answers,
+    check_priority_scaling,
+    check_rigid_motion,
+    check_saturated_cones,
+    check_separating_wrench,
+    check_separating_wrenches,
+    tagged,
+)
 
-from forcedist.bounds import lower_bound
 from forcedist.dual_scalar import MAX_CONTACTS, MIN_CONTACTS, solve_dual_scalar
 from forcedist.exact import solve_exact, verify_certificate
 from forcedist.problem import ContactProblem
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from stance_families import hard, problems, standard
+
+_tagged = tagged(solve_dual_scalar, "dual")
 
 
 @pytest.mark.parametrize(
@@ -44,44 +54,22 @@ from stance_families import hard, problems, standard
     ],
 )
 def test_kernel_agrees_with_the_oracle(family, k, count, seed):
-    decided = feasible = 0
-    for problem in problems(family(count, k, seed)):
-        result = solve_dual_scalar(problem)
-        if result is None:
-            continue  # (left to the interior point kernels: test below, test_interior_scalar)
-        assert result.extras["kernel"] == "dual" and result.extras["solver"] == "interior"
-        decided += 1
-        feasible += _check(problem, result)
+    # (stances left to the interior point kernels: tests below, test_interior_scalar)
+    decided, feasible = check_answers(_tagged, problems(family(count, k, seed)))
     assert decided >= 0.5 * count and feasible >= 1
 
 
 def test_friction_opening_agrees_with_the_oracle():
-    decided = 0
-    for problem in problems(standard(6, 4, 1413)) + problems(hard(8, 5, 1513)):
-        result = solve_dual_scalar(problem, "friction")
-        if result is not None:
-            decided += 1
-            _check(problem, result, "friction")
+    stances = problems(standard(6, 4, 1413)) + problems(hard(8, 5, 1513))
+    decided, _feasible = check_answers(_tagged, stances, "friction")
     assert decided >= 7
 
 
 def test_infeasible_stances_get_a_separating_wrench():
     """Farkas: v_i = A_i^T y in the dual of every real cone and y . w > 0 prove that no forces
     exist (L(y) = +inf); the oracle agrees."""
-    found = 0
-    for problem in problems(hard(24, 4, 1417)) + problems(hard(14, 6, 1617)):
-        result = solve_dual_scalar(problem)
-        if result is None or result.feasible:
-            continue
-        found += 1
-        cert = result.extras["certificate"]
-        assert cert["kind"] == "separating_wrench"
-        y = np.asarray(cert["dual_wrench"])
-        assert float(y @ problem.wrench) > 0.0
-        assert lower_bound(problem, y) == np.inf
-        assert verify_certificate(problem, result)
-        assert oracle_s_star(problem) is None
-    assert found >= 6
+    stances = problems(hard(24, 4, 1417)) + problems(hard(14, 6, 1617))
+    assert check_separating_wrenches(solve_dual_scalar, stances) >= 6
 
 
 def test_infeasible_stances_no_sub_stance_separates():
@@ -103,10 +91,7 @@ def test_infeasible_stances_no_sub_stance_separates():
         if result is None or result.feasible:
             continue
         found += 1
-        y = np.asarray(result.extras["certificate"]["dual_wrench"])
-        assert lower_bound(problem, y) == np.inf and float(y @ problem.wrench) > 0.0
-        assert verify_certificate(problem, result)
-        assert oracle_s_star(problem) is None
+        check_separating_wrench(problem, result)
     assert found >= 3
 
 
@@ -131,57 +116,28 @@ def test_both_steps_answer():
 def test_saturated_cones_and_extreme_priorities():
     """Priorities over four decades saturate the cones of the low-priority contacts (margin 0
     at the optimum); through solve_exact, which scales the priorities first."""
-    rng = np.random.default_rng(1441)
-    saturated = decided = 0
-    for problem in problems(hard(12, 4, 1441)) + problems(standard(6, 6, 1641)):
-        P = rng.choice([1e-2, 1.0, 10.0, 1e2], problem.num_contacts)
-        q = _with(problem, priorities=P)
-        result = solve_exact(q)
-        if result.extras.get("kernel") != "dual":
-            continue
-        decided += 1
-        if _check(q, result):
-            saturated += int(np.any(result.margins == 0.0))
+
+    def through_solve_exact(q, opening):
+        result = solve_exact(q, opening)
+        return result if result.extras.get("kernel") == "dual" else None
+
+    stances = problems(hard(12, 4, 1441)) + problems(standard(6, 6, 1641))
+    decided, saturated = check_saturated_cones(
+        through_solve_exact, stances, np.random.default_rng(1441)
+    )
     assert decided >= 8 and saturated >= 1
 
 
 @pytest.mark.parametrize("scale", [1e-2, 1e2])
 def test_priorities_scaled_scale_s_star(scale):
     """s*(c P) = c s*(P), certified in the scaled problem's units."""
-    decided = 0
-    for problem in problems(standard(6, 4, 1451)) + problems(hard(6, 5, 1452)):
-        q = _with(problem, priorities=problem.priorities * scale)
-        result, base = solve_dual_scalar(q), solve_dual_scalar(problem)
-        if result is None or base is None:
-            continue
-        decided += 1
-        assert verify_certificate(q, result)
-        assert result.feasible == base.feasible
-        if result.feasible:
-            s = result.opening_scale / scale
-            assert abs(s - base.opening_scale) <= 1e-6 * max(1.0, s)
-    assert decided >= 8
+    stances = problems(standard(6, 4, 1451)) + problems(hard(6, 5, 1452))
+    assert check_priority_scaling(solve_dual_scalar, stances, scale) >= 8
 
 
 def test_rigid_motion_and_order_do_not_change_the_answer():
-    angle = 0.7
-    R = np.array(
-        [[np.cos(angle), -np.sin(angle), 0.0], [np.sin(angle), np.cos(angle), 0.0], [0, 0, 1]]
-    )
-    compared = 0
-    for problem in problems(standard(4, 6, 1461)) + problems(hard(6, 4, 1462)):
-        k = problem.num_contacts
-        base = solve_dual_scalar(problem)
-        moved = solve_dual_scalar(
-            problem.transformed(R, [0.3, -2.0, 1.5]).permuted(list(range(k))[::-1])
-        )
-        if base is None or moved is None:
-            continue
-        compared += 1
-        assert base.feasible == moved.feasible
-        if base.feasible:
-            assert abs(base.opening_scale - moved.opening_scale) <= 1e-8
-    assert compared >= 5
+    stances = problems(standard(4, 6, 1461)) + problems(hard(6, 4, 1462))
+    assert check_rigid_motion(solve_dual_scalar, stances) >= 5
 
 
 def test_declines_what_it_does_not_cover():

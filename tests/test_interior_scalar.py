@@ -9,7 +9,8 @@ saturated cones and priorities over decades: the verdict must equal the oracle's
 problem's units (optimal: forces in exact equilibrium inside their cones at s* and inside every
 limit, the KKT dual bound L(y) >= s* - 1e-7; infeasible: a separating wrench, L = +inf). The
 vectorised kernel (forcedist.interior) is a second reference for s* (same formulation, other
-arithmetic).
+arithmetic). The checks both single-stance kernels share (oracle agreement, separating
+wrenches, priority scaling, rigid motion, saturated cones) are in ``tests/_kernel_checks.py``.
 """
 
 from __future__ import annotations
@@ -20,10 +21,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _conic_oracle import check_against_oracle as _check
-from _conic_oracle import oracle_s_star
 from _conic_oracle import with_arrays as _with
+from _kernel_checks import (
+    check_answers,
+    check_priority_scaling,
+    check_rigid_motion,
+    check_saturated_cones,
+    check_separating_wrenches,
+    tagged,
+)
 
-from forcedist.bounds import lower_bound
 from forcedist.exact import solve_exact, verify_certificate
 from forcedist.interior import OPTIMAL, solve_interior
 from forcedist.interior_scalar import MAX_CONTACTS, MIN_CONTACTS, solve_interior_scalar
@@ -31,6 +38,8 @@ from forcedist.problem import ContactProblem
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from stance_families import hard, problems, standard
+
+_tagged = tagged(solve_interior_scalar, "scalar")
 
 TOL = 1e-6
 
@@ -49,13 +58,8 @@ TOL = 1e-6
     ],
 )
 def test_kernel_agrees_with_the_oracle(family, k, count, seed):
-    decided = feasible = 0
-    for problem in problems(family(count, k, seed)):
-        result = solve_interior_scalar(problem)
-        if result is None:
-            continue  # (left to the vectorised kernel: test_exact, test_interior)
-        decided += 1
-        feasible += _check(problem, result)
+    # (stances left to the vectorised kernel: test_exact, test_interior)
+    decided, feasible = check_answers(_tagged, problems(family(count, k, seed)))
     assert decided >= 0.75 * count and feasible >= 1  # (infeasible ones: test below)
 
 
@@ -79,32 +83,16 @@ def test_same_s_star_as_the_vectorised_kernel(opening):
 
 
 def test_friction_opening_agrees_with_the_oracle():
-    decided = 0
-    for problem in problems(standard(5, 4, 413)) + problems(hard(5, 6, 613)):
-        result = solve_interior_scalar(problem, "friction")
-        if result is not None:
-            decided += 1
-            _check(problem, result, "friction")
+    stances = problems(standard(5, 4, 413)) + problems(hard(5, 6, 613))
+    decided, _feasible = check_answers(_tagged, stances, "friction")
     assert decided >= 8
 
 
 def test_infeasible_stances_get_a_separating_wrench():
     """Farkas: v_i = A_i^T y in the dual of every real cone and y . w > 0 prove that no forces
     exist (L(y) = +inf); the oracle agrees."""
-    found = 0
-    for problem in problems(hard(16, 4, 417)) + problems(hard(10, 8, 817)):
-        result = solve_interior_scalar(problem)
-        if result is None or result.feasible:
-            continue
-        found += 1
-        cert = result.extras["certificate"]
-        assert cert["kind"] == "separating_wrench"
-        y = np.asarray(cert["dual_wrench"])
-        assert float(y @ problem.wrench) > 0.0
-        assert lower_bound(problem, y) == np.inf
-        assert verify_certificate(problem, result)
-        assert oracle_s_star(problem) is None
-    assert found >= 6
+    stances = problems(hard(16, 4, 417)) + problems(hard(10, 8, 817))
+    assert check_separating_wrenches(solve_interior_scalar, stances) >= 6
 
 
 def test_zero_opening_stances_of_many_contacts():
@@ -201,17 +189,10 @@ def test_max_force_caps():
 def test_saturated_cones_and_extreme_priorities():
     """Priorities over four decades saturate the cones of the low-priority contacts (their
     margin is 0 at the optimum: they are at their real cone)."""
-    rng = np.random.default_rng(441)
-    saturated = decided = 0
-    for problem in problems(hard(12, 4, 441)) + problems(standard(6, 6, 641)):
-        P = rng.choice([1e-2, 1.0, 10.0, 1e2], problem.num_contacts)
-        q = _with(problem, priorities=P)
-        result = solve_interior_scalar(q)
-        if result is None:
-            continue
-        decided += 1
-        if _check(q, result):
-            saturated += int(np.any(result.margins[q.mu > 0] == 0.0))
+    stances = problems(hard(12, 4, 441)) + problems(standard(6, 6, 641))
+    decided, saturated = check_saturated_cones(
+        solve_interior_scalar, stances, np.random.default_rng(441)
+    )
     assert decided >= 12 and saturated >= 1
 
 
@@ -235,36 +216,14 @@ def test_priorities_over_three_decades_are_decided(k):
 def test_priorities_scaled_scale_s_star(scale):
     """sigma_i = P_i theta_i / phi_i and the saturation t >= P_i scale with the priorities:
     s*(c P) = c s*(P), certified in the scaled problem's units."""
-    decided = 0
-    for problem in problems(standard(6, 4, 451)) + problems(hard(6, 5, 452)):
-        q = _with(problem, priorities=problem.priorities * scale)
-        result, base = solve_interior_scalar(q), solve_interior_scalar(problem)
-        if result is None or base is None:
-            continue
-        decided += 1
-        assert verify_certificate(q, result)
-        assert result.feasible == base.feasible
-        if result.feasible:
-            s = result.opening_scale / scale
-            assert abs(s - base.opening_scale) <= 1e-6 * max(1.0, s)
-    assert decided >= 8
+    stances = problems(standard(6, 4, 451)) + problems(hard(6, 5, 452))
+    assert check_priority_scaling(solve_interior_scalar, stances, scale) >= 8
 
 
 def test_rigid_motion_and_order_do_not_change_the_answer():
-    angle = 0.7
-    R = np.array(
-        [[np.cos(angle), -np.sin(angle), 0.0], [np.sin(angle), np.cos(angle), 0.0], [0, 0, 1]]
-    )
-    for problem in problems(standard(4, 6, 461)):
-        base = solve_interior_scalar(problem)
-        moved = solve_interior_scalar(
-            problem.transformed(R, [0.3, -2.0, 1.5]).permuted([5, 3, 1, 0, 2, 4])
-        )
-        if base is None or moved is None:
-            continue
-        assert base.feasible == moved.feasible
-        if base.feasible:
-            assert abs(base.opening_scale - moved.opening_scale) <= 1e-8
+    stances = problems(standard(4, 6, 461))
+    compared = check_rigid_motion(solve_interior_scalar, stances, lambda k: [5, 3, 1, 0, 2, 4])
+    assert compared >= 3  # (4 of 4 when written)
 
 
 def test_declines_what_it_does_not_cover():
