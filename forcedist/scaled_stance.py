@@ -78,7 +78,7 @@ class Scaling(NamedTuple):
     centre: tuple  # c = mean contact position (3,), problem length unit
     length: float  # max_i |r_i - c|, problem length unit (1 where all contacts coincide)
     load: float  # |F_O| + |M_c| / length, problem force unit (1 for a zero load)
-    rows: list  # user limit rows per contact (``max_force`` + linear limits), before padding
+    user_rows: list  # limit rows per contact (``max_force`` + linear limits), before padding
 
 
 class ScaledSetup(NamedTuple):
@@ -103,7 +103,7 @@ def scale_stance(problem: ContactProblem, angle: bool) -> ScaledSetup:
         ``(stance, scaling)``: ``stance.m`` = m' + 1 rows per contact, m' the most user rows
         of any contact (:meth:`~forcedist.problem.ContactProblem.limit_rows`: fewer rows padded
         with 0 . u <= 1 / load) and the squeeze cap row last; ``stance.t_max`` the largest
-        priority of a friction contact (1 if none); ``scaling.rows`` the user rows per contact
+        priority of a friction contact (1 if none); ``scaling.user_rows`` the limit rows per contact
         (their count before padding).
     """
     pos = problem.positions.tolist()
@@ -182,7 +182,7 @@ def wrench_in_problem_units(y, scaling: Scaling) -> list:
     y_F = (y'_F + c x y'_M / length) / load, y_M = y'_M / (length load): y = T^T y' / load for
     w' = T w / load, so y . w = y' . w' for every wrench and v_i = A_i^T y = v'_i / load at every
     contact (the same directions: the Farkas bound of y is that of y')."""
-    (cx, cy, cz), length, load, _rows = scaling
+    (cx, cy, cz), length, load, _user_rows = scaling
     yF, yM = y[:3], y[3:]
     cross = [cy * yM[2] - cz * yM[1], cz * yM[0] - cx * yM[2], cx * yM[1] - cy * yM[0]]
     return [(yF[a] + cross[a] / length) / load for a in range(3)] + [
@@ -195,7 +195,7 @@ def limit_multipliers_in_problem_units(problem: ContactProblem, zeta, scaling: S
     and padding rows dropped, negatives clipped to 0) as the certificate's (cap_multipliers,
     limit_multipliers) of :meth:`~forcedist.problem.ContactProblem.split_limit_multipliers`, in
     the problem's units (each divided by ``scaling.load``)."""
-    load, rows = scaling.load, scaling.rows
+    load, rows = scaling.load, scaling.user_rows
     k = problem.num_contacts
     arr = np.zeros((k, max(1, max(rows))))
     for i in range(k):

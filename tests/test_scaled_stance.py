@@ -121,7 +121,7 @@ def test_the_scaled_stance_is_the_stance_in_other_units(index):
     assert st.t_max == (float(friction.max()) if friction.size else 1.0)
     # the limit rows, padded, and the squeeze cap row last: G_i u_i - b_i in load units
     user = [int(cc.max_force is not None) + cc.num_limits for cc in problem.contacts]
-    assert scaling.rows == user and st.m == max(user) + 1
+    assert scaling.user_rows == user and st.m == max(user) + 1
     G, b = problem.limit_rows()
     for i in range(k):
         Gi, bi = np.asarray(st.G[i]), np.asarray(st.b[i])
@@ -388,7 +388,7 @@ def test_limit_multipliers_drop_padding_clip_negatives_and_scale_back():
         limit_bounds=[np.array([5.0, 5.0]), None, np.array([4.0])],
     )
     _st, scaling = scale_stance(problem, angle=True)
-    assert scaling.rows == [3, 0, 1]
+    assert scaling.user_rows == [3, 0, 1]
     # scaled rows: (cap, limit 0, limit 1) / padding ... / the squeeze cap last
     zeta = [[2.0, -1.0, 4.0, 9.0], [7.0, 7.0, 7.0, 7.0], [3.0, 8.0, 8.0, 8.0]]
     caps, limits = limit_multipliers_in_problem_units(problem, zeta, scaling)
