@@ -12,9 +12,14 @@ only on the stances the previous ones leave:
    nearly every stance (s* = 0, the optimum with its KKT certificate, or a separating wrench).
 2. s* = 0 exactly when the cones, closed to rays, already carry the load
    (:func:`forcedist.zero_opening.normal_only_solution`).
-3. The conic interior point kernel (:func:`forcedist.interior.solve_interior`): any k,
+3. k = 4, every mu_i > 0 (no cable, no limits): a three-contact sub-stance whose exact
+   optimum (or separating wrench) proves the whole stance's over all k contacts
+   (:func:`forcedist.sub_stances.solve_sub_stances`, the best-ranked two sub-stances of every
+   stance solved at once by :mod:`forcedist.exact_vector`; the contact counts and rounds of
+   :data:`forcedist.sub_stances.ROUNDS`, where it was measured faster).
+4. The conic interior point kernel (:func:`forcedist.interior.solve_interior`): any k,
    cables, limits; the optimum with its KKT (or bracket) certificate, or a separating wrench.
-4. The rest (the kernel's undecided stances: unbounded squeeze, stalls) by the general conic
+5. The rest (the kernel's undecided stances: unbounded squeeze, stalls) by the general conic
    path and its KKT polish, one stance at a time
    (:func:`forcedist.polish.solve_general_polished`); their number is ``fallbacks``.
 """
@@ -60,7 +65,9 @@ class BatchForceDistribution:
             decided alone (an unbounded squeeze, or a bracket wider than its promise).
         method: (N,) str array, ``"zero"`` (s* = 0), ``"newton"`` (forcedist.exact_vector),
             ``"interior"`` (forcedist.interior), ``"general"`` (the conic fallback),
-            ``"reselected"`` (limits: optimal forces of the relaxation inside the limits).
+            ``"sub_stance"`` (decided by a three-contact sub-stance, forcedist.sub_stances),
+            ``"reselected"`` (limits: optimal forces of the relaxation
+            inside the limits).
         dual_wrench: (N, 6) the certificate's wrench (NaN where none): at an optimum the KKT
             multiplier y of the equilibrium equations (A_i^T y = -lambda_i grad theta_i(F_i))
             or a strict Farkas wrench; where infeasible, the separating wrench (y . w > 0,
@@ -134,6 +141,7 @@ def solve_batch(
     use_dual: bool = True,
     limit_matrices=None,
     limit_bounds=None,
+    use_sub_stances: bool = True,
 ) -> BatchForceDistribution:
     """Exact s*, forces and margins of N stances of k >= 2 contacts (see the module docstring).
 
@@ -157,6 +165,12 @@ def solve_batch(
             (:func:`forcedist.general.reselect_within_limits`), else (the limits bind) the
             general conic path with the KKT polish
             (:func:`forcedist.polish.solve_general_polished`).
+        use_sub_stances: the contact counts of :data:`forcedist.sub_stances.ROUNDS` (k = 4):
+            try the stances' best-ranked three-contact sub-stances first
+            (:mod:`forcedist.sub_stances`; stances without cables and limits), True for
+            every stance or an (N,) bool mask of the stances that may.
+            False: straight to the interior point kernel (the tests' oracle). Stances with a
+            ``max_force`` or linear limits never take this stage (nor does their relaxation).
     """
     opening = check_opening(opening)
     positions, normals, mu, force, moment, P, caps = _check_arrays(
@@ -164,6 +178,10 @@ def solve_batch(
     )
     Nst, k, _ = positions.shape
     G_lim, b_lim = _check_limits(limit_matrices, limit_bounds, Nst, k)
+    sub_ok = np.asarray(use_sub_stances, dtype=bool)
+    if sub_ok.shape not in ((), (Nst,)):
+        raise ShapeError(f"use_sub_stances must be a bool or shape ({Nst},), got {sub_ok.shape}")
+    sub_ok = np.broadcast_to(sub_ok, (Nst,))
     if validate:
         _validate(positions, normals, mu, force, moment, P, caps)
     load_f, prio_f = unit_factors(positions, force, moment, P)
@@ -182,6 +200,7 @@ def solve_batch(
             use_dual,
             G_lim,
             None if b_lim is None else b_lim / load_f[:, None, None],
+            sub_ok,
         )
         return BatchForceDistribution(
             res.feasible,
@@ -203,7 +222,17 @@ def solve_batch(
         limited |= np.any(np.any(G_lim != 0, axis=-1) | (b_lim < 0), axis=(1, 2))
     if np.any(limited):
         relaxed = solve_batch(
-            positions, normals, mu, force, moment, P, None, opening, False, use_dual
+            positions,
+            normals,
+            mu,
+            force,
+            moment,
+            P,
+            None,
+            opening,
+            False,
+            use_dual,
+            use_sub_stances=sub_ok & ~limited,
         )
         return _with_limits(
             relaxed,
@@ -270,33 +299,43 @@ def solve_batch(
         forces[g] = lam0[ok_r][..., None] * normals[g]
         certified[g] = True
         method[g] = "zero"
-    # 3. the conic interior point kernel (forcedist.interior): every stance still undecided,
-    # cables included (k >= 4, and the 3-contact stances the dual kernel left)
-    left = np.nonzero(~certified & ~zero_load)[0]
-    if left.size:
-        _interior_stage(
-            left,
-            positions,
-            normals,
-            mu,
-            P,
-            force,
-            moment,
-            opening,
-            None,
-            None,
-            feasible,
-            s_out,
-            forces,
-            certified,
-            method,
-            dual,
-            lam_out,
-            load,
-        )
+    # 3. k = 4 friction contacts: a three-contact sub-stance that proves the stance's answer
+    # (forcedist.sub_stances); 4. the conic interior point kernel (forcedist.interior): every
+    # stance still undecided, cables included (k >= 4, and the 3-contact stances the dual
+    # kernel left)
+    stages = [("interior", np.ones(Nst, dtype=bool))]
+    if np.any(sub_ok):
+        from forcedist.sub_stances import ROUNDS
+
+        if ROUNDS.get(k, 0) > 0:
+            stages.insert(0, ("sub_stance", friction & sub_ok))
+    for kernel, eligible in stages:
+        left = np.nonzero(~certified & ~zero_load & eligible)[0]
+        if left.size:
+            _interior_stage(
+                left,
+                positions,
+                normals,
+                mu,
+                P,
+                force,
+                moment,
+                opening,
+                None,
+                None,
+                feasible,
+                s_out,
+                forces,
+                certified,
+                method,
+                dual,
+                lam_out,
+                load,
+                kernel,
+            )
     forces = forces * load[:, None, None]
     forces[zero_load & certified] = 0.0
-    # 4. the general conic path (and its KKT polish), one stance at a time
+    # 5. the general conic path (and its KKT polish), one stance at a time
     rest = np.nonzero(~certified)[0]
     if rest.size:
         from forcedist.polish import solve_general_polished
@@ -362,23 +401,23 @@ def _interior_stage(
     dual,
     lam_out,
     scale,
+    kernel="interior",
 ):
     """Solve the stances ``rows`` by :func:`forcedist.interior.solve_interior` (limit rows
-    G, b of those stances or None) and record the decided ones in the output arrays
-    (forces divided by ``scale`` of each stance, as the caller keeps them)."""
-    from forcedist.interior import INFEASIBLE, OPTIMAL, ZERO, solve_interior
+    G, b of those stances or None; ``kernel="sub_stance"``: by
+    :func:`forcedist.sub_stances.solve_sub_stances` instead, no limits) and record the decided
+    ones in the output arrays (forces divided by ``scale`` of each stance, as the caller keeps
+    them; ``method`` the kernel's name, ``"zero"`` where s* = 0)."""
+    args = (positions[rows], normals[rows], mu[rows], P[rows], force[rows], moment[rows])
+    if kernel == "sub_stance":
+        from forcedist.exact_vector import INFEASIBLE, OPTIMAL, ZERO
+        from forcedist.sub_stances import solve_sub_stances
 
-    sol = solve_interior(
-        positions[rows],
-        normals[rows],
-        mu[rows],
-        P[rows],
-        force[rows],
-        moment[rows],
-        opening,
-        None if G is None else G,
-        None if b is None else b,
-    )
+        sol = solve_sub_stances(*args, opening)
+    else:
+        from forcedist.interior import INFEASIBLE, OPTIMAL, ZERO, solve_interior
+
+        sol = solve_interior(*args, opening, G, b)
     opt = (sol.status == OPTIMAL) | (sol.status == ZERO)
     inf = sol.status == INFEASIBLE
     ro, ri = rows[opt], rows[inf]
@@ -386,12 +425,12 @@ def _interior_stage(
     s_out[ro] = sol.opening_scale[opt]
     forces[ro] = sol.forces[opt] / scale[ro, None, None]
     certified[ro] = True
-    method[ro] = np.where(sol.status[opt] == ZERO, "zero", "interior")
+    method[ro] = np.where(sol.status[opt] == ZERO, "zero", kernel)
     dual[ro] = sol.dual_wrench[opt]
     lam_out[ro] = sol.cone_multipliers[opt]
     feasible[ri] = False
     certified[ri] = True
-    method[ri] = "interior"
+    method[ri] = kernel
     dual[ri] = sol.dual_wrench[inf]
     return sol
 
@@ -617,10 +656,9 @@ def _validate(positions, normals, mu, force, moment, P, caps) -> None:
             f"max_force must be > 0, got {caps[tuple(bad)]} at stance {bad[0]} contact {bad[1]}"
         )
     if positions.shape[1] == 3:
-        r1, r2, r3 = positions[:, 0], positions[:, 1], positions[:, 2]
-        longest = np.max(np.linalg.norm(np.stack([r2 - r1, r3 - r2, r1 - r3], 1), axis=-1), axis=-1)
-        area2 = np.linalg.norm(np.cross(r2 - r1, r3 - r1), axis=-1)
-        bad = area2 <= 1e-12 * np.maximum(longest, 1e-300) ** 2
+        from forcedist.sub_stances import spans_plane
+
+        bad = ~spans_plane(positions)
         if np.any(bad):
             i = int(np.argmax(bad))
             raise DegenerateContactsError(

@@ -1,16 +1,26 @@
-"""solve_batch: the same answers as one stance at a time, shapes, bad input."""
+"""solve_batch: the same answers as one stance at a time, shapes, bad input; the sub-stance
+stage (forcedist.sub_stances) against forcedist.exact.solve_exact one stance at a time and the
+batch without the stage, every answer re-checked by the closed-form bounds."""
 
 from __future__ import annotations
+
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from _stances import random_stances
 
 from forcedist.batch import solve_batch, solve_problems
+from forcedist.bounds import cone_angles, lower_bound, opening_demands
 from forcedist.errors import FrictionError, ShapeError
 from forcedist.exact import solve_exact
 from forcedist.general import solve_general
 from forcedist.problem import ContactProblem
+from forcedist.sub_stances import ROUNDS
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from stance_families import hard, problems
 
 
 def stances(N, k, seed):
@@ -147,3 +157,132 @@ def test_margin_at_least_mu_zero_and_single_problem():
         m = min(ref.margins) if ref.feasible else -1.0
         if abs(m - 0.2) > 1e-7:
             assert has_margin(problem, 0.2) == (m >= 0.2)
+
+
+# -- the sub-stance stage (4 .. 6 friction contacts) --------------------------------------------
+
+
+def _check_answers(batch, probs, opening):
+    """Every stance of ``batch`` against the closed-form bounds in the problem's units:
+    certified; feasible: forces balanced to 1e-9 of the load, each inside its cone at s*
+    (U(f) <= s* + 1e-9 max(1, s*)), then s* = 0 for the ``"zero"`` stage, else lambda_i >= 0
+    and the non-strict Farkas bound L(y) >= s* - 1e-7 max(1, s*); infeasible: a separating
+    wrench (L = +inf)."""
+    for i in range(len(probs)):
+        problem = probs[i]
+        assert batch.certified[i]
+        if not batch.feasible[i]:
+            assert lower_bound(problem, batch.dual_wrench[i], opening=opening) == np.inf
+            continue
+        s = batch.opening_scale[i]
+        forces = batch.forces[i]
+        assert np.max(np.abs(problem.residual(forces))) <= 1e-9 * problem.load_scale
+        sigma = opening_demands(
+            cone_angles(problem.normals, forces), problem.mu, problem.priorities, opening
+        )
+        assert np.max(sigma) <= s + 1e-9 * max(1.0, s)
+        if batch.method[i] == "zero":
+            assert s == 0.0  # forces along the normals (no dual wrench needed)
+            continue
+        assert np.all(batch.cone_multipliers[i] >= 0.0)
+        low = lower_bound(problem, batch.dual_wrench[i], opening=opening, strict=False)
+        assert low >= s - 1e-7 * max(1.0, s)
+
+
+@pytest.mark.parametrize("k", [4, 5, 6])
+@pytest.mark.parametrize("opening", ["angle", "friction"])
+def test_sub_stance_stage_matches_solve_exact_and_the_batch_without_it(k, opening, monkeypatch):
+    """Random hard stances (benchmarks/stance_families.py, fixed seeds): the batch with the
+    sub-stance stage, the batch without it and solve_exact one stance at a time give the same
+    verdicts and s* to 1e-7 (relative to max(1, s*)); every answer is certified by the
+    closed-form bounds; the stage proves some stances (optima and infeasible ones) and leaves
+    others to the interior point kernel. (k = 5, 6: the stage forced on for two rounds;
+    solve_batch skips it there by default, forcedist.sub_stances.ROUNDS.)"""
+    if ROUNDS[k] == 0:
+        monkeypatch.setitem(ROUNDS, k, 2)
+    N = 60
+    st = hard(N, k, seed=300 + k)
+    args = (st.positions, st.normals, st.mu, st.force, st.moment, st.priorities)
+    on = solve_batch(*args, opening=opening)
+    off = solve_batch(*args, opening=opening, use_sub_stances=False)
+    probs = problems(st)
+    taken = on.method == "sub_stance"
+    assert np.sum(taken & on.feasible) > 0 and np.sum(taken & ~on.feasible) > 0
+    assert np.sum(~taken & np.isin(on.method, ("interior", "general"))) > 0
+    assert not np.any(off.method == "sub_stance")
+    assert np.array_equal(on.feasible, off.feasible)
+    both = on.feasible
+    ds = np.abs(on.opening_scale[both] - off.opening_scale[both])
+    assert np.all(ds <= 1e-7 * np.maximum(1.0, off.opening_scale[both]))
+    for i, problem in enumerate(probs):
+        single = solve_exact(problem, opening=opening)
+        assert single.feasible == on.feasible[i], i
+        if single.feasible:
+            assert abs(single.opening_scale - on.opening_scale[i]) <= 1e-7 * max(
+                1.0, single.opening_scale
+            )
+    _check_answers(on, probs, opening)
+    # the stage's forces load its sub-stance only
+    for i in np.nonzero(taken & on.feasible)[0]:
+        assert np.sum(np.any(on.forces[i] != 0.0, axis=-1)) <= 3
+
+
+def test_sub_stance_stage_runs_where_it_was_measured_faster():
+    """By default the stage runs at the contact counts of ROUNDS with rounds > 0 only (k = 4);
+    the module's own range (4 .. 6) is wider."""
+    assert {k for k, r in ROUNDS.items() if r > 0} == {4}
+    for k in (5, 6):
+        st = hard(30, k, seed=600 + k)
+        batch = solve_batch(st.positions, st.normals, st.mu, st.force, st.moment, st.priorities)
+        assert not np.any(batch.method == "sub_stance")
+
+
+def test_sub_stance_stage_never_takes_cables_or_force_limits():
+    """Stances with a cable (mu = 0), a max_force (binding or not) or linear limits go the
+    other paths, the same stances without them still take the stage; all answers as
+    solve_exact's."""
+    N, k = 40, 4
+    st = hard(N, k, seed=404)
+    mu = st.mu.copy()
+    mu[0:10, 1] = 0.0
+    caps = np.full((N, k), np.inf)
+    caps[10:20] = 1e3  # never binding
+    caps[20:30, 2] = 2.0  # binding for some
+    args = (st.positions, st.normals, mu, st.force, st.moment, st.priorities)
+    batch = solve_batch(*args, max_force=caps)
+    assert not np.any(batch.method[:30] == "sub_stance")
+    assert np.any(batch.method[30:] == "sub_stance")
+    for i in range(N):
+        problem = ContactProblem.from_arrays(
+            st.positions[i],
+            st.normals[i],
+            mu[i],
+            st.force[i],
+            st.moment[i],
+            st.priorities[i],
+            [None if not np.isfinite(c) else c for c in caps[i]],
+        )
+        single = solve_exact(problem)
+        assert single.feasible == batch.feasible[i], i
+        if single.feasible:
+            assert abs(single.opening_scale - batch.opening_scale[i]) <= 1e-7 * max(
+                1.0, single.opening_scale
+            )
+    G = np.zeros((N, k, 1, 3))
+    b = np.ones((N, k, 1))
+    G[:, 0, 0] = st.normals[:, 0]
+    b[:, 0, 0] = 1e3  # a linear limit row that never binds
+    limited = solve_batch(
+        st.positions,
+        st.normals,
+        st.mu,
+        st.force,
+        st.moment,
+        st.priorities,
+        limit_matrices=G,
+        limit_bounds=b,
+    )
+    assert not np.any(limited.method == "sub_stance")
+    free = solve_batch(st.positions, st.normals, st.mu, st.force, st.moment, st.priorities)
+    assert np.any(free.method == "sub_stance")
+    assert np.array_equal(limited.feasible, free.feasible)
