@@ -20,8 +20,10 @@ with theta_i the angle of F_i from n_i (Eq. 13) and tau_i(t) = phi_i min(t, P_i)
 Frames and units. Inside the kernel every stance is in scaled units (positions about their mean
 c over the spread ``length = max_i |r_i - c|``, forces over ``load = |F_O| + |M_c| / length``,
 M_c = M_O - c x F_O) and every force in its contact frame (n_i, e1_i, e2_i), e1 x e2 = n:
-u_i = (N_i, T_i1, T_i2) = R_i^T F_i, B_i = A_i R_i (6 x 3). The result is in the problem's
-frame and units; forces are the environment's on the robot (n_i . F_i >= 0).
+u_i = (N_i, T_i1, T_i2) = R_i^T F_i, B_i = A_i R_i (6 x 3)
+(:func:`forcedist.scaled_stance.scale_stance`, shared with :mod:`forcedist.dual_scalar`). The
+result is in the problem's frame and units; forces are the environment's on the robot
+(n_i . F_i >= 0).
 
 Method (as :func:`forcedist.interior.solve_interior` in its polish mode):
 
@@ -48,11 +50,12 @@ Method (as :func:`forcedist.interior.solve_interior` in its polish mode):
    4k + 7 + k m unknowns, one dense solve per step), the guesses of
    :data:`forcedist.interior.ZERO_RELS` in turn.
 
-Certificates (the layout of :func:`forcedist.exact.solve_interior_one`, checked here in plain
-floats in the problem's units by the closed-form tests of :func:`forcedist.exact.verify_certificate`
-with tighter tolerances): ``"kkt"`` (forces in equilibrium to 1e-10 of the load scale, inside
-every limit, U(f) = s*, multipliers lambda_i >= 0, and the non-strict Farkas bound of the dual
-wrench L(y, z, zeta) >= s* - 5e-8 max(1, s*)), ``"separating_wrench"`` (L = +inf) or
+Certificates (the layout of :func:`forcedist.exact.solve_interior_one`, checked in plain floats
+in the problem's units by the closed-form tests of :func:`forcedist.exact.verify_certificate`
+with tighter tolerances, :mod:`forcedist.scaled_stance`): ``"kkt"`` (forces in equilibrium to
+1e-10 of the load scale, inside every limit, U(f) = s*, multipliers lambda_i >= 0, and the
+non-strict Farkas bound of the dual wrench L(y, z, zeta) >= s* - 5e-8 max(1, s*)),
+``"separating_wrench"`` (L = +inf) or
 ``"zero"`` (s* = 0: forces along the normals, one more phase-one solve with every contact a ray,
 where the polish declines the non-unique optimum of a search that ended at s* <= 1e-4). Stances
 the kernel does not decide this way (a solve that does not converge, an unbounded squeeze, a
