@@ -63,13 +63,13 @@ class ScaledStance(NamedTuple):
     G: list  # G[i][j] = row j of contact i in its frame (3,)
     b: list  # b[i][j]
     rho: list  # rho[i][j] = |G_ij| (0 for the cap row)
-    w: list  # (6,)
-    phi: list
-    mu: list
-    P: list
+    w: list  # w' (6,), the load wrench in scaled units
+    phi: list  # phi_i = atan(mu_i), rad
+    mu: list  # mu_i
+    P: list  # priorities P_i
     fr: list  # friction contact (mu > 0)
-    t_max: float
-    angle: bool
+    t_max: float  # the largest P_i of a friction contact (1 if none): s* <= t_max if feasible
+    angle: bool  # the "angle" opening (Eq. 15), else "friction"
 
 
 class Scaling(NamedTuple):
