@@ -13,8 +13,9 @@ only on the stances the previous ones leave:
 2. s* = 0 exactly when the cones, closed to rays, already carry the load
    (:func:`forcedist.zero_opening.normal_only_solution`).
 3. k = 4, every mu_i > 0 (no cable, no limits): a three-contact sub-stance whose exact
-   optimum (or separating wrench) proves the whole stance's over all k contacts
-   (:func:`forcedist.sub_stances.solve_sub_stances`, the best-ranked two sub-stances of every
+   optimum (or separating wrench) proves the whole stance's over all k contacts, else Newton
+   with every contact active from the best sub-stance
+   (:func:`forcedist.sub_stances.solve_sub_stances`, the best-ranked three sub-stances of every
    stance solved at once by :mod:`forcedist.exact_vector`; the contact counts and rounds of
    :data:`forcedist.sub_stances.ROUNDS`, where it was measured faster).
 4. The conic interior point kernel (:func:`forcedist.interior.solve_interior`): any k,
@@ -65,7 +66,8 @@ class BatchForceDistribution:
             decided alone (an unbounded squeeze, or a bracket wider than its promise).
         method: (N,) str array, ``"zero"`` (s* = 0), ``"newton"`` (forcedist.exact_vector),
             ``"interior"`` (forcedist.interior), ``"general"`` (the conic fallback),
-            ``"sub_stance"`` (decided by a three-contact sub-stance, forcedist.sub_stances),
+            ``"sub_stance"`` (forcedist.sub_stances: a three-contact sub-stance's certificate,
+            or the Newton with every contact active from one),
             ``"reselected"`` (limits: optimal forces of the relaxation
             inside the limits).
         dual_wrench: (N, 6) the certificate's wrench (NaN where none): at an optimum the KKT
@@ -166,7 +168,7 @@ def solve_batch(
             general conic path with the KKT polish
             (:func:`forcedist.polish.solve_general_polished`).
         use_sub_stances: the contact counts of :data:`forcedist.sub_stances.ROUNDS` (k = 4):
-            try the stances' best-ranked three-contact sub-stances first
+            try the stances' best-ranked three-contact sub-stances (and the Newton from them) first
             (:mod:`forcedist.sub_stances`; stances without cables and limits), True for
             every stance or an (N,) bool mask of the stances that may.
             False: straight to the interior point kernel (the tests' oracle). Stances with a

@@ -17,7 +17,14 @@ multiplier y_S; where ``L(y_S) >= U(f) - 5e-8 max(1, U(f))`` over all k contacts
 optimal, s* = U(f), with the ``"kkt"`` certificate (y_S, the sub-stance's cone multipliers,
 zeros elsewhere). An infeasible sub-stance's separating wrench that passes the strict test over
 all k contacts (y . w > 0, every A_i^T y in the dual of the real cone i: L = +inf) proves the
-stance infeasible. Everything else is left ``UNDECIDED`` for the caller's interior point kernel.
+stance infeasible. Where no sub-stance proves it, the smallest s*_S of the optima solved
+starts Newton's method on the square system of :mod:`forcedist.dual_scalar`'s step 2 with every
+contact active (k = 4, :data:`MAX_ACTIVE`): unknowns (y, t, N_1 .. N_k), F_i = N_i d_i(y),
+
+    sum_i N_i A_i d_i(y) + w = 0,   room_i(y) = rho_i(t),   |y| = 1
+
+(scaled units, :func:`_system`); its forces, multipliers lambda_i = N_i |v_i| and y pass the
+same checks. Everything else is left ``UNDECIDED`` for the caller's interior point kernel.
 
 Which sub-stances: ranked per stance by the minimum-norm equilibrium forces (the forces
 f = -A^+ w of least sum_i |F_i|^2, :func:`min_norm_loads`): the contacts that carry most of
@@ -42,6 +49,7 @@ import numpy as np
 from forcedist.bounds import cone_angles, farkas_limits, opening_demands
 from forcedist.errors import ShapeError
 from forcedist.exact_vector import INFEASIBLE, OPTIMAL, UNDECIDED, solve_vector
+from forcedist.units import dual_to_original, scale_stances
 
 __all__ = [
     "MAX_CONTACTS",
@@ -58,19 +66,29 @@ __all__ = [
 MIN_CONTACTS = 4
 MAX_CONTACTS = 6
 #: Ranked sub-stances tried per stance by :func:`forcedist.batch.solve_batch`, by contact count
-#: (0: the stage is skipped). Measured (stage and interior kernel timed apart on the same
-#: stances, min of 4, CPU s, single-threaded BLAS, load 1.9-2.5; benchmarks/stance_families.py
-#: seed 100 + k): k = 4, N = 2000, rounds 1 / 2 / 3 / 4 decide 44 / 63 / 66 / 67% (hard) and
-#: 36 / 58 / 62 / 62% (standard) of the stances, the batch 1.06 / 1.09-1.20 / 0.93-1.14 / 1.12x
-#: (hard) and 1.26 / 1.53-1.64 / 1.60-1.69 / 1.63x (standard) as fast as without the stage;
-#: k = 5 (N = 1000) 0.95-1.02x, k = 6 (N = 500) 0.71-0.95x for 1 to 3 rounds: the interior
-#: kernel's time falls far less than its share of stances (its steps with few stances left cost
-#: the same), so the ~40 us a round costs each stance pays off only where most stances leave.
-ROUNDS = {4: 2, 5: 0, 6: 0}
+#: (0: the stage is skipped). Measured (the stage and the interior kernel on what it leaves timed
+#: apart on the same stances, min of 4, CPU s, single-threaded BLAS, load 1.6-1.8;
+#: benchmarks/stance_families.py seed 100 + k): k = 4, N = 2000, rounds 1 / 2 / 3 / 4 (with the
+#: Newton) decide 55 / 79 / 82 / 83% (hard) and 56 / 82 / 88 / 88% (standard) of the stances,
+#: the batch 1.04 / 1.18 / 1.23-1.32 / 1.19x (hard) and 1.22 / 1.64 / 1.85 / 2.07x (standard)
+#: as fast as without the stage; k = 5 (N = 1000) 0.86-0.91x and k = 6 (N = 500, without the
+#: Newton) 0.71-0.95x for 1 to 3 rounds: the interior kernel's time falls far less than its
+#: share of stances (its last steps, with few stances left, cost the same), so the ~40 us a round
+#: costs each stance pays off only where most stances leave.
+ROUNDS = {4: 3, 5: 0, 6: 0}
 #: Tolerance of the Farkas bound against U(f), relative to max(1, U(f)) (as forcedist.dual_scalar).
 BOUND_TOL = 5e-8
 #: Equilibrium residual allowed, relative to the load scale (as forcedist.dual_scalar).
 RESIDUAL_TOL = 1e-10
+#: The Newton with every contact active runs up to this many contacts (at k = 5 it decided 14
+#: more of 1,000 hard stances: their optima have 4 of the 5 contacts active, a working set this
+#: stage does not search); its iterations, its residual tolerance and the residual below which a
+#: step that no longer decreases it counts as converged (scaled units; as forcedist.dual_scalar).
+MAX_ACTIVE = 4
+NEWTON_ITER = 12
+LINE_SEARCH = 4
+NEWTON_TOL = 1e-13
+ROUND_OFF = 1e-11
 
 
 class SubStanceSolution(NamedTuple):
@@ -88,7 +106,8 @@ class SubStanceSolution(NamedTuple):
         dual_wrench: (N, 6) the KKT multiplier y at an optimum, the separating wrench where
             infeasible.
         lower: (N,) the non-strict Farkas bound L(y) over all k contacts at an optimum.
-        sub_stance: (N, 3) the contacts of the sub-stance that decided (-1: none).
+        sub_stance: (N, 3) the contacts of the sub-stance that decided (-1: none, or the
+            Newton with every contact active).
     """
 
     status: np.ndarray
@@ -146,12 +165,11 @@ def solve_sub_stances(
     if Nst == 0 or rounds <= 0:
         return SubStanceSolution(status, s_out, forces, lam_out, y_out, lower_out, tri_out)
     triples = np.array(list(combinations(range(k), 3)))
-    wrench = np.concatenate([force, moment], axis=-1)
-    centre = positions.mean(axis=1)
-    spread = np.max(np.linalg.norm(positions - centre[:, None, :], axis=-1), axis=-1)
-    load_scale = np.linalg.norm(force, axis=-1) + np.linalg.norm(moment, axis=-1) / np.maximum(
-        spread, 1e-12
-    )
+    st = _stances(positions, normals, mu, P, force, moment)
+    start_s = np.full(Nst, np.inf)
+    start_y = np.full((Nst, 6), np.nan)
+    start_N = np.zeros((Nst, k))
+    out = (status, s_out, forces, lam_out, y_out, lower_out)
     with np.errstate(all="ignore"):
         order = sub_stance_order(positions, force, moment)[:, :rounds]
         todo = np.arange(Nst)
@@ -182,34 +200,19 @@ def solve_sub_stances(
             lam = np.zeros((g.size, k))
             lam[np.arange(g.size)[:, None], tg] = vs.cone_multipliers[opt]
             y = vs.dual_wrench[opt]
-            res = (
-                np.concatenate([F.sum(axis=1), np.cross(positions[g], F).sum(axis=1)], axis=-1)
-                + wrench[g]
-            )
-            up = np.max(opening_demands(cone_angles(normals[g], F), mu[g], P[g], opening), axis=-1)
-            low = farkas_limits(y, positions[g], normals[g], mu[g], P[g], opening)
-            margin = np.sum(y * wrench[g], axis=-1)
-            size = np.linalg.norm(y, axis=-1) * np.linalg.norm(wrench[g], axis=-1)
-            low = np.where(margin >= -1e-9 * size, low, -np.inf)
-            good = (
-                (np.max(np.abs(res), axis=-1) <= RESIDUAL_TOL * load_scale[g])
-                & np.isfinite(up)
-                & (low >= up - BOUND_TOL * np.maximum(1.0, up))
-                & np.all(lam >= 0.0, axis=-1)
-            )
-            d = g[good]
-            status[d] = OPTIMAL
-            s_out[d] = up[good]
-            forces[d] = F[good]
-            lam_out[d] = lam[good]
-            y_out[d] = y[good]
-            lower_out[d] = low[good]
-            tri_out[d] = tg[good]
+            good = _accept_optima(st, g, F, lam, y, opening, out)
+            tri_out[g[good]] = tg[good]
+            # the others: the smallest s*_S so far starts the Newton with every contact active
+            bad = ~good & (vs.opening_scale[opt] < start_s[g])
+            gb = g[bad]
+            start_s[gb] = vs.opening_scale[opt][bad]
+            start_y[gb] = y[bad]
+            start_N[gb] = np.linalg.norm(F[bad], axis=-1)
             # infeasible sub-stances: the separating wrench, strict test over all k contacts
             inf = vs.status == INFEASIBLE
             g, tg = sub[inf], tri[inf]
             y = vs.dual_wrench[inf]
-            margin = np.sum(y * wrench[g], axis=-1)
+            margin = np.sum(y * st.wrench[g], axis=-1)
             low = farkas_limits(y, positions[g], normals[g], mu[g], P[g], opening)
             good = (margin > 0.0) & (low == np.inf)
             d = g[good]
@@ -217,7 +220,201 @@ def solve_sub_stances(
             y_out[d] = y[good]
             tri_out[d] = tg[good]
             todo = todo[status[todo] == UNDECIDED]
+        # every contact active: Newton on dual_scalar's square system from the best start
+        g = np.nonzero((status == UNDECIDED) & np.isfinite(start_s))[0]
+        if g.size and k <= MAX_ACTIVE:
+            F, lam, y = _all_active(st, g, start_y[g], start_s[g], start_N[g], opening)
+            _accept_optima(st, g, F, lam, y, opening, out)
     return SubStanceSolution(status, s_out, forces, lam_out, y_out, lower_out, tri_out)
+
+
+class _Stances(NamedTuple):
+    """The stances of :func:`solve_sub_stances`: inputs (problem units), the load scale
+    |F_O| + |M_O| / L of the certificate's residual test, and the units of
+    :func:`forcedist.units.scale_stances` (scaled positions and wrench, centre, spread, load)."""
+
+    positions: np.ndarray
+    normals: np.ndarray
+    mu: np.ndarray
+    P: np.ndarray
+    wrench: np.ndarray
+    load_scale: np.ndarray
+    pos_s: np.ndarray
+    w_s: np.ndarray
+    centre: np.ndarray
+    length: np.ndarray
+    load: np.ndarray
+
+
+def _stances(positions, normals, mu, P, force, moment) -> _Stances:
+    pos_s, _F, _M, w_s, centre, length, load = scale_stances(positions, force, moment)
+    spread = np.max(np.linalg.norm(positions - centre[:, None, :], axis=-1), axis=-1)
+    load_scale = np.linalg.norm(force, axis=-1) + np.linalg.norm(moment, axis=-1) / np.maximum(
+        spread, 1e-12
+    )
+    wrench = np.concatenate([force, moment], axis=-1)
+    return _Stances(positions, normals, mu, P, wrench, load_scale, pos_s, w_s, centre, length, load)
+
+
+def _accept_optima(st: _Stances, rows, F, lam, y, opening, out) -> np.ndarray:
+    """The ``"kkt"`` certificate of forces F (M, k, 3), multipliers lam (M, k) and dual wrench
+    y (M, 6) of the stances ``rows``, checked in the problem's units (module docstring); the
+    certified ones recorded in ``out`` = (status, s*, forces, lambda, y, L) as OPTIMAL with
+    s* = U(f). Returns their mask (M,)."""
+    pos, nrm, mu, P, wrench = (a[rows] for a in (st.positions, st.normals, st.mu, st.P, st.wrench))
+    res = np.concatenate([F.sum(axis=1), np.cross(pos, F).sum(axis=1)], axis=-1) + wrench
+    up = np.max(opening_demands(cone_angles(nrm, F), mu, P, opening), axis=-1)
+    low = farkas_limits(y, pos, nrm, mu, P, opening)
+    margin = np.sum(y * wrench, axis=-1)
+    size = np.linalg.norm(y, axis=-1) * np.linalg.norm(wrench, axis=-1)
+    low = np.where(margin >= -1e-9 * size, low, -np.inf)
+    ok = (
+        (np.max(np.abs(res), axis=-1) <= RESIDUAL_TOL * st.load_scale[rows])
+        & np.isfinite(up)
+        & (low >= up - BOUND_TOL * np.maximum(1.0, up))
+        & np.all(lam >= 0.0, axis=-1)
+    )
+    d = rows[ok]
+    for arr, value in zip(out, (OPTIMAL, up[ok], F[ok], lam[ok], y[ok], low[ok]), strict=True):
+        arr[d] = value
+    return ok
+
+
+# -- every contact active: the square system of forcedist.dual_scalar, vectorised ---------------
+
+
+def _rho(t, phi, mu, P, angle):
+    """The opening angles rho_i(t) (Eq. 15 with saturation) and d rho_i / dt, (M, k)."""
+    tt = t[:, None]
+    free = tt < P
+    frac = np.minimum(tt / P, 1.0)
+    if angle:
+        return phi * frac, np.where(free, phi / P, 0.0)
+    c = mu * frac
+    return np.arctan(c), np.where(free, (mu / P) / (1.0 + c * c), 0.0)
+
+
+def _system(r, n, phi, mu, P, w, y, t, N, angle, jacobian=True):
+    """Residual R (M, 7 + k) and Jacobian J (M, 7 + k, 7 + k) in (y, t, N) of::
+
+        sum_i N_i A_i d_i(y) + w = 0          (6 rows)
+        room_i(y) - rho_i(t) = 0              (k rows)
+        (|y|^2 - 1) / 2 = 0
+
+    (scaled units, world axes), v_i = A_i^T y = y_F + y_M x r_i, room_i = atan2(v_n, |v_t|), the
+    unit ray d_i = (|v_t| n_i - v_n t_i) / |v| of cone i orthogonal to v_i (t_i = v_t / |v_t|),
+    d d_i / d v = e d^T / |v| - (v_n / (|v| |v_t|)) p p^T (e = -v / |v|, p = n x t_i) and
+    d room_i / d v = d_i / |v|."""
+    v = y[:, None, :3] + np.cross(y[:, None, 3:], r)
+    vn = np.sum(v * n, axis=-1)
+    vt = v - vn[..., None] * n
+    q = np.linalg.norm(vt, axis=-1)
+    rr = np.sqrt(vn * vn + q * q)
+    th = vt / q[..., None]
+    d = (q[..., None] * n - vn[..., None] * th) / rr[..., None]
+    rho, drho = _rho(t, phi, mu, P, angle)
+    Ad = np.concatenate([d, np.cross(r, d)], axis=-1)  # A_i d_i, (M, k, 6)
+    R = np.concatenate(
+        [
+            np.sum(N[..., None] * Ad, axis=1) + w,
+            np.arctan2(vn, q) - rho,
+            0.5 * (np.sum(y * y, axis=-1) - 1.0)[:, None],
+        ],
+        axis=-1,
+    )
+    if not jacobian:
+        return R, None
+    M, k = N.shape
+    p = np.cross(n, th)
+    Jd = (-v / rr[..., None])[..., :, None] * d[..., None, :] / rr[..., None, None]
+    Jd -= (vn / (rr * q))[..., None, None] * (p[..., :, None] * p[..., None, :])
+    A = np.zeros((M, k, 6, 3))
+    A[..., :3, :] = np.eye(3)
+    A[..., 3, 1], A[..., 3, 2] = -r[..., 2], r[..., 1]
+    A[..., 4, 0], A[..., 4, 2] = r[..., 2], -r[..., 0]
+    A[..., 5, 0], A[..., 5, 1] = -r[..., 1], r[..., 0]
+    J = np.zeros((M, 7 + k, 7 + k))
+    AJ = np.einsum("nkab,nkbc->nkac", A, Jd * N[..., None, None])
+    J[:, :6, :6] = np.einsum("nkac,nkdc->nad", AJ, A)
+    J[:, :6, 7:] = np.swapaxes(Ad, 1, 2)
+    J[:, 6 : 6 + k, :6] = Ad / rr[..., None]
+    J[:, 6 : 6 + k, 6] = -drho
+    J[:, 6 + k, :6] = y
+    return R, J
+
+
+def _all_active(st: _Stances, rows, y0, t0, N0, opening):
+    """Newton (:data:`NEWTON_ITER` steps, backtracking on max |R|, y renormalised, 0 < t <=
+    max P_i) on :func:`_system` of the stances ``rows`` from a sub-stance's optimum (dual
+    wrench y0 (problem units), s*_S, |F_i| (0 off the sub-stance)): forces F_i = N_i d_i (M, k,
+    3), multipliers lambda_i = N_i |v_i| normalised by sum_i lambda_i rho_i'(t) = 1, and y, in
+    the problem's units (NaN where Newton did not converge), for :func:`_check_optima`."""
+    angle = opening == "angle"
+    r, n, mu, P, w = st.pos_s[rows], st.normals[rows], st.mu[rows], st.P[rows], st.w_s[rows]
+    c, length, load = st.centre[rows], st.length[rows], st.load[rows]
+    phi = np.arctan(mu)
+    t_max = np.max(P, axis=-1)
+    # the start in scaled units (the inverse of forcedist.units.dual_to_original up to scale)
+    y = np.concatenate([y0[:, :3] - np.cross(c, y0[:, 3:]), y0[:, 3:] * length[:, None]], -1)
+    y /= np.linalg.norm(y, axis=-1, keepdims=True)
+    t = t0.copy()
+    N = N0 / load[:, None]
+    M = rows.size
+    conv = np.zeros(M, dtype=bool)
+    dead = np.zeros(M, dtype=bool)
+    for _it in range(NEWTON_ITER):
+        act = np.nonzero(~conv & ~dead)[0]
+        if act.size == 0:
+            break
+        args = (r[act], n[act], phi[act], mu[act], P[act], w[act])
+        R, J = _system(*args, y[act], t[act], N[act], angle)
+        res = np.max(np.abs(R), axis=-1)
+        conv[act[res <= NEWTON_TOL]] = True
+        bad = ~(np.all(np.isfinite(J), axis=(1, 2)) & np.isfinite(res))
+        dead[act[bad]] = True
+        go = ~bad & (res > NEWTON_TOL)
+        act, R, J, res = act[go], R[go], J[go], res[go]
+        if act.size == 0:
+            break
+        singular = np.abs(np.linalg.det(J)) <= 1e-300
+        J[singular] = np.eye(J.shape[-1])
+        dx = np.linalg.solve(J, -R[..., None])[..., 0]
+        dx[singular] = np.nan
+        alpha = np.ones(act.size)
+        todo = np.arange(act.size)
+        for _half in range(LINE_SEARCH):
+            if todo.size == 0:
+                break
+            a, ai = alpha[todo], act[todo]
+            yn = y[ai] + a[:, None] * dx[todo, :6]
+            yn /= np.linalg.norm(yn, axis=-1, keepdims=True)
+            tn = t[ai] + a * dx[todo, 6]
+            Nn = N[ai] + a[:, None] * dx[todo, 7:]
+            args = (r[ai], n[ai], phi[ai], mu[ai], P[ai], w[ai])
+            rn = np.max(np.abs(_system(*args, yn, tn, Nn, angle, False)[0]), axis=-1)
+            acc = (tn > 0) & (tn <= t_max[ai]) & (rn <= (1.0 - 1e-4 * a) * res[todo])
+            g = ai[acc]
+            y[g], t[g], N[g] = yn[acc], tn[acc], Nn[acc]
+            todo = todo[~acc]
+            alpha[todo] *= 0.5
+        # no decrease: at round-off (the certificate decides) or stuck
+        stuck = act[todo]
+        conv[stuck[res[todo] <= ROUND_OFF]] = True
+        dead[stuck[res[todo] > ROUND_OFF]] = True
+    # forces, multipliers and y in the problem's units
+    v = y[:, None, :3] + np.cross(y[:, None, 3:], r)
+    vn = np.sum(v * n, axis=-1)
+    vt = v - vn[..., None] * n
+    q = np.linalg.norm(vt, axis=-1)
+    rr = np.linalg.norm(v, axis=-1)
+    d = (q[..., None] * n - vn[..., None] * vt / q[..., None]) / rr[..., None]
+    F = (np.maximum(N, 0.0) * load[:, None])[..., None] * d
+    lam = np.maximum(N, 0.0) * rr
+    total = np.sum(lam * _rho(t, phi, mu, P, angle)[1], axis=-1)
+    lam = np.where(total[:, None] > 0, lam / np.where(total > 0, total, 1.0)[:, None], lam)
+    lam = np.where(np.all(N >= -1e-12, axis=-1)[:, None], lam, -1.0)
+    F[~conv] = np.nan
+    return F, lam, dual_to_original(y, c, length, load)
 
 
 def spans_plane(pos3) -> np.ndarray:

@@ -222,9 +222,11 @@ def test_sub_stance_stage_matches_solve_exact_and_the_batch_without_it(k, openin
                 1.0, single.opening_scale
             )
     _check_answers(on, probs, opening)
-    # the stage's forces load its sub-stance only
-    for i in np.nonzero(taken & on.feasible)[0]:
-        assert np.sum(np.any(on.forces[i] != 0.0, axis=-1)) <= 3
+    # optima of a sub-stance (three contacts loaded) and of the Newton with every contact
+    # active (k = 4)
+    loaded = np.sum(np.any(on.forces != 0.0, axis=-1), axis=-1)
+    assert np.any(taken & on.feasible & (loaded == 3))
+    assert np.any(taken & on.feasible & (loaded == k)) or k > 4
 
 
 def test_sub_stance_stage_runs_where_it_was_measured_faster():

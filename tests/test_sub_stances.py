@@ -41,6 +41,8 @@ def test_decided_stances_match_solve_exact_and_are_certified(family, k, opening)
     )
     opt, inf = sol.status == OPTIMAL, sol.status == INFEASIBLE
     assert np.any(opt) and np.any(sol.status == UNDECIDED)
+    # (k = 4: some optima with every contact loaded, by the Newton)
+    assert np.any(opt & (sol.sub_stance[:, 0] < 0)) or k > 4
     assert np.any(inf) or family is standard
     assert np.all(np.isnan(sol.opening_scale[~opt]))
     for i, problem in enumerate(problems(st)):
@@ -62,10 +64,11 @@ def test_decided_stances_match_solve_exact_and_are_certified(family, k, opening)
         )
         assert abs(np.max(sigma) - s) <= 1e-9 * max(1.0, s)
         assert lower_bound(problem, y, opening=opening, strict=False) >= s - 1e-7 * max(1.0, s)
-        # the forces and multipliers live on the sub-stance only
-        off = np.setdiff1d(np.arange(k), sol.sub_stance[i])
-        assert np.all(forces[off] == 0.0) and np.all(sol.cone_multipliers[i, off] == 0.0)
         assert np.all(sol.cone_multipliers[i] >= 0.0)
+        if sol.sub_stance[i, 0] >= 0:
+            # a sub-stance's optimum: the forces and multipliers live on it only
+            off = np.setdiff1d(np.arange(k), sol.sub_stance[i])
+            assert np.all(forces[off] == 0.0) and np.all(sol.cone_multipliers[i, off] == 0.0)
 
 
 def test_more_rounds_decide_a_superset_with_the_same_answers():
@@ -76,7 +79,9 @@ def test_more_rounds_decide_a_superset_with_the_same_answers():
     decided = one.status != UNDECIDED
     assert np.array_equal(one.status[decided], two.status[decided])
     assert np.sum(two.status != UNDECIDED) > np.sum(decided)
-    assert np.array_equal(one.opening_scale[decided], two.opening_scale[decided], equal_nan=True)
+    s1, s2 = one.opening_scale[decided], two.opening_scale[decided]
+    assert np.array_equal(np.isnan(s1), np.isnan(s2))
+    assert np.nanmax(np.abs(s1 - s2) / np.maximum(1.0, s2)) <= 1e-7
     none = solve_sub_stances(*args, rounds=0)
     assert np.all(none.status == UNDECIDED)
 
