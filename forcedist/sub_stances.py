@@ -17,14 +17,17 @@ multiplier y_S; where ``L(y_S) >= U(f) - 5e-8 max(1, U(f))`` over all k contacts
 optimal, s* = U(f), with the ``"kkt"`` certificate (y_S, the sub-stance's cone multipliers,
 zeros elsewhere). An infeasible sub-stance's separating wrench that passes the strict test over
 all k contacts (y . w > 0, every A_i^T y in the dual of the real cone i: L = +inf) proves the
-stance infeasible. Where no sub-stance proves it, the smallest s*_S of the optima solved
-starts Newton's method on the square system of :mod:`forcedist.dual_scalar`'s step 2 with every
-contact active (k = 4, :data:`MAX_ACTIVE`): unknowns (y, t, N_1 .. N_k), F_i = N_i d_i(y),
+stance infeasible. Where no sub-stance proves it, the optimum of smallest s*_S among the
+sub-stances solved starts Newton's method on the square system of :mod:`forcedist.dual_scalar`'s
+step 2 with the working set W of four contacts: that sub-stance S plus the contact whose dual
+cone y_S violates most (k = 4: every contact); unknowns (y, t, N_i for i in W),
+F_i = N_i d_i(y),
 
-    sum_i N_i A_i d_i(y) + w = 0,   room_i(y) = rho_i(t),   |y| = 1
+    sum_{i in W} N_i A_i d_i(y) + w = 0,   room_i(y) = rho_i(t) (i in W),   |y| = 1
 
-(scaled units, :func:`_system`); its forces, multipliers lambda_i = N_i |v_i| and y pass the
-same checks. Everything else is left ``UNDECIDED`` for the caller's interior point kernel.
+(scaled units, :func:`_system`); its forces (the others unloaded), multipliers
+lambda_i = N_i |v_i| and y pass the same checks over all k contacts. Everything else is left
+``UNDECIDED`` for the caller's interior point kernel.
 
 Which sub-stances: ranked per stance by the minimum-norm equilibrium forces (the forces
 f = -A^+ w of least sum_i |F_i|^2, :func:`min_norm_loads`): the contacts that carry most of
@@ -80,11 +83,9 @@ ROUNDS = {4: 3, 5: 0, 6: 0}
 BOUND_TOL = 5e-8
 #: Equilibrium residual allowed, relative to the load scale (as forcedist.dual_scalar).
 RESIDUAL_TOL = 1e-10
-#: The Newton with every contact active runs up to this many contacts (at k = 5 it decided 14
-#: more of 1,000 hard stances: their optima have 4 of the 5 contacts active, a working set this
-#: stage does not search); its iterations, its residual tolerance and the residual below which a
-#: step that no longer decreases it counts as converged (scaled units; as forcedist.dual_scalar).
-MAX_ACTIVE = 4
+#: The Newton on four active contacts: its iterations, backtracking halvings, residual tolerance
+#: and the residual below which a step that no longer decreases it counts as converged (scaled
+#: units; as forcedist.dual_scalar).
 NEWTON_ITER = 12
 LINE_SEARCH = 4
 NEWTON_TOL = 1e-13
@@ -169,6 +170,7 @@ def solve_sub_stances(
     start_s = np.full(Nst, np.inf)
     start_y = np.full((Nst, 6), np.nan)
     start_N = np.zeros((Nst, k))
+    start_tri = np.zeros((Nst, 3), dtype=int)
     out = (status, s_out, forces, lam_out, y_out, lower_out)
     with np.errstate(all="ignore"):
         order = sub_stance_order(positions, force, moment)[:, :rounds]
@@ -208,6 +210,7 @@ def solve_sub_stances(
             start_s[gb] = vs.opening_scale[opt][bad]
             start_y[gb] = y[bad]
             start_N[gb] = np.linalg.norm(F[bad], axis=-1)
+            start_tri[gb] = tg[bad]
             # infeasible sub-stances: the separating wrench, strict test over all k contacts
             inf = vs.status == INFEASIBLE
             g, tg = sub[inf], tri[inf]
@@ -222,8 +225,9 @@ def solve_sub_stances(
             todo = todo[status[todo] == UNDECIDED]
         # every contact active: Newton on dual_scalar's square system from the best start
         g = np.nonzero((status == UNDECIDED) & np.isfinite(start_s))[0]
-        if g.size and k <= MAX_ACTIVE:
-            F, lam, y = _all_active(st, g, start_y[g], start_s[g], start_N[g], opening)
+        if g.size:
+            W = _working_sets(st, g, start_y[g], start_s[g], start_tri[g], opening)
+            F, lam, y = _grow(st, g, W, start_y[g], start_s[g], start_N[g], opening)
             _accept_optima(st, g, F, lam, y, opening, out)
     return SubStanceSolution(status, s_out, forces, lam_out, y_out, lower_out, tri_out)
 
@@ -343,31 +347,87 @@ def _system(r, n, phi, mu, P, w, y, t, N, angle, jacobian=True):
     return R, J
 
 
-def _all_active(st: _Stances, rows, y0, t0, N0, opening):
-    """Newton (:data:`NEWTON_ITER` steps, backtracking on max |R|, y renormalised, 0 < t <=
-    max P_i) on :func:`_system` of the stances ``rows`` from a sub-stance's optimum (dual
-    wrench y0 (problem units), s*_S, |F_i| (0 off the sub-stance)): forces F_i = N_i d_i (M, k,
-    3), multipliers lambda_i = N_i |v_i| normalised by sum_i lambda_i rho_i'(t) = 1, and y, in
-    the problem's units (NaN where Newton did not converge), for :func:`_check_optima`."""
+def _working_sets(st: _Stances, rows, y0, t0, tri, opening) -> np.ndarray:
+    """(M, 4) the working set of :func:`_grow` per stance: the start's sub-stance ``tri`` plus
+    the contact whose dual cone its wrench y0 violates most, room_j(y0) - rho_j(s*_S) smallest
+    (every contact at k = 4)."""
+    k = st.mu.shape[1]
+    if k == 4:
+        return np.broadcast_to(np.arange(4), (rows.size, 4))
+    v = y0[:, None, :3] + np.cross(y0[:, None, 3:], st.positions[rows])
+    nrm = st.normals[rows]
+    vn = np.sum(v * nrm, axis=-1)
+    room = np.arctan2(vn, np.linalg.norm(v - vn[..., None] * nrm, axis=-1))
+    mu, P = st.mu[rows], st.P[rows]
+    gap = room - _rho(t0, np.arctan(mu), mu, P, opening == "angle")[0]
+    np.put_along_axis(gap, tri, np.inf, axis=-1)
+    worst = np.argmin(gap, axis=-1)
+    return np.sort(np.concatenate([tri, worst[:, None]], axis=-1), axis=-1)
+
+
+def _grow(st: _Stances, rows, W, y0, t0, N0, opening):
+    """Newton (:func:`_newton`) on :func:`_system` of the stances ``rows`` with the contacts
+    W (M, 4) active, from a sub-stance's optimum (dual wrench y0 (problem units), s*_S,
+    |F_i| (M, k), 0 off the sub-stance). (Dropping a contact whose N_j < 0 and solving for the
+    other three from there, as forcedist.dual_scalar does, decided 34 more of 2,000 hard
+    stances after one round and cost more than it saved.) Returns forces F_i = N_i d_i (M, k,
+    3, zero off the working set), multipliers lambda_i = N_i |v_i| normalised by
+    sum_i lambda_i rho_i'(t) = 1 (-1 where some N_i < 0), and y, in the problem's units (forces
+    NaN where Newton did not converge), for :func:`_accept_optima`."""
     angle = opening == "angle"
-    r, n, mu, P, w = st.pos_s[rows], st.normals[rows], st.mu[rows], st.P[rows], st.w_s[rows]
+    M, k = N0.shape
     c, length, load = st.centre[rows], st.length[rows], st.load[rows]
-    phi = np.arctan(mu)
-    t_max = np.max(P, axis=-1)
     # the start in scaled units (the inverse of forcedist.units.dual_to_original up to scale)
     y = np.concatenate([y0[:, :3] - np.cross(c, y0[:, 3:]), y0[:, 3:] * length[:, None]], -1)
     y /= np.linalg.norm(y, axis=-1, keepdims=True)
     t = t0.copy()
-    N = N0 / load[:, None]
-    M = rows.size
+    N = np.take_along_axis(N0, W, axis=1) / load[:, None]
+    geo = _working_geometry(st, rows, W)
+    conv = _newton(geo, y, t, N, angle)
+    F, lam = _forces(geo, y, t, N, conv, load, angle)
+    F_all = np.zeros((M, k, 3))
+    np.put_along_axis(F_all, W[..., None], F, axis=1)
+    lam_all = np.zeros((M, k))
+    np.put_along_axis(lam_all, W, lam, axis=1)
+    return F_all, lam_all, dual_to_original(y, c, length, load)
+
+
+class _Working(NamedTuple):
+    """The working set's contacts of :func:`_grow` (scaled units, (M, a, ...)), the wrench and
+    the largest opening scale max_i P_i (over all contacts)."""
+
+    r: np.ndarray
+    n: np.ndarray
+    phi: np.ndarray
+    mu: np.ndarray
+    P: np.ndarray
+    w: np.ndarray
+    t_max: np.ndarray
+
+    def take(self, idx) -> _Working:
+        return _Working(*(a[idx] for a in self))
+
+
+def _working_geometry(st: _Stances, rows, W) -> _Working:
+    r, n, mu, P = (
+        np.take_along_axis(a[rows], W[..., None] if a.ndim == 3 else W, axis=1)
+        for a in (st.pos_s, st.normals, st.mu, st.P)
+    )
+    return _Working(r, n, np.arctan(mu), mu, P, st.w_s[rows], np.max(st.P[rows], axis=-1))
+
+
+def _newton(geo: _Working, y, t, N, angle) -> np.ndarray:
+    """:data:`NEWTON_ITER` Newton steps on :func:`_system` (backtracking on max |R|, y
+    renormalised, 0 < t <= t_max), updating y, t, N in place; returns converged (M,)."""
+    M = t.size
     conv = np.zeros(M, dtype=bool)
     dead = np.zeros(M, dtype=bool)
     for _it in range(NEWTON_ITER):
         act = np.nonzero(~conv & ~dead)[0]
         if act.size == 0:
             break
-        args = (r[act], n[act], phi[act], mu[act], P[act], w[act])
-        R, J = _system(*args, y[act], t[act], N[act], angle)
+        g = geo.take(act)
+        R, J = _system(*g[:6], y[act], t[act], N[act], angle)
         res = np.max(np.abs(R), axis=-1)
         conv[act[res <= NEWTON_TOL]] = True
         bad = ~(np.all(np.isfinite(J), axis=(1, 2)) & np.isfinite(res))
@@ -390,18 +450,25 @@ def _all_active(st: _Stances, rows, y0, t0, N0, opening):
             yn /= np.linalg.norm(yn, axis=-1, keepdims=True)
             tn = t[ai] + a * dx[todo, 6]
             Nn = N[ai] + a[:, None] * dx[todo, 7:]
-            args = (r[ai], n[ai], phi[ai], mu[ai], P[ai], w[ai])
-            rn = np.max(np.abs(_system(*args, yn, tn, Nn, angle, False)[0]), axis=-1)
-            acc = (tn > 0) & (tn <= t_max[ai]) & (rn <= (1.0 - 1e-4 * a) * res[todo])
-            g = ai[acc]
-            y[g], t[g], N[g] = yn[acc], tn[acc], Nn[acc]
+            g = geo.take(ai)
+            rn = np.max(np.abs(_system(*g[:6], yn, tn, Nn, angle, False)[0]), axis=-1)
+            acc = (tn > 0) & (tn <= g.t_max) & (rn <= (1.0 - 1e-4 * a) * res[todo])
+            gi = ai[acc]
+            y[gi], t[gi], N[gi] = yn[acc], tn[acc], Nn[acc]
             todo = todo[~acc]
             alpha[todo] *= 0.5
         # no decrease: at round-off (the certificate decides) or stuck
         stuck = act[todo]
         conv[stuck[res[todo] <= ROUND_OFF]] = True
         dead[stuck[res[todo] > ROUND_OFF]] = True
-    # forces, multipliers and y in the problem's units
+    return conv
+
+
+def _forces(geo: _Working, y, t, N, conv, load, angle):
+    """Forces F_i = N_i d_i(y) (problem units, NaN where not converged) and multipliers
+    lambda_i = N_i |v_i| / sum_j N_j |v_j| rho_j'(t) (-1 where some N_i < -1e-12) of the
+    working set."""
+    r, n = geo.r, geo.n
     v = y[:, None, :3] + np.cross(y[:, None, 3:], r)
     vn = np.sum(v * n, axis=-1)
     vt = v - vn[..., None] * n
@@ -410,11 +477,11 @@ def _all_active(st: _Stances, rows, y0, t0, N0, opening):
     d = (q[..., None] * n - vn[..., None] * vt / q[..., None]) / rr[..., None]
     F = (np.maximum(N, 0.0) * load[:, None])[..., None] * d
     lam = np.maximum(N, 0.0) * rr
-    total = np.sum(lam * _rho(t, phi, mu, P, angle)[1], axis=-1)
+    total = np.sum(lam * _rho(t, geo.phi, geo.mu, geo.P, angle)[1], axis=-1)
     lam = np.where(total[:, None] > 0, lam / np.where(total > 0, total, 1.0)[:, None], lam)
     lam = np.where(np.all(N >= -1e-12, axis=-1)[:, None], lam, -1.0)
     F[~conv] = np.nan
-    return F, lam, dual_to_original(y, c, length, load)
+    return F, lam
 
 
 def spans_plane(pos3) -> np.ndarray:

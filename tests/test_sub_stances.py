@@ -41,8 +41,8 @@ def test_decided_stances_match_solve_exact_and_are_certified(family, k, opening)
     )
     opt, inf = sol.status == OPTIMAL, sol.status == INFEASIBLE
     assert np.any(opt) and np.any(sol.status == UNDECIDED)
-    # (k = 4: some optima with every contact loaded, by the Newton)
-    assert np.any(opt & (sol.sub_stance[:, 0] < 0)) or k > 4
+    # (some optima with four contacts loaded, by the Newton)
+    assert np.any(opt & (sol.sub_stance[:, 0] < 0))
     assert np.any(inf) or family is standard
     assert np.all(np.isnan(sol.opening_scale[~opt]))
     for i, problem in enumerate(problems(st)):
