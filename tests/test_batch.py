@@ -288,3 +288,31 @@ def test_sub_stance_stage_never_takes_cables_or_force_limits():
     free = solve_batch(st.positions, st.normals, st.mu, st.force, st.moment, st.priorities)
     assert np.any(free.method == "sub_stance")
     assert np.array_equal(limited.feasible, free.feasible)
+
+
+def test_sub_stance_stage_in_rescaled_units_and_its_mask():
+    """Loads of 1e7 N and priorities of 1e-3 (solved in units where both are O(1)) give the
+    stage's answers scaled exactly; a per-stance mask keeps the stage off the masked stances;
+    a mask of the wrong shape is a ShapeError."""
+    N, k = 30, 4
+    st = hard(N, k, seed=808)
+    base = solve_batch(st.positions, st.normals, st.mu, st.force, st.moment, st.priorities)
+    big = solve_batch(
+        st.positions, st.normals, st.mu, 1e7 * st.force, 1e7 * st.moment, 1e-3 * st.priorities
+    )
+    assert np.any(big.method == "sub_stance")
+    assert np.array_equal(big.method, base.method)
+    assert np.array_equal(big.feasible, base.feasible)
+    f = base.feasible
+    assert np.allclose(big.opening_scale[f], 1e-3 * base.opening_scale[f], rtol=1e-9, atol=0)
+    assert np.allclose(big.forces[f], 1e7 * base.forces[f], rtol=1e-8, atol=1e-6)
+    mask = np.zeros(N, dtype=bool)
+    mask[::2] = True
+    masked = solve_batch(
+        st.positions, st.normals, st.mu, st.force, st.moment, st.priorities, use_sub_stances=mask
+    )
+    assert np.any(masked.method[mask] == "sub_stance")
+    assert not np.any(masked.method[~mask] == "sub_stance")
+    assert np.array_equal(masked.feasible, base.feasible)
+    with pytest.raises(ShapeError, match="use_sub_stances"):
+        solve_batch(st.positions, st.normals, st.mu, st.force, st.moment, use_sub_stances=mask[:-1])
