@@ -12,7 +12,8 @@ only on the stances the previous ones leave:
    nearly every stance (s* = 0, the optimum with its KKT certificate, or a separating wrench).
 2. s* = 0 exactly when the cones, closed to rays, already carry the load
    (:func:`forcedist.zero_opening.normal_only_solution`).
-3. k = 4, every mu_i > 0 (no cable, no limits): a three-contact sub-stance whose exact
+3. k = 4, every mu_i > 0 (no cable, no limits), batches of at least
+   :data:`forcedist.sub_stances.MIN_STANCES` such stances: a three-contact sub-stance whose exact
    optimum (or separating wrench) proves the whole stance's over all k contacts, else Newton
    with every contact active from the best sub-stance
    (:func:`forcedist.sub_stances.solve_sub_stances`, the best-ranked three sub-stances of every
@@ -167,7 +168,8 @@ def solve_batch(
             (:func:`forcedist.general.reselect_within_limits`), else (the limits bind) the
             general conic path with the KKT polish
             (:func:`forcedist.polish.solve_general_polished`).
-        use_sub_stances: the contact counts of :data:`forcedist.sub_stances.ROUNDS` (k = 4):
+        use_sub_stances: the contact counts of :data:`forcedist.sub_stances.ROUNDS` (k = 4),
+            at least :data:`~forcedist.sub_stances.MIN_STANCES` such stances:
             try the stances' best-ranked three-contact sub-stances (and the Newton from them) first
             (:mod:`forcedist.sub_stances`; stances without cables and limits), True for
             every stance or an (N,) bool mask of the stances that may.
@@ -305,15 +307,15 @@ def solve_batch(
     # (forcedist.sub_stances); 4. the conic interior point kernel (forcedist.interior): every
     # stance still undecided, cables included (k >= 4, and the 3-contact stances the dual
     # kernel left)
-    stages = [("interior", np.ones(Nst, dtype=bool))]
+    stages = [("interior", np.ones(Nst, dtype=bool), 1)]
     if np.any(sub_ok):
-        from forcedist.sub_stances import ROUNDS
+        from forcedist.sub_stances import MIN_STANCES, ROUNDS
 
         if ROUNDS.get(k, 0) > 0:
-            stages.insert(0, ("sub_stance", friction & sub_ok))
-    for kernel, eligible in stages:
+            stages.insert(0, ("sub_stance", friction & sub_ok, MIN_STANCES))
+    for kernel, eligible, fewest in stages:
         left = np.nonzero(~certified & ~zero_load & eligible)[0]
-        if left.size:
+        if left.size >= fewest:
             _interior_stage(
                 left,
                 positions,

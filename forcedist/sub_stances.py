@@ -57,6 +57,7 @@ from forcedist.units import dual_to_original, scale_stances
 __all__ = [
     "MAX_CONTACTS",
     "MIN_CONTACTS",
+    "MIN_STANCES",
     "ROUNDS",
     "SubStanceSolution",
     "min_norm_loads",
@@ -79,6 +80,13 @@ MAX_CONTACTS = 6
 #: share of stances (its last steps, with few stances left, cost the same), so the ~40 us a round
 #: costs each stance pays off only where most stances leave.
 ROUNDS = {4: 3, 5: 0, 6: 0}
+#: Fewest stances :func:`forcedist.batch.solve_batch` gives this stage (fewer: straight to the
+#: interior point kernel). Its numpy calls cost ~30-45 ms whatever the number of stances, and
+#: the interior kernel's ~50 ms floor remains unless every stance is decided; measured on the
+#: hard family, k = 4 (stage + interior on the rest against interior on all, CPU, load
+#: 1.7-1.9): N = 12 / 50 / 200 / 300 / 500 / 700 / 1000: 0.72 / 0.66 / 0.85 / 0.93 / 0.92-0.98
+#: / 1.14 / 1.58x (the standard family: 1.03 / 1.15 / 1.38 / - / 1.50 / - / 1.77x).
+MIN_STANCES = 600
 #: Tolerance of the Farkas bound against U(f), relative to max(1, U(f)) (as forcedist.dual_scalar).
 BOUND_TOL = 5e-8
 #: Equilibrium residual allowed, relative to the load scale (as forcedist.dual_scalar).

@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 from _stances import random_stances
 
+from forcedist import sub_stances
 from forcedist.batch import solve_batch, solve_problems
 from forcedist.bounds import cone_angles, lower_bound, opening_demands
 from forcedist.errors import FrictionError, ShapeError
 from forcedist.exact import solve_exact
 from forcedist.general import solve_general
 from forcedist.problem import ContactProblem
-from forcedist.sub_stances import ROUNDS
+from forcedist.sub_stances import MIN_STANCES, ROUNDS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from stance_families import hard, problems
@@ -162,6 +163,12 @@ def test_margin_at_least_mu_zero_and_single_problem():
 # -- the sub-stance stage (4 .. 6 friction contacts) --------------------------------------------
 
 
+@pytest.fixture
+def small_batches_take_the_stage(monkeypatch):
+    """The stage on batches smaller than MIN_STANCES (these tests' batches are small)."""
+    monkeypatch.setattr(sub_stances, "MIN_STANCES", 1)
+
+
 def _check_answers(batch, probs, opening):
     """Every stance of ``batch`` against the closed-form bounds in the problem's units:
     certified; feasible: forces balanced to 1e-9 of the load, each inside its cone at s*
@@ -191,7 +198,9 @@ def _check_answers(batch, probs, opening):
 
 @pytest.mark.parametrize("k", [4, 5, 6])
 @pytest.mark.parametrize("opening", ["angle", "friction"])
-def test_sub_stance_stage_matches_solve_exact_and_the_batch_without_it(k, opening, monkeypatch):
+def test_sub_stance_stage_matches_solve_exact_and_the_batch_without_it(
+    k, opening, monkeypatch, small_batches_take_the_stage
+):
     """Random hard stances (benchmarks/stance_families.py, fixed seeds): the batch with the
     sub-stance stage, the batch without it and solve_exact one stance at a time give the same
     verdicts and s* to 1e-7 (relative to max(1, s*)); every answer is certified by the
@@ -229,7 +238,7 @@ def test_sub_stance_stage_matches_solve_exact_and_the_batch_without_it(k, openin
     assert np.any(taken & on.feasible & (loaded == k)) or k > 4
 
 
-def test_sub_stance_stage_runs_where_it_was_measured_faster():
+def test_sub_stance_stage_runs_where_it_was_measured_faster(small_batches_take_the_stage):
     """By default the stage runs at the contact counts of ROUNDS with rounds > 0 only (k = 4);
     the module's own range (4 .. 6) is wider."""
     assert {k for k, r in ROUNDS.items() if r > 0} == {4}
@@ -239,7 +248,7 @@ def test_sub_stance_stage_runs_where_it_was_measured_faster():
         assert not np.any(batch.method == "sub_stance")
 
 
-def test_sub_stance_stage_never_takes_cables_or_force_limits():
+def test_sub_stance_stage_never_takes_cables_or_force_limits(small_batches_take_the_stage):
     """Stances with a cable (mu = 0), a max_force (binding or not) or linear limits go the
     other paths, the same stances without them still take the stage; all answers as
     solve_exact's."""
@@ -290,7 +299,7 @@ def test_sub_stance_stage_never_takes_cables_or_force_limits():
     assert np.array_equal(limited.feasible, free.feasible)
 
 
-def test_sub_stance_stage_in_rescaled_units_and_its_mask():
+def test_sub_stance_stage_in_rescaled_units_and_its_mask(small_batches_take_the_stage):
     """Loads of 1e7 N and priorities of 1e-3 (solved in units where both are O(1)) give the
     stage's answers scaled exactly; a per-stance mask keeps the stage off the masked stances;
     a mask of the wrong shape is a ShapeError."""
@@ -316,3 +325,18 @@ def test_sub_stance_stage_in_rescaled_units_and_its_mask():
     assert np.array_equal(masked.feasible, base.feasible)
     with pytest.raises(ShapeError, match="use_sub_stances"):
         solve_batch(st.positions, st.normals, st.mu, st.force, st.moment, use_sub_stances=mask[:-1])
+
+
+def test_sub_stance_stage_takes_batches_of_at_least_min_stances():
+    """MIN_STANCES eligible stances take the stage, one fewer go straight to the interior
+    kernel (its fixed cost would outweigh what it saves); the answers are the same."""
+    st = hard(MIN_STANCES, 4, seed=909)
+    args = (st.positions, st.normals, st.mu, st.force, st.moment, st.priorities)
+    full = solve_batch(*args)
+    assert np.mean(full.method == "sub_stance") > 0.5
+    fewer = solve_batch(*(a[1:] for a in args))
+    assert not np.any(fewer.method == "sub_stance")
+    assert np.array_equal(fewer.feasible, full.feasible[1:])
+    both = fewer.feasible
+    ds = np.abs(fewer.opening_scale[both] - full.opening_scale[1:][both])
+    assert np.all(ds <= 1e-7 * np.maximum(1.0, full.opening_scale[1:][both]))
