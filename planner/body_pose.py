@@ -97,7 +97,8 @@ def aligned_axes(normal: Any, heading: Any, fallback: Any = (0.0, 1.0, 0.0)) -> 
             break
     else:  # pragma: no cover - E_Z and (0, 1, 0) cannot both be along n
         x = np.array([1.0, 0.0, 0.0])
-    y = np.cross(n, x)
+    # n x x, written out (np.cross costs ~20 us on two 3-vectors; the same products)
+    y = np.array([n[1] * x[2] - n[2] * x[1], n[2] * x[0] - n[0] * x[2], n[0] * x[1] - n[1] * x[0]])
     return np.column_stack([x, y, n])
 
 

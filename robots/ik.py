@@ -185,7 +185,7 @@ def _rotate(axis: np.ndarray, angle: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rot(axis, angle) v for v (..., 3), angle (...): Rodrigues' formula."""
     c = np.cos(angle)[..., None]
     s = np.sin(angle)[..., None]
-    return v * c + np.cross(axis, v) * s + axis * (v @ axis)[..., None] * (1.0 - c)
+    return v * c + _cross(axis, v) * s + axis * (v @ axis)[..., None] * (1.0 - c)
 
 
 def leg_chain(robot: Robot, leg: str | Leg) -> LegChain:
@@ -276,7 +276,7 @@ def _analytic(chain: LegChain, w: np.ndarray):
     a1u = float(a1 @ u)
     w1a = w1 @ a1
     A = w1 @ u - a1u * w1a
-    B = w1 @ np.cross(a1, u)
+    B = w1 @ _cross(a1, u)
     C = a1u * w1a
     rhs = d + float(u @ t2) - C
     rad = np.hypot(A, B)
@@ -287,7 +287,7 @@ def _analytic(chain: LegChain, w: np.ndarray):
     h = t3 @ R3  # R3^T t3
     a3h, a3f = float(a3 @ h), float(a3 @ f)
     A3 = float(h @ f) - a3h * a3f
-    B3 = float(h @ np.cross(a3, f))
+    B3 = float(h @ _cross(a3, f))
     C3 = a3h * a3f
     rad3 = math.hypot(A3, B3)
     phi3 = math.atan2(B3, A3)
@@ -307,7 +307,7 @@ def _analytic(chain: LegChain, w: np.ndarray):
             q3 = phi3 + sgn3 * delta3
             y = t3 + _rotate(a3, q3, np.broadcast_to(f, (M, 3))) @ R3.T
             y_perp = y - np.outer(y @ a2, a2)
-            q2 = np.arctan2(np.cross(y_perp, z_perp) @ a2, (y_perp * z_perp).sum(axis=1))
+            q2 = np.arctan2(_cross(y_perp, z_perp) @ a2, (y_perp * z_perp).sum(axis=1))
             col = 2 * i + k
             qs[:, col, 0], qs[:, col, 1], qs[:, col, 2] = q1, q2, q3
             valid[:, col] = ok1 & ok3
@@ -453,12 +453,12 @@ class _Scalar:
         self.R1, self.R2, self.R3 = (tuple(_t(r) for r in R) for R in (R1, R2, R3))
         self.t1, self.t2, self.t3 = _t(t1), _t(t2), _t(t3)
         self.a1, self.a2, self.a3, self.f, self.u = _t(a1), _t(a2), _t(a3), _t(f), _t(u)
-        self.a1xu = _t(np.cross(a1, u))
+        self.a1xu = _t(_cross(a1, u))
         self.a1u = float(a1 @ u)
         self.e0 = float(a2 @ t3 + chain.sign * (a3 @ f)) + float(u @ t2)
         h = t3 @ R3
         a3h, a3f = float(a3 @ h), float(a3 @ f)
-        A3, B3 = float(h @ f) - a3h * a3f, float(h @ np.cross(a3, f))
+        A3, B3 = float(h @ f) - a3h * a3f, float(h @ _cross(a3, f))
         self.C3 = a3h * a3f
         self.rad3 = max(math.hypot(A3, B3), 1e-300)
         self.phi3 = math.atan2(B3, A3)
