@@ -59,20 +59,24 @@ from __future__ import annotations
 import logging
 import math
 from itertools import combinations
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
 from forcedist.dense_lu import lu_factor, lu_solve
 from forcedist.exact_scalar import solve_scalar
-from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
+from forcedist.opening import check_opening
 from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
 from forcedist.scaled_stance import (
+    balances,
     certified_optimum,
+    kkt_result,
     scale_stance,
+    separating_result,
     upper_bound_scalar,
     wrench_in_problem_units,
+    wrench_in_scaled_units,
 )
 
 __all__ = ["MAX_CONTACTS", "MIN_CONTACTS", "solve_dual_scalar"]
@@ -275,21 +279,7 @@ def _bound(ctx: _Bound, y, strict: bool) -> float:
 def _separated(problem: ContactProblem, y, opening) -> ForceDistribution:
     """The ``"separating_wrench"`` answer of a wrench checked by the strict Farkas test."""
     k = problem.num_contacts
-    extras: dict[str, Any] = {
-        "solver": "interior",
-        "kernel": "dual",
-        "certificate": {
-            "kind": "separating_wrench",
-            "dual_wrench": y,
-            "cap_multipliers": [0.0] * k,
-            "limit_multipliers": [None] * k,
-            "verified": True,
-        },
-        "certified": True,  # the strict test of the caller
-    }
-    return ForceDistribution(
-        False, "exact", opening, None, problem.mu.copy(), None, None, True, extras
-    )
+    return separating_result(problem, y, [0.0] * k, [None] * k, opening, kernel="dual")
 
 
 def _from_sub_stance(problem, tri, sol, lower, opening) -> ForceDistribution | None:
@@ -302,35 +292,14 @@ def _from_sub_stance(problem, tri, sol, lower, opening) -> ForceDistribution | N
     for j, i in enumerate(tri):
         forces[i] = list(sol.forces[j])
         lam[i] = sol.cone_multipliers[j]
-    pos = problem.positions.tolist()
-    res = list(problem.wrench.tolist())
-    for r, f in zip(pos, forces, strict=True):
-        for a in range(3):
-            res[a] += f[a]
-        res[3] += r[1] * f[2] - r[2] * f[1]
-        res[4] += r[2] * f[0] - r[0] * f[2]
-        res[5] += r[0] * f[1] - r[1] * f[0]
-    if max(abs(a) for a in res) > 1e-10 * max(problem.load_scale, 1e-300):
+    if not balances(problem, forces):
         return None
     s_star = upper_bound_scalar(problem, forces, opening)
     if not math.isfinite(s_star) or not lower >= s_star - 5e-8 * max(1.0, s_star):
         return None
-    certificate = {
-        "kind": "kkt",
-        "dual_wrench": list(sol.dual_wrench),
-        "cone_multipliers": lam,
-        "cap_multipliers": [0.0] * k,
-        "limit_multipliers": [None] * k,
-        "upper": s_star,
-        "lower": lower,
-    }
-    mu = problem.mu
-    mu_star = intermediate_mu(mu, problem.priorities, s_star, opening)
-    extras = {"solver": "interior", "kernel": "dual", "certificate": certificate}
-    extras["certified"] = True  # the closed-form checks above
-    margins = margins_from_mu_star(mu, mu_star)
-    F = np.array(forces)
-    return ForceDistribution(True, "exact", opening, s_star, mu_star, F, margins, True, extras)
+    F, y = np.array(forces), list(sol.dual_wrench)
+    caps, limits = [0.0] * k, [None] * k
+    return kkt_result(problem, F, y, lam, caps, limits, s_star, lower, opening, kernel="dual")
 
 
 # -- the active-set Newton (scaled units, contact frames) ---------------------------------------
@@ -477,18 +446,10 @@ def _grow(problem, opening, best) -> ForceDistribution | None:
     """Step 2 of the module docstring from the best sub-stance (s*_S, S, its solution)."""
     s3, tri, sol = best
     st, units = scale_stance(problem, opening == "angle")
-    (cx, cy, cz), length, load, _rows = units
+    load = units.load
     k = st.k
     # the sub-stance's dual wrench and forces in scaled units and contact frames
-    yo = sol.dual_wrench
-    yF = [
-        yo[0] - (cy * yo[5] - cz * yo[4]),
-        yo[1] - (cz * yo[3] - cx * yo[5]),
-        yo[2] - (cx * yo[4] - cy * yo[3]),
-    ]
-    y = yF + [a * length for a in yo[3:]]
-    size = math.sqrt(sum(c * c for c in y))
-    y = [c / size for c in y]
+    y = wrench_in_scaled_units(sol.dual_wrench, units)
     N = {}
     for j, i in enumerate(tri):
         f = sol.forces[j]
@@ -526,20 +487,6 @@ def _grow(problem, opening, best) -> ForceDistribution | None:
     return None
 
 
-def _scaled_wrench(y_o, units):
-    """A dual wrench of the problem's units in the scaled units of
-    :func:`forcedist.scaled_stance.scale_stance` (unit length; the inverse of
-    :func:`forcedist.scaled_stance.wrench_in_problem_units` up to scale)."""
-    (cx, cy, cz), length, _load, _rows = units
-    y = [
-        y_o[0] - (cy * y_o[5] - cz * y_o[4]),
-        y_o[1] - (cz * y_o[3] - cx * y_o[5]),
-        y_o[2] - (cx * y_o[4] - cy * y_o[3]),
-    ] + [a * length for a in y_o[3:]]
-    size = math.sqrt(sum(c * c for c in y))
-    return [c / size for c in y]
-
-
 def _separate(problem, opening, tri, y_o) -> ForceDistribution | None:
     """Step 3 of the module docstring: from the separating wrench of the sub-stance ``tri``
     (in the problem's units), the nearest-point Newton on ``tri`` plus the contacts whose real
@@ -561,7 +508,7 @@ def _separate(problem, opening, tri, y_o) -> ForceDistribution | None:
     def separates(y):
         return _bound(ctx, wrench_in_problem_units(y, units), strict=True) == _INF
 
-    y = _scaled_wrench(y_o, units)
+    y = wrench_in_scaled_units(y_o, units)
     W = sorted(tri)
     N = {i: 0.0 for i in W}
     for _round in range(MAX_ACTIVE - 3):

@@ -69,7 +69,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -92,6 +92,7 @@ from forcedist.scaled_stance import (
     limit_multipliers_in_problem_units,
     lower_bound_scalar,
     scale_stance,
+    separating_result,
     wrench_in_problem_units,
 )
 
@@ -1207,18 +1208,4 @@ def _infeasible(problem, st, units, found, opening):
     caps, limits = limit_multipliers_in_problem_units(problem, found.zeta, units)
     if lower_bound_scalar(problem, y, caps, limits, opening, strict=True) != _INF:
         return None
-    extras: dict[str, Any] = {
-        "solver": "interior",
-        "kernel": "scalar",
-        "certificate": {
-            "kind": "separating_wrench",
-            "dual_wrench": y,
-            "cap_multipliers": caps,
-            "limit_multipliers": limits,
-            "verified": True,
-        },
-        "certified": True,  # the separating wrench checked above
-    }
-    return ForceDistribution(
-        False, "exact", opening, None, problem.mu.copy(), None, None, True, extras
-    )
+    return separating_result(problem, y, caps, limits, opening, kernel="scalar")

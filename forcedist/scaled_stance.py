@@ -19,7 +19,10 @@ The way back (problem units): a dual wrench y' of the scaled units is y = T^T y'
 and the closed-form certificates of :mod:`forcedist.bounds` in plain floats with tighter
 tolerances: U(f) = max_i sigma_i(F_i) (:func:`upper_bound_scalar`) and the Farkas bound
 L(y, z, zeta) (:func:`lower_bound_scalar`). :func:`certified_optimum` assembles a checked
-``"kkt"`` (or ``"zero"``) :class:`~forcedist.result.ForceDistribution` from them. The numpy
+``"kkt"`` (or ``"zero"``) :class:`~forcedist.result.ForceDistribution` from them
+(:func:`balances`, :func:`kkt_result`), :func:`separating_result` the infeasible answer of a
+checked separating wrench; :func:`wrench_in_scaled_units` maps a dual wrench the other way
+(a three-contact sub-stance's, as a Newton start). The numpy
 forms for many stances at once: :func:`forcedist.units.scale_stances`,
 :func:`forcedist.units.dual_to_original`, :mod:`forcedist.bounds`.
 """
@@ -27,7 +30,7 @@ forms for many stances at once: :func:`forcedist.units.scale_stances`,
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -40,12 +43,16 @@ __all__ = [
     "ScaledSetup",
     "ScaledStance",
     "Scaling",
+    "balances",
     "certified_optimum",
+    "kkt_result",
     "limit_multipliers_in_problem_units",
     "lower_bound_scalar",
     "scale_stance",
+    "separating_result",
     "upper_bound_scalar",
     "wrench_in_problem_units",
+    "wrench_in_scaled_units",
 ]
 
 _INF = math.inf
@@ -190,6 +197,20 @@ def wrench_in_problem_units(y, scaling: Scaling) -> list:
     ]
 
 
+def wrench_in_scaled_units(y, scaling: Scaling) -> list:
+    """A dual wrench y (6,) of the problem's units in the scaled units, of unit length: the
+    inverse of :func:`wrench_in_problem_units` up to a positive factor,
+    y' = (y_F - c x y_M, length y_M) / |(y_F - c x y_M, length y_M)|."""
+    (cx, cy, cz), length, _load, _user_rows = scaling
+    y_s = [
+        y[0] - (cy * y[5] - cz * y[4]),
+        y[1] - (cz * y[3] - cx * y[5]),
+        y[2] - (cx * y[4] - cy * y[3]),
+    ] + [a * length for a in y[3:]]
+    size = math.sqrt(sum(c * c for c in y_s))
+    return [c / size for c in y_s]
+
+
 def limit_multipliers_in_problem_units(problem: ContactProblem, zeta, scaling: Scaling) -> tuple:
     """Scaled multipliers zeta of the user rows (k lists of at least m' values; the squeeze cap
     and padding rows dropped, negatives clipped to 0) as the certificate's (cap_multipliers,
@@ -298,19 +319,10 @@ def certified_optimum(
         ui = u[i]
         forces.append([(n[a] * ui[0] + e1[a] * ui[1] + e2[a] * ui[2]) * load for a in range(3)])
     # equilibrium and limits in the problem's units (verify_certificate's tests, tighter)
-    pos = problem.positions.tolist()
-    scale = max(problem.load_scale, 1e-300)
-    res = list(problem.wrench.tolist())
-    for r, f in zip(pos, forces, strict=True):
-        for a in range(3):
-            res[a] += f[a]
-        res[3] += r[1] * f[2] - r[2] * f[1]
-        res[4] += r[2] * f[0] - r[0] * f[2]
-        res[5] += r[0] * f[1] - r[1] * f[0]
-    if max(abs(a) for a in res) > 1e-10 * scale:
+    if not balances(problem, forces):
         return None
     F = np.array(forces)
-    if problem.has_limits and problem.limit_violation(F) > 1e-10 * scale:
+    if problem.has_limits and problem.limit_violation(F) > 1e-10 * max(problem.load_scale, 1e-300):
         return None
     s_star = upper_bound_scalar(problem, forces, opening)
     if not math.isfinite(s_star):
@@ -329,6 +341,41 @@ def certified_optimum(
     lower = lower_bound_scalar(problem, y, caps, limits, opening, strict=False)
     if not lower >= s_star - 5e-8 * max(1.0, s_star):
         return None
+    return kkt_result(problem, F, y, lam, caps, limits, s_star, lower, opening, kernel)
+
+
+def balances(problem: ContactProblem, forces) -> bool:
+    """Whether ``forces`` (k lists of 3, problem frame and units) balance the load:
+    sum_i F_i + F_O and sum_i r_i x F_i + M_O within 1e-10 of the load scale in every component
+    (:func:`forcedist.exact.verify_certificate`'s test, tighter)."""
+    pos = problem.positions.tolist()
+    res = list(problem.wrench.tolist())
+    for r, f in zip(pos, forces, strict=True):
+        for a in range(3):
+            res[a] += f[a]
+        res[3] += r[1] * f[2] - r[2] * f[1]
+        res[4] += r[2] * f[0] - r[0] * f[2]
+        res[5] += r[0] * f[1] - r[1] * f[0]
+    return not max(abs(a) for a in res) > 1e-10 * max(problem.load_scale, 1e-300)
+
+
+def kkt_result(
+    problem: ContactProblem,
+    forces: np.ndarray,
+    y,
+    lam,
+    caps,
+    limits,
+    s_star: float,
+    lower: float,
+    opening: str,
+    kernel: str,
+) -> ForceDistribution:
+    """The optimal answer of checked ``forces`` (k, 3) with s* = U(f) = ``s_star`` and its
+    ``"kkt"`` certificate (dual wrench y, cone multipliers ``lam``, cap and limit multipliers,
+    ``upper`` = s*, ``lower`` = L(y, z, zeta)), all in the problem's units; mu*_i and margins
+    from s* (:func:`forcedist.opening.intermediate_mu`). The caller has checked it:
+    ``extras["certified"] = True``."""
     certificate = {
         "kind": "kkt",
         "dual_wrench": y,
@@ -338,11 +385,33 @@ def certified_optimum(
         "upper": s_star,
         "lower": lower,
     }
+    mu = problem.mu
     mu_star = intermediate_mu(mu, problem.priorities, s_star, opening)
     extras = {"solver": "interior", "kernel": kernel, "certificate": certificate}
-    extras["certified"] = True  # the closed-form checks above
+    extras["certified"] = True  # the caller's closed-form checks
     margins = margins_from_mu_star(mu, mu_star)
-    return ForceDistribution(True, "exact", opening, s_star, mu_star, F, margins, True, extras)
+    return ForceDistribution(True, "exact", opening, s_star, mu_star, forces, margins, True, extras)
+
+
+def separating_result(problem: ContactProblem, y, caps, limits, opening: str, kernel: str):
+    """The infeasible answer of a separating wrench y (problem units) with its cap and limit
+    multipliers, which the caller has checked by the strict Farkas test (L = +inf,
+    :func:`lower_bound_scalar`): ``extras["certified"] = True``."""
+    extras: dict[str, Any] = {
+        "solver": "interior",
+        "kernel": kernel,
+        "certificate": {
+            "kind": "separating_wrench",
+            "dual_wrench": y,
+            "cap_multipliers": caps,
+            "limit_multipliers": limits,
+            "verified": True,
+        },
+        "certified": True,  # the caller's strict Farkas test
+    }
+    return ForceDistribution(
+        False, "exact", opening, None, problem.mu.copy(), None, None, True, extras
+    )
 
 
 def upper_bound_scalar(problem: ContactProblem, forces, opening: str) -> float:

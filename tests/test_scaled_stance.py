@@ -26,12 +26,15 @@ from forcedist.interior import SQUEEZE_CAP
 from forcedist.interior_scalar import solve_interior_scalar
 from forcedist.problem import ContactProblem
 from forcedist.scaled_stance import (
+    balances,
     certified_optimum,
     limit_multipliers_in_problem_units,
     lower_bound_scalar,
     scale_stance,
+    separating_result,
     upper_bound_scalar,
     wrench_in_problem_units,
+    wrench_in_scaled_units,
 )
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -152,6 +155,48 @@ def test_a_dual_wrench_keeps_its_work_and_its_directions(index):
         # and in the contact frame, B_i^T y' (what the kernels use)
         R = _rotations(st)[i]
         assert np.allclose(R.T @ v_s, np.asarray(st.B[i]).T @ y_s, atol=1e-12)
+    # and back to the scaled units: y' up to a positive factor, of unit length
+    again = np.array(wrench_in_scaled_units(y.tolist(), scaling))
+    assert math.isclose(np.linalg.norm(again), 1.0, rel_tol=1e-15)
+    assert np.allclose(again, y_s / np.linalg.norm(y_s), rtol=0, atol=1e-12)
+
+
+def test_balances_is_the_equilibrium_test():
+    checked = 0
+    for problem in STANCES:
+        result = solve_exact(problem)
+        if not result.feasible:
+            continue
+        forces = result.forces.tolist()
+        assert balances(problem, forces) == bool(
+            np.max(np.abs(problem.residual(result.forces))) <= 1e-10 * problem.load_scale
+        )
+        if balances(problem, forces):
+            checked += 1
+            off = [row[:] for row in forces]
+            off[-1][2] += 2.01e-10 * problem.load_scale  # just beyond the tolerance
+            assert not balances(problem, off)
+    assert checked >= 10
+
+
+def test_separating_result_keeps_the_certificate():
+    found = 0
+    for problem in STANCES:
+        result = solve_exact(problem)
+        cert = result.extras["certificate"]
+        if result.feasible or cert["kind"] != "separating_wrench":
+            continue
+        found += 1
+        k = problem.num_contacts
+        caps = list(cert.get("cap_multipliers") or [0.0] * k)
+        limits = list(cert.get("limit_multipliers") or [None] * k)
+        got = separating_result(problem, cert["dual_wrench"], caps, limits, "angle", "x")
+        assert not got.feasible and got.opening_scale is None and got.forces is None
+        assert got.extras["kernel"] == "x" and got.extras["certified"] is True
+        assert got.extras["certificate"]["dual_wrench"] == cert["dual_wrench"]
+        assert verify_certificate(problem, got)
+        assert np.array_equal(got.mu_star, problem.mu)
+    assert found >= 2
 
 
 def _cone_forces(rng, problem, inside, edge=None):
