@@ -1,9 +1,10 @@
 """Per-contact linear force limits G_i F_i <= b_i (e.g. joint torques): problem, solvers, oracle.
 
 The optimum under the limits is checked against an independent conic oracle (cvxpy + Clarabel,
-test-only; it knows nothing of the project's solvers): for an opening scale s it asks whether
-forces in equilibrium exist inside the cones tan(phi_i min(1, s / P_i)) and inside the limit rows
-(the sign of the largest uniform cone slack, normal forces bounded by 100 x load). Bisection on
+test-only, ``tests/_conic_oracle.py``; it knows nothing of the project's solvers): for an opening
+scale s it asks whether forces in equilibrium exist inside the cones tan(phi_i min(1, s / P_i))
+and inside the limit rows (the sign of the largest uniform cone slack, normal forces bounded by
+100 x load). Bisection on
 that verdict to 1e-8 brackets the oracle's s*; the solver's s* must agree to 1e-6 (relative to
 max(1, s*)), the verdicts must agree, and every result must pass
 :func:`forcedist.exact.verify_certificate` (forces in equilibrium inside cones and limits, the
@@ -12,9 +13,9 @@ dual certificate with the limit multipliers).
 
 from __future__ import annotations
 
-import cvxpy as cp
 import numpy as np
 import pytest
+from _conic_oracle import oracle_s_star
 
 from forcedist.batch import solve_batch
 from forcedist.bounds import lower_bound
@@ -23,65 +24,6 @@ from forcedist.exact import solve_exact, verify_certificate
 from forcedist.problem import Contact, ContactProblem
 
 TOL = 1e-6
-
-
-class LimitOracle:
-    """Feasibility of the intermediate cones with linear limit rows, for one problem."""
-
-    def __init__(self, problem: ContactProblem) -> None:
-        k = problem.num_contacts
-        positions = problem.positions
-        centre = positions.mean(axis=0)
-        length = float(np.max(np.linalg.norm(positions - centre, axis=1)))
-        r = (positions - centre) / length
-        moment = problem.moment - np.cross(centre, problem.force)
-        scale = np.linalg.norm(problem.force) + np.linalg.norm(moment) / length
-        g = cp.Variable(3 * k)
-        self.t = cp.Variable()
-        self.c = cp.Parameter(k, nonneg=True)
-        G = np.zeros((6, 3 * k))
-        cons = [self.t <= 1.0]
-        for i, contact in enumerate(problem.contacts):
-            n = contact.normal
-            e1 = np.cross(n, np.eye(3)[np.argmin(np.abs(n))])
-            e1 /= np.linalg.norm(e1)
-            R = np.column_stack([e1, np.cross(n, e1), n])
-            x, y, z = r[i]
-            cross = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
-            G[:3, 3 * i : 3 * i + 3] = R
-            G[3:, 3 * i : 3 * i + 3] = cross @ R
-            gi = g[3 * i : 3 * i + 3]
-            cons.append(cp.SOC(self.c[i] * gi[2] - self.t, gi[:2]))
-            cons.append(gi[2] <= 100.0)
-            if contact.limit_matrix is not None:
-                cons.append(contact.limit_matrix @ R @ gi <= contact.limit_bounds / scale)
-            if contact.max_force is not None:
-                cons.append(gi[2] <= contact.max_force / scale)
-        w = np.concatenate([problem.force, moment / length]) / scale
-        cons.append(G @ g + w == 0)
-        self.problem = cp.Problem(cp.Maximize(self.t), cons)
-        self.mu = problem.mu
-        self.P = problem.priorities
-
-    def feasible(self, s: float) -> bool:
-        self.c.value = np.tan(np.arctan(self.mu) * np.clip(s / self.P, 0.0, 1.0))
-        self.problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
-        if self.problem.status == cp.INFEASIBLE:
-            return False  # equilibrium and the limit rows exclude each other, whatever the cones
-        assert self.problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE), self.problem.status
-        return float(self.t.value) >= 0.0
-
-    def s_star(self) -> float | None:
-        hi = float(np.max(self.P))
-        if not self.feasible(hi):
-            return None
-        lo = 0.0
-        if self.feasible(0.0):
-            return 0.0
-        while hi - lo > 1e-8:
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if self.feasible(mid) else (mid, hi)
-        return hi
 
 
 def _stance(rng, k):
@@ -132,7 +74,7 @@ def test_optimum_under_limits_agrees_with_cvxpy(k):
         fraction = (0.5, 0.85, 0.95, 3.0)[case % 4]
         problem = _limited(rng, k, fraction)
         result = solve_exact(problem)
-        oracle = LimitOracle(problem).s_star()
+        oracle = oracle_s_star(problem, tol=1e-8)
         assert result.feasible == (oracle is not None), (k, case)
         assert verify_certificate(problem, result), (k, case, result.extras["certificate"])
         if oracle is None:
@@ -206,7 +148,7 @@ def test_four_feet_whose_normal_forces_fit_the_limits_are_optimal_at_zero_openin
     np.testing.assert_allclose(result.margins, 1.0, atol=1e-12)
     assert problem.limit_violation(result.forces) <= 1e-9
     assert verify_certificate(problem, result)
-    assert LimitOracle(problem).s_star() == pytest.approx(0.0, abs=TOL)  # bisection to 1e-8
+    assert oracle_s_star(problem, tol=1e-8) == pytest.approx(0.0, abs=TOL)  # bisection to 1e-8
 
 
 def test_four_feet_whose_normal_forces_break_the_limits_take_the_limited_path():
@@ -217,7 +159,7 @@ def test_four_feet_whose_normal_forces_break_the_limits_take_the_limited_path():
     assert free.opening_scale == 0.0 and problem.limit_violation(free.forces) > 0
     result = solve_exact(problem)
     assert result.extras["limits"] != "inactive"
-    expected = LimitOracle(problem).s_star()
+    expected = oracle_s_star(problem, tol=1e-8)
     if expected is None:
         assert not result.feasible
     else:

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _conic_oracle import check_against_oracle as _check
+from _conic_oracle import oracle_s_star
 from _conic_oracle import with_arrays as _with
 from _kernel_checks import (
     check_answers,
@@ -135,7 +136,7 @@ def test_cables():
 
 
 def test_force_limits():
-    from test_force_limits import LimitOracle, _limited
+    from test_force_limits import _limited
 
     rng = np.random.default_rng(431)
     decided = binding = 0
@@ -147,7 +148,7 @@ def test_force_limits():
         if result is None:
             continue
         decided += 1
-        oracle = LimitOracle(problem).s_star()
+        oracle = oracle_s_star(problem, tol=1e-8)
         assert result.feasible == (oracle is not None), case
         assert verify_certificate(problem, result), case
         if oracle is None:
