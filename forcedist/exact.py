@@ -18,7 +18,7 @@ kernel (:func:`solve_interior_one`: 4 .. 6 friction contacts without limits firs
 :mod:`forcedist.interior_scalar` in plain floats (3 .. 12 contacts), else :mod:`forcedist.interior`;
 k >= 4 after the s* = 0 test of :mod:`forcedist.zero_opening`);
 whatever these leave to the general conic path and its KKT
-polish (:func:`forcedist.polish.solve_general_polished`). Three contacts with limits are solved
+polish (:func:`_general_answer`: the polish only where the bracket is wider than :data:`POLISH_ABOVE`). Three contacts with limits are solved
 without them first (:func:`_solve_limited`). Every result carries ``extras["certificate"]``
 (JSON-able), checked by :func:`verify_certificate`, and ``extras["certified"]`` (the check's
 verdict; ``extras["uncertified_reason"]`` where it fails):
@@ -46,7 +46,7 @@ from forcedist.bounds import dual_wrench_per_contact, lower_bound, upper_bound
 from forcedist.exact_scalar import solve_exact_scalar
 from forcedist.general import SolverFailureError, reselect_within_limits, solve_general
 from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_star
-from forcedist.polish import solve_general_polished
+from forcedist.polish import polish_general_answer
 from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
 from forcedist.units import normalised
@@ -214,7 +214,7 @@ def _solve(problem: ContactProblem, opening: str, fast: bool) -> ForceDistributi
         result = solve_interior_one(problem, opening)
         if result is not None:
             return result
-        return solve_general_polished(problem, opening)
+        return _general_answer(problem, opening)
     if fast and simple and problem.num_contacts != 3:
         # two contacts: the s* = 0 test. (The three-contact stances the scalar kernel declined
         # go straight to the interior kernel below, whose plain-float form,
@@ -226,7 +226,33 @@ def _solve(problem: ContactProblem, opening: str, fast: bool) -> ForceDistributi
     result = solve_interior_one(problem, opening) if fast else None
     if result is not None:
         return result
-    return solve_general_polished(problem, opening) if fast else solve_general(problem, opening)
+    return _general_answer(problem, opening) if fast else solve_general(problem, opening)
+
+
+#: A certified ``"bracket"`` of the general path at most this wide (relative to max(1, s*)) is
+#: the answer: the KKT polish (:func:`forcedist.polish.polish_kkt`) would move s* by less than
+#: that. On the 23 tethered stances of tests/problem_files/tethered_undecided.jsonl the polish
+#: took ~0.3 s a stance and certified 6 of 19 from brackets ~1e-7 wide.
+POLISH_ABOVE = 1e-6
+
+
+def _general_answer(problem: ContactProblem, opening: str) -> ForceDistribution:
+    """The general conic path (:func:`forcedist.general.solve_general`), then its KKT polish
+    unless its ``"bracket"`` certificate is at most :data:`POLISH_ABOVE` x max(1, s*) wide and
+    passes :func:`verify_certificate` (``extras["certified"] = True`` then)."""
+    result = solve_general(problem, opening)
+    cert = result.extras.get("certificate", {})
+    if (
+        result.feasible
+        and result.bounded
+        and cert.get("kind") == "bracket"
+        and cert.get("lower") is not None
+        and float(cert["upper"]) - float(cert["lower"])
+        <= POLISH_ABOVE * max(1.0, float(result.opening_scale))
+        and verify_certificate(problem, result)
+    ):
+        return _certified(result)
+    return polish_general_answer(problem, result, opening)
 
 
 def solve_interior_one(problem: ContactProblem, opening: str = "angle") -> ForceDistribution | None:
@@ -432,7 +458,7 @@ def _solve_limited(problem: ContactProblem, opening: str) -> ForceDistribution:
             found = reselect_within_limits(problem, float(relaxed.opening_scale), opening)
             if found is not None:
                 return _reselected(problem, relaxed, found[0], found[1], opening)
-    return _tagged(solve_general_polished(problem, opening), "binding")
+    return _tagged(_general_answer(problem, opening), "binding")
 
 
 def _relaxation_answers(

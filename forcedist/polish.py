@@ -54,7 +54,7 @@ from forcedist.opening import check_opening, intermediate_mu, margins_from_mu_st
 from forcedist.problem import ContactProblem
 from forcedist.result import ForceDistribution
 
-__all__ = ["polish_kkt", "solve_general_polished"]
+__all__ = ["polish_general_answer", "polish_kkt", "solve_general_polished"]
 
 log = logging.getLogger(__name__)
 
@@ -474,7 +474,15 @@ def solve_general_polished(problem: ContactProblem, opening: str = "angle", **kw
     "general+kkt"``, ``extras["general_bracket"]`` the bracket it started from); otherwise the
     general path's own answer. ``kwargs`` go to ``solve_general``."""
 
-    result = solve_general(problem, opening, **kwargs)
+    return polish_general_answer(problem, solve_general(problem, opening, **kwargs), opening)
+
+
+def polish_general_answer(
+    problem: ContactProblem, result: ForceDistribution, opening: str = "angle"
+) -> ForceDistribution:
+    """:func:`solve_general_polished`'s second half: :func:`polish_kkt` from the general path's
+    answer ``result`` where it is feasible, bounded and s* > 0 (``"general+kkt"``), else
+    ``result`` itself."""
     if not (result.feasible and result.bounded) or result.opening_scale == 0.0:
         return result
     polished = polish_kkt(problem, result.forces, opening)

@@ -364,3 +364,46 @@ def test_verify_certificate_rejects_broken_separating_wrenches():
         assert not verify_certificate(problem, result), name
     # the same wrench does not separate a feasible load (the paper's real mu)
     assert not verify_certificate(paper(), replace(bad, extras=bad.extras))
+
+
+def _tethered_stances(count: int) -> list[ContactProblem]:
+    """The first ``count`` stored tethered stances that the kernels leave to the general path
+    (tests/problem_files/tethered_undecided.jsonl, see tests/test_general.py)."""
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).parent / "problem_files" / "tethered_undecided.jsonl"
+    lines = [line for line in path.read_text().splitlines() if line.strip()]
+    return [ContactProblem.from_dict(json.loads(line)) for line in lines[:count]]
+
+
+def test_a_tight_general_bracket_is_the_answer_without_the_polish(monkeypatch):
+    """solve_exact on stances the kernels leave (tethered, limits binding): where the general
+    path's bracket is at most POLISH_ABOVE wide and certified, the answer is that bracket (no
+    KKT polish, which must not run); with POLISH_ABOVE = 0 the polish runs and its s* lies inside
+    the bracket (to 1e-9). Both certified by verify_certificate."""
+    import forcedist.exact as exact
+
+    problems = _tethered_stances(6)
+    calls = []
+    real = exact.polish_general_answer
+
+    def no_polish(problem, result, opening):
+        calls.append(problem)
+        return real(problem, result, opening)
+
+    monkeypatch.setattr(exact, "polish_general_answer", no_polish)
+    plain = [solve_exact(p) for p in problems]
+    brackets = [r for r in plain if r.extras["certificate"]["kind"] == "bracket"]
+    assert len(brackets) >= 3 and not calls
+    for problem, r in zip(problems, plain, strict=True):
+        assert r.extras["certified"] and verify_certificate(problem, r)
+    monkeypatch.setattr(exact, "POLISH_ABOVE", 0.0)
+    polished = [solve_exact(p) for p in problems]
+    assert len(calls) >= 3
+    for problem, a, b in zip(problems, plain, polished, strict=True):
+        assert b.extras["certified"] and verify_certificate(problem, b)
+        if a.extras["certificate"]["kind"] == "bracket":
+            cert = a.extras["certificate"]
+            assert cert["lower"] - 1e-9 <= b.opening_scale <= cert["upper"] + 1e-9
+            assert cert["upper"] - cert["lower"] <= 1e-6 * max(1.0, a.opening_scale)
