@@ -15,13 +15,13 @@ kernel (:mod:`forcedist.exact_scalar`; it declines about 1 hard stance in 1,500)
 declines, k >= 4 contacts, cables (mu = 0) and linear force limits to the conic interior point
 kernel (:func:`solve_interior_one`: 4 .. 6 friction contacts without limits first by
 :mod:`forcedist.dual_scalar` (three-contact sub-stances and the dual max-min), then
-:mod:`forcedist.interior_scalar` in plain floats (3 .. 12 contacts), else :mod:`forcedist.interior`;
-k >= 4 after the s* = 0 test of :mod:`forcedist.zero_opening`);
-whatever these leave to the general conic path and its KKT
-polish (:func:`_general_answer`: the polish only where the bracket is wider than :data:`POLISH_ABOVE`). Three contacts with limits are solved
-without them first (:func:`_solve_limited`). Every result carries ``extras["certificate"]``
-(JSON-able), checked by :func:`verify_certificate`, and ``extras["certified"]`` (the check's
-verdict; ``extras["uncertified_reason"]`` where it fails):
+:mod:`forcedist.interior_scalar` in plain floats (3 .. 12 contacts), else
+:mod:`forcedist.interior`; k >= 4 after the s* = 0 test of :mod:`forcedist.zero_opening`);
+whatever these leave to the general conic path and its KKT polish (:func:`_general_answer`:
+the polish only where the bracket is wider than :data:`POLISH_ABOVE`). Three contacts with
+limits are solved without them first (:func:`_solve_limited`). Every result carries
+``extras["certificate"]`` (JSON-able), checked by :func:`verify_certificate`, and
+``extras["certified"]`` (the check's verdict; ``extras["uncertified_reason"]`` where it fails):
 
 * ``{"kind": "kkt", "dual_wrench": y, "cone_multipliers": lambda, ...}``: the KKT multipliers;
   v_i = A_i^T y = -lambda_i grad theta_i(F_i) lies on the boundary of the dual of the

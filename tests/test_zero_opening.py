@@ -167,3 +167,42 @@ def test_screened_stance_still_solves_exactly():
     result = solve_exact(ContactProblem(contacts, force, moment))
     assert result.feasible and result.extras["certified"]
     assert result.opening_scale > 0.0
+
+
+@pytest.mark.parametrize("factor", [1e-9, 1e-3, 1e3, 1e9])
+def test_the_screen_does_not_depend_on_the_load_units(factor):
+    """The screen's verdict is that of the load times any positive factor (relative distance):
+    small and large loads are excluded as the unit load is."""
+    rng = np.random.default_rng(13)
+    for _ in range(30):
+        positions, normals = _random_stance(rng, 4, rng.normal(size=3), 1.0, tilt=0.5)
+        force, moment = rng.normal(size=3), rng.normal(size=3)
+        verdict = _excluded(positions, normals, force, moment)
+        assert _excluded(positions, normals, factor * force, factor * moment) is verdict
+        if verdict:
+            assert not _accepted(positions, normals, factor * force, factor * moment)
+
+
+def test_a_contact_at_the_centroid_is_screened_too():
+    """A contact at the centroid of the others (p_i = 0: its normal wrench is (n_i, 0), of norm
+    1 exactly) with a generic load: excluded, and the vectorised test rejects it."""
+    rng = np.random.default_rng(17)
+    square = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
+    positions = np.vstack([square, np.zeros(3)]) + np.array([0.3, -0.2, 1.0])
+    excluded = 0
+    for _ in range(20):
+        normals = np.array([_unit([*(0.4 * rng.normal(size=2)), 1.0]) for _ in range(5)])
+        force, moment = rng.normal(size=3), rng.normal(size=3)
+        if _excluded(positions, normals, force, moment):
+            excluded += 1
+            assert not _accepted(positions, normals, force, moment)
+    assert excluded == 20
+
+
+def test_positions_and_normals_of_different_lengths_are_refused():
+    """One normal per position: a shorter list of normals is a programming error (ValueError),
+    not a silently shorter stance."""
+    positions = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.2]]
+    normals = [[0.0, 0.0, 1.0]] * 3
+    with pytest.raises(ValueError):
+        normal_only_excluded(positions, normals, [0.0, 0.0, -1.0], [0.1, 0.2, 0.0])
