@@ -738,23 +738,7 @@ class _Search:
 
     def state(self, ev, phase: str, stance: int, swing: str | None) -> PlanState:
         self._edge_com = min(self._edge_com, self.com_term(ev))
-        contacts, forces, margins = self.evaluator.plan_contacts(ev)  # feet, then tethers
-        q = np.asarray(ev.q, dtype=float)
-        return PlanState(
-            base_position=q[:3],
-            base_quaternion=q[3:7],
-            q=q,
-            contacts=contacts,
-            wrench_force=ev.wrench_force_in_world,
-            wrench_moment=ev.wrench_moment_about_base_in_world,
-            forces=forces,
-            margins=margins,
-            opening_scale=ev.opening_scale,
-            swing_leg=swing,
-            phase=phase,
-            stance=stance,
-            **self.evaluator.plan_fields(ev),
-        )
+        return self.evaluator.plan_state(ev, phase, stance, swing)
 
     # -- support phase --------------------------------------------------------------------------
 

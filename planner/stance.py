@@ -1513,6 +1513,33 @@ class StanceEvaluator:
             margins = np.concatenate([margins, np.ones(len(cables))])
         return feet + cables, forces, margins
 
+    def plan_state(
+        self, evaluation: StanceEvaluation, phase: str, stance: int, swing_leg: str | None
+    ) -> Any:
+        """The :class:`planner.plan.PlanState` of ``evaluation``: the base pose and joints of
+        its configuration q, its contacts, forces and margins (:meth:`plan_contacts`), the
+        body wrench (world frame, moment about the base) and s*, the physics keys
+        (:meth:`plan_fields`), with the search's ``phase``, ``stance`` index and ``swing_leg``."""
+        from planner.plan import PlanState
+
+        contacts, forces, margins = self.plan_contacts(evaluation)  # feet, then tethers
+        q = np.asarray(evaluation.q, dtype=float)
+        return PlanState(
+            base_position=q[:3],
+            base_quaternion=q[3:7],
+            q=q,
+            contacts=contacts,
+            wrench_force=evaluation.wrench_force_in_world,
+            wrench_moment=evaluation.wrench_moment_about_base_in_world,
+            forces=forces,
+            margins=margins,
+            opening_scale=evaluation.opening_scale,
+            swing_leg=swing_leg,
+            phase=phase,
+            stance=stance,
+            **self.plan_fields(evaluation),
+        )
+
     def complete_plan_states(self, states: Sequence[Any]) -> list[Any]:
         """Plan states (:class:`planner.plan.PlanState`) with their exact ``com_margin`` filled
         in where it is ``None``: one :func:`planner.com_margin.com_margins` batch per contact

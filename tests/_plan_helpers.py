@@ -150,25 +150,8 @@ def tethered_plan(lifted: tuple[str, ...] = ("LF",)) -> Plan:
     for i, stance in enumerate(stances):
         ev = evaluator.evaluate(stance)
         assert ev.ok, ev.reason
-        contacts, forces, margins = evaluator.plan_contacts(ev)
-        q = np.asarray(ev.q, dtype=float)
-        states.append(
-            PlanState(
-                base_position=q[:3],
-                base_quaternion=q[3:7],
-                q=q,
-                contacts=contacts,
-                wrench_force=ev.wrench_force_in_world,
-                wrench_moment=ev.wrench_moment_about_base_in_world,
-                forces=forces,
-                margins=margins,
-                opening_scale=ev.opening_scale,
-                swing_leg=None if i == 0 else lifted[i - 1],
-                phase="start" if i == 0 else "lift",
-                stance=0,
-                **evaluator.plan_fields(ev),
-            )
-        )
+        swing = None if i == 0 else lifted[i - 1]
+        states.append(evaluator.plan_state(ev, "start" if i == 0 else "lift", 0, swing))
     limits = {
         name: float(limit)
         for leg in robot.legs

@@ -1756,26 +1756,7 @@ def _plan_state(evaluator, ev):
     with ``com_margin`` left to fill (None)."""
     from dataclasses import replace
 
-    from planner.plan import PlanState
-
-    contacts, forces, margins = evaluator.plan_contacts(ev)
-    q = np.asarray(ev.q, dtype=float)
-    state = PlanState(
-        base_position=q[:3],
-        base_quaternion=q[3:7],
-        q=q,
-        contacts=contacts,
-        wrench_force=ev.wrench_force_in_world,
-        wrench_moment=ev.wrench_moment_about_base_in_world,
-        forces=forces,
-        margins=margins,
-        opening_scale=ev.opening_scale,
-        swing_leg=None,
-        phase="start",
-        stance=0,
-        **evaluator.plan_fields(ev),
-    )
-    return replace(state, com_margin=None)
+    return replace(evaluator.plan_state(ev, "start", 0, None), com_margin=None)
 
 
 def test_completed_plan_states_keep_the_torque_limits(flat):
