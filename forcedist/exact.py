@@ -272,14 +272,14 @@ def solve_interior_one(problem: ContactProblem, opening: str = "angle") -> Force
     """
     from forcedist.dual_scalar import solve_dual_scalar
     from forcedist.interior import solve_interior
-    from forcedist.interior_scalar import MAX_CONTACTS, MIN_CONTACTS, solve_interior_scalar
+    from forcedist.interior_scalar import covers, solve_interior_scalar
 
     # 4 .. 6 friction contacts without limits: the optimum from three-contact sub-stances and
     # the dual max-min (forcedist.dual_scalar; None at once for what it does not cover)
     result = solve_dual_scalar(problem, opening)
     if result is not None:
         return result
-    if MIN_CONTACTS <= problem.num_contacts <= MAX_CONTACTS and bool(np.any(problem.mu > 0)):
+    if covers(problem):
         # one stance of a few contacts: the same kernel in plain floats
         # (forcedist.interior_scalar, ~3x faster at N = 1, where numpy's per-call overhead
         # dominates). What it leaves undecided, the vectorised form of the same method rarely
@@ -555,13 +555,13 @@ def _zero_opening(problem: ContactProblem, opening: str) -> ForceDistribution | 
     from forcedist.units import scale_stances
     from forcedist.zero_opening import normal_only_excluded, normal_only_solution
 
-    if problem.num_contacts < 6 and normal_only_excluded(
+    if normal_only_excluded(
         problem.positions.tolist(),
         problem.normals.tolist(),
         problem.force.tolist(),
         problem.moment.tolist(),
     ):
-        return None  # the load is not in the span of the normal wrenches (~15 us; the test ~0.3 ms)
+        return None  # the load is not in the span of the normal wrenches (~30 us; the test ~0.3 ms)
     pos_s, _F, _M, w_s, _c, _l, load = scale_stances(
         problem.positions[None], problem.force[None], problem.moment[None]
     )

@@ -96,7 +96,7 @@ from forcedist.scaled_stance import (
     wrench_in_problem_units,
 )
 
-__all__ = ["MAX_CONTACTS", "MIN_CONTACTS", "solve_interior_scalar"]
+__all__ = ["MAX_CONTACTS", "MIN_CONTACTS", "covers", "solve_interior_scalar"]
 
 log = logging.getLogger(__name__)
 
@@ -1128,6 +1128,13 @@ def _search(st: ScaledStance, tol=1e-9, max_solves=16) -> _Search:
     return _Search("undecided", None, None, hi, None)
 
 
+def covers(problem: ContactProblem) -> bool:
+    """The stances this kernel takes: :data:`MIN_CONTACTS` .. :data:`MAX_CONTACTS` contacts, at
+    least one with friction (mu_i > 0); :func:`solve_interior_scalar` returns None at once for
+    the others."""
+    return MIN_CONTACTS <= problem.num_contacts <= MAX_CONTACTS and bool(np.any(problem.mu > 0))
+
+
 def solve_interior_scalar(
     problem: ContactProblem, opening: str = "angle"
 ) -> ForceDistribution | None:
@@ -1146,7 +1153,7 @@ def solve_interior_scalar(
     """
     opening = check_opening(opening)
     k = problem.num_contacts
-    if not MIN_CONTACTS <= k <= MAX_CONTACTS or not bool(np.any(problem.mu > 0)):
+    if not covers(problem):
         return None
     st, units = scale_stance(problem, opening == "angle")
     found = _search(st)

@@ -42,10 +42,13 @@ def normal_only_excluded(positions, normals, force, moment) -> bool:
     normals of a level stance, where s* = 0 is likely) return False.
 
     Args:
-        positions, normals: (k, 3) sequences of floats (problem units, unit normals).
+        positions, normals: (k, 3) sequences of floats (problem units, unit normals); k >= 6
+            is always undecided (six normal wrenches generically span R^6).
         force, moment: (3,) sequences of floats, the load F_O and M_O about the origin.
     """
     k = len(positions)
+    if k >= 6:
+        return False  # six or more normal wrenches generically span R^6: nothing to exclude
     c0 = sum(r[0] for r in positions) / k
     c1 = sum(r[1] for r in positions) / k
     c2 = sum(r[2] for r in positions) / k

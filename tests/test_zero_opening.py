@@ -206,3 +206,12 @@ def test_positions_and_normals_of_different_lengths_are_refused():
     normals = [[0.0, 0.0, 1.0]] * 3
     with pytest.raises(ValueError):
         normal_only_excluded(positions, normals, [0.0, 0.0, -1.0], [0.1, 0.2, 0.0])
+
+
+def test_six_or_more_contacts_are_undecided():
+    """Six normal wrenches generically span R^6 (every load is in their span): the screen leaves
+    k >= 6 to the vectorised test, whatever the load."""
+    rng = np.random.default_rng(19)
+    for k in (6, 8):
+        positions, normals = _random_stance(rng, k, np.zeros(3), 1.0, tilt=0.5)
+        assert not _excluded(positions, normals, rng.normal(size=3), rng.normal(size=3))
